@@ -1,0 +1,48 @@
+"""Command line: ``python -m pipeline {check,reproduce,compare,bench}``.
+
+I/O lives here and in the stages; a bad input becomes one line on stderr and
+exit status 2, never a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .errors import InputError, SynthesisError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _check(args) -> int:
+    from .cases import load_any
+
+    obj = load_any(args.file)
+    kind = type(obj).__name__ if not isinstance(obj, tuple) else "published gains"
+    print(f"{args.file}: valid ({kind})")
+    return 0
+
+
+def _reproduce(args) -> int:
+    from .stages import run_all
+
+    return run_all(Path(args.cases), Path(args.out), force=args.force)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    c = sub.add_parser("check", help="validate one case, system or published-gains file")
+    c.add_argument("file")
+    c.set_defaults(func=_check)
+    r = sub.add_parser("reproduce", help="run every stage for every case file")
+    r.add_argument("--cases", default=str(ROOT / "paper_cases"))
+    r.add_argument("--out", default=str(ROOT / "artifacts"))
+    r.add_argument("--force", action="store_true", help="rerun stages whose inputs are unchanged")
+    r.set_defaults(func=_reproduce)
+    args = ap.parse_args(argv)
+    try:
+        return args.func(args)
+    except (InputError, SynthesisError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
