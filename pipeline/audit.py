@@ -154,3 +154,13 @@ def run(case: Case, outdir: Path, extra: list[Design] = ()) -> list[Path]:
                write_csv(outdir / "eigenvalues.csv", eigen_frame(plant, case, designs)),
                write_text(outdir / "findings.md", findings_text(case, plant, pub, eigen_checks(plant, case, pub)))]
     return written
+
+
+def run_with_synthesis(case: Case, outdir: Path) -> list[Path]:
+    """Stage: the audit over the published gains and the synthesised designs
+    in ``synthesis_gains.csv`` (written by the synthesis stage)."""
+    from .design import from_frame
+
+    frame = pd.read_csv(Path(outdir) / "synthesis_gains.csv")
+    extra = [from_frame(frame, name) for name in dict.fromkeys(frame["design"])]
+    return run(case, outdir, extra)

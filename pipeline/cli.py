@@ -29,6 +29,40 @@ def _reproduce(args) -> int:
     return run_all(Path(args.cases), Path(args.out), force=args.force)
 
 
+def _compare(args) -> int:
+    import tempfile
+
+    from .compare import compare_dirs, format_mismatches
+    from .stages import run_all
+
+    reference = Path(args.reference)
+    with tempfile.TemporaryDirectory(prefix="lfc-compare-") as tmp:
+        fresh = Path(tmp) / "artifacts"
+        run_all(Path(args.cases), fresh, force=True)
+        rows = compare_dirs(fresh, reference)
+    print(format_mismatches(rows))
+    return 1 if rows else 0
+
+
+def _reference(args) -> int:
+    from .compare import write_reference
+    from .stages import case_files
+
+    names = [p.stem for p in case_files(Path(args.cases))]
+    for p in write_reference(Path(args.out), Path(args.reference), names):
+        print(p)
+    return 0
+
+
+def _bench(args) -> int:
+    import runpy
+
+    for script in sorted((ROOT / "bench").glob("bench_*.py")):
+        print(f"== {script.name}", flush=True)
+        runpy.run_path(str(script), run_name="__main__")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -40,6 +74,17 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--out", default=str(ROOT / "artifacts"))
     r.add_argument("--force", action="store_true", help="rerun stages whose inputs are unchanged")
     r.set_defaults(func=_reproduce)
+    cmp = sub.add_parser("compare", help="regenerate into a fresh folder and compare with the reference set")
+    cmp.add_argument("--cases", default=str(ROOT / "paper_cases"))
+    cmp.add_argument("--reference", default=str(ROOT / "artifacts" / "reference"))
+    cmp.set_defaults(func=_compare)
+    ref = sub.add_parser("reference", help="refresh artifacts/reference from artifacts/ (review the diff)")
+    ref.add_argument("--cases", default=str(ROOT / "paper_cases"))
+    ref.add_argument("--out", default=str(ROOT / "artifacts"))
+    ref.add_argument("--reference", default=str(ROOT / "artifacts" / "reference"))
+    ref.set_defaults(func=_reference)
+    b = sub.add_parser("bench", help="benchmarks: synthesis, simulation, whole pipeline")
+    b.set_defaults(func=_bench)
     args = ap.parse_args(argv)
     try:
         return args.func(args)

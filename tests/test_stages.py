@@ -1,0 +1,95 @@
+"""The stage runner: skip when inputs are unchanged, rerun what changed, survive a crash."""
+import json
+
+import pytest
+
+from pipeline.artifacts import write_text
+from pipeline.stages import Stage, code_deps, run_stages
+
+
+def _manifest():
+    return {"version": 1, "stages": {}}
+
+
+def _pipeline(tmp_path, calls, crash_in=None):
+    src = tmp_path / "in.txt"
+    out = tmp_path / "out"
+    a, b = out / "a.txt", out / "b.txt"
+
+    def stage_a():
+        calls.append("a")
+        return [write_text(a, src.read_text().upper())]
+
+    def stage_b():
+        calls.append("b")
+        first = write_text(out / "b0.txt", "partial")
+        if crash_in == "b":
+            raise KeyboardInterrupt("killed")
+        return [first, write_text(b, a.read_text() + "!")]
+
+    return out, [Stage("a", "model", stage_a, [src]), Stage("b", "model", stage_b, [a])]
+
+
+def test_second_run_skips_and_change_reruns_only_dependents(tmp_path):
+    (tmp_path / "in.txt").write_text("x")
+    calls, log = [], []
+    out, stages = _pipeline(tmp_path, calls)
+    m = _manifest()
+    run_stages(stages, out, m, force=False, log=log.append)
+    assert calls == ["a", "b"]
+    run_stages(stages, out, m, force=False, log=log.append)
+    assert calls == ["a", "b"] and all("skipped" in line for line in log[-2:])
+    run_stages(stages, out, m, force=True, log=log.append)
+    assert calls == ["a", "b", "a", "b"]
+    # a changed input reruns a, and b because a.txt changed with it
+    (tmp_path / "in.txt").write_text("y")
+    run_stages(stages, out, m, force=False, log=log.append)
+    assert calls[-2:] == ["a", "b"]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert set(manifest["artifacts"]) == {"a.txt", "b.txt", "b0.txt"}
+    assert manifest["artifacts"]["b.txt"]["stage"] == "b"
+    assert "in.txt" in " ".join(manifest["stages"]["a"]["inputs"])
+
+
+def test_unchanged_upstream_output_does_not_rerun_downstream(tmp_path):
+    (tmp_path / "in.txt").write_text("x")
+    calls = []
+    out, stages = _pipeline(tmp_path, calls)
+    m = _manifest()
+    run_stages(stages, out, m, False, log=lambda s: None)
+    (tmp_path / "in.txt").write_text("X")         # a.txt becomes "X" again: same bytes
+    run_stages(stages, out, m, False, log=lambda s: None)
+    assert calls == ["a", "b", "a"]
+
+
+def test_crash_mid_stage_leaves_a_consistent_manifest_and_rerun_completes(tmp_path):
+    (tmp_path / "in.txt").write_text("x")
+    calls = []
+    out, stages = _pipeline(tmp_path, calls, crash_in="b")
+    m = _manifest()
+    with pytest.raises(KeyboardInterrupt):
+        run_stages(stages, out, m, False, log=lambda s: None)
+    on_disk = json.loads((out / "manifest.json").read_text())
+    assert set(on_disk["stages"]) == {"a"}          # b never recorded
+    assert not list(out.glob(".*tmp"))               # no temp files left behind
+    out, stages = _pipeline(tmp_path, calls)
+    run_stages(stages, out, on_disk, False, log=lambda s: None)
+    assert calls[-1] == "b" and calls.count("a") == 1
+    assert (out / "b.txt").read_text() == "X!"
+
+
+def test_tampered_output_is_regenerated(tmp_path):
+    (tmp_path / "in.txt").write_text("x")
+    calls = []
+    out, stages = _pipeline(tmp_path, calls)
+    m = _manifest()
+    run_stages(stages, out, m, False, log=lambda s: None)
+    (out / "b.txt").write_text("edited by hand")
+    run_stages(stages, out, m, False, log=lambda s: None)
+    assert calls == ["a", "b", "b"]
+
+
+def test_code_deps_follow_the_import_graph():
+    names = {p.stem for p in code_deps("audit")}
+    assert {"audit", "model", "cases", "eigen", "closedloop", "design", "observer", "artifacts"} <= names
+    assert "stages" not in names
