@@ -1,0 +1,267 @@
+"""Exact simulation of the implemented closed loop under the load steps of Section 4.
+
+The loop is the plant of Eq. (1)-(2) with its area interactions Delta A, the
+N decentralised observers of Eq. (3)-(4) and the controllers u = -K xhat of
+Eq. (10)-(11), in (x, z) coordinates (``closedloop.implemented``):
+
+    s = (x, z),   s' = M s + B_d d(t),   s(0) = 0,
+
+with d(t) (pu) piecewise constant: each load event of the case file adds its
+step to d_i at its time and the sum is held afterwards (right-continuous, so
+d at an event instant is the new value).
+
+Between events the solution is exact: s(t0 + tau) = Phi(tau) s(t0) +
+Gamma(tau) d, where [[Phi, Gamma], [0, I]] = expm([[M, B_d], [0, 0]] tau)
+(the block-exponential trick, no inversion of M, which is singular because
+sum_i dPtie_i is conserved). On the uniform grid t_k = k dt one (Phi, Gamma)
+pair for dt serves every step; a step that contains an event strictly inside
+it is split at the event with two extra exponentials, so off-grid events are
+exact too. The samples are therefore exact up to floating-point rounding at
+any dt: dt only sets how finely the curves and the metrics (peak time,
+integrals) are resolved. 10 ms is plenty for that: the fastest closed-loop
+mode of either case is |lambda| ~ 40 1/s (observer strip a = -40), i.e. a
+time constant of 25 ms, and those modes are hardly excited by d (the
+observers decouple it, Psi F = 0, Eq. (9)); the responses the paper plots
+evolve on 0.1-100 s scales.
+
+Time in s, df in Hz, powers in pu, int ACE in pu s (``model.STATE_NAMES``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import scipy.linalg as sla
+
+from .cases import Case, Disturbance
+from .closedloop import implemented
+from .design import Design
+from .model import I_DF, I_DPTIE, N_STATES, STATE_NAMES, Plant
+
+#: An event closer than this fraction of a step to a grid point is put on the
+#: grid point: the state moved by the offset is ~1e-9 dt |B_d d| ~ 1e-13 pu,
+#: far below anything plotted or measured, and it avoids a split with a
+#: sub-rounding interval.
+ON_GRID_FRACTION = 1e-9
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Piecewise-constant load d(t): ``levels[j]`` (pu, one column per area)
+    holds on [times[j], times[j+1]); d = 0 before ``times[0]``."""
+
+    times: np.ndarray   # (J,) distinct event times, increasing (s)
+    levels: np.ndarray  # (J, N) cumulative load deviation after each event time (pu)
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        """d(t) on an array of times (right-continuous)."""
+        idx = np.searchsorted(self.times, t, side="right") - 1
+        out = np.zeros((len(t), self.levels.shape[1]))
+        on = idx >= 0
+        out[on] = self.levels[idx[on]]
+        return out
+
+
+def load_schedule(disturbances: tuple[Disturbance, ...], n_areas: int) -> Schedule:
+    """Group simultaneous events (Case 2 steps all three areas at 45 s) and
+    accumulate the increments: each event is a step *increment* of d_i."""
+    times = sorted({d.time for d in disturbances})
+    levels = np.zeros((len(times), n_areas))
+    cur = np.zeros(n_areas)
+    for j, t in enumerate(times):
+        for d in disturbances:
+            if d.time == t:
+                cur[d.area] += d.step
+        levels[j] = cur
+    return Schedule(np.array(times, dtype=float), levels)
+
+
+def step_maps(M: np.ndarray, Bd: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Phi, Gamma) = (e^{M tau}, int_0^tau e^{M s} ds B_d) from one block exponential."""
+    n, q = Bd.shape
+    aug = np.zeros((n + q, n + q))
+    aug[:n, :n] = M
+    aug[:n, n:] = Bd
+    E = sla.expm(aug * tau)
+    return E[:n, :n], E[:n, n:]
+
+
+def exact_response(M: np.ndarray, Bd: np.ndarray, dt: float, n_steps: int, schedule: Schedule,
+                   s0: np.ndarray | None = None) -> np.ndarray:
+    """Exact samples s(k dt), k = 0..n_steps, of s' = M s + B_d d(t).
+
+    Returns an (n_steps + 1, n) array. Pure: arrays in, arrays out.
+    """
+    n = M.shape[0]
+    s = np.zeros(n) if s0 is None else np.array(s0, dtype=float)
+    out = np.empty((n_steps + 1, n))
+    out[0] = s
+    Phi, Gam = step_maps(M, Bd, dt)
+    q = Bd.shape[1]
+    # Event j as a position on the grid: either on grid point k (switch the
+    # level at the start of step k) or strictly inside step k (split it).
+    level_at_step = np.zeros((n_steps, q))
+    inner: dict[int, list[tuple[float, np.ndarray]]] = {}
+    pos = schedule.times / dt
+    for j, p in enumerate(pos):
+        k = int(round(p))
+        if abs(p - k) <= ON_GRID_FRACTION:
+            if k < n_steps:
+                level_at_step[k:] = schedule.levels[j]
+        else:
+            k = int(np.floor(p))
+            if k < n_steps:
+                inner.setdefault(k, []).append((schedule.times[j] - k * dt, schedule.levels[j]))
+                level_at_step[k + 1:] = schedule.levels[j]
+    # Constant drive per step (Gamma d), computed once per distinct level.
+    drive = level_at_step @ Gam.T
+    for k in range(n_steps):
+        if k in inner:
+            # Exact split: level before the event(s) up to each event, then the new one.
+            t_prev, lev = 0.0, level_at_step[k]
+            for t_in, new in inner[k]:
+                P, G = step_maps(M, Bd, t_in - t_prev)
+                s = P @ s + G @ lev
+                t_prev, lev = t_in, new
+            P, G = step_maps(M, Bd, dt - t_prev)
+            s = P @ s + G @ lev
+        else:
+            s = Phi @ s + drive[k]
+        out[k + 1] = s
+    return out
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Every recorded signal of one design on the grid t (s)."""
+
+    design: str
+    t: np.ndarray     # (K,)
+    x: np.ndarray     # (K, n) plant state, Eq. (1)
+    z: np.ndarray     # (K, n) observer state, Eq. (3)
+    xhat: np.ndarray  # (K, n) estimate z + H y
+    e: np.ndarray     # (K, n) estimation error x - xhat
+    u: np.ndarray     # (K, N) control input -K xhat (pu)
+    d: np.ndarray     # (K, N) load deviation (pu)
+    ace: np.ndarray   # (K, N) ACE_i = beta_i df_i + dPtie_i (pu)
+
+    @property
+    def n_areas(self) -> int:
+        return self.u.shape[1]
+
+    def area_frame(self, i: int) -> pd.DataFrame:
+        """Area i's signals (zero-based i) under the archive's field names."""
+        sl = slice(N_STATES * i, N_STATES * (i + 1))
+        cols = {"t": self.t}
+        for k, name in enumerate(STATE_NAMES):
+            cols[name] = self.x[:, sl][:, k]
+        cols["ACE"] = self.ace[:, i]
+        cols["u"] = self.u[:, i]
+        cols["d"] = self.d[:, i]
+        for k, name in enumerate(STATE_NAMES):
+            cols[f"{name}_hat"] = self.xhat[:, sl][:, k]
+        for k, name in enumerate(STATE_NAMES):
+            cols[f"{name}_err"] = self.e[:, sl][:, k]
+        return pd.DataFrame(cols)
+
+
+def grid(case: Case) -> np.ndarray:
+    """t_k = k dt, k = 0..horizon/dt (the case loader checks dt divides the horizon)."""
+    n_steps = int(round(case.horizon / case.dt))
+    return np.arange(n_steps + 1) * case.dt
+
+
+def outputs(plant: Plant, design: Design, design_name: str, t: np.ndarray, s: np.ndarray,
+            schedule: Schedule) -> Trajectory:
+    """Recorded signals from the (x, z) samples: xhat = z + H C x (Eq. (3)),
+    u = -K xhat (Eq. (10)), e = x - xhat, ACE_i = beta_i df_i + dPtie_i (Eq. (1))."""
+    n = plant.A.shape[0]
+    x, z = s[:, :n], s[:, n:]
+    HC = design.blk("H") @ plant.C
+    xhat = z + x @ HC.T
+    u = -xhat @ design.blk("K").T
+    idx_f = np.arange(plant.n_areas) * N_STATES + I_DF
+    idx_t = np.arange(plant.n_areas) * N_STATES + I_DPTIE
+    ace = x[:, idx_f] * plant.beta + x[:, idx_t]
+    return Trajectory(design=design_name, t=t, x=x, z=z, xhat=xhat, e=x - xhat, u=u,
+                      d=schedule.at(t), ace=ace)
+
+
+def simulate(plant: Plant, design: Design, case: Case) -> Trajectory:
+    """Exact response of one design to the case's load steps from zero initial state."""
+    M, Bd, _, _ = implemented(plant, design)
+    schedule = load_schedule(case.disturbances, plant.n_areas)
+    t = grid(case)
+    s = exact_response(M, Bd, case.dt, len(t) - 1, schedule)
+    return outputs(plant, design, design.name, t, s, schedule)
+
+
+def simulate_ivp(plant: Plant, design: Design, case: Case, method: str = "DOP853", rtol: float = 1e-13,
+                 atol: float = 1e-16, t_end: float | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+    """Independent reference: ``scipy.integrate.solve_ivp`` on the same loop.
+
+    Integrates piece by piece between event times (restarting at each jump of
+    d, as any careful use of an adaptive integrator must) and evaluates the
+    dense output on the case's grid. Returns (t, s, number of rhs evaluations).
+
+    The default tolerances are tight on purpose: the loop matrix is strongly
+    non-normal (||M||_2 ~ 7e4 for Case 2's K_i ~ 2e3, eigenvalues |lambda| <= 40),
+    and DOP853 at rtol 1e-12 still misses the exact samples by ~5e-8 of a
+    signal's peak; at 1e-13 it is within ~1e-9.
+    """
+    from scipy.integrate import solve_ivp
+
+    M, Bd, _, _ = implemented(plant, design)
+    schedule = load_schedule(case.disturbances, plant.n_areas)
+    t = grid(case)
+    if t_end is not None:
+        t = t[t <= t_end + 1e-12]
+    edges = [0.0] + [float(x) for x in schedule.times if 0.0 < x < t[-1]] + [float(t[-1])]
+    s = np.zeros(M.shape[0])
+    out = np.empty((len(t), M.shape[0]))
+    nfev = 0
+    for a, b in zip(edges[:-1], edges[1:]):
+        lev = schedule.at(np.array([a]))[0]
+        c = Bd @ lev
+        sel = (t >= a) & ((t < b) | (b == edges[-1]))
+        # Implicit methods get the exact constant Jacobian; explicit ones take none.
+        extra = {"jac": M} if method in ("Radau", "BDF", "LSODA") else {}
+        sol = solve_ivp(lambda _t, y, c=c: M @ y + c, (a, b), s, method=method, rtol=rtol, atol=atol,
+                        dense_output=True, **extra)
+        if not sol.success:
+            raise RuntimeError(f"solve_ivp {method} failed on [{a}, {b}]: {sol.message}")
+        nfev += sol.nfev
+        if sel.any():
+            out[sel] = sol.sol(t[sel]).T
+        s = sol.y[:, -1]
+    return t, out, nfev
+
+
+def simulate_all(plant: Plant, designs: list[Design], case: Case) -> list[Trajectory]:
+    return [simulate(plant, d, case) for d in designs]
+
+
+#: Order in which designs are simulated, archived and drawn; others follow sorted.
+DESIGN_ORDER = ("published", "integrated", "separated")
+
+
+def ordered_designs(names) -> list[str]:
+    names = list(dict.fromkeys(names))
+    return [n for n in DESIGN_ORDER if n in names] + sorted(n for n in names if n not in DESIGN_ORDER)
+
+
+def run(case: Case, outdir: Path) -> list[Path]:
+    """Stage: simulate every design in ``outdir/gains.csv``; write ``outdir/timeseries.mcap``."""
+    from . import archive
+    from .design import from_frame
+    from .model import build_plant
+
+    outdir = Path(outdir)
+    gains_path = outdir / "gains.csv"
+    gains = pd.read_csv(gains_path)
+    plant = build_plant(case.system)
+    names = ordered_designs(gains["design"])
+    trajectories = [simulate(plant, from_frame(gains, n), case) for n in names]
+    return [archive.write_archive(outdir / archive.ARCHIVE_NAME, case, trajectories, gains_path)]
