@@ -1,0 +1,181 @@
+"""MCAP archive: read-back, schema, provenance, structure, failure safety."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+from mcap.reader import NonSeekingReader, make_reader
+
+from pipeline import archive, simulate
+from pipeline.cases import load_case
+from pipeline.design import Design, from_published
+from pipeline.model import STATE_NAMES, build_plant
+
+from simcase import write_short_case
+
+FIXED_PROV = {"python": "3", "packages": {"mcap": "1"}, "git_commit": "abc", "git_dirty": False}
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("arch")
+    case = load_case(write_short_case(tmp, "case2"))
+    plant = build_plant(case.system)
+    pub = from_published(case.published, plant)
+    other = Design("integrated", pub.areas)
+    trs = [simulate.simulate(plant, d, case) for d in (pub, other)]
+    gains = tmp / "gains.csv"
+    gains.write_text("design,area,matrix,row,col,value\n")
+    path = archive.write_archive(tmp / "timeseries.mcap", case, trs, gains)
+    return case, trs, path, gains
+
+
+def test_every_topic_reads_back_exactly(written):
+    case, trs, path, _ = written
+    expected = [f"/{d}/area{i}" for d in ("published", "integrated") for i in (1, 2, 3)]
+    assert archive.list_topics(path) == expected
+    frames = archive.read_topics(path)
+    assert list(frames) == expected
+    n = int(round(case.horizon / case.dt)) + 1
+    for tr in trs:
+        for i in range(3):
+            f = frames[archive.topic(tr.design, i)]
+            assert len(f) == n
+            want = tr.area_frame(i)
+            assert list(f.columns) == ["t", *archive.FIELDS]
+            # JSON floats are written as shortest round-trip repr: exact read-back.
+            np.testing.assert_array_equal(f[list(archive.FIELDS)].to_numpy(), want[list(archive.FIELDS)].to_numpy())
+            np.testing.assert_allclose(f["t"].to_numpy(), want["t"].to_numpy(), rtol=0, atol=1e-12)
+    one = archive.read_topic(path, "/integrated/area2")
+    np.testing.assert_array_equal(one.to_numpy(), frames["/integrated/area2"].to_numpy())
+    with pytest.raises(KeyError):
+        archive.read_topic(path, "/nope/area1")
+
+
+def test_schema_and_messages(written):
+    _, _, path, _ = written
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert len(summary.schemas) == 1
+    sch = next(iter(summary.schemas.values()))
+    assert sch.encoding == "jsonschema"
+    js = json.loads(sch.data)
+    fields = ["df", "dPm", "dPv", "dPtie", "intACE", "ACE", "u", "d"] + \
+        [f"{n}_hat" for n in STATE_NAMES] + [f"{n}_err" for n in STATE_NAMES]
+    assert set(js["properties"]) == {"timestamp", *fields}
+    for f in fields:  # units in every description
+        assert js["properties"][f]["description"].endswith(("[Hz]", "[pu]", "[pu s]"))
+    assert js["properties"]["df"]["description"].endswith("[Hz]")
+    assert set(js["properties"]["timestamp"]["properties"]) == {"sec", "nsec"}
+    for ch in summary.channels.values():
+        assert ch.message_encoding == "json"
+
+    def no_constant(name):
+        raise AssertionError(f"non-JSON constant {name} in a message")
+
+    with open(path, "rb") as fh:
+        for k, (_, ch, msg) in enumerate(make_reader(fh).iter_messages()):
+            obj = json.loads(msg.data, parse_constant=no_constant)
+            assert list(obj) == ["timestamp", *fields]
+            assert obj["timestamp"]["sec"] * 10**9 + obj["timestamp"]["nsec"] == msg.log_time == msg.publish_time
+            if k > 2000:
+                break
+
+
+def test_structure_indexes_and_crcs(written):
+    case, trs, path, _ = written
+    n = len(trs[0].t)
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    st = summary.statistics
+    assert st.message_count == 6 * n and st.channel_count == 6 and st.schema_count == 1
+    assert all(c == n for c in st.channel_message_counts.values())
+    assert st.message_start_time == 0 and st.message_end_time == int(round(case.horizon * 1e9))
+    assert summary.chunk_indexes and all(ci.message_index_offsets for ci in summary.chunk_indexes)
+    assert st.attachment_count == len(summary.attachment_indexes) == 4
+    assert st.metadata_count == len(summary.metadata_indexes) == 2
+    # A linear read validating every chunk CRC and the data-section CRC.
+    with open(path, "rb") as fh:
+        count = sum(1 for _ in NonSeekingReader(fh, validate_crcs=True).iter_messages())
+    assert count == 6 * n
+    # Time-ordered file: log times never decrease.
+    with open(path, "rb") as fh:
+        times = [m.log_time for _, _, m in make_reader(fh).iter_messages(log_time_order=False)]
+    assert times == sorted(times)
+
+
+@pytest.mark.skipif(shutil.which("pymcap-cli") is None,
+                    reason="pymcap-cli (third-party MCAP doctor) not installed; `pip install pymcap-cli` to run")
+def test_pymcap_cli_doctor(written):
+    _, _, path, _ = written
+    out = subprocess.run(["pymcap-cli", "doctor", "--strict-message-order", str(path)], capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_provenance_and_attachments(written):
+    case, _, path, gains = written
+    meta = archive.read_metadata(path)
+    assert set(meta) == {"provenance", "simulation"}
+    sim = meta["simulation"]
+    assert sim["case_sha256"] == archive.sha256(case.path)
+    assert sim["gains_sha256"] == archive.sha256(gains)
+    assert float(sim["dt_s"]) == case.dt and int(sim["n_samples"]) == 401
+    assert sim["designs"] == "published,integrated"
+    assert [d["time_s"] for d in json.loads(sim["disturbances"])] == [0.5, 1.005, 2.0, 2.0]
+    prov = meta["provenance"]
+    assert "packages.mcap" in prov and "git_commit" in prov and "packages.numpy" in prov
+    att = archive.read_attachments(path)
+    assert att[case.path.name] == case.path.read_bytes()
+    assert att["gains.csv"] == gains.read_bytes()
+    assert set(att) == {p.name for p in case.input_files} | {"gains.csv"}
+
+
+def test_deterministic_bytes(written, tmp_path):
+    case, trs, _, gains = written
+    a = archive.write_archive(tmp_path / "a.mcap", case, trs, gains, prov=FIXED_PROV)
+    b = archive.write_archive(tmp_path / "b.mcap", case, trs, gains, prov=FIXED_PROV)
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_failure_leaves_no_half_written_file(written, tmp_path, monkeypatch):
+    """NaN in the last sample of the last channel: raised while writing, after
+    the writer started; finish() still runs, dest keeps its old content, and
+    no temporary file is left behind."""
+    case, trs, _, gains = written
+    bad_x = trs[1].x.copy()
+    bad_x[-1, -1] = np.nan
+    bad = dataclasses.replace(trs[1], x=bad_x)
+    dest = tmp_path / "timeseries.mcap"
+    dest.write_bytes(b"previous archive")
+    finished = []
+    real_finish = archive.Writer.finish
+    monkeypatch.setattr(archive.Writer, "finish", lambda self: (finished.append(1), real_finish(self))[1])
+    with pytest.raises(ValueError, match="non-finite"):
+        archive.write_archive(dest, case, [trs[0], bad], gains, prov=FIXED_PROV)
+    assert finished == [1]
+    assert dest.read_bytes() == b"previous archive"
+    assert os.listdir(tmp_path) == ["timeseries.mcap"]
+
+
+def test_failure_mid_stream_also_safe(written, tmp_path, monkeypatch):
+    """An error from the writer itself halfway through the messages."""
+    case, trs, _, gains = written
+    real_add = archive.Writer.add_message
+    calls = []
+
+    def flaky(self, *a, **k):
+        calls.append(1)
+        if len(calls) == 1000:
+            raise OSError("disk full (simulated)")
+        return real_add(self, *a, **k)
+
+    monkeypatch.setattr(archive.Writer, "add_message", flaky)
+    with pytest.raises(OSError):
+        archive.write_archive(tmp_path / "x.mcap", case, trs, gains, prov=FIXED_PROV)
+    assert os.listdir(tmp_path) == []
