@@ -1,0 +1,106 @@
+"""Figures: written, and what they plot is exactly the archive's and the table's data."""
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline import archive, figures, simulate
+from pipeline.cases import load_case
+
+from simcase import stage_inputs, write_short_case
+
+
+@pytest.fixture(scope="module")
+def staged(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("fig")
+    case = load_case(write_short_case(tmp, "case2"))
+    out = stage_inputs(tmp / "case2", case, extra_names=("integrated",))
+    simulate.run(case, out)
+    return case, out
+
+
+def _lines(fig):
+    return {ln.get_gid(): ln for ax in fig.axes for ln in ax.get_lines() if ln.get_gid()}
+
+
+def test_files_written(staged):
+    case, out = staged
+    paths = figures.run(case, out)
+    names = figures.figure_names(case)
+    assert sorted(p.name for p in paths) == sorted(f"{n}.{e}" for n in names.values() for e in ("png", "svg"))
+    for p in paths:
+        assert p.parent == out / "figures" and p.stat().st_size > 1000
+        if p.suffix == ".png":
+            assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        else:
+            ET.parse(p)  # well-formed SVG
+
+
+def test_paper_numbering():
+    class C:
+        name = "case1"
+    assert figures.figure_names(C) == {"df": "fig2_frequency_deviation", "dPtie": "fig3_tie_line_deviation",
+                                       "eig": "fig4_eigenvalues"}
+    C.name = "case2"
+    assert figures.figure_names(C)["eig"] == "fig7_eigenvalues"
+
+
+def test_deviation_lines_equal_archive(staged):
+    case, out = staged
+    path = out / archive.ARCHIVE_NAME
+    frames = archive.read_topics(path)
+    figs = figures.build(case, frames, pd.read_csv(out / "eigenvalues.csv"))
+    for key in ("df", "dPtie"):
+        lines = _lines(figs[key])
+        assert set(lines) == {f"{t}:{key}" for t in archive.list_topics(path)}
+        for gid, ln in lines.items():
+            topic_name = gid.split(":")[0]
+            ref = archive.read_topic(path, topic_name)       # independent read of the file
+            np.testing.assert_array_equal(ln.get_xdata(), ref["t"].to_numpy())
+            np.testing.assert_array_equal(ln.get_ydata(), ref[key].to_numpy())
+            area = int(topic_name.rsplit("area", 1)[1])
+            assert ln.axes is figs[key].axes[area - 1]     # each area in its own panel
+        for ax in figs[key].axes:
+            assert "(Hz)" in ax.get_ylabel() or "(pu)" in ax.get_ylabel()
+        assert figs[key].axes[-1].get_xlabel() == "time (s)"
+
+
+def test_eigen_markers_equal_table(staged):
+    case, out = staged
+    eig = pd.read_csv(out / "eigenvalues.csv")
+    fig = figures.build(case, archive.read_topics(out / archive.ARCHIVE_NAME), eig)["eig"]
+    lines = _lines(fig)
+    expect = eig[eig.scope.str.startswith("area") & eig.system.isin(["controller", "observer"])]
+    assert set(lines) == {f"{d}/{s}/{y}" for d, s, y in expect[["design", "scope", "system"]].drop_duplicates()
+                          .itertuples(index=False)}
+    for gid, ln in lines.items():
+        d, s, y = gid.split("/")
+        rows = expect[(expect.design == d) & (expect.scope == s) & (expect.system == y)]
+        np.testing.assert_array_equal(ln.get_xdata(), rows["real"].to_numpy())
+        np.testing.assert_array_equal(ln.get_ydata(), rows["imag"].to_numpy())
+    # Case 2 strips shaded: controller -30..-1, observer -40..-2 (from the table's strip columns).
+    spans = []
+    for ax in fig.axes:
+        xs = [p.get_x() for p in ax.patches] + [p.get_x() + p.get_width() for p in ax.patches]
+        spans.append((min(xs), max(xs)))
+    assert spans == [(case.control_strip.a, case.control_strip.b), (case.observer_strip.a, case.observer_strip.b)]
+    assert fig.axes[0].get_xlabel().startswith("Re") and "(1/s)" in fig.axes[0].get_xlabel()
+
+
+def test_no_strip_no_shading(tmp_path):
+    case = load_case(write_short_case(tmp_path, "case1"))
+    out = stage_inputs(tmp_path / "out", case)
+    fig = figures.eigen_figure(pd.read_csv(out / "eigenvalues.csv"), "x")
+    assert all(not ax.patches for ax in fig.axes)
+
+
+def test_deterministic_bytes(staged, tmp_path):
+    case, out = staged
+    first = {p.name: p.read_bytes() for p in figures.run(case, out)}
+    second = {p.name: p.read_bytes() for p in figures.run(case, out)}
+    assert first == second
+    svgs = [v for k, v in first.items() if k.endswith(".svg")]
+    assert svgs and not any(b"<dc:date>" in v for v in svgs)
