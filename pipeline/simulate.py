@@ -88,48 +88,82 @@ def step_maps(M: np.ndarray, Bd: np.ndarray, tau: float) -> tuple[np.ndarray, np
     return E[:n, :n], E[:n, n:]
 
 
+#: Samples per block of the vectorised propagation (see ``exact_response``).
+BLOCK = 128
+
+
+def block_maps(M: np.ndarray, Bd: np.ndarray, dt: float, size: int = BLOCK) -> tuple[np.ndarray, np.ndarray]:
+    """(Phi_j, Gamma_j) = step_maps(M, B_d, j dt) for j = 1..size, stacked: (size, n, n), (size, n, q).
+
+    By the semigroup property from the one-step maps (one exponential, not
+    ``size``): Phi_j = Phi_1 Phi_{j-1}, Gamma_j = Gamma_{j-1} + Phi_{j-1} Gamma_1.
+    """
+    Phi, Gam = step_maps(M, Bd, dt)
+    P = np.empty((size, *Phi.shape))
+    G = np.empty((size, *Gam.shape))
+    P[0], G[0] = Phi, Gam
+    for j in range(1, size):
+        P[j] = Phi @ P[j - 1]
+        G[j] = G[j - 1] + P[j - 1] @ Gam
+    return P, G
+
+
 def exact_response(M: np.ndarray, Bd: np.ndarray, dt: float, n_steps: int, schedule: Schedule,
                    s0: np.ndarray | None = None) -> np.ndarray:
     """Exact samples s(k dt), k = 0..n_steps, of s' = M s + B_d d(t).
 
+    Within a run of steps with constant d and no event inside, the samples
+    after a start sample s_a are s_{a+j} = Phi_j s_a + Gamma_j d with the
+    maps for j dt (j = 1..BLOCK) computed once: one vectorised product per
+    block of BLOCK samples instead of a Python-level loop per sample. A step with an event
+    strictly inside it is split at the event(s) with their own exponentials.
     Returns an (n_steps + 1, n) array. Pure: arrays in, arrays out.
     """
-    n = M.shape[0]
+    n, q = Bd.shape
     s = np.zeros(n) if s0 is None else np.array(s0, dtype=float)
     out = np.empty((n_steps + 1, n))
     out[0] = s
-    Phi, Gam = step_maps(M, Bd, dt)
-    q = Bd.shape[1]
     # Event j as a position on the grid: either on grid point k (switch the
     # level at the start of step k) or strictly inside step k (split it).
     level_at_step = np.zeros((n_steps, q))
     inner: dict[int, list[tuple[float, np.ndarray]]] = {}
-    pos = schedule.times / dt
-    for j, p in enumerate(pos):
+    bounds = {n_steps}
+    for j, p in enumerate(schedule.times / dt):
         k = int(round(p))
         if abs(p - k) <= ON_GRID_FRACTION:
             if k < n_steps:
                 level_at_step[k:] = schedule.levels[j]
+                bounds.add(k)
         else:
             k = int(np.floor(p))
             if k < n_steps:
                 inner.setdefault(k, []).append((schedule.times[j] - k * dt, schedule.levels[j]))
                 level_at_step[k + 1:] = schedule.levels[j]
-    # Constant drive per step (Gamma d), computed once per distinct level.
-    drive = level_at_step @ Gam.T
-    for k in range(n_steps):
+                bounds.update((k, k + 1))
+    bounds = sorted(bounds)
+    size = min(BLOCK, n_steps)
+    P, G = block_maps(M, Bd, dt, size)
+    k = 0
+    while k < n_steps:
         if k in inner:
             # Exact split: level before the event(s) up to each event, then the new one.
             t_prev, lev = 0.0, level_at_step[k]
             for t_in, new in inner[k]:
-                P, G = step_maps(M, Bd, t_in - t_prev)
-                s = P @ s + G @ lev
+                P1, G1 = step_maps(M, Bd, t_in - t_prev)
+                s = P1 @ s + G1 @ lev
                 t_prev, lev = t_in, new
-            P, G = step_maps(M, Bd, dt - t_prev)
-            s = P @ s + G @ lev
-        else:
-            s = Phi @ s + drive[k]
-        out[k + 1] = s
+            P1, G1 = step_maps(M, Bd, dt - t_prev)
+            s = P1 @ s + G1 @ lev
+            out[k + 1] = s
+            k += 1
+            continue
+        end = next(b for b in bounds if b > k)
+        drive = G @ level_at_step[k]              # (size, n): Gamma_j d for this run's level
+        while k < end:
+            m = min(size, end - k)
+            out[k + 1:k + 1 + m] = P[:m] @ s + drive[:m]
+            s = out[k + m]
+            k += m
     return out
 
 
@@ -198,7 +232,7 @@ def simulate(plant: Plant, design: Design, case: Case) -> Trajectory:
     return outputs(plant, design, design.name, t, s, schedule)
 
 
-def simulate_ivp(plant: Plant, design: Design, case: Case, method: str = "DOP853", rtol: float = 1e-13,
+def simulate_ivp(plant: Plant, design: Design, case: Case, method: str = "RK45", rtol: float = 1e-12,
                  atol: float = 1e-16, t_end: float | None = None) -> tuple[np.ndarray, np.ndarray, int]:
     """Independent reference: ``scipy.integrate.solve_ivp`` on the same loop.
 
@@ -206,10 +240,11 @@ def simulate_ivp(plant: Plant, design: Design, case: Case, method: str = "DOP853
     d, as any careful use of an adaptive integrator must) and evaluates the
     dense output on the case's grid. Returns (t, s, number of rhs evaluations).
 
-    The default tolerances are tight on purpose: the loop matrix is strongly
-    non-normal (||M||_2 ~ 7e4 for Case 2's K_i ~ 2e3, eigenvalues |lambda| <= 40),
-    and DOP853 at rtol 1e-12 still misses the exact samples by ~5e-8 of a
-    signal's peak; at 1e-13 it is within ~1e-9.
+    Default RK45 at rtol 1e-12: the loop matrix is strongly non-normal
+    (||M||_2 ~ 7e4 for Case 2's K_i ~ 2e3, eigenvalues |lambda| <= 40) and
+    DOP853's error estimate is optimistic on it: over Case 1's 300 s, DOP853
+    at rtol 1e-12 (1e-13) misses the exact samples by 8e-7 (4e-8) of a
+    signal's peak, while RK45 and LSODA at 1e-12 agree with them to ~1e-11.
     """
     from scipy.integrate import solve_ivp
 
@@ -227,7 +262,8 @@ def simulate_ivp(plant: Plant, design: Design, case: Case, method: str = "DOP853
         c = Bd @ lev
         sel = (t >= a) & ((t < b) | (b == edges[-1]))
         # Implicit methods get the exact constant Jacobian; explicit ones take none.
-        extra = {"jac": M} if method in ("Radau", "BDF", "LSODA") else {}
+        # (LSODA's wrapper only takes a callable Jacobian.)
+        extra = {"jac": M} if method in ("Radau", "BDF") else {"jac": lambda _t, _y: M} if method == "LSODA" else {}
         sol = solve_ivp(lambda _t, y, c=c: M @ y + c, (a, b), s, method=method, rtol=rtol, atol=atol,
                         dense_output=True, **extra)
         if not sol.success:
@@ -237,6 +273,30 @@ def simulate_ivp(plant: Plant, design: Design, case: Case, method: str = "DOP853
             out[sel] = sol.sol(t[sel]).T
         s = sol.y[:, -1]
     return t, out, nfev
+
+
+def relative_error(a: Trajectory, b: Trajectory) -> float:
+    """Largest error of ``a`` against the reference ``b``, each recorded signal
+    scaled by the peak of the physical quantity it is about: x_k and xhat_k by
+    their own peak, e_k = x_k - xhat_k by the peak of x_k (an estimation error
+    is judged against the signal being estimated; e_df is structurally ~1e-7
+    and would turn rounding into a large 'relative' error), u by its peak.
+    The internal observer state z enters through xhat = z + H y."""
+    px = np.abs(b.x).max(axis=0)
+    pairs = [(a.x, b.x, px), (a.xhat, b.xhat, np.abs(b.xhat).max(axis=0)), (a.e, b.e, px),
+             (a.u, b.u, np.abs(b.u).max(axis=0))]
+    worst = 0.0
+    for sa, sb, scale in pairs:
+        if not np.all(scale > 0):
+            raise ValueError("a reference signal is identically zero: no relative scale")
+        worst = max(worst, float((np.abs(sa - sb).max(axis=0) / scale).max()))
+    return worst
+
+
+def ivp_trajectory(plant: Plant, design: Design, case: Case, **kw) -> Trajectory:
+    """``simulate_ivp`` turned into a Trajectory (same recorded signals)."""
+    t, s, _ = simulate_ivp(plant, design, case, **kw)
+    return outputs(plant, design, f"{design.name}:ivp", t, s, load_schedule(case.disturbances, plant.n_areas))
 
 
 def simulate_all(plant: Plant, designs: list[Design], case: Case) -> list[Trajectory]:

@@ -25,27 +25,11 @@ def _setup(base, tmp_path, **kw):
     return case, plant, from_published(case.published, plant)
 
 
-def _rel_error(a: simulate.Trajectory, b: simulate.Trajectory) -> float:
-    """Largest error of a against the reference b, each recorded signal scaled
-    by the peak of the physical quantity it is about: x_k and xhat_k by their
-    own peak, e_k = x_k - xhat_k by the peak of x_k (an estimation error is
-    judged against the signal being estimated; e_df is structurally ~1e-7
-    and would turn rounding into a large 'relative' error), u by its peak.
-    The internal observer state z is covered through xhat = z + H y."""
-    px = np.abs(b.x).max(axis=0)
-    pairs = [(a.x, b.x, px), (a.xhat, b.xhat, np.abs(b.xhat).max(axis=0)), (a.e, b.e, px),
-             (a.u, b.u, np.abs(b.u).max(axis=0))]
-    worst = 0.0
-    for sa, sb, scale in pairs:
-        assert np.all(scale > 0), "every recorded signal moves in these cases"
-        worst = max(worst, float((np.abs(sa - sb).max(axis=0) / scale).max()))
-    return worst
+_rel_error = simulate.relative_error
 
 
 def _ivp(plant, design, case, **kw) -> simulate.Trajectory:
-    t, s, _ = simulate.simulate_ivp(plant, design, case, **kw)
-    sched = simulate.load_schedule(case.disturbances, plant.n_areas)
-    return simulate.outputs(plant, design, "ivp", t, s, sched)
+    return simulate.ivp_trajectory(plant, design, case, **kw)
 
 
 @pytest.mark.parametrize("base", ["case1", "case2"])
