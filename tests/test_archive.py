@@ -6,6 +6,8 @@ import json
 import os
 import shutil
 import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -109,11 +111,13 @@ def test_structure_indexes_and_crcs(written):
     assert times == sorted(times)
 
 
-@pytest.mark.skipif(shutil.which("pymcap-cli") is None,
-                    reason="pymcap-cli (third-party MCAP doctor) not installed; `pip install pymcap-cli` to run")
 def test_pymcap_cli_doctor(written):
+    """Third-party structural check; pymcap-cli is pinned in requirements.lock (test extra)."""
     _, _, path, _ = written
-    out = subprocess.run(["pymcap-cli", "doctor", "--strict-message-order", str(path)], capture_output=True,
+    exe = Path(sys.executable).with_name("pymcap-cli")
+    exe = str(exe) if exe.exists() else shutil.which("pymcap-cli")
+    assert exe, "pymcap-cli missing: install the project with `make venv` (it is in requirements.lock)"
+    out = subprocess.run([exe, "doctor", "--strict-message-order", str(path)], capture_output=True,
                          text=True, timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr
 
