@@ -1,0 +1,143 @@
+"""H-infinity norm of a continuous-time state-space system, and the conserved mode.
+
+``hinf_norm`` is our own Hamiltonian bisection (Boyd, Balakrishnan & Kabamba
+1989): for Hurwitz A and D = 0, gamma > ||C (sI - A)^{-1} B||_inf iff
+
+    H(gamma) = [[A, B B^T / gamma^2], [-C^T C, -A^T]]
+
+has no eigenvalue on the imaginary axis. ``control_norm`` is python-control's
+``norm(sys, 'inf')`` (an independent implementation), used as a cross-check.
+
+The composite loop of Eq. (13) is not Hurwitz: the conserved sum of tie-line
+deviations gives an eigenvalue at 0 for every gain (``model.conserved_tie_mode``).
+That mode is uncontrollable from d (w^T F = 0), so the transfer function d -> z_c
+has no pole there and its norm is finite. ``remove_conserved`` removes it
+exactly and says so: with W the left null vectors (W^T A = 0, W^T B = 0, both
+verified), the orthogonal change of coordinates [V W]^T (V spanning W-perp)
+makes the W-block of the state autonomous and unforced, so
+G(s) = C V (sI - V^T A V)^{-1} V^T B exactly, and V^T A V carries every
+eigenvalue of A but the removed zeros. Nothing is dropped silently: the
+removed eigenvalues and the residuals are returned.
+
+Units: the norm has the units of z_c per unit of d (the model's pu, Hz).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+
+def _sigma_max(A, B, C, D, w: float) -> float:
+    n = A.shape[0]
+    G = C @ np.linalg.solve(1j * w * np.eye(n) - A, B) + D
+    return float(np.linalg.norm(G, 2))
+
+
+def hinf_norm(A, B, C, D=None, rtol: float = 1e-9, max_iter: int = 200) -> tuple[float, float]:
+    """||C (sI - A)^{-1} B + D||_inf and the frequency (rad/s) where it peaks.
+
+    Requires A Hurwitz (raises ValueError otherwise: an unstable or marginal
+    system has no finite norm from this formula; remove uncontrollable modes
+    first). Lower bound from a log-spaced sweep and the imaginary eigenvalues
+    of H; bisection on gamma until (hi - lo) <= rtol * hi.
+    """
+    A, B, C = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, C))
+    D = np.zeros((C.shape[0], B.shape[1])) if D is None else np.atleast_2d(np.asarray(D, dtype=float))
+    eig = np.linalg.eigvals(A)
+    if np.any(eig.real >= 0):
+        raise ValueError(f"A is not Hurwitz (max Re = {eig.real.max():.3e}); the H-inf norm formula needs a stable A")
+    if np.any(D):
+        raise ValueError("only D = 0 is supported (Eq. (13) is strictly proper)")
+    n = A.shape[0]
+    # candidate frequencies: 0, the poles' magnitudes, and a log sweep
+    mags = np.abs(eig)
+    ws = np.concatenate([[0.0], mags, np.logspace(np.log10(max(mags.min(), 1e-6)) - 2,
+                                                  np.log10(mags.max()) + 2, 400)])
+    vals = [_sigma_max(A, B, C, D, w) for w in ws]
+    k = int(np.argmax(vals))
+    lo, w_peak = vals[k], float(ws[k])
+    if lo == 0.0:
+        return 0.0, 0.0
+    hi = 2.0 * lo
+    BBt, CtC = B @ B.T, C.T @ C
+
+    def imag_eigs(g):
+        H = np.block([[A, BBt / g ** 2], [-CtC, -A.T]])
+        ev = np.linalg.eigvals(H)
+        tol = 1e-8 * max(1.0, np.abs(ev).max())
+        return ev[np.abs(ev.real) < tol].imag
+
+    while imag_eigs(hi).size:   # make sure hi is an upper bound
+        lo, hi = hi, 2.0 * hi
+    for _ in range(max_iter):
+        if hi - lo <= rtol * hi:
+            break
+        g = 0.5 * (lo + hi)
+        im = imag_eigs(g)
+        if im.size:
+            # gamma below the norm: sigma(jw) crosses g at these w; raise lo to the best of them
+            cand = [_sigma_max(A, B, C, D, abs(w)) for w in im]
+            j = int(np.argmax(cand))
+            if cand[j] > lo:
+                lo, w_peak = cand[j], float(abs(im[j]))
+            lo = max(lo, g)
+        else:
+            hi = g
+    return float(hi), w_peak
+
+
+def control_norm(A, B, C) -> float:
+    """python-control's H-inf norm (independent cross-check of ``hinf_norm``).
+
+    python-control 0.10.2's scipy path fails with a broadcast error when the
+    system is not square (it builds the Hamiltonian with an identity of the
+    wrong size); the system is squared up with zero input columns or zero
+    output rows, which leaves the largest singular value, hence the norm, unchanged.
+    """
+    import control
+
+    A, B, C = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, C))
+    if not np.any(B) or not np.any(C):
+        return 0.0      # G = 0; python-control would divide by its zero norm
+    k = max(B.shape[1], C.shape[0])
+    Bs = np.hstack([B, np.zeros((B.shape[0], k - B.shape[1]))])
+    Cs = np.vstack([C, np.zeros((k - C.shape[0], C.shape[1]))])
+    return float(control.norm(control.ss(A, Bs, Cs, np.zeros((k, k))), "inf", method="scipy"))
+
+
+@dataclass(frozen=True)
+class Reduced:
+    """A system with its conserved (uncontrollable) modes removed, and the evidence."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    removed_eigs: np.ndarray     # eigenvalues of A not in the reduced A (should be ~0)
+    residual_WA: float           # ||W^T A||
+    residual_WB: float           # ||W^T B||
+
+
+def remove_conserved(A, B, C, W, tol: float = 1e-9) -> Reduced:
+    """Remove the left-invariant, unforced subspace span(W) exactly (see the module docstring).
+
+    W (n x k, orthonormal columns) must satisfy W^T A = 0 and W^T B = 0 to
+    ``tol`` relative to ||A||, ||B||; otherwise ValueError (removing it would
+    change the transfer function).
+    """
+    W = np.linalg.qr(np.asarray(W, dtype=float))[0]
+    rA = float(np.linalg.norm(W.T @ A))
+    rB = float(np.linalg.norm(W.T @ B))
+    if rA > tol * max(1.0, np.linalg.norm(A)) or rB > tol * max(1.0, np.linalg.norm(B)):
+        raise ValueError(f"span(W) is not left-invariant and unforced: ||W^T A|| = {rA:.2e}, ||W^T B|| = {rB:.2e}")
+    V = sla.null_space(W.T)
+    Ar = V.T @ A @ V
+    full = np.sort_complex(np.linalg.eigvals(A))
+    red = np.linalg.eigvals(Ar)
+    # removed eigenvalues: match each reduced one to its nearest full one and take the leftovers
+    left = list(full)
+    for lam in red:
+        j = int(np.argmin([abs(lam - x) for x in left]))
+        left.pop(j)
+    return Reduced(A=Ar, B=V.T @ B, C=C @ V, removed_eigs=np.array(left), residual_WA=rA, residual_WB=rB)
