@@ -24,6 +24,8 @@ GAIN_MATRICES = ("K", "N", "G", "H", "L")
 #: Formulation variants known to the synthesis stage (see pipeline.lmi).
 FORMULATIONS = ("as_printed", "interactions_as_uncertainty", "decoupled")
 OUTPUT_CHOICES = ("identity", "frequency", "zero")
+#: Design objectives of the synthesis (see pipeline.lmi.build): feasp's min-t or a margin feasibility problem.
+OBJECTIVES = ("min_t", "feasibility")
 
 
 @dataclass(frozen=True)
@@ -255,7 +257,7 @@ def load_published(path: str | Path, n_areas: int, n_states: int = 5, n_inputs: 
 # --------------------------------------------------------------------------- case
 
 CASE_KEYS = ("name", "system", "published", "theorem", "synthesis", "regions", "simulation", "disturbance")
-SYNTHESIS_KEYS = ("gamma", "eps1", "eps2", "formulation", "Cx", "Ce")
+SYNTHESIS_KEYS = ("gamma", "eps1", "eps2", "formulation", "Cx", "Ce", "objective")
 
 
 def _strip(path, value, fld: str) -> Strip:
@@ -309,9 +311,20 @@ def load_case(path: str | Path) -> Case:
         if f not in FORMULATIONS:
             raise InputError(path, "synthesis.formulation", f"unknown formulation {f!r} (allowed: {', '.join(FORMULATIONS)})")
         synthesis["formulation"] = f
+    if "objective" in syn:
+        o = _string(path, syn["objective"], "synthesis.objective")
+        if o not in OBJECTIVES:
+            raise InputError(path, "synthesis.objective", f"unknown objective {o!r} (allowed: {', '.join(OBJECTIVES)})")
+        synthesis["objective"] = o
     for key in ("Cx", "Ce"):
         if key in syn:
             synthesis[key] = _output_choice(path, syn[key], f"synthesis.{key}", n)
+    # a missing C_x / C_e is the identity (n rows), as in pipeline.lmi
+    rows = {k: (synthesis[k].shape[0] if k in synthesis and not isinstance(synthesis[k], str) else n)
+            for k in ("Cx", "Ce")}
+    if len(set(rows.values())) > 1:
+        raise InputError(path, "synthesis.Ce", f"C_x and C_e must have the same number of rows (z_c = C_x x + C_e e), "
+                                               f"got {rows['Cx']} and {rows['Ce']}")
 
     regions = data.get("regions")
     control = observer = None

@@ -1,0 +1,876 @@
+"""LMI builders for Theorem 2 (Eq. (15)) and Theorem 3 (Eq. (21)-(23)), with named variants.
+
+Decision variables, per area i (n_i = 5, m_i = 1, p_i = 3):
+Z_i = Z_i^T (n_i x n_i), Q_i = Q_i^T (n_i x n_i), M_1i (m_i x n_i), M_2i (n_i x p_i),
+stacked block-diagonally so that K_i = M_1i Z_i^{-1} and L_i1 = Q_i^{-1} M_2i are
+decentralised (Theorem 2, last line). Units: Z has the units of x x^T, Q of
+1/(e e^T); none of the LMIs carries a physical unit of its own.
+
+Omega (Theorem 2), 8 x 8 blocks of sizes (n, n, q, r, n, n, n, n), with n = 15,
+q = 3 (one load per area), r = rows of z_c:
+
+    Omega_11 = He(diag(A_i Z_i - B_i M_1i) + Omega_11^2),  Omega_11^2 = Delta A Z
+    Omega_13 = F,  Omega_14 = Z C_x^T,  Omega_15 = (Omega_11^2)^T,  Omega_17 = B M_1
+    Omega_22 = He(diag(Q_i Psi_i A_i - M_2i C_i)),  Omega_24 = C_e^T,
+    Omega_26 = diag(Q_i Psi_i),  Omega_28 = I
+    Omega_33 = -gamma^2 I, Omega_44 = -I, Omega_55 = -eps1 I, Omega_66 = -eps1^{-1} I,
+    Omega_77 = -eps2^{-1} Z, Omega_88 = -eps2 Z.
+
+Theorem 3 adds the strips (Lemma 1 with P_0 -> Z, Q):
+    Omega_11 - 2 b_1 Z < 0,  -Omega_11 + 2 a_1 Z < 0      (Eq. (22), block-diagonal)
+    Omega_22 - 2 b_2 Q < 0,  -Omega_22 + 2 a_2 Q < 0      (Eq. (23))
+with a_1 = diag(a_1i) read as diag(a_1i I_{n_i}) (the paper's a_1 is N x N while
+Z is n x n: the only reading that type-checks). The two halves of each
+block-diagonal matrix are imposed as separate LMIs (exactly equivalent).
+
+Variants (``VARIANTS``; the case file selects one by name):
+
+* ``as_printed``: exactly the above. Structurally infeasible: w = sum_i dPtie_i
+  satisfies w^T (A + Delta A) = 0 and w^T B = 0 (``model.conserved_tie_mode``),
+  so for every Z, M_1, w^T Omega_11 w = 2 w^T (A + Delta A) Z w - 2 w^T B M_1 w = 0
+  and Omega < 0 is impossible; with b_1 < 0 the strip of Eq. (22) is too
+  (w^T (Omega_11 - 2 b_1 Z) w = -2 b_1 w^T Z w > 0). ``structural_obstruction``
+  returns these numbers.
+* ``interactions_as_uncertainty``: Omega_11 = He(diag(A_i Z_i - B_i M_1i)), i.e.
+  Delta A Z removed from Omega_11 only; Omega_15 = Z Delta A^T (the eps1 bound of
+  the e-equation's Psi Delta A x) is kept. This is the paper's own sentence
+  "the area-interactions Delta A x are treated as system uncertainty" taken at
+  its word for the x-equation. Cost: the x-equation of the certified system has
+  no Delta A x, so the LMI no longer certifies Eq. (13) itself.
+* ``decoupled``: Delta A removed from the LMI altogether (Omega_11^2 = 0 and the
+  rows/columns 5 and 6 of the eps1 bound dropped). Omega is then block-diagonal
+  per area after a permutation: N independent integrated designs.
+
+No variant can certify Eq. (13) itself: its matrix has an eigenvalue at 0 for
+every decentralised (or centralised) K (the conserved mode), and a strict
+Lyapunov inequality is impossible for a matrix with an eigenvalue on the
+imaginary axis. Every feasible variant certifies a modified system; the true
+loop is checked a posteriori (``pipeline.synthesis.verification``).
+
+Scaling (why: Z ~ 1e-3 and Q ~ 1e2 at solutions, so the raw problem spans ~10
+orders of magnitude and Clarabel fails on it, measured). Variables are
+substituted Z = s_z Zh, M_1 = s_z M1h, Q = s_q Qh, M_2 = s_q M2h and every LMI L
+is imposed as S^T L S << -delta I with a fixed diagonal congruence S that makes
+its diagonal blocks O(1) (``Scaling``). Congruence preserves inertia, so the
+sign of every LMI is unchanged; only the meaning of the margin delta and of
+t (``objective="min_t"``) is in the scaled coordinates, and both are recorded.
+"""
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field, replace
+
+import cvxpy as cp
+import numpy as np
+from scipy.linalg import block_diag
+
+from .errors import SynthesisError
+from .model import I_DF, N_STATES, Plant, conserved_tie_mode
+from .observer import decoupling_H, psi
+
+# --------------------------------------------------------------------------- variants
+
+
+@dataclass(frozen=True)
+class Variant:
+    """Which parts of Delta A the LMI keeps (see the module docstring)."""
+
+    name: str
+    delta_a_in_omega11: bool      # Omega_11^2 = Delta A Z in Omega_11
+    interaction_bound: bool       # rows/cols 5, 6: eps1 bound of Psi Delta A x
+    doc: str
+
+
+VARIANTS = {
+    "as_printed": Variant("as_printed", True, True, "Theorem 2/3 exactly as printed"),
+    "interactions_as_uncertainty": Variant(
+        "interactions_as_uncertainty", False, True,
+        "Omega_11 without Delta A Z; Delta A enters only through the eps1 bound (Omega_15)"),
+    "decoupled": Variant("decoupled", False, False, "Delta A left out of the LMI entirely"),
+}
+
+#: Named choices of C_x, C_e (the paper: "given constant matrices", z_c in R^n).
+OUTPUT_CHOICES = ("identity", "frequency", "zero")
+
+
+def output_matrix(choice, n_areas: int) -> np.ndarray:
+    """C_x or C_e (r x n) from a case-file choice.
+
+    identity: z_c = x + e (n rows); frequency: n rows, ones only at the df_i
+    entries (z_c = frequency deviations and their estimation errors); zero: an
+    n x n zero matrix; an explicit array is returned as is.
+    """
+    n = N_STATES * n_areas
+    if isinstance(choice, np.ndarray):
+        return np.asarray(choice, dtype=float)
+    if choice == "identity":
+        return np.eye(n)
+    if choice == "frequency":
+        M = np.zeros((n, n))
+        for i in range(n_areas):
+            M[N_STATES * i + I_DF, N_STATES * i + I_DF] = 1.0
+        return M
+    if choice == "zero":
+        return np.zeros((n, n))
+    raise ValueError(f"unknown output choice {choice!r}")
+
+
+def choice_label(choice) -> str:
+    return "matrix" if isinstance(choice, np.ndarray) else str(choice)
+
+
+# --------------------------------------------------------------------------- problem data
+
+
+@dataclass(frozen=True)
+class Spec:
+    """The data of one LMI problem, as plain arrays (no case objects below this line).
+
+    Strips are per area, (a, b) in 1/s, or None (Theorem 2).
+    """
+
+    Ai: tuple
+    Bi: tuple
+    Ci: tuple
+    Fi: tuple
+    Psii: tuple
+    dA: np.ndarray
+    gamma: float
+    eps1: float
+    eps2: float
+    Cx: np.ndarray
+    Ce: np.ndarray
+    control_strips: tuple | None = None
+    observer_strips: tuple | None = None
+
+    @property
+    def N(self) -> int:
+        return len(self.Ai)
+
+    @property
+    def n(self) -> int:
+        return sum(a.shape[0] for a in self.Ai)
+
+
+def make_spec(plant: Plant, gamma: float, eps1: float, eps2: float, Cx="identity", Ce="identity",
+              control_strip=None, observer_strip=None) -> Spec:
+    """Spec from the plant; a single strip (a, b) is used for every area (Section 4.2)."""
+    N = plant.n_areas
+    Psii = tuple(psi(decoupling_H(plant.Ci[i], plant.Fi[i]), plant.Ci[i]) for i in range(N))
+    Cxm, Cem = output_matrix(Cx, N), output_matrix(Ce, N)
+    if Cxm.shape[0] != Cem.shape[0]:
+        raise ValueError(f"C_x has {Cxm.shape[0]} rows but C_e has {Cem.shape[0]}: z_c = C_x x + C_e e")
+
+    def strips(s):
+        if s is None:
+            return None
+        a, b = (s.a, s.b) if hasattr(s, "a") else s
+        return tuple((float(a), float(b)) for _ in range(N))
+
+    return Spec(Ai=plant.Ai, Bi=plant.Bi, Ci=plant.Ci, Fi=plant.Fi, Psii=Psii, dA=plant.dA, gamma=float(gamma),
+                eps1=float(eps1), eps2=float(eps2), Cx=Cxm, Ce=Cem, control_strips=strips(control_strip),
+                observer_strips=strips(observer_strip))
+
+
+# --------------------------------------------------------------------------- the LMIs, generic
+
+
+def _blkdiag(mats, bmat):
+    """Block-diagonal of numpy arrays or cvxpy expressions."""
+    k = len(mats)
+    rows = []
+    for i in range(k):
+        row = []
+        for j in range(k):
+            row.append(mats[i] if i == j else np.zeros((mats[i].shape[0], mats[j].shape[1])))
+        rows.append(row)
+    return bmat(rows)
+
+
+def _sym_bmat(upper: dict, sizes: list[int], bmat):
+    """Symmetric block matrix from its upper-triangle blocks {(i, j): X}, i <= j; others zero."""
+    k = len(sizes)
+    rows = []
+    for i in range(k):
+        row = []
+        for j in range(k):
+            if (i, j) in upper:
+                row.append(upper[(i, j)])
+            elif (j, i) in upper:
+                row.append(upper[(j, i)].T)
+            else:
+                row.append(np.zeros((sizes[i], sizes[j])))
+        rows.append(row)
+    return bmat(rows)
+
+
+def lmis(spec: Spec, variant: Variant, Z, Q, M1, M2, bmat=np.block) -> dict:
+    """Every LMI of the problem as {name: matrix that must be < 0}.
+
+    Z, Q, M1, M2 are lists of per-area blocks (numpy arrays or cvxpy
+    expressions); ``bmat`` assembles blocks (``np.block`` or ``cp.bmat``).
+    The same code builds the solver's constraints and the numpy re-check, so
+    the certificate tests the solver's arithmetic, not a second transcription.
+    Names: ``Omega`` (Eq. (15)/(21)); ``strip_control_right_i`` / ``_left_i``
+    (Eq. (22), the -2 b_1 Z and +2 a_1 Z halves, per area when Omega_11 is
+    block-diagonal, else ``_right``/``_left`` for the whole); likewise
+    ``strip_observer_*`` (Eq. (23)); ``Z_i`` and ``Q_i`` as -Z_i < 0.
+    """
+    N, n = spec.N, spec.n
+    q = sum(f.shape[1] for f in spec.Fi)
+    r = spec.Cx.shape[0]
+    Zb = _blkdiag(Z, bmat)
+    AZ = [spec.Ai[i] @ Z[i] - spec.Bi[i] @ M1[i] for i in range(N)]
+    X11 = _blkdiag(AZ, bmat)
+    dAZ = spec.dA @ Zb
+    if variant.delta_a_in_omega11:
+        X11 = X11 + dAZ
+    O11 = X11 + X11.T
+    X22 = [Q[i] @ spec.Psii[i] @ spec.Ai[i] - M2[i] @ spec.Ci[i] for i in range(N)]
+    O22_blocks = [x + x.T for x in X22]
+    O22 = _blkdiag(O22_blocks, bmat)
+    I = np.eye(n)
+    up = {(0, 0): O11, (0, 2): block_diag(*spec.Fi), (0, 3): Zb @ spec.Cx.T,
+          (0, 6): _blkdiag([spec.Bi[i] @ M1[i] for i in range(N)], bmat),
+          (1, 1): O22, (1, 3): spec.Ce.T, (1, 7): I,
+          (2, 2): -spec.gamma ** 2 * np.eye(q), (3, 3): -np.eye(r),
+          (6, 6): -Zb / spec.eps2, (7, 7): -spec.eps2 * Zb}
+    sizes = [n, n, q, r, n, n, n, n]
+    if variant.interaction_bound:
+        up[(0, 4)] = dAZ.T
+        up[(1, 5)] = _blkdiag([Q[i] @ spec.Psii[i] for i in range(N)], bmat)
+        up[(4, 4)] = -spec.eps1 * I
+        up[(5, 5)] = -I / spec.eps1
+    else:
+        # drop blocks 5 and 6 (re-index the upper dict)
+        keep = [0, 1, 2, 3, 6, 7]
+        idx = {k: j for j, k in enumerate(keep)}
+        up = {(idx[a], idx[b]): v for (a, b), v in up.items()}
+        sizes = [sizes[k] for k in keep]
+    out = {"Omega": _sym_bmat(up, sizes, bmat)}
+    if spec.control_strips is not None:
+        if variant.delta_a_in_omega11:
+            a = block_diag(*[s[0] * np.eye(z.shape[0]) for s, z in zip(spec.control_strips, spec.Ai)])
+            b = block_diag(*[s[1] * np.eye(z.shape[0]) for s, z in zip(spec.control_strips, spec.Ai)])
+            out["strip_control_right"] = O11 - 2 * b @ Zb
+            out["strip_control_left"] = -O11 + 2 * a @ Zb
+        else:
+            for i in range(N):
+                a, b = spec.control_strips[i]
+                Oi = AZ[i] + AZ[i].T
+                out[f"strip_control_right_{i + 1}"] = Oi - 2 * b * Z[i]
+                out[f"strip_control_left_{i + 1}"] = -Oi + 2 * a * Z[i]
+    if spec.observer_strips is not None:
+        for i in range(N):
+            a, b = spec.observer_strips[i]
+            out[f"strip_observer_right_{i + 1}"] = O22_blocks[i] - 2 * b * Q[i]
+            out[f"strip_observer_left_{i + 1}"] = -O22_blocks[i] + 2 * a * Q[i]
+    for i in range(N):
+        out[f"Z_{i + 1}"] = -Z[i]
+        out[f"Q_{i + 1}"] = -Q[i]
+    return out
+
+
+def block_sizes(spec: Spec, variant: Variant) -> list[int]:
+    n, q, r = spec.n, sum(f.shape[1] for f in spec.Fi), spec.Cx.shape[0]
+    return [n, n, q, r, n, n, n, n] if variant.interaction_bound else [n, n, q, r, n, n]
+
+
+# --------------------------------------------------------------------------- structural argument
+
+
+def structural_obstruction(spec: Spec, variant: Variant, plant: Plant, rng_seed: int = 0, draws: int = 5) -> dict:
+    """w^T Omega_11 w and w^T (Omega_11 - 2 b_1 Z) w at random Z > 0, M_1 (as_printed: 0 and > 0).
+
+    w is the conserved mode from the left null space of [A + Delta A, B]
+    (computed, not assumed). Returns the largest |w^T Omega_11 w| / (||Omega_11|| ||w||^2)
+    over the draws and, for Theorem 3, the smallest w^T (Omega_11 - 2 b_1 Z) w.
+    Omega < 0 needs w_e^T Omega w_e < 0 for w_e = (w, 0, ..., 0), so a zero
+    quadratic form for every draw is the reason the LMI cannot be feasible
+    (it is an identity in Z, M_1; the draws only confirm the algebra numerically).
+    """
+    W = conserved_tie_mode(plant)
+    w = W[:, 0]
+    rng = np.random.default_rng(rng_seed)
+    rel, strip = [], []
+    N = spec.N
+    for _ in range(draws):
+        Z = []
+        for i in range(N):
+            G = rng.standard_normal((5, 5))
+            Z.append(G @ G.T + 0.1 * np.eye(5))
+        M1 = [rng.standard_normal((1, 5)) for _ in range(N)]
+        Q = [np.eye(5) for _ in range(N)]
+        M2 = [np.zeros((5, 3)) for _ in range(N)]
+        L = lmis(spec, variant, Z, Q, M1, M2)
+        n = spec.n
+        O11 = L["Omega"][:n, :n]
+        rel.append(abs(w @ O11 @ w) / (np.linalg.norm(O11, 2) * (w @ w)))
+        if "strip_control_right" in L:
+            strip.append(float(w @ L["strip_control_right"] @ w))
+    return {"w": w.tolist(), "max_rel_wT_Omega11_w": float(max(rel)),
+            "min_wT_strip_right_w": float(min(strip)) if strip else None, "draws": draws}
+
+
+# --------------------------------------------------------------------------- scaling
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """Diagonal variable substitution and per-block congruence (see the module docstring).
+
+    Z = D_z Zh D_z, M_1i = M1h_i D_zi, Q = D_q Qh D_q, M_2i = D_qi M2h_i with
+    D_z = diag(z), D_q = diag(q) (z, q > 0, one entry per state; a state
+    coordinate change, so K_i and L_i1 are recovered unchanged). Each LMI L is
+    imposed as S L S with S diagonal: for Omega, per block,
+    [1/z, 1/q, 1/gamma, 1, eps1^-1/2, eps1^1/2, eps2^1/2 / z, eps2^-1/2 / z]
+    (blocks 5, 6 only when present), which turns every constant diagonal
+    block into -I and Z, Q into Zh, Qh; strips and Z_i get 1/z, observer
+    strips and Q_i get 1/q. With z_k^2 ~ Z_kk and q_k^2 ~ Q_kk at a solution,
+    every scaled LMI is O(1) there.
+    """
+
+    z: tuple
+    q: tuple
+
+    @classmethod
+    def uniform(cls, s_z: float, s_q: float, n: int) -> "Scaling":
+        return cls(tuple([s_z ** 0.5] * n), tuple([s_q ** 0.5] * n))
+
+    @classmethod
+    def from_point(cls, Z, Q) -> "Scaling":
+        """z_k = sqrt(Z_kk), q_k = sqrt(Q_kk) of a (positive definite) solution."""
+        z = np.concatenate([np.sqrt(np.diag(x)) for x in Z])
+        q = np.concatenate([np.sqrt(np.diag(x)) for x in Q])
+        return cls(tuple(float(v) for v in z), tuple(float(v) for v in q))
+
+    def zi(self, i: int) -> np.ndarray:
+        return np.asarray(self.z[N_STATES * i:N_STATES * (i + 1)])
+
+    def qi(self, i: int) -> np.ndarray:
+        return np.asarray(self.q[N_STATES * i:N_STATES * (i + 1)])
+
+    def congruence(self, spec: Spec, variant: Variant, name: str) -> np.ndarray:
+        """Diagonal of S (a vector) with S L S the scaled LMI ``name``."""
+        z, q = np.asarray(self.z), np.asarray(self.q)
+        if name == "Omega":
+            nq = sum(f.shape[1] for f in spec.Fi)
+            r, n = spec.Cx.shape[0], spec.n
+            parts = [1 / z, 1 / q, np.full(nq, 1 / spec.gamma), np.ones(r)]
+            if variant.interaction_bound:
+                parts += [np.full(n, spec.eps1 ** -0.5), np.full(n, spec.eps1 ** 0.5)]
+            parts += [spec.eps2 ** 0.5 / z, spec.eps2 ** -0.5 / z]
+            return np.concatenate(parts)
+        if name in ("strip_control_right", "strip_control_left"):
+            return 1 / z
+        i = int(name.rsplit("_", 1)[1]) - 1
+        if name.startswith("strip_control") or name.startswith("Z_"):
+            return 1 / self.zi(i)
+        if name.startswith("strip_observer") or name.startswith("Q_"):
+            return 1 / self.qi(i)
+        raise KeyError(name)
+
+    def as_dict(self) -> dict:
+        return {"z": list(self.z), "q": list(self.q)}
+
+
+#: Uniform starting scales (Z ~ s_z I, Q ~ s_q I), tried in this order until a
+#: pilot solve succeeds; measured solutions of the paper cases have Z ~ 1e-4..1e2
+#: and Q ~ 1e2..1e9. A scale changes only the conditioning, never the feasible set.
+SCALING_LADDER = ((1e-3, 1e2), (1e-3, 1e4), (1e-4, 1e6), (1e-2, 1e4))
+
+
+def default_scaling(spec: Spec) -> Scaling:
+    return Scaling.uniform(*SCALING_LADDER[0], spec.n)
+
+
+# --------------------------------------------------------------------------- solver
+
+
+#: Clarabel settings, explicit. Chordal decomposition is off: with it on,
+#: Clarabel failed on these problems (measured); the LMIs are dense anyway.
+CLARABEL_SETTINGS = dict(tol_gap_abs=1e-9, tol_gap_rel=1e-9, tol_feas=1e-9, tol_ktratio=1e-7,
+                         max_iter=200, chordal_decomposition_enable=True, presolve_enable=True,
+                         equilibrate_enable=True)
+
+#: Strictness margin in the scaled coordinates: S L S << -DELTA I.
+DELTA = 1e-6
+#: Feasibility radius of the min-t problem on the scaled decision vector (feasp's options(3)).
+RADIUS = 1e4
+
+
+@dataclass
+class Built:
+    spec: Spec
+    variant: Variant
+    objective: str
+    scaling: Scaling
+    margin: float
+    radius: float
+    problem: cp.Problem
+    Z: list
+    Q: list
+    M1: list
+    M2: list
+    t: cp.Variable | None
+    build_time: float
+    fixed: tuple | None = None
+
+
+def build(spec: Spec, variant: Variant | str, objective: str = "min_t", scaling: Scaling | None = None,
+          margin: float = DELTA, radius: float = RADIUS, fixed_gains: tuple | None = None) -> Built:
+    """The cvxpy problem of one formulation.
+
+    objective:
+    * ``feasibility``: find any point with S L S << -margin I for every LMI
+      (Clarabel returns a well-centred point, not feasp's first t < 0).
+    * ``min_t``: feasp's auxiliary problem, minimise t s.t. S L S << t I for every
+      LMI and ||(Zh, Qh, M1h, M2h)||_2 <= radius. t* < -margin means strictly
+      feasible with margin; t* >= 0 proves infeasibility of the scaled LMIs up
+      to the radius (for ``as_printed``, t* >= 0 for any radius, by
+      ``structural_obstruction``).
+    """
+    if isinstance(variant, str):
+        variant = VARIANTS[variant]
+    if objective not in ("feasibility", "min_t", "min_t_original"):
+        raise ValueError(f"unknown objective {objective!r}")
+    scaling = scaling or default_scaling(spec)
+    t0 = time.perf_counter()
+    N = spec.N
+    Zh = [cp.Variable((a.shape[0], a.shape[0]), symmetric=True, name=f"Zh{i + 1}") for i, a in enumerate(spec.Ai)]
+    Qh = [cp.Variable((a.shape[0], a.shape[0]), symmetric=True, name=f"Qh{i + 1}") for i, a in enumerate(spec.Ai)]
+    if fixed_gains is None:
+        M1h = [cp.Variable((spec.Bi[i].shape[1], spec.Ai[i].shape[0]), name=f"M1h{i + 1}") for i in range(N)]
+        M2h = [cp.Variable((spec.Ai[i].shape[0], spec.Ci[i].shape[0]), name=f"M2h{i + 1}") for i in range(N)]
+    else:
+        # analysis of given gains: M_1i = K_i Z_i, M_2i = Q_i L_i1 (linear in Z, Q)
+        K, L1 = fixed_gains
+        Dz = [np.diag(scaling.zi(i)) for i in range(N)]
+        Dq = [np.diag(scaling.qi(i)) for i in range(N)]
+        M1h = [np.asarray(K[i]) @ Dz[i] @ Zh[i] @ Dz[i] for i in range(N)]
+        M2h = [Dq[i] @ Qh[i] @ Dq[i] @ np.asarray(L1[i]) for i in range(N)]
+    Dz = [np.diag(scaling.zi(i)) for i in range(N)]
+    Dq = [np.diag(scaling.qi(i)) for i in range(N)]
+    Z = [Dz[i] @ Zh[i] @ Dz[i] for i in range(N)]
+    Q = [Dq[i] @ Qh[i] @ Dq[i] for i in range(N)]
+    if fixed_gains is None:
+        M1 = [M1h[i] @ Dz[i] for i in range(N)]
+        M2 = [Dq[i] @ M2h[i] for i in range(N)]
+    else:
+        M1, M2 = M1h, M2h
+    L = lmis(spec, variant, Z, Q, M1, M2, bmat=cp.bmat)
+    t = cp.Variable(name="t") if objective in ("min_t", "min_t_original") else None
+    cons = []
+    for name, expr in L.items():
+        s = scaling.congruence(spec, variant, name)
+        X = cp.multiply(np.outer(s, s), expr)
+        X = (X + X.T) / 2         # symmetric by construction; cvxpy wants it explicit
+        k = X.shape[0]
+        if t is None:
+            cons.append(X << -margin * np.eye(k))
+        elif objective == "min_t":
+            cons.append(X << t * np.eye(k))
+        else:
+            # L << t I in the paper's own coordinates (feasp's t), imposed as S L S << t S^2
+            cons.append(X << t * np.diag(s ** 2))
+    if t is not None:
+        free = Zh + Qh + (M1h + M2h if fixed_gains is None else [])
+        vec = cp.hstack([cp.vec(v, order="F") for v in free])
+        cons.append(cp.norm(vec, 2) <= radius)
+        prob = cp.Problem(cp.Minimize(t), cons)
+    else:
+        prob = cp.Problem(cp.Minimize(0), cons)
+    return Built(spec, variant, objective, scaling, margin, radius, prob, Zh, Qh, M1h, M2h, t,
+                 time.perf_counter() - t0, fixed_gains)
+
+
+@dataclass
+class Solution:
+    """What a solve returned, unscaled, plus the solver's own account."""
+
+    status: str
+    solver: str
+    solver_version: str
+    iterations: int | None
+    solve_time: float
+    wall_time: float
+    t: float | None
+    Z: list | None
+    Q: list | None
+    M1: list | None
+    M2: list | None
+    message: str = ""
+
+
+def solve(built: Built, settings: dict | None = None) -> Solution:
+    """Solve with Clarabel; anything but status ``optimal`` returns no point."""
+    import clarabel
+
+    opts = dict(CLARABEL_SETTINGS, **(settings or {}))
+    t0 = time.perf_counter()
+    msg = ""
+    try:
+        with warnings.catch_warnings():
+            # cvxpy warns on optimal_inaccurate; the status is recorded and such a point never accepted
+            warnings.simplefilter("ignore", UserWarning)
+            built.problem.solve(solver=cp.CLARABEL, **opts)
+        status = built.problem.status
+    except cp.error.SolverError as err:
+        status, msg = "solver_error", str(err).splitlines()[0]
+    wall = time.perf_counter() - t0
+    st = built.problem.solver_stats
+    iters = getattr(st, "num_iters", None) if st is not None else None
+    stime = getattr(st, "solve_time", None) if st is not None else None
+    ok = status == cp.OPTIMAL
+    sc, N = built.scaling, built.spec.N
+    Dz = [np.diag(sc.zi(i)) for i in range(N)]
+    Dq = [np.diag(sc.qi(i)) for i in range(N)]
+    return Solution(status=status, solver="CLARABEL", solver_version=clarabel.__version__,
+                    iterations=None if iters is None else int(iters),
+                    solve_time=float(stime) if stime is not None else float("nan"), wall_time=wall,
+                    t=float(built.t.value) if ok and built.t is not None else None,
+                    Z=[Dz[i] @ built.Z[i].value @ Dz[i] for i in range(N)] if ok else None,
+                    Q=[Dq[i] @ built.Q[i].value @ Dq[i] for i in range(N)] if ok else None,
+                    M1=[_val(built.M1[i]) @ Dz[i] if built.fixed is None else _val(built.M1[i]) for i in range(N)]
+                    if ok else None,
+                    M2=[Dq[i] @ _val(built.M2[i]) if built.fixed is None else _val(built.M2[i]) for i in range(N)]
+                    if ok else None, message=msg)
+
+
+def _val(x):
+    return x.value if hasattr(x, "value") else np.asarray(x)
+
+
+# --------------------------------------------------------------------------- re-check
+
+
+def recheck(spec: Spec, variant: Variant, scaling: Scaling, Z, Q, M1, M2) -> dict:
+    """Largest eigenvalue of every LMI at a point, recomputed with numpy.
+
+    Returns {name: {"lmax": in the original coordinates, "lmax_scaled": of S L S,
+    "norm_scaled": ||S L S||_2, "float_floor": n eps ||S L S||}}. Congruence
+    preserves inertia, so the sign of lmax_scaled is the sign of L; it is the
+    scaled matrix whose eigenvalues floating point resolves (the original one
+    mixes blocks of size 1e-4 and 1e9, so its float floor, n eps ||L||, can
+    exceed its true largest eigenvalue). The point is symmetrised first.
+    """
+    Z = [(z + z.T) / 2 for z in Z]
+    Q = [(x + x.T) / 2 for x in Q]
+    out = {}
+    for name, L in lmis(spec, variant, Z, Q, M1, M2).items():
+        L = (L + L.T) / 2
+        s = scaling.congruence(spec, variant, name)
+        Ls = s[:, None] * L * s[None, :]
+        nrm = float(np.linalg.norm(Ls, 2))
+        out[name] = {"lmax": float(np.linalg.eigvalsh(L).max()), "lmax_scaled": float(np.linalg.eigvalsh(Ls).max()),
+                     "norm_scaled": nrm, "float_floor": float(L.shape[0] * np.finfo(float).eps * nrm)}
+    return out
+
+
+def certified(checks: dict, margin: float) -> tuple[bool, str]:
+    """Every scaled LMI negative definite beyond half the margin and beyond float noise.
+
+    Half: the solver meets S L S << -margin I only to its feasibility tolerance
+    (1e-9 << margin/2), so a recomputed value above -margin/2 means the solver's
+    point is not what it claimed. Returns (passed, reason of the first failure).
+    """
+    for name, c in checks.items():
+        if not c["lmax_scaled"] <= -margin / 2:
+            return False, f"{name}: recomputed lambda_max of the scaled LMI is {c['lmax_scaled']:.3e} > -{margin / 2:.1e}"
+        if not c["lmax_scaled"] < -c["float_floor"]:
+            return False, (f"{name}: recomputed lambda_max {c['lmax_scaled']:.3e} is not below the float floor "
+                           f"{c['float_floor']:.1e}")
+    return True, ""
+
+
+def gains(Z, Q, M1, M2) -> tuple[list, list, list, list]:
+    """K_i = M_1i Z_i^{-1}, L_i1 = Q_i^{-1} M_2i (Theorem 2), with cond(Z_i), cond(Q_i)."""
+    K, L1, cz, cq = [], [], [], []
+    for z, x, m1, m2 in zip(Z, Q, M1, M2):
+        z, x = (z + z.T) / 2, (x + x.T) / 2
+        K.append(np.linalg.solve(z, m1.T).T)
+        L1.append(np.linalg.solve(x, m2))
+        cz.append(float(np.linalg.cond(z)))
+        cq.append(float(np.linalg.cond(x)))
+    return K, L1, cz, cq
+
+
+# --------------------------------------------------------------------------- driver
+
+
+@dataclass
+class Outcome:
+    """A formulation's verdict: the design point (if certified) and its feasp-like margin t*."""
+
+    variant: str
+    objective: str
+    certified: bool
+    reason: str
+    solution: Solution | None      # the design solve (certified or not)
+    checks: dict | None            # recheck at its point
+    scaling: Scaling
+    t_star: float | None           # min t of the feasp-like problem, at ``t_scaling``
+    t_status: str
+    t_scaling: Scaling
+    attempts: list = field(default_factory=list)   # every solve: (purpose, scaling ladder step, status, wall s)
+    K: list | None = None
+    L1: list | None = None
+    cond_Z: list | None = None
+    cond_Q: list | None = None
+
+    @property
+    def total_time(self) -> float:
+        return float(sum(a["wall_time"] for a in self.attempts))
+
+
+def _attempt(purpose: str, built: Built, sol: Solution) -> dict:
+    return {"purpose": purpose, "objective": built.objective, "status": sol.status, "iterations": sol.iterations,
+            "solve_time": sol.solve_time, "wall_time": sol.wall_time + built.build_time, "t": sol.t}
+
+
+def synthesize(spec: Spec, variant: Variant | str, objective: str = "feasibility", fixed_gains=None,
+               margin: float = DELTA, radius: float = RADIUS, hints: tuple = ()) -> Outcome:
+    """Solve one formulation reliably and say why if it cannot be certified.
+
+    1. Pilot: the feasibility problem at the scalings ``hints`` (e.g. that of a
+       certified solution of an easier variant) and then the uniform scales of
+       ``SCALING_LADDER``, in order, until one returns ``optimal`` with a
+       positive definite Z, Q.
+    2. Rescale from the pilot (``Scaling.from_point``) and solve ``objective``
+       there; the point must pass ``certified``. If it does not, the pilot's
+       point is used if *it* passes.
+    3. t*: the feasp-like problem (``objective="min_t"``) at the final scaling
+       (the first ladder step when no pilot succeeded), so every verdict,
+       infeasible included, carries a number.
+    Deterministic: fixed ladder, fixed settings.
+    """
+    if isinstance(variant, str):
+        variant = VARIANTS[variant]
+    attempts = []
+    pilot = pilot_sc = None
+    ladder = [(f"pilot at hint {k + 1}", h) for k, h in enumerate(hints)]
+    ladder += [(f"pilot s_z={sz:g} s_q={sq:g}", Scaling.uniform(sz, sq, spec.n)) for sz, sq in SCALING_LADDER]
+    for label, sc in ladder:
+        b = build(spec, variant, "feasibility", sc, margin, radius, fixed_gains)
+        sol = solve(b)
+        attempts.append(_attempt(label, b, sol))
+        if sol.status == cp.OPTIMAL and all(np.linalg.eigvalsh(z).min() > 0 for z in sol.Z + sol.Q):
+            pilot, pilot_sc = sol, sc
+            break
+    best = None
+    if pilot is not None:
+        sc = Scaling.from_point(pilot.Z, pilot.Q)
+        b = build(spec, variant, objective, sc, margin, radius, fixed_gains)
+        sol = solve(b)
+        attempts.append(_attempt("design (rescaled from pilot)", b, sol))
+        for cand, csc in ((sol, sc), (pilot, pilot_sc)):
+            if cand.Z is None:
+                continue
+            M1, M2 = _moments(cand, fixed_gains)
+            ch = recheck(spec, variant, csc, cand.Z, cand.Q, M1, M2)
+            ok, why = certified(ch, margin)
+            if best is None or (ok and not best[3]):
+                best = (cand, csc, ch, ok, why)
+            if ok:
+                break
+    t_sc = best[1] if best is not None else ladder[0][1]
+    bt = build(spec, variant, "min_t", t_sc, margin, radius, fixed_gains)
+    st = solve(bt)
+    attempts.append(_attempt("t* (feasp-like min t)", bt, st))
+    if best is None:
+        last = attempts[len(ladder) - 1]["status"]
+        reason = (f"no certified point: every pilot solve failed (last status {last}); "
+                  f"feasp-like t* = {_fmt(st.t)} ({st.status})")
+        return Outcome(variant.name, objective, False, reason, None, None, t_sc, st.t, st.status, t_sc, attempts)
+    sol, sc, ch, ok, why = best
+    out = Outcome(variant.name, objective, ok, "" if ok else why, sol, ch, sc, st.t, st.status, t_sc, attempts)
+    M1, M2 = _moments(sol, fixed_gains)
+    out.K, out.L1, out.cond_Z, out.cond_Q = gains(sol.Z, sol.Q, M1, M2)
+    return out
+
+
+def _moments(sol: Solution, fixed_gains):
+    if fixed_gains is None:
+        return sol.M1, sol.M2
+    K, L1 = fixed_gains
+    return ([np.asarray(K[i]) @ sol.Z[i] for i in range(len(sol.Z))],
+            [sol.Q[i] @ np.asarray(L1[i]) for i in range(len(sol.Q))])
+
+
+def _fmt(x):
+    return "n/a" if x is None else f"{x:.3e}"
+
+
+# --------------------------------------------------------------------------- separated baseline
+
+
+def separated_lmis(spec: Spec, i: int, part: str, X, M, bmat=np.block) -> dict:
+    """The per-area LMIs of the separated baseline (Section 4's comparison design).
+
+    E_i = [Delta A_ij]_{j != i} (n_i x sum_j n_j): the interactions as an input
+    w_i = (x_j)_{j != i} treated as a disturbance. C_xi, C_ei are area i's
+    diagonal blocks of C_x, C_e.
+
+    part="controller" (X = Z_i, M = M_1i), area i alone, bounded real lemma in
+    the Z-form for u_i = -K_i x_i and the disturbance (d_i, w_i):
+        [[He(A_i Z_i - B_i M_1i), F_i, E_i, Z_i C_xi^T],
+         [*, -gamma^2 I, 0, 0], [*, *, -gamma^2 I, 0], [*, *, *, -I]] < 0
+    plus, with a control strip, He(A_i Z_i - B_i M_1i) - 2 b Z_i < 0 and
+    -He(...) + 2 a Z_i < 0; and -Z_i < 0.
+
+    part="observer" (X = Q_i, M = M_2i), the controller absent (so no B K e),
+    error e_i' = (Psi_i A_i - L_i1 C_i) e_i + Psi_i E_i w_i, output C_ei e_i:
+        [[He(Q_i Psi_i A_i - M_2i C_i), Q_i Psi_i E_i, C_ei^T],
+         [*, -gamma^2 I, 0], [*, *, -I]] < 0
+    plus the observer strip on He(Q_i Psi_i A_i - M_2i C_i) and -Q_i < 0.
+    (The load d_i does not enter: Psi_i F_i = 0 by Eq. (9).) eps1, eps2 have no
+    role here: they bound coupling terms that the separated design does not model.
+    """
+    sl = slice(N_STATES * i, N_STATES * (i + 1))
+    others = [j for j in range(spec.N) if j != i]
+    E = np.hstack([spec.dA[sl, N_STATES * j:N_STATES * (j + 1)] for j in others])
+    g2 = spec.gamma ** 2
+    out = {}
+    if part == "controller":
+        A, B, F, Cx = spec.Ai[i], spec.Bi[i], spec.Fi[i], spec.Cx[sl, sl]
+        XA = A @ X - B @ M
+        H = XA + XA.T
+        up = {(0, 0): H, (0, 1): F, (0, 2): E, (0, 3): X @ Cx.T, (1, 1): -g2 * np.eye(F.shape[1]),
+              (2, 2): -g2 * np.eye(E.shape[1]), (3, 3): -np.eye(Cx.shape[0])}
+        out["Hinf_controller"] = _sym_bmat(up, [N_STATES, F.shape[1], E.shape[1], Cx.shape[0]], bmat)
+        strips = spec.control_strips
+        key = "strip_control"
+        pos = "Z"
+    elif part == "observer":
+        A, C, P, Ce = spec.Ai[i], spec.Ci[i], spec.Psii[i], spec.Ce[sl, sl]
+        XA = X @ P @ A - M @ C
+        H = XA + XA.T
+        up = {(0, 0): H, (0, 1): X @ P @ E, (0, 2): Ce.T, (1, 1): -g2 * np.eye(E.shape[1]),
+              (2, 2): -np.eye(Ce.shape[0])}
+        out["Hinf_observer"] = _sym_bmat(up, [N_STATES, E.shape[1], Ce.shape[0]], bmat)
+        strips = spec.observer_strips
+        key = "strip_observer"
+        pos = "Q"
+    else:
+        raise ValueError(part)
+    if strips is not None:
+        a, b = strips[i]
+        out[f"{key}_right"] = H - 2 * b * X
+        out[f"{key}_left"] = -H + 2 * a * X
+    out[pos] = -X
+    return out
+
+
+def _separated_congruence(spec: Spec, i: int, part: str, name: str, d: np.ndarray) -> np.ndarray:
+    """S for the separated LMIs: 1/d on the state rows, 1/gamma on disturbances, 1 on outputs."""
+    if not name.startswith("Hinf"):
+        return 1 / d
+    q = spec.Fi[i].shape[1]
+    w = N_STATES * (spec.N - 1)
+    r = (spec.Cx if part == "controller" else spec.Ce)[N_STATES * i:N_STATES * (i + 1)].shape[0]
+    r = N_STATES  # the area's diagonal block has n_i rows
+    if part == "controller":
+        return np.concatenate([1 / d, np.full(q, 1 / spec.gamma), np.full(w, 1 / spec.gamma), np.ones(r)])
+    return np.concatenate([1 / d, np.full(w, 1 / spec.gamma), np.ones(r)])
+
+
+#: Uniform starting scales for the separated area problems (Z_i or Q_i ~ s I).
+SEPARATED_LADDER = (1e-2, 1e0, 1e-4, 1e2, 1e4)
+
+
+def _solve_separated_once(spec, i, part, objective, d, margin, radius):
+    t0 = time.perf_counter()
+    X = cp.Variable((N_STATES, N_STATES), symmetric=True)
+    if part == "controller":
+        Mh = cp.Variable((spec.Bi[i].shape[1], N_STATES))
+    else:
+        Mh = cp.Variable((N_STATES, spec.Ci[i].shape[0]))
+    D = np.diag(d)
+    Xs = D @ X @ D
+    Ms = Mh @ D if part == "controller" else D @ Mh
+    L = separated_lmis(spec, i, part, Xs, Ms, bmat=cp.bmat)
+    t = cp.Variable() if objective == "min_t" else None
+    cons = []
+    for name, expr in L.items():
+        s = _separated_congruence(spec, i, part, name, d)
+        Y = cp.multiply(np.outer(s, s), expr)
+        Y = (Y + Y.T) / 2
+        k = Y.shape[0]
+        cons.append(Y << (t * np.eye(k) if t is not None else -margin * np.eye(k)))
+    if t is not None:
+        cons.append(cp.norm(cp.hstack([cp.vec(X, order="F"), cp.vec(Mh, order="F")]), 2) <= radius)
+    prob = cp.Problem(cp.Minimize(t if t is not None else 0), cons)
+    build_time = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver=cp.CLARABEL, **CLARABEL_SETTINGS)
+        status = prob.status
+    except cp.error.SolverError:
+        status = "solver_error"
+    wall = time.perf_counter() - t1
+    st = prob.solver_stats
+    rec = {"purpose": f"{part} area {i + 1}", "objective": objective, "status": status,
+           "iterations": None if st is None or st.num_iters is None else int(st.num_iters),
+           "solve_time": None if st is None or st.solve_time is None else float(st.solve_time),
+           "wall_time": wall + build_time, "t": float(t.value) if t is not None and status == cp.OPTIMAL else None}
+    if status != cp.OPTIMAL:
+        return rec, None, None
+    Xv = D @ X.value @ D
+    Mv = Mh.value @ D if part == "controller" else D @ Mh.value
+    return rec, (Xv + Xv.T) / 2, Mv
+
+
+def separated_area(spec: Spec, i: int, part: str, objective: str = "min_t", margin: float = DELTA,
+                   radius: float = RADIUS) -> dict:
+    """Solve one separated area problem: pilot, rescale, solve, re-check (as ``synthesize``).
+
+    The pilot is the feasp-like min-t problem at each uniform scale of
+    ``SEPARATED_LADDER`` (it always has a solution, so a scale is judged by its
+    t, not by a solver failure); the best pilot's Z_i (or Q_i), if positive
+    definite, sets the diagonal rescaling for the design solve. Returns
+    {"gain": K_i or L_i1, "X": Z_i or Q_i, "M", "checks", "certified", "reason",
+    "t_star", "attempts", "cond", "min_eig"}.
+    """
+    attempts, best = [], None
+    for s_ in SEPARATED_LADDER:
+        d = np.full(N_STATES, s_ ** 0.5)
+        rec, Xv, Mv = _solve_separated_once(spec, i, part, "min_t", d, margin, radius)
+        attempts.append(rec)
+        if Xv is not None and (best is None or rec["t"] < best[3]):
+            best = (Xv, Mv, d, rec["t"])
+    if best is None:
+        return {"certified": False, "reason": f"{part} area {i + 1}: every pilot solve failed", "attempts": attempts,
+                "t_star": None, "gain": None}
+    cands = []
+    if np.linalg.eigvalsh(best[0]).min() > 0:
+        d = np.sqrt(np.diag(best[0]))
+        rec, Xv, Mv = _solve_separated_once(spec, i, part, objective, d, margin, radius)
+        attempts.append(rec)
+        if Xv is not None:
+            cands.append((Xv, Mv, d, rec["t"]))
+    cands.append(best)
+    result = None
+    for Xc, Mc, dc, tc in cands:
+        checks = {}
+        for name, Lm in separated_lmis(spec, i, part, Xc, Mc).items():
+            Lm = (Lm + Lm.T) / 2
+            sv = _separated_congruence(spec, i, part, name, dc)
+            Ls = sv[:, None] * Lm * sv[None, :]
+            nrm = float(np.linalg.norm(Ls, 2))
+            checks[name] = {"lmax": float(np.linalg.eigvalsh(Lm).max()),
+                            "lmax_scaled": float(np.linalg.eigvalsh(Ls).max()), "norm_scaled": nrm,
+                            "float_floor": float(Lm.shape[0] * np.finfo(float).eps * nrm)}
+        ok, why = certified(checks, margin)
+        if result is None or ok:
+            result = (Xc, Mc, checks, ok, why, tc)
+        if ok:
+            break
+    Xc, Mc, checks, ok, why, tc = result
+    t_star = min(c[3] for c in cands if c[3] is not None) if any(c[3] is not None for c in cands) else None
+    gain = np.linalg.solve(Xc, Mc.T).T if part == "controller" else np.linalg.solve(Xc, Mc)
+    return {"certified": ok, "reason": "" if ok else f"{part} area {i + 1}: {why}", "attempts": attempts,
+            "t_star": t_star, "gain": gain, "X": Xc, "M": Mc, "checks": checks,
+            "cond": float(np.linalg.cond(Xc)), "min_eig": float(np.linalg.eigvalsh(Xc).min())}
