@@ -109,6 +109,16 @@ def encode(row: np.ndarray, n: int) -> bytes:
     return json.dumps(msg, separators=(",", ":"), allow_nan=False).encode()
 
 
+#: The same bytes as ``encode`` (json.dumps writes floats with repr and the
+#: values are checked finite first), built by %-formatting: writing is
+#: dominated by per-message encoding, and this is ~5x faster than json.dumps.
+_TEMPLATE = ('{"timestamp":{"sec":%d,"nsec":%d},' + ",".join(f'"{f}":%r' for f in FIELDS) + "}")
+
+
+def encode_fast(row: list[float], n: int) -> bytes:
+    return (_TEMPLATE % (n // 1_000_000_000, n % 1_000_000_000, *row)).encode()
+
+
 def write_archive(dest: str | Path, case: Case, trajectories, gains_path: str | Path | None = None,
                   prov: dict | None = None) -> Path:
     """Write every trajectory (``simulate.Trajectory``) to one MCAP file, atomically.
@@ -164,12 +174,12 @@ def write_archive(dest: str | Path, case: Case, trajectories, gains_path: str | 
                                              if gains_path is not None else "in-memory design")}
                     values = frames[name][list(FIELDS)].to_numpy()
                     _check_finite(name, values, ns)
-                    channels.append((writer.register_channel(name, "json", sid, meta), values))
+                    channels.append((writer.register_channel(name, "json", sid, meta), values.tolist()))
             # Time order across channels: a reader streaming the file sees every
             # area of every design at each instant together.
             for k, n in enumerate(ns.tolist()):
                 for cid, values in channels:
-                    writer.add_message(cid, log_time=n, data=encode(values[k], n), publish_time=n, sequence=k)
+                    writer.add_message(cid, log_time=n, data=encode_fast(values[k], n), publish_time=n, sequence=k)
             writer.add_metadata("provenance", _flat("", prov))
             writer.add_metadata("simulation", sim_meta)
             files = [(Path(p), "application/toml") for p in case.input_files]
@@ -198,6 +208,8 @@ def _frame(rows: list[dict], times: list[int]) -> pd.DataFrame:
     sec = np.array([x["sec"] for x in ts], dtype=np.int64)
     nsec = np.array([x["nsec"] for x in ts], dtype=np.int64)
     log = np.array(times, dtype=np.int64)
+    if np.any(np.diff(log) < 0):
+        raise ValueError("messages of a topic are not in log-time order")
     if not np.array_equal(sec * 1_000_000_000 + nsec, log):
         raise ValueError("timestamp field disagrees with the message log time")
     df.insert(0, "t", log / 1e9)
@@ -210,13 +222,17 @@ def read_topics(path: str | Path, topics: list[str] | None = None) -> dict[str, 
     times: dict[str, list] = {}
     with open(path, "rb") as fh:
         reader = make_reader(fh, validate_crcs=True)
-        for _, channel, msg in reader.iter_messages(topics=topics, log_time_order=True):
-            rows.setdefault(channel.topic, []).append(json.loads(msg.data))
+        # File order, not log_time_order=True: the writer stores messages in time
+        # order already, and the reader's heap merge costs more than the decode.
+        # _frame checks the order, so a file written otherwise is refused.
+        for _, channel, msg in reader.iter_messages(topics=topics, log_time_order=False):
+            rows.setdefault(channel.topic, []).append(msg.data)
             times.setdefault(channel.topic, []).append(msg.log_time)
     missing = [t for t in (topics or []) if t not in rows]
     if missing:
         raise KeyError(f"{path}: no messages on topic(s) {missing}")
-    return {name: _frame(rows[name], times[name]) for name in rows}
+    # One JSON parse per topic (the payloads joined into an array) instead of one per message
+    return {name: _frame(json.loads(b"[" + b",".join(rows[name]) + b"]"), times[name]) for name in rows}
 
 
 def read_topic(path: str | Path, topic_name: str) -> pd.DataFrame:

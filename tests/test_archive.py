@@ -183,3 +183,14 @@ def test_failure_mid_stream_also_safe(written, tmp_path, monkeypatch):
     with pytest.raises(OSError):
         archive.write_archive(tmp_path / "x.mcap", case, trs, gains, prov=FIXED_PROV)
     assert os.listdir(tmp_path) == []
+
+
+def test_fast_encoder_writes_the_bytes_json_dumps_would():
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        row = rng.normal(size=len(archive.FIELDS)) * 10.0 ** rng.integers(-20, 5, size=len(archive.FIELDS))
+        row[:2] = 0.0, -0.0
+        n = int(rng.integers(0, 10 ** 12))
+        fast = archive.encode_fast(row.tolist(), n)
+        assert fast == archive.encode(row, n)
+        assert json.loads(fast)["timestamp"] == {"sec": n // 10 ** 9, "nsec": n % 10 ** 9}
