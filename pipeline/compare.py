@@ -72,6 +72,11 @@ def _is_float(s: pd.Series) -> bool:
     return pd.api.types.is_float_dtype(s)
 
 
+def _text(s: pd.Series) -> np.ndarray:
+    """Cells as strings, a missing cell as "" (pandas' str dtype keeps NaN through astype(str))."""
+    return np.array(["" if pd.isna(v) else str(v) for v in s], dtype=object)
+
+
 def compare_table(fresh: pd.DataFrame, ref: pd.DataFrame, name: str, tol: dict) -> list[Mismatch]:
     out = []
     if list(fresh.columns) != list(ref.columns):
@@ -94,7 +99,7 @@ def compare_table(fresh: pd.DataFrame, ref: pd.DataFrame, name: str, tol: dict) 
                 out.append(Mismatch(name, f"row {i + 2}", col, f"{av[i]:.10g}", f"{bv[i]:.10g}",
                                     f"{lim[i]:.3g}"))
         else:
-            bad = a.astype(str).to_numpy() != b.astype(str).to_numpy()
+            bad = _text(a) != _text(b)
             for i in np.flatnonzero(bad):
                 out.append(Mismatch(name, f"row {i + 2}", col, str(a.iloc[i]), str(b.iloc[i]), "equal"))
     return out
