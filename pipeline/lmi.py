@@ -388,8 +388,8 @@ def default_scaling(spec: Spec) -> Scaling:
 # --------------------------------------------------------------------------- solver
 
 
-#: Clarabel settings, explicit. Chordal decomposition is off: with it on,
-#: Clarabel failed on these problems (measured); the LMIs are dense anyway.
+#: Clarabel settings, explicit. Chordal decomposition is on: with it off, one min-t solve
+#: of Case 2 took 34-58 s instead of 0.2-0.5 s (measured, clarabel 0.11 via cvxpy 1.9.3).
 CLARABEL_SETTINGS = dict(tol_gap_abs=1e-9, tol_gap_rel=1e-9, tol_feas=1e-9, tol_ktratio=1e-7,
                          max_iter=200, chordal_decomposition_enable=True, presolve_enable=True,
                          equilibrate_enable=True)
@@ -501,6 +501,9 @@ class Solution:
     M1: list | None
     M2: list | None
     message: str = ""
+    #: status ``optimal_inaccurate`` only: the returned point (Z, Q, M1, M2), kept aside so that its
+    #: margin can be recomputed and reported; it is never a design point (Z etc. stay None).
+    inaccurate: tuple | None = None
 
 
 def solve(built: Built, settings: dict | None = None) -> Solution:
@@ -526,16 +529,22 @@ def solve(built: Built, settings: dict | None = None) -> Solution:
     sc, N = built.scaling, built.spec.N
     Dz = [np.diag(sc.zi(i)) for i in range(N)]
     Dq = [np.diag(sc.qi(i)) for i in range(N)]
+
+    def point():
+        return ([Dz[i] @ built.Z[i].value @ Dz[i] for i in range(N)],
+                [Dq[i] @ built.Q[i].value @ Dq[i] for i in range(N)],
+                [_val(built.M1[i]) @ Dz[i] if built.fixed is None else _val(built.M1[i]) for i in range(N)],
+                [Dq[i] @ _val(built.M2[i]) if built.fixed is None else _val(built.M2[i]) for i in range(N)])
+
+    inaccurate = None
+    if status == cp.OPTIMAL_INACCURATE and all(v.value is not None for v in built.Z + built.Q):
+        inaccurate = point()
+    Z, Q, M1, M2 = point() if ok else (None, None, None, None)
     return Solution(status=status, solver="CLARABEL", solver_version=clarabel.__version__,
                     iterations=None if iters is None else int(iters),
                     solve_time=float(stime) if stime is not None else float("nan"), wall_time=wall,
                     t=float(built.t.value) if ok and built.t is not None else None,
-                    Z=[Dz[i] @ built.Z[i].value @ Dz[i] for i in range(N)] if ok else None,
-                    Q=[Dq[i] @ built.Q[i].value @ Dq[i] for i in range(N)] if ok else None,
-                    M1=[_val(built.M1[i]) @ Dz[i] if built.fixed is None else _val(built.M1[i]) for i in range(N)]
-                    if ok else None,
-                    M2=[Dq[i] @ _val(built.M2[i]) if built.fixed is None else _val(built.M2[i]) for i in range(N)]
-                    if ok else None, message=msg)
+                    Z=Z, Q=Q, M1=M1, M2=M2, message=msg, inaccurate=inaccurate)
 
 
 def _val(x):
@@ -601,7 +610,15 @@ def gains(Z, Q, M1, M2) -> tuple[list, list, list, list]:
 
 @dataclass
 class Outcome:
-    """A formulation's verdict: the design point (if certified) and its feasp-like margin t*."""
+    """A formulation's verdict: the design point (if certified) and its feasp-like margin t*.
+
+    ``t_star`` is the optimum of the min-t problem when its solve ended ``optimal`` (None
+    otherwise); ``t_recomputed`` is the largest eigenvalue of the scaled LMIs recomputed
+    with numpy at the point that solve returned (``optimal`` or ``optimal_inaccurate``),
+    i.e. the margin that point actually achieves (an upper bound of t* when the point is
+    within the radius). ``structural`` is set when the pilots were skipped because the
+    LMI is infeasible by algebra (``structural_infeasibility``).
+    """
 
     variant: str
     objective: str
@@ -618,6 +635,8 @@ class Outcome:
     L1: list | None = None
     cond_Z: list | None = None
     cond_Q: list | None = None
+    t_recomputed: float | None = None
+    structural: dict | None = None
 
     @property
     def total_time(self) -> float:
@@ -629,10 +648,83 @@ def _attempt(purpose: str, built: Built, sol: Solution) -> dict:
             "solve_time": sol.solve_time, "wall_time": sol.wall_time + built.build_time, "t": sol.t}
 
 
+def structural_infeasibility(spec: Spec, variant: Variant, tol: float = 1e-12) -> dict | None:
+    """The algebraic reason Omega < 0 cannot hold, from the spec alone, or None.
+
+    With Delta A Z in Omega_11 (``as_printed``): if w^T [A + Delta A, B] = 0 for some
+    w != 0 (the conserved sum of tie-line deviations), then w^T Omega_11 w =
+    2 w^T (A + Delta A) Z w - 2 w^T B M_1 w = 0 for *every* Z, M_1 (and so for M_1 = K Z
+    with any fixed K), and (w, 0, ..., 0)^T Omega (w, 0, ..., 0) = 0 rules out Omega < 0.
+    w is computed as the left null space of [A + Delta A, B] (relative residual <= tol),
+    not assumed. Returns {"w", "residual"} or None (no such w, or the variant has no
+    Delta A Z in Omega_11).
+    """
+    if not variant.delta_a_in_omega11:
+        return None
+    from scipy.linalg import null_space
+
+    A = block_diag(*spec.Ai) + spec.dA
+    B = block_diag(*spec.Bi)
+    M = np.hstack([A, B])
+    W = null_space(M.T, rcond=1e-10)
+    if W.shape[1] == 0:
+        return None
+    w = W[:, 0]
+    res = float(np.linalg.norm(w @ M) / np.linalg.norm(M))
+    if res > tol:
+        return None
+    return {"w": w.tolist(), "residual": res}
+
+
+#: Retries of a min-t solve that ended anything but ``optimal``: first the same problem with
+#: Clarabel's equilibration off (``RETRY_SETTINGS``; same tolerances), then the next scaling
+#: (each a different conditioning of the same problem). Measured on the published Case 2
+#: gains with C_x = I, C_e = 0 (decoupled): ``optimal_inaccurate`` at 200 iterations by
+#: default, ``optimal`` in 197 with equilibration off.
+T_RETRIES = 2
+RETRY_SETTINGS = {"equilibrate_enable": False}
+
+
+def _max_scaled(checks: dict) -> float:
+    return float(max(c["lmax_scaled"] for c in checks.values()))
+
+
+def _retry_plan(scalings: list) -> list:
+    """(scaling, settings, label) for the first solve and its ``T_RETRIES`` retries."""
+    plan = [(scalings[0], {}, ""), (scalings[0], RETRY_SETTINGS, ", retry: equilibration off")]
+    plan += [(sc, {}, f", retry: next scaling") for sc in scalings[1:]]
+    return plan[:1 + T_RETRIES]
+
+
+def _t_star(spec, variant, scalings, margin, radius, fixed_gains, attempts):
+    """Solve the feasp-like min-t problem, retrying (``_retry_plan``) while the status is not
+    ``optimal``. Returns (t*, status, scaling, t_recomputed): t* only from an ``optimal`` solve;
+    t_recomputed = the largest recomputed scaled eigenvalue at the returned point (also for
+    ``optimal_inaccurate``), else None."""
+    st = sc_used = None
+    t_rec = None
+    for sc, settings, label in _retry_plan(scalings):
+        bt = build(spec, variant, "min_t", sc, margin, radius, fixed_gains)
+        st = solve(bt, settings)
+        attempts.append(_attempt("t* (feasp-like min t)" + label, bt, st))
+        sc_used = sc
+        pt = (st.Z, st.Q, *_moments(st, fixed_gains)) if st.Z is not None else None
+        if pt is None and st.inaccurate is not None:
+            Zi, Qi, M1i, M2i = st.inaccurate
+            pt = (Zi, Qi, *(_moments_from(Zi, Qi, M1i, M2i, fixed_gains)))
+        t_rec = _max_scaled(recheck(spec, variant, sc, *pt)) if pt is not None else None
+        if st.status == cp.OPTIMAL:
+            break
+    return st.t, st.status, sc_used, t_rec
+
+
 def synthesize(spec: Spec, variant: Variant | str, objective: str = "feasibility", fixed_gains=None,
                margin: float = DELTA, radius: float = RADIUS, hints: tuple = ()) -> Outcome:
     """Solve one formulation reliably and say why if it cannot be certified.
 
+    0. If the LMI is infeasible by algebra (``structural_infeasibility``: ``as_printed``
+       with a conserved mode), no pilot can succeed and none is run: the verdict is the
+       structural reason plus t* (step 3). This skips only solves whose failure is proved.
     1. Pilot: the feasibility problem at the scalings ``hints`` (e.g. that of a
        certified solution of an easier variant) and then the uniform scales of
        ``SCALING_LADDER``, in order, until one returns ``optimal`` with a
@@ -642,7 +734,13 @@ def synthesize(spec: Spec, variant: Variant | str, objective: str = "feasibility
        point is used if *it* passes.
     3. t*: the feasp-like problem (``objective="min_t"``) at the final scaling
        (the first ladder step when no pilot succeeded), so every verdict,
-       infeasible included, carries a number.
+       infeasible included, carries a number. When the design solve of step 2
+       *is* that problem (objective ``min_t``, its point accepted), its optimum is
+       t* and it is not solved a second time (the same deterministic problem gave
+       the same numbers, measured). A t* solve ending other than ``optimal`` is
+       retried at the next scalings (``T_RETRIES``); its status and the margin
+       recomputed at its point (``t_recomputed``) are recorded, and such a point is
+       never a certificate.
     Deterministic: fixed ladder, fixed settings.
     """
     if isinstance(variant, str):
@@ -651,51 +749,128 @@ def synthesize(spec: Spec, variant: Variant | str, objective: str = "feasibility
     pilot = pilot_sc = None
     ladder = [(f"pilot at hint {k + 1}", h) for k, h in enumerate(hints)]
     ladder += [(f"pilot s_z={sz:g} s_q={sq:g}", Scaling.uniform(sz, sq, spec.n)) for sz, sq in SCALING_LADDER]
-    for label, sc in ladder:
-        b = build(spec, variant, "feasibility", sc, margin, radius, fixed_gains)
-        sol = solve(b)
-        attempts.append(_attempt(label, b, sol))
-        if sol.status == cp.OPTIMAL and all(np.linalg.eigvalsh(z).min() > 0 for z in sol.Z + sol.Q):
-            pilot, pilot_sc = sol, sc
-            break
+    structural = structural_infeasibility(spec, variant)
     best = None
-    if pilot is not None:
-        sc = Scaling.from_point(pilot.Z, pilot.Q)
-        b = build(spec, variant, objective, sc, margin, radius, fixed_gains)
-        sol = solve(b)
-        attempts.append(_attempt("design (rescaled from pilot)", b, sol))
-        for cand, csc in ((sol, sc), (pilot, pilot_sc)):
-            if cand.Z is None:
-                continue
-            M1, M2 = _moments(cand, fixed_gains)
-            ch = recheck(spec, variant, csc, cand.Z, cand.Q, M1, M2)
-            ok, why = certified(ch, margin)
-            if best is None or (ok and not best[3]):
-                best = (cand, csc, ch, ok, why)
-            if ok:
+    design_is_t = False
+    if structural is None:
+        for label, sc in ladder:
+            b = build(spec, variant, "feasibility", sc, margin, radius, fixed_gains)
+            sol = solve(b)
+            attempts.append(_attempt(label, b, sol))
+            if sol.status == cp.OPTIMAL and all(np.linalg.eigvalsh(z).min() > 0 for z in sol.Z + sol.Q):
+                pilot, pilot_sc = sol, sc
                 break
+        n_pilots = len(attempts)
+        if pilot is not None:
+            sc = Scaling.from_point(pilot.Z, pilot.Q)
+            b = build(spec, variant, objective, sc, margin, radius, fixed_gains)
+            sol = solve(b)
+            attempts.append(_attempt("design (rescaled from pilot)", b, sol))
+            for cand, csc in ((sol, sc), (pilot, pilot_sc)):
+                if cand.Z is None:
+                    continue
+                M1, M2 = _moments(cand, fixed_gains)
+                ch = recheck(spec, variant, csc, cand.Z, cand.Q, M1, M2)
+                ok, why = certified(ch, margin)
+                if best is None or (ok and not best[3]):
+                    best = (cand, csc, ch, ok, why)
+                if ok:
+                    break
+            design_is_t = (best is not None and best[0] is sol and objective == "min_t")
     t_sc = best[1] if best is not None else ladder[0][1]
-    bt = build(spec, variant, "min_t", t_sc, margin, radius, fixed_gains)
-    st = solve(bt)
-    attempts.append(_attempt("t* (feasp-like min t)", bt, st))
+    if design_is_t:
+        sol = best[0]
+        t_star, t_status, t_rec = sol.t, sol.status, _max_scaled(best[2])
+    else:
+        retry = [t_sc] + [s for _, s in ladder if s is not t_sc]
+        t_star, t_status, t_sc, t_rec = _t_star(spec, variant, retry, margin, radius, fixed_gains, attempts)
     if best is None:
-        last = attempts[len(ladder) - 1]["status"]
-        reason = (f"no certified point: every pilot solve failed (last status {last}); "
-                  f"feasp-like t* = {_fmt(st.t)} ({st.status})")
-        return Outcome(variant.name, objective, False, reason, None, None, t_sc, st.t, st.status, t_sc, attempts)
+        if structural is not None:
+            reason = (f"structurally infeasible: w^T [A + Delta A, B] = 0 (relative residual "
+                      f"{structural['residual']:.1e}, w = conserved sum of tie-line deviations), so "
+                      f"w^T Omega_11 w = 0 for every Z, M_1; no pilot run; feasp-like t* = {_fmt(t_star)} ({t_status})")
+        else:
+            last = attempts[n_pilots - 1]["status"]
+            reason = (f"no certified point: every pilot solve failed (last status {last}); "
+                      f"feasp-like t* = {_fmt(t_star)} ({t_status})")
+        return Outcome(variant.name, objective, False, reason, None, None, t_sc, t_star, t_status, t_sc, attempts,
+                       t_recomputed=t_rec, structural=structural)
     sol, sc, ch, ok, why = best
-    out = Outcome(variant.name, objective, ok, "" if ok else why, sol, ch, sc, st.t, st.status, t_sc, attempts)
+    out = Outcome(variant.name, objective, ok, "" if ok else why, sol, ch, sc, t_star, t_status, t_sc, attempts,
+                  t_recomputed=t_rec, structural=structural)
     M1, M2 = _moments(sol, fixed_gains)
     out.K, out.L1, out.cond_Z, out.cond_Q = gains(sol.Z, sol.Q, M1, M2)
+    return out
+
+
+def analyse_gains(spec: Spec, variant: Variant | str, fixed_gains: tuple, scaling: Scaling | None = None,
+                  margin: float = DELTA, radius: float = RADIUS, hints: tuple = ()) -> Outcome:
+    """Do given gains (K, L1) satisfy a formulation? Decision variables Z, Q only.
+
+    Cheap path first: the feasp-like min-t problem with M_1 = K Z, M_2 = Q L_1 at
+    ``scaling`` (e.g. that of the formulation's own certified design, whose Z, Q are
+    of the same magnitudes). A solve ending other than ``optimal`` is retried
+    (``_retry_plan``: equilibration off, then the first step of ``SCALING_LADDER``).
+    An ``optimal`` point is certified iff the numpy re-check passes (``certified``),
+    exactly the test any design point meets. The verdict of an ``optimal`` solve is
+    final when it certifies, when t* >= 0 (no point with margin inside the radius: the
+    same evidence every "not certified" design row carries), or when the LMI is
+    structurally infeasible. Anything else (t* in (-margin, 0) with a point that fails
+    the re-check, or no ``optimal`` solve at all) falls back to the full driver
+    ``synthesize(..., "feasibility", fixed_gains)`` with its pilot ladder, so no verdict
+    is weaker than that of the full driver; t* and its status then are the full
+    driver's, and ``t_recomputed`` the margin at the last returned point.
+    """
+    if isinstance(variant, str):
+        variant = VARIANTS[variant]
+    structural = structural_infeasibility(spec, variant)
+    sc = scaling or (hints[0] if hints else default_scaling(spec))
+    attempts = []
+    ladder = [Scaling.uniform(sz, sq, spec.n) for sz, sq in SCALING_LADDER]
+    st = None
+    t_rec = None
+    for sc, settings, label in _retry_plan([sc] + ladder):
+        bt = build(spec, variant, "min_t", sc, margin, radius, fixed_gains)
+        st = solve(bt, settings)
+        attempts.append(_attempt("analysis: feasp-like min t with the gains fixed" + label, bt, st))
+        if st.status == cp.OPTIMAL:
+            M1, M2 = _moments(st, fixed_gains)
+            ch = recheck(spec, variant, sc, st.Z, st.Q, M1, M2)
+            ok, why = certified(ch, margin)
+            if ok or st.t >= 0 or structural is not None:
+                reason = "" if ok else ("structurally infeasible (w^T Omega_11 w = 0)" if structural is not None
+                                        else f"feasp-like t* = {_fmt(st.t)} >= 0" if st.t >= 0 else why)
+                out = Outcome(variant.name, "min_t", ok, reason, st, ch, sc, st.t, st.status, sc, attempts,
+                              t_recomputed=_max_scaled(ch), structural=structural)
+                out.K, out.L1, out.cond_Z, out.cond_Q = gains(st.Z, st.Q, M1, M2)
+                return out
+            t_rec = _max_scaled(ch)
+            break
+        if st.inaccurate is not None:
+            Zi, Qi, M1i, M2i = st.inaccurate
+            t_rec = _max_scaled(recheck(spec, variant, sc, Zi, Qi, *_moments_from(Zi, Qi, M1i, M2i, fixed_gains)))
+    if structural is not None:
+        return Outcome(variant.name, "min_t", False, "structurally infeasible (w^T Omega_11 w = 0)", None, None, sc,
+                       None, st.status, sc, attempts, t_recomputed=t_rec, structural=structural)
+    out = synthesize(spec, variant, "feasibility", fixed_gains, margin, radius, hints=(sc,) + tuple(hints))
+    out.attempts = attempts + out.attempts
+    if out.t_recomputed is None:
+        out.t_recomputed = t_rec
     return out
 
 
 def _moments(sol: Solution, fixed_gains):
     if fixed_gains is None:
         return sol.M1, sol.M2
+    return _moments_from(sol.Z, sol.Q, sol.M1, sol.M2, fixed_gains)
+
+
+def _moments_from(Z, Q, M1, M2, fixed_gains):
+    if fixed_gains is None:
+        return M1, M2
     K, L1 = fixed_gains
-    return ([np.asarray(K[i]) @ sol.Z[i] for i in range(len(sol.Z))],
-            [sol.Q[i] @ np.asarray(L1[i]) for i in range(len(sol.Q))])
+    return ([np.asarray(K[i]) @ Z[i] for i in range(len(Z))],
+            [Q[i] @ np.asarray(L1[i]) for i in range(len(Q))])
 
 
 def _fmt(x):
