@@ -4,7 +4,8 @@ cold: a fresh cvxpy problem (expression building + canonicalisation + Clarabel);
 warm: the same compiled problem solved again (cvxpy caches the canonicalisation;
 Clarabel itself has no warm start). One row per case x variant x objective,
 at the case file's C_x, C_e and the default starting scaling, plus the full
-``lmi.synthesize`` driver (pilot + rescaled design + t*) as used by the stage.
+``lmi.synthesize`` driver (pilot + rescaled design + t*) as used by the stage, and
+the two stages ``synthesis.run`` and ``synthesis.run_sweep`` end to end.
 
     .venv/bin/python bench/bench_synthesis.py [paper_cases/case1.toml ...]
 """
@@ -49,6 +50,16 @@ def main(argv: list[str]) -> int:
     for p in paths:
         for r in bench_case(p):
             print(f"{r[0]:6s} {r[1]:28s} {r[2]:20s} {r[3]:8.3f} {r[4]:8.3f} {r[5]:8.3f} {str(r[6]):>6s}  {r[7]}")
+    print()
+    print(f"{'case':6s} {'stage':10s} {'wall s':>8s}")
+    import tempfile
+    for p in paths:
+        case = load_case(p)
+        with tempfile.TemporaryDirectory() as d:
+            for name, fn in (("run", synthesis.run), ("run_sweep", synthesis.run_sweep)):
+                t0 = time.perf_counter()
+                fn(case, Path(d))
+                print(f"{case.name:6s} {name:10s} {time.perf_counter() - t0:8.2f}")
     return 0
 
 

@@ -72,19 +72,107 @@ def test_gain_comparison_of_published_with_itself_is_zero(case1, plant):
     assert set(g.matrix) == {"K", "L1", "Phi", "L"}
 
 
-def test_case1_closest_formulation_has_the_published_sign_pattern(case1, plant):
-    """Interactions as uncertainty, C_x = C_e = I (the sweep's closest to the published K):
-    LMI points are not unique, so no entrywise agreement is claimed. What a different point of
-    the same problem should share with the paper's is the sign of every K entry and the order
-    of magnitude: measured median relative error 33 % per area; the bound 0.5 is that
-    measurement plus half again, a regression guard, not a reproduction claim."""
-    spec = lmi.make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
-    out = lmi.synthesize(spec, "interactions_as_uncertainty", "min_t")
-    assert out.certified
+@pytest.fixture(scope="module")
+def case1_designs(case1, plant):
+    d_int, c_int = synthesis.integrated(plant, case1)
+    d_sep, c_sep = synthesis.separated(plant, case1)
+    return d_int, c_int, d_sep, c_sep
+
+
+def test_case1_integrated_with_identity_outputs(case1, plant, case1_designs):
+    """The case file's design (interactions as uncertainty, C_x = C_e = I): certified, and on
+    Eq. (13) itself stable with ||G||_inf < gamma. LMI points are not unique, so no entrywise
+    agreement with the published K is claimed; what a different point of the same problem
+    should share with the paper's is the sign of every K entry and the order of magnitude:
+    measured median relative error 34 %, 37 %, 32 % per area; the bound 0.5 is that
+    measurement plus half again, a regression guard, not a reproduction claim. The
+    H-inf bound: measured 2.03 and the published gains' 1.99; 2.5 is a regression guard,
+    well below gamma = 7.5."""
+    assert synthesis.formulation(case1) == {"variant": "interactions_as_uncertainty", "Cx": "identity",
+                                           "Ce": "identity", "objective": "min_t"}
+    d_int, cert, _, _ = case1_designs
+    assert cert["certified"] and cert["status"] == "optimal" and cert["t_star"] < -lmi.DELTA
+    assert cert["pilot_hint"]["used"]
     pub = from_published(case1.published, plant)
-    for K, a in zip(out.K, pub.areas):
-        assert np.array_equal(np.sign(K), np.sign(a["K"]))
-        assert np.median(np.abs(K - a["K"]) / np.abs(a["K"])) < 0.5
+    for a, p in zip(d_int.areas, pub.areas):
+        assert np.array_equal(np.sign(a["K"]), np.sign(p["K"]))
+        assert np.median(np.abs(a["K"] - p["K"]) / np.abs(p["K"])) < 0.5
+    v = synthesis.verification(plant, case1, [d_int])
+    h = v[v.check == "hinf_identity"].value.item()
+    assert h < 2.5 and v[v.check == "composite_stable_without_conserved_mode"].passed.item()
+
+
+def test_case1_separated_gamma_is_the_smallest_certifiable(case1, plant, case1_designs):
+    """With C = I the separated controller of area 3 has no strictly feasible point at
+    gamma = 7.5; gamma_sep must be certified and the next value down (gamma_sep / (1 + tol),
+    or the case gamma when that is larger) must not be: a bisection that stopped early, or
+    a gamma_sep that was not re-checked, fails this."""
+    _, _, d_sep, cert = case1_designs
+    g = cert["gamma_search"]
+    assert g["failing_at_case_gamma"] == ["controller area 3"]
+    assert case1.gamma < g["gamma_sep"] <= case1.gamma * 2 ** synthesis.SEP_BRACKET_DOUBLINGS
+    assert g["gamma_design"] == pytest.approx(synthesis.SEP_SAFETY * g["gamma_sep"], rel=1e-12)
+    assert cert["parameters"]["gamma"] == g["gamma_design"]
+    keys = [(2, "controller")]
+    at = synthesis.separated_problems(plant, case1, g["gamma_sep"], "min_t", keys)
+    assert all(r["certified"] for r in at.values())
+    below = max(g["gamma_sep"] / (1 + g["tol"]), case1.gamma)
+    assert not any(r["certified"] for r in synthesis.separated_problems(plant, case1, below, "min_t", keys).values())
+    # the verification rows say the baseline used a larger gamma than the case's
+    rows = synthesis.gamma_rows(case1, cert)
+    assert list(rows.check) == ["gamma_sep", "gamma_used"]
+    assert not rows.passed.any() and (rows.limit == case1.gamma).all()
+    assert rows.value.iloc[0] == g["gamma_sep"]
+
+
+def test_case2_separated_is_designed_at_the_case_gamma(case2, case2_designs):
+    _, _, _, cert = case2_designs
+    g = cert["gamma_search"]
+    assert g["gamma_sep"] == g["gamma_design"] == case2.gamma and g["steps"] == []
+    assert synthesis.gamma_rows(case2, cert).passed.all()
+
+
+def test_separated_gamma_bracket_failure_is_one_line(case2, plant):
+    """Case 2 with C = I: the separated controllers are not certified at gamma = 1 or 2
+    (measured t* ~ 1e-4 > 0 at both), so a one-doubling bracket must end in a one-line error."""
+    c = dataclasses.replace(case2, synthesis=dict(case2.synthesis, Cx="identity", Ce="identity"))
+    with pytest.raises(SynthesisError) as err:
+        synthesis.separated_gamma(plant, c, doublings=1)
+    msg = str(err.value)
+    assert "\n" not in msg and "not certified even at gamma = 2" in msg
+
+
+def test_inaccurate_point_is_never_certified(case1, plant, monkeypatch):
+    """Every solve is made to end 'optimal_inaccurate' (point kept aside): the driver must not
+    certify, must leave t* empty, and must still report the status and a recomputed margin."""
+    real = lmi.solve
+
+    def inaccurate(built, settings=None):
+        sol = real(built, settings)
+        if sol.Z is None:
+            return sol
+        return dataclasses.replace(sol, status="optimal_inaccurate", t=None, Z=None, Q=None, M1=None, M2=None,
+                                   inaccurate=(sol.Z, sol.Q, sol.M1, sol.M2))
+
+    monkeypatch.setattr(lmi, "solve", inaccurate)
+    spec = synthesis.case_spec(plant, case1, Cx="frequency", Ce="frequency")
+    out = lmi.synthesize(spec, "decoupled", "min_t")
+    assert not out.certified and out.K is None
+    assert out.t_star is None and out.t_status == "optimal_inaccurate"
+    assert out.t_recomputed is not None and np.isfinite(out.t_recomputed)
+    assert sum(a["purpose"].startswith("t*") for a in out.attempts) == 1 + lmi.T_RETRIES
+
+
+def test_published_gains_analysis_retries_instead_of_nan(case2, plant):
+    """Published Case 2 gains, decoupled, C_x = I, C_e = 0: the first min-t solve ends
+    optimal_inaccurate (measured, 200 iterations); the retry with equilibration off must end
+    optimal, so the sweep records a number, with the status, and no certificate (t* > 0)."""
+    pub = from_published(case2.published, plant)
+    spec = synthesis.case_spec(plant, case2, Cx="identity", Ce="zero")
+    out = lmi.analyse_gains(spec, "decoupled", ([a["K"] for a in pub.areas], [a["L1"] for a in pub.areas]))
+    assert out.attempts[0]["status"] == "optimal_inaccurate"
+    assert out.t_status == "optimal" and out.t_star > 0 and not out.certified
+    assert out.t_recomputed == pytest.approx(out.t_star, abs=1e-6)
 
 
 def test_formulations_sweep_rows(case1, plant):
@@ -97,3 +185,31 @@ def test_formulations_sweep_rows(case1, plant):
     assert dc.certified and dc.t_star < 0
     for col in ("hinf_identity", "hinf_choice", "K_max_rel_area1", "L1_median_rel_area3", "area2_observer"):
         assert col in df.columns
+
+
+def test_run_writes_no_sweep(case2, case2_designs, tmp_path, monkeypatch):
+    """The stage's files (designs reused from the fixture: they are tested above)."""
+    d_int, c_int, d_sep, c_sep = case2_designs
+    monkeypatch.setattr(synthesis, "integrated", lambda plant, case: (d_int, dict(c_int)))
+    monkeypatch.setattr(synthesis, "separated", lambda plant, case: (d_sep, dict(c_sep)))
+    written = synthesis.run(case2, tmp_path)
+    assert sorted(p.name for p in written) == sorted(
+        ["certificate_integrated.json", "certificate_separated.json", "synthesis_gains.csv", "verification.csv",
+         "gain_comparison.csv", "synthesis_findings.md"])
+    assert not (tmp_path / "formulations.csv").exists()
+    v = pd.read_csv(tmp_path / "verification.csv")
+    assert set(v[v.design == "separated"].check) >= {"gamma_sep", "gamma_used"}
+
+
+def test_run_sweep_rows_and_the_case_file_row_is_the_design(case1, case1_designs, tmp_path):
+    sw = synthesis.run_sweep(case1, tmp_path, outputs=(("identity", "identity"),))
+    assert sorted(p.name for p in sw) == ["formulations.csv", "formulations_findings.md"]
+    df = pd.read_csv(tmp_path / "formulations.csv")
+    assert len(df) == 3 and df.t_star.notna().all() and (df.t_status == "optimal").all()
+    assert df.published_t_star.notna().all() and (df.published_t_status == "optimal").all()
+    # same procedure, same solves: the case file's row is the integrated design
+    row = df[df.in_case_file].iloc[0]
+    assert row.t_star == pytest.approx(case1_designs[1]["t_star"], rel=1e-9)
+    ap = df[df.variant == "as_printed"].iloc[0]
+    assert not ap.certified and ap.n_solves == 1 and "structurally infeasible" in ap.reason
+    assert "As printed" in (tmp_path / "formulations_findings.md").read_text()
