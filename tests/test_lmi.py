@@ -96,6 +96,6 @@ def test_case_file_rejects_cx_ce_row_mismatch(tmp_path):
     rows = "[" + ", ".join(["[" + ", ".join(["0.0"] * 15) + "]"] * 2) + "]"
     p = _case_with(tmp_path, f'objective = "min_t"\n').read_text()
     p2 = tmp_path / "case1.toml"
-    p2.write_text(p.replace('Cx = "frequency"', f"Cx = {rows}"))
+    p2.write_text(p.replace('Cx = "identity"', f"Cx = {rows}"))
     with pytest.raises(InputError, match="same number of rows"):
         load_case(p2)
