@@ -84,6 +84,7 @@ def _case_stages(case: Case, out: Path) -> list[Stage]:
     files = list(case.input_files)
     return [
         Stage(f"{case.name}/synthesize", "synthesis", _call("synthesis", "run", case, d), files),
+        Stage(f"{case.name}/sweep", "synthesis", _call("synthesis", "run_sweep", case, d), files),
         Stage(f"{case.name}/audit", "audit", _call("audit", "run_with_synthesis", case, d),
               files + [d / "synthesis_gains.csv"]),
         Stage(f"{case.name}/simulate", "simulate", _call("simulate", "run", case, d), files + [d / "gains.csv"]),
