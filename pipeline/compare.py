@@ -92,9 +92,11 @@ def compare_table(fresh: pd.DataFrame, ref: pd.DataFrame, name: str, tol: dict) 
         if _is_float(b) or _is_float(a):
             ct = tol.get("columns", {}).get(col, default)
             av, bv = a.to_numpy(dtype=float), b.to_numpy(dtype=float)
-            both_nan = np.isnan(av) & np.isnan(bv)
+            # equal (incl. the same infinity, e.g. an unstable loop's H-inf norm) or both missing
+            same = (av == bv) | (np.isnan(av) & np.isnan(bv))
             lim = ct["atol"] + ct["rtol"] * np.abs(bv)
-            bad = ~both_nan & ~(np.abs(av - bv) <= lim)
+            with np.errstate(invalid="ignore"):
+                bad = ~same & ~(np.isfinite(av) & np.isfinite(bv) & (np.abs(av - bv) <= lim))
             for i in np.flatnonzero(bad):
                 out.append(Mismatch(name, f"row {i + 2}", col, f"{av[i]:.10g}", f"{bv[i]:.10g}",
                                     f"{lim[i]:.3g}"))

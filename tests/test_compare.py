@@ -122,3 +122,14 @@ def test_digest_is_decoded_values(fresh):
     df = archive.read_topic(out / "short" / archive.ARCHIVE_NAME, "/published/area1")
     assert d["/published/area1"]["count"] == len(df)
     assert d["/published/area1"]["signals"]["df"]["min"] == df["df"].min()
+
+
+def test_table_rules_for_infinities_and_ignored_columns():
+    ref = pd.DataFrame({"k": ["a", "b"], "x": [float("inf"), 1.0], "time_s": [0.1, 0.2]})
+    tol = {"default": {"atol": 0.0, "rtol": 1e-6}, "ignore": ["time_s"]}
+    same = ref.assign(time_s=[9.0, 9.0])
+    assert compare.compare_table(same, ref, "t.csv", tol) == []
+    worse = ref.assign(x=[1e300, 1.0])
+    assert [m.quantity for m in compare.compare_table(worse, ref, "t.csv", tol)] == ["x"]
+    renamed = ref.assign(k=["a", "c"])
+    assert [m.reference for m in compare.compare_table(renamed, ref, "t.csv", tol)] == ["b"]
