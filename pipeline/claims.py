@@ -79,8 +79,14 @@ def _feasible_as_printed(case: str):
             return "no as_printed row", NOT_CHECKABLE
         best = rows.loc[rows["t_star"].idxmin()]
         feas = bool(rows["certified"].any())
-        return (f"as printed, best margin t* = {best['t_star']:.3e} over {len(rows)} C_x/C_e choices "
-                f"(certified: {feas}); w^T Omega_11 w = 0 for every Z, M1 (w = sum of dPtie_i)"), _verdict(feas)
+        v = t[case]["verification"]
+        ob = v[v["design"] == "lmi_as_printed"].set_index("check")["value"] if v is not None else {}
+        why = (f"; at random Z_i > 0, M_1i: max |w^T Omega_11 w| / (||Omega_11|| |w|^2) = "
+               f"{ob['max_rel_wT_Omega11_w']:.1e} (w = sum of dPtie_i)" if "max_rel_wT_Omega11_w" in ob else "")
+        if "min_wT_strip_right_w" in ob:
+            why += f", min w^T (Omega_11 - 2 b_1 Z) w = {ob['min_wT_strip_right_w']:.3g} > 0"
+        return (f"as printed, smallest feasp-like margin t* = {best['t_star']:.3e} over {len(rows)} C_x/C_e choices "
+                f"(t* < 0 needed; certified: {feas})" + why), _verdict(feas)
     return f
 
 

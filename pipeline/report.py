@@ -33,8 +33,11 @@ def _md_table(df: pd.DataFrame, floatfmt: str = "{:.4g}") -> str:
     return "\n".join(out) + "\n"
 
 
-def _read(path: Path) -> str:
-    return path.read_text() if path.exists() else ""
+def _read(path: Path, demote: int = 3) -> str:
+    """A markdown fragment with its headings pushed ``demote`` levels down, to nest in a section."""
+    if not path.exists():
+        return ""
+    return "\n".join("#" * demote + line if line.startswith("#") else line for line in path.read_text().splitlines())
 
 
 def _gains_side_by_side(gains: pd.DataFrame) -> pd.DataFrame:
@@ -112,8 +115,8 @@ def build_report(cases: list[Case], out: Path, claims: pd.DataFrame) -> str:
                   f"eps2 = {c.eps2:g}" + (f", control strip ({c.control_strip.a:g}, {c.control_strip.b:g}), "
                                           f"observer strip ({c.observer_strip.a:g}, {c.observer_strip.b:g})"
                                           if c.control_strip else "") + ".", ""]
-        lines += ["### Findings", "", _read(d / "findings.md").replace("# Findings", "#### Findings"),
-                  _read(d / "synthesis_findings.md"), ""]
+        lines += ["### Findings", "", _read(d / "findings.md"), "", _read(d / "synthesis_findings.md"), "",
+                  _read(d / "formulations_findings.md"), ""]
         lines += ["### Controller gains K_i, published vs reproduced", "", _md_table(_gains_side_by_side(t["gains"])),
                   ""]
         if t["gain_comparison"] is not None:

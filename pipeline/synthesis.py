@@ -368,7 +368,31 @@ def verification(plant: Plant, case: Case, designs: list[Design]) -> pd.DataFram
                 lo = float(vals.real.min())
                 rows.append((d.name, f"{name}_max_re", hi, strip.b, bool(hi < strip.b)))
                 rows.append((d.name, f"{name}_min_re", lo, strip.a, bool(lo > strip.a)))
+    rows += obstruction_rows(plant, case)
     return pd.DataFrame(rows, columns=VERIFICATION_COLUMNS)
+
+
+#: |w^T Omega_11 w| relative to ||Omega_11|| ||w||^2 below this is zero up to round-off.
+OBSTRUCTION_ZERO = 1e-12
+
+
+def obstruction_rows(plant: Plant, case: Case) -> list[tuple]:
+    """The structural reason Theorem 2/3 as printed cannot hold, as measured rows.
+
+    ``lmi_as_printed`` is not a design: its rows record, at random Z_i > 0 and
+    M_1i, the largest relative |w^T Omega_11 w| (passed = it is zero, i.e. the
+    obstruction is confirmed, so Omega < 0 is impossible) and, for Theorem 3,
+    the smallest w^T (Omega_11 - 2 b_1 Z) w (passed = it is > 0, so the right
+    strip LMI (22) is impossible too).
+    """
+    spec = case_spec(plant, case)
+    ob = lmi.structural_obstruction(spec, lmi.VARIANTS["as_printed"], plant)
+    rows = [("lmi_as_printed", "max_rel_wT_Omega11_w", ob["max_rel_wT_Omega11_w"], OBSTRUCTION_ZERO,
+             bool(ob["max_rel_wT_Omega11_w"] <= OBSTRUCTION_ZERO))]
+    if ob["min_wT_strip_right_w"] is not None:
+        rows.append(("lmi_as_printed", "min_wT_strip_right_w", ob["min_wT_strip_right_w"], 0.0,
+                     bool(ob["min_wT_strip_right_w"] > 0)))
+    return rows
 
 
 def strip_summary(plant: Plant, case: Case, design: Design) -> dict:

@@ -213,3 +213,15 @@ def test_run_sweep_rows_and_the_case_file_row_is_the_design(case1, case1_designs
     ap = df[df.variant == "as_printed"].iloc[0]
     assert not ap.certified and ap.n_solves == 1 and "structurally infeasible" in ap.reason
     assert "As printed" in (tmp_path / "formulations_findings.md").read_text()
+
+
+def test_obstruction_rows_confirm_the_printed_lmis_cannot_hold(case1, case2, plant):
+    from pipeline.synthesis import OBSTRUCTION_ZERO, case_spec, obstruction_rows
+    r1 = obstruction_rows(plant, case1)
+    assert [(d, c, ok) for d, c, _, _, ok in r1] == [("lmi_as_printed", "max_rel_wT_Omega11_w", True)]
+    r2 = {c: (v, ok) for _, c, v, _, ok in obstruction_rows(plant, case2)}
+    assert r2["max_rel_wT_Omega11_w"][1]
+    assert r2["min_wT_strip_right_w"][0] > 0 and r2["min_wT_strip_right_w"][1]
+    # the same measurement on the variant without Delta A Z in Omega_11 is far from zero: the check can fail
+    ob = lmi.structural_obstruction(case_spec(plant, case1), lmi.VARIANTS["interactions_as_uncertainty"], plant)
+    assert ob["max_rel_wT_Omega11_w"] > 1e3 * OBSTRUCTION_ZERO
