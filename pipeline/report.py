@@ -20,7 +20,7 @@ def _md_table(df: pd.DataFrame, floatfmt: str = "{:.4g}") -> str:
     if df is None or df.empty:
         return "_(none)_\n"
     cols = list(df.columns)
-    out = ["| " + " | ".join(map(str, cols)) + " |", "|" + "---|" * len(cols)]
+    out = ["| " + " | ".join(str(c).replace("|", "\\|") for c in cols) + " |", "|" + "---|" * len(cols)]
     for _, r in df.iterrows():
         cells = []
         for c in cols:
@@ -64,6 +64,22 @@ def _eig_summary(eig: pd.DataFrame) -> pd.DataFrame:
 def _metrics_summary(m: pd.DataFrame) -> pd.DataFrame:
     s = m[m["signal"] == "df"]
     return s[["design", "area", "step", "step_time", "peak", "t_peak", "settling_time", "zero_crossings", "itae"]]
+
+
+def _against_published(m: pd.DataFrame) -> pd.DataFrame:
+    """Each design's df metrics over the published gains' response, per area and step."""
+    s = m[m["signal"] == "df"].set_index(["area", "step"])
+    pub = s[s["design"] == "published"]
+    rows = []
+    for d in [x for x in dict.fromkeys(s["design"]) if x != "published"]:
+        o = s[s["design"] == d]
+        pk = (o["peak"] / pub["peak"]).dropna()
+        st = (o["settling_time"] / pub["settling_time"]).dropna()
+        rows.append({"design": d, "peak |df| ratio, median": pk.median(), "min": pk.min(), "max": pk.max(),
+                     "settling ratio, median": st.median() if len(st) else np.nan,
+                     "settled (design / published)": f"{int(o['settled'].sum())}/{int(pub['settled'].sum())} "
+                                                     f"of {len(o)}"})
+    return pd.DataFrame(rows)
 
 
 def _status_lines(claims: pd.DataFrame, cases: list[str]) -> list[str]:
@@ -132,7 +148,10 @@ def build_report(cases: list[Case], out: Path, claims: pd.DataFrame) -> str:
         if t["formulations"] is not None:
             lines += ["### Formulation sweep", "", _md_table(t["formulations"]), ""]
         if t["metrics"] is not None:
-            lines += ["### Frequency-deviation metrics per load step", "", _md_table(_metrics_summary(t["metrics"])),
+            lines += ["### Our designs' responses against the published gains' response", "",
+                      "Ratios of df metrics (our design / published gains), over areas and load steps; "
+                      "1 means the same response.", "", _md_table(_against_published(t["metrics"]), "{:.3g}"), "",
+                      "### Frequency-deviation metrics per load step", "", _md_table(_metrics_summary(t["metrics"])),
                       ""]
         figs = sorted((d / "figures").glob("*.png"))
         if figs:
