@@ -48,6 +48,13 @@ def _gains_side_by_side(gains: pd.DataFrame) -> pd.DataFrame:
     return wide.drop(columns="entry")
 
 
+def _gain_norms(gains: pd.DataFrame) -> pd.DataFrame:
+    """||K_i||_2 and ||L_i||_2 per design and area (Frobenius of the 1x5 / 5x3 blocks)."""
+    g = gains[gains["matrix"].isin(["K", "L"])]
+    n = g.groupby(["design", "area", "matrix"], sort=False)["value"].apply(lambda v: float(np.sqrt((v ** 2).sum())))
+    return n.unstack("matrix").reset_index().rename(columns={"K": "||K_i||", "L": "||L_i||"})
+
+
 def _eig_summary(eig: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for (d, scope, system), g in eig.groupby(["design", "scope", "system"], sort=False):
@@ -134,7 +141,8 @@ def build_report(cases: list[Case], out: Path, claims: pd.DataFrame) -> str:
         lines += ["### Findings", "", _read(d / "findings.md"), "", _read(d / "synthesis_findings.md"), "",
                   _read(d / "formulations_findings.md"), ""]
         lines += ["### Controller gains K_i, published vs reproduced", "", _md_table(_gains_side_by_side(t["gains"])),
-                  ""]
+                  "", "Size of the gains (a large K buys speed with control effort; the metrics below do not "
+                  "charge for it):", "", _md_table(_gain_norms(t["gains"]), "{:.4g}"), ""]
         if t["gain_comparison"] is not None:
             g = t["gain_comparison"]
             summ = g.groupby([col for col in ("design", "matrix") if col in g.columns])["rel_diff"].agg(

@@ -11,9 +11,11 @@ next run redoes only what is missing or stale.
 from __future__ import annotations
 
 import ast
+import contextlib
 import hashlib
 import json
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -135,6 +137,25 @@ def _fresh(record: dict | None, key: str, out: Path) -> bool:
     return True
 
 
+@contextlib.contextmanager
+def _heartbeat(name: str, log, every: float = 5.0):
+    """A long stage shows progress: one 'still running' line every ``every`` seconds."""
+    stop = threading.Event()
+    t0 = time.perf_counter()
+
+    def beat():
+        while not stop.wait(every):
+            log(f"{name:<22} running  {time.perf_counter() - t0:6.1f} s ...")
+
+    th = threading.Thread(target=beat, daemon=True)
+    th.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        th.join()
+
+
 def run_stages(stages: list[Stage], out: Path, manifest: dict, force: bool, log=print) -> None:
     mpath = out / "manifest.json"
     prov = None
@@ -145,7 +166,8 @@ def run_stages(stages: list[Stage], out: Path, manifest: dict, force: bool, log=
         if not force and _fresh(rec, key, out):
             log(f"{st.name:<22} skipped  {time.perf_counter() - t0:6.2f} s")
             continue
-        written = st.func()
+        with _heartbeat(st.name, log):
+            written = st.func()
         outputs = {}
         for p in written:
             rel = str(Path(p).resolve().relative_to(out.resolve()))
