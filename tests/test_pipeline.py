@@ -37,7 +37,7 @@ def test_every_artifact_is_written(run):
         assert len(figs) == 6
     assert (out / "report.md").exists() and (out / "claims.csv").exists()
     stage_lines = [line for line in log[:-1] if "running" not in line]      # heartbeats of long stages
-    assert len(stage_lines) == 15 and all(" ran " in line for line in stage_lines)
+    assert len(stage_lines) == 2 * 6 + 1 and all(" ran " in line for line in stage_lines)
 
 
 def test_manifest_lists_every_artifact_with_hash_and_stage(run):
