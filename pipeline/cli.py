@@ -55,12 +55,14 @@ def _reference(args) -> int:
 
 
 def _bench(args) -> int:
-    import runpy
+    import subprocess
 
+    rc = 0
     for script in sorted((ROOT / "bench").glob("bench_*.py")):
         print(f"== {script.name}", flush=True)
-        runpy.run_path(str(script), run_name="__main__")
-    return 0
+        # each benchmark is its own process: its own argv, and no warm imports from the one before
+        rc |= subprocess.run([sys.executable, str(script)], cwd=ROOT).returncode
+    return rc
 
 
 def main(argv: list[str] | None = None) -> int:
