@@ -7,7 +7,6 @@ problem; nothing downstream re-checks the input.
 """
 from __future__ import annotations
 
-import hashlib
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -146,10 +145,6 @@ def _string(path, value, fld: str) -> str:
     if not isinstance(value, str) or not value:
         raise InputError(path, fld, f"must be a non-empty string, got {value!r}")
     return value
-
-
-def file_sha256(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 # --------------------------------------------------------------------------- system

@@ -14,7 +14,7 @@ from scipy.linalg import block_diag
 
 from .cases import PrintedGains
 from .model import Plant
-from .observer import L1_from_Phi, decoupling_H, observer_from_L1
+from .observer import L1_from_Phi, observer_from_L1
 
 #: Matrices stored per area, in the order written to gains.csv.
 MATRICES = ("K", "L1", "L", "Phi", "G", "H")
@@ -78,7 +78,3 @@ def from_frame(frame: pd.DataFrame, name: str) -> Design:
         areas.append(mats)
     return Design(name, tuple(areas))
 
-
-def check_H(plant: Plant) -> list[np.ndarray]:
-    """H_i from Eq. (9) for every area (the only H the theory allows)."""
-    return [decoupling_H(plant.Ci[i], plant.Fi[i]) for i in range(plant.n_areas)]

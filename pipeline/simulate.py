@@ -299,10 +299,6 @@ def ivp_trajectory(plant: Plant, design: Design, case: Case, **kw) -> Trajectory
     return outputs(plant, design, f"{design.name}:ivp", t, s, load_schedule(case.disturbances, plant.n_areas))
 
 
-def simulate_all(plant: Plant, designs: list[Design], case: Case) -> list[Trajectory]:
-    return [simulate(plant, d, case) for d in designs]
-
-
 #: Order in which designs are simulated, archived and drawn; others follow sorted.
 DESIGN_ORDER = ("published", "integrated", "separated")
 
