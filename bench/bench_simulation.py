@@ -58,7 +58,7 @@ def bench_case(path: Path, methods=METHODS, repeat: int = REPEAT, target: float 
 
     def exact_samples():
         # Same work as simulate_ivp does: build the loop, return the (x, z) samples on the grid.
-        M, Bd, _, _ = implemented(plant, design)
+        M, Bd, _ = implemented(plant, design)
         return simulate.exact_response(M, Bd, case.dt, len(t) - 1, sched)
 
     t_exact, s_exact = _best(exact_samples, repeat)

@@ -57,9 +57,8 @@ def implemented(plant: Plant, design: Design):
 
     x' = (A + dA) x + B u + F d,  z' = Phi z + G u + L C x,
     xhat = z + H C x,  u = -K xhat.
-    Returns (A_xz, B_xz) and the maps xhat = Mx x + Mz z, u = -K xhat.
+    Returns (A_xz, B_xz, HC): the loop matrices and the map xhat = HC x + z.
     """
-    n = plant.A.shape[0]
     K, H, Phi, G, L = (design.blk(m) for m in ("K", "H", "Phi", "G", "L"))
     C = plant.C
     HC = H @ C
@@ -71,4 +70,4 @@ def implemented(plant: Plant, design: Design):
     Azz = Phi + G @ Uz
     A_xz = np.block([[Axx, Axz], [Azx, Azz]])
     B_xz = np.vstack([plant.F, np.zeros_like(plant.F)])
-    return A_xz, B_xz, HC, np.eye(n)
+    return A_xz, B_xz, HC

@@ -36,11 +36,14 @@ def in_strip(values: np.ndarray, strip: Strip) -> np.ndarray:
     return (values.real > strip.a) & (values.real < strip.b)
 
 
-def conserved_mask(M: np.ndarray, W: np.ndarray | None, tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+def conserved_mask(M: np.ndarray, W: np.ndarray | None, tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues of M and which of them belong to the left invariant space span(W).
 
-    An eigenvalue is flagged when it is ~0 (|lambda| <= tol * ||M||) and its
-    left eigenvector lies in span(W) (W^T M = 0 is then verified too).
+    An eigenvalue is flagged when W^T M = 0 holds (||W^T M|| <= tol ||M||), the
+    eigenvalue is ~0 (|lambda| <= tol ||M||) and its left eigenvector lies in
+    span(W). ||M|| ~ 1e4 for Case 2's gains, so the bound is ~1e-2 in absolute
+    terms, while the mode itself comes out at ~1e-15 and every other
+    eigenvalue is at least 0.03 away from 0 with a left eigenvector not in span(W).
     """
     vals, left = sla.eig(M, left=True, right=False)
     order = np.lexsort((vals.imag, vals.real))
@@ -48,10 +51,10 @@ def conserved_mask(M: np.ndarray, W: np.ndarray | None, tol: float = 1e-9) -> tu
     flag = np.zeros(vals.shape, dtype=bool)
     if W is not None and W.size:
         scale = max(np.linalg.norm(M, 2), 1.0)
-        if np.linalg.norm(W.T @ M) <= tol * scale * 1e3:
+        if np.linalg.norm(W.T @ M) <= tol * scale:
             proj = W @ (W.T @ left)
             align = np.linalg.norm(proj, axis=0) / np.linalg.norm(left, axis=0)
-            flag = (np.abs(vals) <= tol * scale * 1e3) & (align > 1 - 1e-6)
+            flag = (np.abs(vals) <= tol * scale) & (align > 1 - 1e-6)
     return vals, flag
 
 

@@ -225,7 +225,7 @@ def outputs(plant: Plant, design: Design, design_name: str, t: np.ndarray, s: np
 
 def simulate(plant: Plant, design: Design, case: Case) -> Trajectory:
     """Exact response of one design to the case's load steps from zero initial state."""
-    M, Bd, _, _ = implemented(plant, design)
+    M, Bd, _ = implemented(plant, design)
     schedule = load_schedule(case.disturbances, plant.n_areas)
     t = grid(case)
     s = exact_response(M, Bd, case.dt, len(t) - 1, schedule)
@@ -248,7 +248,7 @@ def simulate_ivp(plant: Plant, design: Design, case: Case, method: str = "RK45",
     """
     from scipy.integrate import solve_ivp
 
-    M, Bd, _, _ = implemented(plant, design)
+    M, Bd, _ = implemented(plant, design)
     schedule = load_schedule(case.disturbances, plant.n_areas)
     t = grid(case)
     if t_end is not None:

@@ -122,7 +122,7 @@ def test_schedule_accumulates_increments():
 def test_implemented_loop_matches_equations(tmp_path):
     """closedloop.implemented: the (x, z) derivative equals Eq. (1)-(3), (10) written out."""
     case, plant, design = _setup("case1", tmp_path)
-    M, Bd, HC, _ = implemented(plant, design)
+    M, Bd, HC = implemented(plant, design)
     rng = np.random.default_rng(0)
     n = plant.A.shape[0]
     x, z, d = rng.normal(size=n), rng.normal(size=n), rng.normal(size=3)
