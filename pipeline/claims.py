@@ -166,15 +166,25 @@ def _strips(design: str):
     return f
 
 
+def _against_separated(t: dict, case: str, design: str) -> pd.DataFrame | None:
+    """metrics.csv rows of ``design`` and ``separated``, or None when either is missing."""
+    m = t[case]["metrics"]
+    if m is None or not {design, "separated"} <= set(m["design"]):
+        return None
+    return m
+
+
 def _metric_compare(case: str, design: str, signals=("df", "dPtie")):
     def f(t):
-        m = t[case]["metrics"]
-        if m is None or not {design, "separated"} <= set(m["design"]):
+        m = _against_separated(t, case, design)
+        if m is None:
             return f"needs {design} and separated metrics", NOT_CHECKABLE
         parts, ok = [], True
         for sig in signals:
             s = m[m["signal"] == sig]
-            a, b = s[s["design"] == design], s[s["design"] == "separated"]
+            # pair the two designs' rows by area and load step, not by row order
+            a = s[s["design"] == design].set_index(["area", "step"])
+            b = s[s["design"] == "separated"].set_index(["area", "step"]).reindex(a.index)
             ts_a = a["settling_time"].fillna(np.inf).to_numpy()
             ts_b = b["settling_time"].fillna(np.inf).to_numpy()
             faster = int(np.sum(ts_a <= ts_b))
@@ -191,8 +201,8 @@ def _metric_compare(case: str, design: str, signals=("df", "dPtie")):
 
 def _better_itae(case: str, design: str):
     def f(t):
-        m = t[case]["metrics"]
-        if m is None or not {design, "separated"} <= set(m["design"]):
+        m = _against_separated(t, case, design)
+        if m is None:
             return f"needs {design} and separated metrics", NOT_CHECKABLE
         parts, ok = [], True
         for sig in ("df", "dPtie", "ACE"):

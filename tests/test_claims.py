@@ -47,10 +47,13 @@ def test_almost_real_uses_the_stated_damping_threshold():
 
 
 def test_metric_comparison_needs_every_area_and_step():
-    def m(design, settle, peak, zc):
-        return dict(design=design, signal="df", settling_time=settle, peak=peak, zero_crossings=zc, itae=1.0)
-    t = {"case1": {"metrics": pd.DataFrame([m("integrated", 5.0, 1e-3, 0), m("separated", 9.0, 2e-3, 3),
-                                            m("integrated", 5.0, 1e-3, 0), m("separated", float("nan"), 2e-3, 3)])}}
+    def m(design, step, settle, peak, zc):
+        return dict(design=design, area=1, step=step, signal="df", settling_time=settle, peak=peak,
+                    zero_crossings=zc, itae=1.0)
+    # rows deliberately out of step order: the check pairs them by (area, step)
+    t = {"case1": {"metrics": pd.DataFrame([m("integrated", 1, 5.0, 1e-3, 0), m("separated", 2, 9.0, 2e-3, 3),
+                                            m("integrated", 2, 5.0, 1e-3, 0),
+                                            m("separated", 1, float("nan"), 2e-3, 3)])}}
     assert claims._metric_compare("case1", "integrated", signals=("df",))(t)[1] == claims.REPRODUCED
     t["case1"]["metrics"].loc[2, "peak"] = 3e-3
     measured, verdict = claims._metric_compare("case1", "integrated", signals=("df",))(t)

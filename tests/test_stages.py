@@ -11,6 +11,15 @@ def _manifest():
     return {"version": 1, "stages": {}}
 
 
+def _ran_once(tmp_path, calls):
+    """The two-stage pipeline on input "x", run once: (out, stages, manifest)."""
+    (tmp_path / "in.txt").write_text("x")
+    out, stages = _pipeline(tmp_path, calls)
+    m = _manifest()
+    run_stages(stages, out, m, False, log=lambda s: None)
+    return out, stages, m
+
+
 def _pipeline(tmp_path, calls, crash_in=None):
     src = tmp_path / "in.txt"
     out = tmp_path / "out"
@@ -52,11 +61,8 @@ def test_second_run_skips_and_change_reruns_only_dependents(tmp_path):
 
 
 def test_unchanged_upstream_output_does_not_rerun_downstream(tmp_path):
-    (tmp_path / "in.txt").write_text("x")
     calls = []
-    out, stages = _pipeline(tmp_path, calls)
-    m = _manifest()
-    run_stages(stages, out, m, False, log=lambda s: None)
+    out, stages, m = _ran_once(tmp_path, calls)
     (tmp_path / "in.txt").write_text("X")         # a.txt becomes "X" again: same bytes
     run_stages(stages, out, m, False, log=lambda s: None)
     assert calls == ["a", "b", "a"]
@@ -79,11 +85,8 @@ def test_crash_mid_stage_leaves_a_consistent_manifest_and_rerun_completes(tmp_pa
 
 
 def test_tampered_output_is_regenerated(tmp_path):
-    (tmp_path / "in.txt").write_text("x")
     calls = []
-    out, stages = _pipeline(tmp_path, calls)
-    m = _manifest()
-    run_stages(stages, out, m, False, log=lambda s: None)
+    out, stages, m = _ran_once(tmp_path, calls)
     (out / "b.txt").write_text("edited by hand")
     run_stages(stages, out, m, False, log=lambda s: None)
     assert calls == ["a", "b", "b"]

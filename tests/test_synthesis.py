@@ -10,11 +10,14 @@ from pipeline.design import from_published
 from pipeline.errors import SynthesisError
 
 
+def _both_designs(plant, case):
+    """(integrated design, its certificate, separated design, its certificate)."""
+    return (*synthesis.integrated(plant, case), *synthesis.separated(plant, case))
+
+
 @pytest.fixture(scope="module")
 def case2_designs(case2, plant):
-    d_int, c_int = synthesis.integrated(plant, case2)
-    d_sep, c_sep = synthesis.separated(plant, case2)
-    return d_int, c_int, d_sep, c_sep
+    return _both_designs(plant, case2)
 
 
 def test_case2_integrated_is_certified_and_in_its_strips(case2, plant, case2_designs):
@@ -74,9 +77,7 @@ def test_gain_comparison_of_published_with_itself_is_zero(case1, plant):
 
 @pytest.fixture(scope="module")
 def case1_designs(case1, plant):
-    d_int, c_int = synthesis.integrated(plant, case1)
-    d_sep, c_sep = synthesis.separated(plant, case1)
-    return d_int, c_int, d_sep, c_sep
+    return _both_designs(plant, case1)
 
 
 def test_case1_integrated_with_identity_outputs(case1, plant, case1_designs):
