@@ -57,14 +57,20 @@ t (``objective="min_t"``) is in the scaled coordinates, and both are recorded.
 """
 from __future__ import annotations
 
+import hashlib
 import time
 import warnings
+from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import partial
 
 import cvxpy as cp
 import numpy as np
+import scipy.sparse as sp
 from scipy.linalg import block_diag
 
+from . import sdp
 from .errors import SynthesisError
 from .model import I_DF, N_STATES, Plant, conserved_tie_mode
 from .observer import decoupling_H, psi
@@ -205,11 +211,13 @@ def _sym_bmat(upper: dict, sizes: list[int], bmat):
     return bmat(rows)
 
 
-def lmis(spec: Spec, variant: Variant, Z, Q, M1, M2, bmat=np.block) -> dict:
+def lmis(spec: Spec, variant: Variant, Z, Q, M1, M2, bmat=np.block, g2=None) -> dict:
     """Every LMI of the problem as {name: matrix that must be < 0}.
 
-    Z, Q, M1, M2 are lists of per-area blocks (numpy arrays or cvxpy
-    expressions); ``bmat`` assembles blocks (``np.block`` or ``cp.bmat``).
+    Z, Q, M1, M2 are lists of per-area blocks (numpy arrays, cvxpy
+    expressions or ``sdp.Affine``); ``bmat`` assembles blocks (``np.block``,
+    ``cp.bmat`` or ``sdp.bmat``). ``g2`` replaces gamma^2 in Omega_33 (a
+    decision variable of the ``min_gamma`` objective); None: spec.gamma^2.
     The same code builds the solver's constraints and the numpy re-check, so
     the certificate tests the solver's arithmetic, not a second transcription.
     Names: ``Omega`` (Eq. (15)/(21)); ``strip_control_right_i`` / ``_left_i``
@@ -234,7 +242,7 @@ def lmis(spec: Spec, variant: Variant, Z, Q, M1, M2, bmat=np.block) -> dict:
     up = {(0, 0): O11, (0, 2): block_diag(*spec.Fi), (0, 3): Zb @ spec.Cx.T,
           (0, 6): _blkdiag([spec.Bi[i] @ M1[i] for i in range(N)], bmat),
           (1, 1): O22, (1, 3): spec.Ce.T, (1, 7): I,
-          (2, 2): -spec.gamma ** 2 * np.eye(q), (3, 3): -np.eye(r),
+          (2, 2): -(spec.gamma ** 2 if g2 is None else g2) * np.eye(q), (3, 3): -np.eye(r),
           (6, 6): -Zb / spec.eps2, (7, 7): -spec.eps2 * Zb}
     sizes = [n, n, q, r, n, n, n, n]
     if variant.interaction_bound:
@@ -385,6 +393,174 @@ def default_scaling(spec: Spec) -> Scaling:
     return Scaling.uniform(*SCALING_LADDER[0], spec.n)
 
 
+# --------------------------------------------------------------------------- objectives
+
+
+@dataclass(frozen=True)
+class Objective:
+    """What a solve minimises and how the main LMIs are imposed (the extension point).
+
+    * ``name``: recorded in every attempt, outcome and certificate.
+    * ``main``: ``"margin"``: S L S <= -margin I for every LMI of ``lmis``;
+      ``"t"``: S L S <= t I with t a decision variable (s["t"] in ``cost``);
+      ``"t_original"``: L <= t I in the paper's coordinates (S L S <= t S^2).
+    * ``scalars``: names of extra scalar decision variables (unscaled).
+    * ``extra(spec, Z, Q, M1, M2, s, bmat) -> {name: X}``: extra matrix inequalities
+      X <= 0 (semidefinite, no margin), written with the arithmetic of ``lmis`` (it is
+      called with numpy arrays, cvxpy expressions and ``sdp.Affine``); Z, Q, M1, M2 the
+      unscaled per-area blocks (M1 = K Z, M2 = Q L1 when the gains are fixed), s the
+      dict of scalars.
+    * ``congruence(spec, scaling, name) -> vector | None``: diagonal of S for the extra
+      LMI ``name`` (imposed as S X S <= 0; congruence keeps its sign); None: S = I.
+    * ``cost(Z, Q, M1, M2, s) -> affine scalar`` to minimise (None: 0); with
+      ``cost_scaled`` it receives the scaled blocks (Zh, Qh, M1h, M2h) instead,
+      the coordinates of the radius bound.
+    * ``radius``: impose ||(Zh, Qh, M1h, M2h)||_2 <= radius (feasp's options(3)).
+    * ``gamma2``: the scalar of ``scalars`` that replaces gamma^2 in Omega_33, or None.
+    * ``params``: hashable (key, value) pairs, recorded.
+    """
+
+    name: str
+    main: str = "margin"
+    scalars: tuple = ()
+    extra: Callable | None = None
+    congruence: Callable | None = None
+    cost: Callable | None = None
+    cost_scaled: bool = False
+    radius: bool = False
+    gamma2: str | None = None
+    params: tuple = ()
+    doc: str = ""
+
+    def __post_init__(self):
+        if self.main not in ("margin", "t", "t_original"):
+            raise ValueError(f"objective {self.name!r}: main must be margin, t or t_original, not {self.main!r}")
+        if self.gamma2 is not None and self.gamma2 not in self.scalars:
+            raise ValueError(f"objective {self.name!r}: gamma2 {self.gamma2!r} is not one of its scalars")
+        if "t" in self.scalars:
+            raise ValueError(f"objective {self.name!r}: the scalar name 't' is reserved")
+
+    @staticmethod
+    def linear(C, name: str = "linear", coordinates: str = "scaled") -> "Objective":
+        """Minimise <C, (Zh, Qh, M1h, M2h)> = sum of trace(C_X^T X) at the fixed margin, within the radius.
+
+        C = (CZ, CQ, CM1, CM2), lists of per-area arrays shaped like Z_i, Q_i, M_1i, M_2i
+        (CM1, CM2 may be omitted or None: zero; they must be with fixed gains). With
+        ``coordinates="scaled"`` (default) the functional acts on the scaled blocks, where
+        every entry is O(1) at a solution and the radius bound lives (random directions then
+        explore the set evenly); ``"original"`` on Z, Q, M1, M2 themselves.
+        """
+        if coordinates not in ("scaled", "original"):
+            raise ValueError(f"coordinates must be scaled or original, not {coordinates!r}")
+        C = tuple(None if c is None else tuple(np.asarray(x, dtype=float) for x in c) for c in C)
+        C = C + (None,) * (4 - len(C))
+        digest = hashlib.sha256(b"".join(x.tobytes() for c in C if c is not None for x in c)).hexdigest()[:12]
+        return Objective(name, cost=partial(_linear_cost, C), cost_scaled=coordinates == "scaled", radius=True,
+                         params=(("C_sha256", digest), ("coordinates", coordinates)),
+                         doc=f"min <C, (Z, Q, M1, M2)> ({coordinates} coordinates) at the fixed margin, within the radius")
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "main": self.main, "scalars": list(self.scalars), "radius": self.radius,
+                "gamma2": self.gamma2, "params": dict(self.params), "doc": self.doc}
+
+
+def _inner(C, X):
+    """<C, X> = sum_ij C_ij X_ij as a 1 x 1 expression, with ``@`` only (works for every backend)."""
+    I = np.eye(C.shape[1])
+    return sum(C[:, j:j + 1].T @ X @ I[:, j:j + 1] for j in range(C.shape[1]))
+
+
+def _linear_cost(C, Z, Q, M1, M2, s):
+    terms = []
+    for Cs, Xs in zip(C, (Z, Q, M1, M2)):
+        if Cs is None:
+            continue
+        if Xs is None:
+            raise ValueError("a linear objective on M1/M2 needs them as decision variables (no fixed gains)")
+        terms += [_inner(c, x) for c, x in zip(Cs, Xs) if np.any(c)]
+    return sum(terms) if terms else 0.0
+
+
+def _cost_t(Z, Q, M1, M2, s):
+    return s["t"]
+
+
+def _cost_gamma2(Z, Q, M1, M2, s):
+    return s["gamma2"]
+
+
+def _cost_gain(Z, Q, M1, M2, s):
+    return s["rho_K"] + s["rho_L"]
+
+
+def _gain_extra(spec, Z, Q, M1, M2, s, bmat, kappa: float):
+    """Per area: [[rho_K I, M1_i], [M1_i^T, Z_i]] >= 0, [[rho_L I, M2_i^T], [M2_i, Q_i]] >= 0,
+    z I <= Z_i <= kappa z I, q I <= Q_i <= kappa q I (as X <= 0)."""
+    out = {}
+    for i in range(spec.N):
+        n, m, p = Z[i].shape[0], M1[i].shape[0], M2[i].shape[1]
+        In = np.eye(n)
+        out[f"gain_K_{i + 1}"] = -bmat([[s["rho_K"] * np.eye(m), M1[i]], [M1[i].T, Z[i]]])
+        out[f"gain_L_{i + 1}"] = -bmat([[s["rho_L"] * np.eye(p), M2[i].T], [M2[i], Q[i]]])
+        out[f"cond_Z_low_{i + 1}"] = s["z"] * In - Z[i]
+        out[f"cond_Z_high_{i + 1}"] = Z[i] - kappa * s["z"] * In
+        out[f"cond_Q_low_{i + 1}"] = s["q"] * In - Q[i]
+        out[f"cond_Q_high_{i + 1}"] = Q[i] - kappa * s["q"] * In
+    return out
+
+
+def _gain_congruence(spec, scaling, name):
+    """1 on the rho blocks, 1/z (1/q) on Z_i (Q_i) rows, so that Z_i, Q_i become Zh_i, Qh_i."""
+    i = int(name.rsplit("_", 1)[1]) - 1
+    if name.startswith("gain_K"):
+        return np.concatenate([np.ones(spec.Bi[i].shape[1]), 1 / scaling.zi(i)])
+    if name.startswith("gain_L"):
+        return np.concatenate([np.ones(spec.Ci[i].shape[0]), 1 / scaling.qi(i)])
+    return 1 / (scaling.zi(i) if name.startswith("cond_Z") else scaling.qi(i))
+
+
+#: Default conditioning bound of ``min_gain``: cond(Z_i), cond(Q_i) <= KAPPA.
+KAPPA = 1e4
+
+
+def min_gain(kappa: float = KAPPA) -> Objective:
+    """Minimise rho_K + rho_L at the fixed margin (no radius), subject to, per area i,
+
+        [[rho_K I, M1_i], [M1_i^T, Z_i]] >= 0  <=>  K_i Z_i K_i^T <= rho_K I  (Schur, Z_i > 0, M1_i = K_i Z_i)
+        [[rho_L I, M2_i^T], [M2_i, Q_i]] >= 0  <=>  L_i1^T Q_i L_i1 <= rho_L I  (M2_i = Q_i L_i1)
+        z I <= Z_i <= kappa z I,  q I <= Q_i <= kappa q I  (so cond(Z_i), cond(Q_i) <= kappa).
+
+    What it bounds: with Z_i >= z I, K_i K_i^T <= K_i Z_i K_i^T / z, so ||K_i||_2^2 <= rho_K / z,
+    and likewise ||L_i1||_2^2 <= rho_L / q. It does not minimise ||K_i|| itself (that is not
+    convex in these variables); the conditioning bound is what stops Z_i from growing along a
+    direction K_i does not see.
+    """
+    return Objective("min_gain", scalars=("rho_K", "rho_L", "z", "q"), extra=partial(_gain_extra, kappa=float(kappa)),
+                     congruence=_gain_congruence, cost=_cost_gain, params=(("kappa", float(kappa)),),
+                     doc=f"min rho_K + rho_L (K_i Z_i K_i^T <= rho_K I, L_i1^T Q_i L_i1 <= rho_L I, cond <= {kappa:g})"
+                         " at the fixed margin")
+
+
+FEASIBILITY = Objective("feasibility", doc="any point with S L S <= -margin I")
+MIN_T = Objective("min_t", main="t", cost=_cost_t, radius=True, doc="feasp: min t, S L S <= t I, within the radius")
+MIN_T_ORIGINAL = Objective("min_t_original", main="t_original", cost=_cost_t, radius=True,
+                           doc="feasp in the paper's coordinates: min t, L <= t I, within the radius")
+MIN_GAMMA = Objective("min_gamma", scalars=("gamma2",), cost=_cost_gamma2, gamma2="gamma2",
+                      doc="min gamma^2 (Omega_33 = -gamma^2 I a decision variable) at the fixed margin")
+
+#: Objectives by name (a string passed to ``build``/``synthesize`` is looked up here).
+OBJECTIVES = {o.name: o for o in (FEASIBILITY, MIN_T, MIN_T_ORIGINAL, MIN_GAMMA, min_gain())}
+
+
+def as_objective(objective) -> Objective:
+    if isinstance(objective, Objective):
+        return objective
+    try:
+        return OBJECTIVES[objective]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown objective {objective!r} (known: {', '.join(OBJECTIVES)})") from None
+
+
 # --------------------------------------------------------------------------- solver
 
 
@@ -399,57 +575,49 @@ DELTA = 1e-6
 #: Feasibility radius of the min-t problem on the scaled decision vector (feasp's options(3)).
 RADIUS = 1e4
 
+#: The backend ``build`` uses by default: "clarabel" assembles Clarabel's conic data directly
+#: (``pipeline.sdp``), "cvxpy" goes through cvxpy (kept as the cross-check in the tests).
+#: Measured per solve by ``bench/bench_synthesis.py``.
+BACKEND = "clarabel"
+
 
 @dataclass
 class Built:
     spec: Spec
     variant: Variant
-    objective: str
+    objective: str                 # the objective's name
     scaling: Scaling
     margin: float
     radius: float
-    problem: cp.Problem
+    problem: cp.Problem | None     # cvxpy backend only
     Z: list
     Q: list
     M1: list
     M2: list
-    t: cp.Variable | None
+    t: object | None
     build_time: float
     fixed: tuple | None = None
+    backend: str = "cvxpy"
+    obj: Objective | None = None
+    scalars: dict | None = None    # cvxpy backend: {name: cp.Variable}
+    conic: dict | None = None      # clarabel backend: P, q, A, b, cones and the variable layout
 
 
-def build(spec: Spec, variant: Variant | str, objective: str = "min_t", scaling: Scaling | None = None,
-          margin: float = DELTA, radius: float = RADIUS, fixed_gains: tuple | None = None) -> Built:
-    """The cvxpy problem of one formulation.
-
-    objective:
-    * ``feasibility``: find any point with S L S << -margin I for every LMI
-      (Clarabel returns a well-centred point, not feasp's first t < 0).
-    * ``min_t``: feasp's auxiliary problem, minimise t s.t. S L S << t I for every
-      LMI and ||(Zh, Qh, M1h, M2h)||_2 <= radius. t* < -margin means strictly
-      feasible with margin; t* >= 0 proves infeasibility of the scaled LMIs up
-      to the radius (for ``as_printed``, t* >= 0 for any radius, by
-      ``structural_obstruction``).
-    """
-    if isinstance(variant, str):
-        variant = VARIANTS[variant]
-    if objective not in ("feasibility", "min_t", "min_t_original"):
-        raise ValueError(f"unknown objective {objective!r}")
-    scaling = scaling or default_scaling(spec)
-    t0 = time.perf_counter()
+def _layout(spec: Spec, fixed_gains) -> tuple[list, list]:
+    """Shapes and symmetry of the scaled matrix variables, in the order of the radius vector."""
     N = spec.N
-    Zh = [cp.Variable((a.shape[0], a.shape[0]), symmetric=True, name=f"Zh{i + 1}") for i, a in enumerate(spec.Ai)]
-    Qh = [cp.Variable((a.shape[0], a.shape[0]), symmetric=True, name=f"Qh{i + 1}") for i, a in enumerate(spec.Ai)]
+    shapes = [(a.shape[0], a.shape[0]) for a in spec.Ai] * 2
+    sym = [True] * (2 * N)
     if fixed_gains is None:
-        M1h = [cp.Variable((spec.Bi[i].shape[1], spec.Ai[i].shape[0]), name=f"M1h{i + 1}") for i in range(N)]
-        M2h = [cp.Variable((spec.Ai[i].shape[0], spec.Ci[i].shape[0]), name=f"M2h{i + 1}") for i in range(N)]
-    else:
-        # analysis of given gains: M_1i = K_i Z_i, M_2i = Q_i L_i1 (linear in Z, Q)
-        K, L1 = fixed_gains
-        Dz = [np.diag(scaling.zi(i)) for i in range(N)]
-        Dq = [np.diag(scaling.qi(i)) for i in range(N)]
-        M1h = [np.asarray(K[i]) @ Dz[i] @ Zh[i] @ Dz[i] for i in range(N)]
-        M2h = [Dq[i] @ Qh[i] @ Dq[i] @ np.asarray(L1[i]) for i in range(N)]
+        shapes += [(spec.Bi[i].shape[1], spec.Ai[i].shape[0]) for i in range(N)]
+        shapes += [(spec.Ai[i].shape[0], spec.Ci[i].shape[0]) for i in range(N)]
+        sym += [False] * (2 * N)
+    return shapes, sym
+
+
+def _unscale(spec: Spec, scaling: Scaling, Zh, Qh, M1h, M2h, fixed_gains):
+    """Z = D_z Zh D_z, Q = D_q Qh D_q, M1 = M1h D_z (or K Z), M2 = D_q M2h (or Q L1)."""
+    N = spec.N
     Dz = [np.diag(scaling.zi(i)) for i in range(N)]
     Dq = [np.diag(scaling.qi(i)) for i in range(N)]
     Z = [Dz[i] @ Zh[i] @ Dz[i] for i in range(N)]
@@ -458,31 +626,302 @@ def build(spec: Spec, variant: Variant | str, objective: str = "min_t", scaling:
         M1 = [M1h[i] @ Dz[i] for i in range(N)]
         M2 = [Dq[i] @ M2h[i] for i in range(N)]
     else:
-        M1, M2 = M1h, M2h
-    L = lmis(spec, variant, Z, Q, M1, M2, bmat=cp.bmat)
-    t = cp.Variable(name="t") if objective in ("min_t", "min_t_original") else None
+        K, L1 = fixed_gains
+        M1 = [np.asarray(K[i]) @ Z[i] for i in range(N)]
+        M2 = [Q[i] @ np.asarray(L1[i]) for i in range(N)]
+    return Z, Q, M1, M2
+
+
+def _colscale(spec: Spec, scaling: Scaling, fixed_gains) -> np.ndarray:
+    """Factor between each unscaled and scaled scalar (Z_kl = z_k z_l Zh_kl etc.), in ``sdp.unit_blocks`` order."""
+    N = spec.N
+    out = []
+
+    def sym(d):
+        for j in range(len(d)):
+            for i in range(j + 1):
+                out.append(d[i] * d[j])
+
+    for i in range(N):
+        sym(scaling.zi(i))
+    for i in range(N):
+        sym(scaling.qi(i))
+    if fixed_gains is None:
+        for i in range(N):
+            z = scaling.zi(i)
+            out += [z[j] for j in range(len(z)) for _ in range(spec.Bi[i].shape[1])]
+        for i in range(N):
+            q = scaling.qi(i)
+            out += [q[r] for _ in range(spec.Ci[i].shape[0]) for r in range(len(q))]
+    return np.asarray(out)
+
+
+def _fingerprint(spec: Spec, variant: Variant, fixed_gains, g2: bool) -> str:
+    h = hashlib.sha256()
+    arrays = [*spec.Ai, *spec.Bi, *spec.Ci, *spec.Fi, *spec.Psii, spec.dA, spec.Cx, spec.Ce]
+    if fixed_gains is not None:
+        arrays += [np.asarray(x, dtype=float) for x in (*fixed_gains[0], *fixed_gains[1])]
+    for a in arrays:
+        a = np.ascontiguousarray(a, dtype=float)
+        h.update(repr(a.shape).encode())
+        h.update(a.tobytes())
+    h.update(repr((spec.gamma, spec.eps1, spec.eps2, spec.control_strips, spec.observer_strips, variant.name,
+                   fixed_gains is None, g2)).encode())
+    return h.hexdigest()
+
+
+#: Coefficients of the main LMIs in the unscaled variables, by ``_fingerprint`` (least recently
+#: used first). They depend on neither the scaling, the margin nor the objective, so the pilots,
+#: the design solve and t* of one formulation share one evaluation.
+_COEF_CACHE: "OrderedDict[str, dict]" = OrderedDict()
+_COEF_CACHE_SIZE = 64
+#: Dense entries per chunk of the coefficient evaluation (memory bound for large N).
+_CHUNK_ENTRIES = 4_000_000
+
+
+def main_coefficients(spec: Spec, variant: Variant, fixed_gains=None, g2: bool = False) -> dict:
+    """{name: sdp.PSDBlock} of every LMI of ``lmis`` in the unscaled variables.
+
+    Columns: the scalars of ``_layout`` (``sdp.unit_blocks`` order, unscaled: the unit
+    matrices are Z_i, Q_i, M_1i, M_2i themselves), then gamma^2 when ``g2``. Evaluated by
+    running ``lmis`` on ``sdp.Affine`` blocks, in chunks of variables when the problem is large.
+    """
+    key = _fingerprint(spec, variant, fixed_gains, g2)
+    if key in _COEF_CACHE:
+        _COEF_CACHE.move_to_end(key)
+        return _COEF_CACHE[key]
+    shapes, sym = _layout(spec, fixed_gains)
+    sizes = [s[0] * (s[0] + 1) // 2 if y else s[0] * s[1] for s, y in zip(shapes, sym)]
+    nm = sum(sizes)
+    order = sum(block_sizes(spec, variant))
+    per_var = 2 * order * order
+    chunks, cur, cur_n = [], [], 0
+    for g, k in enumerate(sizes):
+        if cur and (cur_n + k + 2) * per_var > _CHUNK_ENTRIES:
+            chunks.append(cur)
+            cur, cur_n = [], 0
+        cur.append(g)
+        cur_n += k
+    chunks.append(cur)
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    results = []
+    for ci, chunk in enumerate(chunks):
+        nk = sum(sizes[g] for g in chunk) + (1 if g2 and ci == 0 else 0)
+        K = 1 + nk
+        blocks, off = [], 0
+        for g, (shp, y) in enumerate(zip(shapes, sym)):
+            if g in chunk:
+                b, _, off = sdp.unit_blocks([shp], [y], K, off)
+                blocks.append(b[0])
+            else:
+                blocks.append(sdp.Affine(np.zeros((K,) + shp)))
+        g2expr = None
+        if g2:
+            d = np.zeros(K)
+            if ci == 0:
+                d[K - 1] = 1.0
+            g2expr = sdp.Affine(d)
+        N = spec.N
+        Z, Q = blocks[:N], blocks[N:2 * N]
+        if fixed_gains is None:
+            M1, M2 = blocks[2 * N:3 * N], blocks[3 * N:]
+        else:
+            M1 = [np.asarray(fixed_gains[0][i]) @ Z[i] for i in range(N)]
+            M2 = [Q[i] @ np.asarray(fixed_gains[1][i]) for i in range(N)]
+        L = lmis(spec, variant, Z, Q, M1, M2, bmat=sdp.bmat, g2=g2expr)
+        part = {name: sdp.psd_block(name, X) for name, X in L.items()}
+        # place this chunk's columns in the full layout
+        cols = np.concatenate([np.arange(starts[g], starts[g + 1]) for g in chunk]
+                              + ([np.array([nm])] if g2 and ci == 0 else []))
+        ncol = nm + (1 if g2 else 0)
+        for name, b in part.items():
+            c = b.coef.tocoo()
+            b.coef = sp.csr_matrix((c.data, (c.row, cols[c.col])), shape=(c.shape[0], ncol))
+        results.append(part)
+    out = results[0]
+    for part in results[1:]:          # disjoint columns: the coefficients add up
+        for name, b in part.items():
+            out[name].coef = out[name].coef + b.coef
+    _COEF_CACHE[key] = out
+    if len(_COEF_CACHE) > _COEF_CACHE_SIZE:
+        _COEF_CACHE.popitem(last=False)
+    return out
+
+
+def build(spec: Spec, variant: Variant | str, objective="min_t", scaling: Scaling | None = None,
+          margin: float = DELTA, radius: float = RADIUS, fixed_gains: tuple | None = None,
+          backend: str | None = None) -> Built:
+    """One formulation as a conic problem (``backend`` "clarabel", the default, or "cvxpy").
+
+    objective (a name of ``OBJECTIVES`` or an ``Objective``):
+    * ``feasibility``: find any point with S L S << -margin I for every LMI
+      (Clarabel returns a well-centred point, not feasp's first t < 0).
+    * ``min_t``: feasp's auxiliary problem, minimise t s.t. S L S << t I for every
+      LMI and ||(Zh, Qh, M1h, M2h)||_2 <= radius. t* < -margin means strictly
+      feasible with margin; t* >= 0 proves infeasibility of the scaled LMIs up
+      to the radius (for ``as_printed``, t* >= 0 for any radius, by
+      ``structural_obstruction``).
+    * ``min_t_original``, ``min_gamma``, ``min_gain``, ``Objective.linear``: see ``Objective``.
+    Both backends pose the same problem: same variables (a symmetric block by its upper
+    triangle), same cones, same radius vector (vec of the full blocks).
+    """
+    if isinstance(variant, str):
+        variant = VARIANTS[variant]
+    obj = as_objective(objective)
+    scaling = scaling or default_scaling(spec)
+    backend = backend or BACKEND
+    if backend == "cvxpy":
+        return _build_cvxpy(spec, variant, obj, scaling, margin, radius, fixed_gains)
+    if backend == "clarabel":
+        return _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains)
+    raise ValueError(f"unknown backend {backend!r}")
+
+
+def _build_cvxpy(spec, variant, obj, scaling, margin, radius, fixed_gains) -> Built:
+    t0 = time.perf_counter()
+    N = spec.N
+    Zh = [cp.Variable((a.shape[0], a.shape[0]), symmetric=True, name=f"Zh{i + 1}") for i, a in enumerate(spec.Ai)]
+    Qh = [cp.Variable((a.shape[0], a.shape[0]), symmetric=True, name=f"Qh{i + 1}") for i, a in enumerate(spec.Ai)]
+    if fixed_gains is None:
+        M1h = [cp.Variable((spec.Bi[i].shape[1], spec.Ai[i].shape[0]), name=f"M1h{i + 1}") for i in range(N)]
+        M2h = [cp.Variable((spec.Ai[i].shape[0], spec.Ci[i].shape[0]), name=f"M2h{i + 1}") for i in range(N)]
+    else:
+        M1h = M2h = None
+    Z, Q, M1, M2 = _unscale(spec, scaling, Zh, Qh, M1h, M2h, fixed_gains)
+    if fixed_gains is not None:
+        # analysis of given gains: M_1i = K_i Z_i, M_2i = Q_i L_i1 (linear in Z, Q)
+        M1h, M2h = M1, M2
+    s = {name: cp.Variable(name=name) for name in obj.scalars}
+    t = None
+    if obj.main != "margin":
+        t = s["t"] = cp.Variable(name="t")
+    L = lmis(spec, variant, Z, Q, M1, M2, bmat=cp.bmat, g2=s[obj.gamma2] if obj.gamma2 else None)
     cons = []
     for name, expr in L.items():
-        s = scaling.congruence(spec, variant, name)
-        X = cp.multiply(np.outer(s, s), expr)
+        sv = scaling.congruence(spec, variant, name)
+        X = cp.multiply(np.outer(sv, sv), expr)
         X = (X + X.T) / 2         # symmetric by construction; cvxpy wants it explicit
         k = X.shape[0]
-        if t is None:
+        if obj.main == "margin":
             cons.append(X << -margin * np.eye(k))
-        elif objective == "min_t":
+        elif obj.main == "t":
             cons.append(X << t * np.eye(k))
         else:
             # L << t I in the paper's own coordinates (feasp's t), imposed as S L S << t S^2
-            cons.append(X << t * np.diag(s ** 2))
-    if t is not None:
+            cons.append(X << t * np.diag(sv ** 2))
+    for name, expr in (obj.extra(spec, Z, Q, M1, M2, s, cp.bmat) if obj.extra else {}).items():
+        sv = obj.congruence(spec, scaling, name) if obj.congruence else None
+        X = expr if sv is None else cp.multiply(np.outer(sv, sv), expr)
+        X = (X + X.T) / 2
+        cons.append(X << 0)
+    if obj.radius:
         free = Zh + Qh + (M1h + M2h if fixed_gains is None else [])
         vec = cp.hstack([cp.vec(v, order="F") for v in free])
         cons.append(cp.norm(vec, 2) <= radius)
-        prob = cp.Problem(cp.Minimize(t), cons)
+    cost = 0
+    if obj.cost is not None:
+        args = (Zh, Qh, M1h if fixed_gains is None else None, M2h if fixed_gains is None else None) \
+            if obj.cost_scaled else (Z, Q, M1, M2)
+        cost = cp.sum(obj.cost(*args, s))
+    prob = cp.Problem(cp.Minimize(cost), cons)
+    return Built(spec, variant, obj.name, scaling, margin, radius, prob, Zh, Qh, M1h, M2h, t,
+                 time.perf_counter() - t0, fixed_gains, backend="cvxpy", obj=obj, scalars=s)
+
+
+def _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains) -> Built:
+    """Clarabel's data from ``main_coefficients`` (cached) and the objective's own terms.
+
+    Decision vector: the scaled matrix scalars (``_layout``), then ``obj.scalars``, then t.
+    Main LMI: S L S <= -margin I is -margin I - S L S in PSD, so with the unscaled svec data
+    (c0, G) and r = s_i s_j per svec entry, c = column scale (``_colscale``):
+    b = -margin svec(I) - r c0, A = diag(r) G diag(c); with t the margin goes and
+    A[:, t] = -svec(I) (``t_original``: -r svec(I), i.e. t S^2).
+    """
+    t0 = time.perf_counter()
+    N = spec.N
+    shapes, sym = _layout(spec, fixed_gains)
+    names = list(obj.scalars) + (["t"] if obj.main != "margin" else [])
+    nm = sum(s[0] * (s[0] + 1) // 2 if y else s[0] * s[1] for s, y in zip(shapes, sym))
+    nx = nm + len(names)
+    cs = np.concatenate([_colscale(spec, scaling, fixed_gains), np.ones(len(names))])
+    g2_col = nm + names.index(obj.gamma2) if obj.gamma2 else None
+    t_col = nm + names.index("t") if "t" in names else None
+    main = main_coefficients(spec, variant, fixed_gains, g2=obj.gamma2 is not None)
+    A_blocks, b_blocks, cones = [], [], []
+    psd_names = []
+    for name, blk in main.items():
+        sv = scaling.congruence(spec, variant, name)
+        r = sv[blk.rows] * sv[blk.cols]
+        diag = (blk.rows == blk.cols).astype(float)
+        c = blk.coef.tocoo()
+        col = c.col if g2_col is None else np.where(c.col == nm, g2_col, c.col)
+        rows_, cols_, vals = [c.row], [col], [c.data * r[c.row] * cs[col]]
+        b = -r * blk.const
+        if obj.main == "margin":
+            b = b - margin * diag
+        else:
+            tv = -diag * (r if obj.main == "t_original" else 1.0)
+            nz = np.flatnonzero(tv)
+            rows_.append(nz)
+            cols_.append(np.full(nz.size, t_col))
+            vals.append(tv[nz])
+        A_blocks.append(sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows_), np.concatenate(cols_))),
+                                      shape=(len(b), nx)))
+        b_blocks.append(b)
+        cones.append(("psd", blk.n))
+        psd_names.append(name)
+    # the objective's own terms, evaluated directly in the scaled decision vector
+    if obj.extra is not None or obj.cost is not None:
+        K = 1 + nx
+        blocks, _, _ = sdp.unit_blocks(shapes, sym, K, 0)
+        Zh, Qh = blocks[:N], blocks[N:2 * N]
+        M1h, M2h = (blocks[2 * N:3 * N], blocks[3 * N:]) if fixed_gains is None else (None, None)
+        s = {}
+        for k, name in enumerate(names):
+            d = np.zeros(K)
+            d[1 + nm + k] = 1.0
+            s[name] = sdp.Affine(d)
+        Z, Q, M1, M2 = _unscale(spec, scaling, Zh, Qh, M1h, M2h, fixed_gains)
+        for name, X in (obj.extra(spec, Z, Q, M1, M2, s, sdp.bmat) if obj.extra else {}).items():
+            blk = sdp.psd_block(name, X)
+            sv = obj.congruence(spec, scaling, name) if obj.congruence else None
+            r = np.ones(len(blk.const)) if sv is None else sv[blk.rows] * sv[blk.cols]
+            A_blocks.append(sp.csr_matrix(blk.coef.multiply(r[:, None])))
+            b_blocks.append(-r * blk.const)
+            cones.append(("psd", blk.n))
+            psd_names.append(name)
+        q = np.zeros(nx)
+        if obj.cost is not None:
+            args = (Zh, Qh, M1h, M2h) if obj.cost_scaled else (Z, Q, M1, M2)
+            cost = obj.cost(*args, s)
+            if isinstance(cost, sdp.Affine):
+                q = cost.data.reshape(K, -1)[1:, 0].copy()
     else:
-        prob = cp.Problem(cp.Minimize(0), cons)
-    return Built(spec, variant, objective, scaling, margin, radius, prob, Zh, Qh, M1h, M2h, t,
-                 time.perf_counter() - t0, fixed_gains)
+        q = np.zeros(nx)
+    if obj.radius:
+        w = _radius_weights(shapes, sym)
+        soc = sp.csr_matrix((-w, (np.arange(1, nm + 1), np.arange(nm))), shape=(nm + 1, nx))
+        A_blocks.insert(0, soc)
+        b_blocks.insert(0, np.concatenate([[radius], np.zeros(nm)]))
+        cones.insert(0, ("soc", nm + 1))
+    A = sp.vstack(A_blocks, format="csc")
+    b = np.concatenate(b_blocks)
+    P = sp.csc_matrix((nx, nx))
+    conic = {"P": P, "q": q, "A": A, "b": b, "cones": cones, "nm": nm, "names": names, "shapes": shapes,
+             "sym": sym, "psd_names": psd_names}
+    return Built(spec, variant, obj.name, scaling, margin, radius, None, None, None, None, None, None,
+                 time.perf_counter() - t0, fixed_gains, backend="clarabel", obj=obj, conic=conic)
+
+
+def _radius_weights(shapes, sym) -> np.ndarray:
+    """Weight of each scalar in vec(blocks) (sqrt 2 off the diagonal of a symmetric block)."""
+    w = []
+    for shp, y in zip(shapes, sym):
+        if y:
+            w += [1.0 if i == j else sdp.SQRT2 for j in range(shp[0]) for i in range(j + 1)]
+        else:
+            w += [1.0] * (shp[0] * shp[1])
+    return np.asarray(w)
 
 
 @dataclass
@@ -504,21 +943,71 @@ class Solution:
     #: status ``optimal_inaccurate`` only: the returned point (Z, Q, M1, M2), kept aside so that its
     #: margin can be recomputed and reported; it is never a design point (Z etc. stay None).
     inaccurate: tuple | None = None
+    #: values of the objective's extra scalars (and t), status ``optimal`` only
+    extra: dict | None = None
+    #: wall time of Clarabel's own setup + solve (direct backend; NaN through cvxpy)
+    clarabel_time: float = float("nan")
+    backend: str = "cvxpy"
 
 
 def solve(built: Built, settings: dict | None = None) -> Solution:
-    """Solve with Clarabel; anything but status ``optimal`` returns no point."""
+    """Solve with Clarabel; anything but status ``optimal`` returns no point.
+
+    A Rust panic inside Clarabel (``pyo3_runtime.PanicException``, a BaseException; clarabel
+    0.11.1's clique merge on rings of 4, 6, 7, 8, 10, 15, 20 areas) is caught and the solve is
+    retried with ``chordal_decomposition_merge_method="parent_child"``; a solve that still fails
+    has status ``solver_error`` and a one-line ``message``.
+    """
+    opts = dict(CLARABEL_SETTINGS, **(settings or {}))
+    if built.backend == "clarabel":
+        return _solve_direct(built, opts)
+    return _solve_cvxpy(built, opts)
+
+
+def _solve_direct(built: Built, opts: dict) -> Solution:
     import clarabel
 
-    opts = dict(CLARABEL_SETTINGS, **(settings or {}))
+    t0 = time.perf_counter()
+    c = built.conic
+    cones = [clarabel.SecondOrderConeT(n) if kind == "soc" else clarabel.PSDTriangleConeT(n) for kind, n in c["cones"]]
+    res = sdp.solve_conic(c["P"], c["q"], c["A"], c["b"], cones, opts)
+    status = res.status
+    spec, N = built.spec, built.spec.N
+    point = inaccurate = None
+    extra = None
+    if res.x is not None:
+        mats, k = sdp.unpack(res.x, c["shapes"], c["sym"], 0)
+        Zh, Qh = mats[:N], mats[N:2 * N]
+        M1h, M2h = (mats[2 * N:3 * N], mats[3 * N:]) if built.fixed is None else (None, None)
+        pt = _unscale(spec, built.scaling, Zh, Qh, M1h, M2h, built.fixed)
+        if status == cp.OPTIMAL:
+            point = pt
+            extra = {name: float(res.x[c["nm"] + j]) for j, name in enumerate(c["names"])}
+        elif status == cp.OPTIMAL_INACCURATE:
+            inaccurate = pt
+    Z, Q, M1, M2 = point if point is not None else (None, None, None, None)
+    return Solution(status=status, solver="CLARABEL", solver_version=clarabel.__version__,
+                    iterations=res.iterations, solve_time=res.solve_time, wall_time=time.perf_counter() - t0,
+                    t=extra.get("t") if extra else None, Z=Z, Q=Q, M1=M1, M2=M2, message=res.message,
+                    inaccurate=inaccurate, extra=extra, clarabel_time=res.solver_time, backend="clarabel")
+
+
+def _solve_cvxpy(built: Built, opts: dict) -> Solution:
+    import clarabel
+
     t0 = time.perf_counter()
     msg = ""
-    try:
+
+    def call(o):
         with warnings.catch_warnings():
             # cvxpy warns on optimal_inaccurate; the status is recorded and such a point never accepted
             warnings.simplefilter("ignore", UserWarning)
-            built.problem.solve(solver=cp.CLARABEL, **opts)
-        status = built.problem.status
+            built.problem.solve(solver=cp.CLARABEL, **o)
+        return built.problem.status
+
+    try:
+        status, _, msg = sdp.run_with_fallback(call, opts)
+        status = status or "solver_error"
     except cp.error.SolverError as err:
         status, msg = "solver_error", str(err).splitlines()[0]
     wall = time.perf_counter() - t0
@@ -540,11 +1029,12 @@ def solve(built: Built, settings: dict | None = None) -> Solution:
     if status == cp.OPTIMAL_INACCURATE and all(v.value is not None for v in built.Z + built.Q):
         inaccurate = point()
     Z, Q, M1, M2 = point() if ok else (None, None, None, None)
+    extra = {name: float(v.value) for name, v in built.scalars.items()} if ok and built.scalars is not None else None
     return Solution(status=status, solver="CLARABEL", solver_version=clarabel.__version__,
                     iterations=None if iters is None else int(iters),
                     solve_time=float(stime) if stime is not None else float("nan"), wall_time=wall,
                     t=float(built.t.value) if ok and built.t is not None else None,
-                    Z=Z, Q=Q, M1=M1, M2=M2, message=msg, inaccurate=inaccurate)
+                    Z=Z, Q=Q, M1=M1, M2=M2, message=msg, inaccurate=inaccurate, extra=extra, backend="cvxpy")
 
 
 def _val(x):
@@ -554,7 +1044,7 @@ def _val(x):
 # --------------------------------------------------------------------------- re-check
 
 
-def recheck(spec: Spec, variant: Variant, scaling: Scaling, Z, Q, M1, M2) -> dict:
+def recheck(spec: Spec, variant: Variant, scaling: Scaling, Z, Q, M1, M2, g2: float | None = None) -> dict:
     """Largest eigenvalue of every LMI at a point, recomputed with numpy.
 
     Returns {name: {"lmax": in the original coordinates, "lmax_scaled": of S L S,
@@ -562,18 +1052,39 @@ def recheck(spec: Spec, variant: Variant, scaling: Scaling, Z, Q, M1, M2) -> dic
     preserves inertia, so the sign of lmax_scaled is the sign of L; it is the
     scaled matrix whose eigenvalues floating point resolves (the original one
     mixes blocks of size 1e-4 and 1e9, so its float floor, n eps ||L||, can
-    exceed its true largest eigenvalue). The point is symmetrised first.
+    exceed its true largest eigenvalue). The point is symmetrised first. ``g2``: the
+    gamma^2 of Omega_33 when it was a decision variable (``min_gamma``).
     """
     Z = [(z + z.T) / 2 for z in Z]
     Q = [(x + x.T) / 2 for x in Q]
     out = {}
-    for name, L in lmis(spec, variant, Z, Q, M1, M2).items():
+    for name, L in lmis(spec, variant, Z, Q, M1, M2, g2=g2).items():
         L = (L + L.T) / 2
         s = scaling.congruence(spec, variant, name)
         Ls = s[:, None] * L * s[None, :]
         nrm = float(np.linalg.norm(Ls, 2))
         out[name] = {"lmax": float(np.linalg.eigvalsh(L).max()), "lmax_scaled": float(np.linalg.eigvalsh(Ls).max()),
                      "norm_scaled": nrm, "float_floor": float(L.shape[0] * np.finfo(float).eps * nrm)}
+    return out
+
+
+def recheck_extra(spec: Spec, objective, scaling: Scaling, Z, Q, M1, M2, values: dict) -> dict:
+    """Largest eigenvalue of each extra LMI of ``objective`` (X <= 0) at a point, with numpy.
+
+    {name: {"lmax": of X, "lmax_scaled": of S X S}}; these bound the objective, they are not
+    part of the certificate (``certified`` judges the LMIs of ``lmis``).
+    """
+    obj = as_objective(objective)
+    if obj.extra is None:
+        return {}
+    Z = [(z + z.T) / 2 for z in Z]
+    Q = [(x + x.T) / 2 for x in Q]
+    out = {}
+    for name, X in obj.extra(spec, Z, Q, M1, M2, dict(values), np.block).items():
+        X = (X + X.T) / 2
+        sv = obj.congruence(spec, scaling, name) if obj.congruence else None
+        Xs = X if sv is None else sv[:, None] * X * sv[None, :]
+        out[name] = {"lmax": float(np.linalg.eigvalsh(X).max()), "lmax_scaled": float(np.linalg.eigvalsh(Xs).max())}
     return out
 
 
@@ -637,6 +1148,9 @@ class Outcome:
     cond_Q: list | None = None
     t_recomputed: float | None = None
     structural: dict | None = None
+    #: the design solve's extra scalars (e.g. gamma2, rho_K) and its extra LMIs recomputed (``recheck_extra``)
+    extra: dict | None = None
+    extra_checks: dict | None = None
 
     @property
     def total_time(self) -> float:
@@ -718,7 +1232,7 @@ def _t_star(spec, variant, scalings, margin, radius, fixed_gains, attempts):
     return st.t, st.status, sc_used, t_rec
 
 
-def synthesize(spec: Spec, variant: Variant | str, objective: str = "feasibility", fixed_gains=None,
+def synthesize(spec: Spec, variant: Variant | str, objective="feasibility", fixed_gains=None,
                margin: float = DELTA, radius: float = RADIUS, hints: tuple = ()) -> Outcome:
     """Solve one formulation reliably and say why if it cannot be certified.
 
@@ -741,10 +1255,14 @@ def synthesize(spec: Spec, variant: Variant | str, objective: str = "feasibility
        retried at the next scalings (``T_RETRIES``); its status and the margin
        recomputed at its point (``t_recomputed``) are recorded, and such a point is
        never a certificate.
-    Deterministic: fixed ladder, fixed settings.
+    ``objective`` is a name of ``OBJECTIVES`` or an ``Objective``; the pilots are always
+    ``feasibility`` at spec.gamma. With ``gamma2`` (``min_gamma``) the design point is
+    re-checked at its own gamma^2 (``Outcome.extra``). Deterministic: fixed ladder, fixed settings.
     """
     if isinstance(variant, str):
         variant = VARIANTS[variant]
+    obj = as_objective(objective)
+    objective = obj.name
     attempts = []
     pilot = pilot_sc = None
     ladder = [(f"pilot at hint {k + 1}", h) for k, h in enumerate(hints)]
@@ -763,14 +1281,15 @@ def synthesize(spec: Spec, variant: Variant | str, objective: str = "feasibility
         n_pilots = len(attempts)
         if pilot is not None:
             sc = Scaling.from_point(pilot.Z, pilot.Q)
-            b = build(spec, variant, objective, sc, margin, radius, fixed_gains)
+            b = build(spec, variant, obj, sc, margin, radius, fixed_gains)
             sol = solve(b)
             attempts.append(_attempt("design (rescaled from pilot)", b, sol))
             for cand, csc in ((sol, sc), (pilot, pilot_sc)):
                 if cand.Z is None:
                     continue
                 M1, M2 = _moments(cand, fixed_gains)
-                ch = recheck(spec, variant, csc, cand.Z, cand.Q, M1, M2)
+                g2 = cand.extra[obj.gamma2] if cand is sol and obj.gamma2 else None
+                ch = recheck(spec, variant, csc, cand.Z, cand.Q, M1, M2, g2=g2)
                 ok, why = certified(ch, margin)
                 if best is None or (ok and not best[3]):
                     best = (cand, csc, ch, ok, why)
@@ -800,6 +1319,9 @@ def synthesize(spec: Spec, variant: Variant | str, objective: str = "feasibility
                   t_recomputed=t_rec, structural=structural)
     M1, M2 = _moments(sol, fixed_gains)
     out.K, out.L1, out.cond_Z, out.cond_Q = gains(sol.Z, sol.Q, M1, M2)
+    if sol is not pilot and sol.extra is not None:
+        out.extra = dict(sol.extra)
+        out.extra_checks = recheck_extra(spec, obj, sc, sol.Z, sol.Q, M1, M2, sol.extra)
     return out
 
 

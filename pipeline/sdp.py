@@ -1,0 +1,370 @@
+"""Direct conic backend: Clarabel's (P, q, A, b, cones) assembled from affine matrix expressions.
+
+Why: cvxpy's canonicalisation of one LMI problem of this project (one PSD cone of
+order 78 or 108, 92 to 152 scalars) took 80 to 210 ms, more than Clarabel's own
+setup and solve (issue 9; profile in the commit message). The LMIs are affine
+in the decision vector x, so ``L(x) = L_0 + sum_k x_k L_k`` exactly, and the
+coefficients L_k are what the numpy arithmetic of ``lmi.lmis`` computes when
+it is fed ``Affine`` blocks instead of arrays: the same code builds the
+solver's data, cvxpy's constraints (cross-check, tests) and the numpy re-check.
+
+``Affine`` holds the constant term and every coefficient as one dense tensor
+``data[k]`` (k = 0 the constant, k >= 1 the coefficient of x_{k-1}); only the
+operations the LMIs use are defined (+, -, scalar *, constant @, .T, ``bmat``),
+and a product of two decision-dependent expressions raises TypeError, so an
+expression that is not affine cannot be built by mistake. Nothing is obtained
+by subtracting evaluations, so the coefficients carry no cancellation error.
+
+Clarabel's conventions (clarabel 0.11): minimise x^T P x / 2 + q^T x subject to
+A x + s = b, s in K. For a PSD cone of order n, s is the upper triangle of a
+symmetric matrix S, column by column, with the off-diagonal entries scaled by
+sqrt(2) (``svec``, so that <svec X, svec Y> = trace(X Y)). A constraint
+``X(x) <= 0`` (negative semidefinite) is ``-X(x) in PSD``, i.e.
+``b = -svec(X_0)``, ``A[:, k] = svec(X_k)``. A second-order cone (s_0, s_1)
+requires s_0 >= ||s_1||_2.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+SQRT2 = float(np.sqrt(2.0))
+
+
+class Affine:
+    """An affine matrix expression data[0] + sum_k x_k data[k + 1]; shape (r, c), or () for a scalar."""
+
+    __array_ufunc__ = None       # ndarray @ Affine and ndarray + Affine defer to the reflected methods
+
+    def __init__(self, data: np.ndarray):
+        self.data = data
+
+    @property
+    def shape(self):
+        return self.data.shape[1:]
+
+    @property
+    def K(self) -> int:
+        return self.data.shape[0]
+
+    @property
+    def T(self) -> "Affine":
+        return self if self.data.ndim == 1 else Affine(np.swapaxes(self.data, -1, -2))
+
+    def _const(self, c) -> np.ndarray:
+        c = np.asarray(c, dtype=float)
+        out = np.zeros((self.K,) + np.broadcast_shapes(self.shape, c.shape))
+        out[0] = c
+        return out
+
+    def __add__(self, o):
+        if isinstance(o, Affine):
+            return Affine(self.data + o.data)
+        d = self.data.copy()
+        d[0] = d[0] + o
+        return Affine(d)
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return Affine(-self.data)
+
+    def __sub__(self, o):
+        return self + (-o)
+
+    def __rsub__(self, o):
+        return (-self) + o
+
+    def __mul__(self, o):
+        if isinstance(o, Affine):
+            raise TypeError("product of two decision-dependent expressions is not affine")
+        o = np.asarray(o, dtype=float)
+        if o.ndim == 0:
+            return Affine(self.data * float(o))
+        if self.data.ndim == 1:              # scalar expression times a constant matrix
+            return Affine(self.data[:, None, None] * o[None])
+        return Affine(self.data * o[None])   # elementwise
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, o):
+        return Affine(self.data / float(o))
+
+    def __matmul__(self, o):
+        if isinstance(o, Affine):
+            raise TypeError("product of two decision-dependent expressions is not affine")
+        return Affine(np.matmul(self.data, np.asarray(o, dtype=float)))
+
+    def __rmatmul__(self, o):
+        return Affine(np.matmul(np.asarray(o, dtype=float), self.data))
+
+
+class Blocks(Affine):
+    """A block matrix of Affine and constant blocks, kept as blocks (``bmat``'s result).
+
+    ``psd_block`` reads it block by block, so the large LMI is never formed as one dense
+    (K, n, n) tensor; any other operation forms it (``data``) on first use.
+    """
+
+    def __init__(self, grid, K: int):
+        self.grid = grid
+        self._K = K
+        self.rsz = [next(_shape2(b)[0] for b in row) for row in grid]
+        self.csz = [_shape2(b)[1] for b in grid[0]]
+        self._data = None
+
+    @property
+    def K(self) -> int:
+        return self._K
+
+    @property
+    def shape(self):
+        return (sum(self.rsz), sum(self.csz))
+
+    @property
+    def data(self) -> np.ndarray:
+        if self._data is None:
+            full = []
+            for row in self.grid:
+                out = []
+                for b in row:
+                    if isinstance(b, Affine):
+                        out.append(b.data if b.data.ndim == 3 else b.data[:, None, None])
+                    else:
+                        d = np.zeros((self._K,) + b.shape)
+                        d[0] = b
+                        out.append(d)
+                full.append(np.concatenate(out, axis=2))
+            self._data = np.concatenate(full, axis=1)
+        return self._data
+
+
+def _shape2(b):
+    if isinstance(b, Affine):
+        return (1, 1) if b.data.ndim == 1 else b.shape
+    return b.shape
+
+
+def bmat(rows) -> Affine:
+    """Block matrix of Affine and constant blocks (the ``bmat`` argument of ``lmi.lmis``)."""
+    K = next(b.K for row in rows for b in row if isinstance(b, Affine))
+    grid = [[b if isinstance(b, Affine) else np.atleast_2d(np.asarray(b, dtype=float)) for b in row] for row in rows]
+    return Blocks(grid, K)
+
+
+def unit_blocks(shapes: list[tuple], symmetric: list[bool], K: int, offset: int) -> tuple[list, np.ndarray, int]:
+    """Affine blocks for decision matrices whose free entries are x[offset:offset + k].
+
+    A symmetric block has one scalar per upper-triangle entry (E_ij + E_ji off the
+    diagonal); ``weights`` is the Frobenius weight of each scalar in vec(block) (1 on
+    the diagonal and for general blocks, sqrt 2 off the diagonal of a symmetric one),
+    so that ||vec(all blocks)||_2 = ||weights * x||_2. Returns (blocks, weights, next offset).
+    """
+    blocks, weights = [], []
+    k = offset
+    for shp, sym in zip(shapes, symmetric):
+        d = np.zeros((K,) + tuple(shp))
+        if sym:
+            n = shp[0]
+            for j in range(n):
+                for i in range(j + 1):
+                    d[1 + k, i, j] = 1.0
+                    d[1 + k, j, i] = 1.0
+                    weights.append(1.0 if i == j else SQRT2)
+                    k += 1
+        else:
+            for j in range(shp[1]):
+                for i in range(shp[0]):
+                    d[1 + k, i, j] = 1.0
+                    weights.append(1.0)
+                    k += 1
+        blocks.append(Affine(d))
+    return blocks, np.asarray(weights), k
+
+
+def unpack(x: np.ndarray, shapes: list[tuple], symmetric: list[bool], offset: int) -> tuple[list, int]:
+    """Inverse of ``unit_blocks``: the matrices at a point x."""
+    out = []
+    k = offset
+    for shp, sym in zip(shapes, symmetric):
+        M = np.zeros(shp)
+        if sym:
+            n = shp[0]
+            for j in range(n):
+                for i in range(j + 1):
+                    M[i, j] = M[j, i] = x[k]
+                    k += 1
+        else:
+            for j in range(shp[1]):
+                for i in range(shp[0]):
+                    M[i, j] = x[k]
+                    k += 1
+        out.append(M)
+    return out, k
+
+
+def triu_index(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column indices of Clarabel's svec order (upper triangle, column by column)."""
+    cols = np.concatenate([np.full(j + 1, j) for j in range(n)])
+    rows = np.concatenate([np.arange(j + 1) for j in range(n)])
+    return rows, cols
+
+
+def svec(M: np.ndarray) -> np.ndarray:
+    """svec of a symmetric matrix (``triu_index`` order, sqrt 2 on the off-diagonal)."""
+    r, c = triu_index(M.shape[0])
+    return np.where(r == c, 1.0, SQRT2) * M[r, c]
+
+
+@dataclass
+class PSDBlock:
+    """One matrix inequality X(x) <= 0 in svec form, in unscaled coordinates.
+
+    ``const`` = svec(X_0) (length n(n+1)/2), ``coef`` = sparse (n(n+1)/2 x nx) with
+    column k = svec(X_k) (the symmetric part of each coefficient: the LMIs are
+    symmetric by construction and are symmetrised, as cvxpy's ``(X + X.T) / 2``).
+    ``rows``, ``cols`` the matrix indices of each svec entry (for the congruence).
+    """
+
+    name: str
+    n: int
+    const: np.ndarray
+    coef: sp.csr_matrix
+    rows: np.ndarray
+    cols: np.ndarray
+
+
+def psd_block(name: str, X: Affine) -> PSDBlock:
+    """svec data of the symmetric part of X (``Affine``, K = 1 + number of variables)."""
+    n = X.shape[0]
+    r, c = triu_index(n)
+    if not isinstance(X, Blocks):
+        w = np.where(r == c, 1.0, SQRT2)
+        D = X.data
+        vals = 0.5 * (D[:, r, c] + D[:, c, r]) * w[None, :]     # (K, ntri)
+        coef = sp.csr_matrix(vals[1:].T)
+        coef.eliminate_zeros()
+        return PSDBlock(name, n, vals[0].copy(), coef, r, c)
+    ro = np.concatenate([[0], np.cumsum(X.rsz)])
+    const = np.zeros(len(r))
+    pos_l, var_l, val_l = [], [], []
+    nb = len(X.rsz)
+    for bi in range(nb):
+        for bj in range(bi, nb):
+            U, Lw = X.grid[bi][bj], X.grid[bj][bi]
+            parts = []
+            for B, tr in ((U, False), (Lw, True)):
+                if isinstance(B, Affine):
+                    d = B.data if B.data.ndim == 3 else B.data[:, None, None]
+                    parts.append(np.swapaxes(d, 1, 2) if tr else d)
+                elif np.any(B):
+                    parts.append((B.T if tr else B)[None])
+            if not parts:
+                continue
+            Kp = max(p.shape[0] for p in parts)
+            V = np.zeros((Kp,) + parts[0].shape[1:])
+            for p in parts:
+                V[:p.shape[0]] += 0.5 * p
+            ii, jj = np.nonzero(np.ones(V.shape[1:], dtype=bool) if bi != bj else np.triu(np.ones(V.shape[1:], bool)))
+            gr, gc = ro[bi] + ii, ro[bj] + jj
+            pos = gc * (gc + 1) // 2 + gr
+            w = np.where(gr == gc, 1.0, SQRT2)
+            E = V[:, ii, jj] * w[None, :]
+            const[pos] += E[0]
+            if Kp > 1:
+                k, e = np.nonzero(E[1:])
+                pos_l.append(pos[e])
+                var_l.append(k)
+                val_l.append(E[1:][k, e])
+    if pos_l:
+        coef = sp.csr_matrix((np.concatenate(val_l), (np.concatenate(pos_l), np.concatenate(var_l))),
+                             shape=(len(r), X.K - 1))
+    else:
+        coef = sp.csr_matrix((len(r), X.K - 1))
+    return PSDBlock(name, n, const, coef, r, c)
+
+
+# --------------------------------------------------------------------------- Clarabel call
+
+#: Clarabel status -> the cvxpy status string the rest of the project speaks (as cvxpy 1.9's
+#: clarabel interface maps them, so that both backends report the same words).
+STATUS = {"Solved": "optimal", "PrimalInfeasible": "infeasible", "DualInfeasible": "unbounded",
+          "AlmostSolved": "optimal_inaccurate", "AlmostPrimalInfeasible": "infeasible_inaccurate",
+          "AlmostDualInfeasible": "unbounded_inaccurate", "MaxIterations": "user_limit", "MaxTime": "user_limit",
+          "NumericalError": "solver_error", "InsufficientProgress": "solver_error", "Unsolved": "solver_error"}
+
+#: Merge method tried when Clarabel panics with its default clique merge (clarabel 0.11.1,
+#: ``clique_graph.rs`` index out of bounds on rings of 4, 6, 7, 8, 10, 15, 20 areas, measured).
+FALLBACK_MERGE = "parent_child"
+
+
+def is_panic(err: BaseException) -> bool:
+    """A Rust panic surfaced by pyo3 (``pyo3_runtime.PanicException``, a BaseException)."""
+    return type(err).__name__ == "PanicException"
+
+
+@dataclass
+class ConicResult:
+    status: str
+    x: np.ndarray | None
+    iterations: int | None
+    solver_time: float          # wall time of Clarabel's own setup + solve (s)
+    solve_time: float           # Clarabel's reported solve time (s)
+    message: str = ""
+
+
+def _settings(opts: dict):
+    import clarabel
+
+    s = clarabel.DefaultSettings()
+    s.verbose = False
+    for k, v in opts.items():
+        setattr(s, k, v)
+    return s
+
+
+def run_with_fallback(call, opts: dict):
+    """call(opts) -> result; on a Rust panic retry once with ``FALLBACK_MERGE``.
+
+    Returns (result or None, opts used, one-line message). Only the panic is caught
+    (KeyboardInterrupt and SystemExit pass through).
+    """
+    msg = ""
+    for attempt in (opts, dict(opts, chordal_decomposition_merge_method=FALLBACK_MERGE)):
+        try:
+            return call(attempt), attempt, msg
+        except BaseException as err:      # noqa: BLE001 - pyo3 panics are BaseException
+            if not is_panic(err):
+                raise
+            line = (str(err).splitlines() or ["panic"])[0]
+            msg = (f"clarabel panicked ({line}) with merge method "
+                   f"{attempt.get('chordal_decomposition_merge_method', 'default')}")
+            if attempt.get("chordal_decomposition_merge_method") == FALLBACK_MERGE:
+                break
+    return None, attempt, msg
+
+
+def solve_conic(P, q, A, b, cones, opts: dict) -> ConicResult:
+    """Clarabel on (P, q, A, b, cones), panics caught and retried (``run_with_fallback``)."""
+    import clarabel
+
+    def call(o):
+        t0 = time.perf_counter()
+        solver = clarabel.DefaultSolver(P, q, A, b, cones, _settings(o))
+        r = solver.solve()
+        return r, time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    res, used, msg = run_with_fallback(call, opts)
+    wall = time.perf_counter() - t0      # every Clarabel call, a panicked one included
+    if res is None:
+        return ConicResult("solver_error", None, None, wall, float("nan"), msg)
+    r, _ = res
+    status = STATUS.get(str(r.status), "solver_error")
+    x = np.asarray(r.x, dtype=float) if status in ("optimal", "optimal_inaccurate") else None
+    if msg:
+        msg += f"; retried with {FALLBACK_MERGE}: {r.status}"
+    return ConicResult(status, x, int(r.iterations), wall, float(r.solve_time), msg)
