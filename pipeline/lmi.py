@@ -418,6 +418,8 @@ class Objective:
     * ``radius``: impose ||(Zh, Qh, M1h, M2h)||_2 <= radius (feasp's options(3)).
     * ``gamma2``: the scalar of ``scalars`` that replaces gamma^2 in Omega_33, or None.
     * ``params``: hashable (key, value) pairs, recorded.
+    * ``scalar_scale(spec, scaling) -> {name: factor}``: each scalar is solved for as
+      factor * (an O(1) unknown), for conditioning only (None: factor 1).
     """
 
     name: str
@@ -431,6 +433,7 @@ class Objective:
     gamma2: str | None = None
     params: tuple = ()
     doc: str = ""
+    scalar_scale: Callable | None = None
 
     def __post_init__(self):
         if self.main not in ("margin", "t", "t_original"):
@@ -523,6 +526,13 @@ def _gain_congruence(spec, scaling, name):
 KAPPA = 1e4
 
 
+def _gain_scalar_scale(spec, scaling):
+    """z ~ Z_kk and q ~ Q_kk (geometric means of the scaling's z_k^2, q_k^2)."""
+    gz = float(np.exp(np.mean(2 * np.log(np.asarray(scaling.z)))))
+    gq = float(np.exp(np.mean(2 * np.log(np.asarray(scaling.q)))))
+    return {"z": gz, "q": gq, "rho_L": gq}
+
+
 def min_gain(kappa: float = KAPPA) -> Objective:
     """Minimise rho_K + rho_L at the fixed margin (no radius), subject to, per area i,
 
@@ -537,6 +547,7 @@ def min_gain(kappa: float = KAPPA) -> Objective:
     """
     return Objective("min_gain", scalars=("rho_K", "rho_L", "z", "q"), extra=partial(_gain_extra, kappa=float(kappa)),
                      congruence=_gain_congruence, cost=_cost_gain, params=(("kappa", float(kappa)),),
+                     scalar_scale=_gain_scalar_scale,
                      doc=f"min rho_K + rho_L (K_i Z_i K_i^T <= rho_K I, L_i1^T Q_i L_i1 <= rho_L I, cond <= {kappa:g})"
                          " at the fixed margin")
 
@@ -791,7 +802,9 @@ def _build_cvxpy(spec, variant, obj, scaling, margin, radius, fixed_gains) -> Bu
     if fixed_gains is not None:
         # analysis of given gains: M_1i = K_i Z_i, M_2i = Q_i L_i1 (linear in Z, Q)
         M1h, M2h = M1, M2
-    s = {name: cp.Variable(name=name) for name in obj.scalars}
+    fac = obj.scalar_scale(spec, scaling) if obj.scalar_scale else {}
+    sv_ = {name: cp.Variable(name=name) for name in obj.scalars}
+    s = {name: float(fac.get(name, 1.0)) * v for name, v in sv_.items()}
     t = None
     if obj.main != "margin":
         t = s["t"] = cp.Variable(name="t")
@@ -843,7 +856,8 @@ def _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains) -> B
     names = list(obj.scalars) + (["t"] if obj.main != "margin" else [])
     nm = sum(s[0] * (s[0] + 1) // 2 if y else s[0] * s[1] for s, y in zip(shapes, sym))
     nx = nm + len(names)
-    cs = np.concatenate([_colscale(spec, scaling, fixed_gains), np.ones(len(names))])
+    fac = obj.scalar_scale(spec, scaling) if obj.scalar_scale else {}
+    cs = np.concatenate([_colscale(spec, scaling, fixed_gains), [float(fac.get(n, 1.0)) for n in names]])
     g2_col = nm + names.index(obj.gamma2) if obj.gamma2 else None
     t_col = nm + names.index("t") if "t" in names else None
     main = main_coefficients(spec, variant, fixed_gains, g2=obj.gamma2 is not None)
@@ -879,7 +893,7 @@ def _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains) -> B
         s = {}
         for k, name in enumerate(names):
             d = np.zeros(K)
-            d[1 + nm + k] = 1.0
+            d[1 + nm + k] = cs[nm + k]
             s[name] = sdp.Affine(d)
         Z, Q, M1, M2 = _unscale(spec, scaling, Zh, Qh, M1h, M2h, fixed_gains)
         for name, X in (obj.extra(spec, Z, Q, M1, M2, s, sdp.bmat) if obj.extra else {}).items():
@@ -907,7 +921,8 @@ def _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains) -> B
     A = sp.vstack(A_blocks, format="csc")
     b = np.concatenate(b_blocks)
     P = sp.csc_matrix((nx, nx))
-    conic = {"P": P, "q": q, "A": A, "b": b, "cones": cones, "nm": nm, "names": names, "shapes": shapes,
+    conic = {"P": P, "q": q, "A": A, "b": b, "cones": cones, "nm": nm, "names": names, "scalar_factor": cs[nm:],
+             "shapes": shapes,
              "sym": sym, "psd_names": psd_names}
     return Built(spec, variant, obj.name, scaling, margin, radius, None, None, None, None, None, None,
                  time.perf_counter() - t0, fixed_gains, backend="clarabel", obj=obj, conic=conic)
@@ -982,7 +997,7 @@ def _solve_direct(built: Built, opts: dict) -> Solution:
         pt = _unscale(spec, built.scaling, Zh, Qh, M1h, M2h, built.fixed)
         if status == cp.OPTIMAL:
             point = pt
-            extra = {name: float(res.x[c["nm"] + j]) for j, name in enumerate(c["names"])}
+            extra = {name: float(res.x[c["nm"] + j] * c["scalar_factor"][j]) for j, name in enumerate(c["names"])}
         elif status == cp.OPTIMAL_INACCURATE:
             inaccurate = pt
     Z, Q, M1, M2 = point if point is not None else (None, None, None, None)
@@ -1007,6 +1022,8 @@ def _solve_cvxpy(built: Built, opts: dict) -> Solution:
 
     try:
         status, _, msg = sdp.run_with_fallback(call, opts)
+        if msg and status is not None:
+            msg += f"; retried with {sdp.FALLBACK_MERGE}: {status}"
         status = status or "solver_error"
     except cp.error.SolverError as err:
         status, msg = "solver_error", str(err).splitlines()[0]
@@ -1029,7 +1046,8 @@ def _solve_cvxpy(built: Built, opts: dict) -> Solution:
     if status == cp.OPTIMAL_INACCURATE and all(v.value is not None for v in built.Z + built.Q):
         inaccurate = point()
     Z, Q, M1, M2 = point() if ok else (None, None, None, None)
-    extra = {name: float(v.value) for name, v in built.scalars.items()} if ok and built.scalars is not None else None
+    extra = ({name: float(np.asarray(v.value).reshape(-1)[0]) for name, v in built.scalars.items()}
+             if ok and built.scalars is not None else None)
     return Solution(status=status, solver="CLARABEL", solver_version=clarabel.__version__,
                     iterations=None if iters is None else int(iters),
                     solve_time=float(stime) if stime is not None else float("nan"), wall_time=wall,

@@ -25,6 +25,10 @@ requires s_0 >= ||s_1||_2.
 """
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
+import tempfile
 import time
 from dataclasses import dataclass
 
@@ -326,16 +330,54 @@ def _settings(opts: dict):
     return s
 
 
+@contextlib.contextmanager
+def _stderr_held():
+    """Hold what is written to file descriptor 2 (Rust's panic hook writes there, with a
+    backtrace when RUST_BACKTRACE is set); ``held.release()`` writes it out, else it is dropped."""
+    class Held:
+        def __init__(self, f):
+            self.f, self.keep = f, False
+
+        def release(self):
+            self.keep = True
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as f:
+        os.dup2(f.fileno(), 2)
+        held = Held(f)
+        try:
+            yield held
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            if held.keep:
+                f.seek(0)
+                data = f.read()
+                if data:
+                    os.write(2, data)
+
+
 def run_with_fallback(call, opts: dict):
     """call(opts) -> result; on a Rust panic retry once with ``FALLBACK_MERGE``.
 
     Returns (result or None, opts used, one-line message). Only the panic is caught
-    (KeyboardInterrupt and SystemExit pass through).
+    (KeyboardInterrupt and SystemExit pass through); the panic's own stderr output is
+    dropped (the message says what happened in one line), any other output is kept.
     """
     msg = ""
     for attempt in (opts, dict(opts, chordal_decomposition_merge_method=FALLBACK_MERGE)):
         try:
-            return call(attempt), attempt, msg
+            with _stderr_held() as held:
+                try:
+                    out = call(attempt)
+                except BaseException as err:  # noqa: BLE001 - pyo3 panics are BaseException
+                    if not is_panic(err):
+                        held.release()
+                    raise
+                held.release()
+            return out, attempt, msg
         except BaseException as err:      # noqa: BLE001 - pyo3 panics are BaseException
             if not is_panic(err):
                 raise

@@ -99,3 +99,135 @@ def test_case_file_rejects_cx_ce_row_mismatch(tmp_path):
     p2.write_text(p.replace('Cx = "identity"', f"Cx = {rows}"))
     with pytest.raises(InputError, match="same number of rows"):
         load_case(p2)
+
+
+def _case_formulation(case, plant):
+    from pipeline import synthesis
+    return synthesis.case_spec(plant, case), synthesis.formulation(case)["variant"]
+
+
+@pytest.mark.parametrize("which", ["case1", "case2"])
+def test_direct_backend_agrees_with_cvxpy(which, request, plant):
+    """The case files' formulations (Case 1: interactions_as_uncertainty, C = I; Case 2:
+    decoupled with the strips), both objectives, through cvxpy and through the direct
+    assembly. Same status; min-t optimum t* to 5e-3 relative; feasibility points to 1e-2
+    relative. Why not tighter: both backends pose the same problem, but Clarabel's
+    'optimal' min-t point is itself not reproducible beyond that: on Case 1 (decoupled,
+    C = frequency) equivalent configurations of the *same* cvxpy problem gave t* =
+    -0.56968 (defaults), -0.57282 (equilibration off), and the direct data -0.57021,
+    -0.57408 (decomposition off), every point within the radius (measured). Feasibility
+    points are not unique (measured differences 1.3e-10 on Case 1, 1.7e-3 on Case 2);
+    both must pass the numpy re-check."""
+    case = request.getfixturevalue(which)
+    spec, vname = _case_formulation(case, plant)
+    v = lmi.VARIANTS[vname]
+    for objective in ("feasibility", "min_t"):
+        a = lmi.solve(lmi.build(spec, vname, objective, backend="cvxpy"))
+        b = lmi.solve(lmi.build(spec, vname, objective, backend="clarabel"))
+        assert a.status == b.status == "optimal", (objective, a.status, b.status)
+        sc = lmi.default_scaling(spec)
+        for s in (a, b):
+            assert lmi.certified(lmi.recheck(spec, v, sc, s.Z, s.Q, s.M1, s.M2), lmi.DELTA)[0] or objective == "min_t"
+        if objective == "min_t":
+            assert b.t == pytest.approx(a.t, rel=5e-3)
+        else:
+            for x, y in zip(a.Z + a.Q + a.M1 + a.M2, b.Z + b.Q + b.M1 + b.M2):
+                assert np.abs(x - y).max() <= 1e-2 * np.abs(x).max()
+
+
+def test_direct_backend_agrees_with_cvxpy_with_fixed_gains(case1, plant):
+    """Analysis of the printed Case 1 gains (M1 = K Z, M2 = Q L1), feasibility at the scaling of
+    the formulation's own design: same status through both backends, both points certified."""
+    d = from_published(case1.published, plant)
+    gains = ([a["K"] for a in d.areas], [a["L1"] for a in d.areas])
+    spec, vname = _case_formulation(case1, plant)
+    sc = lmi.synthesize(spec, vname, "feasibility").scaling
+    for backend in ("cvxpy", "clarabel"):
+        s = lmi.solve(lmi.build(spec, vname, "feasibility", sc, fixed_gains=gains, backend=backend))
+        assert s.status == "optimal", (backend, s.status)
+        M1, M2 = lmi._moments(s, gains)
+        assert lmi.certified(lmi.recheck(spec, lmi.VARIANTS[vname], sc, s.Z, s.Q, M1, M2), lmi.DELTA)[0], backend
+
+
+def test_coefficients_are_exact_and_cached(spec1):
+    """lmis() at a random point equals the assembled affine data at that point (the backend
+    solves the LMIs the re-check tests), and the second build reuses the cached coefficients."""
+    v = lmi.VARIANTS["interactions_as_uncertainty"]
+    blocks = lmi.main_coefficients(spec1, v)
+    assert lmi.main_coefficients(spec1, v) is blocks
+    rng = np.random.default_rng(3)
+    shapes, sym = lmi._layout(spec1, None)
+    nm = sum(s[0] * (s[0] + 1) // 2 if y else s[0] * s[1] for s, y in zip(shapes, sym))
+    x = rng.standard_normal(nm)
+    mats, _ = lmi.sdp.unpack(x, shapes, sym, 0)
+    N = spec1.N
+    L = lmi.lmis(spec1, v, mats[:N], mats[N:2 * N], mats[2 * N:3 * N], mats[3 * N:])
+    for name, blk in blocks.items():
+        ref = lmi.sdp.svec((L[name] + L[name].T) / 2)
+        assert np.allclose(blk.const + blk.coef @ x, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max()), name
+
+
+def _random_C(spec, seed):
+    rng = np.random.default_rng(seed)
+    N = spec.N
+    return ([rng.standard_normal((5, 5)) for _ in range(N)], [rng.standard_normal((5, 5)) for _ in range(N)],
+            [rng.standard_normal((1, 5)) for _ in range(N)], [rng.standard_normal((5, 3)) for _ in range(N)])
+
+
+def _objective(name, spec):
+    return lmi.Objective.linear(_random_C(spec, 7)) if name == "linear" else name
+
+
+@pytest.mark.parametrize("which,oname", [
+    ("case1", "min_gamma"), ("case1", "min_gain"), ("case1", "linear"),
+    ("case2", "min_gamma"),
+    pytest.param("case2", "min_gain", marks=pytest.mark.xfail(strict=True, reason=(
+        "measured: Clarabel ends NumericalError/InsufficientProgress (solver_error) on Case 2 decoupled with "
+        "the strips, through cvxpy and the direct backend alike, for kappa 1e4..1e8, with and without the "
+        "radius; the driver then falls back to the pilot point"))),
+    ("case2", "linear")])
+def test_builtin_objectives_solve_and_the_recheck_certifies(which, oname, request, plant):
+    case = request.getfixturevalue(which)
+    spec, vname = _case_formulation(case, plant)
+    out = lmi.synthesize(spec, vname, _objective(oname, spec))
+    assert out.certified, out.reason
+    assert out.attempts[-1]["status"] == "optimal" or out.attempts[-2]["status"] == "optimal"
+    design = [a for a in out.attempts if a["purpose"].startswith("design")][0]
+    assert design["status"] == "optimal", design     # the objective's own solve, not the pilot fallback
+    sol, v = out.solution, lmi.VARIANTS[vname]
+    g2 = out.extra.get("gamma2") if out.extra else None
+    ok, why = lmi.certified(lmi.recheck(spec, v, out.scaling, sol.Z, sol.Q, sol.M1, sol.M2, g2=g2), lmi.DELTA)
+    assert ok, why
+    if oname == "min_gamma":
+        assert 0 < out.extra["gamma2"] < spec.gamma ** 2
+        # at gamma slightly below the optimum the same point fails the re-check (the check can fail)
+        bad = lmi.recheck(spec, v, out.scaling, sol.Z, sol.Q, sol.M1, sol.M2, g2=0.5 * g2)
+        assert not lmi.certified(bad, lmi.DELTA)[0]
+    if oname == "min_gain":
+        assert max(c["lmax_scaled"] for c in out.extra_checks.values()) <= 1e-7
+        kappa = dict(lmi.OBJECTIVES["min_gain"].params)["kappa"]
+        for i, (K, z, q) in enumerate(zip(out.K, sol.Z, sol.Q)):
+            assert np.linalg.cond(z) <= kappa * (1 + 1e-6) and np.linalg.cond(q) <= kappa * (1 + 1e-6)
+            # what the objective bounds: ||K_i||^2 <= rho_K / z (up to the solver tolerance)
+            assert np.linalg.norm(K, 2) ** 2 <= out.extra["rho_K"] / out.extra["z"] * (1 + 1e-6)
+            assert K @ z @ K.T <= out.extra["rho_K"] * (1 + 1e-6)
+
+
+def test_objectives_agree_across_backends(case1, plant):
+    """min_gamma and a linear functional, one design solve each through both backends."""
+    spec, vname = _case_formulation(case1, plant)
+    sc = lmi.synthesize(spec, vname, "feasibility").scaling
+    for obj in ("min_gamma", lmi.Objective.linear(_random_C(spec, 7))):
+        a = lmi.solve(lmi.build(spec, vname, obj, sc, backend="cvxpy"))
+        b = lmi.solve(lmi.build(spec, vname, obj, sc, backend="clarabel"))
+        assert a.status == b.status == "optimal"
+        if obj == "min_gamma":
+            assert b.extra["gamma2"] == pytest.approx(a.extra["gamma2"], rel=1e-4)
+
+
+def test_objective_validation():
+    with pytest.raises(ValueError, match="unknown objective"):
+        lmi.as_objective("fastest")
+    with pytest.raises(ValueError, match="gamma2"):
+        lmi.Objective("bad", scalars=("a",), gamma2="b")
+    assert lmi.as_objective("min_t").radius and not lmi.as_objective("min_gamma").radius

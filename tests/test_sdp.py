@@ -1,0 +1,105 @@
+"""Direct conic backend: affine arithmetic, Clarabel's svec convention, panic fallback (ring of 4)."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pipeline import lmi, sdp
+from pipeline.model import build_plant
+
+
+def _affine(rng, shape, K):
+    return sdp.Affine(rng.standard_normal((K,) + shape))
+
+
+def test_affine_matches_numpy_at_random_points():
+    """Every operation evaluated at x equals the numpy arithmetic on the evaluated operands."""
+    rng = np.random.default_rng(0)
+    K = 4
+    X, Y = _affine(rng, (3, 3), K), _affine(rng, (3, 3), K)
+    A, B = rng.standard_normal((2, 3)), rng.standard_normal((3, 3))
+    s = sdp.Affine(rng.standard_normal(K))
+    x = np.concatenate([[1.0], rng.standard_normal(K - 1)])
+
+    def ev(e):
+        return np.tensordot(x, e.data, axes=1)
+
+    exprs = {"A X B": (A @ X @ B, A @ ev(X) @ B), "X + Y.T - 2": (X + Y.T - 2.0, ev(X) + ev(Y).T - 2.0),
+             "-X / 3 + B": (-X / 3 + B, -ev(X) / 3 + B), "s I": (s * np.eye(3), ev(s) * np.eye(3)),
+             "bmat": (sdp.bmat([[X, B], [B.T, Y]]), np.block([[ev(X), B], [B.T, ev(Y)]]))}
+    for name, (e, ref) in exprs.items():
+        assert np.allclose(ev(e), ref, rtol=1e-14, atol=1e-14), name
+    with pytest.raises(TypeError, match="not affine"):
+        X @ Y
+
+
+def test_psd_block_is_clarabel_svec_and_blocks_match_dense():
+    """svec: upper triangle column by column, sqrt 2 off the diagonal; the block-wise path
+    (``Blocks``) gives the same data as the dense one."""
+    rng = np.random.default_rng(1)
+    K = 3
+    X = _affine(rng, (2, 2), K)
+    X = X + X.T
+    M = rng.standard_normal((2, 3))
+    full = sdp.bmat([[X, M], [M.T, -np.eye(3)]])
+    a = sdp.psd_block("a", full)
+    b = sdp.psd_block("b", sdp.Affine(full.data))
+    assert np.array_equal(a.const, b.const)
+    assert abs(a.coef - b.coef).max() == 0
+    S = np.tensordot(np.array([1.0, 0.3, -0.2]), full.data, axes=1)
+    assert np.allclose(a.const + a.coef @ np.array([0.3, -0.2]), sdp.svec(S))
+    r, c = sdp.triu_index(3)
+    assert list(zip(r, c)) == [(0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2)]
+    v = sdp.svec(S)
+    assert v @ v == pytest.approx(np.trace(S @ S))
+
+
+class PanicException(BaseException):
+    """Stands in for pyo3_runtime.PanicException (matched by name, as pyo3 defines it at runtime)."""
+
+
+def test_panic_retried_with_parent_child_then_one_line():
+    seen = []
+
+    def flaky(opts):
+        seen.append(opts.get("chordal_decomposition_merge_method"))
+        if opts.get("chordal_decomposition_merge_method") != sdp.FALLBACK_MERGE:
+            raise PanicException("index out of bounds\nbacktrace line")
+        return "ok"
+
+    out, used, msg = sdp.run_with_fallback(flaky, {})
+    assert out == "ok" and seen == [None, sdp.FALLBACK_MERGE] and "\n" not in msg and "panicked" in msg
+
+    def always(opts):
+        raise PanicException("index out of bounds")
+
+    out, used, msg = sdp.run_with_fallback(always, {})
+    assert out is None and "\n" not in msg and sdp.FALLBACK_MERGE in msg
+
+    def other(opts):
+        raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):
+        sdp.run_with_fallback(other, {})
+
+
+def _ring(case, N):
+    T = np.zeros((N, N))
+    t = case.system.T[0, 1]
+    for i in range(N):
+        T[i, (i + 1) % N] = T[(i + 1) % N, i] = t
+    areas = case.system.areas
+    return dataclasses.replace(case.system, name=f"ring{N}", areas=tuple(areas[i % len(areas)] for i in range(N)), T=T)
+
+
+@pytest.mark.parametrize("backend", ["clarabel", "cvxpy"])
+def test_ring_of_four_areas_panics_by_default_and_solves_after_the_retry(case1, backend):
+    """Table 1 areas repeated on a ring of 4: clarabel 0.11.1's default clique merge panics
+    (clique_graph.rs); the solve must retry with parent_child and certify, with no traceback."""
+    plant = build_plant(_ring(case1, 4))
+    spec = lmi.make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
+    b = lmi.build(spec, "interactions_as_uncertainty", "feasibility", backend=backend)
+    sol = lmi.solve(b)
+    assert sol.status == "optimal", sol.message
+    assert "panicked" in sol.message and "\n" not in sol.message
+    checks = lmi.recheck(spec, lmi.VARIANTS["interactions_as_uncertainty"], b.scaling, sol.Z, sol.Q, sol.M1, sol.M2)
+    assert lmi.certified(checks, lmi.DELTA)[0]
