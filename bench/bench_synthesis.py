@@ -1,58 +1,187 @@
-"""Benchmark: time to build and solve each formulation per case, cold and warm (not a test).
+"""Benchmark: per-solve overhead of the LMI backends against Clarabel's own time (not a test).
 
-cold: a fresh cvxpy problem (expression building + canonicalisation + Clarabel);
-warm: the same compiled problem solved again (cvxpy caches the canonicalisation;
-Clarabel itself has no warm start). One row per case x variant x objective,
-at the case file's C_x, C_e and the default starting scaling, plus the full
-``lmi.synthesize`` driver (pilot + rescaled design + t*) as used by the stage, and
-the two stages ``synthesis.run`` and ``synthesis.run_sweep`` end to end.
+Side by side, in one run, for each case file's formulation and both objectives
+(feasibility, min t), one row per way of getting the problem to Clarabel:
+
+* ``cvxpy CPP`` / ``cvxpy SCIPY`` / ``cvxpy COO``: a fresh cvxpy problem solved with that
+  ``canon_backend`` (CPP is cvxpy 1.9's default: what the pipeline used before);
+* ``cvxpy re-solve``: the same compiled cvxpy problem solved a second time; cvxpy
+  caches its canonicalisation, so this is a lower bound of what DPP parameters could
+  reach (a DPP re-solve also has to apply the new parameter values);
+* ``direct, cold``: ``pipeline.sdp`` assembly with the coefficient cache empty (the
+  first solve of a formulation);
+* ``direct``: the same with the cache filled by an earlier solve of the formulation at
+  another scaling, as in ``lmi.synthesize`` (pilots, design and t* share one evaluation).
+
+``clarabel s`` is the wall time of Clarabel's own setup (``DefaultSolver(...)``) and
+``solve()`` within the same solve (for the cvxpy rows through a timing stand-in for
+``clarabel.DefaultSolver``, ``_TimedClarabel``). ``overhead`` = (wall - clarabel) / wall, the
+issue-9 target being <= 25 %. Then the full driver per variant (with the sum of
+Clarabel times over its solves), the two synthesis stages end to end, and the H-inf
+norm (SLICOT AB13DD against our bisection) on the reduced Case 1 and Case 2 loops.
+Best of ``REPEAT`` for every timing.
 
     .venv/bin/python bench/bench_synthesis.py [paper_cases/case1.toml ...]
 """
 from __future__ import annotations
 
 import sys
+import tempfile
 import time
+import warnings
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from pipeline import lmi, synthesis  # noqa: E402
+import cvxpy as cp  # noqa: E402
+
+from pipeline import closedloop, hinf, lmi, synthesis  # noqa: E402
 from pipeline.cases import load_case  # noqa: E402
-from pipeline.model import build_plant  # noqa: E402
+from pipeline.design import from_published  # noqa: E402
+from pipeline.model import build_plant, conserved_tie_mode  # noqa: E402
+
+REPEAT = 3
+CANON_BACKENDS = ("CPP", "SCIPY", "COO")
 
 
-def bench_case(path: Path) -> list[tuple]:
-    case = load_case(path)
-    plant = build_plant(case.system)
-    spec = synthesis.case_spec(plant, case)
+class _TimedClarabel:
+    """Stands in for ``clarabel.DefaultSolver`` inside cvxpy's interface (which looks it up on
+    the module at each call) and adds the wall time of its setup and solve to ``total``, so the
+    cvxpy rows split one and the same solve into Clarabel's part and the rest."""
+
+    real = None
+    total = 0.0
+
+    def __init__(self, *args):
+        t0 = time.perf_counter()
+        self._s = _TimedClarabel.real(*args)
+        _TimedClarabel.total += time.perf_counter() - t0
+
+    def solve(self):
+        t0 = time.perf_counter()
+        r = self._s.solve()
+        _TimedClarabel.total += time.perf_counter() - t0
+        return r
+
+    def __getattr__(self, k):
+        return getattr(self._s, k)
+
+
+def _timed_cvxpy_solve(problem, **kw) -> float:
+    """problem.solve through cvxpy; returns Clarabel's own share of the wall time (s)."""
+    import clarabel
+
+    _TimedClarabel.real, _TimedClarabel.total = clarabel.DefaultSolver, 0.0
+    clarabel.DefaultSolver = _TimedClarabel
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            problem.solve(solver=cp.CLARABEL, **kw, **lmi.CLARABEL_SETTINGS)
+    finally:
+        clarabel.DefaultSolver = _TimedClarabel.real
+    return _TimedClarabel.total
+
+
+def _best(fn, repeat=REPEAT):
+    best = None
+    for _ in range(repeat):
+        r = fn()
+        if best is None or r[0] < best[0]:
+            best = r
+    return best
+
+
+def overhead_rows(case, spec, vname) -> list[tuple]:
+    rows = []
+    other = lmi.Scaling.uniform(*lmi.SCALING_LADDER[1], spec.n)
+    for objective in ("feasibility", "min_t"):
+        for cb in CANON_BACKENDS:
+            def run_cvxpy():
+                t0 = time.perf_counter()
+                b = lmi.build(spec, vname, objective, backend="cvxpy")
+                clar = _timed_cvxpy_solve(b.problem, canon_backend=cb)
+                return time.perf_counter() - t0, clar, b.problem.status, b
+            try:
+                wall, clar, status, b = _best(run_cvxpy)
+            except Exception as err:      # a backend cvxpy cannot use here: say so, keep going
+                rows.append((case.name, vname, objective, f"cvxpy {cb}", float("nan"), float("nan"),
+                             f"error: {str(err).splitlines()[0][:40]}"))
+                continue
+            rows.append((case.name, vname, objective, f"cvxpy {cb}", wall, clar, status))
+            if cb == CANON_BACKENDS[0]:
+                def resolve():
+                    t0 = time.perf_counter()
+                    clar = _timed_cvxpy_solve(b.problem)
+                    return time.perf_counter() - t0, clar, b.problem.status
+                rows.append((case.name, vname, objective, "cvxpy re-solve (DPP bound)", *_best(resolve)))
+
+        def direct(cold):
+            if cold:
+                lmi._COEF_CACHE.clear()
+            else:
+                lmi.build(spec, vname, objective, other)     # fills the cache at another scaling
+            t0 = time.perf_counter()
+            sol = lmi.solve(lmi.build(spec, vname, objective))
+            return time.perf_counter() - t0, sol.clarabel_time, sol.status
+        for cold in (True, False):
+            wall, clar, status = _best(lambda: direct(cold))
+            rows.append((case.name, vname, objective, "direct, cold" if cold else "direct", wall, clar, status))
+    return rows
+
+
+def driver_rows(case, spec) -> list[tuple]:
     rows = []
     for vname in lmi.VARIANTS:
-        for objective in ("feasibility", "min_t"):
-            b = lmi.build(spec, vname, objective)
-            cold = lmi.solve(b)
-            t0 = time.perf_counter()
-            warm = lmi.solve(b)
-            rows.append((case.name, vname, objective, b.build_time, cold.wall_time, warm.wall_time,
-                         cold.iterations, cold.status))
+        lmi._COEF_CACHE.clear()
         t0 = time.perf_counter()
         out = lmi.synthesize(spec, vname, synthesis.formulation(case)["objective"])
-        rows.append((case.name, vname, "synthesize (driver)", float("nan"), time.perf_counter() - t0, float("nan"),
-                     len(out.attempts), "certified" if out.certified else "not certified"))
+        wall = time.perf_counter() - t0
+        rows.append((case.name, vname, len(out.attempts), wall, "certified" if out.certified else "not certified"))
     return rows
+
+
+def hinf_rows(path: Path) -> list[tuple]:
+    case = load_case(path)
+    plant = build_plant(case.system)
+    d = from_published(case.published, plant)
+    Acl, Bcl, Ccl = closedloop.composite(plant, d)
+    W = conserved_tie_mode(plant)
+    red = hinf.remove_conserved(Acl, Bcl, Ccl, np.vstack([W, np.zeros_like(W)]))
+    out = []
+    for name, fn, reps in (("slicot AB13DD", hinf.hinf_norm, 50), ("bisection", hinf.hinf_bisection, 5)):
+        best = float("inf")
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            g, w = fn(red.A, red.B, red.C)
+            best = min(best, time.perf_counter() - t0)
+        out.append((case.name, red.A.shape[0], name, best * 1e3, g, w))
+    return out
 
 
 def main(argv: list[str]) -> int:
     paths = [Path(p) for p in argv] or sorted((ROOT / "paper_cases").glob("case*.toml"))
-    print(f"{'case':6s} {'variant':28s} {'objective':20s} {'build s':>8s} {'cold s':>8s} {'warm s':>8s} "
-          f"{'iters':>6s}  status")
+    print("per-solve overhead: everything but Clarabel's own setup + solve, as a share of the solve's wall time")
+    print(f"{'case':6s} {'variant':28s} {'objective':12s} {'path':28s} {'wall s':>8s} {'clarabel s':>10s} "
+          f"{'overhead':>9s}  status")
     for p in paths:
-        for r in bench_case(p):
-            print(f"{r[0]:6s} {r[1]:28s} {r[2]:20s} {r[3]:8.3f} {r[4]:8.3f} {r[5]:8.3f} {str(r[6]):>6s}  {r[7]}")
+        case = load_case(p)
+        plant = build_plant(case.system)
+        spec = synthesis.case_spec(plant, case)
+        for r in overhead_rows(case, spec, synthesis.formulation(case)["variant"]):
+            ov = (r[4] - r[5]) / r[4] if r[4] == r[4] else float("nan")
+            print(f"{r[0]:6s} {r[1]:28s} {r[2]:12s} {r[3]:28s} {r[4]:8.3f} {r[5]:10.3f} {100 * ov:8.1f}%  {r[6]}")
+    print()
+    print(f"{'case':6s} {'variant':28s} {'solves':>6s} {'driver s':>9s}  verdict")
+    for p in paths:
+        case = load_case(p)
+        spec = synthesis.case_spec(build_plant(case.system), case)
+        for r in driver_rows(case, spec):
+            print(f"{r[0]:6s} {r[1]:28s} {r[2]:6d} {r[3]:9.2f}  {r[4]}")
     print()
     print(f"{'case':6s} {'stage':10s} {'wall s':>8s}")
-    import tempfile
     for p in paths:
         case = load_case(p)
         with tempfile.TemporaryDirectory() as d:
@@ -60,6 +189,14 @@ def main(argv: list[str]) -> int:
                 t0 = time.perf_counter()
                 fn(case, Path(d))
                 print(f"{case.name:6s} {name:10s} {time.perf_counter() - t0:8.2f}")
+    print()
+    print("H-inf norm of Eq. (14), conserved mode removed, printed gains, C_x = C_e = I (best time)")
+    print(f"{'case':6s} {'states':>6s} {'method':14s} {'ms/norm':>8s} {'norm':>12s} {'peak rad/s':>11s}")
+    for p in paths:
+        rows = hinf_rows(p)
+        for r in rows:
+            print(f"{r[0]:6s} {r[1]:6d} {r[2]:14s} {r[3]:8.2f} {r[4]:12.7f} {r[5]:11.5f}")
+        print(f"{'':6s} {'':6s} {'|difference|/norm':>23s} {abs(rows[0][4] - rows[1][4]) / rows[1][4]:.1e}")
     return 0
 
 

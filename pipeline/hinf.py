@@ -1,14 +1,19 @@
 """H-infinity norm of a continuous-time state-space system, and the conserved mode.
 
-``hinf_norm`` is our own Hamiltonian bisection (Boyd, Balakrishnan & Kabamba
-1989): for Hurwitz A and D = 0, gamma > ||C (sI - A)^{-1} B||_inf iff
+``hinf_norm`` is SLICOT's AB13DD (Bruinsma & Steinbuch 1990 two-step
+algorithm, through slycot), the fast path for studies that need thousands of
+norms (issue 9: ~1 ms instead of ~33 ms per norm on the reduced Case 1 loop,
+measured by ``bench/bench_synthesis.py``). ``hinf_bisection`` is our own
+Hamiltonian bisection (Boyd, Balakrishnan & Kabamba 1989), kept as the
+independent cross-check (tests): for Hurwitz A and D = 0,
+gamma > ||C (sI - A)^{-1} B||_inf iff
 
     H(gamma) = [[A, B B^T / gamma^2], [-C^T C, -A^T]]
 
 has no eigenvalue on the imaginary axis. ``control_norm`` is python-control's
 ``norm(sys, 'inf')`` (an independent implementation), used as a cross-check.
 
-The composite loop of Eq. (13) is not Hurwitz: the conserved sum of tie-line
+The composite loop of Eq. (14) is not Hurwitz: the conserved sum of tie-line
 deviations gives an eigenvalue at 0 for every gain (``model.conserved_tie_mode``).
 That mode is uncontrollable from d (w^T F = 0), so the transfer function d -> z_c
 has no pole there and its norm is finite. ``remove_conserved`` removes it
@@ -35,21 +40,54 @@ def _sigma_max(A, B, C, D, w: float) -> float:
     return float(np.linalg.norm(G, 2))
 
 
-def hinf_norm(A, B, C, D=None, rtol: float = 1e-9, max_iter: int = 200) -> tuple[float, float]:
-    """||C (sI - A)^{-1} B + D||_inf and the frequency (rad/s) where it peaks.
+#: Relative tolerance of AB13DD's norm (its ``tol``).
+SLICOT_TOL = 1e-10
 
-    Requires A Hurwitz (raises ValueError otherwise: an unstable or marginal
-    system has no finite norm from this formula; remove uncontrollable modes
-    first). Lower bound from a log-spaced sweep and the imaginary eigenvalues
-    of H; bisection on gamma until (hi - lo) <= rtol * hi.
-    """
+
+def _prepare(A, B, C, D):
     A, B, C = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, C))
     D = np.zeros((C.shape[0], B.shape[1])) if D is None else np.atleast_2d(np.asarray(D, dtype=float))
     eig = np.linalg.eigvals(A)
     if np.any(eig.real >= 0):
         raise ValueError(f"A is not Hurwitz (max Re = {eig.real.max():.3e}); the H-inf norm formula needs a stable A")
+    return A, B, C, D, eig
+
+
+def hinf_norm(A, B, C, D=None) -> tuple[float, float]:
+    """||C (sI - A)^{-1} B + D||_inf and the frequency (rad/s) where it peaks (SLICOT AB13DD).
+
+    Requires A Hurwitz (raises ValueError otherwise: an unstable or marginal
+    system has no finite norm; remove uncontrollable modes first); then the
+    L-inf norm AB13DD computes is the H-inf norm. Relative accuracy
+    ``SLICOT_TOL``. If slycot is missing or AB13DD reports an arithmetic
+    failure, the bisection (``hinf_bisection``) answers instead.
+    """
+    A, B, C, D, _ = _prepare(A, B, C, D)
+    if not np.any(B) or not np.any(C):
+        return (float(np.linalg.norm(D, 2)) if D.size else 0.0), 0.0
+    try:
+        from slycot import ab13dd
+        from slycot.exceptions import SlycotError
+    except ImportError:
+        return hinf_bisection(A, B, C, D)
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    try:
+        g, w = ab13dd("C", "I", "N", "D" if np.any(D) else "Z", n, m, p, A, np.eye(n), B, C, D, tol=SLICOT_TOL)
+    except SlycotError:
+        return hinf_bisection(A, B, C, D)
+    return float(g), float(w)
+
+
+def hinf_bisection(A, B, C, D=None, rtol: float = 1e-9, max_iter: int = 200) -> tuple[float, float]:
+    """The project's own Hamiltonian bisection (the cross-check of ``hinf_norm``).
+
+    Requires A Hurwitz (ValueError otherwise) and D = 0. Lower bound from a
+    log-spaced sweep and the imaginary eigenvalues of H; bisection on gamma
+    until (hi - lo) <= rtol * hi.
+    """
+    A, B, C, D, eig = _prepare(A, B, C, D)
     if np.any(D):
-        raise ValueError("only D = 0 is supported (Eq. (13) is strictly proper)")
+        raise ValueError("only D = 0 is supported (Eq. (14) is strictly proper)")
     n = A.shape[0]
     # candidate frequencies: 0, the poles' magnitudes, and a log sweep
     mags = np.abs(eig)

@@ -867,9 +867,9 @@ def _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains) -> B
         sv = scaling.congruence(spec, variant, name)
         r = sv[blk.rows] * sv[blk.cols]
         diag = (blk.rows == blk.cols).astype(float)
-        c = blk.coef.tocoo()
-        col = c.col if g2_col is None else np.where(c.col == nm, g2_col, c.col)
-        rows_, cols_, vals = [c.row], [col], [c.data * r[c.row] * cs[col]]
+        crow, ccol, cval = blk.coo()
+        col = ccol if g2_col is None else np.where(ccol == nm, g2_col, ccol)
+        rows_, cols_, vals = [crow], [col], [cval * r[crow] * cs[col]]
         b = -r * blk.const
         if obj.main == "margin":
             b = b - margin * diag
@@ -879,8 +879,7 @@ def _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains) -> B
             rows_.append(nz)
             cols_.append(np.full(nz.size, t_col))
             vals.append(tv[nz])
-        A_blocks.append(sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows_), np.concatenate(cols_))),
-                                      shape=(len(b), nx)))
+        A_blocks.append((np.concatenate(rows_), np.concatenate(cols_), np.concatenate(vals), len(b)))
         b_blocks.append(b)
         cones.append(("psd", blk.n))
         psd_names.append(name)
@@ -900,7 +899,8 @@ def _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains) -> B
             blk = sdp.psd_block(name, X)
             sv = obj.congruence(spec, scaling, name) if obj.congruence else None
             r = np.ones(len(blk.const)) if sv is None else sv[blk.rows] * sv[blk.cols]
-            A_blocks.append(sp.csr_matrix(blk.coef.multiply(r[:, None])))
+            crow, ccol, cval = blk.coo()
+            A_blocks.append((crow, ccol, cval * r[crow], len(blk.const)))
             b_blocks.append(-r * blk.const)
             cones.append(("psd", blk.n))
             psd_names.append(name)
@@ -914,11 +914,13 @@ def _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains) -> B
         q = np.zeros(nx)
     if obj.radius:
         w = _radius_weights(shapes, sym)
-        soc = sp.csr_matrix((-w, (np.arange(1, nm + 1), np.arange(nm))), shape=(nm + 1, nx))
-        A_blocks.insert(0, soc)
+        A_blocks.insert(0, (np.arange(1, nm + 1), np.arange(nm), -w, nm + 1))
         b_blocks.insert(0, np.concatenate([[radius], np.zeros(nm)]))
         cones.insert(0, ("soc", nm + 1))
-    A = sp.vstack(A_blocks, format="csc")
+    offsets = np.concatenate([[0], np.cumsum([blk[3] for blk in A_blocks])])
+    A = sp.csc_matrix((np.concatenate([blk[2] for blk in A_blocks]),
+                       (np.concatenate([blk[0] + o for blk, o in zip(A_blocks, offsets)]),
+                        np.concatenate([blk[1] for blk in A_blocks]))), shape=(int(offsets[-1]), nx))
     b = np.concatenate(b_blocks)
     P = sp.csc_matrix((nx, nx))
     conic = {"P": P, "q": q, "A": A, "b": b, "cones": cones, "nm": nm, "names": names, "scalar_factor": cs[nm:],

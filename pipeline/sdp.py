@@ -239,6 +239,14 @@ class PSDBlock:
     coef: sp.csr_matrix
     rows: np.ndarray
     cols: np.ndarray
+    _coo: tuple | None = None
+
+    def coo(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(row, column, value) of ``coef`` (computed once: the solves reuse it)."""
+        if self._coo is None or self._coo[3] is not self.coef:
+            c = self.coef.tocoo()
+            self._coo = (c.row.astype(np.int64), c.col.astype(np.int64), c.data, self.coef)
+        return self._coo[:3]
 
 
 def psd_block(name: str, X: Affine) -> PSDBlock:

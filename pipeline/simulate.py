@@ -240,11 +240,17 @@ def simulate_ivp(plant: Plant, design: Design, case: Case, method: str = "RK45",
     d, as any careful use of an adaptive integrator must) and evaluates the
     dense output on the case's grid. Returns (t, s, number of rhs evaluations).
 
-    Default RK45 at rtol 1e-12: the loop matrix is strongly non-normal
-    (||M||_2 ~ 7e4 for Case 2's K_i ~ 2e3, eigenvalues |lambda| <= 40) and
-    DOP853's error estimate is optimistic on it: over Case 1's 300 s, DOP853
-    at rtol 1e-12 (1e-13) misses the exact samples by 8e-7 (4e-8) of a
-    signal's peak, while RK45 and LSODA at 1e-12 agree with them to ~1e-11.
+    Default RK45 at rtol 1e-12: RK45 and LSODA at 1e-12 agree with the
+    exact samples to ~1e-11 of a signal's peak. DOP853 is not the default
+    because of its dense output, not its steps: over Case 1's 300 s at rtol
+    1e-12 (atol 1e-16) its samples on the 10 ms grid, interpolated by its
+    7th-order dense output, miss the exact solution by 6.7e-7 of a signal's
+    peak, while its own steps (8th order, no interpolation) miss it by 3.6e-9
+    (measured against the exact solution at the step instants,
+    ``bench/bench_simulation.py``, ``exact_at``); at 1e-10, 1.5e-4 against
+    9.5e-8. The loop matrix is strongly non-normal (||M||_2 ~ 7e4 for Case
+    2's K_i ~ 2e3, eigenvalues |lambda| <= 40), which the interpolant's
+    error, not controlled by the step-size selection, amplifies.
     """
     from scipy.integrate import solve_ivp
 

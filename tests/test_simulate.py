@@ -39,7 +39,7 @@ def test_exact_matches_solve_ivp(base, tmp_path):
     ref = _ivp(plant, design, case)
     np.testing.assert_array_equal(ref.t, tr.t)
     err = _rel_error(tr, ref)
-    assert err <= AGREEMENT, f"exact vs DOP853 relative error {err:.2e}"
+    assert err <= AGREEMENT, f"exact vs RK45 (rtol 1e-12) relative error {err:.2e}"
 
 
 def test_the_agreement_test_can_fail(tmp_path):
