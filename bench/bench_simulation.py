@@ -144,7 +144,8 @@ def bench_case(path: Path, methods=METHODS, repeat: int = REPEAT, target: float 
                 hit = (rtol, err, nfev)
                 break
         if hit is None:
-            rows.append({"case": case.name, "method": m, "rtol": None, "error": err, "seconds": None,
+            rows.append({"case": case.name, "method": m if m.endswith("steps") else f"{m} dense", "rtol": None,
+                         "error": err, "seconds": None,
                          "ratio": None, "nfev": nfev, "samples": len(tt),
                          "note": f"target {target:g} not met at rtol {LADDER[-1]:g}"})
             continue

@@ -1,4 +1,4 @@
-"""LMI builders for Theorem 2 (Eq. (15)) and Theorem 3 (Eq. (21)-(23)), with named variants.
+"""LMI builders for Theorem 2 (Eq. (22)) and Theorem 3 (Eq. (27)-(29)), with named variants.
 
 Decision variables, per area i (n_i = 5, m_i = 1, p_i = 3):
 Z_i = Z_i^T (n_i x n_i), Q_i = Q_i^T (n_i x n_i), M_1i (m_i x n_i), M_2i (n_i x p_i),
@@ -17,8 +17,8 @@ q = 3 (one load per area), r = rows of z_c:
     Omega_77 = -eps2^{-1} Z, Omega_88 = -eps2 Z.
 
 Theorem 3 adds the strips (Lemma 1 with P_0 -> Z, Q):
-    Omega_11 - 2 b_1 Z < 0,  -Omega_11 + 2 a_1 Z < 0      (Eq. (22), block-diagonal)
-    Omega_22 - 2 b_2 Q < 0,  -Omega_22 + 2 a_2 Q < 0      (Eq. (23))
+    Omega_11 - 2 b_1 Z < 0,  -Omega_11 + 2 a_1 Z < 0      (Eq. (28), block-diagonal)
+    Omega_22 - 2 b_2 Q < 0,  -Omega_22 + 2 a_2 Q < 0      (Eq. (29))
 with a_1 = diag(a_1i) read as diag(a_1i I_{n_i}) (the paper's a_1 is N x N while
 Z is n x n: the only reading that type-checks). The two halves of each
 block-diagonal matrix are imposed as separate LMIs (exactly equivalent).
@@ -28,7 +28,7 @@ Variants (``VARIANTS``; the case file selects one by name):
 * ``as_printed``: exactly the above. Structurally infeasible: w = sum_i dPtie_i
   satisfies w^T (A + Delta A) = 0 and w^T B = 0 (``model.conserved_tie_mode``),
   so for every Z, M_1, w^T Omega_11 w = 2 w^T (A + Delta A) Z w - 2 w^T B M_1 w = 0
-  and Omega < 0 is impossible; with b_1 < 0 the strip of Eq. (22) is too
+  and Omega < 0 is impossible; with b_1 < 0 the strip of Eq. (28) is too
   (w^T (Omega_11 - 2 b_1 Z) w = -2 b_1 w^T Z w > 0). ``structural_obstruction``
   returns these numbers.
 * ``interactions_as_uncertainty``: Omega_11 = He(diag(A_i Z_i - B_i M_1i)), i.e.
@@ -36,12 +36,12 @@ Variants (``VARIANTS``; the case file selects one by name):
   the e-equation's Psi Delta A x) is kept. This is the paper's own sentence
   "the area-interactions Delta A x are treated as system uncertainty" taken at
   its word for the x-equation. Cost: the x-equation of the certified system has
-  no Delta A x, so the LMI no longer certifies Eq. (13) itself.
+  no Delta A x, so the LMI no longer certifies Eq. (14) itself.
 * ``decoupled``: Delta A removed from the LMI altogether (Omega_11^2 = 0 and the
   rows/columns 5 and 6 of the eps1 bound dropped). Omega is then block-diagonal
   per area after a permutation: N independent integrated designs.
 
-No variant can certify Eq. (13) itself: its matrix has an eigenvalue at 0 for
+No variant can certify Eq. (14) itself: its matrix has an eigenvalue at 0 for
 every decentralised (or centralised) K (the conserved mode), and a strict
 Lyapunov inequality is impossible for a matrix with an eigenvalue on the
 imaginary axis. Every feasible variant certifies a modified system; the true
@@ -54,6 +54,26 @@ is imposed as S^T L S << -delta I with a fixed diagonal congruence S that makes
 its diagonal blocks O(1) (``Scaling``). Congruence preserves inertia, so the
 sign of every LMI is unchanged; only the meaning of the margin delta and of
 t (``objective="min_t"``) is in the scaled coordinates, and both are recorded.
+
+Backends (``build(..., backend=)``, default ``BACKEND = "clarabel"``): Clarabel's
+conic data assembled directly from the LMIs' affine coefficients (``pipeline.sdp``;
+``lmis`` evaluated on ``sdp.Affine`` blocks, coefficients cached per formulation in
+the unscaled variables, so a new scaling only rescales rows and columns), or cvxpy,
+kept as the cross-check in the tests. Both pose the same problem. Measured
+(``bench/bench_synthesis.py``): everything but Clarabel's own setup + solve is
+2-25 % of a solve's wall time directly against 53-83 % through cvxpy. The
+min-t optimum is ill-conditioned (it lies on the radius bound): Clarabel's
+"optimal" t* moves by ~0.6 % between equivalent settings of one and the same
+cvxpy problem, and the min-t design point (so K, L1 and the closed-loop
+eigenvalues) moves with it; the verdicts (certified or not) do not.
+
+Objectives (``Objective``, ``OBJECTIVES``): ``feasibility``, ``min_t``,
+``min_t_original`` (feasp), ``min_gamma`` (gamma^2 a decision variable),
+``min_gain(kappa)`` (a gain-size bound with a conditioning bound) and
+``Objective.linear(C)`` (a linear functional, for sampling the certified set);
+each says whether the main LMIs are imposed at the fixed margin or with t, and
+whether the radius bound applies. Certificates are always the numpy re-check of
+every LMI of ``lmis`` (``recheck``, ``certified``).
 """
 from __future__ import annotations
 
@@ -220,10 +240,10 @@ def lmis(spec: Spec, variant: Variant, Z, Q, M1, M2, bmat=np.block, g2=None) -> 
     decision variable of the ``min_gamma`` objective); None: spec.gamma^2.
     The same code builds the solver's constraints and the numpy re-check, so
     the certificate tests the solver's arithmetic, not a second transcription.
-    Names: ``Omega`` (Eq. (15)/(21)); ``strip_control_right_i`` / ``_left_i``
-    (Eq. (22), the -2 b_1 Z and +2 a_1 Z halves, per area when Omega_11 is
+    Names: ``Omega`` (Eq. (22)/(27)); ``strip_control_right_i`` / ``_left_i``
+    (Eq. (28), the -2 b_1 Z and +2 a_1 Z halves, per area when Omega_11 is
     block-diagonal, else ``_right``/``_left`` for the whole); likewise
-    ``strip_observer_*`` (Eq. (23)); ``Z_i`` and ``Q_i`` as -Z_i < 0.
+    ``strip_observer_*`` (Eq. (29)); ``Z_i`` and ``Q_i`` as -Z_i < 0.
     """
     N, n = spec.N, spec.n
     q = sum(f.shape[1] for f in spec.Fi)
