@@ -17,7 +17,7 @@ Side by side, in one run, for each case file's formulation and both objectives
 ``solve()`` within the same solve (for the cvxpy rows through a timing stand-in for
 ``clarabel.DefaultSolver``, ``_TimedClarabel``). ``overhead`` = (wall - clarabel) / wall, the
 issue-9 target being <= 25 %. Then the full driver per variant (with the sum of
-Clarabel times over its solves), the two synthesis stages end to end, and the H-inf
+Clarabel times over its solves), the two synthesis stages end to end under each backend, and the H-inf
 norm (SLICOT AB13DD against our bisection) on the reduced Case 1 and Case 2 loops.
 Best of ``REPEAT`` for every timing.
 
@@ -29,6 +29,7 @@ import sys
 import tempfile
 import time
 import warnings
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -181,14 +182,24 @@ def main(argv: list[str]) -> int:
         for r in driver_rows(case, spec):
             print(f"{r[0]:6s} {r[1]:28s} {r[2]:6d} {r[3]:9.2f}  {r[4]}")
     print()
-    print(f"{'case':6s} {'stage':10s} {'wall s':>8s}")
+    print("synthesis stages end to end, LMI backend cvxpy (before) and direct (after), paired "
+          "(in-process sweep, workers=1, so that both arms use the backend set here; the separated "
+          "baseline's own solves go through cvxpy in both)")
+    print(f"{'case':6s} {'stage':10s} {'cvxpy s':>8s} {'direct s':>9s}")
+    default = lmi.BACKEND
     for p in paths:
         case = load_case(p)
-        with tempfile.TemporaryDirectory() as d:
-            for name, fn in (("run", synthesis.run), ("run_sweep", synthesis.run_sweep)):
-                t0 = time.perf_counter()
-                fn(case, Path(d))
-                print(f"{case.name:6s} {name:10s} {time.perf_counter() - t0:8.2f}")
+        for name, fn in (("run", synthesis.run), ("run_sweep", partial(synthesis.run_sweep, workers=1))):
+            walls = []
+            for backend in ("cvxpy", "clarabel"):
+                lmi.BACKEND = backend
+                lmi._COEF_CACHE.clear()
+                with tempfile.TemporaryDirectory() as d:
+                    t0 = time.perf_counter()
+                    fn(case, Path(d))
+                    walls.append(time.perf_counter() - t0)
+            lmi.BACKEND = default
+            print(f"{case.name:6s} {name:10s} {walls[0]:8.2f} {walls[1]:9.2f}")
     print()
     print("H-inf norm of Eq. (14), conserved mode removed, printed gains, C_x = C_e = I (best time)")
     print(f"{'case':6s} {'states':>6s} {'method':14s} {'ms/norm':>8s} {'norm':>12s} {'peak rad/s':>11s}")

@@ -183,8 +183,10 @@ def _objective(name, spec):
     ("case2", "min_gamma"),
     pytest.param("case2", "min_gain", marks=pytest.mark.xfail(strict=True, reason=(
         "measured: Clarabel ends NumericalError/InsufficientProgress (solver_error) on Case 2 decoupled with "
-        "the strips, through cvxpy and the direct backend alike, for kappa 1e4..1e8, with and without the "
-        "radius; the driver then falls back to the pilot point"))),
+        "the strips, through cvxpy and the direct backend alike, for kappa 1e4..1e12, with and without the "
+        "radius; the driver then falls back to the pilot point. Split: the L-part (gain_L, min rho_L) alone "
+        "fails; the K-part alone solves (rho_K = 8.55) but with cond(Z_i) <= 1e4 ends infeasible_inaccurate "
+        "(the pilot's cond(Z_i) is 5e4..9e4)"))),
     ("case2", "linear")])
 def test_builtin_objectives_solve_and_the_recheck_certifies(which, oname, request, plant):
     case = request.getfixturevalue(which)

@@ -103,3 +103,15 @@ def test_ring_of_four_areas_panics_by_default_and_solves_after_the_retry(case1, 
     assert "panicked" in sol.message and "\n" not in sol.message
     checks = lmi.recheck(spec, lmi.VARIANTS["interactions_as_uncertainty"], b.scaling, sol.Z, sol.Q, sol.M1, sol.M2)
     assert lmi.certified(checks, lmi.DELTA)[0]
+
+
+def test_direct_solve_is_deterministic_with_and_without_the_cache(case1, plant):
+    """Same formulation solved with the coefficient cache empty and filled: bit-identical point."""
+    spec = lmi.make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
+    lmi._COEF_CACHE.clear()
+    a = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
+    b = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
+    lmi._COEF_CACHE.clear()
+    c = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
+    for x, y, z in zip(a.Z + a.M1, b.Z + b.M1, c.Z + c.M1):
+        assert np.array_equal(x, y) and np.array_equal(x, z)
