@@ -766,13 +766,14 @@ def main_coefficients(spec: Spec, variant: Variant, fixed_gains=None, g2: bool =
                               + ([np.array([nm])] if g2 and ci == 0 else []))
         ncol = nm + (1 if g2 else 0)
         for name, b in part.items():
-            c = b.coef.tocoo()
-            b.coef = sp.csr_matrix((c.data, (c.row, cols[c.col])), shape=(c.shape[0], ncol))
+            b.ccol, b.nx = cols[b.ccol], ncol
         results.append(part)
     out = results[0]
-    for part in results[1:]:          # disjoint columns: the coefficients add up
+    for part in results[1:]:          # disjoint columns: the triplets concatenate
         for name, b in part.items():
-            out[name].coef = out[name].coef + b.coef
+            o = out[name]
+            o.crow, o.ccol, o.cval = (np.concatenate([o.crow, b.crow]), np.concatenate([o.ccol, b.ccol]),
+                                      np.concatenate([o.cval, b.cval]))
     _COEF_CACHE[key] = out
     if len(_COEF_CACHE) > _COEF_CACHE_SIZE:
         _COEF_CACHE.popitem(last=False)

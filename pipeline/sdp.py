@@ -227,26 +227,29 @@ def svec(M: np.ndarray) -> np.ndarray:
 class PSDBlock:
     """One matrix inequality X(x) <= 0 in svec form, in unscaled coordinates.
 
-    ``const`` = svec(X_0) (length n(n+1)/2), ``coef`` = sparse (n(n+1)/2 x nx) with
-    column k = svec(X_k) (the symmetric part of each coefficient: the LMIs are
-    symmetric by construction and are symmetrised, as cvxpy's ``(X + X.T) / 2``).
+    ``const`` = svec(X_0) (length n(n+1)/2); the coefficients as triplets ``crow``,
+    ``ccol``, ``cval``: entry ``crow`` of svec(X_k), k = ``ccol`` (the symmetric part of
+    each coefficient: the LMIs are symmetric by construction and are symmetrised, as
+    cvxpy's ``(X + X.T) / 2``); ``coef`` the same as a sparse matrix (n(n+1)/2 x nx).
     ``rows``, ``cols`` the matrix indices of each svec entry (for the congruence).
     """
 
     name: str
     n: int
     const: np.ndarray
-    coef: sp.csr_matrix
+    crow: np.ndarray
+    ccol: np.ndarray
+    cval: np.ndarray
+    nx: int
     rows: np.ndarray
     cols: np.ndarray
-    _coo: tuple | None = None
+
+    @property
+    def coef(self) -> sp.csr_matrix:
+        return sp.csr_matrix((self.cval, (self.crow, self.ccol)), shape=(len(self.const), self.nx))
 
     def coo(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(row, column, value) of ``coef`` (computed once: the solves reuse it)."""
-        if self._coo is None or self._coo[3] is not self.coef:
-            c = self.coef.tocoo()
-            self._coo = (c.row.astype(np.int64), c.col.astype(np.int64), c.data, self.coef)
-        return self._coo[:3]
+        return self.crow, self.ccol, self.cval
 
 
 def psd_block(name: str, X: Affine) -> PSDBlock:
@@ -257,9 +260,8 @@ def psd_block(name: str, X: Affine) -> PSDBlock:
         w = np.where(r == c, 1.0, SQRT2)
         D = X.data
         vals = 0.5 * (D[:, r, c] + D[:, c, r]) * w[None, :]     # (K, ntri)
-        coef = sp.csr_matrix(vals[1:].T)
-        coef.eliminate_zeros()
-        return PSDBlock(name, n, vals[0].copy(), coef, r, c)
+        k, e = np.nonzero(vals[1:])
+        return PSDBlock(name, n, vals[0].copy(), e, k, vals[1:][k, e], X.K - 1, r, c)
     ro = np.concatenate([[0], np.cumsum(X.rsz)])
     const = np.zeros(len(r))
     pos_l, var_l, val_l = [], [], []
@@ -280,7 +282,8 @@ def psd_block(name: str, X: Affine) -> PSDBlock:
             V = np.zeros((Kp,) + parts[0].shape[1:])
             for p in parts:
                 V[:p.shape[0]] += 0.5 * p
-            ii, jj = np.nonzero(np.ones(V.shape[1:], dtype=bool) if bi != bj else np.triu(np.ones(V.shape[1:], bool)))
+            shape = V.shape[1:]
+            ii, jj = np.nonzero(np.ones(shape, dtype=bool) if bi != bj else np.triu(np.ones(shape, bool)))
             gr, gc = ro[bi] + ii, ro[bj] + jj
             pos = gc * (gc + 1) // 2 + gr
             w = np.where(gr == gc, 1.0, SQRT2)
@@ -291,12 +294,8 @@ def psd_block(name: str, X: Affine) -> PSDBlock:
                 pos_l.append(pos[e])
                 var_l.append(k)
                 val_l.append(E[1:][k, e])
-    if pos_l:
-        coef = sp.csr_matrix((np.concatenate(val_l), (np.concatenate(pos_l), np.concatenate(var_l))),
-                             shape=(len(r), X.K - 1))
-    else:
-        coef = sp.csr_matrix((len(r), X.K - 1))
-    return PSDBlock(name, n, const, coef, r, c)
+    cat = (lambda xs, dt: np.concatenate(xs) if xs else np.zeros(0, dtype=dt))
+    return PSDBlock(name, n, const, cat(pos_l, np.int64), cat(var_l, np.int64), cat(val_l, float), X.K - 1, r, c)
 
 
 # --------------------------------------------------------------------------- Clarabel call
