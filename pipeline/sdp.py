@@ -417,3 +417,70 @@ def solve_conic(P, q, A, b, cones, opts: dict) -> ConicResult:
     if msg:
         msg += f"; retried with {FALLBACK_MERGE}: {r.status}"
     return ConicResult(status, x, int(r.iterations), wall, float(r.solve_time), msg)
+
+
+# --------------------------------------------------------------------------- a small generic LMI problem
+
+
+@dataclass
+class LMIResult:
+    status: str
+    mats: list | None          # the decision matrices at the solution (status optimal only)
+    t: float | None
+    iterations: int | None
+    solver_time: float         # Clarabel's own setup + solve (s)
+    wall_time: float           # everything (s)
+    message: str = ""
+
+
+def solve_lmis(fn, shapes: list[tuple], symmetric: list[bool], *, main: str = "margin", margin: float = 1e-6,
+               radius: float | None = None, opts: dict | None = None) -> LMIResult:
+    """Solve {S X S <= -margin I} (``main="margin"``) or min t s.t. {S X S <= t I} (``main="t"``).
+
+    ``fn(blocks, bmat) -> {name: (X, s)}`` builds each matrix inequality X <= 0 from the
+    decision matrices ``blocks`` (``Affine``, shapes ``shapes``, symmetric ones by their
+    upper triangle) with the arithmetic of numpy (``bmat`` for block matrices); ``s`` is the
+    diagonal of the congruence S (None: S = I). ``radius``: ||vec(all blocks)||_2 <= radius.
+    For the per-area problems of a separated design this replaces a cvxpy problem, with
+    the same cones and the same panic fallback as ``lmi.solve``.
+    """
+    import clarabel
+
+    t0 = time.perf_counter()
+    nm = sum(s[0] * (s[0] + 1) // 2 if y else s[0] * s[1] for s, y in zip(shapes, symmetric))
+    nx = nm + (1 if main == "t" else 0)
+    blocks, w, _ = unit_blocks(shapes, symmetric, 1 + nx, 0)
+    trip, bs, cones = [], [], []
+    if radius is not None:
+        trip.append((np.arange(1, nm + 1), np.arange(nm), -w, nm + 1))
+        bs.append(np.concatenate([[radius], np.zeros(nm)]))
+        cones.append(clarabel.SecondOrderConeT(nm + 1))
+    for name, (X, s) in fn(blocks, bmat).items():
+        blk = psd_block(name, X)
+        r = np.ones(len(blk.const)) if s is None else np.asarray(s)[blk.rows] * np.asarray(s)[blk.cols]
+        diag = (blk.rows == blk.cols).astype(float)
+        rows, cols, vals = [blk.crow], [blk.ccol], [blk.cval * r[blk.crow]]
+        b = -r * blk.const
+        if main == "t":
+            nz = np.flatnonzero(diag)
+            rows.append(nz)
+            cols.append(np.full(nz.size, nm))
+            vals.append(-diag[nz])
+        else:
+            b = b - margin * diag
+        trip.append((np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), len(b)))
+        bs.append(b)
+        cones.append(clarabel.PSDTriangleConeT(blk.n))
+    off = np.concatenate([[0], np.cumsum([x[3] for x in trip])])
+    A = sp.csc_matrix((np.concatenate([x[2] for x in trip]),
+                       (np.concatenate([x[0] + o for x, o in zip(trip, off)]), np.concatenate([x[1] for x in trip]))),
+                      shape=(int(off[-1]), nx))
+    q = np.zeros(nx)
+    if main == "t":
+        q[nm] = 1.0
+    res = solve_conic(sp.csc_matrix((nx, nx)), q, A, np.concatenate(bs), cones, dict(opts or {}))
+    mats = t = None
+    if res.status == "optimal":
+        mats, _ = unpack(res.x, shapes, symmetric, 0)
+        t = float(res.x[nm]) if main == "t" else None
+    return LMIResult(res.status, mats, t, res.iterations, res.solver_time, time.perf_counter() - t0, res.message)

@@ -115,3 +115,19 @@ def test_direct_solve_is_deterministic_with_and_without_the_cache(case1, plant):
     c = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
     for x, y, z in zip(a.Z + a.M1, b.Z + b.M1, c.Z + c.M1):
         assert np.array_equal(x, y) and np.array_equal(x, z)
+
+
+def test_solve_lmis_lyapunov_and_min_t():
+    """A P + P A^T <= -margin I, P >= margin I for a Hurwitz A: the point passes numpy's check;
+    min t of the same LMIs (radius 10) is negative; for an unstable A it is not (the check can fail)."""
+    A = np.array([[-1.0, 2.0], [0.0, -3.0]])
+
+    def fn(A):
+        return lambda b, bmat: {"lyap": (A @ b[0] + b[0] @ A.T, None), "pos": (-b[0], None)}
+
+    r = sdp.solve_lmis(fn(A), [(2, 2)], [True], margin=1e-3)
+    assert r.status == "optimal"
+    P = r.mats[0]
+    assert np.linalg.eigvalsh(A @ P + P @ A.T).max() <= -1e-3 * 0.99 and np.linalg.eigvalsh(P).min() >= 1e-3 * 0.99
+    assert sdp.solve_lmis(fn(A), [(2, 2)], [True], main="t", radius=10.0).t < 0
+    assert sdp.solve_lmis(fn(-A), [(2, 2)], [True], main="t", radius=10.0).t >= -1e-8
