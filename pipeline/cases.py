@@ -24,7 +24,7 @@ GAIN_MATRICES = ("K", "N", "G", "H", "L")
 FORMULATIONS = ("as_printed", "interactions_as_uncertainty", "decoupled")
 OUTPUT_CHOICES = ("identity", "frequency", "zero")
 #: Design objectives of the synthesis (see pipeline.lmi.build): feasp's min-t or a margin feasibility problem.
-OBJECTIVES = ("min_t", "feasibility")
+OBJECTIVES = ("min_gain", "min_t", "feasibility")
 
 
 @dataclass(frozen=True)

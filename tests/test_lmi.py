@@ -80,7 +80,7 @@ def _case_with(tmp_path, extra: str):
     for f in ("three_area.toml", "published_case1.toml"):
         (tmp_path / f).write_text((src / f).read_text())
     text = (src / "case1.toml").read_text()
-    text = text.replace('objective = "min_t"\n', extra)
+    text = text.replace('objective = "min_gain"\n', extra)
     p = tmp_path / "case1.toml"
     p.write_text(text)
     return p
@@ -94,7 +94,7 @@ def test_case_file_rejects_unknown_objective(tmp_path):
 
 def test_case_file_rejects_cx_ce_row_mismatch(tmp_path):
     rows = "[" + ", ".join(["[" + ", ".join(["0.0"] * 15) + "]"] * 2) + "]"
-    p = _case_with(tmp_path, f'objective = "min_t"\n').read_text()
+    p = _case_with(tmp_path, f'objective = "min_gain"\n').read_text()
     p2 = tmp_path / "case1.toml"
     p2.write_text(p.replace('Cx = "identity"', f"Cx = {rows}"))
     with pytest.raises(InputError, match="same number of rows"):

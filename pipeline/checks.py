@@ -1,0 +1,123 @@
+"""Checks that apply to any design, whatever produced it: never trust an LMI.
+
+The H-infinity norm d -> z_c of the composite loop, Eq. (14), computed by ``pipeline.hinf`` on
+the loop with the conserved tie-line mode removed exactly (and cross-checked against
+python-control); the eigenvalues of every per-area and global matrix against the strips
+(``audit.eigen_checks``; the conserved mode in its own row); and the measured structural
+obstruction of Theorems 2/3 as printed (Eq. (22), (27)-(28)).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from . import audit, closedloop, hinf, lmi
+from .cases import Case
+from .design import Design
+from .integrated import case_spec, formulation
+from .model import Plant, conserved_tie_mode
+
+VERIFICATION_COLUMNS = ["design", "check", "value", "limit", "passed"]
+#: Relative agreement demanded of our H-inf bisection and python-control's (both bisect to ~1e-6).
+HINF_CROSSCHECK_RTOL = 1e-4
+
+
+def hinf_of(plant: Plant, design: Design, Cx: np.ndarray, Ce: np.ndarray, crosscheck: bool = True) -> dict:
+    """||G_{z_c d}||_inf of Eq. (14) with the conserved mode removed (and the evidence)."""
+    Acl, Bcl, Ccl = closedloop.composite(plant, design, Cx, Ce)
+    W = conserved_tie_mode(plant)
+    red = hinf.remove_conserved(Acl, Bcl, Ccl, np.vstack([W, np.zeros_like(W)]))
+    stable = bool(np.all(np.linalg.eigvals(red.A).real < 0))
+    if not stable:
+        return {"norm": float("inf"), "peak_rad_s": None, "control": float("inf"), "removed": red.removed_eigs,
+                "stable": False}
+    g, w = hinf.hinf_norm(red.A, red.B, red.C)
+    return {"norm": g, "peak_rad_s": w, "control": hinf.control_norm(red.A, red.B, red.C) if crosscheck else None,
+            "removed": red.removed_eigs, "stable": True}
+
+
+def verification(plant: Plant, case: Case, designs: list[Design]) -> pd.DataFrame:
+    """Rows design, check, value, limit, passed for every design (published included).
+
+    Checks: H-inf norm with C_x = C_e = I and with the case file's choice
+    (< gamma), our norm vs python-control (relative difference), the conserved
+    mode (its eigenvalue, reported, not a failure), stability of the rest of
+    Eq. (14), and for each per-area / global controller and observer the
+    largest real part (< b, or < 0 without strips) and the smallest (> a),
+    the global controller without its conserved eigenvalue.
+    """
+    f = formulation(case)
+    N = plant.n_areas
+    choices = [("identity", lmi.output_matrix("identity", N), lmi.output_matrix("identity", N))]
+    if not (f["Cx"] == "identity" and f["Ce"] == "identity"):
+        choices.append((f"{lmi.choice_label(f['Cx'])}_{lmi.choice_label(f['Ce'])}",
+                        lmi.output_matrix(f["Cx"], N), lmi.output_matrix(f["Ce"], N)))
+    rows = []
+    for d in designs:
+        for label, Cx, Ce in choices:
+            h = hinf_of(plant, d, Cx, Ce)
+            rows.append((d.name, f"hinf_{label}", h["norm"], case.gamma, bool(h["norm"] < case.gamma)))
+            if h["stable"]:
+                rel = abs(h["norm"] - h["control"]) / h["norm"] if h["norm"] > 0 else 0.0
+                rows.append((d.name, f"hinf_{label}_vs_python_control", rel, HINF_CROSSCHECK_RTOL,
+                             bool(rel <= HINF_CROSSCHECK_RTOL)))
+            if label == "identity":
+                rows.append((d.name, "conserved_mode_eigenvalue", float(np.max(np.abs(h["removed"]))), 1e-9,
+                             bool(len(h["removed"]) == 1 and np.max(np.abs(h["removed"])) <= 1e-9)))
+        checks = audit.eigen_checks(plant, case, d)
+        comp = checks[("composite", "closed_loop")]
+        rest = comp.values[~comp.conserved]
+        rows.append((d.name, "composite_stable_without_conserved_mode", float(rest.real.max()), 0.0,
+                     bool(rest.real.max() < 0)))
+        for (scope, system), res in checks.items():
+            if scope == "composite":
+                continue
+            vals = res.values[~res.conserved]
+            strip = audit.strip_for(case, system)
+            name = f"{scope}_{system}"
+            if res.conserved.any():
+                name += "_without_conserved_mode"
+            hi = float(vals.real.max())
+            if strip is None:
+                rows.append((d.name, f"{name}_max_re", hi, 0.0, bool(hi < 0)))
+            else:
+                lo = float(vals.real.min())
+                rows.append((d.name, f"{name}_max_re", hi, strip.b, bool(hi < strip.b)))
+                rows.append((d.name, f"{name}_min_re", lo, strip.a, bool(lo > strip.a)))
+    rows += obstruction_rows(plant, case)
+    return pd.DataFrame(rows, columns=VERIFICATION_COLUMNS)
+
+
+#: |w^T Omega_11 w| relative to ||Omega_11|| ||w||^2 below this is zero up to round-off.
+OBSTRUCTION_ZERO = 1e-12
+
+
+def obstruction_rows(plant: Plant, case: Case) -> list[tuple]:
+    """The structural reason Theorem 2/3 as printed cannot hold, as measured rows.
+
+    ``lmi_as_printed`` is not a design: its rows record, at random Z_i > 0 and
+    M_1i, the largest relative |w^T Omega_11 w| (passed = it is zero, i.e. the
+    obstruction is confirmed, so Omega < 0 is impossible) and, for Theorem 3,
+    the smallest w^T (Omega_11 - 2 b_1 Z) w (passed = it is > 0, so the right
+    strip LMI (22) is impossible too).
+    """
+    spec = case_spec(plant, case)
+    ob = lmi.structural_obstruction(spec, lmi.VARIANTS["as_printed"], plant)
+    rows = [("lmi_as_printed", "max_rel_wT_Omega11_w", ob["max_rel_wT_Omega11_w"], OBSTRUCTION_ZERO,
+             bool(ob["max_rel_wT_Omega11_w"] <= OBSTRUCTION_ZERO))]
+    if ob["min_wT_strip_right_w"] is not None:
+        rows.append(("lmi_as_printed", "min_wT_strip_right_w", ob["min_wT_strip_right_w"], 0.0,
+                     bool(ob["min_wT_strip_right_w"] > 0)))
+    return rows
+
+
+def strip_summary(plant: Plant, case: Case, design: Design) -> dict:
+    """Per area 'pass'/'fail' of controller and observer eigenvalues vs strips (or stability)."""
+    out = {}
+    checks = audit.eigen_checks(plant, case, design)
+    for i in range(plant.n_areas):
+        for system in ("controller", "observer"):
+            res = checks[(f"area{i + 1}", system)]
+            ok = res.all_inside() if res.inside is not None else bool(np.all(res.values.real < 0))
+            out[f"area{i + 1}_{system}"] = "pass" if ok else "fail"
+    return out

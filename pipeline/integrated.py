@@ -1,0 +1,235 @@
+"""The integrated design (Theorem 2, Eq. (22); Theorem 3, Eq. (27)-(29)) by the design rule.
+
+One LMI problem for all areas with block-diagonal Z, Q, M_1, M_2 in the formulation the case
+file names (``[synthesis] formulation, Cx, Ce``; ``pipeline.lmi`` gives the variants and why
+``as_printed`` is infeasible), and the design point fixed by ``pipeline.rule`` (minimum gain
+bound at a fixed margin, cond(Z_i), cond(Q_i) <= kappa). Procedure (``rule_design``):
+
+1. ``lmi.synthesize(spec, variant, "feasibility")``: pilot ladder, rescale, a certified
+   feasibility point and the feasp-like margin t* (the verdict's evidence, also when not
+   certified). For a variant other than ``decoupled``, the decoupled variant's scaling is the
+   first pilot scaling (``hints``; measured, it gives Z, Q of the right size state by state).
+2. At that point's scaling and with its gain bounds as units (``rule.weights_at``), the rule's
+   problem (``rule.Problem``); its point is certified only when every LMI and (R3) re-check
+   with numpy (``rule.recheck``).
+
+Where the case gamma admits no design, ``smallest_gamma`` finds the smallest certifiable gamma in
+one solve (gamma^2 a decision variable, the same constraints), checked on both sides.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import lmi, rule
+from .cases import Case
+from .design import Design, from_K_L1
+from .errors import SynthesisError
+from .model import Plant
+
+#: Relative step above the smallest certifiable gamma at which a design is made (and below which
+#: the test checks that none exists).
+GAMMA_TOL = 0.01
+
+
+def formulation(case: Case) -> dict:
+    """The case file's synthesis choices, with the defaults written out."""
+    s = case.synthesis
+    return {"variant": s.get("formulation", "as_printed"), "Cx": s.get("Cx", "identity"),
+            "Ce": s.get("Ce", "identity"), "objective": s.get("objective", rule.NAME)}
+
+
+def case_spec(plant: Plant, case: Case, Cx=None, Ce=None, gamma: float | None = None) -> lmi.Spec:
+    f = formulation(case)
+    return lmi.make_spec(plant, case.gamma if gamma is None else gamma, case.eps1, case.eps2,
+                         f["Cx"] if Cx is None else Cx, f["Ce"] if Ce is None else Ce,
+                         case.control_strip, case.observer_strip)
+
+
+@dataclass
+class RuleOutcome:
+    """A formulation's verdict and, when certified, its design point by the rule."""
+
+    variant: str
+    certified: bool
+    reason: str
+    pilot: lmi.Outcome
+    point: rule.Point | None = None
+    checks: dict | None = None
+    bounds: list | None = None
+    weights: dict | None = None
+    K: list | None = None
+    L1: list | None = None
+    cond_Z: list | None = None
+    cond_Q: list | None = None
+    attempts: list = field(default_factory=list)
+
+    @property
+    def t_star(self):
+        return self.pilot.t_star
+
+    @property
+    def t_status(self):
+        return self.pilot.t_status
+
+    @property
+    def scaling(self):
+        return self.pilot.scaling
+
+
+def rule_design(spec: lmi.Spec, variant: str, hints: tuple = (), kappa: float = rule.KAPPA,
+                radius: float | None = None, caps: dict | None = None) -> RuleOutcome:
+    """Steps 1-2 of the module docstring. ``radius``: for the R-independence test only."""
+    pilot = lmi.synthesize(spec, variant, "feasibility", hints=hints)
+    out = RuleOutcome(variant, False, pilot.reason, pilot, attempts=list(pilot.attempts))
+    if not pilot.certified:
+        out.reason = pilot.reason or "no certified feasibility point"
+        return out
+    sol = pilot.solution
+    w = rule.weights_at(sol.Z, sol.Q, sol.M1, sol.M2)
+    P = rule.Problem(spec, variant, pilot.scaling, rule.NAME, kappa=kappa, radius=radius, weights=w, caps=caps)
+    pt = P.solve()
+    out.attempts.append({"purpose": f"design: rule {rule.NAME}", "objective": rule.NAME, "status": pt.status,
+                         "iterations": pt.iterations, "solve_time": pt.solve_time,
+                         "wall_time": pt.wall_time + P.build_time, "t": None})
+    out.weights, out.point = w, pt
+    if pt.Z is None:
+        out.reason = f"rule {rule.NAME}: solver status {pt.status} (feasibility point certified, t* = {lmi._fmt(pilot.t_star)})"
+        return out
+    ok, why, ch, bounds = rule.recheck(spec, variant, pilot.scaling, pt, kappa)
+    out.certified, out.reason, out.checks, out.bounds = ok, why, ch, bounds
+    out.K, out.L1, out.cond_Z, out.cond_Q = lmi.gains(pt.Z, pt.Q, pt.M1, pt.M2)
+    return out
+
+
+def decoupled_hint(spec: lmi.Spec, variant: str, decoupled: lmi.Outcome | None = None):
+    """(hints, decoupled pilot outcome): the decoupled variant's scaling as the first pilot scaling."""
+    if variant == "decoupled":
+        return (), None
+    if decoupled is None:
+        decoupled = lmi.synthesize(spec, "decoupled", "feasibility")
+    return ((decoupled.scaling,) if decoupled.certified else ()), decoupled
+
+
+def _checks_json(checks: dict | None) -> dict | None:
+    if checks is None:
+        return None
+    return {k: {kk: float(vv) for kk, vv in v.items()} for k, v in checks.items()}
+
+
+def certificate(name: str, case: Case, spec: lmi.Spec, out: RuleOutcome, Cx, Ce, obstruction: dict | None,
+                extra: dict | None = None) -> dict:
+    """The certificate of an integrated design: the same fields as the separated one's."""
+    pt = out.point
+    cert = {
+        "design": name, "case": case.name, "theorem": case.theorem,
+        "formulation": {"variant": out.variant, "doc": lmi.VARIANTS[out.variant].doc,
+                        "Cx": lmi.choice_label(Cx), "Ce": lmi.choice_label(Ce), "objective": rule.NAME,
+                        "objective_doc": rule.DOC},
+        "parameters": {"gamma": spec.gamma, "case_gamma": case.gamma, "eps1": spec.eps1, "eps2": spec.eps2,
+                       "control_strips": spec.control_strips, "observer_strips": spec.observer_strips},
+        "rule": {"name": rule.NAME, "kappa": rule.KAPPA, "solve_margin": rule.SOLVE_MARGIN,
+                 "weights": out.weights, "rho_K": pt.rho_K if pt else None, "rho_L": pt.rho_L if pt else None,
+                 "bounds_recomputed": out.bounds, "radius": None},
+        "solver": "CLARABEL", "solver_version": out.pilot.solution.solver_version if out.pilot.solution else None,
+        "solver_settings": lmi.CLARABEL_SETTINGS, "margin": lmi.DELTA,
+        "status": pt.status if pt else None, "iterations": pt.iterations if pt else None,
+        "solve_time_s": pt.solve_time if pt else None,
+        "total_wall_time_s": float(sum(a["wall_time"] for a in out.attempts)),
+        "t_star": out.t_star, "t_status": out.t_status, "t_recomputed": out.pilot.t_recomputed,
+        "t_coordinates": "scaled (S L S << t I, S in 'scaling'); feasp-like margin of the pilot, radius lmi.RADIUS",
+        "certified": out.certified, "reason": out.reason,
+        "lmi_lambda_max": _checks_json(out.checks),
+        "min_eig_Z": [float(np.linalg.eigvalsh(z).min()) for z in pt.Z] if pt and pt.Z else None,
+        "min_eig_Q": [float(np.linalg.eigvalsh(q).min()) for q in pt.Q] if pt and pt.Q else None,
+        "cond_Z": out.cond_Z, "cond_Q": out.cond_Q, "scaling": out.scaling.as_dict(),
+        "attempts": out.attempts, "structural_obstruction": obstruction,
+    }
+    if extra:
+        cert.update(extra)
+    return cert
+
+
+def integrated(plant: Plant, case: Case, gamma: float | None = None, variant: str | None = None,
+               name: str = "integrated", hints: tuple | None = None) -> tuple[Design, dict]:
+    """The integrated design of the case file's formulation (or ``variant``) at ``gamma``
+    (default the case's); SynthesisError unless certified. ``hints``: pilot scalings to try
+    first (default: the decoupled variant's, solved here); they change the conditioning of the
+    solves only, never the problem."""
+    f = formulation(case)
+    v = variant or f["variant"]
+    spec = case_spec(plant, case, gamma=gamma)
+    if hints is None:
+        hints, dec = decoupled_hint(spec, v)
+    else:
+        dec = None
+    out = rule_design(spec, v, hints)
+    obstruction = lmi.structural_obstruction(spec, lmi.VARIANTS[v], plant) if lmi.VARIANTS[v].delta_a_in_omega11 else None
+    cert = certificate(name, case, spec, out, f["Cx"], f["Ce"], obstruction,
+                       {"pilot_hint": None if dec is None else
+                        {"source": "scaling of the decoupled variant's feasibility point at the same spec",
+                         "decoupled_certified": dec.certified, "decoupled_t_star": dec.t_star,
+                         "used": dec.certified}})
+    if not out.certified:
+        raise SynthesisError(f"{case.path}: synthesis: {name} design ({v}, C_x={lmi.choice_label(f['Cx'])}, "
+                             f"C_e={lmi.choice_label(f['Ce'])}, gamma={spec.gamma:g}) not certified: {out.reason}; "
+                             f"feasp-like t* = {lmi._fmt(out.t_star)}")
+    return from_K_L1(name, out.K, out.L1, plant), cert
+
+
+def smallest_gamma(spec: lmi.Spec, variant: str, scaling: lmi.Scaling, kappa: float = rule.KAPPA) -> dict:
+    """min gamma s.t. the formulation's LMIs at the rule's margin and (R3) (one solve).
+
+    Omega is affine in gamma^2 (Omega_33 = -gamma^2 I), so this is one SDP; its value is the
+    smallest gamma at which the rule's problem is feasible at ``scaling`` (the feasible set
+    does not depend on the scaling; only the solver's conditioning does). Returns
+    {"gamma_min", "status", "iterations"}; gamma_min None unless the status is optimal.
+    """
+    P = rule.Problem(spec, variant, scaling, "min_gamma", kappa=kappa)
+    pt = P.solve()
+    return {"gamma_min": pt.gamma, "status": pt.status, "iterations": pt.iterations,
+            "wall_time_s": pt.wall_time + P.build_time}
+
+
+#: gammas (multiples of the case gamma) at which the coupled variant's feasp-like t* is recorded.
+COUPLED_GAMMAS = (1.0, 10.0, 1000.0)
+
+
+def coupled_at_smallest_gamma(plant: Plant, case: Case, variant: str = "interactions_as_uncertainty",
+                              name: str = "integrated_coupled") -> tuple[Design | None, dict]:
+    """Case 2 with the interactions kept (issue 8 item 9): ``variant`` with the strips.
+
+    The feasp-like t* at the decoupled variant's scaling, one solve per gamma in COUPLED_GAMMAS x
+    the case gamma, and the smallest certifiable gamma (``smallest_gamma``, one solve). A design
+    (named ``name``) is made at (1 + GAMMA_TOL) x that gamma when one exists. Measured (Case 2,
+    frequency outputs, strips): t* = 2.0e-3, 6.3e-3, 6.4e-3 > 0 at gamma = 1, 10, 1000, also with
+    eps1 = 1e-2 (2.6e-2, 8.6e-2, 8.6e-2) and eps1 = 1 (4.3e-3, 1.8e-2, 1.8e-2): no gamma certifies
+    it, so raising gamma cannot keep the interactions. Returns (design or None, record)."""
+    import cvxpy as cp
+    spec0 = case_spec(plant, case)
+    hints, dec = decoupled_hint(spec0, variant)
+    sc = hints[0] if hints else lmi.default_scaling(spec0)
+    rec = {"design": name, "variant": variant, "case_gamma": case.gamma, "t_star": {}}
+    for k in COUPLED_GAMMAS:
+        spec = case_spec(plant, case, gamma=k * case.gamma)
+        sol = lmi.solve(lmi.build(spec, variant, "min_t", sc))
+        rec["t_star"][f"{k * case.gamma:g}"] = {"t_star": sol.t, "status": sol.status}
+    g = smallest_gamma(spec0, variant, sc)
+    rec["smallest_gamma"] = g
+    if g["gamma_min"] is None:
+        rec["certified"] = False
+        tried = ", ".join(f"gamma {k}: t* {v['t_star']:.3g}" for k, v in rec["t_star"].items()
+                          if v["t_star"] is not None)
+        rec["reason"] = (f"{variant} with the strips: feasp-like t* ({tried}); "
+                         f"min-gamma solve status {g['status']}: no certifiable gamma")
+        return None, rec
+    gd = max(case.gamma, g["gamma_min"] * (1 + GAMMA_TOL))
+    rec["gamma_design"] = gd
+    try:
+        d, cert = integrated(plant, case, gamma=gd, variant=variant, name=name)
+    except SynthesisError as err:
+        rec["certified"], rec["reason"] = False, str(err)
+        return None, rec
+    rec["certified"], rec["certificate"] = True, cert
+    return d, rec

@@ -1,0 +1,279 @@
+"""The design rule every synthesised design follows: the smallest gain bound at a fixed margin.
+
+Why a rule at all. feasp's auxiliary problem (min t s.t. every LMI << t I, inside a ball
+||x|| <= R) has its optimum on the ball: measured in Case 1, raising R from 1e4 to 1e6
+barely changed t* but moved K's largest entrywise error from 90 % to 108 %. A design must
+be fixed by a stated objective whose optimum does not sit on a solver bound.
+
+The rule (objective ``min_gain``), for the integrated LMIs of Theorems 2/3 (Eq. (22), and
+(27)-(29)) and for every per-area problem of the separated baseline alike:
+
+    minimise  sum_i (tr R_K,i / w_K,i + tr R_L,i / w_L,i)
+    s.t.      every LMI of the formulation, scaled, << -SOLVE_MARGIN I
+              [[R_K,i, M_1i], [M_1i^T, Z_i]] >= 0                      (R1)
+              [[R_L,i, M_2i^T], [M_2i, Q_i]] >= 0                      (R2)
+              z_i I <= Z_i <= kappa z_i I,  q_i I <= Q_i <= kappa q_i I  (R3), kappa = KAPPA
+
+with z_i, q_i scalars and R symmetric matrix variables free; rho_K,i = tr R_K,i and
+rho_L,i = tr R_L,i are the gain bounds; w the units of ``weights_at``. No radius bound: (R1)-(R3) bound M_1, M_2 by Z, Q, and the
+objective bounds the rest, so the optimum is attained without one (tested: R = 1e4, 1e6 and
+none give the same K to 1e-5).
+
+What the numbers mean. (R1) <=> K_i Z_i K_i^T <= R_K,i (Schur, Z_i > 0, M_1i = K_i Z_i). In
+Theorem 1's proof V = x^T P x + e^T Q e with P = Z^{-1} and Eq. (21) gives dV/dt < gamma^2
+d^T d - z_c^T z_c, so from rest V(t) < gamma^2 ||d||_2^2 and x_i^T Z_i^{-1} x_i < gamma^2 ||d||_2^2;
+Cauchy-Schwarz then gives |K_i x_i(t)|^2 <= (K_i Z_i K_i^T)(x_i^T Z_i^{-1} x_i) < gamma^2 rho_K,i
+||d||_2^2: rho_K,i bounds the peak state-feedback signal per unit load energy (energy-to-peak).
+(R2) <=> L_i1^T Q_i L_i1 <= R_L,i: the observer gain in the metric of the error's
+Lyapunov function. Trace, not largest eigenvalue: L_i1 is 5 x 3 and a bound on lambda_max
+pins only its top direction (measured: ||L_i1|| moved from 19 to 60 with R); tr pins all
+three columns (to 0.3 % between R = 1e4, 1e6 and none). For K_i (one input) they coincide. (R3) keeps Z_i and Q_i away from singular: without it the gain bound is
+smallest where Z_i flattens along K_i^T, and K = M_1 Z^{-1} is then read off a nearly
+singular matrix (measured: the bound binds at kappa in every area). One scalar per area
+(not one for all areas): with shared scalars only the binding area is pinned and the
+others move with R (measured: 16 % in K_1 between R = 1e4 and 1e6).
+
+Why this rule and not "minimise gamma". Minimising gamma puts the design on the boundary of
+the strict LMI set (the reason the old separated baseline had cond(Z_3) = 2.5e7 and
+K_3 ~ 1.4e5 at its smallest gamma), and changes gamma away from the paper's, which the
+comparison of Section 4 holds fixed ("the same performance indices"). ``min_gamma`` is used
+here for one thing only: the smallest certifiable gamma (one solve, the same constraints
+(R3) and margin), where a design does not exist at the paper's gamma.
+
+Everything is imposed in the scaled coordinates of ``lmi.Scaling`` (Z = D_z Zh D_z,
+M_1 = M1h D_z, ...): (R1) is congruent to [[rho I, M1h], [M1h^T, Zh]] >= 0 by diag(I, D_z),
+(R3) becomes Zh - z D_z^{-2} >= 0, so rho, z, q mean the same in both coordinates.
+"""
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass
+
+import cvxpy as cp
+import numpy as np
+
+from . import lmi
+
+#: Conditioning bound of Z_i and Q_i (R3). 1e5, not the solver's default 1e4: Case 2's integrated
+#: problem has no point with cond <= 1e4 (measured: infeasible_inaccurate), and one bound serves
+#: every design of both cases. In Case 1 the bound on Z does not bind at 1e5 (K identical to 1e-3
+#: at kappa = 1e4 and 1e5, measured); in Case 2 it binds (cond(Z_i) = 1e5 at the optimum).
+KAPPA = 1e5
+#: Margin of the rule's solve, in the scaled coordinates: ten times the certificate's (lmi.DELTA).
+#: The rule's optimum lies on the margin; Clarabel meets it only to ~1e-7 on Case 2's scaled
+#: Omega (measured: recomputed -2.3e-7 where -1e-6 was imposed), so the solve asks for 10 DELTA
+#: and the certificate checks DELTA / 2 (``lmi.certified``), as for every other design.
+SOLVE_MARGIN = 10 * lmi.DELTA
+#: Name of the rule, recorded in every certificate.
+NAME = "min_gain"
+DOC = ("minimise sum_i (rho_K,i + rho_L,i) s.t. the LMIs at the margin, [[rho_K,i I, M_1i], [M_1i^T, Z_i]] >= 0, "
+       "[[rho_L,i I, M_2i^T], [M_2i, Q_i]] >= 0, z_i I <= Z_i <= kappa z_i I, q_i I <= Q_i <= kappa q_i I")
+
+
+def bound_constraints(Xh, Mh, d: np.ndarray, kappa: float, part: str, w: float = 1.0):
+    """(R1) or (R2) and (R3) of one block, in scaled coordinates: (constraints, rho / w, floor).
+
+    part "controller": Xh = Zh_i, Mh = M1h_i (m x n); "observer": Xh = Qh_i, Mh = M2h_i (n x p).
+    d: the block's diagonal scaling (X = diag(d) Xh diag(d)). w: the bound's unit (``weights``);
+    [[rho I, M], [M^T, X]] >= 0 is imposed as its congruent [[rho / w I, M / sqrt(w)], [., X]].
+    """
+    floor = cp.Variable()
+    Mh = Mh / np.sqrt(w)
+    k = Mh.shape[0] if part == "controller" else Mh.shape[1]
+    R = cp.Variable((k, k), symmetric=True)
+    if part == "controller":
+        G = cp.bmat([[R, Mh], [Mh.T, Xh]])
+    else:
+        G = cp.bmat([[R, Mh.T], [Mh, Xh]])
+    rho = cp.trace(R)
+    d = np.asarray(d, dtype=float)
+    Ti = np.linalg.inv(d) if d.ndim == 2 else np.diag(1.0 / d)
+    Di = Ti @ Ti.T      # X - f I >= 0 <=> Xh - f T^-1 T^-T >= 0 for X = T Xh T^T
+    return [(G + G.T) / 2 >> 0, Xh - floor * Di >> 0, kappa * floor * Di - Xh >> 0], rho, floor
+
+
+def weights_at(Z, Q, M1, M2) -> dict:
+    """The units of the gain bounds: K_i Z_i K_i^T and L_i1^T Q_i L_i1 (traces) at a point.
+
+    The two bounds differ by up to ten orders of magnitude (Case 2: L_i1^T Q_i L_i1 ~ 1e10,
+    K_i Z_i K_i^T ~ 1e1), so their plain sum is the observer's alone and is too badly scaled for
+    the solver (measured: Clarabel stops with InsufficientProgress). The rule sums each bound in
+    the unit of its value at the formulation's own feasibility point (``lmi.synthesize``, objective
+    feasibility: deterministic, no radius): every area's controller and observer count equally,
+    and each term is dimensionless."""
+    wK = [float(bound_check(z, m, 1.0, 1.0, "controller")["gain_bound"]) for z, m in zip(Z, M1)]
+    wL = [float(bound_check(q, m, 1.0, 1.0, "observer")["gain_bound"]) for q, m in zip(Q, M2)]
+    return {"K": wK, "L": wL}
+
+
+def bound_check(X: np.ndarray, M: np.ndarray, rho: float, kappa: float, part: str) -> dict:
+    """(R1)/(R2), (R3) recomputed with numpy at a point (original coordinates)."""
+    X = (X + X.T) / 2
+    gain = M @ np.linalg.solve(X, M.T) if part == "controller" else M.T @ np.linalg.solve(X, M)
+    ev = np.linalg.eigvalsh(X)
+    return {"gain_bound": float(np.trace(gain)), "rho": float(rho),
+            "cond": float(ev.max() / ev.min()), "kappa": float(kappa)}
+
+
+@dataclass
+class Point:
+    """A solve of the integrated rule problem, unscaled."""
+
+    status: str
+    iterations: int | None
+    solve_time: float
+    wall_time: float
+    value: float | None
+    Z: list | None
+    Q: list | None
+    M1: list | None
+    M2: list | None
+    rho_K: list | None = None
+    rho_L: list | None = None
+    gamma: float | None = None
+
+
+class Problem:
+    """The integrated LMIs plus (R1)-(R3) at one scaling, with a parametrised linear objective.
+
+    objective:
+    * ``min_gain``: the rule;
+    * ``min_gamma``: gamma^2 a variable (Omega_33 = -gamma^2 I; in the scaled Omega this block is
+      -(gamma^2 / gamma_0^2) I with gamma_0 the spec's), minimised, with (R3);
+    * ``linear``: minimise c^T v (``c`` a cvxpy Parameter, set by ``solve(c=...)``) over
+      v = (vec Zh, vec Qh, vec M1h, vec M2h, rho_K, rho_L) with ||v[:-2N]||_2 <= radius:
+      one canonicalisation, many objectives (feasible-set sampling);
+    * ``feasibility``: with ``fixed`` gains (K, L1): M_1 = K Z, M_2 = Q L1 (analysis).
+    """
+
+    def __init__(self, spec: lmi.Spec, variant, scaling: lmi.Scaling, objective: str = NAME,
+                 margin: float = SOLVE_MARGIN, kappa: float = KAPPA, radius: float | None = None, fixed=None,
+                 caps: dict | None = None, weights: dict | None = None):
+        t0 = time.perf_counter()
+        self.spec, self.variant = spec, lmi.VARIANTS[variant] if isinstance(variant, str) else variant
+        self.scaling, self.objective, self.margin, self.kappa = scaling, objective, margin, kappa
+        N = spec.N
+        n_i = [a.shape[0] for a in spec.Ai]
+        self.Zh = [cp.Variable((k, k), symmetric=True) for k in n_i]
+        self.Qh = [cp.Variable((k, k), symmetric=True) for k in n_i]
+        Dz = [np.diag(scaling.zi(i)) for i in range(N)]
+        Dq = [np.diag(scaling.qi(i)) for i in range(N)]
+        if fixed is None:
+            self.M1h = [cp.Variable((spec.Bi[i].shape[1], n_i[i])) for i in range(N)]
+            self.M2h = [cp.Variable((n_i[i], spec.Ci[i].shape[0])) for i in range(N)]
+        else:
+            K, L1 = fixed
+            self.M1h = [np.asarray(K[i]) @ Dz[i] @ self.Zh[i] for i in range(N)]
+            self.M2h = [self.Qh[i] @ Dq[i] @ np.asarray(L1[i]) for i in range(N)]
+        Z = [Dz[i] @ self.Zh[i] @ Dz[i] for i in range(N)]
+        Q = [Dq[i] @ self.Qh[i] @ Dq[i] for i in range(N)]
+        M1 = [self.M1h[i] @ Dz[i] for i in range(N)]
+        M2 = [Dq[i] @ self.M2h[i] for i in range(N)]
+        self.g2 = cp.Variable(nonneg=True) if objective == "min_gamma" else None
+        cons = []
+        for name, expr in lmi.lmis(spec, self.variant, Z, Q, M1, M2, bmat=cp.bmat).items():
+            s = scaling.congruence(spec, self.variant, name)
+            X = cp.multiply(np.outer(s, s), expr)
+            X = (X + X.T) / 2
+            if self.g2 is not None and name == "Omega":
+                n = spec.n
+                q = sum(f.shape[1] for f in spec.Fi)
+                E = np.zeros(X.shape)
+                E[2 * n:2 * n + q, 2 * n:2 * n + q] = np.eye(q)
+                X = X + (1.0 - self.g2 / spec.gamma ** 2) * E
+            cons.append(X << -margin * np.eye(X.shape[0]))
+        self.rho_K, self.rho_L, self.floors = [], [], []
+        self.weights = weights or {"K": [1.0] * N, "L": [1.0] * N}
+        wK, wL = self.weights["K"], self.weights["L"]
+        for i in range(N):
+            if fixed is None:
+                c1, rk, fz = bound_constraints(self.Zh[i], self.M1h[i], scaling.zi(i), kappa, "controller", wK[i])
+                c2, rl, fq = bound_constraints(self.Qh[i], self.M2h[i], scaling.qi(i), kappa, "observer", wL[i])
+                cons += c1 + c2
+                self.rho_K.append(rk)
+                self.rho_L.append(rl)
+                self.floors += [fz, fq]
+                if caps is not None and caps.get("rho_K") is not None:
+                    cons.append(rk <= caps["rho_K"][i] / wK[i])
+            else:
+                for Xh, d in ((self.Zh[i], scaling.zi(i)), (self.Qh[i], scaling.qi(i))):
+                    f = cp.Variable()
+                    Di = np.diag(1.0 / np.asarray(d) ** 2)
+                    cons += [Xh - f * Di >> 0, kappa * f * Di - Xh >> 0]
+        self.c = None
+        if objective == NAME:
+            cost = cp.sum(cp.hstack(self.rho_K + self.rho_L))
+        elif objective == "min_gamma":
+            cost = self.g2
+        elif objective == "linear":
+            free = self.Zh + self.Qh + self.M1h + self.M2h
+            vec = cp.hstack([cp.vec(v, order="F") for v in free])
+            v = cp.hstack([vec] + self.rho_K + self.rho_L)
+            self.c = cp.Parameter(v.shape[0])
+            self.n_vec = vec.shape[0]
+            cons.append(cp.norm(vec, 2) <= (radius if radius is not None else lmi.RADIUS))
+            cost = self.c @ v
+        elif objective == "feasibility":
+            cost = cp.Constant(0.0)
+        else:
+            raise ValueError(f"unknown objective {objective!r}")
+        if radius is not None and objective != "linear":
+            free = self.Zh + self.Qh + ([] if fixed is not None else self.M1h + self.M2h)
+            cons.append(cp.norm(cp.hstack([cp.vec(v, order="F") for v in free]), 2) <= radius)
+        self.problem = cp.Problem(cp.Minimize(cost), cons)
+        self.fixed = fixed
+        self.build_time = time.perf_counter() - t0
+
+    def solve(self, c: np.ndarray | None = None, settings: dict | None = None) -> Point:
+        if c is not None:
+            self.c.value = np.asarray(c, dtype=float)
+        t0 = time.perf_counter()
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                self.problem.solve(solver=cp.CLARABEL, **dict(lmi.CLARABEL_SETTINGS, **(settings or {})))
+            status = self.problem.status
+        except cp.error.SolverError:
+            status = "solver_error"
+        wall = time.perf_counter() - t0
+        st = self.problem.solver_stats
+        iters = None if st is None or st.num_iters is None else int(st.num_iters)
+        stime = float("nan") if st is None or st.solve_time is None else float(st.solve_time)
+        if status != cp.OPTIMAL:
+            return Point(status, iters, stime, wall, None, None, None, None, None)
+        sc, N = self.scaling, self.spec.N
+        Dz = [np.diag(sc.zi(i)) for i in range(N)]
+        Dq = [np.diag(sc.qi(i)) for i in range(N)]
+        val = lambda x: x.value if hasattr(x, "value") else np.asarray(x)   # noqa: E731
+        Z = [Dz[i] @ self.Zh[i].value @ Dz[i] for i in range(N)]
+        Q = [Dq[i] @ self.Qh[i].value @ Dq[i] for i in range(N)]
+        M1 = [val(self.M1h[i]) @ Dz[i] for i in range(N)]
+        M2 = [Dq[i] @ val(self.M2h[i]) for i in range(N)]
+        return Point(status, iters, stime, wall, float(self.problem.value), Z, Q, M1, M2,
+                     [float(r.value) * w for r, w in zip(self.rho_K, self.weights["K"])] or None,
+                     [float(r.value) * w for r, w in zip(self.rho_L, self.weights["L"])] or None,
+                     float(np.sqrt(self.g2.value)) if self.g2 is not None else None)
+
+
+def recheck(spec: lmi.Spec, variant, scaling: lmi.Scaling, pt: Point, kappa: float = KAPPA,
+            margin: float = lmi.DELTA) -> tuple[bool, str, dict, list]:
+    """Every LMI and (R1)-(R3) recomputed with numpy: (certified, reason, lmi checks, bound checks).
+
+    (R1)/(R2) are tight at the optimum up to the solver's tolerance, so the recomputed gain
+    bound may exceed rho by that much; it is reported, and (R3) must hold to 1 % (the
+    conditioning bound is a design choice, not a certificate; cond a little above kappa
+    would certify the same LMIs)."""
+    variant = lmi.VARIANTS[variant] if isinstance(variant, str) else variant
+    ch = lmi.recheck(spec, variant, scaling, pt.Z, pt.Q, pt.M1, pt.M2)
+    ok, why = lmi.certified(ch, margin)
+    bounds = []
+    for i in range(spec.N):
+        for part, X, M, rho in (("controller", pt.Z[i], pt.M1[i], pt.rho_K[i] if pt.rho_K else np.nan),
+                                ("observer", pt.Q[i], pt.M2[i], pt.rho_L[i] if pt.rho_L else np.nan)):
+            b = bound_check(X, M, rho, kappa, part)
+            b.update(area=i + 1, part=part)
+            bounds.append(b)
+            if ok and b["cond"] > 1.01 * kappa:
+                ok, why = False, f"{part} area {i + 1}: cond = {b['cond']:.3g} > kappa = {kappa:g}"
+    return ok, why, ch, bounds

@@ -1,0 +1,32 @@
+"""The integrated design (pipeline.integrated) and Case 2 with the interactions kept."""
+import numpy as np
+import pytest
+
+from pipeline import audit, integrated, lmi, rule
+from pipeline.errors import SynthesisError
+
+
+def test_case2_integrated_is_certified_and_in_its_strips(case2, plant):
+    d, cert = integrated.integrated(plant, case2)
+    assert cert["certified"] and cert["status"] == "optimal" and cert["formulation"]["objective"] == rule.NAME
+    assert all(v["lmax_scaled"] <= -lmi.DELTA / 2 for v in cert["lmi_lambda_max"].values())
+    assert max(cert["cond_Z"]) <= 1.01 * rule.KAPPA
+    checks = audit.eigen_checks(plant, case2, d)
+    for i in (1, 2, 3):
+        assert checks[(f"area{i}", "controller")].all_inside()
+        assert checks[(f"area{i}", "observer")].all_inside()
+
+
+def test_gamma_too_small_is_a_synthesis_error_with_one_line(case1, plant):
+    with pytest.raises(SynthesisError) as err:
+        integrated.integrated(plant, case1, gamma=1e-3)
+    msg = str(err.value)
+    assert "\n" not in msg and "not certified" in msg
+
+
+def test_case2_interactions_kept_has_no_certifiable_gamma(case2, plant):
+    """interactions_as_uncertainty with the strips: feasp-like t* > 0 at gamma = 1, 10, 1000 (measured
+    2.0e-3, 1.0e-3, 1.0e-3): raising gamma does not keep the interactions; no design is made."""
+    d, rec = integrated.coupled_at_smallest_gamma(plant, case2)
+    assert d is None and not rec["certified"]
+    assert all(v["status"] == "optimal" and v["t_star"] > 0 for v in rec["t_star"].values())
