@@ -74,6 +74,9 @@ def _feasible_as_printed(case: str):
         fm = t[case]["formulations"]
         if fm is None:
             return "formulations.csv missing", NOT_CHECKABLE
+        if "metric" in fm:      # tidy formulations.csv (issue 10): back to one row per formulation
+            from .studies.formulations import wide
+            fm = wide(fm)
         rows = fm[fm["variant"] == "as_printed"]
         if rows.empty:
             return "no as_printed row", NOT_CHECKABLE

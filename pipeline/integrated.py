@@ -79,7 +79,7 @@ class RuleOutcome:
 
 
 def rule_design(spec: lmi.Spec, variant: str, hints: tuple = (), kappa: float = rule.KAPPA,
-                radius: float | None = None, caps: dict | None = None) -> RuleOutcome:
+                radius: float | None = None) -> RuleOutcome:
     """Steps 1-2 of the module docstring. ``radius``: for the R-independence test only."""
     pilot = lmi.synthesize(spec, variant, "feasibility", hints=hints)
     out = RuleOutcome(variant, False, pilot.reason, pilot, attempts=list(pilot.attempts))
@@ -88,11 +88,10 @@ def rule_design(spec: lmi.Spec, variant: str, hints: tuple = (), kappa: float = 
         return out
     sol = pilot.solution
     w = rule.weights_at(sol.Z, sol.Q, sol.M1, sol.M2)
-    P = rule.Problem(spec, variant, pilot.scaling, rule.NAME, kappa=kappa, radius=radius, weights=w, caps=caps)
-    pt = P.solve()
+    pt, b = rule.solve_rule(spec, variant, pilot.scaling, w, kappa=kappa, radius=radius)
     out.attempts.append({"purpose": f"design: rule {rule.NAME}", "objective": rule.NAME, "status": pt.status,
                          "iterations": pt.iterations, "solve_time": pt.solve_time,
-                         "wall_time": pt.wall_time + P.build_time, "t": None})
+                         "wall_time": pt.wall_time + b.build_time, "t": None})
     out.weights, out.point = w, pt
     if pt.Z is None:
         out.reason = f"rule {rule.NAME}: solver status {pt.status} (feasibility point certified, t* = {lmi._fmt(pilot.t_star)})"
@@ -186,10 +185,7 @@ def smallest_gamma(spec: lmi.Spec, variant: str, scaling: lmi.Scaling, kappa: fl
     does not depend on the scaling; only the solver's conditioning does). Returns
     {"gamma_min", "status", "iterations"}; gamma_min None unless the status is optimal.
     """
-    P = rule.Problem(spec, variant, scaling, "min_gamma", kappa=kappa)
-    pt = P.solve()
-    return {"gamma_min": pt.gamma, "status": pt.status, "iterations": pt.iterations,
-            "wall_time_s": pt.wall_time + P.build_time}
+    return rule.solve_gamma(spec, variant, scaling, kappa)
 
 
 #: gammas (multiples of the case gamma) at which the coupled variant's feasp-like t* is recorded.

@@ -277,3 +277,127 @@ def recheck(spec: lmi.Spec, variant, scaling: lmi.Scaling, pt: Point, kappa: flo
             if ok and b["cond"] > 1.01 * kappa:
                 ok, why = False, f"{part} area {i + 1}: cond = {b['cond']:.3g} > kappa = {kappa:g}"
     return ok, why, ch, bounds
+
+
+# --------------------------------------------------------------------------- as lmi.Objective (direct backend)
+
+
+def _names(N: int, p: list[int]):
+    rk = [f"rho_K_{i + 1}" for i in range(N)]
+    rl = [[f"rho_L_{i + 1}_{k + 1}" for k in range(p[i])] for i in range(N)]
+    return rk, rl, [f"z_{i + 1}" for i in range(N)], [f"q_{i + 1}" for i in range(N)]
+
+
+def _extra(spec, Z, Q, M1, M2, s, bmat, kappa: float, bounds: bool):
+    """(R1) per area; (R2) column by column (sum_k of the column bounds = tr L_i1^T Q_i L_i1: the
+    extension point has scalars only, and column k's bound is e_k^T M_2i^T Q_i^-1 M_2i e_k); (R3)."""
+    N = spec.N
+    p = [spec.Ci[i].shape[0] for i in range(N)]
+    rk, rl, zn, qn = _names(N, p)
+    out = {}
+    for i in range(N):
+        n = Z[i].shape[0]
+        In = np.eye(n)
+        if bounds:
+            m = M1[i].shape[0]
+            out[f"gain_K_{i + 1}"] = -bmat([[s[rk[i]] * np.eye(m), M1[i]], [M1[i].T, Z[i]]])
+            for k in range(p[i]):
+                col = M2[i] @ np.eye(p[i])[:, k:k + 1]
+                out[f"gain_L_{i + 1}_{k + 1}"] = -bmat([[s[rl[i][k]] * np.eye(1), col.T], [col, Q[i]]])
+        out[f"cond_Z_low_{i + 1}"] = s[zn[i]] * In - Z[i]
+        out[f"cond_Z_high_{i + 1}"] = Z[i] - kappa * s[zn[i]] * In
+        out[f"cond_Q_low_{i + 1}"] = s[qn[i]] * In - Q[i]
+        out[f"cond_Q_high_{i + 1}"] = Q[i] - kappa * s[qn[i]] * In
+    return out
+
+
+def _congruence(spec, scaling, name, weights):
+    """1/sqrt(w) on the rho rows, 1/z (1/q) on Z_i (Q_i) rows: every block O(1) at the pilot point."""
+    parts = name.split("_")
+    i = int(parts[2]) - 1 if name.startswith("gain") else int(parts[-1]) - 1
+    if name.startswith("gain_K"):
+        return np.concatenate([np.full(spec.Bi[i].shape[1], weights["K"][i] ** -0.5), 1 / scaling.zi(i)])
+    if name.startswith("gain_L"):
+        return np.concatenate([[(weights["L"][i] / spec.Ci[i].shape[0]) ** -0.5], 1 / scaling.qi(i)])
+    return 1 / (scaling.zi(i) if name.startswith("cond_Z") else scaling.qi(i))
+
+
+def _scalar_scale(spec, scaling, weights):
+    N = spec.N
+    p = [spec.Ci[i].shape[0] for i in range(N)]
+    rk, rl, zn, qn = _names(N, p)
+    out = {}
+    for i in range(N):
+        out[rk[i]] = weights["K"][i] if weights else 1.0
+        for k in range(p[i]):
+            out[rl[i][k]] = weights["L"][i] / p[i] if weights else 1.0
+        out[zn[i]] = float(np.exp(np.mean(2 * np.log(scaling.zi(i)))))
+        out[qn[i]] = float(np.exp(np.mean(2 * np.log(scaling.qi(i)))))
+    return out
+
+
+def _cost_rule(Z, Q, M1, M2, s, weights, N, p):
+    rk, rl, _, _ = _names(N, p)
+    return (sum(s[rk[i]] * (1.0 / weights["K"][i]) for i in range(N))
+            + sum(s[rl[i][k]] * (1.0 / weights["L"][i]) for i in range(N) for k in range(p[i])))
+
+
+def _cost_g2(Z, Q, M1, M2, s):
+    return s["gamma2"]
+
+
+def objective(spec: lmi.Spec, weights: dict, kappa: float = KAPPA) -> "lmi.Objective":
+    """The rule as an ``lmi.Objective`` (solved by the direct Clarabel backend)."""
+    from functools import partial
+    N = spec.N
+    p = [spec.Ci[i].shape[0] for i in range(N)]
+    rk, rl, zn, qn = _names(N, p)
+    w = {"K": [float(x) for x in weights["K"]], "L": [float(x) for x in weights["L"]]}
+    return lmi.Objective(
+        NAME, scalars=tuple(rk + [x for r in rl for x in r] + zn + qn),
+        extra=partial(_extra, kappa=float(kappa), bounds=True),
+        congruence=lambda sp, sc, name: _congruence(sp, sc, name, w),
+        cost=partial(_cost_rule, weights=w, N=N, p=p), params=(("kappa", float(kappa)),),
+        scalar_scale=lambda sp, sc: _scalar_scale(sp, sc, w), doc=DOC)
+
+
+def gamma_objective(spec: lmi.Spec, kappa: float = KAPPA) -> "lmi.Objective":
+    """min gamma^2 at the rule's margin with (R3): the smallest gamma at which the rule has a point."""
+    from functools import partial
+    N = spec.N
+    p = [spec.Ci[i].shape[0] for i in range(N)]
+    _, _, zn, qn = _names(N, p)
+    one = {"K": [1.0] * N, "L": [1.0] * N}
+    return lmi.Objective(
+        "min_gamma_rule", scalars=("gamma2",) + tuple(zn + qn), gamma2="gamma2",
+        extra=partial(_extra, kappa=float(kappa), bounds=False),
+        congruence=lambda sp, sc, name: _congruence(sp, sc, name, one), cost=_cost_g2,
+        scalar_scale=lambda sp, sc: {k: v for k, v in _scalar_scale(sp, sc, None).items() if k in zn + qn},
+        params=(("kappa", float(kappa)),), doc="min gamma^2 at the rule's margin with cond(Z_i), cond(Q_i) <= kappa")
+
+
+def solve_rule(spec: lmi.Spec, variant, scaling: lmi.Scaling, weights: dict, kappa: float = KAPPA,
+               radius: float | None = None):
+    """The rule's solve through lmi.build/solve: (Point, built). ``radius``: tests only."""
+    obj = objective(spec, weights, kappa)
+    if radius is not None:
+        from dataclasses import replace
+        obj = replace(obj, radius=True)
+    b = lmi.build(spec, variant, obj, scaling, margin=SOLVE_MARGIN, radius=radius or lmi.RADIUS)
+    sol = lmi.solve(b)
+    N = spec.N
+    p = [spec.Ci[i].shape[0] for i in range(N)]
+    rk, rl, _, _ = _names(N, p)
+    if sol.Z is None:
+        return Point(sol.status, sol.iterations, sol.solve_time, sol.wall_time, None, None, None, None, None), b
+    ex = sol.extra or {}
+    return Point(sol.status, sol.iterations, sol.solve_time, sol.wall_time, None, sol.Z, sol.Q, sol.M1, sol.M2,
+                 [ex[rk[i]] for i in range(N)], [sum(ex[x] for x in rl[i]) for i in range(N)]), b
+
+
+def solve_gamma(spec: lmi.Spec, variant, scaling: lmi.Scaling, kappa: float = KAPPA) -> dict:
+    b = lmi.build(spec, variant, gamma_objective(spec, kappa), scaling, margin=SOLVE_MARGIN)
+    sol = lmi.solve(b)
+    g2 = (sol.extra or {}).get("gamma2") if sol.status == "optimal" else None
+    return {"gamma_min": None if g2 is None else float(np.sqrt(g2)), "status": sol.status,
+            "iterations": sol.iterations, "wall_time_s": sol.wall_time + b.build_time}

@@ -28,6 +28,7 @@ from .artifacts import provenance, write_csv, write_json, write_text
 from .cases import Case
 from .design import from_published, to_frame
 from .errors import SynthesisError
+from .integrated import case_spec, formulation  # noqa: F401  (re-exported: callers of the old synthesis API)
 from .model import build_plant
 
 #: Effort ratio (||K_i|| of one design over the other's, either way) above which a matched-effort

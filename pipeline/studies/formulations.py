@@ -139,3 +139,16 @@ def run(case: Case, outdir: Path, *, outputs=SWEEP_OUTPUTS) -> list[Path]:
     sweep = formulations(plant, case, outputs=outputs)
     return [write_csv(outdir / "formulations.csv", tidy(sweep)),
             write_text(outdir / "formulations_findings.md", sweep_findings_text(case, formulation(case), sweep))]
+
+
+def wide(tidy_frame: pd.DataFrame) -> pd.DataFrame:
+    """TIDY_COLUMNS -> one row per formulation, one column per metric (areaK suffixed), for readers
+    that want the sweep as a table (the inverse of ``tidy`` up to column order and dtypes)."""
+    rows = {}
+    for r in tidy_frame.itertuples(index=False):
+        key = (r.variant, r.Cx, r.Ce)
+        row = rows.setdefault(key, {"variant": r.variant, "Cx": r.Cx, "Ce": r.Ce, "in_case_file": bool(r.in_case_file)})
+        name = r.metric if r.area == 0 else f"{r.metric}_area{r.area}"
+        text = r.text if isinstance(r.text, str) else ""
+        row[name] = text if text else r.value
+    return pd.DataFrame(list(rows.values()))
