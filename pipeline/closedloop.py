@@ -1,7 +1,7 @@
-"""Closed-loop matrices of Section 3: Eq. (11)-(13) and the implemented loop.
+"""Closed-loop matrices of Section 3: Eq. (11)-(14) and the implemented loop.
 
 Two views of the same loop:
-* ``composite``: Eq. (13) in (x, e) coordinates, which holds when cond1-cond4
+* ``composite``: Eq. (14) in (x, e) coordinates, which holds when cond1-cond4
   hold exactly (a synthesised design; the printed gains up to rounding);
 * ``implemented``: plant (1) + observers (3) + u = -K xhat in (x, z)
   coordinates, built from the gains as given. The simulation uses this one.
@@ -35,7 +35,7 @@ def global_observer(design: Design) -> np.ndarray:
 
 
 def composite(plant: Plant, design: Design, Cx: np.ndarray | None = None, Ce: np.ndarray | None = None):
-    """Eq. (13): (A_cl, B_cl, C_cl) from d to z_c = C_x x + C_e e, state (x, e).
+    """Eq. (14): (A_cl, B_cl, C_cl) from d to z_c = C_x x + C_e e, state (x, e).
 
     A_cl = [[A - BK + dA, BK], [Psi dA, Psi A - L1 C]], B_cl = [F; Psi F].
     C_x and C_e default to identity (the paper never states them).

@@ -23,7 +23,7 @@ GAINS_COLUMNS = ["design", "area", "matrix", "row", "col", "value"]
 
 @dataclass(frozen=True)
 class Design:
-    """Gains of Eq. (3) and (10) for every area; ``areas[i][name]`` is a 2-D array."""
+    """Gains of Eq. (3) (observer) and (11) (controller) for every area; ``areas[i][name]`` is a 2-D array."""
 
     name: str
     areas: tuple[dict[str, np.ndarray], ...]

@@ -6,8 +6,6 @@ import pandas as pd
 
 from . import lmi, rule
 from .cases import Case
-from .design import Design
-from .gaindiff import relative_errors
 
 
 def _pct(x):
@@ -19,100 +17,6 @@ def _t(x, status=None):
     if x is None or (isinstance(x, float) and not np.isfinite(x)):
         return f"none ({status})" if status else "none"
     return f"{x:.3g}"
-
-
-def findings_text(case: Case, f: dict, certs: dict, ver: pd.DataFrame, pub: Design, designs: dict,
-                  obstruction: dict) -> str:
-    """synthesis_findings.md: everything that needs no formulation sweep (that is formulations_findings.md)."""
-    ci = certs["integrated"]
-    cs = certs["separated"]
-    lines = [f"# Synthesis findings: {case.name}", ""]
-    hint = ci.get("pilot_hint")
-    lines += ["## Formulation used for the `integrated` design", "",
-              f"Variant `{f['variant']}` ({lmi.VARIANTS[f['variant']].doc}), C_x = {lmi.choice_label(f['Cx'])}, "
-              f"C_e = {lmi.choice_label(f['Ce'])}, objective `{f['objective']}` (feasp's auxiliary problem "
-              f"min t s.t. every LMI << t I, run to its optimum in scaled coordinates; MATLAB's feasp stops at "
-              f"the first t < 0, so its point, and the published gains, are one of many).",
-              f"Certified: t* = {ci['t_star']:.4g}, largest recomputed eigenvalue of the scaled Omega = "
-              f"{ci['lmi_lambda_max']['Omega']['lmax_scaled']:.3e} (original coordinates "
-              f"{ci['lmi_lambda_max']['Omega']['lmax']:.3e}), solver status {ci['status']}, "
-              f"{ci['iterations']} iterations, {ci['total_wall_time_s']:.2f} s for all solves of this design"
-              + (" (after the decoupled variant's solve, whose scaling is the first pilot scaling)"
-                 if hint and hint.get("used") else "") + ".", ""]
-    if f["Cx"] == "identity" and f["Ce"] == "identity":
-        lines += ["C_x = C_e = I: the paper gives z_c in R^n with C_x, C_e 'given constant matrices', i.e. n x n; "
-                  "the identity is the natural reading, and the gamma bound then covers the whole state and "
-                  "estimation error.", ""]
-    else:
-        lines += [f"C_x = {lmi.choice_label(f['Cx'])}, C_e = {lmi.choice_label(f['Ce'])} (the paper never gives "
-                  "them); with C_x = C_e = I this case's integrated design is not certified in any variant (the "
-                  "t* of every variant and C choice is in formulations_findings.md). The gamma bound then covers "
-                  "only those outputs; the norm with C = I is reported below for every design.", ""]
-    lines += ["## Why not as printed", "",
-              "w = sum_i dPtie_i satisfies w^T (A + Delta A) = 0 and w^T B = 0, so w^T Omega_11 w = 0 for every "
-              f"Z, M_1 (measured at {obstruction['draws']} random Z, M_1: largest |w^T Omega_11 w| / "
-              f"(||Omega_11|| ||w||^2) = {obstruction['max_rel_wT_Omega11_w']:.1e}): Omega < 0 is impossible"
-              + (f", and with b_1 < 0 so is the control strip of Eq. (28) (smallest w^T (Omega_11 - 2 b_1 Z) w = "
-                 f"{obstruction['min_wT_strip_right_w']:.3g} > 0)" if obstruction.get("min_wT_strip_right_w")
-                 is not None else "")
-              + ". The same holds for *any* sufficient condition valid for Eq. (14): its matrix has an eigenvalue "
-                "at 0 for every gain, and a strict Lyapunov inequality cannot hold for it. So every feasible "
-                "variant certifies a modified system (the feasp-like t* of `as_printed` per C choice is in "
-                "formulations_findings.md).", ""]
-    lines += ["## What the change costs the guarantee", ""]
-    if f["variant"] == "interactions_as_uncertainty":
-        lines += ["Without Delta A Z in Omega_11 the LMI certifies the loop whose x-equation has no interaction "
-                  "term (the interactions enter only through the eps1 bound on the observer error). It says "
-                  "nothing about Eq. (14) itself; the H-inf norm and the strips below are therefore checked "
-                  "directly on Eq. (14) with the conserved mode removed exactly (it is uncontrollable from d).", ""]
-    elif f["variant"] == "decoupled":
-        lines += ["With Delta A out of the LMI altogether, the LMI is N independent per-area problems: it "
-                  "certifies each area as if disconnected (with the observer-controller coupling B K e still "
-                  "bounded by eps2). Nothing about the interconnection is guaranteed; the H-inf norm and the "
-                  "strips are checked directly on Eq. (14) below.", ""]
-    g = cs.get("gamma_search")
-    lines += ["## The separated baseline's gamma", ""]
-    if g is None or g["gamma_sep"] == case.gamma:
-        lines += [f"Every separated area problem is certified at the case gamma = {case.gamma:g}; the baseline "
-                  "is designed there.", ""]
-    else:
-        steps = ", ".join(f"{st['gamma']:.4g} ({'certified' if st['certified'] else 'not certified'})"
-                          for st in g["steps"])
-        lines += [f"Not every separated area problem is certified at the case gamma: {g['reason']}. Smallest common "
-                  f"gamma at which every area problem is certified, by bisection to {100 * g['tol']:.0f} % "
-                  f"(one value for all areas, so the baseline stays uniform): gamma_sep = {g['gamma_sep']:.4g} "
-                  f"(largest tried and not certified: {g['largest_uncertified']:.4g}); steps: {steps}. "
-                  f"The baseline is designed at gamma = {g['safety_factor']:g} x gamma_sep = "
-                  f"{g['gamma_design']:.4g} (off the boundary, where the binding problem's Z is nearly singular: "
-                  "see `synthesis.separated`). Its H-inf norm is nevertheless checked against the case gamma "
-                  "below, like every design's.", ""]
-    lines += ["## Results per design", "",
-              "| design | H-inf (C=I) | H-inf (case choice) | gamma | per-area strips / stability | global (no conserved mode) |",
-              "|---|---|---|---|---|---|"]
-    for name in ["published", "integrated", "separated"]:
-        v = ver[ver.design == name]
-        hid = v[v.check == "hinf_identity"].value.item()
-        hch = v[v.check.str.startswith("hinf_") & ~v.check.str.contains("identity") & ~v.check.str.contains("python")]
-        hch = hch.value.item() if len(hch) else hid
-        area = v[v.check.str.startswith("area")]
-        glob = v[v.check.str.startswith("global")]
-        lines.append(f"| {name} | {hid:.4g} | {hch:.4g} | {case.gamma:g} | "
-                     f"{'all pass' if area.passed.all() else 'fail: ' + ', '.join(area[~area.passed].check)} | "
-                     f"{'all pass' if glob.passed.astype(bool).all() else 'fail: ' + ', '.join(glob[~glob.passed.astype(bool)].check)} |")
-    lines += [""]
-    rel = {k: relative_errors(pub, [a["K"] for a in d.areas], [a["L1"] for a in d.areas])
-           for k, d in designs.items()}
-    lines += ["## Distance to the published gains", "",
-              "| design | area | K max | K median | L1 max | L1 median | ||dL1||/||L1|| |", "|---|---|---|---|---|---|---|"]
-    for k, r in rel.items():
-        for i in range(len(pub.areas)):
-            a = i + 1
-            lines.append(f"| {k} | {a} | {_pct(r[f'K_max_rel_area{a}'])} | {_pct(r[f'K_median_rel_area{a}'])} | "
-                         f"{_pct(r[f'L1_max_rel_area{a}'])} | {_pct(r[f'L1_median_rel_area{a}'])} | "
-                         f"{_pct(r[f'L1_norm_rel_area{a}'])} |")
-    lines += ["", "LMI solutions are not unique; differences of this size are expected from a different point of "
-                  "the same feasible set and say nothing by themselves about the paper's numbers."]
-    return "\n".join(lines) + "\n"
 
 
 def sweep_findings_text(case: Case, f: dict, sweep: pd.DataFrame) -> str:

@@ -10,7 +10,7 @@ bound at a fixed margin, cond(Z_i), cond(Q_i) <= kappa). Procedure (``rule_desig
    certified). For a variant other than ``decoupled``, the decoupled variant's scaling is the
    first pilot scaling (``hints``; measured, it gives Z, Q of the right size state by state).
 2. At that point's scaling and with its gain bounds as units (``rule.weights_at``), the rule's
-   problem (``rule.Problem``); its point is certified only when every LMI and (R3) re-check
+   problem (``rule.solve_rule``, an ``lmi.Objective`` on the solver's direct backend); its point is certified only when every LMI and (R3) re-check
    with numpy (``rule.recheck``).
 
 Where the case gamma admits no design, ``smallest_gamma`` finds the smallest certifiable gamma in
@@ -157,6 +157,9 @@ def integrated(plant: Plant, case: Case, gamma: float | None = None, variant: st
     first (default: the decoupled variant's, solved here); they change the conditioning of the
     solves only, never the problem."""
     f = formulation(case)
+    if f["objective"] != rule.NAME:
+        raise SynthesisError(f"{case.path}: synthesis.objective: designs are made by the rule {rule.NAME!r} only "
+                             f"(pipeline/rule.py: {f['objective']!r} leaves the design point to a solver bound)")
     v = variant or f["variant"]
     spec = case_spec(plant, case, gamma=gamma)
     if hints is None:
@@ -202,7 +205,6 @@ def coupled_at_smallest_gamma(plant: Plant, case: Case, variant: str = "interact
     frequency outputs, strips): t* = 2.0e-3, 6.3e-3, 6.4e-3 > 0 at gamma = 1, 10, 1000, also with
     eps1 = 1e-2 (2.6e-2, 8.6e-2, 8.6e-2) and eps1 = 1 (4.3e-3, 1.8e-2, 1.8e-2): no gamma certifies
     it, so raising gamma cannot keep the interactions. Returns (design or None, record)."""
-    import cvxpy as cp
     spec0 = case_spec(plant, case)
     hints, dec = decoupled_hint(spec0, variant)
     sc = hints[0] if hints else lmi.default_scaling(spec0)

@@ -46,8 +46,6 @@ M_1 = M1h D_z, ...): (R1) is congruent to [[rho I, M1h], [M1h^T, Zh]] >= 0 by di
 """
 from __future__ import annotations
 
-import time
-import warnings
 from dataclasses import dataclass
 
 import cvxpy as cp
@@ -67,8 +65,9 @@ KAPPA = 1e5
 SOLVE_MARGIN = 10 * lmi.DELTA
 #: Name of the rule, recorded in every certificate.
 NAME = "min_gain"
-DOC = ("minimise sum_i (rho_K,i + rho_L,i) s.t. the LMIs at the margin, [[rho_K,i I, M_1i], [M_1i^T, Z_i]] >= 0, "
-       "[[rho_L,i I, M_2i^T], [M_2i, Q_i]] >= 0, z_i I <= Z_i <= kappa z_i I, q_i I <= Q_i <= kappa q_i I")
+DOC = ("minimise sum_i (rho_K,i / w_K,i + rho_L,i / w_L,i), rho_K,i >= tr K_i Z_i K_i^T, rho_L,i >= "
+       "tr L_i1^T Q_i L_i1 (Schur LMIs), s.t. the LMIs at the margin and z_i I <= Z_i <= kappa z_i I, "
+       "q_i I <= Q_i <= kappa q_i I; w = the bounds at the formulation's feasibility point")
 
 
 def bound_constraints(Xh, Mh, d: np.ndarray, kappa: float, part: str, w: float = 1.0):
@@ -132,128 +131,6 @@ class Point:
     rho_K: list | None = None
     rho_L: list | None = None
     gamma: float | None = None
-
-
-class Problem:
-    """The integrated LMIs plus (R1)-(R3) at one scaling, with a parametrised linear objective.
-
-    objective:
-    * ``min_gain``: the rule;
-    * ``min_gamma``: gamma^2 a variable (Omega_33 = -gamma^2 I; in the scaled Omega this block is
-      -(gamma^2 / gamma_0^2) I with gamma_0 the spec's), minimised, with (R3);
-    * ``linear``: minimise c^T v (``c`` a cvxpy Parameter, set by ``solve(c=...)``) over
-      v = (vec Zh, vec Qh, vec M1h, vec M2h, rho_K, rho_L) with ||v[:-2N]||_2 <= radius:
-      one canonicalisation, many objectives (feasible-set sampling);
-    * ``feasibility``: with ``fixed`` gains (K, L1): M_1 = K Z, M_2 = Q L1 (analysis).
-    """
-
-    def __init__(self, spec: lmi.Spec, variant, scaling: lmi.Scaling, objective: str = NAME,
-                 margin: float = SOLVE_MARGIN, kappa: float = KAPPA, radius: float | None = None, fixed=None,
-                 caps: dict | None = None, weights: dict | None = None):
-        t0 = time.perf_counter()
-        self.spec, self.variant = spec, lmi.VARIANTS[variant] if isinstance(variant, str) else variant
-        self.scaling, self.objective, self.margin, self.kappa = scaling, objective, margin, kappa
-        N = spec.N
-        n_i = [a.shape[0] for a in spec.Ai]
-        self.Zh = [cp.Variable((k, k), symmetric=True) for k in n_i]
-        self.Qh = [cp.Variable((k, k), symmetric=True) for k in n_i]
-        Dz = [np.diag(scaling.zi(i)) for i in range(N)]
-        Dq = [np.diag(scaling.qi(i)) for i in range(N)]
-        if fixed is None:
-            self.M1h = [cp.Variable((spec.Bi[i].shape[1], n_i[i])) for i in range(N)]
-            self.M2h = [cp.Variable((n_i[i], spec.Ci[i].shape[0])) for i in range(N)]
-        else:
-            K, L1 = fixed
-            self.M1h = [np.asarray(K[i]) @ Dz[i] @ self.Zh[i] for i in range(N)]
-            self.M2h = [self.Qh[i] @ Dq[i] @ np.asarray(L1[i]) for i in range(N)]
-        Z = [Dz[i] @ self.Zh[i] @ Dz[i] for i in range(N)]
-        Q = [Dq[i] @ self.Qh[i] @ Dq[i] for i in range(N)]
-        M1 = [self.M1h[i] @ Dz[i] for i in range(N)]
-        M2 = [Dq[i] @ self.M2h[i] for i in range(N)]
-        self.g2 = cp.Variable(nonneg=True) if objective == "min_gamma" else None
-        cons = []
-        for name, expr in lmi.lmis(spec, self.variant, Z, Q, M1, M2, bmat=cp.bmat).items():
-            s = scaling.congruence(spec, self.variant, name)
-            X = cp.multiply(np.outer(s, s), expr)
-            X = (X + X.T) / 2
-            if self.g2 is not None and name == "Omega":
-                n = spec.n
-                q = sum(f.shape[1] for f in spec.Fi)
-                E = np.zeros(X.shape)
-                E[2 * n:2 * n + q, 2 * n:2 * n + q] = np.eye(q)
-                X = X + (1.0 - self.g2 / spec.gamma ** 2) * E
-            cons.append(X << -margin * np.eye(X.shape[0]))
-        self.rho_K, self.rho_L, self.floors = [], [], []
-        self.weights = weights or {"K": [1.0] * N, "L": [1.0] * N}
-        wK, wL = self.weights["K"], self.weights["L"]
-        for i in range(N):
-            if fixed is None:
-                c1, rk, fz = bound_constraints(self.Zh[i], self.M1h[i], scaling.zi(i), kappa, "controller", wK[i])
-                c2, rl, fq = bound_constraints(self.Qh[i], self.M2h[i], scaling.qi(i), kappa, "observer", wL[i])
-                cons += c1 + c2
-                self.rho_K.append(rk)
-                self.rho_L.append(rl)
-                self.floors += [fz, fq]
-                if caps is not None and caps.get("rho_K") is not None:
-                    cons.append(rk <= caps["rho_K"][i] / wK[i])
-            else:
-                for Xh, d in ((self.Zh[i], scaling.zi(i)), (self.Qh[i], scaling.qi(i))):
-                    f = cp.Variable()
-                    Di = np.diag(1.0 / np.asarray(d) ** 2)
-                    cons += [Xh - f * Di >> 0, kappa * f * Di - Xh >> 0]
-        self.c = None
-        if objective == NAME:
-            cost = cp.sum(cp.hstack(self.rho_K + self.rho_L))
-        elif objective == "min_gamma":
-            cost = self.g2
-        elif objective == "linear":
-            free = self.Zh + self.Qh + self.M1h + self.M2h
-            vec = cp.hstack([cp.vec(v, order="F") for v in free])
-            v = cp.hstack([vec] + self.rho_K + self.rho_L)
-            self.c = cp.Parameter(v.shape[0])
-            self.n_vec = vec.shape[0]
-            cons.append(cp.norm(vec, 2) <= (radius if radius is not None else lmi.RADIUS))
-            cost = self.c @ v
-        elif objective == "feasibility":
-            cost = cp.Constant(0.0)
-        else:
-            raise ValueError(f"unknown objective {objective!r}")
-        if radius is not None and objective != "linear":
-            free = self.Zh + self.Qh + ([] if fixed is not None else self.M1h + self.M2h)
-            cons.append(cp.norm(cp.hstack([cp.vec(v, order="F") for v in free]), 2) <= radius)
-        self.problem = cp.Problem(cp.Minimize(cost), cons)
-        self.fixed = fixed
-        self.build_time = time.perf_counter() - t0
-
-    def solve(self, c: np.ndarray | None = None, settings: dict | None = None) -> Point:
-        if c is not None:
-            self.c.value = np.asarray(c, dtype=float)
-        t0 = time.perf_counter()
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)
-                self.problem.solve(solver=cp.CLARABEL, **dict(lmi.CLARABEL_SETTINGS, **(settings or {})))
-            status = self.problem.status
-        except cp.error.SolverError:
-            status = "solver_error"
-        wall = time.perf_counter() - t0
-        st = self.problem.solver_stats
-        iters = None if st is None or st.num_iters is None else int(st.num_iters)
-        stime = float("nan") if st is None or st.solve_time is None else float(st.solve_time)
-        if status != cp.OPTIMAL:
-            return Point(status, iters, stime, wall, None, None, None, None, None)
-        sc, N = self.scaling, self.spec.N
-        Dz = [np.diag(sc.zi(i)) for i in range(N)]
-        Dq = [np.diag(sc.qi(i)) for i in range(N)]
-        val = lambda x: x.value if hasattr(x, "value") else np.asarray(x)   # noqa: E731
-        Z = [Dz[i] @ self.Zh[i].value @ Dz[i] for i in range(N)]
-        Q = [Dq[i] @ self.Qh[i].value @ Dq[i] for i in range(N)]
-        M1 = [val(self.M1h[i]) @ Dz[i] for i in range(N)]
-        M2 = [Dq[i] @ val(self.M2h[i]) for i in range(N)]
-        return Point(status, iters, stime, wall, float(self.problem.value), Z, Q, M1, M2,
-                     [float(r.value) * w for r, w in zip(self.rho_K, self.weights["K"])] or None,
-                     [float(r.value) * w for r, w in zip(self.rho_L, self.weights["L"])] or None,
-                     float(np.sqrt(self.g2.value)) if self.g2 is not None else None)
 
 
 def recheck(spec: lmi.Spec, variant, scaling: lmi.Scaling, pt: Point, kappa: float = KAPPA,
