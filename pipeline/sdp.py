@@ -227,26 +227,29 @@ def svec(M: np.ndarray) -> np.ndarray:
 class PSDBlock:
     """One matrix inequality X(x) <= 0 in svec form, in unscaled coordinates.
 
-    ``const`` = svec(X_0) (length n(n+1)/2), ``coef`` = sparse (n(n+1)/2 x nx) with
-    column k = svec(X_k) (the symmetric part of each coefficient: the LMIs are
-    symmetric by construction and are symmetrised, as cvxpy's ``(X + X.T) / 2``).
+    ``const`` = svec(X_0) (length n(n+1)/2); the coefficients as triplets ``crow``,
+    ``ccol``, ``cval``: entry ``crow`` of svec(X_k), k = ``ccol`` (the symmetric part of
+    each coefficient: the LMIs are symmetric by construction and are symmetrised, as
+    cvxpy's ``(X + X.T) / 2``); ``coef`` the same as a sparse matrix (n(n+1)/2 x nx).
     ``rows``, ``cols`` the matrix indices of each svec entry (for the congruence).
     """
 
     name: str
     n: int
     const: np.ndarray
-    coef: sp.csr_matrix
+    crow: np.ndarray
+    ccol: np.ndarray
+    cval: np.ndarray
+    nx: int
     rows: np.ndarray
     cols: np.ndarray
-    _coo: tuple | None = None
+
+    @property
+    def coef(self) -> sp.csr_matrix:
+        return sp.csr_matrix((self.cval, (self.crow, self.ccol)), shape=(len(self.const), self.nx))
 
     def coo(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(row, column, value) of ``coef`` (computed once: the solves reuse it)."""
-        if self._coo is None or self._coo[3] is not self.coef:
-            c = self.coef.tocoo()
-            self._coo = (c.row.astype(np.int64), c.col.astype(np.int64), c.data, self.coef)
-        return self._coo[:3]
+        return self.crow, self.ccol, self.cval
 
 
 def psd_block(name: str, X: Affine) -> PSDBlock:
@@ -257,9 +260,8 @@ def psd_block(name: str, X: Affine) -> PSDBlock:
         w = np.where(r == c, 1.0, SQRT2)
         D = X.data
         vals = 0.5 * (D[:, r, c] + D[:, c, r]) * w[None, :]     # (K, ntri)
-        coef = sp.csr_matrix(vals[1:].T)
-        coef.eliminate_zeros()
-        return PSDBlock(name, n, vals[0].copy(), coef, r, c)
+        k, e = np.nonzero(vals[1:])
+        return PSDBlock(name, n, vals[0].copy(), e, k, vals[1:][k, e], X.K - 1, r, c)
     ro = np.concatenate([[0], np.cumsum(X.rsz)])
     const = np.zeros(len(r))
     pos_l, var_l, val_l = [], [], []
@@ -280,7 +282,8 @@ def psd_block(name: str, X: Affine) -> PSDBlock:
             V = np.zeros((Kp,) + parts[0].shape[1:])
             for p in parts:
                 V[:p.shape[0]] += 0.5 * p
-            ii, jj = np.nonzero(np.ones(V.shape[1:], dtype=bool) if bi != bj else np.triu(np.ones(V.shape[1:], bool)))
+            shape = V.shape[1:]
+            ii, jj = np.nonzero(np.ones(shape, dtype=bool) if bi != bj else np.triu(np.ones(shape, bool)))
             gr, gc = ro[bi] + ii, ro[bj] + jj
             pos = gc * (gc + 1) // 2 + gr
             w = np.where(gr == gc, 1.0, SQRT2)
@@ -291,12 +294,8 @@ def psd_block(name: str, X: Affine) -> PSDBlock:
                 pos_l.append(pos[e])
                 var_l.append(k)
                 val_l.append(E[1:][k, e])
-    if pos_l:
-        coef = sp.csr_matrix((np.concatenate(val_l), (np.concatenate(pos_l), np.concatenate(var_l))),
-                             shape=(len(r), X.K - 1))
-    else:
-        coef = sp.csr_matrix((len(r), X.K - 1))
-    return PSDBlock(name, n, const, coef, r, c)
+    cat = (lambda xs, dt: np.concatenate(xs) if xs else np.zeros(0, dtype=dt))
+    return PSDBlock(name, n, const, cat(pos_l, np.int64), cat(var_l, np.int64), cat(val_l, float), X.K - 1, r, c)
 
 
 # --------------------------------------------------------------------------- Clarabel call
@@ -418,3 +417,70 @@ def solve_conic(P, q, A, b, cones, opts: dict) -> ConicResult:
     if msg:
         msg += f"; retried with {FALLBACK_MERGE}: {r.status}"
     return ConicResult(status, x, int(r.iterations), wall, float(r.solve_time), msg)
+
+
+# --------------------------------------------------------------------------- a small generic LMI problem
+
+
+@dataclass
+class LMIResult:
+    status: str
+    mats: list | None          # the decision matrices at the solution (status optimal only)
+    t: float | None
+    iterations: int | None
+    solver_time: float         # Clarabel's own setup + solve (s)
+    wall_time: float           # everything (s)
+    message: str = ""
+
+
+def solve_lmis(fn, shapes: list[tuple], symmetric: list[bool], *, main: str = "margin", margin: float = 1e-6,
+               radius: float | None = None, opts: dict | None = None) -> LMIResult:
+    """Solve {S X S <= -margin I} (``main="margin"``) or min t s.t. {S X S <= t I} (``main="t"``).
+
+    ``fn(blocks, bmat) -> {name: (X, s)}`` builds each matrix inequality X <= 0 from the
+    decision matrices ``blocks`` (``Affine``, shapes ``shapes``, symmetric ones by their
+    upper triangle) with the arithmetic of numpy (``bmat`` for block matrices); ``s`` is the
+    diagonal of the congruence S (None: S = I). ``radius``: ||vec(all blocks)||_2 <= radius.
+    For the per-area problems of a separated design this replaces a cvxpy problem, with
+    the same cones and the same panic fallback as ``lmi.solve``.
+    """
+    import clarabel
+
+    t0 = time.perf_counter()
+    nm = sum(s[0] * (s[0] + 1) // 2 if y else s[0] * s[1] for s, y in zip(shapes, symmetric))
+    nx = nm + (1 if main == "t" else 0)
+    blocks, w, _ = unit_blocks(shapes, symmetric, 1 + nx, 0)
+    trip, bs, cones = [], [], []
+    if radius is not None:
+        trip.append((np.arange(1, nm + 1), np.arange(nm), -w, nm + 1))
+        bs.append(np.concatenate([[radius], np.zeros(nm)]))
+        cones.append(clarabel.SecondOrderConeT(nm + 1))
+    for name, (X, s) in fn(blocks, bmat).items():
+        blk = psd_block(name, X)
+        r = np.ones(len(blk.const)) if s is None else np.asarray(s)[blk.rows] * np.asarray(s)[blk.cols]
+        diag = (blk.rows == blk.cols).astype(float)
+        rows, cols, vals = [blk.crow], [blk.ccol], [blk.cval * r[blk.crow]]
+        b = -r * blk.const
+        if main == "t":
+            nz = np.flatnonzero(diag)
+            rows.append(nz)
+            cols.append(np.full(nz.size, nm))
+            vals.append(-diag[nz])
+        else:
+            b = b - margin * diag
+        trip.append((np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), len(b)))
+        bs.append(b)
+        cones.append(clarabel.PSDTriangleConeT(blk.n))
+    off = np.concatenate([[0], np.cumsum([x[3] for x in trip])])
+    A = sp.csc_matrix((np.concatenate([x[2] for x in trip]),
+                       (np.concatenate([x[0] + o for x, o in zip(trip, off)]), np.concatenate([x[1] for x in trip]))),
+                      shape=(int(off[-1]), nx))
+    q = np.zeros(nx)
+    if main == "t":
+        q[nm] = 1.0
+    res = solve_conic(sp.csc_matrix((nx, nx)), q, A, np.concatenate(bs), cones, dict(opts or {}))
+    mats = t = None
+    if res.status == "optimal":
+        mats, _ = unpack(res.x, shapes, symmetric, 0)
+        t = float(res.x[nm]) if main == "t" else None
+    return LMIResult(res.status, mats, t, res.iterations, res.solver_time, time.perf_counter() - t0, res.message)
