@@ -33,12 +33,14 @@ singular matrix (measured: the bound binds at kappa in every area). One scalar p
 (not one for all areas): with shared scalars only the binding area is pinned and the
 others move with R (measured: 16 % in K_1 between R = 1e4 and 1e6).
 
-Why this rule and not "minimise gamma". Minimising gamma puts the design on the boundary of
-the strict LMI set (the reason the old separated baseline had cond(Z_3) = 2.5e7 and
-K_3 ~ 1.4e5 at its smallest gamma), and changes gamma away from the paper's, which the
-comparison of Section 4 holds fixed ("the same performance indices"). ``min_gamma`` is used
-here for one thing only: the smallest certifiable gamma (one solve, the same constraints
-(R3) and margin), where a design does not exist at the paper's gamma.
+Why this rule and not "minimise gamma". Measured with the same margin and (R3): min gamma is
+1.65 in Case 1 (paper: 7.5) and 0.064 in Case 2 (paper: 1); at that point cond(Z_i) = kappa in
+every area (the design sits on the conditioning bound, the boundary of the set) and
+||K_i|| = 552-1084 (Case 1) and 485-787 (Case 2), against 1.1-1.4 and 35-57 for this rule at the
+paper's gamma. It also changes gamma away from the paper's, which the comparison of Section 4
+holds fixed ("the same performance indices"). ``min_gamma`` is used for one thing only: the
+smallest certifiable gamma (``integrated.smallest_gamma``, ``separated.smallest_gamma``: one
+solve each, the same margin and (R3)), where a design does not exist at the paper's gamma.
 
 Everything is imposed in the scaled coordinates of ``lmi.Scaling`` (Z = D_z Zh D_z,
 M_1 = M1h D_z, ...): (R1) is congruent to [[rho I, M1h], [M1h^T, Zh]] >= 0 by diag(I, D_z),
