@@ -100,11 +100,12 @@ def run(case: Case, outdir: Path) -> list[Path]:
     return written
 
 
-def run_sweep(case: Case, outdir: Path) -> list[Path]:
+def run_sweep(case: Case, outdir: Path, workers: int | None = None) -> list[Path]:
     """Stage: the formulation sweep (``studies.formulations.run``: formulations.csv,
     formulations_findings.md) and the feasible-set study (``studies.feasible_set.run``:
     feasible_set.csv, feasible_set_findings.md). Two studies in one stage so that stages.py need
-    not change; each is a stage function of its own and can become its own stage."""
+    not change; each is a stage function of its own and can become its own stage. ``workers`` is
+    accepted for old callers (bench) and ignored: parallelism is ``studies.runner``'s."""
     from .studies import feasible_set, formulations
     return formulations.run(case, outdir) + feasible_set.run(case, outdir)
 
