@@ -1,0 +1,127 @@
+"""Findings prose of the synthesis and sweep stages, written from their tables and certificates."""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from . import lmi, rule
+from .cases import Case
+
+
+def _pct(x):
+    return f"{100 * x:.0f} %"
+
+
+def _t(x, status=None):
+    """t* for text: the number when the solve was optimal, else its status (never a NaN)."""
+    if x is None or (isinstance(x, float) and not np.isfinite(x)):
+        return f"none ({status})" if status else "none"
+    return f"{x:.3g}"
+
+
+def sweep_findings_text(case: Case, f: dict, sweep: pd.DataFrame) -> str:
+    """formulations_findings.md: what the formulation sweep shows."""
+    lines = [f"# Formulation sweep findings: {case.name}", "",
+             f"{len(sweep)} rows (variant x C_x, C_e) in formulations.csv; the case file's formulation is "
+             f"`{f['variant']}`, C_x = {lmi.choice_label(f['Cx'])}, C_e = {lmi.choice_label(f['Ce'])} "
+             "(column in_case_file); its row comes from the same solves as the integrated design.", ""]
+    sp = sweep[sweep.variant == "as_printed"]
+    lines += ["## As printed", "",
+              "Structurally infeasible (w^T Omega_11 w = 0 for every Z, M_1; no pilot solve is run for it). "
+              "Measured feasp-like t*: "
+              + ", ".join(f"{_t(r.t_star, r.t_status)} (C_x={r.Cx}, C_e={r.Ce})" for r in sp.itertuples())
+              + " - never negative.", ""]
+    idn = sweep[(sweep.Cx == "identity") & (sweep.Ce == "identity")]
+    lines += ["## With C_x = C_e = I", "",
+              "; ".join(f"{r.variant}: {'certified' if r.certified else 'not certified'}, t* {_t(r.t_star, r.t_status)}"
+                        for r in idn.itertuples()) + ".", ""]
+    cert_rows = sweep[sweep.certified & sweep.filter(like="K_max_rel").notna().all(axis=1)] \
+        if "K_max_rel_area1" in sweep else sweep.iloc[:0]
+    if len(cert_rows):
+        kmax = cert_rows.filter(like="K_max_rel").max(axis=1)
+        kmed = cert_rows.filter(like="K_median_rel").max(axis=1)
+        n_areas = len(cert_rows.filter(like="K_max_rel").columns)
+
+        def describe(r):
+            return (f"`{r.variant}`, C_x={r.Cx}, C_e={r.Ce}: K error max per area "
+                    + ", ".join(_pct(r[f'K_max_rel_area{i + 1}']) for i in range(n_areas))
+                    + "; median per area " + ", ".join(_pct(r[f'K_median_rel_area{i + 1}']) for i in range(n_areas))
+                    + f"; H-inf (C=I) {r['hinf_identity']:.4g}")
+        b1, b2 = cert_rows.loc[kmax.idxmin()], cert_rows.loc[kmed.idxmin()]
+        lines += ["## Closest to the published K", "",
+                  "Two rankings of the certified rows (they need not agree):",
+                  f"- smallest largest entrywise K error over the areas: {describe(b1)};",
+                  f"- smallest largest per-area median K error: {describe(b2)}."]
+        case_row = cert_rows[cert_rows.in_case_file.astype(bool)]
+        if len(case_row):
+            lines += [f"- the case file's formulation: {describe(case_row.iloc[0])}."]
+        lines += ["", ("Within 10 % (largest error): a finding." if kmax.min() <= 0.10 else
+                       "No formulation reproduces the published K within 10 %."), ""]
+    if "published_t_star" in sweep:
+        lines += ["## Do the published gains satisfy the LMIs?", "",
+                  "With K, L1 fixed to the printed values (Z, Q free), feasp-like t* per formulation (status "
+                  "shown where the solve was not `optimal`; such a point is never counted as certified): "
+                  + "; ".join(f"{r.variant} C_x={r.Cx} C_e={r.Ce}: "
+                              f"{'certified' if r.published_certified else 'not certified'} "
+                              f"(t* {_t(r.published_t_star, r.published_t_status)}"
+                              + (f", recomputed margin {r.published_t_recomputed:.3g}"
+                                 if r.published_t_status != "optimal" and r.published_t_recomputed is not None
+                                 and np.isfinite(r.published_t_recomputed) else "") + ")"
+                              for r in sweep.itertuples()) + ".", ""]
+    return "\n".join(lines) + "\n"
+
+
+def synthesis_text(case: Case, certs: dict, ver: pd.DataFrame, comp: pd.DataFrame, designs: list) -> str:
+    """synthesis_findings.md: the design rule, every design's gamma, gain bounds, checks and distances."""
+    ci, cs = certs["integrated"], certs["separated"]
+    lines = [f"# Synthesis findings: {case.name}", "", "## Design rule (every design)", "",
+             f"`{rule.NAME}`: {rule.DOC}; kappa = {rule.KAPPA:g}, solve margin {rule.SOLVE_MARGIN:g}, certificate "
+             f"margin {lmi.DELTA / 2:g} (scaled coordinates). No radius bound: the design does not depend on one "
+             "(tests/test_rule.py). Units w of each bound: its value at the formulation's feasibility point.", "",
+             "## Designs", "", "| design | gamma | eps1 | eps2 | C_x | C_e | objective | rho_K per area |", "|---|---|---|---|---|---|---|---|"]
+    for name, c in certs.items():
+        if "parameters" not in c:
+            continue
+        p, fm = c["parameters"], c["formulation"]
+        rk = ", ".join(f"{v:.3g}" for v in (c.get("rule") or {}).get("rho_K") or [])
+        lines.append(f"| {name} | {p['gamma']:.4g} | {p['eps1']:g} | {p['eps2']:g} | {fm['Cx']} | {fm['Ce']} | "
+                     f"{fm['objective']} | {rk} |")
+    lines += ["", "eps1, eps2 enter no LMI of the separated baseline: the couplings they weight in Theorems 1-2 "
+              "are absent by separation (pipeline/separated.py, (S1)-(S5)).", ""]
+    g = cs.get("gamma_search")
+    lines += ["## The separated baseline's gamma", ""]
+    if g is None:
+        lines += [f"Every separated area problem is certified at the case gamma = {case.gamma:g}.", ""]
+    else:
+        lines += [f"Not certified at the case gamma = {case.gamma:g}: {g['reason_at_case_gamma']}. Smallest certifiable "
+                  "gamma per failing problem (min gamma, one solve, same margin and kappa): "
+                  + ", ".join(f"{k}: {v:.4g}" for k, v in g["gamma_min"].items())
+                  + f". Designed at gamma_sep = (1 + {g['tol']:g}) x the largest = {g['gamma_sep']:.4g}; the integrated "
+                  "design is also re-made there (`integrated_at_separated_gamma`).", ""]
+    if "separated_matched" in certs:
+        c = certs["separated_matched"]
+        lines += ["## Matched effort", "", f"||K_i|| of separated and integrated differ by up to "
+                  f"{c.get('effort_ratio_before', float('nan')):.3g}x: `separated_matched` re-designs the baseline with "
+                  f"rho_K,i capped at the integrated design's; certified: {c.get('certified')}"
+                  + (f" ({c.get('reason')})" if not c.get("certified") else "") + ".", ""]
+    if "integrated_coupled" in certs:
+        c = certs["integrated_coupled"]
+        lines += ["## Interactions kept (`integrated_coupled`)", "", f"Variant `{c['variant']}` with the strips: "
+                  + ("certified at gamma = " + f"{c.get('gamma_design'):.4g}" if c.get("certified") else
+                     f"not certified: {c.get('reason')}") + ".", ""]
+    lines += ["## Checks (verification.csv)", "", "| design | H-inf (C=I) | global strips / stability |", "|---|---|---|"]
+    for name in ver.design.unique():
+        v = ver[ver.design == name]
+        h = v[v.check == "hinf_identity"]
+        glob = v[v.check.str.startswith("global")]
+        if h.empty:
+            continue
+        lines.append(f"| {name} | {h.value.item():.4g} | "
+                     f"{'all pass' if glob.passed.astype(bool).all() else 'fail: ' + ', '.join(glob[~glob.passed.astype(bool)].check)} |")
+    nw = comp[(comp.row == 0) & (comp.col == 0)]
+    lines += ["", "## Distance to the printed gains, normwise (||M_i - M_pub,i||_F / ||M_pub,i||_F)", "",
+              "| design | matrix | area 1 | area 2 | area 3 |", "|---|---|---|---|---|"]
+    for (dn, m), s in nw.groupby(["design", "matrix"], sort=False):
+        lines.append(f"| {dn} | {m} | " + " | ".join(_pct(x) for x in s.rel_diff) + " |")
+    lines += ["", "LMI solutions are not unique: a different point of the same set gives different gains."]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,282 @@
+"""The design rule every synthesised design follows: the smallest gain bound at a fixed margin.
+
+Why a rule at all. feasp's auxiliary problem (min t s.t. every LMI << t I, inside a ball
+||x|| <= R) has its optimum on the ball: measured in Case 1, raising R from 1e4 to 1e6
+barely changed t* but moved K's largest entrywise error from 90 % to 108 %. A design must
+be fixed by a stated objective whose optimum does not sit on a solver bound.
+
+The rule (objective ``min_gain``), for the integrated LMIs of Theorems 2/3 (Eq. (22), and
+(27)-(29)) and for every per-area problem of the separated baseline alike:
+
+    minimise  sum_i (tr R_K,i / w_K,i + tr R_L,i / w_L,i)
+    s.t.      every LMI of the formulation, scaled, << -SOLVE_MARGIN I
+              [[R_K,i, M_1i], [M_1i^T, Z_i]] >= 0                      (R1)
+              [[R_L,i, M_2i^T], [M_2i, Q_i]] >= 0                      (R2)
+              z_i I <= Z_i <= kappa z_i I,  q_i I <= Q_i <= kappa q_i I  (R3), kappa = KAPPA
+
+with z_i, q_i scalars and R symmetric matrix variables free; rho_K,i = tr R_K,i and
+rho_L,i = tr R_L,i are the gain bounds; w the units of ``weights_at``. No radius bound: (R1)-(R3) bound M_1, M_2 by Z, Q, and the
+objective bounds the rest, so the optimum is attained without one (tested: R = 1e4, 1e6 and
+none give the same K to 1e-5).
+
+What the numbers mean. (R1) <=> K_i Z_i K_i^T <= R_K,i (Schur, Z_i > 0, M_1i = K_i Z_i). In
+Theorem 1's proof V = x^T P x + e^T Q e with P = Z^{-1} and Eq. (21) gives dV/dt < gamma^2
+d^T d - z_c^T z_c, so from rest V(t) < gamma^2 ||d||_2^2 and x_i^T Z_i^{-1} x_i < gamma^2 ||d||_2^2;
+Cauchy-Schwarz then gives |K_i x_i(t)|^2 <= (K_i Z_i K_i^T)(x_i^T Z_i^{-1} x_i) < gamma^2 rho_K,i
+||d||_2^2: rho_K,i bounds the peak state-feedback signal per unit load energy (energy-to-peak).
+(R2) <=> L_i1^T Q_i L_i1 <= R_L,i: the observer gain in the metric of the error's
+Lyapunov function. Trace, not largest eigenvalue: L_i1 is 5 x 3 and a bound on lambda_max
+pins only its top direction (measured: ||L_i1|| moved from 19 to 60 with R); tr pins all
+three columns (to 0.3 % between R = 1e4, 1e6 and none). For K_i (one input) they coincide. (R3) keeps Z_i and Q_i away from singular: without it the gain bound is
+smallest where Z_i flattens along K_i^T, and K = M_1 Z^{-1} is then read off a nearly
+singular matrix (measured: the bound binds at kappa in every area). One scalar per area
+(not one for all areas): with shared scalars only the binding area is pinned and the
+others move with R (measured: 16 % in K_1 between R = 1e4 and 1e6).
+
+Why this rule and not "minimise gamma". Measured with the same margin and (R3): min gamma is
+1.65 in Case 1 (paper: 7.5) and 0.064 in Case 2 (paper: 1); at that point cond(Z_i) = kappa in
+every area (the design sits on the conditioning bound, the boundary of the set) and
+||K_i|| = 552-1084 (Case 1) and 485-787 (Case 2), against 1.1-1.4 and 35-57 for this rule at the
+paper's gamma. It also changes gamma away from the paper's, which the comparison of Section 4
+holds fixed ("the same performance indices"). ``min_gamma`` is used for one thing only: the
+smallest certifiable gamma (``integrated.smallest_gamma``, ``separated.smallest_gamma``: one
+solve each, the same margin and (R3)), where a design does not exist at the paper's gamma.
+
+Everything is imposed in the scaled coordinates of ``lmi.Scaling`` (Z = D_z Zh D_z,
+M_1 = M1h D_z, ...): (R1) is congruent to [[rho I, M1h], [M1h^T, Zh]] >= 0 by diag(I, D_z),
+(R3) becomes Zh - z D_z^{-2} >= 0, so rho, z, q mean the same in both coordinates.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cvxpy as cp
+import numpy as np
+
+from . import lmi
+
+#: Conditioning bound of Z_i and Q_i (R3). 1e5, not the solver's default 1e4: Case 2's integrated
+#: problem has no point with cond <= 1e4 (measured: infeasible_inaccurate), and one bound serves
+#: every design of both cases. In Case 1 the bound on Z does not bind at 1e5 (K identical to 1e-3
+#: at kappa = 1e4 and 1e5, measured); in Case 2 it binds (cond(Z_i) = 1e5 at the optimum).
+KAPPA = 1e5
+#: Margin of the rule's solve, in the scaled coordinates: ten times the certificate's (lmi.DELTA).
+#: The rule's optimum lies on the margin; Clarabel meets it only to ~1e-7 on Case 2's scaled
+#: Omega (measured: recomputed -2.3e-7 where -1e-6 was imposed), so the solve asks for 10 DELTA
+#: and the certificate checks DELTA / 2 (``lmi.certified``), as for every other design.
+SOLVE_MARGIN = 10 * lmi.DELTA
+#: Name of the rule, recorded in every certificate.
+NAME = "min_gain"
+DOC = ("minimise sum_i (rho_K,i / w_K,i + rho_L,i / w_L,i), rho_K,i >= tr K_i Z_i K_i^T, rho_L,i >= "
+       "tr L_i1^T Q_i L_i1 (Schur LMIs), s.t. the LMIs at the margin and z_i I <= Z_i <= kappa z_i I, "
+       "q_i I <= Q_i <= kappa q_i I; w = the bounds at the formulation's feasibility point")
+
+
+def bound_constraints(Xh, Mh, d: np.ndarray, kappa: float, part: str, w: float = 1.0):
+    """(R1) or (R2) and (R3) of one block, in scaled coordinates: (constraints, rho / w, floor).
+
+    part "controller": Xh = Zh_i, Mh = M1h_i (m x n); "observer": Xh = Qh_i, Mh = M2h_i (n x p).
+    d: the block's diagonal scaling (X = diag(d) Xh diag(d)). w: the bound's unit (``weights``);
+    [[rho I, M], [M^T, X]] >= 0 is imposed as its congruent [[rho / w I, M / sqrt(w)], [., X]].
+    """
+    floor = cp.Variable()
+    Mh = Mh / np.sqrt(w)
+    k = Mh.shape[0] if part == "controller" else Mh.shape[1]
+    R = cp.Variable((k, k), symmetric=True)
+    if part == "controller":
+        G = cp.bmat([[R, Mh], [Mh.T, Xh]])
+    else:
+        G = cp.bmat([[R, Mh.T], [Mh, Xh]])
+    rho = cp.trace(R)
+    d = np.asarray(d, dtype=float)
+    Ti = np.linalg.inv(d) if d.ndim == 2 else np.diag(1.0 / d)
+    Di = Ti @ Ti.T      # X - f I >= 0 <=> Xh - f T^-1 T^-T >= 0 for X = T Xh T^T
+    return [(G + G.T) / 2 >> 0, Xh - floor * Di >> 0, kappa * floor * Di - Xh >> 0], rho, floor
+
+
+def weights_at(Z, Q, M1, M2) -> dict:
+    """The units of the gain bounds: K_i Z_i K_i^T and L_i1^T Q_i L_i1 (traces) at a point.
+
+    The two bounds differ by up to ten orders of magnitude (Case 2: L_i1^T Q_i L_i1 ~ 1e10,
+    K_i Z_i K_i^T ~ 1e1), so their plain sum is the observer's alone and is too badly scaled for
+    the solver (measured: Clarabel stops with InsufficientProgress). The rule sums each bound in
+    the unit of its value at the formulation's own feasibility point (``lmi.synthesize``, objective
+    feasibility: deterministic, no radius): every area's controller and observer count equally,
+    and each term is dimensionless."""
+    wK = [float(bound_check(z, m, 1.0, 1.0, "controller")["gain_bound"]) for z, m in zip(Z, M1)]
+    wL = [float(bound_check(q, m, 1.0, 1.0, "observer")["gain_bound"]) for q, m in zip(Q, M2)]
+    return {"K": wK, "L": wL}
+
+
+def bound_check(X: np.ndarray, M: np.ndarray, rho: float, kappa: float, part: str) -> dict:
+    """(R1)/(R2), (R3) recomputed with numpy at a point (original coordinates)."""
+    X = (X + X.T) / 2
+    gain = M @ np.linalg.solve(X, M.T) if part == "controller" else M.T @ np.linalg.solve(X, M)
+    ev = np.linalg.eigvalsh(X)
+    return {"gain_bound": float(np.trace(gain)), "rho": float(rho),
+            "cond": float(ev.max() / ev.min()), "kappa": float(kappa)}
+
+
+@dataclass
+class Point:
+    """A solve of the integrated rule problem, unscaled."""
+
+    status: str
+    iterations: int | None
+    solve_time: float
+    wall_time: float
+    value: float | None
+    Z: list | None
+    Q: list | None
+    M1: list | None
+    M2: list | None
+    rho_K: list | None = None
+    rho_L: list | None = None
+    gamma: float | None = None
+
+
+def recheck(spec: lmi.Spec, variant, scaling: lmi.Scaling, pt: Point, kappa: float = KAPPA,
+            margin: float = lmi.DELTA) -> tuple[bool, str, dict, list]:
+    """Every LMI and (R1)-(R3) recomputed with numpy: (certified, reason, lmi checks, bound checks).
+
+    (R1)/(R2) are tight at the optimum up to the solver's tolerance, so the recomputed gain
+    bound may exceed rho by that much; it is reported, and (R3) must hold to 1 % (the
+    conditioning bound is a design choice, not a certificate; cond a little above kappa
+    would certify the same LMIs)."""
+    variant = lmi.VARIANTS[variant] if isinstance(variant, str) else variant
+    ch = lmi.recheck(spec, variant, scaling, pt.Z, pt.Q, pt.M1, pt.M2)
+    ok, why = lmi.certified(ch, margin)
+    bounds = []
+    for i in range(spec.N):
+        for part, X, M, rho in (("controller", pt.Z[i], pt.M1[i], pt.rho_K[i] if pt.rho_K else np.nan),
+                                ("observer", pt.Q[i], pt.M2[i], pt.rho_L[i] if pt.rho_L else np.nan)):
+            b = bound_check(X, M, rho, kappa, part)
+            b.update(area=i + 1, part=part)
+            bounds.append(b)
+            if ok and b["cond"] > 1.01 * kappa:
+                ok, why = False, f"{part} area {i + 1}: cond = {b['cond']:.3g} > kappa = {kappa:g}"
+    return ok, why, ch, bounds
+
+
+# --------------------------------------------------------------------------- as lmi.Objective (direct backend)
+
+
+def _names(N: int, p: list[int]):
+    rk = [f"rho_K_{i + 1}" for i in range(N)]
+    rl = [[f"rho_L_{i + 1}_{k + 1}" for k in range(p[i])] for i in range(N)]
+    return rk, rl, [f"z_{i + 1}" for i in range(N)], [f"q_{i + 1}" for i in range(N)]
+
+
+def _extra(spec, Z, Q, M1, M2, s, bmat, kappa: float, bounds: bool):
+    """(R1) per area; (R2) column by column (sum_k of the column bounds = tr L_i1^T Q_i L_i1: the
+    extension point has scalars only, and column k's bound is e_k^T M_2i^T Q_i^-1 M_2i e_k); (R3)."""
+    N = spec.N
+    p = [spec.Ci[i].shape[0] for i in range(N)]
+    rk, rl, zn, qn = _names(N, p)
+    out = {}
+    for i in range(N):
+        n = Z[i].shape[0]
+        In = np.eye(n)
+        if bounds:
+            m = M1[i].shape[0]
+            out[f"gain_K_{i + 1}"] = -bmat([[s[rk[i]] * np.eye(m), M1[i]], [M1[i].T, Z[i]]])
+            for k in range(p[i]):
+                col = M2[i] @ np.eye(p[i])[:, k:k + 1]
+                out[f"gain_L_{i + 1}_{k + 1}"] = -bmat([[s[rl[i][k]] * np.eye(1), col.T], [col, Q[i]]])
+        out[f"cond_Z_low_{i + 1}"] = s[zn[i]] * In - Z[i]
+        out[f"cond_Z_high_{i + 1}"] = Z[i] - kappa * s[zn[i]] * In
+        out[f"cond_Q_low_{i + 1}"] = s[qn[i]] * In - Q[i]
+        out[f"cond_Q_high_{i + 1}"] = Q[i] - kappa * s[qn[i]] * In
+    return out
+
+
+def _congruence(spec, scaling, name, weights):
+    """1/sqrt(w) on the rho rows, 1/z (1/q) on Z_i (Q_i) rows: every block O(1) at the pilot point."""
+    parts = name.split("_")
+    i = int(parts[2]) - 1 if name.startswith("gain") else int(parts[-1]) - 1
+    if name.startswith("gain_K"):
+        return np.concatenate([np.full(spec.Bi[i].shape[1], weights["K"][i] ** -0.5), 1 / scaling.zi(i)])
+    if name.startswith("gain_L"):
+        return np.concatenate([[(weights["L"][i] / spec.Ci[i].shape[0]) ** -0.5], 1 / scaling.qi(i)])
+    return 1 / (scaling.zi(i) if name.startswith("cond_Z") else scaling.qi(i))
+
+
+def _scalar_scale(spec, scaling, weights):
+    N = spec.N
+    p = [spec.Ci[i].shape[0] for i in range(N)]
+    rk, rl, zn, qn = _names(N, p)
+    out = {}
+    for i in range(N):
+        out[rk[i]] = weights["K"][i] if weights else 1.0
+        for k in range(p[i]):
+            out[rl[i][k]] = weights["L"][i] / p[i] if weights else 1.0
+        out[zn[i]] = float(np.exp(np.mean(2 * np.log(scaling.zi(i)))))
+        out[qn[i]] = float(np.exp(np.mean(2 * np.log(scaling.qi(i)))))
+    return out
+
+
+def _cost_rule(Z, Q, M1, M2, s, weights, N, p):
+    rk, rl, _, _ = _names(N, p)
+    return (sum(s[rk[i]] * (1.0 / weights["K"][i]) for i in range(N))
+            + sum(s[rl[i][k]] * (1.0 / weights["L"][i]) for i in range(N) for k in range(p[i])))
+
+
+def _cost_g2(Z, Q, M1, M2, s):
+    return s["gamma2"]
+
+
+def objective(spec: lmi.Spec, weights: dict, kappa: float = KAPPA) -> "lmi.Objective":
+    """The rule as an ``lmi.Objective`` (solved by the direct Clarabel backend)."""
+    from functools import partial
+    N = spec.N
+    p = [spec.Ci[i].shape[0] for i in range(N)]
+    rk, rl, zn, qn = _names(N, p)
+    w = {"K": [float(x) for x in weights["K"]], "L": [float(x) for x in weights["L"]]}
+    return lmi.Objective(
+        NAME, scalars=tuple(rk + [x for r in rl for x in r] + zn + qn),
+        extra=partial(_extra, kappa=float(kappa), bounds=True),
+        congruence=lambda sp, sc, name: _congruence(sp, sc, name, w),
+        cost=partial(_cost_rule, weights=w, N=N, p=p), params=(("kappa", float(kappa)),),
+        scalar_scale=lambda sp, sc: _scalar_scale(sp, sc, w), doc=DOC)
+
+
+def gamma_objective(spec: lmi.Spec, kappa: float = KAPPA) -> "lmi.Objective":
+    """min gamma^2 at the rule's margin with (R3): the smallest gamma at which the rule has a point."""
+    from functools import partial
+    N = spec.N
+    p = [spec.Ci[i].shape[0] for i in range(N)]
+    _, _, zn, qn = _names(N, p)
+    one = {"K": [1.0] * N, "L": [1.0] * N}
+    return lmi.Objective(
+        "min_gamma_rule", scalars=("gamma2",) + tuple(zn + qn), gamma2="gamma2",
+        extra=partial(_extra, kappa=float(kappa), bounds=False),
+        congruence=lambda sp, sc, name: _congruence(sp, sc, name, one), cost=_cost_g2,
+        scalar_scale=lambda sp, sc: {k: v for k, v in _scalar_scale(sp, sc, None).items() if k in zn + qn},
+        params=(("kappa", float(kappa)),), doc="min gamma^2 at the rule's margin with cond(Z_i), cond(Q_i) <= kappa")
+
+
+def solve_rule(spec: lmi.Spec, variant, scaling: lmi.Scaling, weights: dict, kappa: float = KAPPA,
+               radius: float | None = None):
+    """The rule's solve through lmi.build/solve: (Point, built). ``radius``: tests only."""
+    obj = objective(spec, weights, kappa)
+    if radius is not None:
+        from dataclasses import replace
+        obj = replace(obj, radius=True)
+    b = lmi.build(spec, variant, obj, scaling, margin=SOLVE_MARGIN, radius=radius or lmi.RADIUS)
+    sol = lmi.solve(b)
+    N = spec.N
+    p = [spec.Ci[i].shape[0] for i in range(N)]
+    rk, rl, _, _ = _names(N, p)
+    if sol.Z is None:
+        return Point(sol.status, sol.iterations, sol.solve_time, sol.wall_time, None, None, None, None, None), b
+    ex = sol.extra or {}
+    return Point(sol.status, sol.iterations, sol.solve_time, sol.wall_time, None, sol.Z, sol.Q, sol.M1, sol.M2,
+                 [ex[rk[i]] for i in range(N)], [sum(ex[x] for x in rl[i]) for i in range(N)]), b
+
+
+def solve_gamma(spec: lmi.Spec, variant, scaling: lmi.Scaling, kappa: float = KAPPA) -> dict:
+    b = lmi.build(spec, variant, gamma_objective(spec, kappa), scaling, margin=SOLVE_MARGIN)
+    sol = lmi.solve(b)
+    g2 = (sol.extra or {}).get("gamma2") if sol.status == "optimal" else None
+    return {"gamma_min": None if g2 is None else float(np.sqrt(g2)), "status": sol.status,
+            "iterations": sol.iterations, "wall_time_s": sol.wall_time + b.build_time}
