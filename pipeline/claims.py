@@ -1,324 +1,305 @@
-"""The claims ledger: every checkable statement of Sections 3 and 4, checked.
+"""The claims ledger: every checkable statement of Sections 3 to 5 (and the
+abstract), each under its stated reading(s), checked on every design alike.
 
-Each claim is quoted from the paper, says how it is checked, gives the
-measured numbers and a verdict: ``reproduced``, ``not reproduced`` or
-``not checkable`` (with the reason). Checks read only artifact tables, so the
-ledger is a pure function of what the earlier stages wrote.
+The protocol (columns, scopes, readings, the rules) is in
+:mod:`pipeline.protocol`; the checks, pure functions of the artifact tables,
+are in :mod:`pipeline.claim_checks`; this module lists the claims and builds
+the ledger. ``ledger(load_tables(out, names))`` is the whole interface.
+
+Which case is which is read from the tables, never from a case name: the
+paper's Case 1 is the case synthesised with Theorem 2, Case 2 the one with
+Theorem 3 (``certificate_*.json`` records the theorem; without a certificate,
+a case whose eigenvalue table carries strips is a Theorem 3 case, which the
+case loader makes equivalent). With more than one case per theorem each gets
+its rows, the id suffixed with ``[case name]``.
+
+Which reading the paper implies (``implied_by_paper``), and why:
+
+* strips, per area or global (C08): Theorem 3 keeps Delta A Z in Omega_11,
+  and (28) is written with Omega_11, so the strip LMI constrains
+  A - BK + Delta A, the interconnected control system: the global reading is
+  the paper's. Only the conserved tie-line mode (an eigenvalue at 0 for every
+  gain, Eq. (1)) is forced outside, so the global reading is taken less that
+  one mode. The observer strip (29) is on Omega_22, block diagonal, so per
+  area and global agree there;
+* damping, per area or interconnected (C07): the paper designs with Delta A in
+  Omega_11 and simulates the interconnected loop; its "control systems" are
+  A - BK + Delta A (Eq. (13)). The interconnected reading is the paper's;
+* outputs of the H-infinity claim (C05): z_c in R^n with C_x, C_e "given
+  constant matrices" (Eq. (14)), so C_x, C_e are n x n; the frequency-only
+  outputs (our Case 2 design's choice) contradict z_c in R^n. The paper never
+  gives C_x, C_e; of our two readings, C = I is the one its equations admit;
+* performance at equal gamma or at matched effort (C10, C11, C20): Section 4
+  says "the two design strategies are solved by H-infinity optimization
+  using the same performance indices", i.e. equal gamma, epsilons and
+  outputs. Matched effort is our reading, added because a design can buy
+  speed with control effort (metrics.csv's u columns).
 """
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
 import pandas as pd
 
-REPRODUCED, NOT_REPRODUCED, NOT_CHECKABLE = "reproduced", "not reproduced", "not checkable"
-COLUMNS = ["id", "section", "claim", "check", "measured", "verdict"]
-TABLES = ("gains", "consistency", "eigenvalues", "verification", "formulations", "metrics", "gain_comparison")
+from . import claim_checks as ck
+from .protocol import (COLUMNS, NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, Reading, counts,  # noqa: F401
+                       counts_by_scope, problems)
 
+#: CSV tables of a case folder that the checks read (a missing one is None).
+TABLES = ("gains", "consistency", "eigenvalues", "verification", "formulations", "metrics", "gain_comparison",
+          "robustness", "sensitivity", "feasible_set", "readings")
+
+
+def _read_csv(p: Path):
+    try:
+        return pd.read_csv(p) if p.exists() else None
+    except (OSError, ValueError, pd.errors.ParserError):   # an unreadable table is a missing one
+        return None
+
+
+def load_tables(out: Path, cases: list[str]) -> dict:
+    """{case: {table: DataFrame or None, "certificates": {design: dict}}} from ``out/<case>/``."""
+    t = {}
+    for c in cases:
+        d = Path(out) / c
+        t[c] = {name: _read_csv(d / f"{name}.csv") for name in TABLES}
+        certs = {}
+        for p in sorted(d.glob("certificate_*.json")):
+            try:
+                certs[p.stem.removeprefix("certificate_")] = json.loads(p.read_text())
+            except (OSError, ValueError):
+                continue
+        t[c]["certificates"] = certs
+    return t
+
+
+# --------------------------------------------------------------------------- claim definitions
 
 @dataclass(frozen=True)
 class Claim:
     id: str
     section: str
     quote: str
-    check: str
-    measure: Callable[[dict], tuple[str, str]]   # tables -> (measured, verdict)
+    readings: tuple[Reading, ...]
+    #: (tables, case or None, reading) -> designs to check ("" for a row about no design)
+    designs: Callable[[dict, str | None, Reading], list[str]]
+    #: (tables, case or None, reading, design) -> (measured, verdict)
+    measure: Callable[[dict, str | None, Reading, str], tuple[str, str]]
+    #: "by design": the printed gains' rows and design-less rows are scope paper, our designs' rows scope
+    #: ours (one claim, one reading, every design); "paper" / "ours" / "beyond": every row
+    scope: str = "by design"
+    #: theorems of the cases the claim is about: each matching case gets rows (id suffixed a, b in that
+    #: order when two theorems are listed); () = about no single case (the check reads every case)
+    theorems: tuple[int, ...] = ()
 
 
-def load_tables(out: Path, cases: list[str]) -> dict:
-    t = {}
-    for c in cases:
-        t[c] = {}
-        for name in TABLES:
-            p = out / c / f"{name}.csv"
-            t[c][name] = pd.read_csv(p) if p.exists() else None
-    return t
+def _scope(claim: Claim, design: str) -> str:
+    if claim.scope != "by design":
+        return claim.scope
+    return "paper" if design in ("", ck.PUBLISHED) else "ours"
 
 
-def _verdict(ok: bool) -> str:
-    return REPRODUCED if ok else NOT_REPRODUCED
+def _id(claim: Claim, theorem: int | None, case: str | None, n_same: int) -> str:
+    cid = claim.id
+    if len(claim.theorems) > 1:
+        cid += "ab"[claim.theorems.index(theorem)]
+    if case is not None and n_same > 1:
+        cid += f"[{case}]"
+    return cid
 
 
-def _designs(t: dict, case: str) -> list[str]:
-    return list(dict.fromkeys(t[case]["gains"]["design"]))
+R = Reading
+ALL = ck.all_designs
+INTEGRATED_STRATEGY = ck.integrated_strategy
+PUB = ck.only(ck.PUBLISHED)
+NONE = ck.only("")
+
+_EQUAL_GAMMA = R("equal gamma", "against the design named 'separated', the baseline solved at the same gamma, "
+                 "eps, C_x, C_e as the case file (Section 4: 'the same performance indices')",
+                 "", "yes")
+_MATCHED = R("matched effort", "against the design named 'separated_matched', the baseline re-designed to the "
+             "integrated design's control effort; needed where peak |u| or peak |du/dt| differ by more than 2x",
+             "", "no")
 
 
-# --------------------------------------------------------------------------- individual checks
-
-def _consistency(t):
-    parts, ok = [], True
-    for c in t:
-        df = t[c]["consistency"]
-        worst = df.loc[df["max_residual"].idxmax()]
-        ok &= bool(df["passed"].all())
-        parts.append(f"{c}: {int(df['passed'].sum())}/{len(df)} pass, largest residual {worst['max_residual']:.2e} "
-                     f"({worst['condition']}, area {worst['area']}, printed precision {worst['printed_precision']:.0e})")
-    return "; ".join(parts), _verdict(ok)
-
-
-def _decoupling(t):
-    parts, ok = [], True
-    for c in t:
-        df = t[c]["consistency"]
-        r = df[df["condition"] == "cond4"]["max_residual"].max()
-        ok &= r == 0.0
-        parts.append(f"{c}: max |Psi_i F_i| = {r:.1e}")
-    return "; ".join(parts) + " (H_i = F_i[(C_iF_i)^T C_iF_i]^-1 (C_iF_i)^T equals the printed H_i exactly)", _verdict(ok)
-
-
-def _feasible_as_printed(case: str):
-    def f(t):
-        fm = t[case]["formulations"]
-        if fm is None:
-            return "formulations.csv missing", NOT_CHECKABLE
-        rows = fm[fm["variant"] == "as_printed"]
-        if rows.empty:
-            return "no as_printed row", NOT_CHECKABLE
-        best = rows.loc[rows["t_star"].idxmin()]
-        feas = bool(rows["certified"].any())
-        v = t[case]["verification"]
-        ob = v[v["design"] == "lmi_as_printed"].set_index("check")["value"] if v is not None else {}
-        why = (f"; at random Z_i > 0, M_1i: max |w^T Omega_11 w| / (||Omega_11|| |w|^2) = "
-               f"{ob['max_rel_wT_Omega11_w']:.1e} (w = sum of dPtie_i)" if "max_rel_wT_Omega11_w" in ob else "")
-        if "min_wT_strip_right_w" in ob:
-            why += f", min w^T (Omega_11 - 2 b_1 Z) w = {ob['min_wT_strip_right_w']:.3g} > 0"
-        return (f"as printed, smallest feasp-like margin t* = {best['t_star']:.3e} over {len(rows)} C_x/C_e choices "
-                f"(t* < 0 needed; certified: {feas})" + why), _verdict(feas)
-    return f
-
-
-def _hinf(design: str, case: str, reading: str):
-    """H-infinity rows of verification.csv for one design and case.
-
-    ``reading`` picks the C_x, C_e the verdict rests on: ``identity`` (the
-    paper's z_c in R^n, our reading for the published gains) or ``case_file``
-    (the C the integrated design was certified with); both are reported.
-    """
-    def f(t):
-        v = t[case]["verification"]
-        if v is None:
-            return "verification.csv missing", NOT_CHECKABLE
-        # the H-infinity rows themselves, not their cross-check rows (hinf_..._vs_python_control)
-        rows = v[(v["design"] == design) & v["check"].str.match(r"^hinf_(?!.*_vs_)")]
-        if rows.empty:
-            return f"no H-infinity rows for design {design}", NOT_CHECKABLE
-        parts = [f"{r['check']}: {r['value']:.4g} vs gamma {r['limit']:g}" for _, r in rows.iterrows()]
-        other = rows[rows["check"] != "hinf_identity"]
-        basis = rows[rows["check"] == "hinf_identity"] if reading == "identity" or other.empty else other
-        return "; ".join(parts) + f" (verdict on {basis['check'].iloc[0]})", _verdict(bool(basis["passed"].all()))
-    return f
-
-
-def _angle_stats(eig: pd.DataFrame, design: str, system: str) -> tuple[float, float]:
-    """Largest |Im| (rad/s) and largest |Im|/|lambda| over the per-area matrices."""
-    e = eig[(eig["design"] == design) & (eig["system"] == system) & eig["scope"].str.startswith("area")]
-    lam = np.abs(e["real"] + 1j * e["imag"])
-    return float(e["imag"].abs().max()), float((e["imag"].abs() / lam).max())
-
-
-#: "almost on the real axis": damping ratio zeta = -Re/|lambda| >= 1/sqrt(2), the usual 45-degree
-#: line (|Im| <= |Re|). The paper gives no number; this threshold is ours and is stated in the ledger.
-ZETA_ALMOST_REAL = 2 ** -0.5
-
-
-def _almost_real(design: str):
-    return lambda t: _almost_real_of(t, design)
-
-
-def _almost_real_of(t, design: str):
-    eig = t["case1"]["eigenvalues"]
-    designs = _designs(t, "case1")
-    parts, zmin = [], {}
-    for d in designs:
-        ci, ca = _angle_stats(eig, d, "controller")
-        oi, oa = _angle_stats(eig, d, "observer")
-        zmin[d] = float(np.sqrt(1 - max(ca, oa) ** 2))
-        parts.append(f"{d}: controllers max|Im| {ci:.3g} rad/s, observers {oi:.3g} rad/s, "
-                     f"smallest damping ratio {zmin[d]:.3f}")
-    if design not in designs or "separated" not in designs:
-        return "; ".join(parts), NOT_CHECKABLE
-    ok = zmin[design] >= ZETA_ALMOST_REAL and zmin[design] >= zmin["separated"]
-    return "; ".join(parts) + (f" (verdict: {design}'s smallest damping ratio >= {ZETA_ALMOST_REAL:.3f} and "
-                               "no smaller than separated's)"), _verdict(ok)
-
-
-def _strips(design: str):
-    def f(t):
-        eig = t["case2"]["eigenvalues"]
-        e = eig[eig["design"] == design]
-        if e.empty:
-            return f"no eigenvalues for design {design}", NOT_CHECKABLE
-        area = e[e["scope"].str.startswith("area")]
-        glob = e[(e["scope"] == "global")]
-        n_in = int(area["inside"].astype(str).eq("True").sum())
-        g_out = glob[~glob["inside"].astype(str).eq("True")]
-        cons = g_out[g_out["mode"].astype(str) == "conserved_tie_sum"]
-        other = g_out[g_out["mode"].astype(str) != "conserved_tie_sum"]
-        msg = (f"per area: {n_in}/{len(area)} eigenvalues inside; global (A-BK+dA, diag Phi): {len(g_out)} outside, "
-               f"{len(cons)} of them the conserved mode at {cons['real'].abs().max() if len(cons) else 0:.1e}")
-        if len(other):
-            msg += f", others at Re = {', '.join(f'{x:.3f}' for x in other['real'])}"
-        return msg + " (verdict on the per-area reading; the global reading is impossible for any gain)", \
-            _verdict(n_in == len(area))
-    return f
-
-
-def _against_separated(t: dict, case: str, design: str) -> pd.DataFrame | None:
-    """metrics.csv rows of ``design`` and ``separated``, or None when either is missing."""
-    m = t[case]["metrics"]
-    if m is None or not {design, "separated"} <= set(m["design"]):
-        return None
-    return m
-
-
-def _metric_compare(case: str, design: str, signals=("df", "dPtie")):
-    def f(t):
-        m = _against_separated(t, case, design)
-        if m is None:
-            return f"needs {design} and separated metrics", NOT_CHECKABLE
-        parts, ok = [], True
-        for sig in signals:
-            s = m[m["signal"] == sig]
-            # pair the two designs' rows by area and load step, not by row order
-            a = s[s["design"] == design].set_index(["area", "step"])
-            b = s[s["design"] == "separated"].set_index(["area", "step"]).reindex(a.index)
-            ts_a = a["settling_time"].fillna(np.inf).to_numpy()
-            ts_b = b["settling_time"].fillna(np.inf).to_numpy()
-            faster = int(np.sum(ts_a <= ts_b))
-            smaller = int(np.sum(a["peak"].to_numpy() <= b["peak"].to_numpy()))
-            fewer = int(np.sum(a["zero_crossings"].to_numpy() <= b["zero_crossings"].to_numpy()))
-            itae = (a["itae"].sum(), b["itae"].sum())
-            n = len(a)
-            parts.append(f"{sig}: {design} settles no later in {faster}/{n}, peak no larger in {smaller}/{n}, "
-                         f"no more zero crossings in {fewer}/{n} (area x step); total ITAE {itae[0]:.3g} vs {itae[1]:.3g}")
-            ok &= faster == n and smaller == n and fewer == n
-        return "; ".join(parts), _verdict(ok)
-    return f
-
-
-def _better_itae(case: str, design: str):
-    def f(t):
-        m = _against_separated(t, case, design)
-        if m is None:
-            return f"needs {design} and separated metrics", NOT_CHECKABLE
-        parts, ok = [], True
-        for sig in ("df", "dPtie", "ACE"):
-            s = m[m["signal"] == sig]
-            ia, sa = s[s.design == design]["itae"].sum(), s[s.design == "separated"]["itae"].sum()
-            pa, pb = s[s.design == design]["peak"].max(), s[s.design == "separated"]["peak"].max()
-            parts.append(f"{sig}: ITAE {ia:.3g} vs {sa:.3g}, max peak {pa:.3g} vs {pb:.3g}")
-            ok &= ia < sa and pa <= pb
-        return "; ".join(parts) + f" ({design} vs separated)", _verdict(ok)
-    return f
-
-
-def _case2_vs_case1(t):
-    """The first load step (+0.1 pu in area 1 at 5 s) is the same in both cases."""
-    m1, m2 = t["case1"]["metrics"], t["case2"]["metrics"]
-    parts, ok, n = [], True, 0
-    for d in ("integrated", "separated", "published"):
-        a = m1[(m1.design == d) & (m1.signal == "df") & (m1.step == 1) & (m1.area == 1)]
-        b = m2[(m2.design == d) & (m2.signal == "df") & (m2.step == 1) & (m2.area == 1)]
-        if a.empty or b.empty:
-            continue
-        n += 1
-        pk = b["peak"].item() / a["peak"].item()
-        # not settled within the window counts as infinitely slow
-        s1, s2 = (float(x["settling_time"].fillna(np.inf).item()) for x in (a, b))
-        st = s2 / s1 if np.isfinite(s1) else (0.0 if np.isfinite(s2) else np.nan)
-        parts.append(f"{d}: peak |df_1| x{pk:.2f}, 2% settling {s1:.3g} s -> {s2:.3g} s (Case 2 vs Case 1)")
-        if d != "published":
-            ok &= pk < 1 and st < 1
-    if not n:
-        return "no metrics", NOT_CHECKABLE
-    return "; ".join(parts), _verdict(ok) if {"integrated", "separated"} <= set(m1.design) else NOT_CHECKABLE
-
-
-def _gains_within(case: str, limit=0.10):
-    def f(t):
-        g = t[case]["gain_comparison"]
-        if g is None:
-            return "gain_comparison.csv missing", NOT_CHECKABLE
-        g = g[(g["design"] == "integrated")] if "design" in g else g
-        parts, ok = [], True
-        for m in ("K", "L1"):
-            s = g[g["matrix"] == m]
-            if s.empty:
-                continue
-            rel = s["rel_diff"].abs()
-            parts.append(f"{m}: max relative difference {rel.max():.1%}, median {rel.median():.1%}")
-            ok &= bool(rel.max() <= limit)
-        return "; ".join(parts) + f" (reproduced if every entry within {limit:.0%})", _verdict(ok)
-    return f
-
-
-def _not_checkable(reason: str):
-    return lambda t: (reason, NOT_CHECKABLE)
+def _perf(rd: Reading, check: str) -> Reading:
+    return Reading(rd.label, rd.definition, check, rd.implied)
 
 
 CLAIMS: list[Claim] = [
     Claim("C01", "3.1", "once the matrices L1 and H are obtained, then all the other matrices Phi, G, and L2 can be "
-          "calculated from (6)-(9)", "cond1-cond4 for the printed K_i, N_i, G_i, H_i, L_i (L_i1 recovered from N_i), "
-          "entrywise within the rounding of the printed digits", _consistency),
-    Claim("C02", "3.1", "there always exists a matrix H such that (9) is satisfied, which leads to the total decoupling "
-          "of the load disturbance d", "Psi_i F_i for the printed H_i", _decoupling),
-    Claim("C03", "4.1", "Solving the LMI (15) gives the controller and observer gains", "Theorem 2 as printed, "
-          "gamma = 7.5, eps1 = eps2 = 1e-2: best feasp-like margin t* and certificate", _feasible_as_printed("case1")),
-    Claim("C04", "4.2", "Solving the LMIs (21), (22), and (23) together gives the controller and observer gains",
-          "Theorem 3 as printed, gamma = 1, eps1 = 1e-4, eps2 = 1e-3, strips: best margin t* and certificate",
-          _feasible_as_printed("case2")),
-    Claim("C05a", "3.2, 4.1", "the composite closed-loop system (13) is stable with H-infinity performance "
-          "||G_zcd|| < gamma", "Case 1 published gains: H-infinity norm d -> z_c of Eq. (13) (conserved mode "
-          "removed exactly), verdict with C_x = C_e = I", _hinf("published", "case1", "identity")),
-    Claim("C05b", "3.2, 4.2", "the composite closed-loop system (13) is stable with H-infinity performance "
-          "||G_zcd|| < gamma", "Case 2 published gains: the same", _hinf("published", "case2", "identity")),
-    Claim("C06a", "3.2", "the composite closed-loop system (13) is stable with H-infinity performance ||G_zcd|| < "
-          "gamma", "Case 1, our certified integrated design, verdict with the C it was certified for",
-          _hinf("integrated", "case1", "case_file")),
-    Claim("C06b", "3.2", "the composite closed-loop system (13) is stable with H-infinity performance ||G_zcd|| < "
-          "gamma", "Case 2, the same", _hinf("integrated", "case2", "case_file")),
-    Claim("C07a", "4.1", "the eigenvalues of the control systems and observers of the integrated strategy are almost "
-          "on the real axis", "the printed (integrated) gains: per-area A_i - B_iK_i and Phi_i, smallest damping "
-          "ratio, against our separated baseline", _almost_real("published")),
-    Claim("C07b", "4.1", "the eigenvalues of the control systems and observers of the integrated strategy are almost "
-          "on the real axis", "our integrated design against our separated baseline", _almost_real("integrated")),
-    Claim("C08", "4.2", "the eigenvalues of the control system and observers are all assigned to the prescribed "
-          "regions", "published gains: per-area and global eigenvalues against the strips", _strips("published")),
-    Claim("C09", "4.2", "the eigenvalues of the control system and observers are all assigned to the prescribed "
-          "regions", "our integrated design: the same check", _strips("integrated")),
-    Claim("C10a", "4.1", "the Delta f_i and Delta P_tie_i are damped to zero with less time, less and smaller "
-          "oscillations by the integrated design strategy", "metrics.csv, Case 1: 2% settling, peak, zero crossings "
-          "per area and step, the printed gains vs our separated baseline", _metric_compare("case1", "published")),
-    Claim("C10b", "4.1", "the Delta f_i and Delta P_tie_i are damped to zero with less time, less and smaller "
-          "oscillations by the integrated design strategy", "the same, our integrated design vs our separated",
-          _metric_compare("case1", "integrated")),
-    Claim("C11a", "4.2", "the integrated strategy has better LFC performance than the separated one", "metrics.csv, "
-          "Case 2: total ITAE and largest peak of df, dPtie, ACE, the printed gains vs our separated baseline",
-          _better_itae("case2", "published")),
-    Claim("C11b", "4.2", "the integrated strategy has better LFC performance than the separated one", "the same, "
-          "our integrated design vs our separated", _better_itae("case2", "integrated")),
-    Claim("C12", "4.2", "compared with Case 1, the results show that with eigenvalue assignment, the performances of "
-          "both the strategies are greatly improved", "the first load step is identical in both cases: peak and "
-          "settling of df_1, Case 2 over Case 1", _case2_vs_case1),
-    Claim("C13", "4.1", "K_1 = [139.4504 ...] ... L_3 = [...] (the printed Case 1 gains)", "our integrated design vs "
-          "the printed K_i and L_i1, entrywise", _gains_within("case1")),
-    Claim("C14", "4.2", "K_1 = 10^3 x [2.3518 ...] ... (the printed Case 2 gains)", "our integrated design vs "
-          "the printed K_i and L_i1, entrywise", _gains_within("case2")),
-    Claim("C15", "1", "they have global optimized performance because of the integrated design strategy",
-          "no optimality criterion is defined beyond the H-infinity bound", _not_checkable(
-              "'global optimized performance' is not defined; only the H-infinity bound (C05, C06) is checkable")),
-    Claim("C16", "4", "Figures 2-7", "compare our curves with the published figures", _not_checkable(
-        "the figure images are not in the source (\\includegraphics{ } is empty); only the text's claims about "
-        "them (C07-C12) can be checked")),
+          "calculated from (6)-(9)",
+          (R("printed digits", "cond1-cond4, Eqs. (6)-(9), hold for the printed K_i, N_i, G_i, H_i, L_i entrywise "
+             "within the rounding of the printed digits", "consistency.csv of every case: residual of each "
+             "condition against the rounding bound of the printed entries it involves (L_i1 recovered from N_i)",
+             "yes"),), PUB, ck.consistency),
+    Claim("C02", "3.1", "there always exists a matrix H such that (9) is satisfied, which leads to the total "
+          "decoupling of the load disturbance d",
+          (R("exact", "Psi_i F_i = 0 for the printed H_i, and H_i = F_i[(C_iF_i)^T C_iF_i]^-1 (C_iF_i)^T",
+             "consistency.csv: the cond4 residual of every area of every case is exactly 0", "yes"),),
+          PUB, ck.decoupling),
+    Claim("C03", "4.1", "Solving the LMI (22) gives the controller and observer gains",
+          (R("as printed", "Theorem 2's LMI (22) as printed, at the case's gamma, eps1, eps2, has a solution "
+             "Omega < 0", "formulations.csv, variant as_printed: best feasp-like margin t* over the C_x/C_e "
+             "choices (t* < 0 needed) and the certificate; the structural evidence w^T Omega_11 w = 0 from "
+             "verification.csv", "yes"),), NONE, ck.feasible_as_printed, theorems=(2,)),
+    Claim("C04", "4.2", "Solving the LMIs (27), (28), and (29) together gives the controller and observer gains",
+          (R("as printed", "Theorem 3's LMIs (27)-(29) as printed, at the case's gamma, eps1, eps2 and strips, "
+             "have a solution", "formulations.csv, variant as_printed: best feasp-like margin t* and certificate; "
+             "verification.csv: w^T Omega_11 w and w^T (Omega_11 - 2 b_1 Z) w", "yes"),),
+          NONE, ck.feasible_as_printed, theorems=(3,)),
+    Claim("C05", "3.2, 4", "the composite closed-loop system (14) is stable with H-infinity performance "
+          "||G_zcd||_inf < gamma",
+          (R("C = I", "z_c = x + e (C_x = C_e = I, n x n): Eq. (14) has z_c in R^n",
+             "H-infinity norm d -> z_c of Eq. (14), the conserved mode removed exactly (verification.csv row "
+             "hinf_identity, else readings.csv), against the case's gamma; implied: z_c in R^n makes C_x, C_e "
+             "n x n", "yes"),
+           R("frequency outputs", "z_c = (df_i, e_df_i), i = 1..N: C_x = C_e = the frequency selector",
+             "H-infinity norm d -> z_c of Eq. (14), the conserved mode removed exactly (verification.csv row "
+             "hinf_frequency_frequency, else readings.csv), against the case's gamma; not implied: N rows "
+             "contradict z_c in R^n", "no")),
+          ALL, ck.hinf, theorems=(2, 3)),
+    Claim("C07", "4.1, Fig. 3", "compared with those of the separated design strategy, the eigenvalues of the "
+          "control systems and observers of the integrated strategy are almost on the real axis",
+          (R("per area", "A_i - B_i K_i and Phi_i of every area",
+             f"eigenvalues.csv: smallest damping ratio zeta = -Re/|lambda|; reproduced when the design's is >= "
+             f"{ck.ZETA_ALMOST_REAL:.3f} (|Im| <= |Re|, our threshold: the paper gives none) and no smaller than "
+             "the separated baseline's; not implied: the paper designs and simulates the interconnected loop",
+             "no"),
+           R("interconnected", "A - BK + Delta A and the composite matrix of Eq. (14) (the loop the paper "
+             "simulates), the conserved tie-line mode excluded",
+             f"eigenvalues.csv (global controller, composite): smallest damping ratio; reproduced when the "
+             f"design's is >= {ck.ZETA_ALMOST_REAL:.3f} and no smaller than the separated baseline's; implied: "
+             "Delta A is in Omega_11 and the paper simulates this loop", "yes")),
+          INTEGRATED_STRATEGY, ck.almost_real, theorems=(2,)),
+    Claim("C08", "4.2, Fig. 6", "the eigenvalues of the control system and observers are all assigned to the "
+          "prescribed regions",
+          (R("per area", "A_i - B_i K_i in the control strip and Phi_i in the observer strip, every area",
+             "eigenvalues.csv: every per-area eigenvalue strictly inside its strip; not implied: (28) is written "
+             "with Omega_11, which holds Delta A Z", "no"),
+           R("global, less the conserved mode", "every eigenvalue of A - BK + Delta A except the conserved "
+             "tie-line mode in the control strip, every eigenvalue of diag(Phi_i) in the observer strip",
+             "eigenvalues.csv (global controller, global observer): all inside but the mode flagged "
+             "conserved_tie_sum (forced at 0 for every gain by Eq. (1)); implied: Theorem 3 keeps Delta A Z in "
+             "Omega_11 of (28)", "yes")),
+          ALL, ck.strips, theorems=(3,)),
+    Claim("C10", "4.1, Figs. 4-5", "the Delta f_i and Delta P_tie_i are damped to zero with less time, less and "
+          "smaller oscillations by the integrated design strategy",
+          (_perf(_EQUAL_GAMMA, ck.C10_CHECK), _perf(_MATCHED, ck.C10_CHECK)),
+          INTEGRATED_STRATEGY, ck.damped_faster, theorems=(2,)),
+    Claim("C11", "4.2, Figs. 7-8", "the integrated strategy has better LFC performance than the separated one",
+          (_perf(_EQUAL_GAMMA, ck.C11_CHECK), _perf(_MATCHED, ck.C11_CHECK)),
+          INTEGRATED_STRATEGY, ck.better_itae, theorems=(3,)),
+    Claim("C12", "4.2, 3.3, 5", "compared with Case 1, the results show that with eigenvalue assignment, the "
+          "performances of both the strategies are greatly improved (also 3.3: 'to improve the transient "
+          "performance'; 5: 'improved the transient performance')",
+          (R("improved", "after the first load step, identical in both cases, peak |df_1| and 2 % settling of "
+             "df_1 are both smaller in Case 2 (Theorem 3) than in Case 1 (Theorem 2)", ck.C12_CHECK, ""),
+           R("greatly improved", "the same, both Case 2 / Case 1 ratios <= 1/2 (our threshold for 'greatly')",
+             ck.C12_CHECK, "")),
+          ck.in_both_cases, ck.case2_vs_case1),
+    Claim("C13", "4.1", "K_1 = [139.4504 ...] ... L_3 = [...] (the printed Case 1 gains)", ck.GAIN_READINGS,
+          ck.gain_designs, ck.gains_match, scope="paper", theorems=(2,)),
+    Claim("C14", "4.2", "K_1 = 10^3 x [2.3518 ...] ... (the printed Case 2 gains)", ck.GAIN_READINGS,
+          ck.gain_designs, ck.gains_match, scope="paper", theorems=(3,)),
+    Claim("C15", "1, 5", "they have global optimized performance because of the integrated design strategy",
+          (R("undefined", "no optimality criterion is defined beyond the H-infinity bound", "none possible", ""),),
+          NONE, ck.not_checkable("'global optimized performance' is not defined; only the H-infinity bound "
+                                 "(C05) is checkable")),
+    Claim("C16", "4", "Figures 3-8",
+          (R("images", "our curves against the published figures", "none possible", ""),), NONE,
+          ck.not_checkable("the figure images are not in the source (\\includegraphics{ } is empty); only the "
+                           "text's claims about them (C07, C08, C10, C11, C12, C19) can be checked")),
+    Claim("C17", "3.3, Theorem 3", "the composite closed-loop system (14) is ... 2) the eigenvalues of its system "
+          "matrix are assigned to the regions D_j,i",
+          (R("composite, less the conserved mode", "every eigenvalue of the Eq. (14) matrix except the conserved "
+             "mode inside the union of the strips (min a, max b)",
+             "eigenvalues.csv (composite closed_loop, union strip); not implied: the proof sets BKe = 0 and "
+             "Psi Delta A x = 0, so it covers only the blocks (C08's global reading)", "no"),),
+          ALL, ck.composite_strip, theorems=(3,)),
+    Claim("C18", "3.3", "Theorems 1 and 2 based on H-infinity optimization can ensure that the composite "
+          "closed-loop system (14) is robustly asymptotically stable (Theorem 3: 'to ensure the composite "
+          "closed-loop system (14) is 1) robustly asymptotically stable')",
+          (R("global, less the conserved mode", "every eigenvalue of the Eq. (14) matrix with Table 1's "
+             "interactions Delta A, except the conserved tie-line mode, has Re < 0",
+             "eigenvalues.csv (composite closed_loop): largest real part without the conserved mode < 0; "
+             "implied: the theorems' Delta A is the nominal one", "yes"),
+           R("interactions as uncertainty", "the same for the interactions scaled, Delta A -> s Delta A, for "
+             "every s in [0, 1] (no tie-lines to Table 1's)",
+             "readings.csv: stability of Eq. (14) on a grid of s in [0, 1] and the first s > 0 where it is "
+             "lost; the theorems' 'robustly' is against the interactions treated as uncertainty", "")),
+          ALL, ck.robustly_stable, theorems=(2, 3)),
+    Claim("C19", "4.2, Fig. 6", "the eigenvalues of the integrated design strategy are not in better places than "
+          "that of the separated one",
+          (R("per area, slowest mode", "the slowest per-area eigenvalue (largest Re of A_i - B_iK_i and Phi_i) "
+             "of the design is not to the left of the separated baseline's",
+             "eigenvalues.csv: max Re over the per-area matrices, design vs separated; reproduced when the "
+             "design's >= the baseline's", "no"),
+           R("global, slowest mode", "the slowest eigenvalue of A - BK + Delta A (conserved mode excluded) and "
+             "diag(Phi_i) of the design is not to the left of the separated baseline's",
+             "eigenvalues.csv (global controller and observer, conserved mode excluded): max Re, design vs "
+             "separated; reproduced when the design's >= the baseline's", "yes")),
+          INTEGRATED_STRATEGY, ck.not_better_placed, theorems=(3,)),
+    Claim("C20", "Abstract, 5", "A three-area power system has been simulated and validated the superiority of "
+          "the proposed integrated design over the conventional decentralized designs under the same simulation "
+          "conditions",
+          (_perf(_EQUAL_GAMMA, ck.C20_CHECK), _perf(_MATCHED, ck.C20_CHECK)),
+          ck.superiority_designs, ck.superiority),
+    Claim("C21", "4, 4.2", "the two design strategies are solved by H-infinity optimization using the same "
+          "performance indices ... use the same vertical strip regions",
+          (R("same indices", "the baseline's certificate records the same gamma, eps1, eps2, C_x, C_e, objective "
+             "and strips as the integrated design's", "certificate_<design>.json against "
+             "certificate_integrated.json, field by field (a field only one of them records is reported, not "
+             "compared)", ""),),
+          ck.baselines, ck.same_indices, scope="ours", theorems=(2, 3)),
+    Claim("B01", "beyond", "(the title's 'robust') the gains tolerate Table 1 other than printed: M, D, T_ch, T_g "
+          "+-30 %, R +-20 %, T_ij +-50 %, uniform draws",
+          (R("parametric Monte Carlo", "at least 99 % of the draws leave Eq. (14) stable (global loop, less the "
+             "conserved mode)", "robustness.csv: fraction_stable per design, with the H-infinity norm, peak "
+             "|df| and settling beside it", ""),),
+          ck.robustness_designs, ck.robustness, scope="beyond", theorems=(2, 3)),
+    Claim("B02", "beyond", "the integrated-vs-separated verdict does not hinge on the design point: gamma and "
+          "eps1, eps2 around the paper's",
+          (R("grid", "the integrated design beats the separated baseline in every cell of the (gamma, eps1, "
+             "eps2) grid", "sensitivity.csv: verdict per cell; a verdict that flips inside the grid is fragile, "
+             "and the first cell where it flips is named", ""),),
+          NONE, ck.sensitivity, scope="beyond", theorems=(2, 3)),
 ]
 
 
+def _cases_for(tables: dict, claim: Claim) -> list[tuple[int | None, str | None, int]]:
+    if not claim.theorems:
+        return [(None, None, 1)]
+    th = ck.theorems(tables)
+    out = []
+    for n in claim.theorems:
+        names = [c for c in tables if th.get(c) == n]
+        if not names:
+            out.append((n, None, 1))
+        out += [(n, c, len(names)) for c in names]
+    return out
+
+
 def ledger(tables: dict) -> pd.DataFrame:
+    """claims.csv: one row per (claim, case, reading, design)."""
     rows = []
-    for c in CLAIMS:
-        measured, verdict = c.measure(tables)  # a check that crashes is a bug, not a verdict
-        rows.append((c.id, c.section, c.quote, c.check, measured, verdict))
+    for claim in CLAIMS:
+        for theorem, case, n_same in _cases_for(tables, claim):
+            cid = _id(claim, theorem, case, n_same)
+            for rd in claim.readings:
+                if claim.theorems and case is None:
+                    designs = [""]
+                else:
+                    designs = claim.designs(tables, case, rd) or [""]
+                for d in designs:
+                    if claim.theorems and case is None:
+                        measured, verdict = (f"no case synthesised with Theorem {theorem} among "
+                                             f"{sorted(tables)}", NOT_CHECKABLE)
+                    else:
+                        measured, verdict = claim.measure(tables, case, rd, d)  # a crash is a bug, not a verdict
+                    rows.append((cid, _scope(claim, d), claim.section, claim.quote, rd.text, rd.implied, d,
+                                 rd.check, measured, verdict))
     return pd.DataFrame(rows, columns=COLUMNS)

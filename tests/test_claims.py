@@ -1,66 +1,242 @@
-"""Claim checks decide from the tables, and can fail."""
+"""The ledger: the protocol holds, cases are found by theorem, and every verdict can go either way."""
+import copy
+
 import pandas as pd
+import pytest
 
+from claimtables import eigenvalues, metrics, tables
 from pipeline import claims
+from pipeline.protocol import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, counts, problems
 
 
-def _consistency(passed=True):
-    return pd.DataFrame({"area": [1, 1], "condition": ["cond1", "cond4"], "equation": ["", ""],
-                         "max_residual": [3e-5, 0.0], "printed_precision": [5e-5, 0.05], "passed": [passed, True]})
+def verdict(L, cid, design, reading):
+    r = L[(L["id"] == cid) & (L["design"] == design) & L["reading"].str.startswith(reading)]
+    assert len(r) == 1, (cid, design, reading, r)
+    return r["verdict"].item(), r["measured"].item()
 
 
-def test_consistency_claim_follows_the_table():
-    ok = {"case1": {"consistency": _consistency(True)}}
-    bad = {"case1": {"consistency": _consistency(False)}}
-    assert claims._consistency(ok)[1] == claims.REPRODUCED
-    assert claims._consistency(bad)[1] == claims.NOT_REPRODUCED
+@pytest.fixture
+def t():
+    return tables()
 
 
-def _eig(design, rows):
-    return pd.DataFrame([dict(design=design, scope=s, system=y, real=r, imag=i, strip_low=-30, strip_high=-1,
-                              inside=str(ins), mode=m) for s, y, r, i, ins, m in rows])
+def test_ledger_obeys_the_protocol_with_any_case_names(t):
+    L = claims.ledger(t)
+    assert problems(L) == []
+    assert list(L.columns) == claims.COLUMNS
+    base = {i.split("[")[0].rstrip("ab") if i[-1] in "ab" and i[:-1] in {c.id for c in claims.CLAIMS} else i
+            for i in L["id"]}
+    assert base == {c.id for c in claims.CLAIMS}
+    # one claim, one reading, every design: the printed gains' rows are paper, ours are ours
+    c05 = L[L["id"] == "C05b"]
+    assert set(c05["design"]) == {"published", "integrated", "separated"}
+    assert set(c05[c05["design"] == "published"]["scope"]) == {"paper"}
+    assert set(c05[c05["design"] != "published"]["scope"]) == {"ours"}
+    assert set(L[L["id"].str.startswith("B")]["scope"]) == {"beyond"}
 
 
-def test_strip_claim_counts_per_area_and_reports_the_conserved_mode():
-    rows = [("area1", "controller", -5.0, 0.0, True, ""), ("area1", "observer", -10.0, 0.0, True, ""),
-            ("global", "controller", 0.0, 0.0, False, "conserved_tie_sum"),
-            ("global", "controller", -0.9, 0.0, False, "")]
-    t = {"case2": {"eigenvalues": _eig("published", rows)}}
-    measured, verdict = claims._strips("published")(t)
-    assert verdict == claims.REPRODUCED and "2/2" in measured and "-0.900" in measured
-    rows[0] = ("area1", "controller", -0.5, 0.0, False, "")
-    measured, verdict = claims._strips("published")(t | {"case2": {"eigenvalues": _eig("published", rows)}})
-    assert verdict == claims.NOT_REPRODUCED and "1/2" in measured
+def test_protocol_fails_when_a_reading_is_checked_differently_for_one_design(t):
+    L = claims.ledger(t)
+    bad = L.copy()
+    k = bad.index[(bad["id"] == "C08") & (bad["design"] == "separated")][0]
+    bad.loc[k, "check"] = bad.loc[k, "check"] + " (looser for the baseline)"
+    assert any("check differs between designs" in p for p in problems(bad))
+    dup = pd.concat([L, L.iloc[[0]]], ignore_index=True)
+    assert any("duplicate key" in p for p in problems(dup))
+    nc = L.copy()
+    nc.loc[0, ["verdict", "measured"]] = [NOT_CHECKABLE, ""]
+    assert any("without a reason" in p for p in problems(nc))
 
 
-def test_almost_real_uses_the_stated_damping_threshold():
-    def table(im_int):
-        return pd.concat([
-            _eig("integrated", [("area1", "controller", -1.0, im_int, "", ""), ("area1", "observer", -3.0, 0.0, "", "")]),
-            _eig("separated", [("area1", "controller", -1.0, 5.0, "", ""), ("area1", "observer", -3.0, 0.0, "", "")]),
-        ])
-    gains = pd.DataFrame({"design": ["integrated", "separated"]})
-    good = {"case1": {"eigenvalues": table(0.9), "gains": gains}}       # zeta = 0.743
-    poor = {"case1": {"eigenvalues": table(1.1), "gains": gains}}       # zeta = 0.673 < 0.707
-    assert claims._almost_real("integrated")(good)[1] == claims.REPRODUCED
-    assert claims._almost_real("integrated")(poor)[1] == claims.NOT_REPRODUCED
+def test_headline_counts_only_scope_paper(t):
+    L = claims.ledger(t)
+    paper = counts(L)
+    assert sum(paper.values()) == int((L["scope"] == "paper").sum())
+    assert sum(counts(L, None).values()) == len(L) > sum(paper.values())
+    assert sum(counts(L, "ours").values()) == int((L["scope"] == "ours").sum()) > 0
 
 
-def test_metric_comparison_needs_every_area_and_step():
-    def m(design, step, settle, peak, zc):
-        return dict(design=design, area=1, step=step, signal="df", settling_time=settle, peak=peak,
-                    zero_crossings=zc, itae=1.0)
-    # rows deliberately out of step order: the check pairs them by (area, step)
-    t = {"case1": {"metrics": pd.DataFrame([m("integrated", 1, 5.0, 1e-3, 0), m("separated", 2, 9.0, 2e-3, 3),
-                                            m("integrated", 2, 5.0, 1e-3, 0),
-                                            m("separated", 1, float("nan"), 2e-3, 3)])}}
-    assert claims._metric_compare("case1", "integrated", signals=("df",))(t)[1] == claims.REPRODUCED
-    t["case1"]["metrics"].loc[2, "peak"] = 3e-3
-    measured, verdict = claims._metric_compare("case1", "integrated", signals=("df",))(t)
-    assert verdict == claims.NOT_REPRODUCED and "peak no larger in 1/2" in measured
+def test_cases_are_found_by_theorem_even_without_certificates(t):
+    for c in t.values():
+        c["certificates"] = {}
+    L = claims.ledger(t)
+    assert "alpha" in verdict(L, "C05a", "published", "C = I")[1]      # Theorem 2 <- no strips
+    assert "beta" in verdict(L, "C05b", "published", "C = I")[1]       # Theorem 3 <- strips
 
 
-def test_every_claim_quotes_the_paper():
-    ids = [c.id for c in claims.CLAIMS]
-    assert len(ids) == len(set(ids))
-    assert all(c.quote and c.check for c in claims.CLAIMS)
+def test_two_cases_with_one_theorem_each_get_their_rows(t):
+    t["gamma"] = copy.deepcopy(t["alpha"])
+    L = claims.ledger(t)
+    assert {"C05a[alpha]", "C05a[gamma]"} <= set(L["id"]) and problems(L) == []
+
+
+def test_a_missing_theorem_is_not_checkable_not_an_error(t):
+    del t["beta"]
+    L = claims.ledger(t)
+    assert verdict(L, "C08", "", "per area")[0] == NOT_CHECKABLE
+    assert verdict(L, "C12", "", "improved")[0] == NOT_CHECKABLE
+    assert problems(L) == []
+
+
+def test_empty_tables_give_not_checkable_everywhere():
+    t = {"x": {name: None for name in claims.TABLES} | {"certificates": {}}}
+    L = claims.ledger(t)
+    assert set(L["verdict"]) == {NOT_CHECKABLE} and problems(L) == []
+
+
+# --------------------------------------------------------------------------- each verdict goes either way
+
+def test_hinf_follows_the_norm_under_each_reading(t):
+    L = claims.ledger(t)
+    assert verdict(L, "C05b", "published", "C = I")[0] == NOT_REPRODUCED           # 4.4 > 1
+    assert verdict(L, "C05b", "published", "frequency")[0] == REPRODUCED          # 0.44 < 1
+    assert verdict(L, "C05b", "integrated", "C = I")[0] == REPRODUCED             # 0.5 < 1
+
+
+def test_strips_global_reading_excludes_only_the_conserved_mode(t):
+    L = claims.ledger(t)
+    assert verdict(L, "C08", "published", "global")[0] == REPRODUCED   # the mode at 0 is outside, and excluded
+    t["beta"]["eigenvalues"] = eigenvalues(True, slow={"published": -0.9, "integrated": -1.5, "separated": -2.0})
+    L = claims.ledger(t)
+    v, m = verdict(L, "C08", "published", "global")
+    assert v == NOT_REPRODUCED and "-0.900" in m
+    assert verdict(L, "C08", "published", "per area")[0] == REPRODUCED   # the per-area reading does not see it
+    assert verdict(L, "C17", "published", "composite")[0] == NOT_REPRODUCED
+
+
+def test_almost_real_against_the_baseline(t):
+    L = claims.ledger(t)
+    assert verdict(L, "C07", "published", "interconnected")[0] == REPRODUCED
+    t["alpha"]["eigenvalues"] = eigenvalues(False, imag={"published": 2.0, "integrated": 0.1, "separated": 1.0})
+    L = claims.ledger(t)
+    assert verdict(L, "C07", "published", "interconnected")[0] == NOT_REPRODUCED   # zeta 0.6 < 0.707
+    assert verdict(L, "C07", "integrated", "interconnected")[0] == REPRODUCED
+
+
+def test_not_better_placed(t):
+    L = claims.ledger(t)
+    assert verdict(L, "C19", "published", "global")[0] == REPRODUCED     # -1.5 is right of the baseline's -2
+    t["beta"]["eigenvalues"] = eigenvalues(True, slow={"published": -2.5, "integrated": -1.5, "separated": -2.0})
+    assert verdict(claims.ledger(t), "C19", "published", "global")[0] == NOT_REPRODUCED
+
+
+def test_robust_stability_of_the_global_loop(t):
+    L = claims.ledger(t)
+    assert verdict(L, "C18a", "separated", "global")[0] == REPRODUCED
+    assert verdict(L, "C18a", "separated", "interactions")[0] == NOT_CHECKABLE    # no readings.csv
+    t["alpha"]["eigenvalues"] = eigenvalues(False, slow={"published": -1.5, "integrated": -1.5, "separated": 0.1})
+    assert verdict(claims.ledger(t), "C18a", "separated", "global")[0] == NOT_REPRODUCED
+    t["alpha"]["readings"] = pd.DataFrame([
+        dict(design="separated", quantity="stable_interactions_0_to_1", value=1.0, unit="1"),
+        dict(design="separated", quantity="interaction_margin", value=1.7, unit="1"),
+        dict(design="published", quantity="stable_interactions_0_to_1", value=0.0, unit="1")])
+    L = claims.ledger(t)
+    assert verdict(L, "C18a", "separated", "interactions")[0] == REPRODUCED
+    assert verdict(L, "C18a", "published", "interactions")[0] == NOT_REPRODUCED
+
+
+def test_performance_with_effort_and_matched_effort(t):
+    L = claims.ledger(t)
+    v, m = verdict(L, "C10", "integrated", "equal gamma")
+    assert v == REPRODUCED and "peak |u| 0.1 vs 0.15" in m
+    v, m = verdict(L, "C10", "integrated", "matched effort")
+    assert v == NOT_CHECKABLE and "within 2x" in m                 # 1.5x: the equal-gamma row is like-for-like
+    t["alpha"]["metrics"] = metrics(scale={"published": 0.5, "integrated": 1.5, "separated": 1.0},
+                                    effort={"published": 1.0, "integrated": 1.0, "separated": 5.0})
+    L = claims.ledger(t)
+    assert verdict(L, "C10", "integrated", "equal gamma")[0] == NOT_REPRODUCED
+    assert "more than 2x" in verdict(L, "C10", "integrated", "matched effort")[1]
+    # a matched baseline, when synthesis provides one, is compared like the other
+    m = t["alpha"]["metrics"]
+    matched = m[m["design"] == "published"].assign(design="separated_matched")
+    matched.loc[matched["metric"].isin(["peak", "settling_time", "itae", "zero_crossings"]) & (matched["signal"] != "u"), "value"] *= 4
+    t["alpha"]["metrics"] = pd.concat([m, matched], ignore_index=True)
+    assert verdict(claims.ledger(t), "C10", "integrated", "matched effort")[0] == REPRODUCED
+
+
+def test_better_lfc_performance(t):
+    L = claims.ledger(t)
+    assert verdict(L, "C11", "integrated", "equal gamma")[0] == REPRODUCED
+    t["beta"]["metrics"] = metrics(scale={"published": 0.2, "integrated": 0.5, "separated": 0.4})
+    L = claims.ledger(t)
+    assert verdict(L, "C11", "integrated", "equal gamma")[0] == NOT_REPRODUCED
+    assert verdict(L, "C20", "integrated", "equal gamma")[0] == NOT_REPRODUCED
+    assert verdict(L, "C20", "published", "equal gamma")[0] == REPRODUCED
+
+
+def test_case2_over_case1_checks_its_assumption(t):
+    L = claims.ledger(t)
+    assert verdict(L, "C12", "published", "improved")[0] == REPRODUCED            # ratios 0.4
+    assert verdict(L, "C12", "published", "greatly")[0] == REPRODUCED
+    t["beta"]["metrics"] = metrics(scale={"published": 0.3, "integrated": 0.2, "separated": 0.4})
+    L = claims.ledger(t)
+    assert verdict(L, "C12", "published", "improved")[0] == REPRODUCED            # 0.6 < 1
+    assert verdict(L, "C12", "published", "greatly")[0] == NOT_REPRODUCED         # 0.6 > 1/2
+    t["beta"]["metrics"] = metrics(scale={"published": 0.6, "integrated": 0.2, "separated": 0.4})
+    assert verdict(claims.ledger(t), "C12", "published", "improved")[0] == NOT_REPRODUCED
+    # a different first step: the comparison's premise fails
+    t["beta"]["metrics"] = metrics(steps=(-1.0, 0.15))
+    v, m = verdict(claims.ledger(t), "C12", "published", "improved")
+    assert v == NOT_CHECKABLE and "assumption fails" in m
+    # a zero first step in both cases: not checkable, and no ZeroDivisionError
+    t["alpha"]["metrics"] = metrics(steps=(0.0, 0.15), scale={"published": 0.0, "integrated": 0.0, "separated": 0.0})
+    t["beta"]["metrics"] = metrics(steps=(0.0, 0.15), scale={"published": 0.0, "integrated": 0.0, "separated": 0.0})
+    L = claims.ledger(t)
+    assert verdict(L, "C12", "published", "improved")[0] == NOT_CHECKABLE and problems(L) == []
+
+
+def test_printed_gains_entrywise_normwise_and_feasible_set(t):
+    L = claims.ledger(t)
+    assert verdict(L, "C13", "integrated", "entrywise")[0] == REPRODUCED          # 5 %
+    assert verdict(L, "C14", "integrated", "normwise")[0] == NOT_REPRODUCED       # 50 %
+    assert verdict(L, "C13", "published", "feasible set")[0] == NOT_CHECKABLE
+    fs = pd.DataFrame({"matrix": ["K"] * 3 + ["eig"], "area": [1, 2, 3, 1], "inside": [True, True, True, False],
+                       "n_objectives": [32] * 4})
+    t["alpha"]["feasible_set"] = fs
+    assert verdict(claims.ledger(t), "C13", "published", "feasible set")[0] == REPRODUCED
+    t["alpha"]["feasible_set"] = fs.assign(inside=[True, False, True, True])
+    assert verdict(claims.ledger(t), "C13", "published", "feasible set")[0] == NOT_REPRODUCED
+
+
+def test_same_indices(t):
+    L = claims.ledger(t)
+    assert verdict(L, "C21a", "separated", "same indices")[0] == REPRODUCED
+    t["alpha"]["certificates"]["separated"]["parameters"]["gamma"] = 7.92
+    assert verdict(claims.ledger(t), "C21a", "separated", "same indices")[0] == NOT_REPRODUCED
+
+
+def test_beyond_rows_read_the_study_tables(t):
+    t["alpha"]["robustness"] = pd.DataFrame({"design": ["published", "integrated", "separated"],
+                                             "fraction_stable": [1.0, 0.995, 0.6], "hinf": [2.0, 2.1, 1.9]})
+    t["alpha"]["sensitivity"] = pd.DataFrame({"gamma": [6.0, 7.5, 9.0], "eps1": [0.01] * 3, "eps2": [0.01] * 3,
+                                              "verdict": [REPRODUCED, REPRODUCED, NOT_REPRODUCED]})
+    t["beta"]["sensitivity"] = pd.DataFrame({"gamma": [1.0, 2.0], "eps1": [1e-4] * 2, "eps2": [1e-3] * 2,
+                                             "verdict": [REPRODUCED, REPRODUCED]})
+    L = claims.ledger(t)
+    assert verdict(L, "B01a", "integrated", "parametric")[0] == REPRODUCED
+    assert verdict(L, "B01a", "separated", "parametric")[0] == NOT_REPRODUCED
+    v, m = verdict(L, "B02a", "", "grid")
+    assert v == NOT_REPRODUCED and "fragile" in m and "gamma = 9" in m
+    assert verdict(L, "B02b", "", "grid")[0] == REPRODUCED
+    t["alpha"]["robustness"] = pd.DataFrame({"design": ["published"], "odd": [1]})
+    assert verdict(claims.ledger(t), "B01a", "published", "parametric")[0] == NOT_CHECKABLE
+
+
+def test_consistency_claim_follows_the_table(t):
+    assert verdict(claims.ledger(t), "C01", "published", "printed")[0] == REPRODUCED
+    from claimtables import consistency
+    t["beta"]["consistency"] = consistency(False)
+    assert verdict(claims.ledger(t), "C01", "published", "printed")[0] == NOT_REPRODUCED
+
+
+def test_load_tables_reads_certificates_and_tolerates_missing_files(tmp_path):
+    import json
+    d = tmp_path / "anything"
+    d.mkdir()
+    (d / "certificate_integrated.json").write_text(json.dumps({"theorem": 3}))
+    (d / "certificate_broken.json").write_text("{not json")
+    (d / "metrics.csv").write_text("")        # an empty file is a missing table, not a crash
+    t = claims.load_tables(tmp_path, ["anything"])
+    assert t["anything"]["certificates"] == {"integrated": {"theorem": 3}}
+    assert t["anything"]["metrics"] is None and t["anything"]["gains"] is None
+    assert problems(claims.ledger(t)) == []

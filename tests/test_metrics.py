@@ -160,16 +160,95 @@ def test_metrics_stage(tmp_path):
     (path,) = metrics.run(case, out)
     m = pd.read_csv(path)
     assert list(m.columns) == metrics.COLUMNS
-    assert len(m) == 2 * 3 * 3 * 2            # designs x areas x signals x steps (6 s events grouped)
-    assert set(m["step_areas"]) == {"1", "2 3"}
+    per_window = len(metrics.SIGNALS) * 9 + 3 + 1          # responses x 9 metrics, 3 effort, 1 load increment
+    assert len(m) == 2 * 3 * 2 * per_window                # designs x areas x steps (6 s events grouped)
+    assert not m.duplicated(["design", "area", "signal", "step", "metric"]).any()   # one value per cell
+    assert m["unit"].notna().all() and (m.loc[m.metric == "itae", "unit"] != "").all()
+    inc = m[(m.signal == "d") & (m.design == "published")].set_index(["area", "step"])["value"]
+    assert inc.to_dict() == {(1, 1): 0.1, (1, 2): 0.0, (2, 1): 0.0, (2, 2): 0.1, (3, 1): 0.0, (3, 2): -0.05}
     # The duplicate design has identical gains: identical metrics.
     a = m[m.design == "published"].drop(columns="design").reset_index(drop=True)
     b = m[m.design == "separated"].drop(columns="design").reset_index(drop=True)
     pd.testing.assert_frame_equal(a, b)
-    # Cross-check one row against the archive by hand.
+    # Cross-check rows against the archive by hand.
     from pipeline.archive import read_topic
     f = read_topic(out / "timeseries.mcap", "/published/area1")
     w = f[(f.t >= 1.0) & (f.t < 6.0)]
-    row = m[(m.design == "published") & (m.area == 1) & (m.signal == "df") & (m.step == 1)].iloc[0]
+    row = metrics.wide(m).set_index(["design", "area", "signal", "step"]).loc[("published", 1, "df", 1)]
     assert row.peak == np.abs(w.df).max()
     assert row.t_peak == pytest.approx(w.t.iloc[np.argmax(np.abs(w.df.to_numpy()))] - 1.0, abs=1e-12)
+    u = metrics.wide(m).set_index(["design", "area", "signal", "step"]).loc[("published", 1, "u", 1)]
+    assert u.peak == np.abs(w.u).max()
+    assert u.peak_rate == np.max(np.abs(np.diff(w.u.to_numpy()) / np.diff(w.t.to_numpy())))
+
+
+# --------------------------------------------------------------------------- effort and the shared band
+
+def test_effort_metrics_of_a_sine():
+    """u = a sin(w t) on [0, T] with T = 3 periods: peak a, peak |du/dt| = a w, int u^2 = a^2 T / 2.
+
+    Error bounds: the sampled maximum of a sine within one step of its crest
+    is >= a cos(w h / 2) >= a (1 - (w h)^2 / 8); a forward difference is the
+    derivative's mean over one step, so within a w (w h)^2 / 6 of a w at its
+    best sample (a w cos(w h / 2) sinc); the trapezoid rule on whole periods
+    of a trigonometric polynomial is exact up to round-off.
+    """
+    a, w = 0.3, 2.0
+    T = 3 * 2 * np.pi / w
+    t = np.linspace(0.0, T, 4001)
+    h = t[1] - t[0]
+    u = a * np.sin(w * t)
+    m = metrics.effort_metrics(t, u)
+    assert m["peak"] == pytest.approx(a, abs=a * (w * h) ** 2 / 8)
+    assert m["peak_rate"] == pytest.approx(a * w, abs=a * w * (w * h) ** 2 / 6)
+    assert m["integral_u2"] == pytest.approx(a ** 2 * T / 2, rel=1e-12)
+    # and they are not just "some number": a doubled amplitude doubles peak and rate, quadruples energy
+    m2 = metrics.effort_metrics(t, 2 * u)
+    assert m2["peak"] == 2 * m["peak"] and m2["peak_rate"] == 2 * m["peak_rate"]
+    assert m2["integral_u2"] == pytest.approx(4 * m["integral_u2"], rel=1e-12)
+
+
+def _frames(scales: dict[str, float], t_end=10.0, dt=0.01):
+    """Two-area toy archive: df = s e^{-t} sin(3 t) after a step at 1 s, for each design's scale s."""
+    t = np.arange(0.0, t_end + dt / 2, dt)
+    tau = np.clip(t - 1.0, 0.0, None)
+    out = {}
+    for d, s in scales.items():
+        for a in (1, 2):
+            y = s * np.exp(-tau) * np.sin(3 * tau)
+            f = pd.DataFrame({"t": t, "df": y, "dPtie": y, "ACE": y, "u": -y})
+            out[(d, a)] = f
+    return out
+
+
+def _toy_case(events=((1.0, 0, 0.1),), horizon=10.0):
+    from types import SimpleNamespace
+    return SimpleNamespace(disturbances=[SimpleNamespace(time=t, area=a, step=s) for t, a, s in events],
+                           horizon=horizon)
+
+
+def test_band_is_two_percent_of_the_printed_gains_peak_for_every_design():
+    m = metrics.wide(metrics.frames_metrics(_toy_case(), _frames({"published": 1.0, "small": 0.1})))
+    df = m[(m.signal == "df") & (m.area == 1)].set_index("design")
+    ref = df.loc["published", "peak"]
+    assert df.loc["small", "peak"] == pytest.approx(0.1 * ref)
+    assert (df["band"] == metrics.BAND * ref).all()                 # one yardstick for both designs
+    # the smaller response enters the shared band sooner (with its own 2 % band it would settle at the same time)
+    assert df.loc["small", "settling_time"] < df.loc["published", "settling_time"]
+    own = metrics.settling_time(np.arange(0, 9.0, 0.01), 0.1 * np.exp(-np.arange(0, 9.0, 0.01))
+                                * np.sin(3 * np.arange(0, 9.0, 0.01)))
+    assert own == pytest.approx(df.loc["published", "settling_time"], abs=0.011)
+
+
+def test_band_falls_back_to_the_largest_peak_without_printed_gains():
+    m = metrics.wide(metrics.frames_metrics(_toy_case(), _frames({"a": 0.5, "b": 2.0})))
+    df = m[(m.signal == "df") & (m.area == 1)].set_index("design")
+    assert (df["band"] == metrics.BAND * df.loc["b", "peak"]).all()
+
+
+def test_zero_load_step_gives_numbers_not_errors():
+    case = _toy_case(events=((1.0, 0, 0.0),))
+    m = metrics.wide(metrics.frames_metrics(case, _frames({"published": 0.0})))
+    df = m[m.signal == "df"]
+    assert (df["peak"] == 0).all() and (df["band"] == 0).all() and (df["settling_time"] == 0).all()
+    assert (m[m.signal == "d"]["increment"] == 0).all()

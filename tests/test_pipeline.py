@@ -9,6 +9,7 @@ import pytest
 
 from conftest import CASES, ROOT
 from pipeline.claims import CLAIMS
+from pipeline.protocol import problems
 from pipeline.stages import run_all
 
 CASE_ARTIFACTS = {"certificate_integrated.json", "certificate_separated.json", "synthesis_gains.csv",
@@ -53,9 +54,10 @@ def test_manifest_lists_every_artifact_with_hash_and_stage(run):
 
 def test_claims_ledger_covers_every_claim(run):
     _, out, _ = run
-    c = pd.read_csv(out / "claims.csv")
-    assert list(c["id"]) == [x.id for x in CLAIMS]
-    assert set(c["verdict"]) <= {"reproduced", "not reproduced", "not checkable"}
+    c = pd.read_csv(out / "claims.csv", keep_default_na=False)
+    ids = set(c["id"])
+    assert all(x.id in ids or {x.id + "a", x.id + "b"} <= ids for x in CLAIMS)
+    assert problems(c) == []          # the protocol, on the real ledger: one reading, one check, every design
     report = (out / "report.md").read_text()
     assert "## Status" in report and "Fig. 7" in report and "C03" in report
 

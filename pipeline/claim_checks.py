@@ -1,0 +1,672 @@
+"""The checks behind the claims ledger: pure functions of artifact tables.
+
+Every check has the signature ``(tables, case, reading, design) -> (measured,
+verdict)``: ``tables`` as :func:`pipeline.claims.load_tables` returns them,
+``case`` the case folder name (None for a claim about no single case),
+``reading`` the :class:`~pipeline.protocol.Reading` (its label picks the
+variant of the check), ``design`` the design of the row. A check never
+raises on a missing table, design or degenerate number (a zero load step, a
+zero peak, an unsettled response): it says what is missing and returns
+``not checkable``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from .metrics import BAND, wide
+from .protocol import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, Reading, verdict
+
+PUBLISHED, SEPARATED, MATCHED, INTEGRATED = "published", "separated", "separated_matched", "integrated"
+CONSERVED = "conserved_tie_sum"
+#: "almost on the real axis": damping ratio zeta = -Re/|lambda| >= 1/sqrt(2), the usual 45-degree line
+#: (|Im| <= |Re|). The paper gives no number; the threshold is ours, stated in the ledger.
+ZETA_ALMOST_REAL = 2 ** -0.5
+#: Efforts that differ by more than this factor call for the matched-effort comparison (Issue 8 item 5).
+EFFORT_RATIO = 2.0
+GAIN_TOLERANCE = 0.10
+ROBUST_FRACTION = 0.99
+
+
+# --------------------------------------------------------------------------- tables and designs
+
+def table(t: dict, case: str | None, name: str):
+    if case is None or case not in t:
+        return None
+    return t[case].get(name)
+
+
+def theorems(t: dict) -> dict[str, int]:
+    """{case: 2 or 3}: from a certificate's ``theorem`` field, else strips in eigenvalues.csv (Theorem 3)."""
+    out = {}
+    for c, tabs in t.items():
+        th = None
+        for cert in (tabs.get("certificates") or {}).values():
+            v = cert.get("theorem") if isinstance(cert, dict) else None
+            if v in (2, 3):
+                th = v
+                break
+        if th is None:
+            e = tabs.get("eigenvalues")
+            if e is not None and "strip_low" in e:
+                th = 3 if pd.to_numeric(e["strip_low"], errors="coerce").notna().any() else 2
+        if th is not None:
+            out[c] = th
+    return out
+
+
+def designs_of(t: dict, case: str | None) -> list[str]:
+    for name in ("gains", "verification", "eigenvalues"):
+        df = table(t, case, name)
+        if df is not None and "design" in df:
+            return [d for d in dict.fromkeys(df["design"].astype(str)) if not d.startswith("lmi_")]
+    return []
+
+
+def all_designs(t, case, rd) -> list[str]:
+    return designs_of(t, case)
+
+
+def integrated_strategy(t, case, rd) -> list[str]:
+    """The printed gains and our integrated designs: every design but the separated baselines."""
+    return [d for d in designs_of(t, case) if not d.startswith(SEPARATED)]
+
+
+def baselines(t, case, rd) -> list[str]:
+    return [d for d in designs_of(t, case) if d.startswith(SEPARATED)]
+
+
+def only(name: str):
+    return lambda t, case, rd: [name]
+
+
+def in_both_cases(t, case, rd) -> list[str]:
+    c1, c2 = paper_case(t, 2), paper_case(t, 3)
+    if c1 is None or c2 is None:
+        return [""]
+    return [d for d in designs_of(t, c1) if d in designs_of(t, c2)]
+
+
+def paper_case(t: dict, theorem: int) -> str | None:
+    names = [c for c, th in theorems(t).items() if th == theorem]
+    return names[0] if names else None
+
+
+def not_checkable(reason: str):
+    return lambda t, case, rd, d: (reason, NOT_CHECKABLE)
+
+
+def _missing(what: str, case) -> tuple[str, str]:
+    return f"{case}: {what} missing", NOT_CHECKABLE
+
+
+def _ratio(a: float, b: float) -> float:
+    """a / b with the degenerate cases named: equal -> 1, b = 0 -> inf, inf / inf -> nan."""
+    if a == b:
+        return 1.0
+    if b == 0:
+        return math.inf
+    return a / b
+
+
+# --------------------------------------------------------------------------- Section 3.1: printed algebra
+
+def consistency(t, case, rd, d):
+    parts, oks = [], []
+    for c in t:
+        df = t[c].get("consistency")
+        if df is None or df.empty:
+            parts.append(f"{c}: consistency.csv missing")
+            continue
+        worst = df.loc[df["max_residual"].idxmax()]
+        oks.append(bool(df["passed"].all()))
+        parts.append(f"{c}: {int(df['passed'].sum())}/{len(df)} pass, largest residual {worst['max_residual']:.2e} "
+                     f"({worst['condition']}, area {worst['area']}, printed precision {worst['printed_precision']:.0e})")
+    if not oks:
+        return "; ".join(parts) or "no case", NOT_CHECKABLE
+    return "; ".join(parts), verdict(all(oks))
+
+
+def decoupling(t, case, rd, d):
+    parts, ok, seen = [], True, 0
+    for c in t:
+        df = t[c].get("consistency")
+        if df is None:
+            parts.append(f"{c}: consistency.csv missing")
+            continue
+        r = df[df["condition"] == "cond4"]["max_residual"].max()
+        seen += 1
+        ok &= bool(r == 0.0)
+        parts.append(f"{c}: max |Psi_i F_i| = {r:.1e}")
+    if not seen:
+        return "; ".join(parts) or "no case", NOT_CHECKABLE
+    return "; ".join(parts), verdict(ok)
+
+
+def feasible_as_printed(t, case, rd, d):
+    fm = table(t, case, "formulations")
+    if fm is None:
+        return _missing("formulations.csv", case)
+    rows = fm[fm["variant"] == "as_printed"]
+    if rows.empty:
+        return f"{case}: no as_printed row in formulations.csv", NOT_CHECKABLE
+    best = rows.loc[rows["t_star"].idxmin()]
+    feas = bool(rows["certified"].astype(str).eq("True").any())
+    v = table(t, case, "verification")
+    ob = v[v["design"] == "lmi_as_printed"].set_index("check")["value"] if v is not None else {}
+    why = (f"; at random Z_i > 0, M_1i: max |w^T Omega_11 w| / (||Omega_11|| |w|^2) = "
+           f"{ob['max_rel_wT_Omega11_w']:.1e} (w = sum of dPtie_i)" if "max_rel_wT_Omega11_w" in ob else "")
+    if "min_wT_strip_right_w" in ob:
+        why += f", min w^T (Omega_11 - 2 b_1 Z) w = {ob['min_wT_strip_right_w']:.3g} > 0"
+    return (f"{case}: as printed, smallest feasp-like margin t* = {best['t_star']:.3e} over {len(rows)} C_x/C_e "
+            f"choices (t* < 0 needed; certified: {feas})" + why), verdict(feas)
+
+
+# --------------------------------------------------------------------------- H-infinity (C05)
+
+HINF_ROW = {"C = I": "hinf_identity", "frequency outputs": "hinf_frequency_frequency"}
+
+
+def hinf(t, case, rd, d):
+    check = HINF_ROW[rd.label]
+    for name, col in (("verification", "check"), ("readings", "quantity")):
+        v = table(t, case, name)
+        if v is None or col not in v:
+            continue
+        r = v[(v["design"].astype(str) == d) & (v[col] == check)]
+        if r.empty:
+            continue
+        value, limit = float(r["value"].iloc[0]), float(r["limit"].iloc[0])
+        if not math.isfinite(value):
+            return f"{case}, {d}: Eq. (14) unstable without the conserved mode ({name}.csv {check})", NOT_REPRODUCED
+        return f"{case}, {d}: ||G_zcd||_inf = {value:.4g} vs gamma = {limit:g} ({name}.csv {check})", \
+            verdict(value < limit)
+    return f"{case}, {d}: no {check} row in verification.csv or readings.csv", NOT_CHECKABLE
+
+
+# --------------------------------------------------------------------------- eigenvalues (C07, C08, C17, C18, C19)
+
+def _eig(t, case, d) -> pd.DataFrame | None:
+    e = table(t, case, "eigenvalues")
+    if e is None:
+        return None
+    e = e[e["design"].astype(str) == d]
+    return None if e.empty else e
+
+
+def _free(e: pd.DataFrame) -> pd.DataFrame:
+    """Without the conserved tie-line mode."""
+    return e[e["mode"].astype(str) != CONSERVED]
+
+
+def _inside(e: pd.DataFrame) -> pd.Series:
+    return e["inside"].astype(str).eq("True")
+
+
+def _has_strip(e: pd.DataFrame) -> bool:
+    return bool(pd.to_numeric(e["strip_low"], errors="coerce").notna().any())
+
+
+def _select(e: pd.DataFrame, label: str) -> pd.DataFrame:
+    """The eigenvalues a reading is about (conserved mode excluded where the reading says so)."""
+    if label.startswith("per area"):
+        return e[e["scope"].astype(str).str.startswith("area")]
+    if label.startswith("interconnected"):
+        g = e[((e["scope"] == "global") & (e["system"] == "controller")) | (e["scope"] == "composite")]
+        return _free(g)
+    if label.startswith("global"):
+        return pd.concat([_free(e[(e["scope"] == "global") & (e["system"] == "controller")]),
+                          e[(e["scope"] == "global") & (e["system"] == "observer")]])
+    if label.startswith("composite"):
+        return _free(e[e["scope"] == "composite"])
+    raise ValueError(f"no eigenvalue selection for reading {label!r}")
+
+
+def _zeta_min(e: pd.DataFrame) -> tuple[float, float]:
+    """(smallest damping ratio, largest |Im| rad/s); an eigenvalue at 0 has no damping ratio and is skipped."""
+    lam = np.abs(e["real"] + 1j * e["imag"])
+    z = (-e["real"] / lam)[lam > 0]
+    return float(z.min()) if len(z) else math.nan, float(e["imag"].abs().max())
+
+
+def almost_real(t, case, rd, d):
+    e, b = _eig(t, case, d), _eig(t, case, SEPARATED)
+    if e is None:
+        return f"{case}: no eigenvalues of {d}", NOT_CHECKABLE
+    zd, imd = _zeta_min(_select(e, rd.label))
+    msg = f"{case}, {d}: smallest damping ratio {zd:.3f}, max |Im| {imd:.3g} rad/s"
+    if b is None:
+        return msg + "; no separated baseline to compare with", NOT_CHECKABLE
+    zb, imb = _zeta_min(_select(b, rd.label))
+    msg += f"; separated: {zb:.3f}, max |Im| {imb:.3g} rad/s"
+    if math.isnan(zd) or math.isnan(zb):
+        return msg + " (no damping ratio defined)", NOT_CHECKABLE
+    return msg, verdict(zd >= ZETA_ALMOST_REAL and zd >= zb)
+
+
+def strips(t, case, rd, d):
+    e = _eig(t, case, d)
+    if e is None:
+        return f"{case}: no eigenvalues of {d}", NOT_CHECKABLE
+    if not _has_strip(e):
+        return f"{case}: eigenvalues.csv carries no strips", NOT_CHECKABLE
+    s = _select(e, rd.label)
+    out = s[~_inside(s)]
+    n_cons = int((e[(e["scope"] == "global") & (e["system"] == "controller")]["mode"].astype(str) == CONSERVED).sum())
+    msg = f"{case}, {d}: {len(s) - len(out)}/{len(s)} inside"
+    if len(out):
+        msg += "; outside: " + ", ".join(f"{r.system} Re = {r.real:.3f}" for r in out.itertuples())
+    if rd.label.startswith("global"):
+        msg += f" ({n_cons} conserved mode(s) at 0 excluded)"
+    return msg, verdict(len(out) == 0 and len(s) > 0)
+
+
+def composite_strip(t, case, rd, d):
+    return strips(t, case, rd, d)
+
+
+def robustly_stable(t, case, rd, d):
+    if rd.label.startswith("global"):
+        e = _eig(t, case, d)
+        if e is None:
+            return f"{case}: no eigenvalues of {d}", NOT_CHECKABLE
+        s = _free(e[e["scope"] == "composite"])
+        if s.empty:
+            return f"{case}, {d}: no composite eigenvalues", NOT_CHECKABLE
+        n_cons = int((e[e["scope"] == "composite"]["mode"].astype(str) == CONSERVED).sum())
+        re = float(s["real"].max())
+        return (f"{case}, {d}: largest Re of Eq. (14) without the conserved mode = {re:.4g} "
+                f"({n_cons} conserved mode(s) excluded)"), verdict(re < 0)
+    r = table(t, case, "readings")
+    if r is None or "quantity" not in r:
+        return f"{case}: readings.csv missing", NOT_CHECKABLE
+    r = r[r["design"].astype(str) == d].set_index("quantity")["value"]
+    if "stable_interactions_0_to_1" not in r:
+        return f"{case}, {d}: no interaction-scaling rows in readings.csv", NOT_CHECKABLE
+    ok = bool(r["stable_interactions_0_to_1"] == 1)
+    margin = r.get("interaction_margin", math.nan)
+    worst = r.get("max_re_interactions_0_to_1", math.nan)
+    return (f"{case}, {d}: stable for every sampled s in [0, 1]: {ok} (largest Re over the grid {worst:.4g}); "
+            f"stable up to s = {margin:.4g}"), verdict(ok)
+
+
+def not_better_placed(t, case, rd, d):
+    e, b = _eig(t, case, d), _eig(t, case, SEPARATED)
+    if e is None:
+        return f"{case}: no eigenvalues of {d}", NOT_CHECKABLE
+    if b is None:
+        return f"{case}: no separated baseline", NOT_CHECKABLE
+    label = "per area" if rd.label.startswith("per area") else "global"
+    rd_, rb = float(_select(e, label)["real"].max()), float(_select(b, label)["real"].max())
+    return (f"{case}: slowest eigenvalue Re {rd_:.4g} ({d}) vs {rb:.4g} (separated)"), verdict(rd_ >= rb)
+
+
+# --------------------------------------------------------------------------- performance with effort (C10, C11, C20)
+
+C10_CHECK = ("metrics.csv, per area and load step, df and dPtie: 2 % settling time with the band shared by every "
+             "design (2 % of the printed gains' peak), peak |y|, zero crossings; reproduced when the design settles "
+             "no later, peaks no higher and crosses zero no more often than the baseline in every cell; effort "
+             f"(largest peak |u|, largest peak |du/dt|, total int u^2 dt) beside; the matched-effort row is needed "
+             f"where peak |u| or peak |du/dt| differ by more than {EFFORT_RATIO:g}x")
+C11_CHECK = ("metrics.csv: total ITAE (over areas and steps) and largest peak of df, dPtie and ACE; reproduced when "
+             "the design's ITAE is smaller and its largest peak no larger than the baseline's for every signal; "
+             "effort (largest peak |u|, largest peak |du/dt|, total int u^2 dt) beside; the matched-effort row is "
+             f"needed where peak |u| or peak |du/dt| differ by more than {EFFORT_RATIO:g}x")
+C20_CHECK = ("the same design in both paper cases: C10's check in the Theorem 2 case and C11's in the Theorem 3 case "
+             "under this reading; reproduced when both are")
+
+
+def _metrics(t, case) -> pd.DataFrame | None:
+    m = table(t, case, "metrics")
+    if m is None or m.empty:
+        return None
+    return wide(m) if "metric" in m.columns else m
+
+
+def effort(m: pd.DataFrame, d: str) -> dict[str, float] | None:
+    """Largest peak |u|, largest peak |du/dt| (over areas and steps) and total int u^2 dt of one design."""
+    u = m[(m["design"] == d) & (m["signal"] == "u")] if "signal" in m else m.iloc[0:0]
+    if u.empty or not {"peak", "peak_rate", "integral_u2"} <= set(u.columns):
+        return None
+    return {"peak": float(u["peak"].max()), "peak_rate": float(u["peak_rate"].max()),
+            "integral_u2": float(u["integral_u2"].sum())}
+
+
+def _effort_text(ea, eb, d, base) -> tuple[str, float]:
+    if ea is None or eb is None:
+        return "effort: no u metrics", math.nan
+    r = max(max(_ratio(ea[k], eb[k]), _ratio(eb[k], ea[k])) for k in ("peak", "peak_rate"))
+    return (f"effort {d} vs {base}: peak |u| {ea['peak']:.3g} vs {eb['peak']:.3g} pu, peak |du/dt| "
+            f"{ea['peak_rate']:.3g} vs {eb['peak_rate']:.3g} pu/s, int u^2 {ea['integral_u2']:.3g} vs "
+            f"{eb['integral_u2']:.3g} pu^2 s (ratio {r:.3g}x)"), r
+
+
+def _performance(t, case, rd, d, compare) -> tuple[str, str]:
+    m = _metrics(t, case)
+    if m is None:
+        return _missing("metrics.csv", case)
+    have = set(m["design"])
+    if d not in have:
+        return f"{case}: no metrics of {d}", NOT_CHECKABLE
+    if rd.label == "matched effort":
+        eq_text, ratio = _effort_text(effort(m, d), effort(m, SEPARATED), d, SEPARATED) \
+            if SEPARATED in have else ("no separated metrics", math.nan)
+        if MATCHED not in have:
+            need = ("efforts differ by more than 2x" if ratio > EFFORT_RATIO else
+                    "efforts within 2x, so the equal-gamma row is already like-for-like" if ratio <= EFFORT_RATIO
+                    else "effort unknown")
+            return f"{case}: no design named {MATCHED} ({need}; {eq_text})", NOT_CHECKABLE
+        base = MATCHED
+    else:
+        base = SEPARATED
+        if base not in have:
+            return f"{case}: no design named {base}", NOT_CHECKABLE
+    text, ok = compare(m, d, base)
+    eff, _ = _effort_text(effort(m, d), effort(m, base), d, base)
+    if ok is None:
+        return f"{case}: {text}; {eff}", NOT_CHECKABLE
+    return f"{case}: {text}; {eff}", verdict(ok)
+
+
+def _cells(m, d, base, sig):
+    s = m[m["signal"] == sig]
+    a = s[s["design"] == d].set_index(["area", "step"])
+    b = s[s["design"] == base].set_index(["area", "step"]).reindex(a.index)
+    return a, b
+
+
+def _compare_damping(m, d, base):
+    parts, ok = [], True
+    for sig in ("df", "dPtie"):
+        a, b = _cells(m, d, base, sig)
+        n = len(a)
+        if not n or b["peak"].isna().any():
+            return f"{sig}: cells of {d} and {base} do not pair", None
+        ts_a, ts_b = a["settling_time"].fillna(np.inf).to_numpy(), b["settling_time"].fillna(np.inf).to_numpy()
+        faster = int(np.sum(ts_a <= ts_b))
+        smaller = int(np.sum(a["peak"].to_numpy() <= b["peak"].to_numpy()))
+        fewer = int(np.sum(a["zero_crossings"].to_numpy() <= b["zero_crossings"].to_numpy()))
+        parts.append(f"{sig}: {d} settles no later in {faster}/{n}, peak no larger in {smaller}/{n}, no more zero "
+                     f"crossings in {fewer}/{n} (area x step); total ITAE {a['itae'].sum():.3g} vs "
+                     f"{b['itae'].sum():.3g}")
+        ok &= faster == n and smaller == n and fewer == n
+    return "; ".join(parts), ok
+
+
+def _compare_itae(m, d, base):
+    parts, ok = [], True
+    for sig in ("df", "dPtie", "ACE"):
+        s = m[m["signal"] == sig]
+        a, b = s[s["design"] == d], s[s["design"] == base]
+        if a.empty or b.empty:
+            return f"{sig}: no metrics", None
+        ia, ib = a["itae"].sum(), b["itae"].sum()
+        pa, pb = a["peak"].max(), b["peak"].max()
+        parts.append(f"{sig}: ITAE {ia:.3g} vs {ib:.3g}, max peak {pa:.3g} vs {pb:.3g}")
+        ok &= bool(ia < ib and pa <= pb)
+    return "; ".join(parts) + f" ({d} vs {base})", ok
+
+
+def damped_faster(t, case, rd, d):
+    return _performance(t, case, rd, d, _compare_damping)
+
+
+def better_itae(t, case, rd, d):
+    return _performance(t, case, rd, d, _compare_itae)
+
+
+def superiority(t, case, rd, d):
+    c1, c2 = paper_case(t, 2), paper_case(t, 3)
+    if c1 is None or c2 is None:
+        return "needs a Theorem 2 and a Theorem 3 case", NOT_CHECKABLE
+    v1 = damped_faster(t, c1, rd, d)[1]
+    v2 = better_itae(t, c2, rd, d)[1]
+    msg = f"{c1} (C10's check): {v1}; {c2} (C11's check): {v2}"
+    if NOT_CHECKABLE in (v1, v2):
+        return msg, NOT_CHECKABLE
+    return msg, verdict(v1 == v2 == REPRODUCED)
+
+
+def superiority_designs(t, case, rd):
+    c1, c2 = paper_case(t, 2), paper_case(t, 3)
+    if c1 is None or c2 is None:
+        return [""]
+    return [d for d in integrated_strategy(t, c1, rd) if d in designs_of(t, c2)]
+
+
+# --------------------------------------------------------------------------- Case 2 vs Case 1 (C12)
+
+C12_CHECK = ("metrics.csv of the Theorem 2 and Theorem 3 cases: first verifies that their first load step is the same "
+             "(every area's increment, non-zero), else not checkable; then, for the area with the largest increment, "
+             "peak |df| and 2 % settling of df after that step, Case 2 over Case 1 (not settled = infinitely slow; "
+             "each case's band is 2 % of its own printed gains' peak, so a smaller printed peak in Case 2 makes its "
+             "band tighter and the settling ratio conservative)")
+
+
+def first_step(m: pd.DataFrame) -> dict[int, float] | None:
+    """{area: load increment (pu)} of step 1, from metrics.csv's d rows (None without them)."""
+    if "signal" not in m or "increment" not in m:
+        return None
+    d = m[(m["signal"] == "d") & (m["step"] == 1)]
+    if d.empty:
+        return None
+    d = d[d["design"] == d["design"].iloc[0]]
+    return {int(a): float(v) for a, v in zip(d["area"], d["increment"])}
+
+
+def case2_vs_case1(t, case, rd, d):
+    c1, c2 = paper_case(t, 2), paper_case(t, 3)
+    if c1 is None or c2 is None or not d:
+        return "needs a Theorem 2 and a Theorem 3 case with common designs", NOT_CHECKABLE
+    m1, m2 = _metrics(t, c1), _metrics(t, c2)
+    if m1 is None or m2 is None:
+        return "metrics.csv missing", NOT_CHECKABLE
+    s1, s2 = first_step(m1), first_step(m2)
+    if s1 is None or s2 is None:
+        return "metrics.csv records no load increments", NOT_CHECKABLE
+    if s1.keys() != s2.keys() or any(not math.isclose(s1[k], s2[k], rel_tol=1e-12, abs_tol=0.0) for k in s1):
+        return f"assumption fails: first load step differs ({c1}: {s1}, {c2}: {s2})", NOT_CHECKABLE
+    area = max(s1, key=lambda k: abs(s1[k]))
+    if s1[area] == 0 or not math.isfinite(s1[area]):
+        return f"assumption fails: the first load step is {s1[area]} pu in every area", NOT_CHECKABLE
+
+    def cell(m):
+        r = m[(m["design"] == d) & (m["signal"] == "df") & (m["step"] == 1) & (m["area"] == area)]
+        return None if r.empty else r.iloc[0]
+
+    a, b = cell(m1), cell(m2)
+    if a is None or b is None:
+        return f"no df metrics of {d} in both cases", NOT_CHECKABLE
+    if a["peak"] == 0:
+        return f"{c1}: peak |df_{area}| of {d} is 0", NOT_CHECKABLE
+    pk = _ratio(float(b["peak"]), float(a["peak"]))
+    ts1 = float(a["settling_time"]) if pd.notna(a["settling_time"]) else math.inf
+    ts2 = float(b["settling_time"]) if pd.notna(b["settling_time"]) else math.inf
+    st = _ratio(ts2, ts1)
+    limit = 0.5 if rd.label.startswith("greatly") else 1.0
+    ok = (pk <= limit and st <= limit) if limit < 1 else (pk < 1 and st < 1)
+    return (f"{d}: first step {s1[area]:+g} pu in area {area} in both cases; peak |df_{area}| x{pk:.3g}, 2 % "
+            f"settling {ts1:.3g} s -> {ts2:.3g} s (x{st:.3g}), Case 2 over Case 1"), verdict(ok)
+
+
+# --------------------------------------------------------------------------- printed gains (C13, C14)
+
+GAIN_READINGS = (
+    Reading("entrywise", f"every entry of our integrated K_i and L_i1 within {GAIN_TOLERANCE:.0%} of the printed one",
+            "gain_comparison.csv: largest |relative difference| over the entries of K and L1; not a meaningful "
+            "target where the certified set is large (see the feasible-set reading)", ""),
+    Reading("normwise", f"||K_i - K_i,pub||_F / ||K_i,pub||_F and the same for L_i1 within {GAIN_TOLERANCE:.0%} in "
+            "every area", "gain_comparison.csv: per-area Frobenius-norm relative difference of K and L1", ""),
+    Reading("feasible set", "every printed K_i entry lies inside the range our certified LMI set spans when sampled "
+            "with many objectives", "feasible_set.csv (synthesis stage): per printed entry, whether it lies inside "
+            "the sampled [min, max]", ""),
+)
+
+
+def gain_designs(t, case, rd):
+    if rd.label == "feasible set":
+        return [PUBLISHED]
+    g = table(t, case, "gain_comparison")
+    if g is None or "design" not in g:
+        return [INTEGRATED]
+    return [d for d in dict.fromkeys(g["design"].astype(str)) if not d.startswith(SEPARATED)]
+
+
+def gains_match(t, case, rd, d):
+    if rd.label == "feasible set":
+        return _feasible_set(t, case)
+    g = table(t, case, "gain_comparison")
+    if g is None:
+        return _missing("gain_comparison.csv", case)
+    g = g[g["design"].astype(str) == d] if "design" in g else g
+    parts, ok = [], True
+    for mat in ("K", "L1"):
+        s = g[g["matrix"] == mat]
+        if s.empty:
+            continue
+        if rd.label == "entrywise":
+            rel = s["rel_diff"].abs()
+            parts.append(f"{mat}: max relative difference {rel.max():.1%}, median {rel.median():.1%}")
+            ok &= bool(rel.max() <= GAIN_TOLERANCE)
+        else:
+            per = []
+            for a, sa in s.groupby("area"):
+                den = float(np.sqrt((sa["published"] ** 2).sum()))
+                num = float(np.sqrt(((sa["reproduced"] - sa["published"]) ** 2).sum()))
+                per.append(_ratio(num, den))
+            parts.append(f"{mat}: per-area ||diff||/||printed|| = " + ", ".join(f"{x:.1%}" for x in per))
+            ok &= bool(max(per) <= GAIN_TOLERANCE)
+    if not parts:
+        return f"{case}: no K or L1 rows for {d}", NOT_CHECKABLE
+    return f"{case}, {d}: " + "; ".join(parts), verdict(ok)
+
+
+def _truthy(s: pd.Series) -> pd.Series:
+    return s.astype(str).str.lower().isin(("true", "1", "1.0", "yes"))
+
+
+def _feasible_set(t, case):
+    f = table(t, case, "feasible_set")
+    if f is None:
+        return f"{case}: feasible_set.csv not written (synthesis stage)", NOT_CHECKABLE
+    col = next((c for c in ("inside", "printed_inside", "published_inside", "in_range") if c in f), None)
+    if col is None:
+        return f"{case}: feasible_set.csv has no inside column (columns {list(f.columns)})", NOT_CHECKABLE
+    k = f
+    for c in ("matrix", "quantity", "kind"):
+        if c in f and (f[c].astype(str) == "K").any():
+            k = f[f[c].astype(str) == "K"]
+            break
+    inside = _truthy(k[col])
+    n_obj = f["n_objectives"].max() if "n_objectives" in f else None
+    msg = (f"{case}: {int(inside.sum())}/{len(k)} printed K entries inside the sampled range"
+           + (f" ({int(n_obj)} objectives)" if n_obj is not None and pd.notna(n_obj) else ""))
+    if len(k) < len(f):
+        msg += f"; all rows: {int(_truthy(f[col]).sum())}/{len(f)} inside"
+    return msg, verdict(bool(len(k)) and bool(inside.all()))
+
+
+# --------------------------------------------------------------------------- same indices (C21)
+
+def _indices(cert: dict) -> dict:
+    p, f = cert.get("parameters") or {}, cert.get("formulation") or {}
+    out = {}
+    for k in ("gamma", "eps1", "eps2", "control_strips", "observer_strips"):
+        if k in p:
+            out[k] = p[k]
+    for k in ("Cx", "Ce", "objective"):
+        if k in f:
+            out[k] = f[k]
+    return out
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return math.isclose(a, b, rel_tol=1e-12)
+    return a == b
+
+
+def same_indices(t, case, rd, d):
+    certs = (t.get(case) or {}).get("certificates") or {}
+    if INTEGRATED not in certs or d not in certs:
+        return f"{case}: certificate_{INTEGRATED}.json or certificate_{d}.json missing", NOT_CHECKABLE
+    a, b = _indices(certs[INTEGRATED]), _indices(certs[d])
+    common = [k for k in a if k in b]
+    diff = [f"{k} {b[k]!r} vs {a[k]!r}" for k in common if not _same(a[k], b[k])]
+    only = sorted(set(a) ^ set(b))
+    msg = (f"{case}, {d} vs integrated: compared {', '.join(common) or 'nothing'}; "
+           + (f"differ: {'; '.join(diff)}" if diff else "all equal")
+           + (f"; recorded by one only: {', '.join(only)}" if only else ""))
+    if "gamma" not in common:
+        return msg, NOT_CHECKABLE
+    return msg, verdict(not diff)
+
+
+# --------------------------------------------------------------------------- beyond the paper (B01, B02)
+
+def robustness_designs(t, case, rd):
+    r = table(t, case, "robustness")
+    if r is None or "design" not in r:
+        return designs_of(t, case)
+    return list(dict.fromkeys(r["design"].astype(str)))
+
+
+def robustness(t, case, rd, d):
+    r = table(t, case, "robustness")
+    if r is None:
+        return f"{case}: robustness.csv not written (robustness study)", NOT_CHECKABLE
+    if "design" not in r:
+        return f"{case}: robustness.csv has no design column", NOT_CHECKABLE
+    s = r[r["design"].astype(str) == d]
+    if s.empty:
+        return f"{case}: no robustness rows for {d}", NOT_CHECKABLE
+    if "fraction_stable" in s:
+        frac = float(pd.to_numeric(s["fraction_stable"], errors="coerce").mean())
+    elif "stable" in s:
+        frac = float(_truthy(s["stable"]).mean())
+    else:
+        return f"{case}: robustness.csv has neither fraction_stable nor stable (columns {list(r.columns)})", \
+            NOT_CHECKABLE
+    if not math.isfinite(frac):
+        return f"{case}, {d}: fraction_stable is not a number", NOT_CHECKABLE
+    extra = []
+    for c in ("draws", "n_draws", "hinf", "peak_df", "settling", "margin"):
+        if c in s:
+            v = pd.to_numeric(s[c], errors="coerce")
+            if v.notna().any():
+                extra.append(f"{c} {float(v.median()):.4g}")
+    return (f"{case}, {d}: fraction stable {frac:.3f}" + (f" ({', '.join(extra)}; medians)" if extra else "")), \
+        verdict(frac >= ROBUST_FRACTION)
+
+
+def _cell_wins(s: pd.DataFrame) -> pd.Series | None:
+    for c in ("integrated_better", "integrated_wins", "integrated_beats_separated"):
+        if c in s:
+            return _truthy(s[c])
+    if "verdict" in s:
+        v = s["verdict"].astype(str)
+        return v.eq(REPRODUCED) | v.str.lower().str.startswith("integrated")
+    return None
+
+
+def sensitivity(t, case, rd, d):
+    s = table(t, case, "sensitivity")
+    if s is None:
+        return f"{case}: sensitivity.csv not written (sensitivity study)", NOT_CHECKABLE
+    wins = _cell_wins(s)
+    if wins is None or s.empty:
+        return f"{case}: sensitivity.csv has no verdict column (columns {list(s.columns)})", NOT_CHECKABLE
+    if "verdict" in s:
+        undecided = s["verdict"].astype(str).eq(NOT_CHECKABLE)
+        s, wins = s[~undecided], wins[~undecided]
+        if s.empty:
+            return f"{case}: every cell of sensitivity.csv is not checkable", NOT_CHECKABLE
+    coords = [c for c in ("gamma", "eps1", "eps2") if c in s]
+    n, k = len(s), int(wins.sum())
+    msg = f"{case}: integrated better in {k}/{n} cells"
+    if 0 < k < n:
+        first = s[wins != wins.iloc[0]].iloc[0]
+        msg += " (fragile: flips at " + ", ".join(f"{c} = {first[c]:g}" for c in coords) + ")"
+    return msg, verdict(k == n)
