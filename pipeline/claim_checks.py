@@ -282,14 +282,16 @@ def robustly_stable(t, case, rd, d):
     r = table(t, case, "readings")
     if r is None or "quantity" not in r:
         return f"{case}: readings.csv missing", NOT_CHECKABLE
-    r = r[r["design"].astype(str) == d].set_index("quantity")["value"]
-    if "stable_interactions_0_to_1" not in r:
+    r = r[r["design"].astype(str) == d].set_index("quantity")
+    if "stable_interactions_0_to_1" not in r.index:
         return f"{case}, {d}: no interaction-scaling rows in readings.csv", NOT_CHECKABLE
-    ok = bool(r["stable_interactions_0_to_1"] == 1)
-    margin = r.get("interaction_margin", math.nan)
-    worst = r.get("max_re_interactions_0_to_1", math.nan)
-    return (f"{case}, {d}: stable for every sampled s in [0, 1]: {ok} (largest Re over the grid {worst:.4g}); "
-            f"stable up to s = {margin:.4g}"), verdict(ok)
+    v = r["value"]
+    ok = bool(v["stable_interactions_0_to_1"] == 1)
+    worst = float(v.get("max_re_interactions_0_to_1", math.nan))
+    margin = float(v.get("interaction_margin", math.nan))
+    note = str(r["note"].get("interaction_margin", "")) if "note" in r else ""
+    return (f"{case}, {d}: stable at every sampled s in (0, 1]: {ok} (largest Re over the grid {worst:.4g} 1/s); "
+            f"interaction margin s = {margin:.4g}" + (f" ({note})" if note else "")), verdict(ok)
 
 
 def not_better_placed(t, case, rd, d):

@@ -227,10 +227,11 @@ CLAIMS: list[Claim] = [
              "interactions Delta A, except the conserved tie-line mode, has Re < 0",
              "eigenvalues.csv (composite closed_loop): largest real part without the conserved mode < 0; "
              "implied: the theorems' Delta A is the nominal one", "yes"),
-           R("interactions as uncertainty", "the same for the interactions scaled, Delta A -> s Delta A, for "
-             "every s in [0, 1] (no tie-lines to Table 1's)",
-             "readings.csv: stability of Eq. (14) on a grid of s in [0, 1] and the first s > 0 where it is "
-             "lost; the theorems' 'robustly' is against the interactions treated as uncertainty", "")),
+           R("interactions as uncertainty", "the loop with the gains fixed stays asymptotically stable when every "
+             "tie-line coefficient T_ij is scaled by s, for every s in (0, 1] (interactions up to Table 1's)",
+             "readings.csv: largest real part of the implemented loop (equal to Eq. (14) at s = 1), conserved mode "
+             "excluded, on 100 points s in [0.01, 1], and the first s where stability is lost (the interaction "
+             "margin, up to 5); the theorems' 'robustly' is against the interactions treated as uncertainty", "")),
           ALL, ck.robustly_stable, theorems=(2, 3)),
     Claim("C19", "4.2, Fig. 6", "the eigenvalues of the integrated design strategy are not in better places than "
           "that of the separated one",

@@ -89,6 +89,7 @@ def _case_stages(case: Case, out: Path) -> list[Stage]:
         Stage(f"{case.name}/sweep", "synthesis", _call("synthesis", "run_sweep", case, d), files),
         Stage(f"{case.name}/audit", "audit", _call("audit", "run_with_synthesis", case, d),
               files + [d / "synthesis_gains.csv"]),
+        Stage(f"{case.name}/readings", "readings", _call("readings", "run", case, d), files + [d / "gains.csv"]),
         Stage(f"{case.name}/simulate", "simulate", _call("simulate", "run", case, d), files + [d / "gains.csv"]),
         Stage(f"{case.name}/tabulate", "metrics", _call("metrics", "run", case, d), files + [d / "timeseries.mcap"]),
         Stage(f"{case.name}/figures", "figures", _call("figures", "run", case, d),
@@ -194,7 +195,8 @@ def plan(cases: list[Case], out: Path) -> list[Stage]:
     for case in cases:
         stages += _case_stages(case, out)
     outs = [out / c.name / f for c in cases for f in ("gains.csv", "eigenvalues.csv", "consistency.csv",
-                                                      "verification.csv", "metrics.csv", "formulations.csv")]
+                                                      "verification.csv", "metrics.csv", "formulations.csv",
+                                                      "readings.csv")]
     return stages + _global_stages(cases, out, outs)
 
 

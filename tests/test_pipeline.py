@@ -15,7 +15,7 @@ from pipeline.stages import run_all
 CASE_ARTIFACTS = {"certificate_integrated.json", "certificate_separated.json", "synthesis_gains.csv",
                   "verification.csv", "gain_comparison.csv", "synthesis_findings.md", "formulations.csv",
                   "formulations_findings.md", "gains.csv", "consistency.csv", "eigenvalues.csv", "findings.md",
-                  "timeseries.mcap", "metrics.csv"}
+                  "timeseries.mcap", "metrics.csv", "readings.csv"}
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +38,7 @@ def test_every_artifact_is_written(run):
         assert len(figs) == 6
     assert (out / "report.md").exists() and (out / "claims.csv").exists()
     stage_lines = [line for line in log[:-1] if "running" not in line]      # heartbeats of long stages
-    assert len(stage_lines) == 2 * 6 + 1 and all(" ran " in line for line in stage_lines)
+    assert len(stage_lines) == 2 * 7 + 1 and all(" ran " in line for line in stage_lines)
 
 
 def test_manifest_lists_every_artifact_with_hash_and_stage(run):
