@@ -2,7 +2,7 @@
 
 The interconnected plant conserves sum_i dPtie_i (Eq. (1): the tie-line rows
 of A + Delta A add up to zero and B has no entry there), so any matrix of the
-form A - B K + Delta A (and the composite of Eq. (13)) has an eigenvalue at 0
+form A - B K + Delta A (and the composite of Eq. (14)) has an eigenvalue at 0
 whatever K is. It is found here numerically, from the left null space of
 [A + Delta A, B], never assumed, and reported as its own kind of eigenvalue.
 """

@@ -239,6 +239,8 @@ def wide(m: pd.DataFrame) -> pd.DataFrame:
     """One row per (design, area, signal, step), one column per metric (units in the long table)."""
     if m is None or m.empty:
         return pd.DataFrame(columns=KEYS)
+    # a malformed table with a repeated cell keeps its first value rather than failing every reader
+    m = m.drop_duplicates(KEYS + ["metric"], keep="first")
     w = m.set_index(KEYS + ["metric"])["value"].unstack("metric").reset_index()
     w.columns.name = None
     return w

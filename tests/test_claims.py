@@ -240,3 +240,13 @@ def test_load_tables_reads_certificates_and_tolerates_missing_files(tmp_path):
     assert t["anything"]["certificates"] == {"integrated": {"theorem": 3}}
     assert t["anything"]["metrics"] is None and t["anything"]["gains"] is None
     assert problems(claims.ledger(t)) == []
+
+
+def test_every_claim_quotes_the_paper_and_states_its_readings():
+    ids = [c.id for c in claims.CLAIMS]
+    assert len(ids) == len(set(ids))
+    for c in claims.CLAIMS:
+        assert c.quote and c.section and c.readings
+        labels = [r.label for r in c.readings]
+        assert len(labels) == len(set(labels)), c.id
+        assert all(r.definition and r.check and r.implied in ("yes", "no", "") for r in c.readings), c.id

@@ -252,3 +252,14 @@ def test_zero_load_step_gives_numbers_not_errors():
     df = m[m.signal == "df"]
     assert (df["peak"] == 0).all() and (df["band"] == 0).all() and (df["settling_time"] == 0).all()
     assert (m[m.signal == "d"]["increment"] == 0).all()
+
+
+def test_wide_has_one_row_per_cell_and_one_column_per_metric():
+    m = metrics.frames_metrics(_toy_case(), _frames({"published": 1.0, "other": 0.5}))
+    w = metrics.wide(m)
+    assert len(w) == 2 * 2 * (len(metrics.SIGNALS) + 2)        # designs x areas x (responses, u, d)
+    assert {"peak", "settling_time", "peak_rate", "integral_u2", "increment"} <= set(w.columns)
+    r = w.set_index(["design", "area", "signal", "step"]).loc[("other", 2, "df", 1)]
+    cell = m[(m.design == "other") & (m.area == 2) & (m.signal == "df") & (m.metric == "peak")]["value"].item()
+    assert r["peak"] == cell
+    assert len(metrics.wide(pd.concat([m, m.iloc[:3]]))) == len(w)  # a repeated cell does not break readers
