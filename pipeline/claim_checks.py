@@ -164,6 +164,34 @@ def feasible_as_printed(t, case, rd, d):
             f"choices (t* < 0 needed; certified: {feas})" + why), verdict(feas)
 
 
+KEEPS_INTERACTIONS = "any variant but decoupled and as_printed"
+
+
+def kept_interactions(t, case, rd, d):
+    """C22: a formulation that keeps Delta A (not ``decoupled``), corrected for the conserved mode, certified."""
+    fm = table(t, case, "formulations")
+    if fm is None:
+        return _missing("formulations.csv", case)
+    rows = fm[~fm["variant"].isin(["decoupled", "as_printed"])]
+    if rd.label.endswith("C = I"):
+        rows = rows[(rows["Cx"] == "identity") & (rows["Ce"] == "identity")]
+    if rows.empty:
+        return f"{case}: no formulation that keeps the interactions in formulations.csv", NOT_CHECKABLE
+    ok = rows["certified"].astype(str).eq("True")
+    best = rows.loc[rows["t_star"].idxmin()]
+    msg = (f"{case}: {int(ok.sum())}/{len(rows)} certified at the case's gamma "
+           f"({', '.join(sorted(set(rows['variant'])))}); best t* = {best['t_star']:.3g} "
+           f"({best['variant']}, C_x = {best['Cx']}, C_e = {best['Ce']})")
+    certs = (t.get(case) or {}).get("certificates") or {}
+    kept = [f"{n}: {c['formulation'].get('variant')} at gamma = {c['parameters'].get('gamma'):g}"
+            for n, c in certs.items() if isinstance(c.get("formulation"), dict) and isinstance(c.get("parameters"), dict)
+            and c["formulation"].get("variant") not in (None, "decoupled", "as_printed")
+            and isinstance(c["parameters"].get("gamma"), (int, float))]
+    if kept:
+        msg += "; designs keeping them: " + "; ".join(kept)
+    return msg, verdict(bool(ok.any()))
+
+
 # --------------------------------------------------------------------------- H-infinity (C05)
 
 HINF_ROW = {"C = I": "hinf_identity", "frequency outputs": "hinf_frequency_frequency"}

@@ -91,7 +91,11 @@ def certificates(theorem: int, gamma_sep: float, gamma: float):
 def tables(names=("alpha", "beta")):
     a, b = names
     gains = pd.DataFrame({"design": list(DESIGNS)})
-    formulations = pd.DataFrame({"variant": ["as_printed"], "t_star": [1e-4], "certified": [False]})
+    formulations = pd.DataFrame({"variant": ["as_printed", "interactions_as_uncertainty", "interactions_as_uncertainty",
+                                             "decoupled"],
+                                 "Cx": ["identity", "identity", "frequency", "identity"],
+                                 "Ce": ["identity", "identity", "frequency", "identity"],
+                                 "t_star": [1e-4, 2e-3, -0.1, -0.5], "certified": [False, False, True, True]})
     t = {a: dict(gains=gains, consistency=consistency(), eigenvalues=eigenvalues(strip=False),
                  verification=verification(7.5, {"published": 2.0, "integrated": 2.0, "separated": 1.8}),
                  formulations=formulations, metrics=metrics(), gain_comparison=gain_comparison(0.05),

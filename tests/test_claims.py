@@ -250,3 +250,12 @@ def test_every_claim_quotes_the_paper_and_states_its_readings():
         labels = [r.label for r in c.readings]
         assert len(labels) == len(set(labels)), c.id
         assert all(r.definition and r.check and r.implied in ("yes", "no", "") for r in c.readings), c.id
+
+
+def test_interactions_kept_reads_only_the_variants_that_keep_them(t):
+    L = claims.ledger(t)
+    assert verdict(L, "C22a", "", "kept, C = I")[0] == NOT_REPRODUCED       # only the frequency row is certified
+    assert verdict(L, "C22a", "", "kept, any")[0] == REPRODUCED             # decoupled's certificate does not count
+    f = t["alpha"]["formulations"]
+    t["alpha"]["formulations"] = f.assign(certified=[False, True, True, True])
+    assert verdict(claims.ledger(t), "C22a", "", "kept, C = I")[0] == REPRODUCED
