@@ -185,7 +185,8 @@ def kept_interactions(t, case, rd, d):
     certs = (t.get(case) or {}).get("certificates") or {}
     kept = [f"{n}: {c['formulation'].get('variant')} at gamma = {c['parameters'].get('gamma'):g}"
             for n, c in certs.items() if isinstance(c.get("formulation"), dict) and isinstance(c.get("parameters"), dict)
-            and c["formulation"].get("variant") not in (None, "decoupled", "as_printed")
+            and not n.startswith(SEPARATED)
+            and c["formulation"].get("variant") not in (None, "decoupled", "as_printed", "separated")
             and isinstance(c["parameters"].get("gamma"), (int, float))]
     if kept:
         msg += "; designs keeping them: " + "; ".join(kept)
@@ -395,9 +396,22 @@ def _performance(t, case, rd, d, compare) -> tuple[str, str]:
             return f"{case}: no design named {base}", NOT_CHECKABLE
     text, ok = compare(m, d, base)
     eff, _ = _effort_text(effort(m, d), effort(m, base), d, base)
-    if ok is None:
-        return f"{case}: {text}; {eff}", NOT_CHECKABLE
-    return f"{case}: {text}; {eff}", verdict(ok)
+    text = f"{case}: {text}; {eff}; {gamma_text(t, case, d, base)}"
+    return text, (NOT_CHECKABLE if ok is None else verdict(ok))
+
+
+def design_gamma(t, case, d) -> float | None:
+    """The gamma a design was certified at (its certificate), None without one (the printed gains)."""
+    cert = ((t.get(case) or {}).get("certificates") or {}).get(d)
+    g = (cert or {}).get("parameters", {}).get("gamma") if isinstance(cert, dict) else None
+    return float(g) if isinstance(g, (int, float)) else None
+
+
+def gamma_text(t, case, d, base) -> str:
+    def one(x):
+        g = design_gamma(t, case, x)
+        return f"{x} {g:.4g}" if g is not None else f"{x} {'printed' if x == PUBLISHED else 'unknown'}"
+    return f"gamma: {one(d)}, {one(base)}"
 
 
 def _cells(m, d, base, sig):

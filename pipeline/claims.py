@@ -117,8 +117,9 @@ INTEGRATED_STRATEGY = ck.integrated_strategy
 PUB = ck.only(ck.PUBLISHED)
 NONE = ck.only("")
 
-_EQUAL_GAMMA = R("equal gamma", "against the design named 'separated', the baseline solved at the same gamma, "
-                 "eps, C_x, C_e as the case file (Section 4: 'the same performance indices')",
+_EQUAL_GAMMA = R("equal gamma", "against the design named 'separated', the baseline solved with the same eps, "
+                 "C_x, C_e and design rule at the case's gamma, or at the smallest certifiable gamma where the "
+                 "case's cannot be certified (both gammas are printed; Section 4: 'the same performance indices')",
                  "", "yes")
 _MATCHED = R("matched effort", "against the design named 'separated_matched', the baseline re-designed to the "
              "integrated design's control effort; needed where peak |u| or peak |du/dt| differ by more than 2x",

@@ -32,7 +32,12 @@ the window from that step to the next one (or to the horizon):
 
   - ``peak``: max |u| (pu); ``peak_rate``: max |du/dt| (pu/s), from forward
     differences on the grid (u is continuous; du/dt jumps at a load step, so
-    central differences across the step would average the two sides);
+    central differences across the step would average the two sides). A
+    transient faster than the archive's dt is averaged over one step, so
+    ``peak_rate`` is a lower bound on the true peak rate, tighter on a finer
+    grid (Case 1 is archived at dt = 0.05 s, Case 2 at 0.01 s; the fastest
+    closed-loop modes are at Re ~ -40 1/s): compare it between designs of one
+    case, not between cases;
   - ``integral_u2`` = int u^2 dt (pu^2 s), trapezoid rule. In steady state
     u_i covers area i's own load (u_i -> dP_Li), so this integral carries a
     share every design must pay; the transient part shows in the peaks;

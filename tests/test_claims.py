@@ -138,7 +138,7 @@ def test_robust_stability_of_the_global_loop(t):
 def test_performance_with_effort_and_matched_effort(t):
     L = claims.ledger(t)
     v, m = verdict(L, "C10", "integrated", "equal gamma")
-    assert v == REPRODUCED and "peak |u| 0.1 vs 0.15" in m
+    assert v == REPRODUCED and "peak |u| 0.1 vs 0.15" in m and "gamma: integrated 7.5, separated 7.5" in m
     v, m = verdict(L, "C10", "integrated", "matched effort")
     assert v == NOT_CHECKABLE and "within 2x" in m                 # 1.5x: the equal-gamma row is like-for-like
     t["alpha"]["metrics"] = metrics(scale={"published": 0.5, "integrated": 1.5, "separated": 1.0},
