@@ -486,7 +486,8 @@ C12_CHECK = ("metrics.csv of the Theorem 2 and Theorem 3 cases: first verifies t
              "(every area's increment, non-zero), else not checkable; then, for the area with the largest increment, "
              "peak |df| and 2 % settling of df after that step, Case 2 over Case 1 (not settled = infinitely slow; "
              "each case's band is 2 % of its own printed gains' peak, so a smaller printed peak in Case 2 makes its "
-             "band tighter and the settling ratio conservative); effort (peak |u|, peak |du/dt|) of both cases beside")
+             "band tighter and the settling ratio conservative); peak |u| of both cases beside (peak |du/dt| is not "
+             "compared across cases: it is grid-limited and the cases' grids differ)")
 
 
 def first_step(m: pd.DataFrame) -> dict[int, float] | None:
@@ -532,8 +533,9 @@ def case2_vs_case1(t, case, rd, d):
     limit = 0.5 if rd.label.startswith("greatly") else 1.0
     ok = (pk <= limit and st <= limit) if limit < 1 else (pk < 1 and st < 1)
     e1, e2 = effort(m1, d), effort(m2, d)
-    eff = (f"; effort {c1} -> {c2}: peak |u| {e1['peak']:.3g} -> {e2['peak']:.3g} pu, peak |du/dt| "
-           f"{e1['peak_rate']:.3g} -> {e2['peak_rate']:.3g} pu/s" if e1 and e2 else "; effort: no u metrics")
+    # peak |du/dt| is left out here: it is grid-limited and the two cases are archived on different grids
+    eff = (f"; effort {c1} -> {c2}: peak |u| {e1['peak']:.3g} -> {e2['peak']:.3g} pu" if e1 and e2
+           else "; effort: no u metrics")
     return (f"{d}: first step {s1[area]:+g} pu in area {area} in both cases; peak |df_{area}| x{pk:.3g}, 2 % "
             f"settling {ts1:.3g} s -> {ts2:.3g} s (x{st:.3g}), Case 2 over Case 1" + eff), verdict(ok)
 
