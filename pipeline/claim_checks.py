@@ -605,8 +605,10 @@ def _feasible_set(t, case):
         return f"{case}: feasible_set.csv has no inside column (columns {list(f.columns)})", NOT_CHECKABLE
     k = f
     for c in ("matrix", "quantity", "kind"):
-        if c in f and (f[c].astype(str) == "K").any():
-            k = f[f[c].astype(str) == "K"]
+        # "K", "K_1(1,3)", "K[2,1]": a gain entry of K; eigenvalue and L rows are reported apart
+        is_k = f[c].astype(str).str.match(r"^K(?![A-Za-z])") if c in f else None
+        if is_k is not None and is_k.any():
+            k = f[is_k]
             break
     inside = _truthy(k[col])
     n_obj = f["n_objectives"].max() if "n_objectives" in f else None
@@ -681,7 +683,9 @@ def robustness(t, case, rd, d):
     if not math.isfinite(frac):
         return f"{case}, {d}: fraction_stable is not a number", NOT_CHECKABLE
     extra = []
-    for c in ("draws", "n_draws", "hinf", "peak_df", "settling", "margin"):
+    if "draw" in s:
+        extra.append(f"{s['draw'].nunique()} draws")
+    for c in ("draws", "n_draws", "hinf", "peak_df", "settling", "settling_time", "margin"):
         if c in s:
             v = pd.to_numeric(s[c], errors="coerce")
             if v.notna().any():

@@ -259,3 +259,19 @@ def test_interactions_kept_reads_only_the_variants_that_keep_them(t):
     f = t["alpha"]["formulations"]
     t["alpha"]["formulations"] = f.assign(certified=[False, True, True, True])
     assert verdict(claims.ledger(t), "C22a", "", "kept, C = I")[0] == REPRODUCED
+
+
+def test_study_tables_in_the_shapes_the_data_dictionary_announces(t):
+    # per-draw robustness rows (stable, no fraction column) and feasible-set rows named like K_1(1,3)
+    t["alpha"]["robustness"] = pd.DataFrame({"design": ["published"] * 4 + ["separated"] * 4,
+                                             "draw": [1, 2, 3, 4] * 2, "stable": [True] * 4 + [True, False] * 2,
+                                             "settling_time": [30.0] * 8})
+    t["alpha"]["feasible_set"] = pd.DataFrame({"quantity": ["K_1(1,1)", "K_1(1,2)", "eig_1"], "area": [1, 1, 1],
+                                               "sampled_min": [0, 0, -2], "sampled_max": [1, 1, -1],
+                                               "printed": [0.5, 0.5, -3], "inside": [True, True, False]})
+    L = claims.ledger(t)
+    v, m = verdict(L, "B01a", "published", "parametric")
+    assert v == REPRODUCED and "4 draws" in m
+    assert verdict(L, "B01a", "separated", "parametric")[0] == NOT_REPRODUCED     # 0.5
+    v, m = verdict(L, "C13", "published", "feasible set")
+    assert v == REPRODUCED and "2/2 printed K" in m and "2/3 inside" in m       # the eigenvalue row is apart
