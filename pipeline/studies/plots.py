@@ -1,0 +1,145 @@
+"""Figures of the robustness and sensitivity studies (PNG + SVG, deterministic bytes).
+
+Same conventions as ``pipeline.figures``: Agg backend, its rc settings (fixed SVG hash salt, no
+dates in the metadata), written atomically through ``pipeline.figures.save``. Nothing is computed
+here: every number drawn comes from the tables the studies write.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.colors import ListedColormap  # noqa: E402
+
+from ..cases import Case  # noqa: E402
+from ..figures import RC, STYLE, save  # noqa: E402
+
+LEGEND = {"published": "printed gains (simulated here)", "integrated": "our integrated design",
+          "separated": "separated baseline"}
+#: Tick labels: short enough for three designs under one small panel.
+TICK = {"published": "printed gains\n(simulated here)", "integrated": "our\nintegrated", "separated": "separated\nbaseline"}
+
+
+def _color(design: str) -> str:
+    return STYLE.get(design, {}).get("color", "C2")
+
+
+def _box(ax, data: list[np.ndarray], names: list[str], ylabel: str, log: bool = False, bad: str = "unstable"):
+    """Box plot (whiskers 5-95 %) of the finite values per design, with the count of non-finite
+    ones (``bad``: unstable, or not settled) written above."""
+    finite = [d[np.isfinite(d)] for d in data]
+    pos = np.arange(1, len(names) + 1)
+    keep = [k for k, f in enumerate(finite) if f.size]
+    if keep:
+        bp = ax.boxplot([finite[k] for k in keep], positions=pos[keep], widths=0.55, whis=(5, 95),
+                        showfliers=True, flierprops=dict(ms=2, alpha=0.4), patch_artist=True)
+        for patch, k in zip(bp["boxes"], keep):
+            patch.set_facecolor(_color(names[k]))
+            patch.set_alpha(0.35)
+    for k, d in enumerate(data):
+        n_bad = int(np.count_nonzero(~np.isfinite(d)))
+        if n_bad:
+            ax.annotate(f"{n_bad} {bad}", (pos[k], 1.0), xycoords=("data", "axes fraction"),
+                        ha="center", va="top", fontsize=6, color="C3")
+    ax.set_xticks(pos, [TICK.get(n, n) for n in names], fontsize=6)
+    ax.set_ylabel(ylabel)
+    if log:
+        ax.set_yscale("log")
+    ax.grid(True, axis="y", lw=0.3, alpha=0.6)
+
+
+def robustness_figure(case: Case, mc: pd.DataFrame, table: pd.DataFrame, stem: Path) -> list[Path]:
+    """Four panels: fraction stable (with the deterministic margin), and the distributions over
+    the draws of peak |df| (first step), 2 % settling time (absolute band) and the H-inf norm."""
+    names = list(table["design"])
+    with plt.rc_context(RC):
+        fig, axes = plt.subplots(1, 4, figsize=(12.0, 3.6))
+        ax = axes[0]
+        x = np.arange(len(names))
+        ax.bar(x, table["fraction_stable"], color=[_color(n) for n in names], alpha=0.7, gid="fraction_stable")
+        for k, r in enumerate(table.itertuples()):
+            cap = "≥" if r.margin_capped else ""
+            ax.annotate(f"{r.fraction_stable:.3f}\nmargin s {cap}{r.margin_s:.2f}", (k, r.fraction_stable),
+                        ha="center", va="bottom", fontsize=6)
+        ax.set_xticks(x, [TICK.get(n, n) for n in names], fontsize=6)
+        ax.set_ylim(0, 1.18)
+        ax.set_ylabel(f"fraction stable ({int(table['n_draws'].iloc[0])} draws)")
+        ax.set_title("Stability (global loop)", fontsize=8)
+        by = {n: mc[mc["design"] == n] for n in names}
+        _box(axes[1], [by[n]["peak_df"].to_numpy(float) for n in names], names, r"peak $|\Delta f|$ (Hz)")
+        axes[1].set_title("Peak frequency deviation, first step", fontsize=8)
+        _box(axes[2], [by[n]["settling"].to_numpy(float) for n in names], names, "2 % settling time (s)",
+             bad="unstable or\nnot settled")
+        axes[2].set_title("Settling, band = 2 % of printed peak", fontsize=8)
+        n_h = int(table["n_hinf"].iloc[0])
+        _box(axes[3], [by[n].loc[by[n]["draw"] < n_h, "hinf"].to_numpy(float) for n in names], names,
+             r"$\|G_{z_c d}\|_\infty$", log=True)
+        axes[3].set_title(f"H-inf norm (first {n_h} draws)", fontsize=8)
+        fig.suptitle(f"Robustness to Table 1 perturbations (M, D, T_ch, T_g ±30 %, R ±20 %, T_ij ±50 %), "
+                     f"gains fixed: {case.name}", fontsize=9)
+        fig.tight_layout()
+        out = save(fig, Path(stem))
+        plt.close(fig)
+    return out
+
+
+#: Verdict -> (colour index, label) of the sensitivity heat map.
+VERDICTS = {"integrated": (0, "integrated better"), "separated": (1, "separated better"),
+            "mixed": (2, "mixed"), "not_comparable": (3, "not comparable (uncertified)")}
+_CMAP = ListedColormap(["#4c9be8", "#e8704c", "#d9d9d9", "#ffffff"])
+
+
+def _cell_text(r) -> str:
+    if r.verdict == "not_comparable":
+        return r.reason.replace("_", " ").replace(" uncertified", "\nuncertified")
+    return f"int/sep:\nITAE {r.itae_ratio:.3g}\npeak {r.peak_ratio:.3g}"
+
+
+def sensitivity_figure(case: Case, grid: pd.DataFrame, stem: Path) -> list[Path]:
+    """Heat maps of the verdict: the gamma line (at the paper's eps) and the eps1 x eps2 grid
+    (at the grid's gamma); each cell shows the integrated/separated ratios of total ITAE and of the
+    largest peak |df|."""
+    line = grid[grid["axis"].isin(["gamma", "both"])].sort_values("gamma")
+    eps = grid[grid["axis"].isin(["eps", "both"])]
+    g_eps = float(eps["gamma"].iloc[0]) if len(eps) else float("nan")
+    eps_line = eps[np.isclose(eps["gamma"], g_eps)]
+    e1 = sorted(eps_line["eps1"].unique())
+    e2 = sorted(eps_line["eps2"].unique())
+    with plt.rc_context(RC):
+        fig, axes = plt.subplots(1, 2, figsize=(11.0, 3.6), gridspec_kw={"width_ratios": [5, 3.4]})
+        ax = axes[0]
+        codes = np.array([[VERDICTS[v][0] for v in line["verdict"]]])
+        ax.imshow(codes, cmap=_CMAP, vmin=-0.5, vmax=3.5, aspect="auto")
+        for k, r in enumerate(line.itertuples()):
+            ax.text(k, 0, _cell_text(r), ha="center", va="center", fontsize=6.5, gid=f"gamma={r.gamma:g}")
+        ax.set_xticks(range(len(line)), [f"{g:.3g}" for g in line["gamma"]])
+        ax.set_yticks([])
+        ax.set_xlabel(r"$\gamma$ (paper: %g), $\varepsilon_1$ = %g, $\varepsilon_2$ = %g"
+                      % (case.gamma, case.eps1, case.eps2))
+        ax.set_title(r"Verdict along $\gamma$", fontsize=8)
+        ax = axes[1]
+        M = np.full((len(e2), len(e1)), 3)
+        for r in eps_line.itertuples():
+            i, j = e2.index(r.eps2), e1.index(r.eps1)
+            M[i, j] = VERDICTS[r.verdict][0]
+            ax.text(j, i, _cell_text(r), ha="center", va="center", fontsize=6.5, gid=f"eps1={r.eps1:g},eps2={r.eps2:g}")
+        ax.imshow(M, cmap=_CMAP, vmin=-0.5, vmax=3.5, origin="lower", aspect="auto")
+        ax.set_xticks(range(len(e1)), [f"{x:.0e}" for x in e1])
+        ax.set_yticks(range(len(e2)), [f"{x:.0e}" for x in e2])
+        ax.set_xlabel(r"$\varepsilon_1$ (paper: %g)" % case.eps1)
+        ax.set_ylabel(r"$\varepsilon_2$ (paper: %g)" % case.eps2)
+        ax.set_title(r"Verdict over $\varepsilon_1 \times \varepsilon_2$ at $\gamma$ = %.3g" % g_eps, fontsize=8)
+        handles = [plt.Rectangle((0, 0), 1, 1, fc=_CMAP(k), ec="0.5") for k in range(4)]
+        fig.legend(handles, [VERDICTS[v][1] for v in VERDICTS], loc="lower center", ncol=4, fontsize=7,
+                   frameon=False)
+        fig.suptitle(f"Sensitivity of 'integrated beats separated' (lower total ITAE of Δf and no larger peak): "
+                     f"{case.name}", fontsize=9)
+        fig.tight_layout(rect=(0, 0.07, 1, 1))
+        out = save(fig, Path(stem))
+        plt.close(fig)
+    return out
