@@ -1,0 +1,265 @@
+"""Sensitivity of the main verdict, "integrated beats separated", to gamma, eps1 and eps2.
+
+Section 4: "the integrated design is compared with the conventional decentralized separated
+designs ... solved by H-inf optimization using the same performance indices", and (4.2) "the
+integrated strategy has better LFC performance than the separated one". This study asks whether
+that verdict (for OUR integrated design and OUR separated baseline, both built by
+``pipeline.synthesis`` with the case file's formulation, C_x, C_e, objective and strips) survives
+a change of the design parameters the paper picked.
+
+Grid (a cross, stated before measuring):
+* the gamma line: gamma = f x the paper's gamma, f in ``GAMMA_FACTORS`` (0.5 to 2, log-spaced),
+  at the paper's eps1, eps2;
+* the eps grid: eps1 x eps2 = (f1 x paper eps1) x (f2 x paper eps2), f1, f2 in ``EPS_FACTORS``
+  (0.1, 1, 10), at one gamma: the paper's if the separated baseline is certified there, else the
+  smallest gamma of the line above the paper's at which it is (Case 1: the baseline is not
+  certifiable at 7.5, ``synthesis.separated_gamma``), so that the eps grid compares something.
+  The cell's gamma is recorded in every row and in the summary.
+Both designs at a cell use the cell's gamma (like for like); the separated baseline has no eps
+(``synthesis`` module docstring: eps1, eps2 bound couplings it ignores), so it is designed once
+per gamma and shared by the cells with that gamma.
+
+The rule, ONE for every cell (``RULE``): both designs must be certified at the cell (else the cell
+is ``not_comparable``, with the reason: never dropped); then, with the exact simulation of the
+case's load steps (``simulate.simulate``) and the windows of ``metrics.step_windows``,
+  ITAE = sum over areas i and steps j of int_{window j} (t - t_j) |df_i(t)| dt   (Hz s^2),
+  peak = max over areas and steps of |df_i(t)|                                  (Hz),
+"integrated" iff ITAE_int < ITAE_sep and peak_int <= peak_sep; "separated" iff the mirror
+holds; "mixed" otherwise; ``integrated_beats_separated`` is True only for "integrated". Control
+effort is recorded beside it (never part of the rule): peak |u_i| (pu) and sum_i int u_i^2 dt
+(pu^2 s) over the horizon, sum_i int (u_i - d_i)^2 dt (pu^2 s: u_i's distance from its
+steady state, u_i = d_i once df = 0 and ACE_i = 0, so it measures the transient effort that
+int u^2, dominated by carrying the load, hides) and max_i ||K_i||_2.
+
+Fragility: the verdict is fragile iff ``integrated_beats_separated`` takes both values over the
+comparable cells; every pair of neighbouring comparable cells (along gamma on the line, along
+eps1 or eps2 in the eps grid) where it changes is listed as a flip (sensitivity_summary.csv
+``flips``; ``three_way_flips`` lists the neighbours whose three-way verdict differs, e.g.
+separated -> mixed, which does not make the main verdict fragile).
+
+``run(case, outdir)`` is the stage. It reads from the case: system (Table 1), gamma, eps1, eps2,
+synthesis (formulation, Cx, Ce, objective), regions (strips), simulation (horizon, dt) and
+disturbances; no upstream artifact. Writes sensitivity.csv, sensitivity_summary.csv and
+figures/sensitivity.{png,svg}. Every synthesis goes through ``synthesize`` (one adapter).
+"""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..cases import Case
+from ..closedloop import implemented
+from ..design import Design
+from ..errors import SynthesisError
+from ..metrics import step_windows, window_mask
+from ..model import N_STATES, I_DF, build_plant
+from ..simulate import simulate
+from .robustness import conserved_basis, reduced
+from .runner import map_tasks
+
+GAMMA_FACTORS = (0.5, 2 ** -0.5, 1.0, 2 ** 0.5, 2.0)
+EPS_FACTORS = (0.1, 1.0, 10.0)
+RULE = ("integrated beats separated iff both are certified at the cell's (gamma, eps1, eps2) and the "
+        "integrated design's total ITAE of |df| (sum over areas and load steps) is lower AND its largest "
+        "peak |df| (over areas and steps) is no larger; 'separated' for the mirror; 'mixed' otherwise")
+SENSITIVITY_NAME = "sensitivity.csv"
+SUMMARY_NAME = "sensitivity_summary.csv"
+FIGURE_STEM = "sensitivity"
+DESIGNS = ("integrated", "separated")
+
+
+def synthesize(plant, case: Case, which: str) -> tuple[Design | None, str]:
+    """THE adapter to the synthesis module: (design, "") or (None, why it is not certified).
+
+    The integrated design reads gamma, eps1, eps2 from ``case``; the separated baseline is
+    designed at exactly ``case.gamma`` (no gamma search: a cell that cannot be certified is
+    recorded as such).
+    """
+    from .. import synthesis
+
+    try:
+        if which == "integrated":
+            d, _ = synthesis.integrated(plant, case)
+        else:
+            d, _ = synthesis.separated(plant, case, gamma=case.gamma)
+        return d, ""
+    except SynthesisError as err:
+        msg = str(err)
+        prefix = f"{case.path}: synthesis: "
+        return None, msg[len(prefix):] if msg.startswith(prefix) else msg
+
+
+def design_metrics(plant, design: Design, case: Case) -> dict:
+    """ITAE (Hz s^2), peak |df| (Hz), peak |u| (pu), int u^2 (pu^2 s), max ||K_i||, max Re of the
+    global loop less the conserved mode, for one design under the case's load steps."""
+    tr = simulate(plant, design, case)
+    t = tr.t
+    wins = step_windows(case)
+    itae, peak = 0.0, 0.0
+    for j, (t0, t1, _, _) in enumerate(wins):
+        m = window_mask(t, t0, t1, j == len(wins) - 1)
+        tau = t[m] - t0
+        for i in range(plant.n_areas):
+            y = np.abs(tr.x[m, N_STATES * i + I_DF])
+            itae += float(np.trapezoid(tau * y, tau))
+            peak = max(peak, float(y.max()))
+    M, Bd, _ = implemented(plant, design)
+    Ar, _, _ = reduced(M, Bd, conserved_basis(plant))
+    return {"itae": itae, "peak_df": peak, "peak_u": float(np.abs(tr.u).max()),
+            "u2": float(sum(np.trapezoid(tr.u[:, i] ** 2, t) for i in range(tr.u.shape[1]))),
+            "u2_dev": float(sum(np.trapezoid((tr.u[:, i] - tr.d[:, i]) ** 2, t) for i in range(tr.u.shape[1]))),
+            "K_norm": float(max(np.linalg.norm(a["K"], 2) for a in design.areas)),
+            "max_re": float(np.linalg.eigvals(Ar).real.max())}
+
+
+def cell_task(task: tuple[Case, str]) -> dict:
+    """One synthesis and its simulation: {certified, reason, metrics...}."""
+    case, which = task
+    plant = build_plant(case.system)
+    d, reason = synthesize(plant, case, which)
+    if d is None:
+        return {"certified": False, "reason": reason}
+    return {"certified": True, "reason": "", **design_metrics(plant, d, case)}
+
+
+def verdict(a: dict, b: dict) -> tuple[str, str]:
+    """(verdict, reason) of integrated ``a`` against separated ``b`` by RULE."""
+    if not (a["certified"] and b["certified"]):
+        why = ("both_uncertified" if not (a["certified"] or b["certified"]) else
+               "integrated_uncertified" if not a["certified"] else "separated_uncertified")
+        return "not_comparable", why
+    if a["itae"] < b["itae"] and a["peak_df"] <= b["peak_df"]:
+        return "integrated", ""
+    if b["itae"] < a["itae"] and b["peak_df"] <= a["peak_df"]:
+        return "separated", ""
+    return "mixed", ""
+
+
+def cell_case(case: Case, gamma: float, eps1: float, eps2: float) -> Case:
+    return dataclasses.replace(case, gamma=float(gamma), eps1=float(eps1), eps2=float(eps2))
+
+
+METRIC_KEYS = ("itae", "peak_df", "peak_u", "u2", "u2_dev", "K_norm", "max_re")
+
+
+def row(case: Case, axis: str, cell: tuple, factors: tuple, a: dict, b: dict) -> dict:
+    v, why = verdict(a, b)
+    r = {"case": case.name, "axis": axis, "gamma": cell[0], "eps1": cell[1], "eps2": cell[2],
+         "gamma_factor": factors[0], "eps1_factor": factors[1], "eps2_factor": factors[2],
+         "integrated_certified": a["certified"], "separated_certified": b["certified"]}
+    for name, res in (("integrated", a), ("separated", b)):
+        for k in METRIC_KEYS:
+            r[f"{name}_{k}"] = res.get(k, float("nan"))
+    comparable = v != "not_comparable"
+    r["itae_ratio"] = a["itae"] / b["itae"] if comparable else float("nan")
+    r["peak_ratio"] = a["peak_df"] / b["peak_df"] if comparable else float("nan")
+    r["u2_ratio"] = a["u2"] / b["u2"] if comparable else float("nan")
+    r["u2_dev_ratio"] = a["u2_dev"] / b["u2_dev"] if comparable else float("nan")
+    r["verdict"] = v
+    r["integrated_beats_separated"] = (v == "integrated") if comparable else pd.NA
+    r["reason"] = why
+    r["integrated_note"] = a["reason"]
+    r["separated_note"] = b["reason"]
+    return r
+
+
+def study(case: Case) -> tuple[pd.DataFrame, dict]:
+    """Every cell of the grid (module docstring) and the eps grid's gamma with its reason."""
+    g0, e10, e20 = case.gamma, case.eps1, case.eps2
+    line = [g0 * f for f in GAMMA_FACTORS]
+    tasks = [(cell_case(case, g, e10, e20), w) for g in line for w in DESIGNS]
+    res = map_tasks(cell_task, tasks, desc=f"sensitivity gamma line {case.name}")
+    integ = {(g, e10, e20): res[2 * k] for k, g in enumerate(line)}
+    sep = {g: res[2 * k + 1] for k, g in enumerate(line)}
+    k0 = GAMMA_FACTORS.index(1.0)
+    if sep[g0]["certified"]:
+        g_eps, why = g0, "the paper's gamma (the separated baseline is certified there)"
+    else:
+        above = [g for g in line[k0 + 1:] if sep[g]["certified"]]
+        g_eps = above[0] if above else g0
+        why = (f"the separated baseline is not certified at the paper's gamma = {g0:g}; smallest gamma of the "
+               f"line above it where it is: {g_eps:g}" if above else
+               f"the separated baseline is certified at no gamma of the line above the paper's; eps grid at {g0:g}")
+    eps = [(e10 * f1, e20 * f2, f1, f2) for f2 in EPS_FACTORS for f1 in EPS_FACTORS]
+    todo = [(cell_case(case, g_eps, e1, e2), "integrated") for e1, e2, _, _ in eps if (g_eps, e1, e2) not in integ]
+    for (c, _), r in zip(todo, map_tasks(cell_task, todo, desc=f"sensitivity eps grid {case.name}")):
+        integ[(c.gamma, c.eps1, c.eps2)] = r
+    rows = []
+    g_eps_factor = GAMMA_FACTORS[line.index(g_eps)]
+    for g, f in zip(line, GAMMA_FACTORS):
+        axis = "both" if g == g_eps else "gamma"
+        rows.append(row(case, axis, (g, e10, e20), (f, 1.0, 1.0), integ[(g, e10, e20)], sep[g]))
+    for e1, e2, f1, f2 in eps:
+        if (e1, e2) == (e10, e20):
+            continue
+        rows.append(row(case, "eps", (g_eps, e1, e2), (g_eps_factor, f1, f2), integ[(g_eps, e1, e2)], sep[g_eps]))
+    return pd.DataFrame(rows), {"eps_grid_gamma": g_eps, "eps_grid_gamma_reason": why}
+
+
+def _beats(r):
+    return None if r["verdict"] == "not_comparable" else bool(r["integrated_beats_separated"])
+
+
+def _three_way(r):
+    return None if r["verdict"] == "not_comparable" else r["verdict"]
+
+
+def flips(grid: pd.DataFrame, val=_beats) -> list[str]:
+    """Neighbouring comparable cells where ``val`` (default: integrated_beats_separated) differs."""
+    out = []
+
+    line = grid[grid["axis"].isin(["gamma", "both"])].sort_values("gamma").to_dict("records")
+    for a, b in zip(line, line[1:]):
+        if None not in (val(a), val(b)) and val(a) != val(b):
+            out.append(f"gamma {a['gamma']:.4g} ({a['verdict']}) -> {b['gamma']:.4g} ({b['verdict']}) "
+                       f"at eps1 = {a['eps1']:g}, eps2 = {a['eps2']:g}")
+    eps = grid[grid["axis"].isin(["eps", "both"])]
+    cells = {(r["eps1_factor"], r["eps2_factor"]): r for r in eps.to_dict("records")}
+    for (f1, f2), a in sorted(cells.items()):
+        for nb, what in (((_next(f1), f2), "eps1"), ((f1, _next(f2)), "eps2")):
+            b = cells.get(nb)
+            if b is not None and None not in (val(a), val(b)) and val(a) != val(b):
+                out.append(f"{what} {a[what]:g} ({a['verdict']}) -> {b[what]:g} ({b['verdict']}) at gamma = "
+                           f"{a['gamma']:.4g}, {'eps2' if what == 'eps1' else 'eps1'} = "
+                           f"{a['eps2' if what == 'eps1' else 'eps1']:g}")
+    return out
+
+
+def _next(f: float) -> float | None:
+    k = EPS_FACTORS.index(f)
+    return EPS_FACTORS[k + 1] if k + 1 < len(EPS_FACTORS) else None
+
+
+def summarise(case: Case, grid: pd.DataFrame, extra: dict) -> pd.DataFrame:
+    comp = grid[grid["verdict"] != "not_comparable"]
+    vals = set(bool(v) for v in comp["integrated_beats_separated"])
+    ref = grid[(grid["gamma_factor"] == 1.0) & (grid["eps1_factor"] == 1.0) & (grid["eps2_factor"] == 1.0)]
+    fl = flips(grid)
+    return pd.DataFrame([{
+        "case": case.name, "rule": RULE, "n_cells": len(grid), "n_comparable": len(comp),
+        **{f"n_{v}": int((grid["verdict"] == v).sum()) for v in ("integrated", "separated", "mixed", "not_comparable")},
+        "paper_cell_gamma": case.gamma, "paper_cell_eps1": case.eps1, "paper_cell_eps2": case.eps2,
+        "paper_cell_verdict": ref["verdict"].iloc[0] if len(ref) else "",
+        "paper_cell_reason": ref["reason"].iloc[0] if len(ref) else "",
+        **extra,
+        "fragile": len(vals) > 1,
+        "verdict_if_not_fragile": ("" if len(vals) != 1 else
+                                   "integrated beats separated" if vals.pop() else "integrated does not beat separated"),
+        "flips": "; ".join(fl),
+        "three_way_flips": "; ".join(flips(grid, _three_way))}])
+
+
+def run(case: Case, outdir: Path) -> list[Path]:
+    """Stage: the case file -> sensitivity.csv, sensitivity_summary.csv, figures/sensitivity.{png,svg}."""
+    from ..artifacts import write_csv
+    from . import plots
+
+    outdir = Path(outdir)
+    grid, extra = study(case)
+    written = [write_csv(outdir / SENSITIVITY_NAME, grid),
+               write_csv(outdir / SUMMARY_NAME, summarise(case, grid, extra))]
+    written += plots.sensitivity_figure(case, grid, outdir / "figures" / FIGURE_STEM)
+    return written

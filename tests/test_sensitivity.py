@@ -1,0 +1,125 @@
+"""Sensitivity study: the verdict rule, the grid's plumbing (with a stand-in synthesis), the flip
+detection, the metrics against pipeline.metrics, and the synthesis adapter on a real cell."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline import metrics
+from pipeline.design import from_published
+from pipeline.model import build_plant
+from pipeline.simulate import simulate
+from pipeline.studies import sensitivity as S
+
+
+def _res(itae, peak, ok=True):
+    return {"certified": ok, "reason": "" if ok else "t* > 0", "itae": itae, "peak_df": peak, "u2": 1.0,
+            "u2_dev": 1.0}
+
+
+def test_verdict_rule_branches():
+    assert S.verdict(_res(1.0, 1.0), _res(2.0, 1.0)) == ("integrated", "")      # equal peak allowed
+    assert S.verdict(_res(1.0, 1.1), _res(2.0, 1.0)) == ("mixed", "")
+    assert S.verdict(_res(2.0, 1.0), _res(1.0, 1.0)) == ("separated", "")
+    assert S.verdict(_res(1.0, 1.0), _res(1.0, 1.0)) == ("mixed", "")           # a tie is nobody's win
+    assert S.verdict(_res(1.0, 1.0, False), _res(2.0, 1.0)) == ("not_comparable", "integrated_uncertified")
+    assert S.verdict(_res(1.0, 1.0), _res(2.0, 1.0, False)) == ("not_comparable", "separated_uncertified")
+    assert S.verdict(_res(1.0, 1.0, False), _res(2.0, 1.0, False)) == ("not_comparable", "both_uncertified")
+
+
+def test_design_metrics_agree_with_pipeline_metrics(case2):
+    plant = build_plant(case2.system)
+    pub = from_published(case2.published, plant)
+    m = S.design_metrics(plant, pub, case2)
+    tr = simulate(plant, pub, case2)
+    rows = []
+    for i in range(plant.n_areas):
+        rows += metrics.frame_metrics(case2, "published", i + 1, tr.area_frame(i))
+    df = pd.DataFrame(rows)
+    df = df[df["signal"] == "df"]
+    assert m["itae"] == pytest.approx(df["itae"].sum(), rel=1e-12)
+    assert m["peak_df"] == pytest.approx(df["peak"].max(), rel=1e-12)
+    assert m["peak_u"] == pytest.approx(np.abs(tr.u).max())
+    # in steady state u_i = d_i: the transient effort is far below the total
+    assert 0 < m["u2_dev"] < m["u2"]
+    assert m["max_re"] < 0
+
+
+def _fake(monkeypatch, plant_case, sep_ok):
+    """Stand-in for the synthesis adapter: the printed gains for both designs (integrated's K
+    scaled by 1 + eps2, so eps2 moves its metrics), separated certified iff sep_ok(gamma)."""
+    calls = []
+
+    def fake(plant, case, which):
+        calls.append((which, case.gamma, case.eps1, case.eps2))
+        pub = from_published(case.published, plant, name=which)
+        if which == "separated":
+            if not sep_ok(case.gamma):
+                return None, "not certified (stand-in)"
+            return pub, ""
+        areas = tuple({**a, "K": (1 + 100 * case.eps2) * a["K"]} for a in pub.areas)
+        return dataclasses.replace(pub, areas=areas), ""
+
+    monkeypatch.setattr(S, "synthesize", fake)
+    return calls
+
+
+def test_grid_shape_and_eps_gamma(case2, monkeypatch):
+    calls = _fake(monkeypatch, case2, lambda g: g > case2.gamma)
+    grid, extra = S.study(case2)
+    assert len(grid) == len(S.GAMMA_FACTORS) + len(S.EPS_FACTORS) ** 2 - 1
+    # the separated baseline has no eps: once per gamma
+    assert sum(1 for c in calls if c[0] == "separated") == len(S.GAMMA_FACTORS)
+    # not certified at the paper's gamma -> the eps grid sits at the next gamma of the line
+    assert extra["eps_grid_gamma"] == pytest.approx(case2.gamma * S.GAMMA_FACTORS[3])
+    eps = grid[grid["axis"].isin(["eps", "both"])]
+    assert len(eps) == 9 and np.allclose(eps["gamma"], extra["eps_grid_gamma"])
+    line = grid[grid["axis"].isin(["gamma", "both"])]
+    assert sorted(line["gamma_factor"]) == sorted(S.GAMMA_FACTORS)
+    nc = grid[grid["gamma"] <= case2.gamma]
+    assert (nc["verdict"] == "not_comparable").all() and (nc["reason"] == "separated_uncertified").all()
+    assert nc["integrated_beats_separated"].isna().all()
+    summ = S.summarise(case2, grid, extra)
+    assert summ["paper_cell_verdict"].iloc[0] == "not_comparable"
+    assert summ["n_cells"].iloc[0] == len(grid)
+    assert summ["n_not_comparable"].iloc[0] == int((grid["gamma"] <= case2.gamma).sum())
+
+
+def test_fragile_verdict_is_found_with_its_cell(case2, monkeypatch):
+    """Canned cell results: the integrated design wins (lower ITAE, same peak) except at the
+    largest eps2, where its ITAE is higher: fragile, and the flip names eps2 and the cell."""
+    top = case2.eps2 * S.EPS_FACTORS[-1]
+
+    def canned(task):
+        case, which = task
+        if which == "separated":
+            return _res(2.0, 1.0)
+        return _res(3.0 if case.eps2 == top else 1.0, 1.0)
+
+    monkeypatch.setattr(S, "cell_task", canned)
+    grid, extra = S.study(case2)
+    summ = S.summarise(case2, grid, extra).iloc[0]
+    assert bool(summ["fragile"]) and summ["verdict_if_not_fragile"] == ""
+    assert summ["paper_cell_verdict"] == "integrated"
+    fl = summ["flips"].split("; ")
+    assert len(fl) == 3                                  # one per eps1 column, along eps2
+    assert all(f.startswith("eps2 ") and f"-> {top:g} (separated)" in f for f in fl)
+    assert summ["three_way_flips"] == summ["flips"]
+
+    monkeypatch.setattr(S, "cell_task", lambda task: _res(2.0, 1.0) if task[1] == "separated" else _res(1.0, 1.0))
+    grid, extra = S.study(case2)
+    summ = S.summarise(case2, grid, extra).iloc[0]
+    assert not bool(summ["fragile"]) and summ["verdict_if_not_fragile"] == "integrated beats separated"
+    assert summ["flips"] == ""
+
+
+@pytest.mark.parametrize("which", ["separated"])
+def test_adapter_records_an_uncertifiable_cell(case1, which):
+    """Case 1's separated baseline is not certified at the paper's gamma = 7.5 (its smallest
+    certifiable gamma is ~7.54, certificate_separated.json): the adapter says so, no exception."""
+    plant = build_plant(case1.system)
+    d, why = S.synthesize(plant, case1, which)
+    assert d is None and "not certified" in why and str(case1.path) not in why
