@@ -172,3 +172,18 @@ def test_unstable_draw_is_recorded(case2):
     out = R.evaluate(plant, bad, setup, True)
     assert not out["stable"] and out["max_re"] > 0
     assert out["hinf"] == np.inf and out["peak_df"] == np.inf and out["settling"] == np.inf
+
+
+def test_promise_rows_same_readings_for_every_design(case2):
+    plant = build_plant(case2.system)
+    pub = from_published(case2.published, plant)
+    other = R.FixedDesign("other", pub.areas, {m: pub.blk(m) for m in ("K", "L1", "L", "Phi", "G", "H")})
+    rows = R.promise_rows(case2, [pub, other])
+    a, b = (rows[rows["design"] == n].reset_index(drop=True) for n in ("published", "other"))
+    cols = ["scope", "check", "reading", "comparison", "limit"]
+    pd.testing.assert_frame_equal(a[cols], b[cols])
+    assert np.allclose(a["value"], b["value"])          # same gains, same numbers
+    by = a.set_index("check")
+    # the scan agrees with the point checks it brackets
+    assert (by.loc["deltaA_scale_max_re_at_0.99", "value"] < 0) == (by.loc["deltaA_scale_s_max", "value"] >= 0.99)
+    assert by.loc["composite_eq14_max_re", "value"] == pytest.approx(by.loc["implemented_max_re", "value"], abs=1e-4)

@@ -444,29 +444,49 @@ def tie_scaled(system: System, s: float) -> System:
     return dataclasses.replace(system, T=system.T * s)
 
 
+#: The sentence of the paper the promise rows test (Section 3.3, first sentence).
+PAPER_QUOTE = ("Theorems 1 and 2 based on H-inf optimization can ensure that the composite closed-loop system (14) "
+               "is robustly asymptotically stable")
+PROMISE_COLUMNS = ["design", "scope", "check", "reading", "value", "comparison", "limit", "passed", "note"]
+
+
 def promise_rows(case: Case, designs: list[Design]) -> pd.DataFrame:
-    """Rows design, check, value, limit, passed, note (see the module docstring, part 1)."""
+    """One row per design and check (module docstring, part 1), the same readings for every design.
+
+    scope ``paper``: Eq. (14) nominal and with Delta A scaled (the theorems' uncertainty);
+    scope ``beyond``: the implemented loop and the physical tie-line scaling.
+    """
     plant = build_plant(case.system)
     W2 = conserved_basis(plant)
     rows = []
     for d in designs:
+        def add(scope, check, reading, value, comparison, limit, passed, note=""):
+            rows.append((d.name, scope, check, reading, float(value), comparison, float(limit), bool(passed), note))
+
         Acl, _, _ = closedloop.composite(plant, d)
         m14 = max_re_less_conserved(Acl, W2)
-        rows.append((d.name, "composite_eq14_max_re", m14, 0.0, m14 < 0, "Eq. (14), nominal, less the conserved mode"))
+        add("paper", "composite_eq14_max_re", "global Eq. (14), nominal Delta A, less the conserved tie-line mode",
+            m14, "value < limit", 0.0, m14 < 0)
         M, _, _ = closedloop.implemented(plant, d)
         mi = max_re_less_conserved(M, W2)
-        rows.append((d.name, "implemented_max_re", mi, 0.0, mi < 0, "plant + observers (3) + u = -K xhat, less the conserved mode"))
+        add("beyond", "implemented_max_re", "plant (1) + observers (3) + u = -K xhat as built, less the conserved mode",
+            mi, "value < limit", 0.0, mi < 0)
 
         def ok_da(s, d=d):
             return max_re_less_conserved(composite_scaled(plant, d, s), W2) < 0
 
         grid = np.round(np.arange(0.0, DA_CAP + 1e-12, S_STEP), 12)
         s_da, capped = first_failure(ok_da, grid)
-        rows.append((d.name, "deltaA_scale_s_max", s_da, 1.0, s_da >= 1.0 - BISECT_TOL,
-                     f"largest s with Eq. (14) stable for all s' in [0, s] (Delta A -> s Delta A); capped at {DA_CAP:g}: {capped}"))
+        add("paper", "deltaA_scale_s_max", "Eq. (14) with Delta A -> s Delta A (A fixed): largest s* with every s in "
+            "[0, s*] stable (at s = 1 less the conserved mode, elsewhere every eigenvalue)",
+            s_da, "value > limit (stable beyond the nominal interactions)", 1.0 + BISECT_TOL, s_da > 1.0 + BISECT_TOL,
+            f"scan step {S_STEP:g} on [0, {DA_CAP:g}] + bisection to {BISECT_TOL:g}; capped: {capped}")
+        add("paper", "deltaA_scale_interval_0_1", "Eq. (14) stable for every s in [0, 1] (interactions between none "
+            "and nominal)", s_da, "value >= limit", 1.0 - BISECT_TOL, s_da >= 1.0 - BISECT_TOL)
         for s in (0.0, 0.5, 0.99, 1.01, 1.5):
             v = max_re_less_conserved(composite_scaled(plant, d, s), W2)
-            rows.append((d.name, f"deltaA_scale_max_re_at_{s:g}", v, 0.0, v < 0, "every eigenvalue counts (s != 1)"))
+            add("paper", f"deltaA_scale_max_re_at_{s:g}", f"max Re of Eq. (14) with {s:g} Delta A (every eigenvalue "
+                "counts at s != 1: the tie-line sum is not conserved there)", v, "value < limit", 0.0, v < 0)
 
         def ok_tie(s, d=d):
             return stable_plant(build_plant(tie_scaled(case.system, s)), d)
@@ -475,11 +495,12 @@ def promise_rows(case: Case, designs: list[Design]) -> pd.DataFrame:
         down = np.geomspace(2 ** -0.125, TIE_LO, 32)
         s_hi, cap_hi = _edge(ok_tie, up)
         s_lo, cap_lo = _edge(ok_tie, down)
-        rows.append((d.name, "tie_scale_s_hi", s_hi, 1.0, s_hi > 1.0,
-                     f"T_ij -> s T_ij in A and Delta A, designs fixed; stable on [1, s]; capped at {TIE_HI:g}: {cap_hi}"))
-        rows.append((d.name, "tie_scale_s_lo", s_lo, 1.0, s_lo < 1.0,
-                     f"stable on [s, 1]; capped at {TIE_LO:g}: {cap_lo}"))
-    return pd.DataFrame(rows, columns=["design", "check", "value", "limit", "passed", "note"])
+        add("beyond", "tie_scale_s_hi", "T_ij -> s T_ij in A and Delta A (tie-line sum conserved, removed), gains "
+            "fixed: stable on [1, s]", s_hi, "value > limit", 1.0, s_hi > 1.0,
+            f"log grid to {TIE_HI:g} + bisection; capped: {cap_hi}")
+        add("beyond", "tie_scale_s_lo", "as tie_scale_s_hi: stable on [s, 1]", s_lo, "value < limit", 1.0, s_lo < 1.0,
+            f"log grid to {TIE_LO:g} + bisection; capped: {cap_lo}")
+    return pd.DataFrame(rows, columns=PROMISE_COLUMNS)
 
 
 def _edge(ok, grid: np.ndarray) -> tuple[float, bool]:
