@@ -30,8 +30,9 @@ def _color(design: str) -> str:
 
 
 def _box(ax, data: list[np.ndarray], names: list[str], ylabel: str, log: bool = False, bad: str = "unstable"):
-    """Box plot (whiskers 5-95 %) of the finite values per design, with the count of non-finite
-    ones (``bad``: unstable, or not settled) written above."""
+    """Box plot (whiskers 5-95 %) of the finite values per design; the count of non-finite ones
+    (``bad``: unstable, or not settled) goes into the design's tick label, not over the data.
+    ``log``: a log axis when the finite values span more than a decade."""
     finite = [d[np.isfinite(d)] for d in data]
     pos = np.arange(1, len(names) + 1)
     keep = [k for k, f in enumerate(finite) if f.size]
@@ -41,14 +42,15 @@ def _box(ax, data: list[np.ndarray], names: list[str], ylabel: str, log: bool = 
         for patch, k in zip(bp["boxes"], keep):
             patch.set_facecolor(_color(names[k]))
             patch.set_alpha(0.35)
-    for k, d in enumerate(data):
+    labels = []
+    for n, d in zip(names, data):
         n_bad = int(np.count_nonzero(~np.isfinite(d)))
-        if n_bad:
-            ax.annotate(f"{n_bad} {bad}", (pos[k], 1.0), xycoords=("data", "axes fraction"),
-                        ha="center", va="top", fontsize=6, color="C3")
-    ax.set_xticks(pos, [TICK.get(n, n) for n in names], fontsize=6)
+        labels.append(TICK.get(n, n) + (f"\n{n_bad} {bad}" if n_bad else ""))
+    ax.set_xticks(pos, labels, fontsize=6)
+    ax.set_xlim(0.4, len(names) + 0.6)
     ax.set_ylabel(ylabel)
-    if log:
+    allf = np.concatenate(finite) if finite else np.array([])
+    if log and allf.size and allf.min() > 0 and allf.max() / allf.min() > 10:
         ax.set_yscale("log")
     ax.grid(True, axis="y", lw=0.3, alpha=0.6)
 
@@ -58,7 +60,7 @@ def robustness_figure(case: Case, mc: pd.DataFrame, table: pd.DataFrame, stem: P
     the draws of peak |df| (first step), 2 % settling time (absolute band) and the H-inf norm."""
     names = list(table["design"])
     with plt.rc_context(RC):
-        fig, axes = plt.subplots(1, 4, figsize=(12.0, 3.6))
+        fig, axes = plt.subplots(1, 4, figsize=(12.8, 3.8))
         ax = axes[0]
         x = np.arange(len(names))
         ax.bar(x, table["fraction_stable"], color=[_color(n) for n in names], alpha=0.7, gid="fraction_stable")

@@ -308,10 +308,7 @@ def evaluate(plant: Plant, design: Design, setup: Setup, with_hinf: bool,
     """stable, max_re, hinf, peak_df, settling, exact of one design on one plant
     (``basis`` = (Wz, V) of the plant, shared by its designs)."""
     M, Bd, _ = closedloop.implemented(plant, design)
-    if basis is None:
-        Wz = conserved_basis(plant)
-        basis = (Wz, sla.null_space(Wz.T))
-    Wz, V = basis
+    Wz, V = plant_basis(plant) if basis is None else basis
     Ar, Br, V = reduced(M, Bd, Wz, V)
     lam, T = np.linalg.eig(Ar)
     max_re = float(lam.real.max())
@@ -339,8 +336,7 @@ def mc_chunk(task: tuple[Setup, int, int]) -> list[dict]:
     for k in range(start, stop):
         f = draw_factors(setup.seed, k, setup.space)
         plant = build_plant(perturbed_system(setup.system, setup.space, f))
-        Wz = conserved_basis(plant)
-        basis = (Wz, sla.null_space(Wz.T))
+        basis = plant_basis(plant)
         for d in setup.designs:
             rows.append({"draw": k, "design": d.name, **evaluate(plant, d, setup, k < setup.n_hinf, basis)})
     return rows
@@ -361,10 +357,17 @@ def draws_frame(setup: Setup, n_draws: int) -> pd.DataFrame:
 
 # --------------------------------------------------------------------------- deterministic margin
 
-def stable_plant(plant: Plant, design: Design) -> bool:
+def plant_basis(plant: Plant) -> tuple[np.ndarray, np.ndarray]:
+    """(Wz, V) of a plant: the conserved direction of its (x, z) loops and its complement."""
+    Wz = conserved_basis(plant)
+    return Wz, sla.null_space(Wz.T)
+
+
+def stable_plant(plant: Plant, design: Design, basis: tuple[np.ndarray, np.ndarray] | None = None) -> bool:
     """The implemented loop of ``design`` on ``plant``, less the conserved mode, is Hurwitz."""
     M, Bd, _ = closedloop.implemented(plant, design)
-    Ar, _, _ = reduced(M, Bd, conserved_basis(plant))
+    Wz, V = plant_basis(plant) if basis is None else basis
+    Ar, _, _ = reduced(M, Bd, Wz, V)
     return bool(np.linalg.eigvals(Ar).real.max() < 0.0)
 
 
@@ -391,17 +394,18 @@ def margin_direction(task: tuple[System, Space, tuple[Design, ...], np.ndarray])
     """Along one fixed direction v (factors 1 + s r v): per design, the first unstable s (scan of
     ``margin_grid``, then bisection), and stability at s = 1 (the vertex of the Monte Carlo box)."""
     system, space, designs, v = task
-    cache: dict[float, Plant] = {}
+    cache: dict[float, tuple] = {}
 
-    def plant_at(s):
+    def stable(s, d):
         if s not in cache:
-            cache[s] = build_plant(perturbed_system(system, space, 1.0 + s * space.half_width * v))
-        return cache[s]
+            plant = build_plant(perturbed_system(system, space, 1.0 + s * space.half_width * v))
+            cache[s] = (plant, plant_basis(plant))
+        return stable_plant(cache[s][0], d, cache[s][1])
 
     out = {}
     for d in designs:
-        s, capped = first_failure(lambda x, d=d: stable_plant(plant_at(x), d), margin_grid())
-        out[d.name] = {"s": s, "capped": capped, "vertex_stable": stable_plant(plant_at(1.0), d)}
+        s, capped = first_failure(lambda x, d=d: stable(x, d), margin_grid())
+        out[d.name] = {"s": s, "capped": capped, "vertex_stable": stable(1.0, d)}
     return out
 
 
