@@ -187,3 +187,15 @@ def test_promise_rows_same_readings_for_every_design(case2):
     # the scan agrees with the point checks it brackets
     assert (by.loc["deltaA_scale_max_re_at_0.99", "value"] < 0) == (by.loc["deltaA_scale_s_max", "value"] >= 0.99)
     assert by.loc["composite_eq14_max_re", "value"] == pytest.approx(by.loc["implemented_max_re", "value"], abs=1e-4)
+
+
+def test_same_rows_in_worker_processes(setup2):
+    """The chunks are self-contained (picklable setup, seeds from the draw index): a process pool
+    gives the in-process rows exactly."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    tasks = [(setup2, a, min(a + 6, 12)) for a in range(0, 12, 6)]
+    here = [r for part in map(R.mc_chunk, tasks) for r in part]
+    with ProcessPoolExecutor(2) as ex:
+        there = [r for part in ex.map(R.mc_chunk, tasks) for r in part]
+    pd.testing.assert_frame_equal(pd.DataFrame(here), pd.DataFrame(there), check_exact=True)
