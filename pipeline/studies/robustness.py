@@ -1,12 +1,16 @@
 """Robustness of fixed designs: the paper's promise (Theorems 2-3) and a parametric Monte Carlo.
 
-Part 1, the paper's promise (scope ``paper``). Theorems 2 and 3 say the composite loop Eq. (14)
+Part 1, the paper's promise. Section 3.3: "Theorems 1 and 2 based on H-inf optimization can
+ensure that the composite closed-loop system (14) is robustly asymptotically stable", and
+Theorem 3 keeps that property with the strips. That is, the composite loop Eq. (14)
 
     x' = (A - B K) x + B K e + Delta A x + F d,   e' = (Psi A - L1 C) e + Psi Delta A x,
 
 is "robustly asymptotically stable" with the area interactions Delta A x treated as uncertainty.
-Checked on the GLOBAL loop for every design (printed gains, integrated, separated), by
-``promise_rows``:
+Checked on the GLOBAL loop for every design (printed gains, integrated, separated), with the
+same readings for every design, by ``promise_rows`` (robustness_promise.csv: design, scope,
+check, reading, value, comparison, limit, passed, note; scope ``paper`` for the rows on
+Eq. (14), ``beyond`` for the others):
 
 * ``composite_eq14``: eigenvalues of Eq. (14) (``closedloop.composite``) less the conserved
   tie-line mode (``eigen.conserved_mask``: left null vector w of [A + Delta A, B], w = sum_i
@@ -15,7 +19,9 @@ Checked on the GLOBAL loop for every design (printed gains, integrated, separate
   ``closedloop.implemented``), which differs from Eq. (14) only by the printed gains' rounding;
 * ``deltaA_scale``: Eq. (14) with Delta A -> s Delta A in both places it enters (the theorem's
   uncertainty), A fixed; the largest s* with every s in [0, s*] stable (grid of step
-  ``S_STEP`` on [0, ``DA_CAP``], then bisection). At s != 1 the sum of tie-line deviations is no
+  ``S_STEP`` on [0, ``DA_CAP``], then bisection), read twice: stable beyond the nominal
+  interactions (s* > 1) and stable between none and nominal (s* >= 1), plus max Re at
+  s = 0, 0.5, 0.99, 1.01, 1.5. At s != 1 the sum of tie-line deviations is no
   longer conserved (A's diagonal tie entry 2 pi sum_j T_ij is not scaled, so w^T (A + s Delta A)
   = (1 - s) w^T A != 0) and every eigenvalue counts; at s = 1 the conserved mode is removed.
   Finding (measured, every design, both cases): the mode at 0 moves right for s > 1 (max Re
@@ -47,13 +53,16 @@ fixed observers and controllers (``closedloop.implemented``), conserved mode rem
   time of df_i (s after the step) with an ABSOLUTE band, the same for every design: 2 % of the
   printed gains' nominal peak |df_i| for that area and step; NaN (not settled) when the window's
   last sample is outside. Why only the first step: it is the one step every draw meets from
-  rest, so it needs one input column and a third (Case 1) or a sixth (Case 2) of the samples;
-  the full schedule (superposition over the whole horizon) cost ~7 ms per evaluation, 20 s per
-  case. The response is evaluated in modal form, y(tau) = C V T diag((e^{lambda tau} - 1) /
-  lambda) T^{-1} V^T B_d d, and checked against the exact block exponential
-  (``simulate.step_maps``) at the peak and at the window end; a draw that disagrees by more
-  than ``MODAL_RTOL`` of its peak is recomputed with ``simulate.exact_response`` (``n_exact`` in
-  the table counts them).
+  rest (the later ones start from the residue of the earlier ones), and it needs one input
+  column on a third (Case 1) or a sixth (Case 2) of the horizon's samples: measured, the whole
+  schedule by superposition cost ~7 ms per evaluation (20 s per case), the first step ~1.4 ms.
+  The response is evaluated in modal form, y(tau) = C V T diag((e^{lambda tau} - 1) / lambda)
+  T^{-1} V^T B_d d (e^{lambda k dt} as a running product, conjugate pairs once), and checked
+  against the exact block exponential (``simulate.step_maps``) at the peak and at the window
+  end; a draw that disagrees by more than ``MODAL_RTOL`` of its peak is recomputed with
+  ``simulate.exact_response`` (robustness.csv ``n_exact_fallback`` counts them; 0 in both
+  cases). Against ``simulate.simulate`` on the nominal loop the modal samples agree to 1e-11
+  of the peak (tests/test_robustness.py).
 
 Quantiles count an unstable draw as +inf (H-inf, peak, settling) and an unsettled one as +inf
 (settling), with numpy's ``inverted_cdf`` (no interpolation between inf and finite values).
