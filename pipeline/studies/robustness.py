@@ -119,6 +119,10 @@ MODAL_RTOL = 1e-6
 W_TOL = 1e-9
 QUANTILES = (0.05, 0.5, 0.95)
 
+#: What the stage reads (for its cache key): case-file fields, and artifacts of ``outdir``.
+CASE_FIELDS = ("name", "system", "synthesis.Cx", "synthesis.Ce", "simulation.dt", "simulation.horizon",
+               "disturbance")
+INPUT_ARTIFACTS = ("gains.csv",)
 ROBUSTNESS_NAME = "robustness.csv"
 DRAWS_NAME = "robustness_draws.csv"
 PROMISE_NAME = "robustness_promise.csv"

@@ -17,7 +17,9 @@ Grid (a cross, stated before measuring):
   The cell's gamma is recorded in every row and in the summary.
 Both designs at a cell use the cell's gamma (like for like); the separated baseline has no eps
 (``synthesis`` module docstring: eps1, eps2 bound couplings it ignores), so it is designed once
-per gamma and shared by the cells with that gamma.
+per gamma and shared by the cells with that gamma. Case 2's integrated formulation
+(``decoupled``, case2.toml) has no eps1 term either (``lmi.VARIANTS``: no interaction bound), so
+its cells move with eps2 only: measured, the three eps1 columns are identical.
 
 The rule, ONE for every cell (``RULE``): both designs must be certified at the cell (else the cell
 is ``not_comparable``, with the reason: never dropped); then, with the exact simulation of the
@@ -65,6 +67,10 @@ EPS_FACTORS = (0.1, 1.0, 10.0)
 RULE = ("integrated beats separated iff both are certified at the cell's (gamma, eps1, eps2) and the "
         "integrated design's total ITAE of |df| (sum over areas and load steps) is lower AND its largest "
         "peak |df| (over areas and steps) is no larger; 'separated' for the mirror; 'mixed' otherwise")
+#: What the stage reads (for its cache key): case-file fields (the synthesis table whole:
+#: gamma, eps1, eps2, formulation, Cx, Ce, objective), and no upstream artifact.
+CASE_FIELDS = ("name", "system", "theorem", "synthesis", "regions", "simulation", "disturbance")
+INPUT_ARTIFACTS = ()
 SENSITIVITY_NAME = "sensitivity.csv"
 SUMMARY_NAME = "sensitivity_summary.csv"
 FIGURE_STEM = "sensitivity"
