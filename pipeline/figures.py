@@ -1,16 +1,29 @@
-"""The paper's figures, redrawn from the archive and the eigenvalue table only.
+"""The paper's result figures, redrawn from the archive and the eigenvalue table only.
 
-Case 1: Fig. 2 (frequency deviations df_i, Hz), Fig. 3 (tie-line deviations
-dPtie_i, pu), Fig. 4 (eigenvalues of the control systems A_i - B_i K_i and
-observers Phi_i). Case 2: Figs. 5, 6, 7 likewise, with Theorem 3's strips
-shaded. Every design present is drawn (published gains, and the integrated
-and separated designs once synthesised). Curves come from
-``timeseries.mcap`` via :mod:`pipeline.archive`, eigenvalues from
-``eigenvalues.csv``; nothing is simulated or recomputed here.
+Numbered as in the compiled paper (:mod:`pipeline.paper`): Case 1 is Fig. 3
+(eigenvalues), Fig. 4 (frequency deviations Delta f_i, Hz) and Fig. 5
+(tie-line deviations Delta P_tie,i, pu); Case 2 is Fig. 6, 7, 8 likewise,
+with Theorem 3's strips (Eqs. (27)-(29)) shaded. Two figures the paper does
+not draw are added per case: the control effort u_i(t) (pu) and the
+estimation error e_i(t) = x_i - xhat_i of the observers (Eq. (10)).
+
+Every design present is drawn: "printed gains (simulated here)" are the
+paper's printed K_i, L_i simulated by this pipeline (the paper's own images
+are not in its source), "our integrated design" and "separated baseline" are
+our syntheses; any other design name in the archive gets a neutral style.
+Curves come from ``timeseries.mcap`` via :mod:`pipeline.archive`,
+eigenvalues from ``eigenvalues.csv``; nothing is simulated or recomputed here.
+
+The eigenvalue map has a symlog real axis (linear within |Re| < 0.1 1/s), so
+the slow modes that set the response are not squashed by the fast observer
+poles near -1000; it shows the per-area systems (A_i - B_i K_i, Phi_i) beside
+the global ones (A - BK + Delta A of Eq. (14), diag Phi_i), with the
+conserved tie-line mode (eigenvalue 0 for every gain) marked.
 
 Each curve's Line2D carries a ``gid`` naming its source (topic and field, or
 design/scope/system) so tests can compare the plotted data with the archive.
-Output is deterministic: fixed SVG hash salt, no dates in the metadata.
+Legends sit outside the axes. Output is deterministic: fixed SVG hash salt,
+no dates in the metadata.
 """
 from __future__ import annotations
 
@@ -21,27 +34,49 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
 
+from . import paper  # noqa: E402
 from .artifacts import write_bytes  # noqa: E402
 from .cases import Case  # noqa: E402
 
 FIG_DIR = "figures"
-#: Paper figure numbers per case: (frequency, tie line, eigenvalues).
-PAPER_FIGURES = {"case1": (2, 3, 4), "case2": (5, 6, 7)}
-STYLE = {"published": dict(color="0.35", ls="--", lw=1.0, marker="x"),
+#: Legend text per design: what each curve is, not where its gains come from.
+LEGEND = {"published": "printed gains (simulated here)", "integrated": "our integrated design",
+          "separated": "separated baseline"}
+STYLE = {"published": dict(color="0.25", ls="--", lw=1.1, marker="x"),
          "integrated": dict(color="C0", ls="-", lw=1.2, marker="o"),
-         "separated": dict(color="C3", ls="-", lw=1.2, marker="s")}
-_OTHER = dict(color="C2", ls=":", lw=1.0, marker="^")
-AREA_COLORS = ("C0", "C1", "C2", "C4", "C5", "C6")
-RC = {"svg.hashsalt": "zhao-lan-lfc", "svg.fonttype": "path", "figure.dpi": 100, "savefig.dpi": 150,
+         "separated": dict(color="C3", ls="-.", lw=1.2, marker="s")}
+_OTHERS = [dict(color="C2", ls=":", lw=1.2, marker="^"), dict(color="C4", ls=(0, (5, 1)), lw=1.2, marker="v"),
+           dict(color="C1", ls=(0, (3, 1, 1, 1)), lw=1.2, marker="D"), dict(color="C5", ls=":", lw=1.2, marker="P")]
+#: Per-area eigenvalues are drawn as the area number itself, so they cannot be mistaken for a design marker.
+AREA_MARKERS = tuple(f"${k}$" for k in range(1, 10))
+RC = {"svg.hashsalt": "zhao-lan-lfc", "svg.fonttype": "path", "figure.dpi": 100, "savefig.dpi": 130,
       "font.size": 9}
 SIGNAL_LABEL = {"df": (r"$\Delta f_{%d}$ (Hz)", "Frequency deviation"),
-                "dPtie": (r"$\Delta P_{tie,%d}$ (pu)", "Tie-line power flow deviation")}
+                "dPtie": (r"$\Delta P_{tie,%d}$ (pu)", "Tie-line power deviation"),
+                "u": (r"$u_{%d}$ (pu)", "Control effort"),
+                "df_err": (r"$e_{\Delta f,%d}$ (Hz)", "Estimation error"),
+                "dPtie_err": (r"$e_{\Delta P_{tie},%d}$ (pu)", "Estimation error")}
+#: Below this |Re| (1/s) the symlog axis is linear.
+LINTHRESH = 0.1
+#: Files of one case: key -> stem; the result figures carry the compiled paper number.
+EXTRA = {"u": "control_effort", "err": "estimation_error"}
+PAPER_STEMS = {"eig": "eigenvalues", "df": "frequency_deviation", "dPtie": "tie_line_deviation"}
 
 
-def _style(design: str) -> dict:
-    return STYLE.get(design, _OTHER)
+def label(design: str) -> str:
+    return LEGEND.get(design, design.replace("_", " "))
+
+
+def _style(design: str, order: list[str] | None = None) -> dict:
+    if design in STYLE:
+        return STYLE[design]
+    others = [d for d in (order or [design]) if d not in STYLE]
+    return _OTHERS[others.index(design) % len(_OTHERS)] if design in others else _OTHERS[0]
 
 
 def _topics_by_design(frames: dict[str, pd.DataFrame]) -> dict[str, list[str]]:
@@ -51,60 +86,122 @@ def _topics_by_design(frames: dict[str, pd.DataFrame]) -> dict[str, list[str]]:
     return out
 
 
-def deviation_figure(frames: dict[str, pd.DataFrame], signal: str, title: str):
-    """One panel per area, one curve per design: ``signal`` against time (s)."""
+def _area(topic_name: str) -> int:
+    return int(topic_name.rsplit("area", 1)[1])
+
+
+def _legend_below(fig, handles, ncol=None) -> None:
+    """One legend for the whole figure, under the axes, so it never covers data."""
+    fig.legend(handles=handles, loc="lower center", ncol=ncol or min(len(handles), 4), fontsize=7,
+               frameon=False, bbox_to_anchor=(0.5, 0.0))
+
+
+def _design_handles(designs: list[str], lines: bool = True) -> list:
+    out = []
+    for d in designs:
+        st = _style(d, designs)
+        if lines:
+            out.append(Line2D([], [], color=st["color"], ls=st["ls"], lw=st["lw"], label=label(d)))
+        else:
+            out.append(Line2D([], [], color=st["color"], ls="none", marker=st["marker"], mfc="none",
+                              label=label(d)))
+    return out
+
+
+def timeseries_figure(frames: dict[str, pd.DataFrame], signals: list[str], title: str):
+    """One row per area, one column per signal, one curve per design, against time (s)."""
     by_design = _topics_by_design(frames)
-    n_areas = max(len(v) for v in by_design.values())
-    fig, axes = plt.subplots(n_areas, 1, sharex=True, figsize=(7.0, 2.1 * n_areas + 0.6), squeeze=False)
+    designs = list(by_design)
+    n_areas = max(_area(t) for t in frames)
+    fig, axes = plt.subplots(n_areas, len(signals), sharex=True, squeeze=False,
+                             figsize=(7.0 if len(signals) == 1 else 9.0, 1.9 * n_areas + 1.1))
     for design, topics in by_design.items():
-        st = _style(design)
-        for name in sorted(topics, key=lambda s: int(s.rsplit("area", 1)[1])):
-            i = int(name.rsplit("area", 1)[1])
+        st = _style(design, designs)
+        for name in sorted(topics, key=_area):
             f = frames[name]
-            ax = axes[i - 1, 0]
-            ax.plot(f["t"].to_numpy(), f[signal].to_numpy(), color=st["color"], ls=st["ls"], lw=st["lw"],
-                    label=design, gid=f"{name}:{signal}")
-    for i, ax in enumerate(axes[:, 0], start=1):
-        ax.set_ylabel(SIGNAL_LABEL[signal][0] % i)
-        ax.grid(True, lw=0.3, alpha=0.6)
-        ax.axhline(0.0, color="k", lw=0.4)
-        ax.legend(loc="upper right", fontsize=7, frameon=False)
-    axes[-1, 0].set_xlabel("time (s)")
+            for j, sig in enumerate(signals):
+                axes[_area(name) - 1, j].plot(f["t"].to_numpy(), f[sig].to_numpy(), color=st["color"],
+                                              ls=st["ls"], lw=st["lw"], label=label(design),
+                                              gid=f"{name}:{sig}")
+    for i in range(n_areas):
+        for j, sig in enumerate(signals):
+            ax = axes[i, j]
+            ax.set_ylabel(SIGNAL_LABEL[sig][0] % (i + 1))
+            ax.grid(True, lw=0.3, alpha=0.6)
+            ax.axhline(0.0, color="k", lw=0.4)
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
     fig.suptitle(title)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    _legend_below(fig, _design_handles(designs))
     return fig
 
 
+def deviation_figure(frames: dict[str, pd.DataFrame], signal: str, title: str):
+    return timeseries_figure(frames, [signal], title)
+
+
+def _strip(part: pd.DataFrame):
+    s = part[["strip_low", "strip_high"]].dropna()
+    return None if s.empty else (float(s.iloc[0, 0]), float(s.iloc[0, 1]))
+
+
 def eigen_figure(eig: pd.DataFrame, title: str):
-    """Eigenvalues of the per-area control systems (A_i - B_i K_i) and observers
-    (Phi_i) in the complex plane, per design (marker) and area (colour); a
-    strip a < Re < b of Theorem 3, where the case has one, is shaded."""
-    fig, axes = plt.subplots(1, 2, figsize=(9.0, 3.8))
-    panels = (("controller", "Control systems $A_i - B_i K_i$"), ("observer", r"Observers $\Phi_i$"))
-    sub = eig[eig["scope"].str.startswith("area")]
-    for ax, (system, label) in zip(axes, panels):
-        part = sub[sub["system"] == system]
-        strip = part[["strip_low", "strip_high"]].dropna()
-        if not strip.empty:
-            a, b = float(strip.iloc[0, 0]), float(strip.iloc[0, 1])
-            ax.axvspan(a, b, color="0.85", alpha=0.7, lw=0, label=f"strip {a:g} < Re < {b:g}", zorder=0)
-        for design in dict.fromkeys(part["design"]):
-            st = _style(design)
-            for scope in dict.fromkeys(part[part["design"] == design]["scope"]):
-                rows = part[(part["design"] == design) & (part["scope"] == scope)]
-                k = int(scope.removeprefix("area"))
-                ax.plot(rows["real"].to_numpy(), rows["imag"].to_numpy(), ls="none", marker=st["marker"],
-                        mfc="none", ms=6, color=AREA_COLORS[(k - 1) % len(AREA_COLORS)],
-                        label=f"{design}, area {k}", gid=f"{design}/{scope}/{system}")
-        ax.set_title(label)
-        ax.set_xlabel(r"Re $\lambda$ (1/s)")
-        ax.set_ylabel(r"Im $\lambda$ (rad/s)")
-        ax.axvline(0.0, color="k", lw=0.4)
-        ax.axhline(0.0, color="k", lw=0.4)
-        ax.grid(True, lw=0.3, alpha=0.6)
-        ax.legend(fontsize=6, frameon=False, loc="best")
+    """Eigenvalues in the complex plane: rows controller / observer, columns per-area
+    (A_i - B_i K_i, Phi_i) and global (A - BK + Delta A, diag Phi_i); colour = design,
+    marker = area number (per-area column). Strips a < Re < b of Theorem 3 shaded where the case
+    has one; the conserved tie-line mode circled."""
+    designs = list(dict.fromkeys(eig["design"]))
+    fig, axes = plt.subplots(2, 2, figsize=(9.5, 6.6), squeeze=False)
+    rows = (("controller", r"control system $A_i - B_i K_i$", r"global $A - BK + \Delta A$ (Eq. (%s))"
+             % paper.number("closed-sys2")),
+            ("observer", r"observer $\Phi_i$", r"global diag $\Phi_i$"))
+    reals = eig.loc[eig["scope"].str.startswith("area") | (eig["scope"] == "global"), "real"].abs()
+    left = -10 ** np.ceil(np.log10(max(float(reals.max()), 1.0) * 1.2))
+    extra = []
+    strip_seen = conserved_seen = False
+    for r, (system, area_title, global_title) in enumerate(rows):
+        for c, (scopes, ttl) in enumerate(((lambda s: s.str.startswith("area"), area_title),
+                                           (lambda s: s == "global", global_title))):
+            ax = axes[r, c]
+            part = eig[scopes(eig["scope"]) & (eig["system"] == system)]
+            strip = _strip(part)
+            if strip:
+                ax.axvspan(*strip, color="0.85", alpha=0.8, lw=0, zorder=0)
+                strip_seen = strip_seen or strip
+            for d in designs:
+                st = _style(d, designs)
+                sub = part[part["design"] == d]
+                for scope in dict.fromkeys(sub["scope"]):
+                    g = sub[sub["scope"] == scope]
+                    mk = AREA_MARKERS[(int(scope[4:]) - 1) % len(AREA_MARKERS)] if scope.startswith("area") \
+                        else st["marker"]
+                    ax.plot(g["real"].to_numpy(), g["imag"].to_numpy(), ls="none", marker=mk, mfc="none", ms=6 if scope.startswith("area") else 5,
+                            mew=0.6 if scope.startswith("area") else 0.9, color=st["color"], gid=f"{d}/{scope}/{system}")
+                cons = sub[sub["mode"].astype(str) == "conserved_tie_sum"]
+                if not cons.empty:
+                    conserved_seen = True
+                    ax.plot(cons["real"].to_numpy(), cons["imag"].to_numpy(), ls="none", marker="o", ms=13,
+                            mfc="none", mec="k", mew=0.8, zorder=5)
+            ax.set_xscale("symlog", linthresh=LINTHRESH, linscale=0.6)
+            ax.set_xlim(left, LINTHRESH * 0.6)
+            ax.set_title(ttl, fontsize=9)
+            ax.set_xlabel(r"Re $\lambda$ (1/s, symlog: linear for |Re| < %g)" % LINTHRESH)
+            ax.set_ylabel(r"Im $\lambda$ (rad/s)")
+            ax.axvline(0.0, color="k", lw=0.4)
+            ax.axhline(0.0, color="k", lw=0.4)
+            ax.grid(True, lw=0.3, alpha=0.6)
+    n_areas = max([int(s[4:]) for s in eig["scope"] if str(s).startswith("area")] or [0])
+    extra += [Line2D([], [], color="0.4", ls="none", marker=AREA_MARKERS[k % len(AREA_MARKERS)], mfc="none",
+                     label=f"area {k + 1}") for k in range(n_areas)]
+    if strip_seen:
+        extra.append(Patch(color="0.85", label="Theorem 3 strip a < Re < b"))
+    if conserved_seen:
+        extra.append(Line2D([], [], ls="none", marker="o", ms=9, mfc="none", mec="k",
+                            label=r"conserved tie-line mode ($\lambda = 0$ for every gain)"))
     fig.suptitle(title)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.09, 1, 1))
+    _legend_below(fig, _design_handles(designs, lines=False) + extra, ncol=4)
     return fig
 
 
@@ -119,24 +216,35 @@ def save(fig, stem: Path) -> list[Path]:
 
 
 def figure_names(case: Case) -> dict[str, str]:
-    nums = PAPER_FIGURES.get(case.name)
-    tag = (lambda k, s: f"fig{nums[k]}_{s}") if nums else (lambda k, s: f"{case.name}_{s}")
-    return {"df": tag(0, "frequency_deviation"), "dPtie": tag(1, "tie_line_deviation"),
-            "eig": tag(2, "eigenvalues")}
+    """File stems of one case's figures: ``fig<compiled number>_<what>`` for the paper's result
+    figures (``fig3_eigenvalues`` for Case 1), ``<case>_<what>`` for the others."""
+    out = {}
+    for key, stem in PAPER_STEMS.items():
+        n = paper.fig_number(case.name, key)
+        out[key] = f"fig{n}_{stem}" if n else f"{case.name}_{stem}"
+    out.update({k: f"{case.name}_{v}" for k, v in EXTRA.items()})
+    return out
 
 
-def _title(case: Case, k: int, text: str) -> str:
-    nums = PAPER_FIGURES.get(case.name)
-    prefix = f"Fig. {nums[k]} (reproduced): " if nums else ""
-    return f"{prefix}{text}: {case.name}"
+def _case_title(name: str) -> str:
+    return f"Case {name[4:]}" if name.startswith("case") and name[4:].isdigit() else name
+
+
+def _title(case: Case, key: str, text: str) -> str:
+    n = paper.fig_number(case.name, key)
+    prefix = f"Fig. {n} (redrawn here): " if n else "" if key in PAPER_STEMS else "Not in the paper: "
+    return f"{prefix}{text}, {_case_title(case.name)}"
 
 
 def build(case: Case, frames: dict[str, pd.DataFrame], eig: pd.DataFrame) -> dict[str, object]:
     """All figures of one case, as matplotlib Figures keyed like ``figure_names``."""
     with plt.rc_context(RC):
-        return {"df": deviation_figure(frames, "df", _title(case, 0, SIGNAL_LABEL["df"][1])),
-                "dPtie": deviation_figure(frames, "dPtie", _title(case, 1, SIGNAL_LABEL["dPtie"][1])),
-                "eig": eigen_figure(eig, _title(case, 2, "Eigenvalues of the control systems and observers"))}
+        return {"eig": eigen_figure(eig, _title(case, "eig", "Eigenvalues of the control systems and observers")),
+                "df": deviation_figure(frames, "df", _title(case, "df", SIGNAL_LABEL["df"][1])),
+                "dPtie": deviation_figure(frames, "dPtie", _title(case, "dPtie", SIGNAL_LABEL["dPtie"][1])),
+                "u": deviation_figure(frames, "u", _title(case, "u", "control effort $u_i = -K_i \\hat x_i$")),
+                "err": timeseries_figure(frames, ["df_err", "dPtie_err"],
+                                         _title(case, "err", "estimation error $e_i = x_i - \\hat x_i$"))}
 
 
 def run(case: Case, outdir: Path) -> list[Path]:
@@ -147,6 +255,11 @@ def run(case: Case, outdir: Path) -> list[Path]:
     frames = read_topics(outdir / ARCHIVE_NAME)
     eig = pd.read_csv(outdir / "eigenvalues.csv")
     names = figure_names(case)
+    # Stale names (an older numbering) must not linger beside the new ones and reach the report.
+    keep = {f"{n}.{e}" for n in names.values() for e in ("png", "svg")}
+    for old in (outdir / FIG_DIR).glob("fig*_*.*"):
+        if old.name not in keep and old.suffix in (".png", ".svg") and old.stem.split("_", 1)[1] in PAPER_STEMS.values():
+            old.unlink()
     written = []
     with plt.rc_context(RC):
         figs = build(case, frames, eig)

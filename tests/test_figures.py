@@ -22,6 +22,12 @@ def staged(tmp_path_factory):
     return case, out
 
 
+@pytest.fixture(autouse=True)
+def _close_figures():
+    yield
+    figures.plt.close("all")
+
+
 def _lines(fig):
     return {ln.get_gid(): ln for ax in fig.axes for ln in ax.get_lines() if ln.get_gid()}
 
@@ -40,12 +46,43 @@ def test_files_written(staged):
 
 
 def test_paper_numbering():
+    """File names carry the compiled figure numbers (numbering.tsv), not the source order."""
     class C:
         name = "case1"
-    assert figures.figure_names(C) == {"df": "fig2_frequency_deviation", "dPtie": "fig3_tie_line_deviation",
-                                       "eig": "fig4_eigenvalues"}
+    assert figures.figure_names(C) == {"eig": "fig3_eigenvalues", "df": "fig4_frequency_deviation",
+                                       "dPtie": "fig5_tie_line_deviation", "u": "case1_control_effort",
+                                       "err": "case1_estimation_error"}
     C.name = "case2"
-    assert figures.figure_names(C)["eig"] == "fig7_eigenvalues"
+    n = figures.figure_names(C)
+    assert (n["eig"], n["df"], n["dPtie"]) == ("fig6_eigenvalues", "fig7_frequency_deviation",
+                                               "fig8_tie_line_deviation")
+    assert figures._title(C, "eig", "x").startswith("Fig. 6 (redrawn here)")
+    C.name = "case9"
+    assert figures.figure_names(C)["eig"] == "case9_eigenvalues"   # not a paper figure: no Fig. number
+
+
+def test_legends_say_what_the_curves_are(staged):
+    case, out = staged
+    figs = figures.build(case, archive.read_topics(out / archive.ARCHIVE_NAME), pd.read_csv(out / "eigenvalues.csv"))
+    for key, fig in figs.items():
+        texts = [t.get_text() for lg in fig.legends for t in lg.get_texts()]
+        assert "printed gains (simulated here)" in texts and "our integrated design" in texts, key
+        assert not any(ax.get_legend() for ax in fig.axes), key     # legends outside the axes only
+    assert figs["eig"]._suptitle.get_text().startswith("Eigenvalues")    # short_case2 is no paper case
+    assert figs["u"]._suptitle.get_text().startswith("Not in the paper")
+
+
+def test_effort_and_error_lines_equal_archive(staged):
+    case, out = staged
+    path = out / archive.ARCHIVE_NAME
+    frames = archive.read_topics(path)
+    figs = figures.build(case, frames, pd.read_csv(out / "eigenvalues.csv"))
+    for key, fields in (("u", ["u"]), ("err", ["df_err", "dPtie_err"])):
+        lines = _lines(figs[key])
+        assert set(lines) == {f"{t}:{f}" for t in frames for f in fields}
+        for gid, ln in lines.items():
+            name, field = gid.split(":")
+            np.testing.assert_array_equal(ln.get_ydata(), frames[name][field].to_numpy())
 
 
 def test_deviation_lines_equal_archive(staged):
@@ -73,7 +110,8 @@ def test_eigen_markers_equal_table(staged):
     eig = pd.read_csv(out / "eigenvalues.csv")
     fig = figures.build(case, archive.read_topics(out / archive.ARCHIVE_NAME), eig)["eig"]
     lines = _lines(fig)
-    expect = eig[eig.scope.str.startswith("area") & eig.system.isin(["controller", "observer"])]
+    expect = eig[(eig.scope.str.startswith("area") | (eig.scope == "global"))
+                 & eig.system.isin(["controller", "observer"])]
     assert set(lines) == {f"{d}/{s}/{y}" for d, s, y in expect[["design", "scope", "system"]].drop_duplicates()
                           .itertuples(index=False)}
     for gid, ln in lines.items():
@@ -81,13 +119,24 @@ def test_eigen_markers_equal_table(staged):
         rows = expect[(expect.design == d) & (expect.scope == s) & (expect.system == y)]
         np.testing.assert_array_equal(ln.get_xdata(), rows["real"].to_numpy())
         np.testing.assert_array_equal(ln.get_ydata(), rows["imag"].to_numpy())
+    # Axes: [area controller, global controller, area observer, global observer]; each line on its own panel
+    panel = {("controller", True): 0, ("controller", False): 1, ("observer", True): 2, ("observer", False): 3}
+    for gid, ln in lines.items():
+        d, s, y = gid.split("/")
+        assert ln.axes is fig.axes[panel[(y, s.startswith("area"))]], gid
     # Case 2 strips shaded: controller -30..-1, observer -40..-2 (from the table's strip columns).
     spans = []
     for ax in fig.axes:
         xs = [p.get_x() for p in ax.patches] + [p.get_x() + p.get_width() for p in ax.patches]
         spans.append((min(xs), max(xs)))
-    assert spans == [(case.control_strip.a, case.control_strip.b), (case.observer_strip.a, case.observer_strip.b)]
-    assert fig.axes[0].get_xlabel().startswith("Re") and "(1/s)" in fig.axes[0].get_xlabel()
+    cs, os_ = (case.control_strip.a, case.control_strip.b), (case.observer_strip.a, case.observer_strip.b)
+    assert spans == [cs, cs, os_, os_]
+    assert all(ax.get_xscale() == "symlog" for ax in fig.axes)
+    # The conserved mode is circled on the global controller panel only, once per design
+    cons = eig[eig["mode"].astype(str) == "conserved_tie_sum"]
+    rings = [ln for ax in fig.axes for ln in ax.get_lines() if not ln.get_gid() and ln.get_marker() == "o"]
+    assert len(rings) == cons["design"].nunique() > 0 and all(r.axes is fig.axes[1] for r in rings)
+    assert fig.axes[0].get_xlabel().startswith("Re") and "(1/s" in fig.axes[0].get_xlabel()
 
 
 def test_no_strip_no_shading(tmp_path):
@@ -95,6 +144,7 @@ def test_no_strip_no_shading(tmp_path):
     out = stage_inputs(tmp_path / "out", case)
     fig = figures.eigen_figure(pd.read_csv(out / "eigenvalues.csv"), "x")
     assert all(not ax.patches for ax in fig.axes)
+    assert not any("strip" in t.get_text() for lg in fig.legends for t in lg.get_texts())
 
 
 def test_deterministic_bytes(staged, tmp_path):
