@@ -1,8 +1,8 @@
 """The paper's result figures, redrawn from the archive and the eigenvalue table only.
 
-Numbered as in the compiled paper (:mod:`pipeline.paper`): Case 1 is Fig. 3
-(eigenvalues), Fig. 4 (frequency deviations Delta f_i, Hz) and Fig. 5
-(tie-line deviations Delta P_tie,i, pu); Case 2 is Fig. 6, 7, 8 likewise,
+Numbered as in the compiled paper (:mod:`pipeline.paper`). Case 1:
+Fig. 3 (eigenvalues), Fig. 4 (frequency deviations Delta f_i, Hz),
+Fig. 5 (tie-line deviations Delta P_tie,i, pu). Case 2: Figs. 6, 7, 8 likewise,
 with Theorem 3's strips (Eqs. (27)-(29)) shaded. Two figures the paper does
 not draw are added per case: the control effort u_i(t) (pu) and the
 estimation error e_i(t) = x_i - xhat_i of the observers (Eq. (10)).
