@@ -1,80 +1,209 @@
-"""The reviewer's report ``artifacts/report.md`` and the claims ledger ``claims.csv``.
+"""The reviewer's report ``artifacts/report.md`` (+ ``report.html``, ``DATA.md``) and the ledger ``claims.csv``.
 
-Everything in the report is read from artifact tables written by earlier
-stages; nothing here computes a result.
+Written for a control engineer with the paper open, in the compiled paper's
+numbering (:mod:`pipeline.paper`): a plain-words Summary (the structural
+obstruction first), the claims Ledger grouped by scope, a Body with one
+section per paper section (3.1, 3.2, 3.3, 4.1, 4.2) and its figures inline,
+and an Appendix (glossary, formulation variants, the full sweep and metric
+tables, provenance and run times).
+
+Lines that change from run to run (timings, provenance) sit between a line
+``<!-- volatile -->`` and a line ``<!-- /volatile -->`` so the reference
+comparison can ignore them; the HTML rendering keeps both comments.
+
+Everything is read from artifact tables written by earlier stages; nothing
+here computes a result. Tables that are absent (a study not yet run) are
+skipped, never an error; unknown tables and figures are shown generically.
 """
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from . import paper, schema
 from .artifacts import provenance, write_csv, write_text
 from .cases import Case
 from .claims import NOT_CHECKABLE, REPRODUCED, ledger, load_tables
 
+VOLATILE_OPEN, VOLATILE_CLOSE = "<!-- volatile -->", "<!-- /volatile -->"
+#: Paper sections of the Body, with the compiled titles.
+SECTIONS = [("3.1", "Observer and controller structure"),
+            ("3.2", "Robust performance analysis and gains determination"),
+            ("3.3", "Time response improvement by eigenvalue assignment"),
+            ("4.1", "Case 1: Without eigenvalue assignment"),
+            ("4.2", "Case 2: With eigenvalue assignment")]
+CASE_SECTION = {"case1": "4.1", "case2": "4.2"}
+SCOPES = [("paper", "Claims about the paper's printed results"),
+          ("ours", "Checks of our designs against the paper's method"),
+          ("beyond", "Studies the paper does not make")]
+#: Tables known by name; any other CSV in a case folder is rendered generically in its case section.
+KNOWN_TABLES = {"gains.csv", "synthesis_gains.csv", "gain_comparison.csv", "consistency.csv", "eigenvalues.csv",
+                "verification.csv", "formulations.csv", "metrics.csv"}
+STUDY_TABLES = ("feasible_set.csv", "sensitivity.csv", "robustness.csv")
+#: Run-dependent columns never shown outside the volatile block.
+TIME_COLUMNS = re.compile(r"(^|_)time_s$|solve_time|wall")
+_TIMING = re.compile(r"\b\d+(?:\.\d+)?\s?s (?:for|wall|per)\b|\bwall time\b|\bseconds\b", re.I)
+STATE_NAMES = {1: "df", 2: "dPm", 3: "dPv", 4: "dPtie", 5: "intACE"}
 
-def _md_table(df: pd.DataFrame, floatfmt: str = "{:.4g}") -> str:
+
+# --------------------------------------------------------------------------- small helpers
+
+def _cell(v, floatfmt: str) -> str:
+    if isinstance(v, (float, np.floating)):
+        return "" if np.isnan(v) else floatfmt.format(v)
+    if v is None or (isinstance(v, float) and np.isnan(v)):
+        return ""
+    return str(v).replace("|", "\\|").replace("\n", " ")
+
+
+def md_table(df: pd.DataFrame | None, floatfmt: str = "{:.4g}") -> str:
     if df is None or df.empty:
         return "_(none)_\n"
     cols = list(df.columns)
     out = ["| " + " | ".join(str(c).replace("|", "\\|") for c in cols) + " |", "|" + "---|" * len(cols)]
-    for _, r in df.iterrows():
-        cells = []
-        for c in cols:
-            v = r[c]
-            if isinstance(v, (float, np.floating)):
-                cells.append("" if np.isnan(v) else floatfmt.format(v))
-            else:
-                cells.append(str(v).replace("|", "\\|"))
-        out.append("| " + " | ".join(cells) + " |")
+    for row in df.itertuples(index=False):
+        out.append("| " + " | ".join(_cell(v, floatfmt) for v in row) + " |")
     return "\n".join(out) + "\n"
 
 
-def _read(path: Path, demote: int = 3) -> str:
-    """A markdown fragment with its headings pushed ``demote`` levels down, to nest in a section."""
-    if not path.exists():
-        return ""
-    return "\n".join("#" * demote + line if line.startswith("#") else line for line in path.read_text().splitlines())
+def volatile(lines: list[str]) -> list[str]:
+    """``lines`` wrapped in the markers the reference comparison skips."""
+    return ["", VOLATILE_OPEN, "", *lines, "", VOLATILE_CLOSE, ""]
 
+
+def _read_fragment(path: Path, demote: int = 3) -> list[str]:
+    """A markdown fragment with headings pushed down ``demote`` levels; lines quoting timings are volatile."""
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        line = "#" * demote + line if line.startswith("#") else line
+        out += volatile([line]) if _TIMING.search(line) else [line]
+    return out
+
+
+def _csv(path: Path) -> pd.DataFrame | None:
+    try:
+        return pd.read_csv(path) if path.exists() else None
+    except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError):
+        return None
+
+
+def _case_title(name: str) -> str:
+    return f"Case {name[4:]}" if name.startswith("case") and name[4:].isdigit() else name
+
+
+def _sections_of(value) -> set[str]:
+    return {s.strip() for s in str(value).split(",")}
+
+
+def _short(text: str, n: int = 90) -> str:
+    text = str(text)
+    return text if len(text) <= n else text[: n - 1].rsplit(" ", 1)[0] + " ..."
+
+
+# --------------------------------------------------------------------------- the ledger
+
+def paper_rows(claims: pd.DataFrame) -> pd.DataFrame:
+    """The rows the headline counts: scope ``paper`` (all rows of a ledger without scopes)."""
+    return claims[claims["scope"] == "paper"] if "scope" in claims.columns else claims
+
+
+def headline(claims: pd.DataFrame) -> str:
+    rows = paper_rows(claims)
+    counts = rows["verdict"].value_counts()
+    parts = [f"{int(n)} {v}" for v, n in counts.items()]
+    what = "claims about the paper's printed results (scope `paper`)" if "scope" in claims.columns \
+        else "ledger rows (the ledger has no scope column yet, so every row is counted)"
+    return f"{len(rows)} {what}: " + ", ".join(parts) + "."
+
+
+def ledger_table(rows: pd.DataFrame) -> pd.DataFrame:
+    """Verdict beside the paper's sentence, then how it was read, checked and what was measured."""
+    cols = {"id": "id", "verdict": "verdict", "claim": "the paper's sentence", "reading": "reading",
+            "implied_by_paper": "reading implied by the paper", "design": "design", "check": "check",
+            "measured": "measured", "section": "section"}
+    present = [c for c in cols if c in rows.columns]
+    out = rows[present].copy()
+    if "claim" in out:
+        out["claim"] = out["claim"].map(lambda s: f"\u201c{s}\u201d")
+    return out.rename(columns=cols)
+
+
+def ledger_section(claims: pd.DataFrame) -> list[str]:
+    lines = ["## Ledger", "",
+             "Every checkable sentence of Sections 3 and 4, one row per claim, reading and design "
+             "(`claims.csv`). The reading is stated before measuring and applied to every design alike.", ""]
+    if "scope" not in claims.columns:
+        return lines + [headline(claims), "", md_table(ledger_table(claims)), ""]
+    for scope, title in SCOPES:
+        rows = claims[claims["scope"] == scope]
+        if rows.empty:
+            continue
+        counts = ", ".join(f"{int(n)} {v}" for v, n in rows["verdict"].value_counts().items())
+        lines += [f"### {title} (scope `{scope}`)", "", f"{len(rows)} rows: {counts}.", "",
+                  md_table(ledger_table(rows.drop(columns="scope"))), ""]
+    other = claims[~claims["scope"].isin([s for s, _ in SCOPES])]
+    if not other.empty:
+        lines += ["### Other rows", "", md_table(ledger_table(other)), ""]
+    return lines
+
+
+def claims_in(claims: pd.DataFrame, section: str) -> str:
+    """One line naming the ledger rows about ``section`` with their verdicts (ids link in the HTML)."""
+    rows = claims[claims["section"].map(lambda s: section in _sections_of(s))]
+    if rows.empty:
+        return ""
+    parts = []
+    for cid, g in rows.groupby("id", sort=False):
+        verdicts = list(dict.fromkeys(g["verdict"]))
+        parts.append(f"{cid} ({', '.join(verdicts)})")
+    return "Ledger rows about this section: " + "; ".join(parts) + "."
+
+
+# --------------------------------------------------------------------------- summaries of tables
 
 def _gains_side_by_side(gains: pd.DataFrame) -> pd.DataFrame:
     k = gains[gains["matrix"] == "K"]
-    wide = k.pivot_table(index=["area", "col"], columns="design", values="value").reset_index()
-    wide = wide.rename(columns={"col": "entry"})
-    wide.insert(1, "state", wide["entry"].map({1: "df", 2: "dPm", 3: "dPv", 4: "dPtie", 5: "intACE"}))
-    return wide.drop(columns="entry")
+    wide = k.pivot_table(index=["area", "col"], columns="design", values="value", sort=False).reset_index()
+    wide.insert(1, "state", wide["col"].map(STATE_NAMES))
+    return wide.drop(columns="col")
 
 
 def _gain_norms(gains: pd.DataFrame) -> pd.DataFrame:
-    """||K_i||_2 and ||L_i||_2 per design and area (Frobenius of the 1x5 / 5x3 blocks)."""
-    g = gains[gains["matrix"].isin(["K", "L"])]
+    """||K_i|| and ||L_i1|| (Frobenius) per design and area, and their ratio to the printed gains'."""
+    g = gains[gains["matrix"].isin(["K", "L1"] if "L1" in set(gains["matrix"]) else ["K", "L"])]
     n = g.groupby(["design", "area", "matrix"], sort=False)["value"].apply(lambda v: float(np.sqrt((v ** 2).sum())))
-    return n.unstack("matrix").reset_index().rename(columns={"K": "||K_i||", "L": "||L_i||"})
+    wide = n.unstack("matrix").reset_index()
+    wide.columns = [f"||{c}_i||" if c in ("K", "L", "L1") else c for c in wide.columns]
+    kcol = "||K_i||"
+    if "published" in set(wide["design"]) and kcol in wide:
+        pub = wide[wide["design"] == "published"].set_index("area")[kcol]
+        wide["||K_i|| / printed"] = wide[kcol] / wide["area"].map(pub)
+    return wide
 
 
 def _eig_summary(eig: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for (d, scope, system), g in eig.groupby(["design", "scope", "system"], sort=False):
         inside = g["inside"].astype(str)
+        cons = g["mode"].astype(str) == "conserved_tie_sum"
+        free = g[~cons]
+        n_in = int((inside[~cons] == "True").sum())
         rows.append({"design": d, "scope": scope, "system": system,
-                     "rightmost Re": g.loc[g["mode"].astype(str) != "conserved_tie_sum", "real"].max(),
-                     "leftmost Re": g["real"].min(), "max |Im|": g["imag"].abs().max(),
-                     "inside strip": "" if (inside == "").all() or (inside == "nan").all()
-                     else f"{int((inside == 'True').sum())}/{len(g)}",
-                     "conserved mode": int((g["mode"].astype(str) == "conserved_tie_sum").sum())})
+                     "rightmost Re (1/s, conserved mode excluded)": free["real"].max(),
+                     "leftmost Re (1/s)": g["real"].min(), "max |Im| (rad/s)": g["imag"].abs().max(),
+                     "inside strip": "" if inside.isin(["", "nan"]).all() else f"{n_in}/{len(free)}",
+                     "conserved mode": int(cons.sum())})
     return pd.DataFrame(rows)
 
 
-def _metrics_summary(m: pd.DataFrame) -> pd.DataFrame:
-    s = m[m["signal"] == "df"]
-    return s[["design", "area", "step", "step_time", "peak", "t_peak", "settling_time", "zero_crossings", "itae"]]
-
-
 def _against_published(m: pd.DataFrame) -> pd.DataFrame:
-    """Each design's df metrics over the published gains' response, per area and step."""
+    """Each design's df metrics over the printed gains' response, per area and step."""
     s = m[m["signal"] == "df"].set_index(["area", "step"])
     pub = s[s["design"] == "published"]
     rows = []
@@ -84,91 +213,395 @@ def _against_published(m: pd.DataFrame) -> pd.DataFrame:
         st = (o["settling_time"] / pub["settling_time"]).dropna()
         rows.append({"design": d, "peak |df| ratio, median": pk.median(), "min": pk.min(), "max": pk.max(),
                      "settling ratio, median": st.median() if len(st) else np.nan,
-                     "settled (design / published)": f"{int(o['settled'].sum())}/{int(pub['settled'].sum())} "
-                                                     f"of {len(o)}"})
+                     "settled (design / printed)": f"{int(o['settled'].sum())}/{int(pub['settled'].sum())} "
+                                                   f"of {len(o)}"})
     return pd.DataFrame(rows)
 
 
-def _status_lines(claims: pd.DataFrame, cases: list[str]) -> list[str]:
-    v = dict(zip(claims["id"], claims["verdict"]))
+def _effort(m: pd.DataFrame) -> pd.DataFrame | None:
+    """Effort columns of metrics.csv, if the metrics stage writes them, summed/maxed over areas and steps."""
+    cols = [c for c in ("peak_u", "peak_du", "int_u2") if c in m.columns]
+    if not cols:
+        u = m[m["signal"] == "u"] if "signal" in m else m.iloc[0:0]
+        if u.empty:
+            return None
+        return u.groupby("design", sort=False).agg(**{"max |u| (pu)": ("peak", "max"),
+                                                      "ITAE of u": ("itae", "sum")}).reset_index()
+    agg = {c: (c, "max") for c in cols if c != "int_u2"}
+    if "int_u2" in cols:
+        agg["int_u2"] = ("int_u2", "sum")
+    return m.drop_duplicates(["design", "area", "step"]).groupby("design", sort=False).agg(**agg).reset_index()
 
-    def tag(*ids):
-        vs = [v[i] for i in ids if i in v]
-        if not vs or all(x == NOT_CHECKABLE for x in vs):
-            return "[not checkable]"
-        checked = [x for x in vs if x != NOT_CHECKABLE]
-        if all(x == REPRODUCED for x in checked):
-            return "[Re]"
-        return "[partly Re]" if any(x == REPRODUCED for x in checked) else "[not Re]"
 
+def _generic(df: pd.DataFrame, max_rows: int = 40) -> pd.DataFrame:
+    """A tidy table as is; a long one summarised by its text columns (median, min, max of each number)."""
+    if len(df) <= max_rows:
+        return df
+    keys = [c for c in df.columns if (pd.api.types.is_string_dtype(df[c]) or pd.api.types.is_bool_dtype(df[c]))
+            and df[c].nunique() <= 20][:3]
+    nums = [c for c in df.select_dtypes("number").columns if c not in keys and c != "draw"]
+    if not keys or not nums:
+        return df.head(max_rows).assign(**{"(first rows)": f"{max_rows} of {len(df)}"})
+    g = df.groupby(keys, sort=False)[nums]
+    out = g.median().add_suffix(" median").join(g.min().add_suffix(" min")).join(g.max().add_suffix(" max"))
+    out.insert(0, "rows", g.size())
+    return out.reset_index()
+
+
+def _verification(v: pd.DataFrame | None, checks: list[str]) -> pd.DataFrame | None:
+    if v is None:
+        return None
+    rows = v[v["check"].isin(checks)]
+    cols = [c for c in ("design", "check", "value", "comparison", "limit", "passed") if c in rows.columns]
+    return rows[cols]
+
+
+# --------------------------------------------------------------------------- figures
+
+def _fig_numbers(case: str) -> dict[str, int | None]:
+    return {k: paper.fig_number(case, k) for k in ("eig", "df", "dPtie")}
+
+
+def _ver_value(v: pd.DataFrame | None, design: str, check: str) -> float | None:
+    if v is None:
+        return None
+    r = v[(v["design"] == design) & (v["check"] == check)]
+    return float(r["value"].iloc[0]) if len(r) else None
+
+
+def _legend_name(design: str) -> str:
+    from .figures import LEGEND   # the legend text, so the caption names the curve as drawn
+    return LEGEND.get(design, design.replace("_", " "))
+
+
+def caption(case: Case, kind: str, t: dict) -> str:
+    """One sentence saying what to look at, with the numbers read from the tables."""
+    v, m = t.get("verification"), t.get("metrics")
+    if kind == "eigenvalues":
+        parts = []
+        for d in (list(dict.fromkeys(t["gains"]["design"])) if t.get("gains") is not None else []):
+            x = _ver_value(v, d, "global_controller_without_conserved_mode_max_re")
+            if x is not None:
+                parts.append(f"{_legend_name(d)} {x:.3g}")
+        strip = (f" against the control strip b = {case.control_strip.b:g}" if case.control_strip else "")
+        return ("Compare the left column (each area alone, as the paper draws it) with the right (the interconnected "
+                "loop): the rightmost global control eigenvalue, conserved mode excluded, is "
+                + ("; ".join(parts) if parts else "in eigenvalues.csv") + f" 1/s{strip}; the circled eigenvalue "
+                "at 0 is the conserved tie-line sum, fixed for every gain.")
+    if kind in ("frequency_deviation", "tie_line_deviation"):
+        sig = "df" if kind == "frequency_deviation" else "dPtie"
+        unit = "Hz" if sig == "df" else "pu"
+        if m is not None and "signal" in m:
+            pk = m[m["signal"] == sig].groupby("design", sort=False)["peak"].max()
+            nums = "; ".join(f"{_legend_name(d)} {x:.3g} {unit}" for d, x in pk.items())
+            return (f"Look at the peak after each load step and how fast it dies out: largest peak per design "
+                    f"{nums}; the printed gains are simulated here, the paper's own image is not in its source.")
+        return "Look at the peak after each load step and how fast it dies out."
+    if kind == "control_effort":
+        return ("Look at the first seconds after each step, where the designs' effort differs most (the paper "
+                "does not draw u_i); every u_i settles at its area's load, as integral action requires.")
+    if kind == "estimation_error":
+        return ("Look at the scale of each design's error: the load steps are decoupled from e (cond4, Eq. (9)), "
+                "so what remains is driven by the area interactions through the error dynamics, Eq. (10).")
+    return f"Figure `{kind}` written by a study stage; its data are in the case's tables."
+
+
+def figure_block(case: Case, out: Path, t: dict) -> list[str]:
+    """Every PNG of the case, the paper's result figures first, each with a caption."""
+    d = out / case.name / "figures"
+    pngs = sorted(d.glob("*.png")) if d.exists() else []
+    nums = _fig_numbers(case.name)
+    order = {f"fig{nums['eig']}_eigenvalues": 0, f"fig{nums['df']}_frequency_deviation": 1,
+             f"fig{nums['dPtie']}_tie_line_deviation": 2, f"{case.name}_control_effort": 3,
+             f"{case.name}_estimation_error": 4}
+    pngs.sort(key=lambda p: (order.get(p.stem, 9), p.stem))
+    lines = []
+    for p in pngs:
+        m = re.match(r"fig(\d+)_(.+)", p.stem)
+        kind = m.group(2) if m else p.stem.removeprefix(f"{case.name}_")
+        if m:
+            title = f"Fig. {m.group(1)} (redrawn here): {kind.replace('_', ' ')}, {_case_title(case.name)}"
+        elif p.stem in order:
+            title = f"Not in the paper: {kind.replace('_', ' ')}, {_case_title(case.name)}"
+        else:
+            title = f"{kind.replace('_', ' ')}, {_case_title(case.name)}"
+        lines += [f"![{title}]({case.name}/figures/{p.name})", "", f"*{title}.* {caption(case, kind, t)}", ""]
+    return lines
+
+
+# --------------------------------------------------------------------------- sections
+
+def summary(claims: pd.DataFrame, tables: dict, cases: list[Case]) -> list[str]:
+    resid = []
+    for c in cases:
+        v = tables[c.name].get("verification")
+        x = _ver_value(v, "lmi_as_printed", "max_rel_wT_Omega11_w")
+        if x is not None:
+            resid.append(f"{_case_title(c.name)} {x:.1e}")
+    rows = paper_rows(claims)
+    ok = rows[rows["verdict"] == REPRODUCED]
+    bad = rows[~rows["verdict"].isin([REPRODUCED, NOT_CHECKABLE])]
+    def listing(r: pd.DataFrame) -> str:
+        """One entry per quoted sentence, with the ids that judge it."""
+        groups = r.groupby("claim", sort=False)["id"].agg(lambda s: ", ".join(dict.fromkeys(s)))
+        return "; ".join(f"\u201c{_short(c, 60)}\u201d ({ids})" for c, ids in groups.items()) or "none"
+    e14, e22 = paper.eq("closed-sys2"), paper.eq("theorem2 eq1")
+    t3 = f"Eqs. ({paper.number('theorem3 eq1')})-({paper.number('theorem3 eq3')})"
     return [
-        "- Table 1 (system parameters): input data, used as printed; transcription tested. [Re] (input)",
-        f"- Case 1 gain list (Section 4.1): {tag('C03', 'C13')} (Theorem 2 as printed: C03; our gains vs printed: C13)",
-        f"- Case 2 gain list (Section 4.2): {tag('C04', 'C14')} (C04, C14)",
-        f"- Fig. 2 / Fig. 3 (Case 1 frequency / tie-line deviations): {tag('C10a', 'C10b')} on the text's claim (C10a, C10b); "
-        "the published images are absent from the source",
-        f"- Fig. 4 (Case 1 eigenvalues): {tag('C07a', 'C07b')} (C07a, C07b)",
-        f"- Fig. 5 / Fig. 6 (Case 2 deviations): {tag('C11a', 'C11b', 'C12')} (C11a, C11b, C12)",
-        f"- Fig. 7 (Case 2 eigenvalues in strips): {tag('C08', 'C09')} per area (C08, C09); globally impossible",
-    ]
+        "## Summary", "",
+        "**What the paper claims.** Each area of a three-area power system gets a decentralized unknown-input "
+        "observer and a state-feedback controller. Their gains come from one LMI (Theorem 2, "
+        f"{e22}) that certifies the composite closed loop ({e14}) robustly stable with H-infinity performance "
+        f"gamma; Theorem 3 ({t3}) adds vertical strips for the eigenvalues. The paper says this integrated "
+        "design beats designing observers and controllers separately (Section 4).", "",
+        "**The obstruction, first.** The sum of the tie-line deviations, w = sum_i dPtie_i, is conserved: "
+        "w^T (A + Delta A) = 0 and w^T B = 0 (Eq. (1)). Hence w^T Omega_11 w = 0 for every Z and M_1, and the "
+        f"strict inequality Omega < 0 of {e22} (and of {t3}) cannot hold as printed: Theorems 2 and 3 are "
+        "infeasible for this plant. Measured |w^T Omega_11 w| / (||Omega_11|| ||w||^2) at random Z, M_1: "
+        + (", ".join(resid) if resid else "see verification.csv") + ". So the printed gains cannot come from the "
+        "printed LMIs; every design here comes from a stated modification (Appendix B), and each is checked "
+        f"directly on {e14} with the one forced mode removed.", "",
+        f"**What holds.** {listing(ok)}.", "",
+        f"**What does not.** {listing(bad)}.", "",
+        "**Why.** Beyond the obstruction, an LMI certifies a large set of gains, so the printed gains are one "
+        "point of it and cannot be recovered entry by entry; comparisons of designs then depend on the design "
+        "rule and on the control effort each design spends, which the ledger reports beside every verdict.", "",
+        f"**Headline.** {headline(claims)}", ""]
 
+
+def section_3_1(claims, tables, cases) -> list[str]:
+    lines = [claims_in(claims, "3.1"), "",
+             f"cond1-cond4 (Eqs. ({paper.number('cond1')})-({paper.number('cond4')})) for the printed gains, "
+             "entrywise within the rounding of the printed digits:", ""]
+    frames = [tables[c.name]["consistency"].assign(case=c.name) for c in cases
+              if tables[c.name].get("consistency") is not None]
+    if frames:
+        df = pd.concat(frames, ignore_index=True)
+        lines += [md_table(df[["case", *[c for c in df.columns if c != "case"]]]), ""]
+    return lines
+
+
+def section_3_2(claims, tables, cases) -> list[str]:
+    lines = [claims_in(claims, "3.2"), "",
+             f"H-infinity norm of {paper.eq('closed-sys2')} per design (conserved mode removed exactly; it is "
+             "uncontrollable from d), against the case's gamma (`verification.csv`):", ""]
+    frames = []
+    for c in cases:
+        v = _verification(tables[c.name].get("verification"), ["hinf_identity", "hinf_frequency_frequency",
+                                                                "gamma_sep", "gamma_used"])
+        if v is not None:
+            frames.append(v.assign(case=c.name))
+    if frames:
+        df = pd.concat(frames, ignore_index=True)
+        lines += [md_table(df[["case", *[x for x in df.columns if x != "case"]]]), ""]
+    lines += ["Which formulations are certified (the full sweep is in Appendix C; variants in Appendix B):", ""]
+    for c in cases:
+        f = tables[c.name].get("formulations")
+        if f is None:
+            continue
+        cols = [x for x in ("variant", "Cx", "Ce", "objective", "certified", "t_star", "in_case_file",
+                            "published_certified", "published_t_star") if x in f.columns]
+        if {"metric", "value"} <= set(f.columns):   # long layout: show the t* rows
+            sub = f[f["metric"].astype(str).str.contains("t_star|certified")]
+            lines += [f"{_case_title(c.name)}:", "", md_table(_generic(sub)), ""]
+        elif cols:
+            lines += [f"{_case_title(c.name)}:", "", md_table(f[cols]), ""]
+    return lines
+
+
+def section_3_3(claims, tables, cases) -> list[str]:
+    lines = [claims_in(claims, "3.3"), "",
+             "Eigenvalues per design against the strips (Case 2) or stability (Case 1): per area, as the paper "
+             f"draws them, and globally, on the interconnected loop of {paper.eq('closed-sys2')}:", ""]
+    for c in cases:
+        e = tables[c.name].get("eigenvalues")
+        if e is not None:
+            strips = (f" Control strip {c.control_strip.a:g} < Re < {c.control_strip.b:g}, observer strip "
+                      f"{c.observer_strip.a:g} < Re < {c.observer_strip.b:g}." if c.control_strip else
+                      " No strip.")
+            lines += [f"{_case_title(c.name)}.{strips}", "", md_table(_eig_summary(e)), ""]
+    return lines
+
+
+def case_section(case: Case, claims: pd.DataFrame, t: dict, out: Path, section: str | None) -> list[str]:
+    d = out / case.name
+    lines = [f"Theorem {case.theorem}, gamma = {case.gamma:g}, eps1 = {case.eps1:g}, eps2 = {case.eps2:g}"
+             + (f", control strip ({case.control_strip.a:g}, {case.control_strip.b:g}), observer strip "
+                f"({case.observer_strip.a:g}, {case.observer_strip.b:g})" if case.control_strip else "") + ".", ""]
+    if section:
+        lines += [claims_in(claims, section), ""]
+    lines += figure_block(case, out, t)
+    if t.get("gains") is not None:
+        lines += ["### Gains", "", "Controller gains K_i, printed and ours (`gains.csv`):", "",
+                  md_table(_gains_side_by_side(t["gains"])), "",
+                  "Size of the gains, norm-wise (a large K buys speed with control effort):", "",
+                  md_table(_gain_norms(t["gains"]), "{:.4g}"), ""]
+    g = t.get("gain_comparison")
+    if g is not None:
+        summ = g.groupby([c for c in ("design", "matrix") if c in g.columns])["rel_diff"].agg(
+            lambda s: s.abs().max()).reset_index().rename(columns={"rel_diff": "max |rel diff|"})
+        lines += ["Largest entrywise relative difference from the printed gains (`gain_comparison.csv`; an "
+                  "entrywise percentage on a tiny printed entry says little, see the norms above):", "",
+                  md_table(summ, "{:.1%}"), ""]
+    m = t.get("metrics")
+    if m is not None and "signal" in m:
+        lines += ["### Responses", "", "Ratios of df metrics (design / printed gains), over areas and load steps; "
+                  "1 means the same response (every step in Appendix D):", "",
+                  md_table(_against_published(m), "{:.3g}"), ""]
+        eff = _effort(m)
+        if eff is not None:
+            lines += ["Control effort per design (`metrics.csv`):", "", md_table(eff, "{:.3g}"), ""]
+    for name in STUDY_TABLES:
+        df = _csv(d / name)
+        if df is not None:
+            lines += [f"### `{name}`", "", md_table(_generic(df)), ""]
+    for p in sorted(d.glob("*.csv")):
+        if p.name not in KNOWN_TABLES and p.name not in STUDY_TABLES:
+            df = _csv(p)
+            if df is not None:
+                lines += [f"### `{p.name}`", "", md_table(_generic(df)), ""]
+    frag = []
+    for name in ("findings.md", "synthesis_findings.md"):
+        frag += _read_fragment(d / name, demote=2) + [""]
+    lines += frag
+    return lines
+
+
+GLOSSARY = [
+    ("printed gains (simulated here)", "the K_i, L_i, Phi_i, G_i, H_i printed in Section 4, simulated by this "
+     "pipeline (design name `published`); the paper's figure images are not in its source."),
+    ("our integrated design", "gains from the case file's LMI formulation (Appendix B), design name "
+     "`integrated`; `integrated_coupled` keeps the area interactions where a variant allows it."),
+    ("separated baseline", "Section 4's comparison: per area, an H-infinity controller and, separately, an "
+     "observer, the interactions treated as disturbances (design name `separated`; `separated_matched` is the "
+     "same re-designed at the integrated design's control effort)."),
+    ("feasp-like t*", "the optimum of MATLAB feasp's auxiliary problem: minimise t subject to every LMI "
+     "matrix <= t I. The LMIs are feasible iff t* < 0. feasp stops at the first t < 0; we solve to the "
+     "optimum, so t* also measures how infeasible a formulation is."),
+    ("certified", "the solver returned `optimal` and every LMI, recomputed with numpy at the solution, is "
+     "negative definite; nothing else counts as a certificate."),
+    ("scaled coordinates", "the decision variables are substituted Z = s_z Zh, Q = s_q Qh and every LMI L is "
+     "imposed as S L S < 0 with a fixed diagonal S that makes it O(1); congruence keeps the sign, so "
+     "only the size of a margin such as t* depends on the scaling (both are recorded)."),
+    ("pilot", "a first feasibility solve (for example of the `decoupled` variant) whose solution sets the "
+     "scaling S of the harder solve that follows; the pilot hint is the variant it came from."),
+    ("conserved mode", "the eigenvalue 0 of A - BK + Delta A that belongs to w = sum_i dPtie_i for every "
+     "gain; it is never excited from zero initial state and is excluded, exactly, from every global check."),
+    ("per-area / global reading", "eigenvalues of each area alone (A_i - B_i K_i, Phi_i) or of the "
+     f"interconnected loop (A - BK + Delta A, {paper.eq('closed-sys2')}); the paper draws the first, its "
+     "theorems speak of the second."),
+    ("C_x, C_e", "the performance output z_c = C_x x + C_e e of the H-infinity bound: `identity` (the whole "
+     "state and error), `frequency` (Delta f_i only) or `zero`."),
+    ("scope", "`paper`: a claim about the paper's printed results (the headline counts only these); `ours`: "
+     "a check of our designs against the paper's method; `beyond`: a study the paper does not make."),
+    ("ITAE, settling time", "int (t - t_step) |y| dt over a step's window; 2 % settling time after the step "
+     "(units in DATA.md)."),
+    ("index base", "every index (area, state, row, column, step) is 1-based, as in the paper; state order per "
+     "area: df, dPm, dPv, dPtie, intACE."),
+]
+
+VARIANT_TEXT = {
+    "as_printed": f"Theorems 2 and 3 exactly as printed (Theorem 2: {paper.eq('theorem2 eq1')}; Theorem 3: "
+                  f"Eqs. ({paper.number('theorem3 eq1')})-({paper.number('theorem3 eq3')})). Structurally "
+                  "infeasible (the obstruction in the Summary).",
+    "interactions_as_uncertainty": "Omega_11 without Delta A Z; the interactions enter only through the eps1 "
+                                   "bound (Omega_15), the paper's 'area-interactions treated as system "
+                                   "uncertainty' taken at its word. Certifies the loop without Delta A x in the "
+                                   "x-equation; the true loop is checked afterwards.",
+    "decoupled": "Delta A left out of the LMI entirely: N independent per-area integrated designs.",
+}
+
+
+def appendix(cases: list[Case], tables: dict, out: Path) -> list[str]:
+    lines = ["## Appendix", "", "### A. Glossary", ""]
+    lines += [f"- **{k}**: {v}" for k, v in GLOSSARY] + [""]
+    lines += ["### B. Formulation variants", "",
+              "The LMI variants of `pipeline/lmi.py`; the case file picks one, the sweep tries them all:", ""]
+    seen = dict(VARIANT_TEXT)
+    for c in cases:
+        f = tables[c.name].get("formulations")
+        if f is not None and "variant" in f:
+            for v in dict.fromkeys(f["variant"].astype(str)):
+                seen.setdefault(v, "see `pipeline/lmi.py`.")
+    lines += [f"- `{k}`: {v}" for k, v in seen.items()] + [""]
+    lines += ["### C. Formulation sweep (full)", "",
+              "Every variant x (C_x, C_e), once (`formulations.csv`; run times are in Appendix E):", ""]
+    for c in cases:
+        f = tables[c.name].get("formulations")
+        if f is not None:
+            f = f[[x for x in f.columns if not TIME_COLUMNS.search(str(x))]]
+            lines += [f"#### {_case_title(c.name)}", "", md_table(f), ""]
+            lines += _read_fragment(out / c.name / "formulations_findings.md", demote=3) + [""]
+    lines += ["### D. Frequency-deviation metrics per load step", ""]
+    for c in cases:
+        m = tables[c.name].get("metrics")
+        if m is not None and "signal" in m:
+            cols = [x for x in ("design", "area", "step", "step_time", "peak", "t_peak", "settling_time",
+                                "zero_crossings", "itae", "peak_u", "int_u2") if x in m.columns]
+            lines += [f"#### {_case_title(c.name)}", "", md_table(m[m["signal"] == "df"][cols]), ""]
+    lines += ["### E. Provenance and run times", ""]
+    lines += volatile(_provenance_lines(cases, out))
+    return lines
+
+
+def _provenance_lines(cases: list[Case], out: Path) -> list[str]:
+    prov = provenance()
+    lines = [f"Python {prov['python']}; " + ", ".join(f"{k} {v}" for k, v in prov["packages"].items())
+             + f"; git commit {prov['git_commit']} (dirty: {prov['git_dirty']}); {prov['os']}.", ""]
+    try:
+        stages = json.loads((out / "manifest.json").read_text()).get("stages", {})
+    except (OSError, ValueError, AttributeError):
+        stages = {}
+    if isinstance(stages, dict) and stages:
+        rows = [{"stage": k, "seconds (last run that wrote it)": v.get("seconds")} for k, v in stages.items()
+                if isinstance(v, dict)]
+        total = sum(float(r["seconds (last run that wrote it)"] or 0) for r in rows)
+        lines += ["Stage run times (`manifest.json`):", "", md_table(pd.DataFrame(rows), "{:.2f}"),
+                  "", f"Total: {total:.1f} s.", ""]
+    lines += ["Case files: " + ", ".join(f"`{c.path.name}`" for c in cases) + "."]
+    return lines
+
+
+# --------------------------------------------------------------------------- the report
 
 def build_report(cases: list[Case], out: Path, claims: pd.DataFrame) -> str:
+    out = Path(out)
     names = [c.name for c in cases]
     tables = load_tables(out, names)
-    prov = provenance()
-    counts = claims["verdict"].value_counts().to_dict()
     lines = ["# Replication report: Zhao & Lan, integrated decentralized observer and controller for LFC", "",
-             "Generated by `make reproduce`; every number below is read from the artifact tables beside this "
-             "file and was computed by this pipeline. Published numbers appear only as the reference they are "
-             "compared with.", "",
-             "## Status", "", *_status_lines(claims, names), "",
-             f"Claims ledger: {counts.get(REPRODUCED, 0)} reproduced, {counts.get('not reproduced', 0)} not "
-             f"reproduced, {counts.get(NOT_CHECKABLE, 0)} not checkable (`claims.csv`).", "",
-             "## What was run", "",
-             f"Python {prov['python']}; " + ", ".join(f"{k} {v}" for k, v in prov["packages"].items()) +
-             f"; git commit {prov['git_commit']} (dirty: {prov['git_dirty']}); {prov['os']}.", "",
-             "Case files: " + ", ".join(f"`{c.path.name}`" for c in cases) + ". Stages, their inputs' hashes and "
-             "timings: `manifest.json`.", "",
-             "## Claims ledger", "", _md_table(claims[["id", "section", "claim", "measured", "verdict"]]), ""]
+             "Generated by `make reproduce` from the artifact tables beside this file; every number was computed "
+             "by this pipeline, and the paper's printed numbers appear only as the reference they are compared "
+             "with. Equation and figure numbers are those of the compiled paper. Also: `report.html` (the same "
+             "text, self-contained), `claims.csv` (the ledger), `DATA.md` (every CSV column).", ""]
+    lines += summary(claims, tables, cases)
+    lines += ledger_section(claims)
+    body = {"3.1": section_3_1, "3.2": section_3_2, "3.3": section_3_3}
+    by_section = {CASE_SECTION[c.name]: c for c in cases if c.name in CASE_SECTION}
+    for num, title in SECTIONS:
+        lines += [f"## {num} {title}", ""]
+        if num in body:
+            lines += body[num](claims, tables, cases)
+        elif num in by_section:
+            c = by_section[num]
+            lines += case_section(c, claims, tables[c.name], out, num)
+        else:
+            lines += ["_(no case file for this section)_", ""]
     for c in cases:
-        t = tables[c.name]
-        d = out / c.name
-        lines += [f"## {c.name}", "", f"Theorem {c.theorem}, gamma = {c.gamma:g}, eps1 = {c.eps1:g}, "
-                  f"eps2 = {c.eps2:g}" + (f", control strip ({c.control_strip.a:g}, {c.control_strip.b:g}), "
-                                          f"observer strip ({c.observer_strip.a:g}, {c.observer_strip.b:g})"
-                                          if c.control_strip else "") + ".", ""]
-        lines += ["### Findings", "", _read(d / "findings.md"), "", _read(d / "synthesis_findings.md"), "",
-                  _read(d / "formulations_findings.md"), ""]
-        lines += ["### Controller gains K_i, published vs reproduced", "", _md_table(_gains_side_by_side(t["gains"])),
-                  "", "Size of the gains (a large K buys speed with control effort; the metrics below do not "
-                  "charge for it):", "", _md_table(_gain_norms(t["gains"]), "{:.4g}"), ""]
-        if t["gain_comparison"] is not None:
-            g = t["gain_comparison"]
-            summ = g.groupby([col for col in ("design", "matrix") if col in g.columns])["rel_diff"].agg(
-                lambda s: s.abs().max()).reset_index().rename(columns={"rel_diff": "max |rel diff|"})
-            lines += ["Largest relative difference from the published gains (`gain_comparison.csv`):", "",
-                      _md_table(summ, "{:.1%}"), ""]
-        lines += ["### cond1-cond4 for the printed gains", "", _md_table(t["consistency"]), "",
-                  "### Eigenvalues against the strips", "", _md_table(_eig_summary(t["eigenvalues"])), ""]
-        if t["verification"] is not None:
-            lines += ["### Verification (independent of the LMIs)", "", _md_table(t["verification"]), ""]
-        if t["formulations"] is not None:
-            lines += ["### Formulation sweep", "", _md_table(t["formulations"]), ""]
-        if t["metrics"] is not None:
-            lines += ["### Our designs' responses against the published gains' response", "",
-                      "Ratios of df metrics (our design / published gains), over areas and load steps; "
-                      "1 means the same response.", "", _md_table(_against_published(t["metrics"]), "{:.3g}"), "",
-                      "### Frequency-deviation metrics per load step", "", _md_table(_metrics_summary(t["metrics"])),
-                      ""]
-        figs = sorted((d / "figures").glob("*.png"))
-        if figs:
-            lines += ["### Figures", ""] + [f"![{p.stem}]({c.name}/figures/{p.name})" for p in figs] + [""]
-    return "\n".join(lines) + "\n"
+        if c.name not in CASE_SECTION:
+            lines += [f"## {c.name} (not a case of the paper)", ""]
+            lines += case_section(c, claims, tables[c.name], out, None)
+    lines += appendix(cases, tables, out)
+    text = "\n".join(lines)
+    return re.sub(r"\n{3,}", "\n\n", text).strip() + "\n"
 
 
 def run(cases: list[Case], out: Path) -> list[Path]:
-    """Stage: claims.csv and report.md from every case's artifacts."""
+    """Stage: claims.csv, report.md, report.html and DATA.md from every case's artifacts."""
+    from . import report_html
+
     out = Path(out)
     claims = ledger(load_tables(out, [c.name for c in cases]))
-    return [write_csv(out / "claims.csv", claims), write_text(out / "report.md", build_report(cases, out, claims))]
+    text = build_report(cases, out, claims)
+    return [write_csv(out / "claims.csv", claims), write_text(out / "report.md", text),
+            write_text(out / "report.html", report_html.render(text, out, claim_ids=list(claims["id"]))),
+            write_text(out / "DATA.md", schema.data_dictionary())]

@@ -34,7 +34,7 @@ def test_every_artifact_is_written(run):
         names = {p.name for p in (out / case).iterdir() if p.is_file()}
         assert CASE_ARTIFACTS <= names, CASE_ARTIFACTS - names
         figs = {p.name for p in (out / case / "figures").iterdir()}
-        assert len(figs) == 6
+        assert len(figs) == 10   # Figs. 3-5 or 6-8, control effort, estimation error; PNG + SVG
     assert (out / "report.md").exists() and (out / "claims.csv").exists()
     stage_lines = [line for line in log[:-1] if "running" not in line]      # heartbeats of long stages
     assert len(stage_lines) == 2 * 6 + 1 and all(" ran " in line for line in stage_lines)
@@ -57,7 +57,7 @@ def test_claims_ledger_covers_every_claim(run):
     assert list(c["id"]) == [x.id for x in CLAIMS]
     assert set(c["verdict"]) <= {"reproduced", "not reproduced", "not checkable"}
     report = (out / "report.md").read_text()
-    assert "## Status" in report and "Fig. 7" in report and "C03" in report
+    assert "## Summary" in report and "Fig. 6" in report and "C03" in report
 
 
 def test_rerun_skips_and_an_edit_reruns_only_its_dependents(run):

@@ -1,0 +1,193 @@
+"""``artifacts/report.html``: the same Markdown as ``report.md``, rendered by markdown-it-py.
+
+Self-contained: every figure is inlined as its SVG (a ``data:image/svg+xml``
+URI, so matplotlib's ids cannot collide between figures; the PNG when no SVG
+exists), the style sheet and the small sorting script are inline, and
+nothing is fetched from the network. Added to the plain rendering: a table of
+contents, an anchor on every ledger row (``#claim-C05a``) with every mention
+of a claim id linked to it, sortable tables (click a header), verdict cells
+coloured and carrying the paper's sentence as their tooltip. The
+``<!-- volatile -->`` markers of the Markdown survive as HTML comments.
+
+All escaping is markdown-it's; this module builds tokens, never HTML strings
+from data, except the fixed page skeleton.
+"""
+from __future__ import annotations
+
+import base64
+import re
+from pathlib import Path
+
+from markdown_it import MarkdownIt
+from markdown_it.token import Token
+
+CSS = """
+body{font-family:system-ui,-apple-system,"Segoe UI",sans-serif;max-width:74rem;margin:0 auto;padding:1rem 2rem;
+line-height:1.45;color:#1b1b1b;background:#fff}
+h1{font-size:1.6rem}h2{border-bottom:1px solid #ccc;padding-bottom:.2rem;margin-top:2.2rem}
+table{border-collapse:collapse;margin:.6rem 0;font-size:.82rem;display:block;overflow-x:auto;max-width:100%}
+th,td{border:1px solid #ccc;padding:.2rem .45rem;vertical-align:top}th{background:#f2f2f2;cursor:pointer;
+white-space:nowrap}th.sorted-asc::after{content:" \\25B2"}th.sorted-desc::after{content:" \\25BC"}
+td.verdict-reproduced{background:#e3f4e1}td.verdict-not-reproduced{background:#fbe3e1}
+td.verdict-not-checkable{background:#eee}tr:target{outline:2px solid #d99a00}
+img{max-width:100%;height:auto;display:block;margin:.8rem auto;border:1px solid #eee}
+nav.toc{background:#fafafa;border:1px solid #ddd;padding:.4rem 1rem;font-size:.9rem}
+nav.toc ul{margin:.2rem 0;padding-left:1.2rem}code{background:#f4f4f4;padding:0 .2rem}
+"""
+
+#: Click a header to sort by that column (numbers numerically, text alphabetically); click again to reverse.
+JS = """
+document.querySelectorAll("table").forEach(function(t){
+  var head=t.querySelectorAll("thead th");
+  head.forEach(function(th,k){th.addEventListener("click",function(){
+    var body=t.tBodies[0];if(!body)return;var rows=Array.prototype.slice.call(body.rows);
+    var asc=!th.classList.contains("sorted-asc");
+    head.forEach(function(h){h.classList.remove("sorted-asc","sorted-desc")});
+    th.classList.add(asc?"sorted-asc":"sorted-desc");
+    var key=function(r){var s=(r.cells[k]?r.cells[k].textContent:"").trim();var x=parseFloat(s.replace("%",""));
+      return isNaN(x)||!/^[-+]?[0-9.]/.test(s)?[1,s.toLowerCase()]:[0,x]};
+    rows.sort(function(a,b){var x=key(a),y=key(b);var c=x[0]-y[0]||(x[1]<y[1]?-1:x[1]>y[1]?1:0);
+      return asc?c:-c});
+    rows.forEach(function(r){body.appendChild(r)});
+  })});
+});
+"""
+
+
+def _slug(text: str, used: set[str]) -> str:
+    base = re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-") or "section"
+    s, k = base, 2
+    while s in used:
+        s, k = f"{base}-{k}", k + 1
+    used.add(s)
+    return s
+
+
+def _inline_image(src: str, base: Path) -> str | None:
+    """The figure as a data URI: the SVG beside the PNG when there is one."""
+    if re.match(r"^[a-z]+:", src) or src.startswith("/") or ".." in Path(src).parts:
+        return None   # only files of the artifact folder are inlined; nothing remote, nothing outside
+    p = base / src
+    svg = p.with_suffix(".svg")
+    if svg.exists():
+        return "data:image/svg+xml;base64," + base64.b64encode(svg.read_bytes()).decode()
+    if p.exists() and p.suffix == ".png":
+        return "data:image/png;base64," + base64.b64encode(p.read_bytes()).decode()
+    return None
+
+
+def _link_ids(children: list[Token], pattern: re.Pattern | None) -> list[Token]:
+    """Text tokens split so each claim id becomes a link to its ledger row."""
+    if pattern is None:
+        return children
+    out, inside_link = [], 0
+    for tok in children:
+        if tok.type == "link_open":
+            inside_link += 1
+        elif tok.type == "link_close":
+            inside_link -= 1
+        if tok.type != "text" or inside_link or not pattern.search(tok.content):
+            out.append(tok)
+            continue
+        pos = 0
+        for m in pattern.finditer(tok.content):
+            if m.start() > pos:
+                out.append(_text(tok.content[pos:m.start()]))
+            a = Token("link_open", "a", 1)
+            a.attrSet("href", f"#claim-{m.group(0)}")
+            out += [a, _text(m.group(0)), Token("link_close", "a", -1)]
+            pos = m.end()
+        if pos < len(tok.content):
+            out.append(_text(tok.content[pos:]))
+    return out
+
+
+def _text(s: str) -> Token:
+    t = Token("text", "", 0)
+    t.content = s
+    return t
+
+
+def _cell_text(tokens: list[Token], k: int) -> str:
+    """Plain text of the inline token after tokens[k] (a th/td open)."""
+    inline = tokens[k + 1] if k + 1 < len(tokens) and tokens[k + 1].type == "inline" else None
+    return inline.content if inline else ""
+
+
+def render(markdown: str, base: Path, claim_ids: list[str] = (), title: str | None = None) -> str:
+    """The HTML page for ``markdown``; images are resolved relative to ``base`` and inlined."""
+    md = MarkdownIt("commonmark", {"html": True}).enable("table")
+    tokens = md.parse(markdown)
+    ids = sorted({str(i) for i in claim_ids if str(i).strip()}, key=len, reverse=True)
+    pattern = re.compile(r"(?<![\w-])(?:" + "|".join(map(re.escape, ids)) + r")(?![\w-])") if ids else None
+    used: set[str] = set()
+    toc: list[tuple[int, str, str]] = []
+    anchored: set[str] = set()
+    header_cols: list[str] = []
+    col = 0
+    for k, tok in enumerate(tokens):
+        if tok.type == "heading_open" and tok.tag in ("h2", "h3"):
+            text = tokens[k + 1].content
+            slug = _slug(text, used)
+            tok.attrSet("id", slug)
+            toc.append((int(tok.tag[1]), text, slug))
+        elif tok.type == "thead_open":
+            header_cols = []
+        elif tok.type == "th_open":
+            header_cols.append(_cell_text(tokens, k))
+        elif tok.type == "tr_open":
+            col = 0
+            first = tokens[k + 1] if k + 1 < len(tokens) else None
+            if first is not None and first.type == "td_open" and header_cols[:1] == ["id"]:
+                cid = _cell_text(tokens, k + 1)
+                if cid and cid not in anchored:   # first row of a claim (several readings may follow)
+                    tok.attrSet("id", f"claim-{cid}")
+                    anchored.add(cid)
+        elif tok.type == "td_open":
+            name = header_cols[col] if col < len(header_cols) else ""
+            col += 1
+            if name == "verdict":
+                v = _cell_text(tokens, k)
+                tok.attrSet("class", "verdict-" + re.sub(r"[^a-z]+", "-", v.lower()).strip("-"))
+                if "the paper's sentence" in header_cols:
+                    row_end = next(j for j in range(k, len(tokens)) if tokens[j].type == "tr_close")
+                    cells = [j for j in range(k, row_end) if tokens[j].type == "td_open"]
+                    target = header_cols.index("the paper's sentence") - (col - 1)
+                    if 0 <= target < len(cells):
+                        tok.attrSet("title", _cell_text(tokens, cells[target]))
+        if tok.type == "inline" and tok.children:
+            for child in tok.children:
+                if child.type == "image":
+                    uri = _inline_image(child.attrGet("src") or "", Path(base))
+                    if uri:
+                        child.attrSet("src", uri)
+                    else:
+                        child.attrSet("src", "")
+                        child.attrSet("data-missing", "true")
+            tok.children = _link_ids(tok.children, pattern)
+    body = md.renderer.render(tokens, md.options, {})
+    nav = md.render(_toc_markdown(toc)) if toc else ""
+    heading = title or next((t.content for k, t in enumerate(tokens[1:]) if tokens[k].tag == "h1"), "Report")
+    esc = md.renderer.rules["text"]
+    page_title = esc([_text(heading)], 0, md.options, {})
+    return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+            "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
+            f"<title>{page_title}</title>\n<style>{CSS}</style>\n</head>\n<body>\n"
+            f"{_with_toc(body, nav)}<script>{JS}</script>\n"
+            "</body>\n</html>\n")
+
+
+def _with_toc(body: str, nav: str) -> str:
+    """The table of contents right after the page's title (or first, without one)."""
+    toc = f"<nav class=\"toc\"><strong>Contents</strong>\n{nav}</nav>\n"
+    head, sep, rest = body.partition("</h1>\n")
+    return head + sep + toc + rest if sep else toc + body
+
+
+def _toc_markdown(entries: list[tuple[int, str, str]]) -> str:
+    """Nested Markdown list of links to the h2/h3 headings (rendered by the same parser)."""
+    out = []
+    for level, text, slug in entries:
+        label = re.sub(r"([\\\[\]])", r"\\\1", text)
+        out.append("  " * (level - 2) + f"- [{label}](#{slug})")
+    return "\n".join(out) + "\n"

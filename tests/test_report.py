@@ -1,0 +1,175 @@
+"""report.md: its structure, the ledger by scope, volatile markers, figures with captions, optional tables."""
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline import figures, metrics, paper, report, schema, simulate
+from pipeline.artifacts import write_csv
+from pipeline.cases import load_case
+
+from simcase import stage_inputs, write_short_case
+
+NEW_LEDGER = pd.DataFrame([
+    # id, scope, section, claim, reading, implied_by_paper, design, check, measured, verdict
+    ("C05", "paper", "3.2, 4.1", "the composite closed-loop system (14) is stable", "C_x = C_e = I", True,
+     "published", "H-inf norm", "1.99 < 7.5", "reproduced"),
+    ("C05", "paper", "3.2, 4.2", "the composite closed-loop system (14) is stable", "frequency outputs", False,
+     "published", "H-inf norm", "4.44 > 1", "not reproduced"),
+    ("C06", "ours", "3.2", "the composite closed-loop system (14) is stable", "C_x = C_e = I", True,
+     "integrated", "H-inf norm", "2.03 < 7.5", "reproduced"),
+    ("C07", "ours", "4.1", "eigenvalues almost on the real axis", "interconnected loop", True, "integrated",
+     "damping", "0.9", "reproduced"),
+    ("C20", "beyond", "4.2", "robust against Table 1 changes", "Monte Carlo +-30 %", False, "separated",
+     "fraction stable", "0.97", "reproduced"),
+], columns=["id", "scope", "section", "claim", "reading", "implied_by_paper", "design", "check", "measured",
+            "verdict"])
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    """A short case named case2 (so it maps to Section 4.2 and Figs. 6-8), simulated, tabulated and drawn."""
+    tmp = tmp_path_factory.mktemp("rep")
+    src = write_short_case(tmp / "in", "case2")
+    p = src.with_name("case2.toml")
+    p.write_text(src.read_text().replace('name = "short_case2"', 'name = "case2"'))
+    case = load_case(p)
+    out = tmp / "artifacts"
+    d = stage_inputs(out / "case2", case, extra_names=("integrated", "separated"))
+    simulate.run(case, d)
+    metrics.run(case, d)
+    figures.run(case, d)
+    figures.plt.close("all")
+    write_csv(d / "verification.csv", pd.DataFrame({
+        "design": ["lmi_as_printed", "published", "published"],
+        "check": ["max_rel_wT_Omega11_w", "hinf_identity", "global_controller_without_conserved_mode_max_re"],
+        "value": [3.3e-17, 4.44, -0.921], "limit": [1e-12, 1.0, -1.0],
+        "comparison": ["value < limit", "value < limit", "value < limit"], "passed": [True, False, False]}))
+    return case, out
+
+
+def _sections(text: str) -> list[str]:
+    return re.findall(r"^## (.+)$", text, flags=re.M)
+
+
+def test_structure_in_paper_order(site):
+    case, out = site
+    text = report.build_report([case], out, NEW_LEDGER)
+    assert _sections(text) == ["Summary", "Ledger", *[f"{n} {t}" for n, t in report.SECTIONS], "Appendix"]
+    summ = text.split("## Summary")[1].split("## Ledger")[0]
+    assert summ.index("obstruction") < summ.index("What holds") < summ.index("What does not")
+    assert "3.3e-17" in summ and "Eq. (22)" in summ and "Eq. (14)" in summ
+    assert len(summ) < 4000                                      # half a page, not a dump
+    for k in ("A. Glossary", "B. Formulation variants", "C. Formulation sweep", "E. Provenance"):
+        assert f"### {k}" in text
+    for word in ("feasp-like t*", "pilot", "scaled coordinates", "as_printed", "decoupled"):
+        assert word in text.split("### A. Glossary")[1]
+
+
+def test_headline_counts_only_scope_paper(site):
+    case, out = site
+    text = report.build_report([case], out, NEW_LEDGER)
+    assert "2 claims about the paper's printed results (scope `paper`): 1 reproduced, 1 not reproduced." in text
+    ledger = text.split("## Ledger")[1].split("\n## ")[0]
+    heads = re.findall(r"^### (.+)$", ledger, flags=re.M)
+    assert heads == [f"{t} (scope `{s}`)" for s, t in report.SCOPES]
+    paper_part = ledger.split("### ")[1]
+    assert "| id | verdict | the paper's sentence | reading |" in paper_part      # sentence beside the verdict
+    assert "“the composite closed-loop system (14) is stable”" in paper_part and "C20" not in paper_part
+    assert "frequency outputs" in paper_part
+
+
+def test_old_ledger_without_scope_still_renders(site):
+    case, out = site
+    old = NEW_LEDGER.drop(columns=["scope", "reading", "implied_by_paper", "design"])
+    text = report.build_report([case], out, old)
+    assert "the ledger has no scope column yet" in text and "| C20 |" in text
+
+
+def test_volatile_lines_are_marked_and_nothing_else_varies(site, monkeypatch):
+    case, out = site
+    first = report.build_report([case], out, NEW_LEDGER)
+    monkeypatch.setattr(report, "provenance", lambda: {"python": "9.9", "packages": {"x": "1"},
+                                                       "git_commit": "deadbeef", "git_dirty": True, "os": "elsewhere"})
+    second = report.build_report([case], out, NEW_LEDGER)
+    assert first != second
+
+    def strip(t):
+        return re.sub(r"<!-- volatile -->.*?<!-- /volatile -->", "", t, flags=re.S)
+    assert strip(first) == strip(second)
+    assert first.count(report.VOLATILE_OPEN) == first.count(report.VOLATILE_CLOSE) >= 1
+    for line in first.splitlines():
+        if line.startswith(("<!-- volatile", "<!-- /volatile")):
+            assert line in (report.VOLATILE_OPEN, report.VOLATILE_CLOSE)
+    prov = first.split("### E. Provenance")[1]
+    assert prov.index(report.VOLATILE_OPEN) < prov.index("git commit") < prov.index(report.VOLATILE_CLOSE)
+
+
+def test_every_figure_inline_once_with_a_caption(site):
+    case, out = site
+    text = report.build_report([case], out, NEW_LEDGER)
+    pngs = sorted((out / "case2" / "figures").glob("*.png"))
+    assert len(pngs) == 5
+    lines = text.splitlines()
+    for p in pngs:
+        refs = [k for k, line in enumerate(lines) if line.startswith("![") and line.endswith(f"(case2/figures/{p.name})")]
+        assert len(refs) == 1, p.name
+        cap = lines[refs[0] + 2]
+        assert cap.startswith("*") and ("Look at" in cap or "Compare" in cap), cap
+    section = text.split("## 4.2")[1].split("\n## ")[0]
+    assert "![Fig. 6 (redrawn here): eigenvalues, Case 2](case2/figures/fig6_eigenvalues.png)" in section
+    assert "printed gains (simulated here) -0.921" in section     # the caption reads its numbers from the tables
+
+
+def test_report_cites_compiled_numbers(site):
+    case, out = site
+    assert paper.check_references(report.build_report([case], out, NEW_LEDGER)) == []
+
+
+def test_optional_tables_render_and_absent_ones_do_not_crash(site, tmp_path):
+    case, out = site
+    d = out / "case2"
+    rng = np.random.default_rng(1)
+    write_csv(d / "robustness.csv", pd.DataFrame({"design": np.repeat(["published", "integrated"], 600),
+                                                  "draw": np.tile(np.arange(1, 601), 2),
+                                                  "hinf": rng.uniform(1, 2, 1200)}))
+    write_csv(d / "sensitivity.csv", pd.DataFrame({"gamma": [0.5, 1.0], "eps1": [1e-4] * 2, "eps2": [1e-3] * 2,
+                                                   "verdict": ["integrated better", "separated better"]}))
+    write_csv(d / "new_study.csv", pd.DataFrame({"x": [1, 2]}))
+    try:
+        text = report.build_report([case], out, NEW_LEDGER)
+    finally:
+        for n in ("robustness.csv", "sensitivity.csv", "new_study.csv"):
+            (d / n).unlink()
+    section = text.split("## 4.2")[1].split("\n## ")[0]
+    assert "### `robustness.csv`" in section and "| published | 600 |" in section   # 1200 rows summarised
+    assert "separated better" in section and "### `new_study.csv`" in section
+    assert "robustness" not in report.build_report([case], out, NEW_LEDGER)
+
+
+def test_sweep_table_once(site, tmp_path):
+    case, out = site
+    d = out / "case2"
+    write_csv(d / "formulations.csv", pd.DataFrame({"variant": ["as_printed", "decoupled"], "Cx": ["identity"] * 2,
+                                                    "Ce": ["identity"] * 2, "objective": ["min_t"] * 2,
+                                                    "certified": [False, True], "t_star": [8e-4, -0.3],
+                                                    "solve_time_s": [1.3, 0.7], "K_max_rel_area1": [np.nan, 0.8]}))
+    try:
+        text = report.build_report([case], out, NEW_LEDGER)
+    finally:
+        (d / "formulations.csv").unlink()
+    assert text.count("| variant | Cx | Ce | objective | certified | t_star | K_max_rel_area1 |") == 1
+    assert "solve_time_s" not in text                     # run times only in the volatile appendix
+
+
+def test_stage_writes_html_and_data_dictionary(site, monkeypatch):
+    case, out = site
+    monkeypatch.setattr(report, "ledger", lambda tables: NEW_LEDGER)
+    paths = report.run([case], out)
+    assert [p.name for p in paths] == ["claims.csv", "report.md", "report.html", "DATA.md"]
+    assert (out / "DATA.md").read_text() == schema.data_dictionary()
+    html = (out / "report.html").read_text()
+    assert html.count("<img") == 5 and "<!-- volatile -->" in html and 'id="claim-C05"' in html
