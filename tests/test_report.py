@@ -173,3 +173,20 @@ def test_stage_writes_html_and_data_dictionary(site, monkeypatch):
     assert (out / "DATA.md").read_text() == schema.data_dictionary()
     html = (out / "report.html").read_text()
     assert html.count("<img") == 5 and "<!-- volatile -->" in html and 'id="claim-C05"' in html
+
+
+def test_foxglove_layout_committed_and_current():
+    from pipeline import archive, foxglove
+
+    committed = foxglove.LAYOUT_PATH.read_text()
+    assert committed == foxglove.text(), "artifacts/foxglove_layout.json is stale: run python -m pipeline.foxglove"
+    lay = json_loads(committed)
+    paths = [p["value"] for c in lay["configById"].values() for p in c["paths"]]
+    assert len(lay["configById"]) == 3 and len(paths) == 9
+    assert "/separated/area3.df" in paths and all(p.split(".")[1] in archive.FIELDS for p in paths)
+    assert {p.split(".")[0] for p in paths} == {archive.topic(d, a) for d in foxglove.DESIGNS for a in range(3)}
+
+
+def json_loads(s):
+    import json
+    return json.loads(s)
