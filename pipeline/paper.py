@@ -80,8 +80,9 @@ FIG_REF = re.compile(r"\b(?:Figs?\.|Figures?)\s*(\d+)((?:\s*(?:-|–|to|and|,)\s
 #: Equations: nearest keyword wins; figures: quantity and case.
 EQ_TOPICS = [
     # the composite form of the plant, observers, controllers is not the composite loop
-    (r"composite(?! form| matri| n-area| model)|closed-loop system|closed loop system|closed-sys2|g_zcd",
-     ("closed-sys2",)),
+    (r"composite(?! form| matri| n-area| model)|closed-loop system|closed loop system|closed-sys2|g_\{?z_?c ?d\}?"
+     r"|h-inf|hinf|h_inf|h-infinity|certif", ("closed-sys2",)),
+    (r"\blmis? (?:of|in)\b", ("theorem2 eq1", "theorem3 eq1", "theorem3 eq2", "theorem3 eq3")),
     (r"theorem 1|theorem1|\bbmi\b", ("theorem1 eq1",)),
     (r"theorem 2|theorem2", ("theorem2 eq1",)),
     (r"theorem 3|theorem3|strip (?:lmis?|of eq|conditions?|inequalit)", ("theorem3 eq1", "theorem3 eq2",

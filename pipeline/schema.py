@@ -13,7 +13,8 @@ Hz; power in pu (system base); eigenvalues in 1/s (real part) and rad/s
 
 API:
     ``TABLES``                       file name -> :class:`Table`
-    ``validate(table, frame)``       raises :class:`SchemaError` (one line: table, column, problem)
+    ``validate(table, frame)``       raises :class:`SchemaError` (one line: table, column, problem);
+                                     ``table`` is a file name, ``table_of(path)`` gives it from a path
     ``problems(table, frame)``       the same checks, as a list of strings
     ``holds(comparison, v, limit)``  evaluates a ``verification.csv`` comparison
     ``data_dictionary()``            the text of ``DATA.md``
@@ -286,6 +287,11 @@ def problems(table: str, frame: pd.DataFrame) -> list[str]:
                     out.append(f"{table}: row {k + 1} ({r.get('check', '')}): passed = {p} but "
                                f"{r['comparison']} is {not p} for value {v:g}, limit {lim:g}")
     return out
+
+
+def table_of(path) -> str:
+    """Schema key of a CSV path: its file name (``artifacts/case1/gains.csv`` -> ``gains.csv``)."""
+    return str(path).replace("\\", "/").rsplit("/", 1)[-1]
 
 
 def validate(table: str, frame: pd.DataFrame) -> pd.DataFrame:

@@ -50,6 +50,7 @@ def test_known_labels():
     "Fig. 3 (Case 1 eigenvalues)", "Case 2 frequency deviation (Fig. 7)", "Fig. 8: tie-line, Case 2",
     "the result figures, Figs. 3-8", "the plant of Eq. (1)", "composite matrices of Eq. (2)",
     "the composite loop of Eq. (14) and Theorem 2's LMI (22)", "Solving the LMI (22) gives the gains",
+    "the H-infinity norm of Eq. (14)", "the error dynamics, Eq. (10)", "cond4, Eq. (9)",
 ])
 def test_right_references_pass(text):
     assert paper.check_references(text) == []
@@ -61,6 +62,8 @@ def test_right_references_pass(text):
     ("Theorem 3's LMIs (21)-(23)", "expected (27), (28), (29)"),
     ("Solving the LMI (15) gives the controller and observer gains", "expected (22)"),
     ("the BMI (22)", "expected (15)"),
+    ("the same mode makes the LMI of Eq. (15) infeasible", "expected (22)"),
+    ("||G_{z_c d}||_inf of Eq. (13) with the mode removed", "expected (14)"),
     ("Fig. 4 (Case 1 eigenvalues)", "expected Fig. 3"),
     ("Case 2 eigenvalues in strips, Fig. 7", "expected Fig. 6"),
     ("Fig. 2 (Case 1 frequency deviations)", "expected Fig. 4"),

@@ -138,7 +138,7 @@ def test_optional_tables_render_and_absent_ones_do_not_crash(site, tmp_path):
                                                   "hinf": rng.uniform(1, 2, 1200)}))
     write_csv(d / "sensitivity.csv", pd.DataFrame({"gamma": [0.5, 1.0], "eps1": [1e-4] * 2, "eps2": [1e-3] * 2,
                                                    "verdict": ["integrated better", "separated better"]}))
-    write_csv(d / "new_study.csv", pd.DataFrame({"x": [1, 2]}))
+    pd.DataFrame({"x": [1, 2]}).to_csv(d / "new_study.csv", index=False)   # a table the schema does not know yet
     try:
         text = report.build_report([case], out, NEW_LEDGER)
     finally:
