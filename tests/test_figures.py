@@ -22,19 +22,29 @@ def staged(tmp_path_factory):
     return case, out
 
 
-@pytest.fixture(autouse=True)
-def _close_figures():
-    yield
+@pytest.fixture(scope="module")
+def built(staged):
+    """Every figure of the staged case, built once (building and saving dominate this file's time)."""
+    case, out = staged
+    figs = figures.build(case, archive.read_topics(out / archive.ARCHIVE_NAME), pd.read_csv(out / "eigenvalues.csv"))
+    yield figs
     figures.plt.close("all")
+
+
+@pytest.fixture(scope="module")
+def written(staged):
+    case, out = staged
+    paths = figures.run(case, out)
+    return paths, {p.name: p.read_bytes() for p in paths}
 
 
 def _lines(fig):
     return {ln.get_gid(): ln for ax in fig.axes for ln in ax.get_lines() if ln.get_gid()}
 
 
-def test_files_written(staged):
+def test_files_written(staged, written):
     case, out = staged
-    paths = figures.run(case, out)
+    paths, _ = written
     names = figures.figure_names(case)
     assert sorted(p.name for p in paths) == sorted(f"{n}.{e}" for n in names.values() for e in ("png", "svg"))
     for p in paths:
@@ -61,9 +71,8 @@ def test_paper_numbering():
     assert figures.figure_names(C)["eig"] == "case9_eigenvalues"   # not a paper figure: no Fig. number
 
 
-def test_legends_say_what_the_curves_are(staged):
-    case, out = staged
-    figs = figures.build(case, archive.read_topics(out / archive.ARCHIVE_NAME), pd.read_csv(out / "eigenvalues.csv"))
+def test_legends_say_what_the_curves_are(built):
+    figs = built
     for key, fig in figs.items():
         texts = [t.get_text() for lg in fig.legends for t in lg.get_texts()]
         assert "printed gains (simulated here)" in texts and "our integrated design" in texts, key
@@ -72,11 +81,10 @@ def test_legends_say_what_the_curves_are(staged):
     assert figs["u"]._suptitle.get_text().startswith("Not in the paper")
 
 
-def test_effort_and_error_lines_equal_archive(staged):
+def test_effort_and_error_lines_equal_archive(staged, built):
     case, out = staged
-    path = out / archive.ARCHIVE_NAME
-    frames = archive.read_topics(path)
-    figs = figures.build(case, frames, pd.read_csv(out / "eigenvalues.csv"))
+    frames = archive.read_topics(out / archive.ARCHIVE_NAME)   # an independent read of the file
+    figs = built
     for key, fields in (("u", ["u"]), ("err", ["df_err", "dPtie_err"])):
         lines = _lines(figs[key])
         assert set(lines) == {f"{t}:{f}" for t in frames for f in fields}
@@ -85,11 +93,10 @@ def test_effort_and_error_lines_equal_archive(staged):
             np.testing.assert_array_equal(ln.get_ydata(), frames[name][field].to_numpy())
 
 
-def test_deviation_lines_equal_archive(staged):
+def test_deviation_lines_equal_archive(staged, built):
     case, out = staged
     path = out / archive.ARCHIVE_NAME
-    frames = archive.read_topics(path)
-    figs = figures.build(case, frames, pd.read_csv(out / "eigenvalues.csv"))
+    figs = built
     for key in ("df", "dPtie"):
         lines = _lines(figs[key])
         assert set(lines) == {f"{t}:{key}" for t in archive.list_topics(path)}
@@ -105,10 +112,10 @@ def test_deviation_lines_equal_archive(staged):
         assert figs[key].axes[-1].get_xlabel() == "time (s)"
 
 
-def test_eigen_markers_equal_table(staged):
+def test_eigen_markers_equal_table(staged, built):
     case, out = staged
     eig = pd.read_csv(out / "eigenvalues.csv")
-    fig = figures.build(case, archive.read_topics(out / archive.ARCHIVE_NAME), eig)["eig"]
+    fig = built["eig"]
     lines = _lines(fig)
     expect = eig[(eig.scope.str.startswith("area") | (eig.scope == "global"))
                  & eig.system.isin(["controller", "observer"])]
@@ -143,14 +150,16 @@ def test_no_strip_no_shading(tmp_path):
     case = load_case(write_short_case(tmp_path, "case1"))
     out = stage_inputs(tmp_path / "out", case)
     fig = figures.eigen_figure(pd.read_csv(out / "eigenvalues.csv"), "x")
+    figures.plt.close(fig)
     assert all(not ax.patches for ax in fig.axes)
     assert not any("strip" in t.get_text() for lg in fig.legends for t in lg.get_texts())
 
 
-def test_deterministic_bytes(staged, tmp_path):
+def test_deterministic_bytes(staged, written):
     case, out = staged
-    first = {p.name: p.read_bytes() for p in figures.run(case, out)}
+    first = written[1]
     second = {p.name: p.read_bytes() for p in figures.run(case, out)}
+    figures.plt.close("all")
     assert first == second
     svgs = [v for k, v in first.items() if k.endswith(".svg")]
     assert svgs and not any(b"<dc:date>" in v for v in svgs)
