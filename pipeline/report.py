@@ -274,6 +274,18 @@ def _legend_name(design: str) -> str:
     return LEGEND.get(design, design.replace("_", " "))
 
 
+#: Captions of the studies' figures (pipeline/studies/plots.py), by a word of their file name.
+STUDY_CAPTIONS = [
+    ("sensitivity", "Look for the cells where the colour changes: there the verdict 'integrated beats separated' "
+                    "flips, and a verdict that flips inside the grid is fragile (`sensitivity.csv`)."),
+    ("robust", "Compare the spread of each design's distribution under the perturbed plants, not only its median "
+               "(fraction stable and norms in `robustness.csv`)."),
+    ("feasible", "Look at where each printed value sits in the range sampled from the certified set: inside means "
+                 "the printed gains are one point of that set (`feasible_set.csv`)."),
+    ("effort", "Look at how much control each design spends for its performance (`metrics.csv`)."),
+]
+
+
 def caption(case: Case, kind: str, t: dict) -> str:
     """One sentence saying what to look at, with the numbers read from the tables."""
     v, m = t.get("verification"), t.get("metrics")
@@ -303,7 +315,10 @@ def caption(case: Case, kind: str, t: dict) -> str:
     if kind == "estimation_error":
         return ("Look at the scale of each design's error: the load steps are decoupled from e (cond4, Eq. (9)), "
                 "so what remains is driven by the area interactions through the error dynamics, Eq. (10).")
-    return f"Figure `{kind}` written by a study stage; its data are in the case's tables."
+    for word, text in STUDY_CAPTIONS:
+        if word in kind:
+            return text
+    return f"Figure `{kind}` of a study stage: look at how the designs differ; its numbers are in the case's tables."
 
 
 def figure_block(case: Case, out: Path, t: dict) -> list[str]:

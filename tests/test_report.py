@@ -139,11 +139,15 @@ def test_optional_tables_render_and_absent_ones_do_not_crash(site, tmp_path):
     write_csv(d / "sensitivity.csv", pd.DataFrame({"gamma": [0.5, 1.0], "eps1": [1e-4] * 2, "eps2": [1e-3] * 2,
                                                    "verdict": ["integrated better", "separated better"]}))
     pd.DataFrame({"x": [1, 2]}).to_csv(d / "new_study.csv", index=False)   # a table the schema does not know yet
+    study_png = d / "figures" / "sensitivity_heatmap.png"
+    study_png.write_bytes((d / "figures" / "fig6_eigenvalues.png").read_bytes())
     try:
         text = report.build_report([case], out, NEW_LEDGER)
     finally:
         for n in ("robustness.csv", "sensitivity.csv", "new_study.csv"):
             (d / n).unlink()
+        study_png.unlink()
+    assert "(case2/figures/sensitivity_heatmap.png)" in text and "the verdict 'integrated beats separated' flips" in text
     section = text.split("## 4.2")[1].split("\n## ")[0]
     assert "### `robustness.csv`" in section and "| published | 600 |" in section   # 1200 rows summarised
     assert "separated better" in section and "### `new_study.csv`" in section
