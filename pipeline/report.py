@@ -190,16 +190,17 @@ def _gain_norms(gains: pd.DataFrame) -> pd.DataFrame:
 def _eig_summary(eig: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for (d, scope, system), g in eig.groupby(["design", "scope", "system"], sort=False):
-        inside = g["inside"].astype(str)
+        inside = g["inside"].where(g["inside"].notna(), "").astype(str)   # empty without a strip
         cons = g["mode"].astype(str) == "conserved_tie_sum"
         free = g[~cons]
         n_in = int((inside[~cons] == "True").sum())
         rows.append({"design": d, "scope": scope, "system": system,
                      "rightmost Re (1/s, conserved mode excluded)": free["real"].max(),
                      "leftmost Re (1/s)": g["real"].min(), "max |Im| (rad/s)": g["imag"].abs().max(),
-                     "inside strip": "" if inside.isin(["", "nan"]).all() else f"{n_in}/{len(free)}",
+                     "inside strip": "" if (inside == "").all() else f"{n_in}/{len(free)}",
                      "conserved mode": int(cons.sum())})
-    return pd.DataFrame(rows)
+    df = pd.DataFrame(rows)
+    return df.drop(columns="inside strip") if len(df) and (df["inside strip"] == "").all() else df
 
 
 def _against_published(m: pd.DataFrame) -> pd.DataFrame:

@@ -194,3 +194,13 @@ def test_foxglove_layout_committed_and_current():
 def json_loads(s):
     import json
     return json.loads(s)
+
+
+def test_eigen_summary_counts_strips_only_where_there_are_strips(tmp_path):
+    case = load_case(write_short_case(tmp_path, "case1"))
+    e = pd.read_csv(stage_inputs(tmp_path / "o", case) / "eigenvalues.csv")     # Case 1: no strip
+    assert "inside strip" not in report._eig_summary(e).columns
+    case2 = load_case(write_short_case(tmp_path / "b", "case2"))
+    s = report._eig_summary(pd.read_csv(stage_inputs(tmp_path / "p", case2) / "eigenvalues.csv"))
+    row = s[(s.design == "published") & (s.scope == "global") & (s.system == "controller")].iloc[0]
+    assert row["inside strip"] == "13/14" and row["conserved mode"] == 1     # -0.921 is outside b = -1
