@@ -54,6 +54,27 @@ document.querySelectorAll("table").forEach(function(t){
 """
 
 
+MARKERS = ("<!-- volatile -->", "<!-- /volatile -->")
+
+
+def _keep_markers(tokens: list[Token]) -> list[Token]:
+    """The volatile markers of report.md, parsed as paragraphs of text with raw HTML off, become the same
+    HTML comments again (fixed strings, so the reference comparison finds them in both files)."""
+    out, k = [], 0
+    while k < len(tokens):
+        t = tokens[k]
+        if (t.type == "paragraph_open" and k + 2 < len(tokens) and tokens[k + 1].type == "inline"
+                and tokens[k + 1].content.strip() in MARKERS and tokens[k + 2].type == "paragraph_close"):
+            block = Token("html_block", "", 0)
+            block.content = tokens[k + 1].content.strip() + "\n"
+            out.append(block)
+            k += 3
+            continue
+        out.append(t)
+        k += 1
+    return out
+
+
 def _slug(text: str, used: set[str]) -> str:
     base = re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-") or "section"
     s, k = base, 2
@@ -116,8 +137,9 @@ def _cell_text(tokens: list[Token], k: int) -> str:
 
 def render(markdown: str, base: Path, claim_ids: list[str] = (), title: str | None = None) -> str:
     """The HTML page for ``markdown``; images are resolved relative to ``base`` and inlined."""
-    md = MarkdownIt("commonmark", {"html": True}).enable("table")
-    tokens = md.parse(markdown)
+    # Raw HTML off: text from the artifacts ("<title>", "<b>") is escaped by markdown-it, never interpreted.
+    md = MarkdownIt("commonmark", {"html": False}).enable("table")
+    tokens = _keep_markers(md.parse(markdown))
     ids = sorted({str(i) for i in claim_ids if str(i).strip()}, key=len, reverse=True)
     pattern = re.compile(r"(?<![\w-])(?:" + "|".join(map(re.escape, ids)) + r")(?![\w-])") if ids else None
     used: set[str] = set()

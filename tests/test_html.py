@@ -63,9 +63,9 @@ def test_structure(tmp_path):
     assert html.count('id="claim-C05a"') == 1 and 'id="claim-C12"' in html      # one anchor per claim
     assert '<a href="#claim-C05a">C05a</a>' in html and "C120" in html and 'href="#claim-C120"' not in html
     assert 'class="verdict-reproduced" title="“the composite closed-loop system (14) is stable”"' in html
-    # escaping is markdown-it's: table text with markup is shown, not interpreted... except raw HTML blocks
-    assert "<title>Report &lt;title&gt;</title>" in html
-    assert "&amp; more" in html
+    # escaping is markdown-it's: text with markup in it is shown, never interpreted
+    assert "<title>Report &lt;title&gt;</title>" in html and "<h1>Report &lt;title&gt;</h1>" in html
+    assert "&lt;b&gt;bold&lt;/b&gt; &amp; more" in html and "<b>" not in html
     # self-contained: the figure is a data URI of its SVG; nothing refers to the network
     assert 'src="data:image/svg+xml;base64,' in html
     assert not re.search(r"""(src|href)=["']?(https?:)?//""", html)
@@ -173,3 +173,18 @@ def test_broken_image_is_detected(browser, tmp_path):
     p.write_text('<!DOCTYPE html><html><body><h1>x</h1><img alt="gone" src="data:image/png;base64,AAAA"></body></html>')
     with pytest.raises(AssertionError, match="image not rendered"):
         _check_page(browser, p)
+
+
+def test_tables_sort_and_claims_link_in_the_browser(browser, tmp_path):
+    p = tmp_path / "r.html"
+    p.write_text(report_html.render(MD, _site(tmp_path), claim_ids=["C05a", "C12"]))
+    browser.get(p.as_uri())
+    col = "Array.from(document.querySelectorAll('table')[1].tBodies[0].rows).map(r => r.cells[1].textContent)"
+    assert browser.execute_script(f"return {col};") == ["10", "9"]
+    browser.execute_script("document.querySelectorAll('table')[1].querySelectorAll('thead th')[1].click();")
+    assert browser.execute_script(f"return {col};") == ["9", "10"]          # numeric, ascending
+    browser.execute_script("document.querySelectorAll('table')[1].querySelectorAll('thead th')[1].click();")
+    assert browser.execute_script(f"return {col};") == ["10", "9"]
+    browser.execute_script("document.querySelector('a[href=\"#claim-C12\"]').click();")
+    assert browser.execute_script("return location.hash;") == "#claim-C12"
+    assert browser.execute_script("return document.querySelector(':target').tagName;") == "TR"
