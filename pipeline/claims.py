@@ -184,7 +184,7 @@ CLAIMS: list[Claim] = [
            R("global, less the conserved mode", "every eigenvalue of A - BK + Delta A except the conserved "
              "tie-line mode in the control strip, every eigenvalue of diag(Phi_i) in the observer strip",
              "eigenvalues.csv (global controller, global observer): all inside but the mode flagged "
-             "conserved_tie_sum (forced at 0 for every gain by Eq. (1)); implied: Theorem 3 keeps Delta A Z in "
+             "conserved_tie_sum (which the plant of Eq. (1) forces at 0 for every gain); implied: Theorem 3 keeps Delta A Z in "
              "Omega_11 of (28)", "yes")),
           ALL, ck.strips, theorems=(3,)),
     Claim("C10", "4.1, Figs. 4-5", "the Delta f_i and Delta P_tie_i are damped to zero with less time, less and "

@@ -89,6 +89,8 @@ EQ_TOPICS = [
                                                                             "theorem3 eq3")),
     (r"cond[1-4]", ("cond1", "cond2", "cond3", "cond4")),
     (r"error dynamics|estimation error", ("error dynamic1",)),
+    (r"\bplant\b|power system model|state-space model", ("sys i", "sys")),
+    (r"dv/dt|\bv_?dot\b|dissipation inequality", ("dot Vx", "dot Ve", "dot Ve 2", "J")),
 ]
 #: Without topic words, the kind of inequality still says which it is: the only BMI is Theorem 1's (15);
 #: the LMIs are Theorem 2's (22) and Theorem 3's (27)-(29).
