@@ -45,7 +45,7 @@ No variant can certify Eq. (14) itself: its matrix has an eigenvalue at 0 for
 every decentralised (or centralised) K (the conserved mode), and a strict
 Lyapunov inequality is impossible for a matrix with an eigenvalue on the
 imaginary axis. Every feasible variant certifies a modified system; the true
-loop is checked a posteriori (``pipeline.synthesis.verification``).
+loop is checked a posteriori (``pipeline.checks.verification``).
 
 Scaling (why: Z ~ 1e-3 and Q ~ 1e2 at solutions, so the raw problem spans ~10
 orders of magnitude and Clarabel fails on it, measured). Variables are

@@ -35,10 +35,8 @@ def test_design_metrics_agree_with_pipeline_metrics(case2):
     pub = from_published(case2.published, plant)
     m = S.design_metrics(plant, pub, case2)
     tr = simulate(plant, pub, case2)
-    rows = []
-    for i in range(plant.n_areas):
-        rows += metrics.frame_metrics(case2, "published", i + 1, tr.area_frame(i))
-    df = pd.DataFrame(rows)
+    frames = {("published", i + 1): tr.area_frame(i) for i in range(plant.n_areas)}
+    df = metrics.wide(metrics.frames_metrics(case2, frames))
     df = df[df["signal"] == "df"]
     assert m["itae"] == pytest.approx(df["itae"].sum(), rel=1e-12)
     assert m["peak_df"] == pytest.approx(df["peak"].max(), rel=1e-12)

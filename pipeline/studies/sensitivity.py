@@ -13,7 +13,7 @@ Grid (a cross, stated before measuring):
 * the eps grid: eps1 x eps2 = (f1 x paper eps1) x (f2 x paper eps2), f1, f2 in ``EPS_FACTORS``
   (0.1, 1, 10), at one gamma: the paper's if the separated baseline is certified there, else the
   smallest gamma of the line above the paper's at which it is (Case 1: the baseline is not
-  certifiable at 7.5, ``synthesis.separated_gamma``), so that the eps grid compares something.
+  certifiable at 7.5, ``separated.smallest_gamma``), so that the eps grid compares something.
   The cell's gamma is recorded in every row and in the summary.
 Both designs at a cell use the cell's gamma (like for like); the separated baseline has no eps
 (``synthesis`` module docstring: eps1, eps2 bound couplings it ignores), so it is designed once
@@ -84,13 +84,13 @@ def synthesize(plant, case: Case, which: str) -> tuple[Design | None, str]:
     designed at exactly ``case.gamma`` (no gamma search: a cell that cannot be certified is
     recorded as such).
     """
-    from .. import synthesis
+    from .. import integrated, separated
 
     try:
         if which == "integrated":
-            d, _ = synthesis.integrated(plant, case)
+            d, _ = integrated.integrated(plant, case)
         else:
-            d, _ = synthesis.separated(plant, case, gamma=case.gamma)
+            d, _ = separated.separated(plant, case, gamma=case.gamma)
         return d, ""
     except SynthesisError as err:
         msg = str(err)
@@ -105,7 +105,7 @@ def design_metrics(plant, design: Design, case: Case) -> dict:
     t = tr.t
     wins = step_windows(case)
     itae, peak = 0.0, 0.0
-    for j, (t0, t1, _, _) in enumerate(wins):
+    for j, (t0, t1, _) in enumerate(wins):
         m = window_mask(t, t0, t1, j == len(wins) - 1)
         tau = t[m] - t0
         for i in range(plant.n_areas):
