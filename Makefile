@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test reproduce compare bench clean check
+.PHONY: venv test test-slow reproduce compare bench clean check
 
 venv: $(STAMP)
 
@@ -16,17 +16,30 @@ $(STAMP): requirements.lock pyproject.toml
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
+# The default selection skips tests marked slow or fuzz (pyproject addopts); test-slow runs only those.
 test: $(STAMP)
 	$(PY) -m pytest
 
+test-slow: $(STAMP)
+	$(PY) -m pytest -m "slow or fuzz"
+
+# The pipeline's own exit status (2 input, 3 infeasible, 4 environment, 1 bug: pipeline/cli.py) is
+# printed as the last line on failure and is the status make reports ("Error N"); make itself exits 2.
+RUN_PIPELINE = rc=0; $(PY) -m pipeline $(1) || rc=$$?; \
+	if [ $$rc -ne 0 ]; then echo "pipeline exit status: $$rc" >&2; fi; exit $$rc
+
 reproduce: $(STAMP)
-	$(PY) -m pipeline reproduce $(if $(FORCE),--force,)
+	@$(call RUN_PIPELINE,reproduce $(if $(FORCE),--force,))
 
 compare: $(STAMP)
-	$(PY) -m pipeline compare
+	@$(call RUN_PIPELINE,compare)
+
+check: $(STAMP)
+	@$(call RUN_PIPELINE,check $(FILE))
 
 bench: $(STAMP)
 	$(PY) -m pipeline bench
 
 clean:
-	rm -rf artifacts/case1 artifacts/case2 artifacts/manifest.json artifacts/report.md artifacts/claims.csv
+	rm -rf artifacts/case1 artifacts/case2 artifacts/manifest.json artifacts/report.md artifacts/report.html \
+		artifacts/DATA.md artifacts/claims.csv artifacts/.lock

@@ -15,6 +15,7 @@ from . import closedloop, eigen
 from .artifacts import write_csv, write_text
 from .cases import Case
 from .design import Design, from_published, to_frame
+from .errors import InputError
 from .model import Plant, build_plant, conserved_tie_mode
 from .observer import condition_residuals, condition_tolerances
 
@@ -51,7 +52,7 @@ def eigen_checks(plant: Plant, case: Case, design: Design) -> dict[tuple[str, st
     """Every eigenvalue check of one design, keyed by (scope, system).
 
     Strips: controllers against the case's control strip, observers against
-    the observer strip; the composite (Eq. (13)) against the weakest reading
+    the observer strip; the composite (Eq. (14)) against the weakest reading
     of Theorem 3's claim 2, the union [min a, max b] of both strips.
     """
     W = conserved_tie_mode(plant)
@@ -118,7 +119,7 @@ def findings_text(case: Case, plant: Plant, published: Design, checks: dict) -> 
              "So sum_i dPtie_i is conserved by Eq. (1) and cannot be moved by any decentralised (or "
              "centralised) state feedback: A - BK + Delta A has an eigenvalue at 0 for every K "
              f"(published gains: closest eigenvalue to 0 is {ev['closest_eig_to_zero'].real:.3e}"
-             f"{ev['closest_eig_to_zero'].imag:+.3e}j). The composite loop of Eq. (13) inherits it.", ""]
+             f"{ev['closest_eig_to_zero'].imag:+.3e}j). The composite loop of Eq. (14) inherits it.", ""]
     if case.control_strip is not None:
         g = checks[("global", "controller")]
         per_area = all(checks[(f"area{i + 1}", "controller")].all_inside() for i in range(plant.n_areas))
@@ -129,12 +130,12 @@ def findings_text(case: Case, plant: Plant, published: Design, checks: dict) -> 
                   f"it is impossible for any gain, because b = {case.control_strip.b:g} < 0 and one eigenvalue is "
                   f"pinned at 0. Published gains, global controller: all inside = {g.all_inside()}; all inside "
                   f"apart from the conserved mode = {g.all_inside(include_conserved=False)}.", "",
-                  "The same mode makes the LMI of Eq. (15) (and Eq. (21)) infeasible as printed: with w as above, "
+                  "The same mode makes the LMI of Eq. (22) (and Eq. (27)) infeasible as printed: with w as above, "
                   "w^T Omega_11 w = 0 for every Z, M1, so Omega < 0 cannot hold. With zero initial state "
                   "and d entering only the frequency rows, the mode is never excited, so the simulations are "
                   "unaffected (sum dPtie_i stays 0).", ""]
     else:
-        lines += ["Case 1 has no strip. The same mode makes the LMI of Eq. (15) infeasible as printed: "
+        lines += ["Case 1 has no strip. The same mode makes the LMI of Eq. (22) infeasible as printed: "
                   "w^T Omega_11 w = 0 for every Z, M1, so Omega < 0 cannot hold. It is never excited from "
                   "zero initial state, so the simulations are unaffected.", ""]
     return "\n".join(lines)
@@ -144,7 +145,8 @@ def run(case: Case, outdir: Path, extra: list[Design] = ()) -> list[Path]:
     """Stage: audit the published gains (and any synthesised designs) of one case."""
     plant = build_plant(case.system)
     if case.published is None:
-        raise ValueError(f"{case.path}: published: the audit needs the published gains file")
+        raise InputError(case.path, "published", "missing: the audit checks the published gains; add "
+                                                 "published = \"<file>.toml\"")
     pub = from_published(case.published, plant)
     designs = [pub, *extra]
     outdir = Path(outdir)

@@ -4,10 +4,38 @@ Everything a stage needs from the paper's printed data is read here, checked
 here, and handed on as plain dataclasses of numpy arrays. A rule that fails
 raises :class:`~pipeline.errors.InputError` naming the file, the field and the
 problem; nothing downstream re-checks the input.
+
+Rules beyond types and shapes (each has a test in ``tests/test_cases.py``):
+
+- **Names.** A case ``name`` matches ``NAME_RE`` (it names the output folder
+  ``artifacts/<name>/`` and appears in figure titles, so no path separators,
+  dots, NUL or ``$``), is not one of ``RESERVED_NAMES`` and is unique among the
+  ``case*.toml`` files of its folder.
+- **Confinement.** ``system`` and ``published`` are relative paths that
+  resolve (symlinks followed) to a regular file inside the case file's folder
+  (``paper_cases/``): these files are attached verbatim to the archive.
+- **Input size.** No input file is over ``MAX_INPUT_BYTES``.
+- **Physics** (reject, never warn: a warning would let a meaningless model
+  produce verdicts). Per area, every parameter lies in ``AREA_RANGES``: R, D,
+  beta, M, T_ch, T_g must be > 0 (R <= 0 or beta <= 0 flips the sign of a
+  feedback loop; D <= 0 removes or inverts load damping; a time constant <= 0
+  is not a first-order lag), and inside a range that covers any real LFC study
+  with margin, so values like 1e-300 or 1e308 never reach a solver. Tie-line
+  coefficients are 0 (no line) or in ``TIE_RANGE``, and the tie-line graph must
+  be connected: a zero row, or two groups of areas with no line between them,
+  is not an interconnected system. Load steps are non-zero and
+  ``MIN_STEP <= |step| <= MAX_STEP`` pu.
+- **Bounds on work**, checked at load time so nothing runs first:
+  ``work_estimate`` gives the samples per curve, samples x states x designs of
+  the simulation and the estimated archive size; over ``MAX_SIM_VALUES`` or
+  ``MAX_ARCHIVE_BYTES`` is refused with the estimate and the limit. At most
+  ``MAX_LOAD_STEPS`` load steps and ``MAX_AREAS`` areas.
 """
 from __future__ import annotations
 
+import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,14 +45,43 @@ import numpy as np
 from .errors import InputError
 
 AREA_KEYS = ("T_ch", "T_g", "R", "D", "M", "beta")
-#: Per-area parameters that are time constants or divisors and so must be > 0.
-POSITIVE_KEYS = ("T_ch", "T_g", "R", "M")
+#: Per-area parameters that must be > 0 (all of them: see _AREA_WHY).
+POSITIVE_KEYS = AREA_KEYS
 GAIN_MATRICES = ("K", "N", "G", "H", "L")
 #: Formulation variants known to the synthesis stage (see pipeline.lmi).
 FORMULATIONS = ("as_printed", "interactions_as_uncertainty", "decoupled")
 OUTPUT_CHOICES = ("identity", "frequency", "zero")
 #: Design objectives of the synthesis (see pipeline.lmi.build): feasp's min-t or a margin feasibility problem.
 OBJECTIVES = ("min_t", "feasibility")
+
+#: A case name: it becomes a folder name under the output folder.
+NAME_RE = re.compile(r"[a-z0-9][a-z0-9_-]{0,39}")
+#: Names that collide with the committed reference set or with top-level artifacts of the output folder.
+RESERVED_NAMES = frozenset({"reference", "report", "claims", "manifest", "data", "figures", "studies"})
+MAX_INPUT_BYTES = 1_000_000
+MAX_AREAS = 100
+MAX_LOAD_STEPS = 100
+#: Per-area parameter ranges, inclusive (units as in Table 1: s, Hz/pu, pu/Hz, pu s, pu/Hz).
+AREA_RANGES = {"T_ch": (1e-3, 100.0), "T_g": (1e-3, 100.0), "R": (1e-4, 100.0), "D": (1e-4, 1e3),
+               "M": (1e-2, 1e4), "beta": (1e-4, 1e4)}
+#: A tie-line synchronising coefficient T_ij (pu/rad) is 0 or inside this range.
+TIE_RANGE = (1e-6, 1e3)
+MIN_STEP, MAX_STEP = 1e-6, 10.0                     # pu
+HORIZON_MAX = 1e6                                   # s
+DT_MIN = 1e-6                                       # s
+SYNTHESIS_RANGES = {"gamma": (1e-6, 1e6), "eps1": (1e-12, 1e6), "eps2": (1e-12, 1e6)}
+STRIP_MAX = 1e6                                     # |a|, |b| in 1/s
+GAIN_MAX = 1e12                                     # |printed gain entry x scale|
+MATRIX_MAX = 1e6                                    # |entry| of an explicit C_x / C_e
+#: Work bounds: samples x states x designs of one case's simulation, and its archive.
+MAX_SIM_VALUES = 10 ** 8                            # 0.8 GB of float64
+MAX_ARCHIVE_BYTES = 1_000_000_000
+#: Designs simulated per case (published, integrated, separated: pipeline.simulate) and states per area
+#: of the composite loop Eq. (14) (5 plant + 5 estimation-error states).
+DESIGNS_PER_CASE = 3
+STATES_PER_AREA = 10
+#: Measured archive bytes per message (case 1: 11.8 MB for 54009 messages, 218 B), rounded up.
+ARCHIVE_BYTES_PER_MESSAGE = 250
 
 
 @dataclass(frozen=True)
@@ -99,18 +156,63 @@ class Case:
     published: tuple[PrintedGains, ...] | None
     synthesis: dict = field(default_factory=dict)
     input_files: tuple[Path, ...] = ()
+    #: Canonical text (sorted JSON of the parsed TOML) of every top-level case field, for stage cache
+    #: keys: ``system`` and ``published`` carry the parsed content of the file they name, so comments
+    #: and formatting never change a key. A field the file omits is ``"absent"``.
+    fields: dict = field(default_factory=dict, compare=False, repr=False)
 
 
 # --------------------------------------------------------------------------- helpers
 
 def _read_toml(path: Path) -> dict:
+    """Parse one input file; a missing, oversized, binary or malformed file is an InputError.
+
+    Permission and I/O errors stay ``OSError`` (environment, exit 4).
+    """
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
+        st = path.stat()
     except FileNotFoundError:
         raise InputError(path, "<file>", "no such file") from None
+    except ValueError as err:                       # e.g. an embedded NUL byte in the path
+        raise InputError(repr(str(path)), "<file>", f"not a usable path ({err})") from None
+    if not path.is_file():
+        raise InputError(path, "<file>", "not a regular file")
+    if st.st_size > MAX_INPUT_BYTES:
+        raise InputError(path, "<file>", f"{st.st_size} bytes, over the input limit of {MAX_INPUT_BYTES} bytes")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise InputError(path, "<file>", f"not UTF-8 text (byte {err.start}: {raw[err.start:err.start + 1]!r})") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise InputError(path, "<toml>", f"not valid TOML ({err})") from None
+
+
+def _inside(path: Path, rel: str, fld: str) -> Path:
+    """The file ``rel`` names, relative to ``path``'s folder, which it must not leave."""
+    if "\x00" in rel or any(ord(c) < 32 for c in rel):
+        raise InputError(path, fld, f"control character in path {rel!r}")
+    if Path(rel).is_absolute():
+        raise InputError(path, fld, f"must be a path relative to {path.parent.name}/, got absolute {rel!r}")
+    root = path.parent.resolve()
+    target = (path.parent / rel).resolve()
+    if root not in target.parents:
+        raise InputError(path, fld, f"{rel!r} resolves to {target}, outside the case folder {root}")
+    return path.parent / rel
+
+
+def _canonical(value) -> str:
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), default=str)
+
+
+def _in_range(path, value, fld: str, lo: float, hi: float, why: str = "") -> float:
+    v = _number(path, value, fld)
+    if not lo <= v <= hi:
+        extra = f": {why}" if why else ""
+        raise InputError(path, fld, f"{v:g} is outside the accepted range [{lo:g}, {hi:g}]{extra}")
+    return v
 
 
 def _no_unknown(path, table: dict, allowed, where: str) -> None:
@@ -151,7 +253,18 @@ def _string(path, value, fld: str) -> str:
 
 def load_system(path: str | Path) -> System:
     """Read and validate a system file (Table 1 format)."""
-    path = Path(path)
+    return _load_system(Path(path))[0]
+
+
+#: Why each per-area parameter must be positive (the rule of AREA_RANGES' lower bound).
+_AREA_WHY = {"R": "droop R <= 0 reverses (or divides by zero in) the governor feedback -1/R",
+             "D": "load damping D <= 0 leaves the frequency undamped or unstable",
+             "beta": "frequency bias beta <= 0 reverses the ACE frequency feedback",
+             "M": "inertia M <= 0 is not a mass", "T_ch": "a time constant must be > 0",
+             "T_g": "a time constant must be > 0"}
+
+
+def _load_system(path: Path) -> tuple[System, dict]:
     data = _read_toml(path)
     _no_unknown(path, data, ("name", "area", "tie_lines"), "")
     name = _string(path, _require(path, data, "name", ""), "name")
@@ -160,14 +273,18 @@ def load_system(path: str | Path) -> System:
         raise InputError(path, "area", "must be a non-empty array of tables ([[area]])")
     if len(raw_areas) < 2:
         raise InputError(path, "area", f"an interconnected system needs at least 2 areas, got {len(raw_areas)}")
+    if len(raw_areas) > MAX_AREAS:
+        raise InputError(path, "area", f"{len(raw_areas)} areas, over the limit of {MAX_AREAS}")
     areas = []
     for k, ra in enumerate(raw_areas):
         where = f"area[{k + 1}]."
         _no_unknown(path, ra, ("name",) + AREA_KEYS, where.rstrip("."))
         vals = {}
         for key in AREA_KEYS:
-            v = _require(path, ra, key, where)
-            vals[key] = _positive(path, v, where + key) if key in POSITIVE_KEYS else _number(path, v, where + key)
+            v = _number(path, _require(path, ra, key, where), where + key)
+            if v <= 0:
+                raise InputError(path, where + key, f"must be > 0, got {v:g} ({_AREA_WHY[key]})")
+            vals[key] = _in_range(path, v, where + key, *AREA_RANGES[key])
         areas.append(Area(name=_string(path, ra.get("name", f"area{k + 1}"), where + "name"), **vals))
     ties = _require(path, data, "tie_lines", "")
     if not isinstance(ties, dict):
@@ -186,7 +303,28 @@ def load_system(path: str | Path) -> System:
         i, j = np.argwhere(T != T.T)[0]
         raise InputError(path, f"tie_lines.T[{i + 1}][{j + 1}]",
                          f"table must be symmetric (T_ij = T_ji), got {T[i, j]:g} vs {T[j, i]:g}")
-    return System(name=name, areas=tuple(areas), T=T, path=path)
+    bad = (T != 0) & ((T < TIE_RANGE[0]) | (T > TIE_RANGE[1]))
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise InputError(path, f"tie_lines.T[{i + 1}][{j + 1}]",
+                         f"must be 0 (no line) or in [{TIE_RANGE[0]:g}, {TIE_RANGE[1]:g}] pu/rad, got {T[i, j]:g}")
+    reached = _connected_from_first(T)
+    if len(reached) < n:
+        lone = [a + 1 for a in range(n) if a not in reached]
+        raise InputError(path, "tie_lines.T", f"areas {lone} have no tie-line path to area 1: the system is not "
+                                              f"interconnected (a zero row or a split into islands)")
+    return System(name=name, areas=tuple(areas), T=T, path=path), data
+
+
+def _connected_from_first(T: np.ndarray) -> set[int]:
+    seen, todo = {0}, [0]
+    while todo:
+        i = todo.pop()
+        for j in np.flatnonzero(T[i] > 0):
+            if int(j) not in seen:
+                seen.add(int(j))
+                todo.append(int(j))
+    return seen
 
 
 def _matrix(path, value, fld: str) -> np.ndarray:
@@ -195,6 +333,8 @@ def _matrix(path, value, fld: str) -> np.ndarray:
     widths = {len(r) for r in value}
     if len(widths) != 1:
         raise InputError(path, fld, f"rows have different lengths {sorted(widths)}")
+    if len(value) * widths.pop() > 10 ** 6:
+        raise InputError(path, fld, "more than 10^6 entries")
     return np.array([[_number(path, x, f"{fld}[{i + 1}][{j + 1}]") for j, x in enumerate(r)]
                      for i, r in enumerate(value)], dtype=float)
 
@@ -211,6 +351,8 @@ def _printed(path, s, fld: str) -> tuple[float, float]:
         raise InputError(path, fld, f"not a number: {s!r}") from None
     if not math.isfinite(v):
         raise InputError(path, fld, f"must be finite, got {s!r}")
+    if len(s) > 40:
+        raise InputError(path, fld, f"{len(s)} characters: not a printed number")
     decimals = len(s.split(".")[1]) if "." in s else 0
     return v, 0.5 * 10.0 ** (-decimals)
 
@@ -218,8 +360,14 @@ def _printed(path, s, fld: str) -> tuple[float, float]:
 def load_published(path: str | Path, n_areas: int, n_states: int = 5, n_inputs: int = 1,
                    n_outputs: int = 3) -> tuple[PrintedGains, ...]:
     """Read the published gains K, N (= Phi), G, H, L of every area."""
-    path = Path(path)
+    return _load_published(Path(path), n_areas, n_states, n_inputs, n_outputs)[0]
+
+
+def _load_published(path: Path, n_areas: int, n_states: int = 5, n_inputs: int = 1,
+                    n_outputs: int = 3) -> tuple[tuple[PrintedGains, ...], dict]:
     data = _read_toml(path)
+    if not 1 <= n_areas <= MAX_AREAS:
+        raise InputError(path, "<file>", f"{n_areas} area tables; expected 1 to {MAX_AREAS}")
     expected = [f"area{i + 1}" for i in range(n_areas)]
     _no_unknown(path, data, expected, "")
     shapes = {"K": (n_inputs, n_states), "N": (n_states, n_states), "G": (n_states, n_inputs),
@@ -233,7 +381,7 @@ def load_published(path: str | Path, n_areas: int, n_states: int = 5, n_inputs: 
         for m in GAIN_MATRICES:
             fld = f"{area}.{m}"
             rows = _require(path, table, m, f"{area}.")
-            scale = _positive(path, table.get(f"{m}_scale", 1.0), f"{area}.{m}_scale")
+            scale = _in_range(path, table.get(f"{m}_scale", 1.0), f"{area}.{m}_scale", 1e-12, 1e12)
             if not isinstance(rows, list) or not all(isinstance(r, list) for r in rows):
                 raise InputError(path, fld, "must be an array of rows of printed numbers")
             parsed = [[_printed(path, x, f"{fld}[{i + 1}][{j + 1}]") for j, x in enumerate(r)]
@@ -245,8 +393,12 @@ def load_published(path: str | Path, n_areas: int, n_states: int = 5, n_inputs: 
                                             f"{[len(r) for r in parsed]}")
             values[m] = scale * np.array([[v for v, _ in r] for r in parsed])
             prec[m] = scale * np.array([[p for _, p in r] for r in parsed])
+            if np.abs(values[m]).max() > GAIN_MAX:
+                i, j = np.unravel_index(np.argmax(np.abs(values[m])), values[m].shape)
+                raise InputError(path, f"{fld}[{i + 1}][{j + 1}]",
+                                 f"|{values[m][i, j]:g}| is over the accepted magnitude {GAIN_MAX:g}")
         out.append(PrintedGains(values=values, precision=prec))
-    return tuple(out)
+    return tuple(out), data
 
 
 # --------------------------------------------------------------------------- case
@@ -259,8 +411,8 @@ def _strip(path, value, fld: str) -> Strip:
     if not isinstance(value, dict):
         raise InputError(path, fld, "must be a table {a = ..., b = ...}")
     _no_unknown(path, value, ("a", "b"), fld)
-    a = _number(path, _require(path, value, "a", fld + "."), fld + ".a")
-    b = _number(path, _require(path, value, "b", fld + "."), fld + ".b")
+    a = _in_range(path, _require(path, value, "a", fld + "."), fld + ".a", -STRIP_MAX, STRIP_MAX)
+    b = _in_range(path, _require(path, value, "b", fld + "."), fld + ".b", -STRIP_MAX, STRIP_MAX)
     if not a < b:
         raise InputError(path, fld, f"strip needs a < b, got a={a:g}, b={b:g}")
     if not b < 0:
@@ -275,6 +427,8 @@ def _output_choice(path, value, fld: str, n: int):
             raise InputError(path, fld, f"unknown choice {value!r} (allowed: {', '.join(OUTPUT_CHOICES)} or a matrix)")
         return value
     m = _matrix(path, value, fld)
+    if np.abs(m).max() > MATRIX_MAX:
+        raise InputError(path, fld, f"entries must satisfy |x| <= {MATRIX_MAX:g}")
     if m.shape[1] != n:
         raise InputError(path, fld, f"must have {n} columns (one per state), got {m.shape[1]}")
     return m
@@ -286,8 +440,12 @@ def load_case(path: str | Path) -> Case:
     data = _read_toml(path)
     _no_unknown(path, data, CASE_KEYS, "")
     name = _string(path, _require(path, data, "name", ""), "name")
+    if not NAME_RE.fullmatch(name):
+        raise InputError(path, "name", f"{name!r} must match {NAME_RE.pattern} (it names the output folder)")
+    if name in RESERVED_NAMES:
+        raise InputError(path, "name", f"{name!r} is reserved (reserved: {', '.join(sorted(RESERVED_NAMES))})")
     sys_rel = _string(path, _require(path, data, "system", ""), "system")
-    system = load_system(path.parent / sys_rel)
+    system, sys_data = _load_system(_inside(path, sys_rel, "system"))
     theorem = _require(path, data, "theorem", "")
     if theorem not in (2, 3) or isinstance(theorem, bool):
         raise InputError(path, "theorem", f"must be 2 (Case 1) or 3 (Case 2), got {theorem!r}")
@@ -296,9 +454,8 @@ def load_case(path: str | Path) -> Case:
     if not isinstance(syn, dict):
         raise InputError(path, "synthesis", "must be a table")
     _no_unknown(path, syn, SYNTHESIS_KEYS, "synthesis")
-    gamma = _positive(path, _require(path, syn, "gamma", "synthesis."), "synthesis.gamma")
-    eps1 = _positive(path, _require(path, syn, "eps1", "synthesis."), "synthesis.eps1")
-    eps2 = _positive(path, _require(path, syn, "eps2", "synthesis."), "synthesis.eps2")
+    gamma, eps1, eps2 = (_in_range(path, _positive(path, _require(path, syn, k, "synthesis."), f"synthesis.{k}"),
+                                   f"synthesis.{k}", *SYNTHESIS_RANGES[k]) for k in ("gamma", "eps1", "eps2"))
     n = 5 * system.n_areas
     synthesis = {}
     if "formulation" in syn:
@@ -341,9 +498,12 @@ def load_case(path: str | Path) -> Case:
         raise InputError(path, "simulation", "must be a table")
     _no_unknown(path, sim, ("horizon", "dt"), "simulation")
     horizon = _positive(path, _require(path, sim, "horizon", "simulation."), "simulation.horizon")
+    horizon = _in_range(path, horizon, "simulation.horizon", DT_MIN, HORIZON_MAX)
     dt = _positive(path, _require(path, sim, "dt", "simulation."), "simulation.dt")
+    dt = _in_range(path, dt, "simulation.dt", DT_MIN, HORIZON_MAX)
     if dt >= horizon:
         raise InputError(path, "simulation.dt", f"must be smaller than the horizon {horizon:g} s, got {dt:g}")
+    _check_work(path, work_estimate(horizon, dt, system.n_areas))
     steps = horizon / dt
     if abs(steps - round(steps)) > 1e-9 * steps:
         raise InputError(path, "simulation.dt", f"must divide the horizon {horizon:g} s into whole steps, got {dt:g}")
@@ -351,6 +511,8 @@ def load_case(path: str | Path) -> Case:
     raw = _require(path, data, "disturbance", "")
     if not isinstance(raw, list) or not raw or not all(isinstance(d, dict) for d in raw):
         raise InputError(path, "disturbance", "must be a non-empty array of tables ([[disturbance]])")
+    if len(raw) > MAX_LOAD_STEPS:
+        raise InputError(path, "disturbance", f"{len(raw)} load steps, over the limit of {MAX_LOAD_STEPS}")
     dists = []
     for k, d in enumerate(raw):
         where = f"disturbance[{k + 1}]"
@@ -364,6 +526,9 @@ def load_case(path: str | Path) -> Case:
         if not 1 <= area <= system.n_areas:
             raise InputError(path, where + ".area", f"no such area {area} (system has areas 1..{system.n_areas})")
         step = _number(path, _require(path, d, "step", where + "."), where + ".step")
+        if not MIN_STEP <= abs(step) <= MAX_STEP:
+            raise InputError(path, where + ".step", f"|step| must lie in [{MIN_STEP:g}, {MAX_STEP:g}] pu "
+                                                    f"(a zero step is no event), got {step:g}")
         dists.append(Disturbance(time=t, area=area - 1, step=step))
     times = [d.time for d in dists]
     if times != sorted(times):
@@ -371,14 +536,72 @@ def load_case(path: str | Path) -> Case:
 
     files = [path, system.path]
     published = None
+    fields = {k: _canonical(data[k]) if k in data else "absent" for k in CASE_KEYS}
+    fields["system"] = _canonical({"file": sys_rel, "content": sys_data})
     if "published" in data:
-        pub_path = path.parent / _string(path, data["published"], "published")
-        published = load_published(pub_path, system.n_areas)
+        pub_rel = _string(path, data["published"], "published")
+        pub_path = _inside(path, pub_rel, "published")
+        published, pub_data = _load_published(pub_path, system.n_areas)
         files.append(pub_path)
+        fields["published"] = _canonical({"file": pub_rel, "content": pub_data})
     return Case(name=name, path=path, system=system, theorem=theorem, gamma=gamma, eps1=eps1, eps2=eps2,
                 control_strip=control, observer_strip=observer, horizon=horizon, dt=dt,
                 disturbances=tuple(dists), published=published, synthesis=synthesis,
-                input_files=tuple(files))
+                input_files=tuple(files), fields=fields)
+
+
+def work_estimate(horizon: float, dt: float, n_areas: int) -> dict:
+    """What one case's simulation and archive cost, before anything runs.
+
+    ``samples`` per curve (horizon / dt + 1); ``sim_values`` = samples x states
+    (10 per area, Eq. (14)) x designs (3); ``archive_bytes`` = samples x areas x
+    designs messages at ``ARCHIVE_BYTES_PER_MESSAGE``.
+    """
+    samples = horizon / dt + 1.0                     # float: may be astronomically large, never overflows here
+    designs = DESIGNS_PER_CASE
+    return {"samples": samples, "sim_values": samples * STATES_PER_AREA * n_areas * designs,
+            "archive_bytes": samples * n_areas * designs * ARCHIVE_BYTES_PER_MESSAGE}
+
+
+def _check_work(path, est: dict) -> None:
+    if not est["sim_values"] <= MAX_SIM_VALUES:
+        raise InputError(path, "simulation", f"needs {est['sim_values']:.3g} values (samples x states x designs = "
+                                             f"{est['samples']:.3g} x ...), over the limit of {MAX_SIM_VALUES:.3g}")
+    if not est["archive_bytes"] <= MAX_ARCHIVE_BYTES:
+        raise InputError(path, "simulation", f"archive estimated at {est['archive_bytes'] / 1e6:.4g} MB "
+                                             f"({est['samples']:.3g} samples), over the limit of "
+                                             f"{MAX_ARCHIVE_BYTES / 1e6:.4g} MB")
+
+
+def case_files(cases_dir: str | Path) -> list[Path]:
+    return sorted(Path(cases_dir).glob("case*.toml"))
+
+
+def load_cases(cases_dir: str | Path) -> list[Case]:
+    """Every ``case*.toml`` of a folder, validated, with names unique across the folder."""
+    cases, seen = [], {}
+    for p in case_files(cases_dir):
+        c = load_case(p)
+        if c.name in seen:
+            raise InputError(p, "name", f"{c.name!r} is already the name of {seen[c.name].name}: each case needs "
+                                        f"its own name (it names the output folder)")
+        seen[c.name] = p
+        cases.append(c)
+    return cases
+
+
+def _check_unique_in_folder(path: Path, name: str) -> None:
+    """``check`` of one case file: no sibling case file may carry the same name."""
+    for p in case_files(path.parent):
+        if p.resolve() == path.resolve():
+            continue
+        try:
+            other = _read_toml(p).get("name")
+        except (InputError, OSError):
+            continue                                  # a broken sibling is reported when it is checked
+        if other == name:
+            raise InputError(path, "name", f"{name!r} is already the name of {p.name}: each case needs its "
+                                           f"own name (it names the output folder)")
 
 
 def load_any(path: str | Path):
@@ -388,7 +611,10 @@ def load_any(path: str | Path):
     if "area" in data and "tie_lines" in data:
         return load_system(path)
     if "theorem" in data or "simulation" in data:
-        return load_case(path)
+        case = load_case(path)
+        if path.name.startswith("case"):
+            _check_unique_in_folder(path, case.name)
+        return case
     if any(k.startswith("area") for k in data):
         return load_published(path, n_areas=len(data))
     raise InputError(path, "<file>", "neither a case file (theorem, simulation, ...), a system file "

@@ -1,15 +1,40 @@
-"""Command line: ``python -m pipeline {check,reproduce,compare,bench}``.
+"""Command line: ``python -m pipeline {check,reproduce,compare,reference,bench}``.
 
-I/O lives here and in the stages; a bad input becomes one line on stderr and
-exit status 2, never a traceback.
+Exit statuses
+-------------
+Every expected failure ends as ONE line on stderr, ``error: <cause>``, and a
+distinct exit status; only a bug shows a traceback.
+
+====  =====================================================================
+0     success (``compare``: every reference quantity within tolerance)
+1     ``compare``: some quantity out of tolerance (the table is on stdout);
+      any other command: an unexpected bug, printed with its traceback
+2     bad input: a case, system or published-gains file (the line names
+      file, field and problem), a case name or path that is refused, a
+      work bound exceeded (the line gives the estimate and the limit)
+3     infeasible or uncertifiable: a synthesis with no certified solution,
+      or a solver panic
+4     environment: read-only or full disk, permission denied, missing
+      file system resources, out of memory, or another run holding the
+      output folder's lock (``reproduce --wait SECONDS`` waits for it)
+130   interrupted (Ctrl-C)
+====  =====================================================================
+
+``make reproduce`` / ``make compare`` / ``make check FILE=...`` run the same
+commands. GNU make itself always exits with 2 when a recipe fails, so the
+Makefile prints the command's own status as its last line
+(``pipeline exit status: N``) and ``make`` reports it as ``Error N`` on
+failure; scripts that branch on the status call ``.venv/bin/python -m
+pipeline ...`` directly.
 """
 from __future__ import annotations
 
 import argparse
 import sys
+import traceback
 from pathlib import Path
 
-from .errors import InputError, SynthesisError
+from .errors import EXIT_BUG, EXIT_ENVIRONMENT, EXIT_INFEASIBLE, EXIT_INPUT, InputError, SynthesisError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -26,7 +51,7 @@ def _check(args) -> int:
 def _reproduce(args) -> int:
     from .stages import run_all
 
-    return run_all(Path(args.cases), Path(args.out), force=args.force)
+    return run_all(Path(args.cases), Path(args.out), force=args.force, wait=args.wait, dry_run=args.dry_run)
 
 
 def _compare(args) -> int:
@@ -46,10 +71,8 @@ def _compare(args) -> int:
 
 def _reference(args) -> int:
     from .compare import write_reference
-    from .stages import case_files
 
-    names = [p.stem for p in case_files(Path(args.cases))]
-    for p in write_reference(Path(args.out), Path(args.reference), names):
+    for p in write_reference(Path(args.out), Path(args.reference)):
         print(p)
     return 0
 
@@ -65,7 +88,7 @@ def _bench(args) -> int:
     return rc
 
 
-def main(argv: list[str] | None = None) -> int:
+def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     c = sub.add_parser("check", help="validate one case, system or published-gains file")
@@ -75,21 +98,56 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--cases", default=str(ROOT / "paper_cases"))
     r.add_argument("--out", default=str(ROOT / "artifacts"))
     r.add_argument("--force", action="store_true", help="rerun stages whose inputs are unchanged")
+    r.add_argument("--wait", type=float, default=0.0, metavar="SECONDS",
+                   help="wait this long for another run's lock on the output folder (default: exit 4 at once)")
+    r.add_argument("--dry-run", action="store_true",
+                   help="validate, lock, check the manifest and list the stages that would run; write no artifact")
     r.set_defaults(func=_reproduce)
     cmp = sub.add_parser("compare", help="regenerate into a fresh folder and compare with the reference set")
     cmp.add_argument("--cases", default=str(ROOT / "paper_cases"))
     cmp.add_argument("--reference", default=str(ROOT / "artifacts" / "reference"))
     cmp.set_defaults(func=_compare)
     ref = sub.add_parser("reference", help="refresh artifacts/reference from artifacts/ (review the diff)")
-    ref.add_argument("--cases", default=str(ROOT / "paper_cases"))
     ref.add_argument("--out", default=str(ROOT / "artifacts"))
     ref.add_argument("--reference", default=str(ROOT / "artifacts" / "reference"))
     ref.set_defaults(func=_reference)
     b = sub.add_parser("bench", help="benchmarks: synthesis, simulation, whole pipeline")
     b.set_defaults(func=_bench)
-    args = ap.parse_args(argv)
+    return ap
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split()) or "(no message)"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse ``argv`` and run one command; the one top-level handler maps every failure to a status."""
+    args = parser().parse_args(argv)       # argparse's own usage errors exit 2 with its message
     try:
         return args.func(args)
-    except (InputError, SynthesisError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    except InputError as err:
+        print(f"error: {_one_line(err)}", file=sys.stderr)
+        return EXIT_INPUT
+    except SynthesisError as err:
+        print(f"error: {_one_line(err)}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    except OSError as err:
+        where = f": {err.filename}" if err.filename and str(err.filename) not in str(err.strerror) else ""
+        cause = err.strerror or str(err)
+        print(f"error: environment: {_one_line(cause)}{_one_line(where) if where else ''}", file=sys.stderr)
+        return EXIT_ENVIRONMENT
+    except MemoryError:
+        print("error: environment: out of memory", file=sys.stderr)
+        return EXIT_ENVIRONMENT
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+    except BaseException as err:
+        # Clarabel's Rust panics arrive as pyo3's PanicException, a BaseException: a solver failure
+        if type(err).__name__ == "PanicException":
+            print(f"error: solver panic (infeasible or uncertifiable): {_one_line(err)}", file=sys.stderr)
+            return EXIT_INFEASIBLE
+        if isinstance(err, SystemExit):
+            raise
+        traceback.print_exc()
+        return EXIT_BUG

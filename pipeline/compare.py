@@ -1,17 +1,41 @@
 """Regenerated artifacts against the committed reference set, by decoded value.
 
-Tables are compared column by column: key columns (text, integers, booleans)
-exactly, float columns within ``atol + rtol * |reference|`` from the one
-reviewed tolerance file ``artifacts/reference/tolerances.toml``. Archives are
-compared through a digest decoded from the MCAP itself (per topic: sample
-count; per signal: min, max and the values at fixed times), so a truncated or
-re-encoded file is judged by what it contains, never by its bytes.
+The reference set (``artifacts/reference/``) mirrors a run's output folder:
+every file the run wrote is copied (:func:`write_reference`, generic: a new
+table or figure is picked up without a code change), except MCAP archives of
+``ARCHIVE_COPY_LIMIT`` bytes or more, dotfiles and moved-aside manifests; every
+archive is also reduced to a digest. :func:`compare_dirs` judges each
+reference file by its kind, with tolerances from the one reviewed file
+``artifacts/reference/tolerances.toml`` (section = file stem, else the stem's
+first ``_`` token, else the suffix, else ``[default]``):
+
+- ``.csv``: key columns (text, integers, booleans) exactly, float columns
+  within ``atol + rtol * |reference|``;
+- ``.json`` (certificates): every leaf by its path; numbers within tolerance,
+  text and booleans exactly, keys matching an ``ignore`` glob skipped;
+- ``.md``, ``.html``, ``.svg`` (findings, report, DATA.md, SVG figures):
+  blocks between a line ``<!-- volatile -->`` and ``<!-- /volatile -->`` are
+  masked; the text with its numbers cut out must match exactly and each
+  number within tolerance (SVG element ids, which hash content, are
+  renumbered first);
+- ``.png``: same size, and at most ``max_fraction`` of the pixels may differ
+  by more than ``channel_threshold`` (0-255) in any channel;
+- archives: the digest decoded from the MCAP itself: per topic the sample
+  count, per numeric signal and per window of ``window`` samples the min,
+  max, mean and the largest step between neighbouring samples. A 10 % change
+  to any one sample moves its window's ``max_step`` by about 10 % of the
+  sample's value (responses are smooth on the sampling grid), so it is
+  caught wherever the sample is above the absolute floor;
+- ``manifest.json``: the same artifacts, written by the same stages;
+- anything else: the same bytes.
 """
 from __future__ import annotations
 
+import fnmatch
+import io
 import json
 import math
-import shutil
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,10 +43,19 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .artifacts import write_json
+from .artifacts import confined, write_bytes, write_text
 
 ARCHIVE = "timeseries.mcap"
 DIGEST = "timeseries_digest.json"
+TOLERANCES = "tolerances.toml"
+#: Archives smaller than this are copied into the reference set beside their digest (issue 10: < 2 MB).
+ARCHIVE_COPY_LIMIT = 2_000_000
+VOLATILE = re.compile(r"<!-- volatile -->.*?<!-- /volatile -->", re.S)
+NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+#: matplotlib SVG ids that hash the content they name (clip paths, markers): renumbered before comparing.
+SVG_HASH_ID = re.compile(r"\b[pm][0-9a-f]{10}\b")
+TEXT_SUFFIXES = {".md", ".html", ".svg", ".txt"}
+MAX_ROWS_PER_FILE = 20
 
 
 @dataclass(frozen=True)
@@ -40,29 +73,83 @@ def load_tolerances(path: Path) -> dict:
         return tomllib.load(fh)
 
 
+def section(tol: dict, name: str) -> dict:
+    """The tolerance section of a file: its stem, else the stem's first ``_`` token, else its suffix
+    (``md``, ``html``, ``svg``, ``png``, ...), else ``default``."""
+    p = Path(name)
+    for k in (p.stem, p.stem.split("_")[0], p.suffix.lstrip(".").lower()):
+        if k in tol and isinstance(tol[k], dict):
+            return tol[k]
+    return tol.get("default", {})
+
+
+def _within(fv: float, rv: float, atol: float, rtol: float) -> bool:
+    if fv == rv or (math.isnan(fv) and math.isnan(rv)):
+        return True
+    return math.isfinite(fv) and math.isfinite(rv) and abs(fv - rv) <= atol + rtol * abs(rv)
+
+
 # --------------------------------------------------------------------------- archive digest
 
-def digest_archive(path: Path, times: list[float]) -> dict:
-    """Per topic: sample count; per numeric signal: min, max, value at ``times`` (s).
+def _g8(x) -> float:
+    # 8 significant digits: 1e5 times finer than the archive's rtol, and a third of the digest's size
+    return float(f"{x:.8g}")
 
-    Reads the whole file through the package's reader, so a truncated or
-    corrupt archive raises instead of producing a digest.
-    """
+
+def digest_frame(df: pd.DataFrame, window: int) -> dict:
+    """One topic's digest: sample count, and per numeric signal and window the min/max/mean/max_step."""
+    sig = {}
+    n = len(df)
+    for col in df.columns:
+        if col == "t" or not np.issubdtype(df[col].dtype, np.number):
+            continue
+        v = df[col].to_numpy(dtype=float)
+        step = np.abs(np.diff(v, prepend=v[:1]))          # the step into each sample from its predecessor
+        starts = range(0, n, window)
+        sig[col] = {"min": [_g8(v[s:s + window].min()) for s in starts],
+                    "max": [_g8(v[s:s + window].max()) for s in starts],
+                    "mean": [_g8(v[s:s + window].mean()) for s in starts],
+                    # a window's steps include the one out of its last sample, so an edge sample counts twice
+                    "max_step": [_g8(step[s:s + window + 1].max()) for s in starts]}
+    return {"count": int(n), "window": int(window), "signals": sig}
+
+
+def digest_archive(path: Path, window: int = 100) -> dict:
+    """Per topic :func:`digest_frame` of the decoded archive (a corrupt file raises, never digests)."""
     from .archive import list_topics, read_topic
 
-    out = {}
-    for topic in list_topics(path):
-        df = read_topic(path, topic)
-        t = df["t"].to_numpy()
-        sig = {}
-        for col in df.columns:
-            if col == "t" or not np.issubdtype(df[col].dtype, np.number):
+    return {topic: digest_frame(read_topic(path, topic), window) for topic in list_topics(path)}
+
+
+def compare_digest(fresh: dict, ref: dict, name: str, tol: dict) -> list[Mismatch]:
+    out = []
+    atol, rtol = tol.get("atol", 0.0), tol.get("rtol", 0.0)
+    for topic, rd in ref.items():
+        if topic not in fresh:
+            out.append(Mismatch(name, topic, "topic", "missing", "present", "present"))
+            continue
+        fd = fresh[topic]
+        if fd.get("count") != rd.get("count") or fd.get("window") != rd.get("window"):
+            out.append(Mismatch(name, topic, "sample count / window", f"{fd.get('count')}/{fd.get('window')}",
+                                f"{rd.get('count')}/{rd.get('window')}", "equal"))
+            continue
+        for sig, rs in rd["signals"].items():
+            fs = fd["signals"].get(sig)
+            if fs is None:
+                out.append(Mismatch(name, topic, sig, "missing", "present", "present"))
                 continue
-            v = df[col].to_numpy(dtype=float)
-            idx = [int(np.argmin(np.abs(t - s))) for s in times]
-            sig[col] = {"min": float(v.min()), "max": float(v.max()),
-                        "at": {f"{times[k]:g}": float(v[i]) for k, i in enumerate(idx)}}
-        out[topic] = {"count": int(len(df)), "signals": sig}
+            for stat, rvals in rs.items():
+                fvals = fs.get(stat, [])
+                for k, rv in enumerate(rvals):
+                    fv = fvals[k] if k < len(fvals) else math.nan
+                    if not _within(fv, rv, atol, rtol):
+                        w = rd["window"]
+                        out.append(Mismatch(name, topic, f"{sig} {stat} samples {k * w}-{k * w + w - 1}",
+                                            f"{fv:.10g}", f"{rv:.10g}", f"{atol + rtol * abs(rv):.3g}"))
+        for sig in fd["signals"].keys() - rd["signals"].keys():
+            out.append(Mismatch(name, topic, sig, "present", "missing", "absent"))
+    for topic in fresh.keys() - ref.keys():
+        out.append(Mismatch(name, topic, "topic", "present", "missing", "absent"))
     return out
 
 
@@ -107,44 +194,156 @@ def compare_table(fresh: pd.DataFrame, ref: pd.DataFrame, name: str, tol: dict) 
     return out
 
 
-def compare_digest(fresh: dict, ref: dict, name: str, tol: dict) -> list[Mismatch]:
-    out = []
-    atol, rtol = tol.get("atol", 0.0), tol.get("rtol", 0.0)
-    for topic, rd in ref.items():
-        if topic not in fresh:
-            out.append(Mismatch(name, topic, "topic", "missing", "present", "present"))
-            continue
-        fd = fresh[topic]
-        if fd["count"] != rd["count"]:
-            out.append(Mismatch(name, topic, "sample count", str(fd["count"]), str(rd["count"]), "equal"))
-        for sig, rs in rd["signals"].items():
-            fs = fd["signals"].get(sig)
-            if fs is None:
-                out.append(Mismatch(name, topic, sig, "missing", "present", "present"))
-                continue
-            pairs = [("min", fs["min"], rs["min"]), ("max", fs["max"], rs["max"])]
-            pairs += [(f"at {t} s", fs["at"].get(t, math.nan), v) for t, v in rs["at"].items()]
-            for q, fv, rv in pairs:
-                lim = atol + rtol * abs(rv)
-                if not abs(fv - rv) <= lim:
-                    out.append(Mismatch(name, topic, f"{sig} {q}", f"{fv:.10g}", f"{rv:.10g}", f"{lim:.3g}"))
-    for topic in fresh.keys() - ref.keys():
-        out.append(Mismatch(name, topic, "topic", "present", "missing", "absent"))
+# --------------------------------------------------------------------------- JSON (certificates)
+
+def _leaves(obj, path=""):
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from _leaves(v, f"{path}/{k}")
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from _leaves(v, f"{path}[{i}]")
+    else:
+        yield path, obj
+
+
+def _ignored(path: str, patterns) -> bool:
+    parts = re.split(r"[/\[\]]+", path)
+    return any(fnmatch.fnmatch(p, pat) for pat in patterns for p in parts if p)
+
+
+def compare_json(fresh, ref, name: str, tol: dict) -> list[Mismatch]:
+    """Every leaf of ``ref`` by its path: numbers within tolerance, the rest exactly."""
+    atol, rtol, ignore = tol.get("atol", 0.0), tol.get("rtol", 0.0), tol.get("ignore", [])
+    fl = {p: v for p, v in _leaves(fresh) if not _ignored(p, ignore)}
+    rl = {p: v for p, v in _leaves(ref) if not _ignored(p, ignore)}
+    out = [Mismatch(name, p, "key", "missing", "present", "present") for p in sorted(rl.keys() - fl.keys())]
+    out += [Mismatch(name, p, "key", "present", "missing", "absent") for p in sorted(fl.keys() - rl.keys())]
+    for p in sorted(rl.keys() & fl.keys()):
+        fv, rv = fl[p], rl[p]
+        num = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)  # noqa: E731
+        if num(fv) and num(rv):
+            if not _within(float(fv), float(rv), atol, rtol):
+                out.append(Mismatch(name, p, "value", f"{fv:.10g}", f"{rv:.10g}", f"{atol + rtol * abs(rv):.3g}"))
+        elif fv != rv or type(fv) is not type(rv):
+            out.append(Mismatch(name, p, "value", str(fv)[:60], str(rv)[:60], "equal"))
     return out
 
 
-def compare_dirs(fresh: Path, reference: Path) -> list[Mismatch]:
-    """Every reference table and archive digest against the fresh artifacts."""
-    tol = load_tolerances(reference / "tolerances.toml")
+# --------------------------------------------------------------------------- text (markdown, html, svg)
+
+def mask_volatile(text: str) -> str:
+    return VOLATILE.sub("<!-- volatile -->", text)
+
+
+def _renumber_ids(text: str) -> str:
+    ids: dict[str, str] = {}
+    return SVG_HASH_ID.sub(lambda m: ids.setdefault(m.group(0), f"id{len(ids)}"), text)
+
+
+def printed_unit(token: str) -> float:
+    """One unit in the last printed digit of a decimal number token; 0 for an integer (ids, counts, indices).
+
+    A number rendered to a few digits may round the other way after a change
+    well inside the table tolerance, so text numbers get this much extra room.
+    """
+    mant, _, exp = token.lower().partition("e")
+    if "." not in mant and not exp:
+        return 0.0
+    decimals = len(mant.split(".")[1]) if "." in mant else 0
+    return 10.0 ** (int(exp or 0) - decimals)
+
+
+def split_numbers(text: str) -> tuple[list[str], list[tuple[int, float, float]]]:
+    """``text`` (volatile blocks masked, hashed ids renumbered) as lines with numbers cut out, and the
+    numbers as (line, value, printed unit)."""
+    text = _renumber_ids(mask_volatile(text))
+    skeleton, numbers = [], []
+    for line in text.splitlines():
+        skeleton.append(NUMBER.sub("#", line))
+        numbers += [(len(skeleton), float(m.group(0)), printed_unit(m.group(0))) for m in NUMBER.finditer(line)]
+    return skeleton, numbers
+
+
+def compare_text(fresh: str, ref: str, name: str, tol: dict) -> list[Mismatch]:
+    atol, rtol = tol.get("atol", 0.0), tol.get("rtol", 0.0)
+    fs, fn = split_numbers(fresh)
+    rs, rn = split_numbers(ref)
+    if fs != rs:
+        k = next((i for i, (a, b) in enumerate(zip(fs, rs)) if a != b), min(len(fs), len(rs)))
+        fl = fs[k] if k < len(fs) else "<end of file>"
+        rl = rs[k] if k < len(rs) else "<end of file>"
+        return [Mismatch(name, f"line {k + 1}", "text", fl[:70], rl[:70], "equal")]
     out = []
-    for rpath in sorted(reference.rglob("*.csv")):
+    for (line, fv, _), (_, rv, unit) in zip(fn, rn):
+        if not _within(fv, rv, atol + unit, rtol):
+            out.append(Mismatch(name, f"line {line}", "number", f"{fv:.10g}", f"{rv:.10g}",
+                                f"{atol + unit + rtol * abs(rv):.3g}"))
+    return out
+
+
+# --------------------------------------------------------------------------- images
+
+def compare_png(fresh: Path, ref: Path, name: str, tol: dict) -> list[Mismatch]:
+    from PIL import Image
+
+    try:
+        a = np.asarray(Image.open(fresh).convert("RGBA"), dtype=np.int16)
+    except Exception as err:                     # an unreadable PNG is a mismatch, not a crash
+        return [Mismatch(name, "file", "readable", f"{type(err).__name__}", "readable", "readable")]
+    b = np.asarray(Image.open(ref).convert("RGBA"), dtype=np.int16)
+    if a.shape != b.shape:
+        return [Mismatch(name, "image", "size", "x".join(map(str, a.shape[:2])), "x".join(map(str, b.shape[:2])),
+                         "equal")]
+    thr, frac = tol.get("channel_threshold", 0), tol.get("max_fraction", 0.0)
+    differ = float((np.abs(a - b).max(axis=2) > thr).mean())
+    if differ > frac:
+        return [Mismatch(name, "image", f"pixels off by > {thr}", f"{differ:.3%}", "0", f"{frac:.3%}")]
+    return []
+
+
+# --------------------------------------------------------------------------- folders
+
+def _skip_in_reference(rel: Path) -> bool:
+    return rel.name in (TOLERANCES, "manifest.json") or rel.name == DIGEST or rel.suffix == ".mcap"
+
+
+def compare_file(fpath: Path, rpath: Path, rel: str, tol: dict) -> list[Mismatch]:
+    sec = section(tol, rpath.name)
+    suffix = rpath.suffix.lower()
+    try:
+        if suffix == ".csv":
+            return compare_table(pd.read_csv(fpath), pd.read_csv(rpath), rel, sec)
+        if suffix == ".json":
+            return compare_json(json.loads(fpath.read_text()), json.loads(rpath.read_text()), rel, sec)
+        if suffix in TEXT_SUFFIXES:
+            return compare_text(fpath.read_text(), rpath.read_text(), rel, sec)
+    except (ValueError, UnicodeDecodeError, pd.errors.ParserError) as err:
+        return [Mismatch(rel, "file", "readable", f"{type(err).__name__}", "readable", "readable")]
+    if suffix == ".png":
+        return compare_png(fpath, rpath, rel, sec)
+    same = fpath.read_bytes() == rpath.read_bytes()
+    return [] if same else [Mismatch(rel, "file", "bytes", "differ", "reference", "equal")]
+
+
+def compare_dirs(fresh: Path, reference: Path) -> list[Mismatch]:
+    """Every reference file (tables, certificates, text, figures, archive digests) against the fresh artifacts."""
+    tol = load_tolerances(reference / TOLERANCES)
+    out = []
+    for rpath in sorted(p for p in reference.rglob("*") if p.is_file()):
         rel = rpath.relative_to(reference)
+        if _skip_in_reference(rel):
+            continue
         fpath = fresh / rel
-        if not fpath.exists():
+        if not fpath.is_file():
             out.append(Mismatch(str(rel), "file", "file", "missing", "present", "present"))
             continue
-        out += compare_table(pd.read_csv(fpath), pd.read_csv(rpath), str(rel), tol.get(rpath.stem, {}))
-    times = tol["archive"]["times"]
+        rows = compare_file(fpath, rpath, str(rel), tol)
+        if len(rows) > MAX_ROWS_PER_FILE:
+            rows = rows[:MAX_ROWS_PER_FILE] + [Mismatch(str(rel), "...", f"{len(rows) - MAX_ROWS_PER_FILE} more",
+                                                        "", "", "")]
+        out += rows
+    arch_tol = tol.get("archive", {})
     for rpath in sorted(reference.rglob(DIGEST)):
         rel = rpath.relative_to(reference)
         apath = fresh / rel.parent / ARCHIVE
@@ -152,12 +351,15 @@ def compare_dirs(fresh: Path, reference: Path) -> list[Mismatch]:
             out.append(Mismatch(str(rel.parent / ARCHIVE), "file", "file", "missing", "present", "present"))
             continue
         try:
-            fd = digest_archive(apath, times)
+            fd = digest_archive(apath, arch_tol.get("window", 100))
         except Exception as err:  # a truncated or corrupt archive is a mismatch, not a crash
             out.append(Mismatch(str(rel.parent / ARCHIVE), "file", "readable", f"{type(err).__name__}: {err}",
                                 "readable", "readable"))
             continue
-        out += compare_digest(fd, json.loads(rpath.read_text()), str(rel.parent / ARCHIVE), tol["archive"])
+        rows = compare_digest(fd, json.loads(rpath.read_text()), str(rel.parent / ARCHIVE), arch_tol)
+        out += rows[:MAX_ROWS_PER_FILE] + ([Mismatch(str(rel.parent / ARCHIVE), "...",
+                                                     f"{len(rows) - MAX_ROWS_PER_FILE} more", "", "", "")]
+                                           if len(rows) > MAX_ROWS_PER_FILE else [])
     out += compare_manifests(fresh / "manifest.json", reference / "manifest.json")
     return out
 
@@ -189,31 +391,51 @@ def format_mismatches(rows: list[Mismatch]) -> str:
     return "\n".join(lines + [f"{len(rows)} quantities out of tolerance"])
 
 
-#: Tables copied into the reference set, per case.
-REFERENCE_TABLES = ("gains.csv", "consistency.csv", "eigenvalues.csv", "verification.csv",
-                    "gain_comparison.csv", "formulations.csv", "metrics.csv")
+def _reference_files(artifacts: Path) -> list[Path]:
+    """What a run's output folder contributes to the reference set (relative paths)."""
+    out = []
+    for p in sorted(artifacts.rglob("*")):
+        rel = p.relative_to(artifacts)
+        if not p.is_file() or rel.parts[0] == "reference" or any(s.startswith(".") for s in rel.parts):
+            continue
+        if ".corrupt-" in p.name or (p.suffix == ".mcap" and p.stat().st_size >= ARCHIVE_COPY_LIMIT):
+            continue
+        out.append(rel)
+    return out
 
 
-def write_reference(artifacts: Path, reference: Path, cases: list[str]) -> list[Path]:
-    """Refresh the reference set from a run's artifacts (reviewed like code)."""
-    tol = load_tolerances(reference / "tolerances.toml")
+def write_reference(artifacts: Path, reference: Path, cases=None) -> list[Path]:
+    """Refresh the reference set from a run's artifacts (reviewed like code).
+
+    Copies every file of the run (``_reference_files``), writes a digest
+    beside every archive, and removes reference files the run no longer
+    writes (the tolerance file stays). ``cases`` is accepted for the old
+    call signature and ignored: the set is whatever the run wrote.
+    """
+    artifacts, reference = Path(artifacts), Path(reference)
+    tol = load_tolerances(reference / TOLERANCES)
+    window = tol.get("archive", {}).get("window", 100)
     written = []
-    for case in cases:
-        for name in REFERENCE_TABLES:
-            src = artifacts / case / name
-            if src.exists():
-                dst = reference / case / name
-                dst.parent.mkdir(parents=True, exist_ok=True)
-                shutil.copyfile(src, dst)
-                written.append(dst)
-        arch = artifacts / case / ARCHIVE
-        if arch.exists():
-            written.append(write_json(reference / case / DIGEST, digest_archive(arch, tol["archive"]["times"])))
-    for name in ("claims.csv",):
-        if (artifacts / name).exists():
-            shutil.copyfile(artifacts / name, reference / name)
-            written.append(reference / name)
-    if (artifacts / "manifest.json").exists():
-        shutil.copyfile(artifacts / "manifest.json", reference / "manifest.json")
-        written.append(reference / "manifest.json")
+    with confined(reference):
+        for rel in _reference_files(artifacts):
+            written.append(write_bytes(reference / rel, (artifacts / rel).read_bytes()))
+        for arch in sorted(p for p in artifacts.rglob(ARCHIVE) if "reference" not in p.relative_to(artifacts).parts):
+            dig = json.dumps(digest_archive(arch, window), sort_keys=True, separators=(",", ":"), allow_nan=False)
+            written.append(write_text(reference / arch.relative_to(artifacts).parent / DIGEST, dig + "\n"))
+    keep = {p.resolve() for p in written} | {(reference / TOLERANCES).resolve()}
+    for p in sorted(reference.rglob("*")):
+        if p.is_file() and p.resolve() not in keep:
+            p.unlink()
+    for d in sorted((p for p in reference.rglob("*") if p.is_dir()), reverse=True):
+        if not any(d.iterdir()):
+            d.rmdir()
     return written
+
+
+def png_bytes_of(array: np.ndarray) -> bytes:
+    """PNG bytes of an RGBA uint8 array (tests build deliberate figure changes with it)."""
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(array.astype(np.uint8)).save(buf, format="PNG")
+    return buf.getvalue()

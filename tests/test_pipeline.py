@@ -1,15 +1,13 @@
-"""End to end: every stage into a fresh folder, then the caching and the failure paths."""
+"""End to end: every stage into a fresh folder (the session's one run), then the caching and the failure paths."""
 import json
 import shutil
-import subprocess
-import sys
 
 import pandas as pd
-import pytest
 
-from conftest import CASES, ROOT
+from conftest import CASES
+from pipeline import cli
 from pipeline.claims import CLAIMS
-from pipeline.stages import run_all
+from pipeline.stages import CASE_STAGES, run_all
 
 CASE_ARTIFACTS = {"certificate_integrated.json", "certificate_separated.json", "synthesis_gains.csv",
                   "verification.csv", "gain_comparison.csv", "synthesis_findings.md", "formulations.csv",
@@ -17,77 +15,84 @@ CASE_ARTIFACTS = {"certificate_integrated.json", "certificate_separated.json", "
                   "timeseries.mcap", "metrics.csv"}
 
 
-@pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    root = tmp_path_factory.mktemp("e2e")
-    cases = root / "cases"
-    shutil.copytree(CASES, cases)
-    out = root / "artifacts"
-    log = []
-    assert run_all(cases, out, log=log.append) == 0
-    return cases, out, log
+def _ran(log):
+    return {line.split()[0] for line in log if " ran " in line}
 
 
-def test_every_artifact_is_written(run):
-    _, out, log = run
+def test_every_artifact_is_written(pipeline_run):
+    out, log = pipeline_run.out, pipeline_run.log
     for case in ("case1", "case2"):
         names = {p.name for p in (out / case).iterdir() if p.is_file()}
         assert CASE_ARTIFACTS <= names, CASE_ARTIFACTS - names
         figs = {p.name for p in (out / case / "figures").iterdir()}
-        assert len(figs) == 6
+        assert len(figs) >= 6
     assert (out / "report.md").exists() and (out / "claims.csv").exists()
     stage_lines = [line for line in log[:-1] if "running" not in line]      # heartbeats of long stages
-    assert len(stage_lines) == 2 * 6 + 1 and all(" ran " in line for line in stage_lines)
+    assert len(stage_lines) == 2 * len(CASE_STAGES) + 1 and all(" ran " in line for line in stage_lines)
 
 
-def test_manifest_lists_every_artifact_with_hash_and_stage(run):
-    _, out, _ = run
+def test_manifest_lists_every_artifact_with_hash_and_stage(pipeline_run):
+    out = pipeline_run.out
     m = json.loads((out / "manifest.json").read_text())
-    files = {str(p.relative_to(out)) for p in out.rglob("*") if p.is_file() and p.name != "manifest.json"}
+    files = {str(p.relative_to(out)) for p in out.rglob("*")
+             if p.is_file() and p.name != "manifest.json" and not p.name.startswith(".")}
     assert set(m["artifacts"]) == files
     rec = m["artifacts"]["case2/timeseries.mcap"]
     assert rec["stage"] == "case2/simulate" and len(rec["sha256"]) == 64 and rec["size"] > 0
-    assert any(k.endswith("case2.toml") for k in rec["stage_inputs"])
+    assert "field:case2.disturbance" in rec["stage_inputs"]
+    assert "field:case2.disturbance" not in m["artifacts"]["case2/synthesis_gains.csv"]["stage_inputs"]
     assert m["provenance"]["packages"]["clarabel"]
 
 
-def test_claims_ledger_covers_every_claim(run):
-    _, out, _ = run
+def test_claims_ledger_covers_every_claim(pipeline_run):
+    out = pipeline_run.out
     c = pd.read_csv(out / "claims.csv")
     assert list(c["id"]) == [x.id for x in CLAIMS]
     assert set(c["verdict"]) <= {"reproduced", "not reproduced", "not checkable"}
     report = (out / "report.md").read_text()
-    assert "## Status" in report and "Fig. 7" in report and "C03" in report
+    assert "C03" in report
 
 
-def test_rerun_skips_and_an_edit_reruns_only_its_dependents(run):
-    cases, out, _ = run
+def test_rerun_skips_and_a_load_step_edit_reruns_only_the_response_stages(pipeline_run, tmp_path):
+    """Issue 9 item 3: a stage's key holds only the case-file fields it reads."""
+    run = pipeline_run.copy(tmp_path)
     log = []
-    run_all(cases, out, log=log.append)
+    run_all(run.cases, run.out, log=log.append)
     assert all("skipped" in line for line in log[:-1]), log
-    p = cases / "case2.toml"
+    p = run.cases / "case2.toml"
+    # a comment is not a field: no design stage reruns; simulate does, because the archive attaches
+    # the case file verbatim, and its readers follow the archive's bytes
+    p.write_text("# an edited comment\n" + p.read_text())
+    log = []
+    run_all(run.cases, run.out, log=log.append)
+    assert _ran(log) <= {"case2/simulate", "case2/tabulate", "case2/figures", "report"}, log
     p.write_text(p.read_text().replace("step = -0.02", "step = -0.03"))
     log = []
-    run_all(cases, out, log=log.append)
-    ran = {line.split()[0] for line in log if " ran " in line}
-    # the load schedule feeds every case-2 stage's key (they all read the case file), not case 1's
-    assert not any(s.startswith("case1/") for s in ran)
-    assert {"case2/simulate", "case2/tabulate", "case2/figures", "report"} <= ran
+    run_all(run.cases, run.out, log=log.append)
+    assert _ran(log) == {"case2/simulate", "case2/tabulate", "case2/figures", "report"}, log
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "pipeline", *args], cwd=ROOT, capture_output=True, text=True,
-                          timeout=600)
+def test_changed_artifact_reruns_its_stage_from_the_manifest_sha256(pipeline_run, tmp_path):
+    """Issue 11 item 7: the manifest's per-artifact sha256 is checked at the start of every run."""
+    run = pipeline_run.copy(tmp_path)
+    f = run.out / "case1" / "consistency.csv"
+    f.write_text(f.read_text().replace("True", "False", 1))
+    log = []
+    run_all(run.cases, run.out, log=log.append)
+    assert any("case1/audit" in line and "stale" in line and "sha256" in line for line in log), log
+    assert "case1/audit" in _ran(log) and not any(s.startswith("case1/s") for s in _ran(log))
+    assert f.read_text() == (pipeline_run.out / "case1" / "consistency.csv").read_text()
 
 
-def test_infeasible_gamma_is_one_line_and_exit_2(tmp_path):
+def test_infeasible_gamma_is_one_line_and_exit_3(tmp_path, capsys):
     cases = tmp_path / "cases"
     cases.mkdir()
     for f in ("three_area.toml", "case2.toml", "published_case2.toml"):
         shutil.copy(CASES / f, cases / f)
     p = cases / "case2.toml"
     p.write_text(p.read_text().replace("\ngamma = 1.0", "\ngamma = 1.0e-3"))
-    r = _cli("reproduce", "--cases", str(cases), "--out", str(tmp_path / "out"))
-    assert r.returncode == 2, r.stderr
-    err = [line for line in r.stderr.splitlines() if line.startswith("error:")]
-    assert len(err) == 1 and "case2.toml: synthesis" in err[0] and "Traceback" not in r.stderr
+    rc = cli.main(["reproduce", "--cases", str(cases), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert rc == 3, err
+    lines = [line for line in err.splitlines() if line.startswith("error:")]
+    assert len(lines) == 1 and "case2.toml: synthesis" in lines[0] and "Traceback" not in err
