@@ -22,10 +22,12 @@ first ``_`` token, else the suffix, else ``[default]``):
   by more than ``channel_threshold`` (0-255) in any channel;
 - archives: the digest decoded from the MCAP itself: per topic the sample
   count, per numeric signal and per window of ``window`` samples the min,
-  max, mean and the largest step between neighbouring samples. A 10 % change
-  to any one sample moves its window's ``max_step`` by about 10 % of the
-  sample's value (responses are smooth on the sampling grid), so it is
-  caught wherever the sample is above the absolute floor;
+  max, mean and ``rough``, the sum of |second difference|. A change of s
+  to one sample adds (s, -2s, s) to the second differences, which on a
+  smooth response (v'' dt^2 per sample) moves ``rough`` by about 4s, far past the
+  tolerance; a window holding a load step (a jump J in d, or a kink) hides a
+  change much smaller than J. ``tests/test_compare.py`` measures the share
+  of single-sample 10 % changes caught;
 - ``manifest.json``: the same artifacts, written by the same stages;
 - anything else: the same bytes.
 """
@@ -48,10 +50,12 @@ from .artifacts import confined, write_bytes, write_text
 ARCHIVE = "timeseries.mcap"
 DIGEST = "timeseries_digest.json"
 TOLERANCES = "tolerances.toml"
+ROOT_TOLERANCES = Path(__file__).resolve().parents[1] / "artifacts" / "reference" / TOLERANCES
 #: Archives smaller than this are copied into the reference set beside their digest (issue 10: < 2 MB).
 ARCHIVE_COPY_LIMIT = 2_000_000
 VOLATILE = re.compile(r"<!-- volatile -->.*?<!-- /volatile -->", re.S)
-NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+#: A number token: not glued to a word (``case1``, ``C12``, ``fig3_x``, hex ids stay text, compared exactly).
+NUMBER = re.compile(r"(?<![\w.])[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d{1,3})?(?!\w|\.\w)")
 #: matplotlib SVG ids that hash the content they name (clip paths, markers): renumbered before comparing.
 SVG_HASH_ID = re.compile(r"\b[pm][0-9a-f]{10}\b")
 TEXT_SUFFIXES = {".md", ".html", ".svg", ".txt"}
@@ -97,20 +101,24 @@ def _g8(x) -> float:
 
 
 def digest_frame(df: pd.DataFrame, window: int) -> dict:
-    """One topic's digest: sample count, and per numeric signal and window the min/max/mean/max_step."""
+    """One topic's digest: sample count, and per numeric signal and window the min/max/mean/rough."""
     sig = {}
     n = len(df)
     for col in df.columns:
         if col == "t" or not np.issubdtype(df[col].dtype, np.number):
             continue
         v = df[col].to_numpy(dtype=float)
-        step = np.abs(np.diff(v, prepend=v[:1]))          # the step into each sample from its predecessor
+        # second difference at every sample (zero at the ends): a one-sample change of size s adds
+        # (s, -2s, s) to it, far above a smooth response's v'' dt^2 on the sampling grid
+        d2 = np.zeros_like(v)
+        d2[1:-1] = v[2:] - 2.0 * v[1:-1] + v[:-2]
         starts = range(0, n, window)
         sig[col] = {"min": [_g8(v[s:s + window].min()) for s in starts],
                     "max": [_g8(v[s:s + window].max()) for s in starts],
                     "mean": [_g8(v[s:s + window].mean()) for s in starts],
-                    # a window's steps include the one out of its last sample, so an edge sample counts twice
-                    "max_step": [_g8(step[s:s + window + 1].max()) for s in starts]}
+                    # the window's second differences, with one sample of overlap each side so that an
+                    # edge sample's (s, -2s, s) is seen whole by at least one window
+                    "rough": [_g8(np.abs(d2[max(s - 1, 0):s + window + 1]).sum()) for s in starts]}
     return {"count": int(n), "window": int(window), "signals": sig}
 
 
@@ -259,9 +267,14 @@ def split_numbers(text: str) -> tuple[list[str], list[tuple[int, float, float]]]
     numbers as (line, value, printed unit)."""
     text = _renumber_ids(mask_volatile(text))
     skeleton, numbers = [], []
-    for line in text.splitlines():
-        skeleton.append(NUMBER.sub("#", line))
-        numbers += [(len(skeleton), float(m.group(0)), printed_unit(m.group(0))) for m in NUMBER.finditer(line)]
+    for k, line in enumerate(text.splitlines()):
+        def cut(m, k=k):
+            v = float(m.group(0))
+            if not math.isfinite(v) or (v != 0 and not 1e-300 < abs(v) < 1e300):
+                return m.group(0)                   # e.g. a commit hash like 771e656: text
+            numbers.append((k + 1, v, printed_unit(m.group(0))))
+            return "#"
+        skeleton.append(NUMBER.sub(cut, line))
     return skeleton, numbers
 
 

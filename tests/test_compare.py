@@ -1,6 +1,7 @@
 """The reference comparison fails on a perturbed table, a missing topic and a truncated archive."""
 import json
 import shutil
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -15,7 +16,7 @@ TOL = """
 [archive]
 atol = 1e-12
 rtol = 1e-9
-times = [0.0, 0.6, 1.5, 3.0]
+window = 100
 
 [gains]
 default = { atol = 1e-12, rtol = 1e-9 }
@@ -33,7 +34,7 @@ def fresh(tmp_path_factory):
     ref = root / "reference"
     ref.mkdir()
     (ref / "tolerances.toml").write_text(TOL)
-    compare.write_reference(root / "fresh", ref, ["short"])
+    compare.write_reference(root / "fresh", ref)
     return root / "fresh", ref
 
 
@@ -102,7 +103,7 @@ def test_truncated_archive_fails(fresh, tmp_path):
     data = p.read_bytes()
     p.write_bytes(data[: len(data) // 2])
     rows = compare.compare_dirs(dst, ref)
-    assert len(rows) == 1 and rows[0].quantity == "readable" and "timeseries.mcap" in rows[0].file
+    assert any(r.quantity == "readable" and "timeseries.mcap" in r.file for r in rows), rows
 
 
 def test_missing_file_and_changed_rows_fail(fresh, tmp_path):
@@ -121,7 +122,8 @@ def test_digest_is_decoded_values(fresh):
     d = json.loads((ref / "short" / compare.DIGEST).read_text())
     df = archive.read_topic(out / "short" / archive.ARCHIVE_NAME, "/published/area1")
     assert d["/published/area1"]["count"] == len(df)
-    assert d["/published/area1"]["signals"]["df"]["min"] == df["df"].min()
+    assert d["/published/area1"]["signals"]["df"]["min"][0] == float(f"{df['df'].iloc[:100].min():.8g}")
+    assert len(d["/published/area1"]["signals"]["df"]["max"]) == -(-len(df) // 100)
 
 
 def test_table_rules_for_infinities_and_ignored_columns():
@@ -133,3 +135,151 @@ def test_table_rules_for_infinities_and_ignored_columns():
     assert [m.quantity for m in compare.compare_table(worse, ref, "t.csv", tol)] == ["x"]
     renamed = ref.assign(k=["a", "c"])
     assert [m.reference for m in compare.compare_table(renamed, ref, "t.csv", tol)] == ["b"]
+
+
+# --------------------------------------------------------------------------- issue 11 item 7: the whole gate
+
+def test_ten_percent_change_to_one_sample_is_caught_between_any_fixed_times(fresh):
+    out, _ = fresh
+    df = archive.read_topic(out / "short" / archive.ARCHIVE_NAME, "/published/area2")
+    tol = {"atol": 1e-7, "rtol": 1e-3}           # the committed [archive] tolerance
+    ref = {"t": compare.digest_frame(df, 100)}
+    k = 157                                       # inside a window, far from its edges
+    assert abs(df["df"].iloc[k]) > 1e-5
+    bad = df.copy()
+    bad.loc[k, "df"] *= 1.10
+    rows = compare.compare_digest({"t": compare.digest_frame(bad, 100)}, ref, "a.mcap", tol)
+    assert rows and all("df" in r.quantity and "100-199" in r.quantity for r in rows)
+
+
+def test_new_table_is_picked_up_and_compared_with_the_default_tolerance(fresh, tmp_path):
+    out, ref = fresh
+    src, r2 = _copy(out, tmp_path), tmp_path / "ref2"
+    r2.mkdir()
+    (r2 / "tolerances.toml").write_text(TOL + "\n[default]\ndefault = { atol = 0.0, rtol = 1e-6 }\n")
+    pd.DataFrame({"gamma": [1.0, 2.0], "value": [0.5, 0.25]}).to_csv(src / "short" / "sensitivity.csv", index=False)
+    written = compare.write_reference(src, r2)
+    assert r2 / "short" / "sensitivity.csv" in written
+    assert compare.compare_dirs(src, r2) == []
+    pd.DataFrame({"gamma": [1.0, 2.0], "value": [0.5, 0.2501]}).to_csv(src / "short" / "sensitivity.csv",
+                                                                        index=False)
+    rows = compare.compare_dirs(src, r2)
+    assert [(r.file, r.quantity) for r in rows] == [("short/sensitivity.csv", "value")]
+
+
+def test_reference_drops_large_archives_keeps_digests_and_removes_files_no_longer_written(fresh, tmp_path):
+    out, _ = fresh
+    src, r2 = _copy(out, tmp_path), tmp_path / "ref2"
+    r2.mkdir()
+    (r2 / "tolerances.toml").write_text(TOL)
+    (r2 / "short").mkdir()
+    (r2 / "short" / "old_table.csv").write_text("a\n1\n")
+    compare.write_reference(src, r2)
+    size = (src / "short" / archive.ARCHIVE_NAME).stat().st_size
+    assert (r2 / "short" / archive.ARCHIVE_NAME).exists() == (size < compare.ARCHIVE_COPY_LIMIT)
+    assert (r2 / "short" / compare.DIGEST).exists() and not (r2 / "short" / "old_table.csv").exists()
+    assert (r2 / "tolerances.toml").exists()
+
+
+REPORT = """# Report
+<!-- volatile -->
+Run on 2026-12-14 in 38.5 s, git commit 89be25f.
+<!-- /volatile -->
+C12 reproduced: t* = -0.166, 3 areas, gamma = 7.5.
+"""
+
+
+def test_report_volatile_blocks_are_masked_and_numbers_compared():
+    tol = {"atol": 1e-6, "rtol": 1e-3}
+    other_run = REPORT.replace("2026-12-14 in 38.5 s, git commit 89be25f", "2027-01-01 in 12.0 s, git commit abc")
+    assert compare.compare_text(other_run, REPORT, "report.md", tol) == []
+    assert [r.quantity for r in compare.compare_text(REPORT.replace("-0.166", "-0.183"), REPORT, "r", tol)] == ["number"]
+    assert compare.compare_text(REPORT.replace("-0.166", "-0.167"), REPORT, "r", tol) == []  # last digit rounding
+    assert [r.quantity for r in compare.compare_text(REPORT.replace("C12", "C13"), REPORT, "r", tol)] == ["text"]
+    assert [r.quantity for r in compare.compare_text(REPORT.replace("reproduced", "not reproduced"), REPORT, "r",
+                                                     tol)] == ["text"]
+    html = "<p>x</p>\n" + REPORT.replace("\n", "\n<br>\n")
+    assert compare.compare_text(html.replace("38.5", "40.1"), html, "report.html", tol) == []
+
+
+def test_certificate_numeric_fields_within_tolerance_times_ignored():
+    sec = {"atol": 1e-6, "rtol": 1e-3, "ignore": ["*time*", "provenance"]}
+    ref = {"t_star": -0.166, "certified": True, "status": "optimal", "solve_time_s": 0.2,
+           "attempts": [{"wall_time": 0.1, "t": -0.16}], "provenance": {"git_commit": "a"}}
+    same = json.loads(json.dumps(ref)) | {"solve_time_s": 9.0, "provenance": {"git_commit": "b"}}
+    same["attempts"][0]["wall_time"] = 5.0
+    assert compare.compare_json(same, ref, "certificate_integrated.json", sec) == []
+    moved = json.loads(json.dumps(ref))
+    moved["attempts"][0]["t"] = -0.17
+    assert [r.where for r in compare.compare_json(moved, ref, "c", sec)] == ["/attempts[0]/t"]
+    assert [r.where for r in compare.compare_json(ref | {"certified": False}, ref, "c", sec)] == ["/certified"]
+
+
+def test_png_changed_or_deleted_fails(tmp_path):
+    import numpy as np
+
+    img = np.full((200, 300, 4), 255, dtype=np.uint8)
+    img[100, :, :3] = 0                                   # a curve
+    ref, new = tmp_path / "ref.png", tmp_path / "new.png"
+    ref.write_bytes(compare.png_bytes_of(img))
+    sec = {"channel_threshold": 64, "max_fraction": 2e-4}
+    new.write_bytes(compare.png_bytes_of(img))
+    assert compare.compare_png(new, ref, "f.png", sec) == []
+    moved = img.copy()
+    moved[100, :, :3], moved[104, :, :3] = 255, 0         # the curve moved by 4 px
+    new.write_bytes(compare.png_bytes_of(moved))
+    assert [r.quantity for r in compare.compare_png(new, ref, "f.png", sec)] == ["pixels off by > 64"]
+    faint = img.copy()
+    faint[100, :150, :3] = 30                             # anti-aliasing-size change: passes
+    new.write_bytes(compare.png_bytes_of(faint))
+    assert compare.compare_png(new, ref, "f.png", sec) == []
+    refdir, freshdir = tmp_path / "r", tmp_path / "f"
+    (refdir / "c" / "figures").mkdir(parents=True)
+    (freshdir / "c").mkdir(parents=True)
+    (refdir / "tolerances.toml").write_text("[png]\nchannel_threshold = 64\nmax_fraction = 2e-4\n")
+    (refdir / "c" / "figures" / "fig3.png").write_bytes(ref.read_bytes())
+    assert [(r.file, r.fresh) for r in compare.compare_dirs(freshdir, refdir)] == [("c/figures/fig3.png", "missing")]
+
+
+def test_svg_data_change_fails_but_renumbered_ids_pass():
+    svg = '<path clip-path="url(#p0123456789)" d="M 10.5 20.25 L 30.5 40.75"/>\n<clipPath id="p0123456789"/>\n'
+    tol = {"atol": 1e-2, "rtol": 1e-3}
+    assert compare.compare_text(svg.replace("0123456789", "abcdef0123"), svg, "f.svg", tol) == []
+    assert [r.quantity for r in compare.compare_text(svg.replace("40.75", "44.75"), svg, "f.svg", tol)] == ["number"]
+
+
+def test_full_run_reference_round_trip_and_each_kind_caught(pipeline_run, tmp_path):
+    """The session's run as a reference set: identical passes; one deliberate change per kind fails."""
+    out = pipeline_run.out
+    ref = tmp_path / "ref"
+    ref.mkdir()
+    shutil.copy(compare.ROOT_TOLERANCES, ref / "tolerances.toml")
+    compare.write_reference(out, ref)
+    names = {str(p.relative_to(ref)) for p in ref.rglob("*") if p.is_file()}
+    for must in ("claims.csv", "report.md", "manifest.json", "case1/synthesis_gains.csv", "case1/findings.md",
+                 "case1/certificate_integrated.json", "case2/timeseries_digest.json"):
+        assert must in names, must
+    assert any(n.startswith("case1/figures/") and n.endswith(".png") for n in names)
+    assert "case1/timeseries.mcap" not in names          # 11 MB: digest only
+    rows = compare.compare_dirs(out, ref)
+    assert rows == [], compare.format_mismatches(rows)
+    tol = compare.load_tolerances(ref / "tolerances.toml")
+    png = next((ref / "case1" / "figures").glob("*.png"))
+    from PIL import Image
+    import numpy as np
+    a = np.asarray(Image.open(png).convert("RGBA")).copy()
+    a[a.shape[0] // 3: a.shape[0] // 3 + 40, 100:400, :3] = 0       # a changed region of the figure
+    changed = {"case1/synthesis_gains.csv": lambda t: t.replace("1", "2", 40),
+               "case1/findings.md": lambda t: t.replace("dimension 1", "dimension 2"),
+               "case1/certificate_integrated.json": lambda t: t.replace('"certified": true', '"certified": false'),
+               "report.md": lambda t: t.replace("reproduced", "not reproduced", 1),
+               "claims.csv": lambda t: t.replace("not reproduced", "reproduced", 1)}
+    for rel, edit in changed.items():
+        text = (ref / rel).read_text()
+        assert edit(text) != text, rel
+        fake = tmp_path / ("x" + Path(rel).suffix)
+        fake.write_text(edit(text))
+        assert compare.compare_file(fake, ref / rel, rel, tol), rel
+    fake = tmp_path / "x.png"
+    fake.write_bytes(compare.png_bytes_of(a))
+    assert compare.compare_file(fake, png, png.name, tol)
