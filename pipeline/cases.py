@@ -198,6 +198,8 @@ def _inside(path: Path, rel: str, fld: str) -> Path:
         raise InputError(path, fld, f"must be a path relative to {path.parent.name}/, got absolute {rel!r}")
     root = path.parent.resolve()
     target = (path.parent / rel).resolve()
+    if target.is_dir():
+        raise InputError(path, fld, f"{rel!r} is a folder: not a regular file")
     if root not in target.parents:
         raise InputError(path, fld, f"{rel!r} resolves to {target}, outside the case folder {root}")
     return path.parent / rel

@@ -1,4 +1,5 @@
 """Validation of case, system and published-gain files: one rule, one test."""
+import json
 import re
 import subprocess
 import sys
@@ -6,7 +7,7 @@ import sys
 import pytest
 
 from conftest import CASES, ROOT
-from pipeline.cases import load_any, load_case, load_system
+from pipeline.cases import MAX_LOAD_STEPS, load_any, load_case, load_cases, load_system
 from pipeline.errors import InputError
 
 
@@ -142,3 +143,121 @@ def test_cli_reproduce_writes_nothing_on_bad_case(case_dir, tmp_path):
     r = _cli("reproduce", "--cases", str(case_dir), "--out", str(out))
     assert r.returncode == 2 and "synthesis.gamma" in r.stderr
     assert not out.exists() or not any(out.rglob("*.csv"))
+
+
+# --------------------------------------------------------------------------- issue 11: names, paths, physics, bounds
+
+@pytest.mark.parametrize("name", ["../../escaped", "reference/case1", "Case1", "a b", "a$x$", "a\u0000b", "",
+                                  "x" * 41, "-lead", "é"])
+def test_case_name_must_match_the_pattern(case_dir, name):
+    p = _edit(case_dir / "case2.toml", 'name = "case2"', f"name = {json.dumps(name)}")
+    err = _err(p)
+    assert err.field == "name", str(err)
+
+
+@pytest.mark.parametrize("name", ["reference", "report", "manifest"])
+def test_reserved_case_names_are_refused(case_dir, name):
+    err = _err(_edit(case_dir / "case2.toml", 'name = "case2"', f'name = "{name}"'))
+    assert err.field == "name" and "reserved" in err.problem
+
+
+def test_duplicate_case_name_is_refused_before_anything_runs(case_dir, tmp_path):
+    (case_dir / "case3.toml").write_text((case_dir / "case1.toml").read_text().replace("gamma = 7.5", "gamma = 8.0"))
+    with pytest.raises(InputError, match="already the name of case1.toml") as exc:
+        load_cases(case_dir)
+    assert exc.value.file.endswith("case3.toml")
+    with pytest.raises(InputError, match="already the name"):
+        load_any(case_dir / "case3.toml")                  # `check` sees it too
+    from pipeline.stages import run_all
+    with pytest.raises(InputError):
+        run_all(case_dir, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("value,problem", [('"../three_area.toml"', "outside the case folder"),
+                                           ('"/etc/hostname"', "absolute"),
+                                           ('"."', "not a regular file"), ('"sub"', "not a regular file"),
+                                           ('"sub/../../x.toml"', "outside the case folder"),
+                                           ('"a\\u0000b"', "control character")])
+def test_system_path_must_stay_inside_the_case_folder(case_dir, value, problem):
+    (case_dir.parent / "three_area.toml").write_text((CASES / "three_area.toml").read_text())
+    (case_dir / "sub").mkdir()
+    err = _err(_edit(case_dir / "case2.toml", 'system = "three_area.toml"', f"system = {value}"))
+    assert err.field in ("system", "<file>") and problem in err.problem, str(err)
+
+
+def test_symlink_leading_outside_is_refused(case_dir, tmp_path_factory):
+    outside = tmp_path_factory.mktemp("outside") / "pub.toml"
+    outside.write_text((CASES / "published_case2.toml").read_text())
+    (case_dir / "link.toml").symlink_to(outside)
+    err = _err(_edit(case_dir / "case2.toml", 'published = "published_case2.toml"', 'published = "link.toml"'))
+    assert err.field == "published" and "outside" in err.problem
+
+
+def test_oversized_and_binary_input_files_are_one_line_errors(case_dir):
+    p = _edit(case_dir / "case2.toml", "# ", "#" + " " * 1_000_001, 1)
+    err = _err(p)
+    assert err.field == "<file>" and "over the input limit" in err.problem
+    (case_dir / "case2.toml").write_bytes(b"name = \"case2\"\n\xff\xfe\x00binary")
+    assert "not UTF-8" in _err(case_dir / "case2.toml").problem
+
+
+@pytest.mark.parametrize("old,new,field,problem", [
+    ("D = 1.0\n", "D = 0.0\n", "area[1].D", "load damping"),
+    ("D = 1.0\n", "D = -1.0\n", "area[1].D", "must be > 0"),
+    ("beta = 1.0\n", "beta = 0.0\n", "area[1].beta", "frequency bias"),
+    ("R = 0.05\n", "R = -0.05\n", "area[1].R", "droop"),
+    ("T_ch = 0.3\n", "T_ch = 1e-300\n", "area[1].T_ch", "outside the accepted range"),
+    ("M = 10.0\n", "M = 1e308\n", "area[1].M", "outside the accepted range"),
+    ("[0.0,    0.1986, 0.2148],\n  [0.1986, 0.0,    0.1830],\n  [0.2148, 0.1830, 0.0]",
+     "[0.0, 0.0, 0.0],\n  [0.0, 0.0, 0.1830],\n  [0.0, 0.1830, 0.0]", "tie_lines.T", "not interconnected"),
+    ("[0.0,    0.1986, 0.2148],\n  [0.1986, 0.0,    0.1830],\n  [0.2148, 0.1830, 0.0]",
+     "[0.0, 1e-300, 0.2],\n  [1e-300, 0.0, 0.1830],\n  [0.2, 0.1830, 0.0]", "tie_lines.T[1][2]", "must be 0"),
+])
+def test_physical_rules(case_dir, old, new, field, problem):
+    err = _err(_edit(case_dir / "three_area.toml", old, new), load_system)
+    assert err.field == field and problem in err.problem, str(err)
+
+
+def test_one_missing_tie_line_in_a_connected_system_is_accepted(case_dir):
+    # T_12 = 0 leaves area 1 - area 3 - area 2 connected: a chain, a different but meaningful system
+    _edit(case_dir / "three_area.toml", "[0.0,    0.1986, 0.2148],\n  [0.1986, 0.0,",
+          "[0.0,    0.0, 0.2148],\n  [0.0, 0.0,")
+    assert load_system(case_dir / "three_area.toml").T[0, 1] == 0
+
+
+@pytest.mark.parametrize("old,new,field,problem", [
+    ("horizon = 60.0", "horizon = 1e6", "simulation", "over the limit"),
+    ("dt = 0.01", "dt = 1e-4", "simulation", "limit"),
+    ("dt = 0.01", "dt = 1e-9", "simulation.dt", "outside the accepted range"),
+    ("horizon = 60.0", "horizon = 1e308", "simulation.horizon", "outside the accepted range"),
+    ("step = 0.1\n", "step = 0.0\n", "disturbance[1].step", "zero step"),
+    ("step = 0.1\n", "step = 1e-300\n", "disturbance[1].step", "must lie in"),
+    ("\ngamma = 1.0", "\ngamma = 1e308", "synthesis.gamma", "outside the accepted range"),
+])
+def test_bounds_on_work_and_magnitudes(case_dir, old, new, field, problem):
+    err = _err(_edit(case_dir / "case2.toml", old, new))
+    assert err.field == field and problem in err.problem, str(err)
+
+
+def test_work_bound_line_gives_estimate_and_limit(case_dir):
+    err = _err(_edit(case_dir / "case2.toml", "dt = 0.01", "dt = 1e-4"))
+    assert re.search(r"archive estimated at [\d.e+]+ MB .* over the limit of 1000 MB", err.problem), err.problem
+
+
+def test_too_many_load_steps(case_dir):
+    p = case_dir / "case2.toml"
+    p.write_text(p.read_text() + "".join(f"\n[[disturbance]]\ntime = 59.0\narea = 1\nstep = 0.01\n"
+                                         for _ in range(MAX_LOAD_STEPS)))
+    err = _err(p)
+    assert err.field == "disturbance" and f"over the limit of {MAX_LOAD_STEPS}" in err.problem
+
+
+def test_comments_do_not_change_the_parsed_fields(case_dir):
+    before = load_case(case_dir / "case2.toml").fields
+    _edit(case_dir / "three_area.toml", "# Units", "# units (edited)")
+    _edit(case_dir / "case2.toml", "\n[simulation]", "\n# a new comment\n[simulation]")
+    assert load_case(case_dir / "case2.toml").fields == before
+    _edit(case_dir / "case2.toml", "step = 0.1\n", "step = 0.11\n")
+    after = load_case(case_dir / "case2.toml").fields
+    assert {k for k in before if before[k] != after[k]} == {"disturbance"}
