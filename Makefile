@@ -29,7 +29,7 @@ RUN_PIPELINE = rc=0; $(PY) -m pipeline $(1) || rc=$$?; \
 	if [ $$rc -ne 0 ]; then echo "pipeline exit status: $$rc" >&2; fi; exit $$rc
 
 reproduce: $(STAMP)
-	@$(call RUN_PIPELINE,reproduce $(if $(FORCE),--force,))
+	@$(call RUN_PIPELINE,reproduce $(if $(FORCE),--force,) $(if $(CASES),--cases $(CASES),) $(if $(OUT),--out $(OUT),))
 
 compare: $(STAMP)
 	@$(call RUN_PIPELINE,compare)
