@@ -56,6 +56,8 @@ OBJECTIVES = ("min_t", "feasibility")
 
 #: A case name: it becomes a folder name under the output folder.
 NAME_RE = re.compile(r"[a-z0-9][a-z0-9_-]{0,39}")
+#: A system or area name: a label in tables, figures and the report (no path characters, no mathtext `$`).
+LABEL_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9 _-]{0,39}")
 #: Names that collide with the committed reference set or with top-level artifacts of the output folder.
 RESERVED_NAMES = frozenset({"reference", "report", "claims", "manifest", "data", "figures", "studies"})
 MAX_INPUT_BYTES = 1_000_000
@@ -245,6 +247,13 @@ def _positive(path, value, fld: str) -> float:
     return v
 
 
+def _label(path, value, fld: str) -> str:
+    v = _string(path, value, fld)
+    if not LABEL_RE.fullmatch(v):
+        raise InputError(path, fld, f"{v!r} must match {LABEL_RE.pattern}")
+    return v
+
+
 def _string(path, value, fld: str) -> str:
     if not isinstance(value, str) or not value:
         raise InputError(path, fld, f"must be a non-empty string, got {value!r}")
@@ -269,7 +278,7 @@ _AREA_WHY = {"R": "droop R <= 0 reverses (or divides by zero in) the governor fe
 def _load_system(path: Path) -> tuple[System, dict]:
     data = _read_toml(path)
     _no_unknown(path, data, ("name", "area", "tie_lines"), "")
-    name = _string(path, _require(path, data, "name", ""), "name")
+    name = _label(path, _require(path, data, "name", ""), "name")
     raw_areas = _require(path, data, "area", "")
     if not isinstance(raw_areas, list) or not raw_areas or not all(isinstance(a, dict) for a in raw_areas):
         raise InputError(path, "area", "must be a non-empty array of tables ([[area]])")
@@ -287,7 +296,7 @@ def _load_system(path: Path) -> tuple[System, dict]:
             if v <= 0:
                 raise InputError(path, where + key, f"must be > 0, got {v:g} ({_AREA_WHY[key]})")
             vals[key] = _in_range(path, v, where + key, *AREA_RANGES[key])
-        areas.append(Area(name=_string(path, ra.get("name", f"area{k + 1}"), where + "name"), **vals))
+        areas.append(Area(name=_label(path, ra.get("name", f"area{k + 1}"), where + "name"), **vals))
     ties = _require(path, data, "tie_lines", "")
     if not isinstance(ties, dict):
         raise InputError(path, "tie_lines", "must be a table with key T")
@@ -377,6 +386,8 @@ def _load_published(path: Path, n_areas: int, n_states: int = 5, n_inputs: int =
     out = []
     for area in expected:
         table = _require(path, data, area, "")
+        if not isinstance(table, dict):
+            raise InputError(path, area, f"must be a table [{area}], got {type(table).__name__}")
         allowed = list(GAIN_MATRICES) + [f"{m}_scale" for m in GAIN_MATRICES]
         _no_unknown(path, table, allowed, area)
         values, prec = {}, {}

@@ -42,6 +42,7 @@ import ast
 import contextlib
 import errno
 import fcntl
+import functools
 import hashlib
 import json
 import os
@@ -95,7 +96,14 @@ CASE_STAGES: tuple[StageSpec, ...] = (
 # --------------------------------------------------------------------------- code dependencies
 
 def _local_imports(module: str) -> set[str]:
-    tree = ast.parse((PKG / f"{module}.py").read_text())
+    src = PKG / f"{module}.py"
+    return set(_imports_of(str(src), src.stat().st_mtime_ns))
+
+
+@functools.lru_cache(maxsize=None)
+def _imports_of(src: str, mtime_ns: int) -> frozenset[str]:
+    """Parsing is most of a skipped run's time (13 stages x their modules): once per file version."""
+    tree = ast.parse(Path(src).read_text())
     out = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom) and node.level == 1:
@@ -105,7 +113,7 @@ def _local_imports(module: str) -> set[str]:
                 out.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("pipeline."):
             out.add(node.module.split(".")[1])
-    return {m for m in out if (PKG / f"{m}.py").exists()}
+    return frozenset(m for m in out if (PKG / f"{m}.py").exists())
 
 
 def code_deps(module: str) -> list[Path]:
