@@ -108,6 +108,7 @@ def parser() -> argparse.ArgumentParser:
     cmp.add_argument("--reference", default=str(ROOT / "artifacts" / "reference"))
     cmp.set_defaults(func=_compare)
     ref = sub.add_parser("reference", help="refresh artifacts/reference from artifacts/ (review the diff)")
+    ref.add_argument("--cases", default=None, help=argparse.SUPPRESS)   # accepted for old scripts; unused
     ref.add_argument("--out", default=str(ROOT / "artifacts"))
     ref.add_argument("--reference", default=str(ROOT / "artifacts" / "reference"))
     ref.set_defaults(func=_reference)

@@ -14,8 +14,8 @@ first ``_`` token, else the suffix, else ``[default]``):
 - ``.json`` (certificates): every leaf by its path; numbers within tolerance,
   text and booleans exactly, keys matching an ``ignore`` glob skipped;
 - ``.md``, ``.html``, ``.svg`` (findings, report, DATA.md, SVG figures):
-  blocks between a line ``<!-- volatile -->`` and ``<!-- /volatile -->`` are
-  masked; the text with its numbers cut out must match exactly and each
+  everything between ``<!-- volatile -->`` and ``<!-- /volatile -->`` (on
+  their own lines around a block, or inline around a number) is masked; the text with its numbers cut out must match exactly and each
   number within tolerance (SVG element ids, which hash content, are
   renumbered first);
 - ``.png``: same size, and at most ``max_fraction`` of the pixels may differ
@@ -137,6 +137,9 @@ def compare_digest(fresh: dict, ref: dict, name: str, tol: dict) -> list[Mismatc
             out.append(Mismatch(name, topic, "topic", "missing", "present", "present"))
             continue
         fd = fresh[topic]
+        if "window" not in rd:
+            return [Mismatch(name, topic, "digest format", "windowed", "old (fixed times)",
+                             "regenerate with `python -m pipeline reference`")]
         if fd.get("count") != rd.get("count") or fd.get("window") != rd.get("window"):
             out.append(Mismatch(name, topic, "sample count / window", f"{fd.get('count')}/{fd.get('window')}",
                                 f"{rd.get('count')}/{rd.get('window')}", "equal"))
@@ -401,7 +404,8 @@ def format_mismatches(rows: list[Mismatch]) -> str:
     table = [head] + [(m.file, m.where, m.quantity, m.fresh, m.reference, m.limit) for m in rows]
     w = [max(len(r[k]) for r in table) for k in range(len(head))]
     lines = ["  ".join(c.ljust(w[k]) for k, c in enumerate(r)) for r in table]
-    return "\n".join(lines + [f"{len(rows)} quantities out of tolerance"])
+    total = sum(int(m.quantity.split()[0]) if m.where == "..." else 1 for m in rows)
+    return "\n".join(lines + [f"{total} quantities out of tolerance"])
 
 
 def _reference_files(artifacts: Path) -> list[Path]:

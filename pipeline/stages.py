@@ -347,15 +347,18 @@ def run_stages(stages: list[Stage], out: Path, manifest: dict, force: bool, log=
     prov = None
     hasher = hasher or _Hashes()
     ran = []
+    dirty: set[Path] = set()        # dry run: outputs of stages that would run (their new bytes are unknown)
     for st in stages:
         key, hashes = _key(st, out, manifest, hasher)
         rec = manifest["stages"].get(st.name)
         t0 = time.perf_counter()
-        if not force and _fresh(rec, key, out, hasher):
+        upstream_dirty = dry_run and (any(Path(p) in dirty for p in st.inputs) or any(a in ran for a in st.after))
+        if not force and not upstream_dirty and _fresh(rec, key, out, hasher):
             log(f"{st.name:<22} skipped  {time.perf_counter() - t0:6.2f} s")
             continue
         ran.append(st.name)
         if dry_run:
+            dirty |= {out / rel for rel in (rec or {}).get("outputs", {})}
             log(f"{st.name:<22} would run")
             continue
         with _heartbeat(st.name, log):

@@ -283,3 +283,28 @@ def test_full_run_reference_round_trip_and_each_kind_caught(pipeline_run, tmp_pa
     fake = tmp_path / "x.png"
     fake.write_bytes(compare.png_bytes_of(a))
     assert compare.compare_file(fake, png, png.name, tol)
+
+
+@pytest.mark.slow
+def test_digest_sensitivity_to_one_sample_changed_by_ten_percent(pipeline_run):
+    """Exhaustive-ish: random single samples of every topic's main signals, each changed by 10 %."""
+    import numpy as np
+
+    path = pipeline_run.out / "case1" / archive.ARCHIVE_NAME
+    tol = compare.load_tolerances(compare.ROOT_TOLERANCES)["archive"]
+    rng = np.random.default_rng(0)
+    tried = caught = 0
+    for topic in archive.list_topics(path):
+        df = archive.read_topic(path, topic)
+        ref = {"t": compare.digest_frame(df, tol["window"])}
+        for col in ("df", "dPtie", "u", "ACE", "df_err"):
+            peak = np.abs(df[col]).max()
+            for k in rng.integers(0, len(df), 8):
+                if abs(df[col].iloc[k]) < 1e-3 * peak:
+                    continue                      # a 10 % change of ~0 is below any absolute floor
+                bad = df.copy()
+                bad.loc[k, col] *= 1.10
+                tried += 1
+                caught += bool(compare.compare_digest({"t": compare.digest_frame(bad, tol["window"])}, ref, "a", tol))
+    print(f"\n10 % single-sample changes caught by the digest: {caught}/{tried}")
+    assert tried > 200 and caught / tried >= 0.95

@@ -53,6 +53,12 @@ def test_claims_ledger_covers_every_claim(pipeline_run):
     assert "C03" in report
 
 
+def _would_run(run):
+    log = []
+    run_all(run.cases, run.out, log=log.append, dry_run=True)
+    return {line.split()[0] for line in log if "would run" in line}
+
+
 def test_rerun_skips_and_a_load_step_edit_reruns_only_the_response_stages(pipeline_run, tmp_path):
     """Issue 9 item 3: a stage's key holds only the case-file fields it reads."""
     run = pipeline_run.copy(tmp_path)
@@ -60,16 +66,20 @@ def test_rerun_skips_and_a_load_step_edit_reruns_only_the_response_stages(pipeli
     run_all(run.cases, run.out, log=log.append)
     assert all("skipped" in line for line in log[:-1]), log
     p = run.cases / "case2.toml"
-    # a comment is not a field: no design stage reruns; simulate does, because the archive attaches
-    # the case file verbatim, and its readers follow the archive's bytes
-    p.write_text("# an edited comment\n" + p.read_text())
-    log = []
-    run_all(run.cases, run.out, log=log.append)
-    assert _ran(log) <= {"case2/simulate", "case2/tabulate", "case2/figures", "report"}, log
-    p.write_text(p.read_text().replace("step = -0.02", "step = -0.03"))
+    original = p.read_text()
+    # a comment is not a field: no design stage would rerun; simulate would, because the archive
+    # attaches the case file verbatim (and its readers follow the archive's bytes)
+    p.write_text("# an edited comment\n" + original)
+    assert _would_run(run) == {"case2/simulate", "case2/tabulate", "case2/figures", "report"}
+    # a synthesis field reruns the whole case and the report, nothing of case 1
+    p.write_text(original.replace("\neps2 = 1.0e-3", "\neps2 = 2.0e-3"))
+    assert _would_run(run) == {f"case2/{s.name}" for s in CASE_STAGES} | {"report"}
+    p.write_text(original.replace("step = -0.02", "step = -0.03"))
+    assert "step = -0.03" in p.read_text()
     log = []
     run_all(run.cases, run.out, log=log.append)
     assert _ran(log) == {"case2/simulate", "case2/tabulate", "case2/figures", "report"}, log
+    assert _would_run(run) == set()
 
 
 def test_changed_artifact_reruns_its_stage_from_the_manifest_sha256(pipeline_run, tmp_path):
