@@ -298,13 +298,13 @@ def test_digest_sensitivity_to_one_sample_changed_by_ten_percent(pipeline_run):
         df = archive.read_topic(path, topic)
         ref = {"t": compare.digest_frame(df, tol["window"])}
         for col in ("df", "dPtie", "u", "ACE", "df_err"):
-            peak = np.abs(df[col]).max()
-            for k in rng.integers(0, len(df), 8):
-                if abs(df[col].iloc[k]) < 1e-3 * peak:
-                    continue                      # a 10 % change of ~0 is below any absolute floor
+            for k in rng.integers(0, len(df), 20):
+                if 0.1 * abs(df[col].iloc[k]) <= tol["atol"]:
+                    continue                      # a change below the absolute floor passes by construction
                 bad = df.copy()
                 bad.loc[k, col] *= 1.10
                 tried += 1
                 caught += bool(compare.compare_digest({"t": compare.digest_frame(bad, tol["window"])}, ref, "a", tol))
     print(f"\n10 % single-sample changes caught by the digest: {caught}/{tried}")
-    assert tried > 200 and caught / tried >= 0.95
+    # a miss is a sample in the window of a load step, whose jump (kinked response) hides it
+    assert tried > 500 and caught / tried >= 0.99

@@ -158,10 +158,11 @@ def mutation(draw):
         if "system" in data:
             field = draw(st.sampled_from(["system", "published"]))
             data[field] = draw(st.sampled_from(PATH_VALUES))
-            must_fail = data[field] not in ("case1.toml",) and data[field] != "nonexistent.toml" or True
+            # pathlib drops a trailing "/", so "three_area.toml/" still names the system file
+            must_fail = not (field == "system" and data[field] == "three_area.toml/")
         else:
             data["name"] = draw(st.sampled_from(PATH_VALUES))
-            must_fail = data["name"] not in ("case1.toml",)
+            must_fail = True                 # not a label (system file) or an unknown key (published file)
         out = dumps(data).encode()
     else:
         raw = text.encode()
