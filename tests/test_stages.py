@@ -96,3 +96,29 @@ def test_code_deps_follow_the_import_graph():
     names = {p.stem for p in code_deps("audit")}
     assert {"audit", "model", "cases", "eigen", "closedloop", "design", "observer", "artifacts"} <= names
     assert "stages" not in names
+
+
+def test_code_deps_resolve_subpackage_imports(tmp_path):
+    """A study stage in pipeline/studies/ (``StageSpec(..., "studies.x", ...)``) keys on what it imports."""
+    from pipeline.stages import _imports_of
+
+    src = tmp_path / "x.py"
+    src.write_text("from ..cases import Case\nfrom .runner import map_tasks\nfrom pipeline.model import build_plant\n"
+                   "from . import runner\nimport numpy\n")
+    assert _imports_of("studies.x", str(src), 0) == {"cases", "studies", "studies.runner", "model"}
+    assert [p.name for p in code_deps("studies.runner")] == ["runner.py"]
+
+
+def test_adding_a_case_stage_is_one_spec_line(monkeypatch, tmp_path):
+    from pipeline import stages
+    from pipeline.cases import load_case
+    from conftest import CASES
+
+    spec = stages.StageSpec("robustness", "studies.runner", "map_tasks", stages.DESIGN_FIELDS, ("gains.csv",))
+    monkeypatch.setattr(stages, "CASE_STAGES", stages.CASE_STAGES + (spec,))
+    plan = stages.plan([load_case(CASES / "case1.toml")], tmp_path)
+    st = next(s for s in plan if s.name == "case1/robustness")
+    assert st.inputs == [tmp_path / "case1" / "gains.csv"] and "case1.synthesis" in st.params
+    assert "case1/robustness" in plan[-1].after                   # the report follows every case stage
+    key, hashes = stages._key(st, tmp_path, {"stages": {}})
+    assert any(k.endswith("studies/runner.py") for k in hashes)
