@@ -1,25 +1,273 @@
-"""The one parallel runner for every study (stub: in-process; the real engine lands with issue 9).
+"""The one parallel runner for every study: in-process, a reused local process pool, or Dask.
 
 Studies call ``map_tasks(fn, tasks, desc=...)``: ``fn`` is a module-level function (picklable),
 ``tasks`` a list of arguments (one per call, each carrying its own seed when it draws random
 numbers: seeds are per task, never per worker), and the results come back in task order, so a
-study's rows are identical whatever executor ran them.
+study's rows are identical whatever executor ran them (``tests/test_runner.py`` checks this on a
+``distributed.LocalCluster``).
+
+Where the tasks run (``get_executor`` / ``map_tasks``), in this order:
+
+1. ``executor=`` given: that executor, for every task.
+2. Dask: ``configure(dask_address=...)`` or the environment variable ``DASK_SCHEDULER_ADDRESS``
+   sends every task to that scheduler through ``distributed.Client(address).get_executor()``
+   (one client per run, closed at exit). The user asked for the cluster, so no cost rule.
+3. Inside a pool worker (a study inside a study): in-process, never a pool of pools.
+4. Otherwise the cost rule. A single task, or ``workers`` = 1, runs in-process. Else the first
+   task runs in-process and is timed (or the caller's ``cost_s`` per task is used), and the
+   rest go to the local pool only when their estimated serial time exceeds ``POOL_COLD_S``
+   (pool not yet started) or ``POOL_WARM_S`` (already running). Why those numbers: starting the
+   pool costs about 3.5 s on this 2-core machine (spawned workers import numpy, scipy, cvxpy;
+   issue 9), so with 2 workers a pool only pays off for more than ~2 x 3.5 = 7 s of serial work;
+   once it is running, dispatch costs about 1 ms per chunk.
+
+The local pool is a ``ProcessPoolExecutor`` with the ``spawn`` context (no fork of a process
+holding solver or BLAS threads), started lazily once per process and reused by every stage and
+study, shut down at exit. ``workers`` defaults to ``os.cpu_count()``; set it with
+``configure(workers=...)`` or ``LFC_WORKERS``. Tasks are sent in chunks of about
+``CHUNK_TARGET_S`` of work (at least ``4 x workers`` chunks), so thousands of millisecond tasks do
+not pay one round trip each.
+
+BLAS threads: pinned to 1 in the main process (``configure`` / first ``map_tasks``) and in every
+worker (the ``*_NUM_THREADS`` variables are set in ``os.environ`` before a worker is spawned, so a
+worker's numpy starts single-threaded, and every chunk calls ``pin_blas`` through threadpoolctl,
+which also covers Dask workers we did not start). Measured in issue 9: threaded OpenBLAS made the
+run 1/0.88 slower, and a 30x30 expm took 6.5 ms threaded against 0.04 ms single-threaded.
+
+Progress: a tqdm bar on stderr (count, rate, ETA) for any study of 2 or more tasks that lasts
+more than ``PROGRESS_DELAY_S``; quiet when stderr is not a TTY, with ``LFC_PROGRESS=0`` or
+``configure(progress=False)``.
 """
 from __future__ import annotations
 
-from concurrent.futures import Executor
+import atexit
+import math
+import os
+import sys
+import time
+from concurrent.futures import Executor, as_completed
 from typing import Callable, Iterable
 
+#: Estimated serial seconds of the remaining tasks above which they go to the pool.
+POOL_COLD_S = 10.0
+POOL_WARM_S = 0.5
+#: Work per chunk sent to a worker (s), from the first task's measured time.
+CHUNK_TARGET_S = 0.05
+PROGRESS_DELAY_S = 1.0
+ENV_DASK = "DASK_SCHEDULER_ADDRESS"
+ENV_WORKERS = "LFC_WORKERS"
+ENV_PROGRESS = "LFC_PROGRESS"
+_ENV_IN_WORKER = "LFC_RUNNER_WORKER"
+BLAS_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
+            "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
 
-def get_executor(n_tasks: int | None = None) -> Executor | None:
-    """The executor for ``n_tasks`` tasks, or None for in-process execution."""
+_config: dict = {"dask_address": None, "workers": None, "progress": None}
+_state: dict = {"pool": None, "pool_workers": 0, "client": None, "client_address": None,
+                "pinned": False, "limiter": None}
+
+
+# --------------------------------------------------------------------------- configuration
+
+
+def configure(dask_address: str | None = None, workers: int | None = None,
+              progress: bool | None = None) -> None:
+    """Set the run's engine: a Dask scheduler address, the local pool size, the progress bar.
+
+    ``None`` keeps the default (``DASK_SCHEDULER_ADDRESS``, ``LFC_WORKERS`` or the CPU count,
+    ``LFC_PROGRESS`` or "stderr is a TTY"). Also pins BLAS to one thread in this process; call it
+    before numpy is imported (the CLI does, first thing) and the environment variables do it too.
+    """
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    _config.update(dask_address=dask_address, workers=workers, progress=progress)
+    pin_blas()
+
+
+def dask_address() -> str | None:
+    return _config["dask_address"] or os.environ.get(ENV_DASK) or None
+
+
+def n_workers() -> int:
+    """Local pool size: ``configure(workers=)``, else ``LFC_WORKERS``, else the CPU count."""
+    if _config["workers"] is not None:
+        return _config["workers"]
+    env = os.environ.get(ENV_WORKERS, "").strip()
+    if env:
+        try:
+            value = int(env)
+        except ValueError:
+            value = 0
+        if value < 1:
+            raise ValueError(f"{ENV_WORKERS}={env!r}: expected an integer >= 1")
+        return value
+    return os.cpu_count() or 1
+
+
+def pin_blas() -> None:
+    """One BLAS/OpenMP thread in this process: env vars (for libraries not yet loaded and for
+    processes spawned from here) and threadpoolctl (for those already loaded). Idempotent."""
+    for var in BLAS_ENV:
+        os.environ[var] = "1"
+    if _state["pinned"]:
+        return
+    from threadpoolctl import threadpool_limits
+
+    # The limiter applies on construction and restores only on __exit__: keep it for the run.
+    _state["limiter"] = threadpool_limits(limits=1)
+    _state["pinned"] = True
+
+
+# --------------------------------------------------------------------------- executors
+
+
+def _worker_init() -> None:
+    os.environ[_ENV_IN_WORKER] = "1"
+    pin_blas()
+
+
+def local_pool(workers: int | None = None) -> Executor:
+    """The run's process pool (spawn context), started on first use and reused; resized only
+    when a different size is asked for explicitly."""
+    w = n_workers() if workers is None else workers
+    pool = _state["pool"]
+    if pool is not None and _state["pool_workers"] == w:
+        return pool
+    if pool is not None:
+        pool.shutdown(wait=True)
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    pin_blas()  # sets the env vars the spawned workers inherit before they import numpy
+    _state["pool"] = ProcessPoolExecutor(max_workers=w, mp_context=mp.get_context("spawn"),
+                                         initializer=_worker_init)
+    _state["pool_workers"] = w
+    return _state["pool"]
+
+
+def dask_executor(address: str) -> Executor:
+    """``distributed.Client(address).get_executor()``, one client per address per run."""
+    if _state["client"] is None or _state["client_address"] != address:
+        _close_client()
+        from distributed import Client
+
+        _state["client"] = Client(address, set_as_default=False)
+        _state["client_address"] = address
+    return _state["client"].get_executor()
+
+
+def _close_client() -> None:
+    client = _state["client"]
+    _state["client"] = _state["client_address"] = None
+    if client is not None:
+        client.close()
+
+
+def shutdown() -> None:
+    """Stop the local pool and close the Dask client (registered atexit; safe to call twice)."""
+    pool = _state["pool"]
+    _state["pool"], _state["pool_workers"] = None, 0
+    if pool is not None:
+        pool.shutdown(wait=True, cancel_futures=True)
+    _close_client()
+
+
+atexit.register(shutdown)
+
+
+def get_executor(n_tasks: int | None = None, cost_s: float | None = None) -> Executor | None:
+    """The executor for ``n_tasks`` tasks of ``cost_s`` serial seconds each, or None for
+    in-process (the rule is in the module docstring). Without ``cost_s`` the local pool is
+    chosen only if it is already running; ``map_tasks`` measures the first task instead."""
+    address = dask_address()
+    if address:
+        return dask_executor(address)
+    if os.environ.get(_ENV_IN_WORKER) == "1" or (n_tasks is not None and n_tasks <= 1):
+        return None
+    if n_workers() <= 1:
+        return None
+    pool_running = _state["pool"] is not None
+    if cost_s is None:
+        return _state["pool"] if pool_running else None
+    total = cost_s * (n_tasks if n_tasks is not None else 1)
+    if total > (POOL_WARM_S if pool_running else POOL_COLD_S):
+        return local_pool()
     return None
 
 
-def map_tasks(fn: Callable, tasks: Iterable, *, desc: str = "", executor: Executor | None = None) -> list:
-    """``[fn(t) for t in tasks]``, in order, on ``executor`` (default: ``get_executor``)."""
+# --------------------------------------------------------------------------- mapping
+
+
+def _run_chunk(fn: Callable, chunk: list) -> list:
+    """Worker side: one chunk of tasks, BLAS pinned first (covers workers we did not start)."""
+    pin_blas()
+    return [fn(t) for t in chunk]
+
+
+def _progress(n: int, desc: str):
+    enabled = _config["progress"]
+    if enabled is None:
+        enabled = os.environ.get(ENV_PROGRESS, "").strip() not in ("0", "false", "no") and sys.stderr.isatty()
+    from tqdm import tqdm
+
+    return tqdm(total=n, desc=desc or "tasks", file=sys.stderr, unit="task", delay=PROGRESS_DELAY_S,
+                disable=not enabled or n < 2, dynamic_ncols=True, leave=False)
+
+
+def _chunks(n: int, cost_s: float | None, workers: int) -> list[range]:
+    """Consecutive task ranges of about CHUNK_TARGET_S each, at least 4 per worker when possible."""
+    per = 1 if not cost_s or cost_s <= 0 else max(1, int(CHUNK_TARGET_S / cost_s))
+    per = max(1, min(per, math.ceil(n / (4 * max(1, workers)))))
+    return [range(i, min(i + per, n)) for i in range(0, n, per)]
+
+
+def _on_executor(ex: Executor, fn: Callable, tasks: list, cost_s: float | None, bar) -> list:
+    workers = max(1, _state["pool_workers"] if ex is _state["pool"] else n_workers())
+    ranges = _chunks(len(tasks), cost_s, workers)
+    futures = {ex.submit(_run_chunk, fn, [tasks[i] for i in r]): r for r in ranges}
+    out: list = [None] * len(tasks)
+    try:
+        for fut in as_completed(futures):
+            r = futures[fut]
+            out[r.start:r.stop] = fut.result()
+            bar.update(len(r))
+    except BaseException:
+        for fut in futures:
+            fut.cancel()
+        raise
+    return out
+
+
+def map_tasks(fn: Callable, tasks: Iterable, *, desc: str = "", executor: Executor | None = None,
+              cost_s: float | None = None) -> list:
+    """``[fn(t) for t in tasks]``, in task order, wherever the rule of the module docstring says.
+
+    ``cost_s``: the caller's estimate of one task's serial time (s); without it the first task
+    is run in-process and timed. An exception in a task is raised here (the other chunks are
+    cancelled).
+    """
     tasks = list(tasks)
-    ex = executor if executor is not None else get_executor(len(tasks))
-    if ex is None:
-        return [fn(t) for t in tasks]
-    return list(ex.map(fn, tasks))
+    pin_blas()
+    with _progress(len(tasks), desc) as bar:
+        if executor is not None:
+            return _on_executor(executor, fn, tasks, cost_s, bar)
+        ex = get_executor(len(tasks), cost_s)
+        if ex is not None:
+            return _on_executor(ex, fn, tasks, cost_s, bar)
+        if not tasks:
+            return []
+        results = []
+        if cost_s is None and len(tasks) > 1:
+            t0 = time.perf_counter()
+            results.append(fn(tasks[0]))
+            bar.update(1)
+            cost_s = time.perf_counter() - t0
+            rest = tasks[1:]
+            ex = get_executor(len(rest), cost_s) if len(rest) > 1 else None
+            if ex is not None:
+                return results + _on_executor(ex, fn, rest, cost_s, bar)
+        else:
+            rest = tasks
+        for t in rest:
+            results.append(fn(t))
+            bar.update(1)
+        return results
