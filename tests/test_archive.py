@@ -1,4 +1,5 @@
-"""MCAP archive: read-back, schema, provenance, structure, failure safety."""
+"""MCAP archive: read-back, schema, provenance, structure, failure safety, the fast writer
+and reader against mcap's own."""
 from __future__ import annotations
 
 import dataclasses
@@ -12,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mcap.reader import NonSeekingReader, make_reader
+from mcap.writer import Writer
 
 from pipeline import archive, simulate
 from pipeline.cases import load_case
@@ -60,7 +62,7 @@ def test_every_topic_reads_back_exactly(written):
 
 
 def test_schema_and_messages(written):
-    _, _, path, _ = written
+    _, trs, path, _ = written
     with open(path, "rb") as fh:
         summary = make_reader(fh).get_summary()
     assert len(summary.schemas) == 1
@@ -69,22 +71,34 @@ def test_schema_and_messages(written):
     js = json.loads(sch.data)
     fields = ["df", "dPm", "dPv", "dPtie", "intACE", "ACE", "u", "d"] + \
         [f"{n}_hat" for n in STATE_NAMES] + [f"{n}_err" for n in STATE_NAMES]
-    assert set(js["properties"]) == {"timestamp", *fields}
-    for f in fields:  # units in every description
-        assert js["properties"][f]["description"].endswith(("[Hz]", "[pu]", "[pu s]"))
-    assert js["properties"]["df"]["description"].endswith("[Hz]")
+    areas = ["area1", "area2", "area3"]
+    assert set(js["properties"]) == {"timestamp", *areas}
+    for a in areas:
+        props = js["properties"][a]["properties"]
+        assert set(props) == set(fields) and js["properties"][a]["required"] == fields
+        for f in fields:  # units in every description, numbers only
+            assert props[f]["type"] == "number"
+            assert props[f]["description"].endswith(("[Hz]", "[pu]", "[pu s]"))
+        assert props["df"]["description"].endswith("[Hz]")
     assert set(js["properties"]["timestamp"]["properties"]) == {"sec", "nsec"}
+    assert [c.topic for _, c in sorted(summary.channels.items())] == ["/published", "/integrated"]
     for ch in summary.channels.values():
-        assert ch.message_encoding == "json"
+        assert ch.message_encoding == "json" and ch.metadata["n_areas"] == "3"
 
     def no_constant(name):
         raise AssertionError(f"non-JSON constant {name} in a message")
 
+    # Every message read by mcap's reader and the standard json module: the schema's shape,
+    # log time = publish time = timestamp, and values equal to the trajectory's.
+    by_design = {tr.design: archive.design_values(tr) for tr in trs}
     with open(path, "rb") as fh:
         for k, (_, ch, msg) in enumerate(make_reader(fh).iter_messages()):
             obj = json.loads(msg.data, parse_constant=no_constant)
-            assert list(obj) == ["timestamp", *fields]
+            assert list(obj) == ["timestamp", *areas]
+            assert all(list(obj[a]) == fields for a in areas)
             assert obj["timestamp"]["sec"] * 10**9 + obj["timestamp"]["nsec"] == msg.log_time == msg.publish_time
+            row = [obj[a][f] for a in areas for f in fields]
+            np.testing.assert_array_equal(row, by_design[ch.metadata["design"]][msg.sequence])
             if k > 2000:
                 break
 
@@ -95,7 +109,7 @@ def test_structure_indexes_and_crcs(written):
     with open(path, "rb") as fh:
         summary = make_reader(fh).get_summary()
     st = summary.statistics
-    assert st.message_count == 6 * n and st.channel_count == 6 and st.schema_count == 1
+    assert st.message_count == 2 * n and st.channel_count == 2 and st.schema_count == 1
     assert all(c == n for c in st.channel_message_counts.values())
     assert st.message_start_time == 0 and st.message_end_time == int(round(case.horizon * 1e9))
     assert summary.chunk_indexes and all(ci.message_index_offsets for ci in summary.chunk_indexes)
@@ -104,7 +118,7 @@ def test_structure_indexes_and_crcs(written):
     # A linear read validating every chunk CRC and the data-section CRC.
     with open(path, "rb") as fh:
         count = sum(1 for _ in NonSeekingReader(fh, validate_crcs=True).iter_messages())
-    assert count == 6 * n
+    assert count == 2 * n
     # Time-ordered file: log times never decrease.
     with open(path, "rb") as fh:
         times = [m.log_time for _, _, m in make_reader(fh).iter_messages(log_time_order=False)]
@@ -170,27 +184,82 @@ def test_failure_leaves_no_half_written_file(written, tmp_path, monkeypatch):
 def test_failure_mid_stream_also_safe(written, tmp_path, monkeypatch):
     """An error from the writer itself halfway through the messages."""
     case, trs, _, gains = written
-    real_add = archive.Writer.add_message
+    real_add = archive.FastWriter.add_message
     calls = []
 
     def flaky(self, *a, **k):
         calls.append(1)
-        if len(calls) == 1000:
+        if len(calls) == 300:
             raise OSError("disk full (simulated)")
         return real_add(self, *a, **k)
 
-    monkeypatch.setattr(archive.Writer, "add_message", flaky)
+    monkeypatch.setattr(archive.FastWriter, "add_message", flaky)
     with pytest.raises(OSError):
         archive.write_archive(tmp_path / "x.mcap", case, trs, gains, prov=FIXED_PROV)
     assert os.listdir(tmp_path) == []
 
 
-def test_fast_encoder_writes_the_bytes_json_dumps_would():
+def test_encoder_round_trips_every_float_exactly():
+    """msgspec writes shortest round-trip decimals: json.loads gives the same doubles back,
+    across magnitudes, signed zeros and subnormals."""
     rng = np.random.default_rng(0)
-    for _ in range(500):
-        row = rng.normal(size=len(archive.FIELDS)) * 10.0 ** rng.integers(-20, 5, size=len(archive.FIELDS))
-        row[:2] = 0.0, -0.0
+    m = len(archive.FIELDS)
+    for _ in range(300):
+        row = rng.normal(size=2 * m) * 10.0 ** rng.integers(-310, 300, size=2 * m)
+        row[:3] = 0.0, -0.0, 5e-324
         n = int(rng.integers(0, 10 ** 12))
-        fast = archive.encode_fast(row.tolist(), n)
-        assert fast == archive.encode(row, n)
-        assert json.loads(fast)["timestamp"] == {"sec": n // 10 ** 9, "nsec": n % 10 ** 9}
+        obj = json.loads(archive.encode(row.tolist(), n, 2))
+        assert obj["timestamp"] == {"sec": n // 10 ** 9, "nsec": n % 10 ** 9}
+        back = [obj[a][f] for a in ("area1", "area2") for f in archive.FIELDS]
+        assert np.array_equal(np.array(back), row) and np.signbit(back[1])
+
+
+def test_fast_writer_writes_the_bytes_mcap_writer_would(written, tmp_path):
+    """FastWriter reaches into mcap's Writer for speed: it must change nothing in the file."""
+    case, trs, _, gains = written
+    a = archive.write_archive(tmp_path / "fast.mcap", case, trs, gains, prov=FIXED_PROV)
+    b = archive.write_archive(tmp_path / "lib.mcap", case, trs, gains, prov=FIXED_PROV, writer_class=Writer)
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_chunk_reader_agrees_with_mcap_reader(written):
+    """Our chunk walker yields exactly mcap's messages (channel, log time, bytes), in file order."""
+    _, _, path, _ = written
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+        ours = [(c, t, bytes(d)) for c, t, d in archive._iter_chunk_messages(fh, summary, set(summary.channels))]
+    with open(path, "rb") as fh:
+        theirs = [(ch.id, m.log_time, m.data) for _, ch, m in
+                  make_reader(fh, validate_crcs=True).iter_messages(log_time_order=False)]
+    assert ours == theirs
+
+
+def test_corrupt_chunk_is_refused(written, tmp_path):
+    """A flipped byte inside a chunk: the CRC check names it; nothing is returned."""
+    _, _, path, _ = written
+    data = bytearray(path.read_bytes())
+    with open(path, "rb") as fh:
+        ci = make_reader(fh).get_summary().chunk_indexes[0]
+    data[ci.chunk_start_offset + ci.chunk_length - 50] ^= 0xFF
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(Exception, match="chunk|CRC|corrupt|zstd|decompress"):
+        archive.read_topics(bad)
+
+
+def test_reader_refuses_messages_off_schema(written, tmp_path):
+    """A message missing a field (written by hand with mcap's Writer) is refused by the typed decode."""
+    case, trs, _, _ = written
+    path = tmp_path / "off.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        w.start()
+        sid = w.register_schema(archive.SCHEMA_NAME, "jsonschema", json.dumps(archive.schema(1)).encode())
+        cid = w.register_channel("/x", "json", sid, {"design": "x", "n_areas": "1"})
+        msg = json.loads(archive.encode([0.0] * len(archive.FIELDS), 0, 1))
+        del msg["area1"]["df"]
+        w.add_message(cid, log_time=0, data=json.dumps(msg).encode(), publish_time=0)
+        w.finish()
+    assert archive.list_topics(path) == ["/x/area1"]
+    with pytest.raises(ValueError, match="schema"):
+        archive.read_topics(path)

@@ -1,0 +1,149 @@
+"""MCAP archive: write, read back and decode per case, the first layout against the current one.
+
+Run with ``make bench`` (or ``python bench/bench_archive.py [--repeat R]``). For each paper case,
+three designs (the published gains under the names published, integrated, separated: the
+archive's cost depends on the sample and area counts, not on the gains) are simulated once;
+then, best of ``R`` runs each, side by side in this one process:
+
+* v1: the first layout (one JSON message per design, area and sample; %-formatted floats,
+  mcap's ``Writer.add_message``; mcap's ``iter_messages`` and one ``json.loads`` per topic),
+  kept here verbatim as the reference;
+* v2 with mcap's ``Writer`` (``archive.write_archive(..., writer_class=Writer)``): the wide
+  layout and msgspec, the library's per-message path;
+* v2: ``pipeline.archive`` as the stages run it (``FastWriter``; its own chunk reader).
+
+"decode" is ``read_topics(path)`` of every topic, what tabulate (metrics) and figures each do;
+"write + read" is the issue 9 target (<= 0.3 s a case; decode < 0.2 s). Every v2 read is
+checked to give the v1 frames exactly. Timings are printed, never asserted.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from mcap.reader import make_reader  # noqa: E402
+from mcap.writer import CompressionType, IndexType, Writer  # noqa: E402
+
+from pipeline import archive, simulate  # noqa: E402
+from pipeline.cases import load_case  # noqa: E402
+from pipeline.design import Design, from_published  # noqa: E402
+from pipeline.model import build_plant  # noqa: E402
+
+FIXED_PROV = {"python": "bench", "packages": {}, "git_commit": "", "git_dirty": False}
+V1_TEMPLATE = ('{"timestamp":{"sec":%d,"nsec":%d},' + ",".join(f'"{f}":%r' for f in archive.FIELDS) + "}")
+
+
+def v1_write(dest: Path, trajectories) -> Path:
+    """The first layout's message path (metadata and attachments are the same cost in both)."""
+    frames = {}
+    for tr in trajectories:
+        for i in range(tr.n_areas):
+            frames[f"/{tr.design}/area{i + 1}"] = tr.area_frame(i)
+    ns = archive.time_ns(next(iter(frames.values()))["t"].to_numpy())
+    with open(dest, "wb") as fh:
+        w = Writer(fh, chunk_size=archive.CHUNK_SIZE, compression=CompressionType.ZSTD, index_types=IndexType.ALL,
+                   repeat_channels=True, repeat_schemas=True, use_chunking=True, use_statistics=True,
+                   use_summary_offsets=True, enable_crcs=True, enable_data_crcs=True)
+        w.start(profile="")
+        sid = w.register_schema("lfc.AreaSample", "jsonschema", b"{}")
+        channels = [(w.register_channel(name, "json", sid, {}), f[list(archive.FIELDS)].to_numpy().tolist())
+                    for name, f in frames.items()]
+        for k, n in enumerate(ns.tolist()):
+            for cid, values in channels:
+                data = (V1_TEMPLATE % (n // 1_000_000_000, n % 1_000_000_000, *values[k])).encode()
+                w.add_message(cid, log_time=n, data=data, publish_time=n, sequence=k)
+        w.finish()
+    return dest
+
+
+def v1_read(path: Path) -> dict[str, pd.DataFrame]:
+    rows, times = {}, {}
+    with open(path, "rb") as fh:
+        for _, ch, msg in make_reader(fh, validate_crcs=True).iter_messages(log_time_order=False):
+            rows.setdefault(ch.topic, []).append(msg.data)
+            times.setdefault(ch.topic, []).append(msg.log_time)
+    out = {}
+    for name, data in rows.items():
+        df = pd.DataFrame.from_records(json.loads(b"[" + b",".join(data) + b"]"), columns=["timestamp", *archive.FIELDS])
+        df.pop("timestamp")
+        df.insert(0, "t", np.array(times[name]) / 1e9)
+        out[name] = df
+    return out
+
+
+def best(fn, repeat: int) -> tuple[float, object]:
+    """Best wall time of ``repeat`` runs, and the last result. The CPU time of the same runs is
+    kept in ``CPU`` (the machine is shared: CPU time shows contention that wall time hides)."""
+    times, cpu, out = [], [], None
+    for _ in range(repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    CPU.append(min(cpu))
+    return min(times), out
+
+
+CPU: list[float] = []
+
+
+def bench_case(name: str, tmp: Path, repeat: int) -> list[dict]:
+    case = load_case(ROOT / "paper_cases" / f"{name}.toml")
+    plant = build_plant(case.system)
+    pub = from_published(case.published, plant)
+    trs = [simulate.simulate(plant, Design(n, pub.areas), case) for n in ("published", "integrated", "separated")]
+    gains = tmp / "gains.csv"
+    gains.write_text("design,area,matrix,row,col,value\n")
+    n_msg_v1 = sum(tr.n_areas for tr in trs) * len(trs[0].t)
+    rows = []
+    tw, p1 = best(lambda: v1_write(tmp / "v1.mcap", trs), repeat)
+    tr_, ref = best(lambda: v1_read(p1), repeat)
+    rows.append({"case": name, "layout": "v1 per-area JSON, mcap Writer/reader", "messages": n_msg_v1,
+                 "MB": p1.stat().st_size / 1e6, "write_s": tw, "decode_s": tr_,
+                 "write_cpu_s": CPU[-2], "decode_cpu_s": CPU[-1]})
+    for label, cls in (("v2 wide msgspec, mcap Writer", Writer), ("v2 wide msgspec, FastWriter", archive.FastWriter)):
+        tw, p2 = best(lambda: archive.write_archive(tmp / "v2.mcap", case, trs, gains, prov=FIXED_PROV,
+                                                    writer_class=cls), repeat)
+        tr_, got = best(lambda: archive.read_topics(p2), repeat)
+        assert list(got) == list(ref), (list(got), list(ref))
+        for k in ref:
+            assert np.array_equal(got[k].to_numpy(), ref[k].to_numpy()), k
+        rows.append({"case": name, "layout": label, "messages": len(trs) * len(trs[0].t),
+                     "MB": p2.stat().st_size / 1e6, "write_s": tw, "decode_s": tr_,
+                     "write_cpu_s": CPU[-2], "decode_cpu_s": CPU[-1]})
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    args = ap.parse_args()
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="lfc-bench-archive-") as tmp:
+        for name in ("case1", "case2"):
+            rows += bench_case(name, Path(tmp), args.repeat)
+    df = pd.DataFrame(rows)
+    df["write+read_s"] = df["write_s"] + df["decode_s"]
+    import os
+    print(f"archive per case, best of {args.repeat} wall and CPU (v2 reads checked equal to v1's frames); "
+          f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs:")
+    with pd.option_context("display.width", 160, "display.max_colwidth", 40):
+        print(df.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
+    for name, g in df.groupby("case", sort=False):
+        v1, v2 = g.iloc[0], g.iloc[-1]
+        print(f"{name}: write+read {v1['write+read_s']:.3f} s -> {v2['write+read_s']:.3f} s "
+              f"({v1['write+read_s'] / v2['write+read_s']:.1f}x; target <= 0.3 s), "
+              f"decode {v1['decode_s']:.3f} s -> {v2['decode_s']:.3f} s (target < 0.2 s)")
+
+
+if __name__ == "__main__":
+    main()
