@@ -80,6 +80,7 @@ def configure(dask_address: str | None = None, workers: int | None = None,
     if workers is not None and workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     _config.update(dask_address=dask_address, workers=workers, progress=progress)
+    n_workers()  # a bad LFC_WORKERS is reported here, once, not from inside a study
     pin_blas()
 
 

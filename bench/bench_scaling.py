@@ -1,0 +1,209 @@
+"""N-area scaling: integrated synthesis, verification and simulation for N = 2, 3, 5, 10, 20, 50.
+
+Run with ``make bench`` (or ``python bench/bench_scaling.py [--quick] [--case case1]``).
+
+Systems: the areas of Table 1 repeated (area k of the N-area system is Table 1's area
+k mod 3), tie-lines on a chain (1-2, 2-3, ..., (N-1)-N) or a ring (the chain plus N-1), the
+coefficient of the k-th line Table 1's T_12, T_13, T_23 cycled (0.1986, 0.2148, 0.1830 pu/rad).
+For N = 2 the ring is the chain (one line; a second 1-2 line would only double T_12), so only
+the chain is run. The case file (default Case 1, Theorem 2, its formulation
+``interactions_as_uncertainty``, C_x = C_e = I, gamma = 7.5) gives every other choice; its load
+steps are kept, area indices taken mod N.
+
+Parts timed for each system (wall time, single BLAS thread, one task at a time through
+``pipeline.studies.runner.map_tasks`` in-process by default so the parts are not timed
+against each other; ``--workers 2`` uses the pool):
+
+* synthesis: ``pipeline.synthesis.integrated`` (the stage's procedure: decoupled pilot hint,
+  pilots, design, t*), with the number of LMI solves;
+* verification: the H-inf norm d -> z_c of Eq. (14) with the conserved mode removed
+  (``synthesis.hinf_of``, no python-control cross-check) and the eigenvalues of Eq. (14)'s
+  composite matrix and of the implemented loop;
+* simulation: ``pipeline.simulate.simulate`` over the case's horizon.
+
+Writes ``bench/results/scaling.csv`` (one row per system and part) and
+``bench/results/scaling.png`` (log-log, with the least-squares slope of log t against log N of
+each part and topology over N >= 3, printed too). Goals (issue 9): N = 50 synthesis < 60 s,
+verification growing no faster than N^3.
+
+Clarabel 0.11.1 panics (clique_graph.rs, index out of bounds) with its default clique merge
+on rings of 4 or more areas; until ``lmi.solve`` catches that and retries, this benchmark sets
+``chordal_decomposition_merge_method = "parent_child"`` in ``lmi.CLARABEL_SETTINGS`` for every
+system (one setting for all N, so the exponents compare like with like). It says so in its
+output and in the CSV (column merge_method).
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from pipeline.studies import runner  # noqa: E402  (pins BLAS before numpy loads)
+
+runner.configure()
+
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from pipeline import lmi, simulate, synthesis  # noqa: E402
+from pipeline.cases import Case, Disturbance, System, load_case  # noqa: E402
+from pipeline.closedloop import composite, implemented  # noqa: E402
+from pipeline.errors import SynthesisError  # noqa: E402
+from pipeline.model import build_plant  # noqa: E402
+
+SIZES = (2, 3, 5, 10, 20, 50)
+QUICK_SIZES = (2, 3, 5, 10)
+TABLE1_T = (0.1986, 0.2148, 0.1830)
+MERGE = "parent_child"
+RESULTS = ROOT / "bench" / "results"
+PARTS = ("synthesis", "verification", "simulation")
+
+
+def n_area_system(base: System, n: int, topology: str) -> System:
+    """Table 1's areas repeated; chain or ring tie-lines with Table 1's T_ij cycled."""
+    areas = tuple(dataclasses.replace(base.areas[k % len(base.areas)], name=f"area{k + 1}") for k in range(n))
+    edges = [(k, k + 1) for k in range(n - 1)]
+    if topology == "ring" and n >= 3:
+        edges.append((n - 1, 0))
+    T = np.zeros((n, n))
+    for e, (i, j) in enumerate(edges):
+        T[i, j] = T[j, i] = TABLE1_T[e % len(TABLE1_T)]
+    return System(name=f"{topology}{n}", areas=areas, T=T)
+
+
+def n_area_case(base: Case, n: int, topology: str) -> Case:
+    dist = tuple(Disturbance(d.time, d.area % n, d.step) for d in base.disturbances)
+    return dataclasses.replace(base, name=f"{base.name}_{topology}{n}", system=n_area_system(base.system, n, topology),
+                               disturbances=dist, published=None)
+
+
+def run_system(task: tuple[str, str, int]) -> list[dict]:
+    """One system: the three parts timed; rows for scaling.csv."""
+    case_name, topology, n = task
+    lmi.CLARABEL_SETTINGS["chordal_decomposition_merge_method"] = MERGE
+    case = n_area_case(load_case(ROOT / "paper_cases" / f"{case_name}.toml"), n, topology)
+    plant = build_plant(case.system)
+    base = {"case": case_name, "topology": topology, "N": n, "states": plant.A.shape[0], "merge_method": MERGE}
+    rows = []
+    t0 = time.perf_counter()
+    try:
+        design, cert = synthesis.integrated(plant, case)
+        ok, note = True, ""
+    except SynthesisError as err:
+        design, cert, ok, note = None, None, False, str(err)[:200]
+    t_syn = time.perf_counter() - t0
+    if cert:
+        hint = cert.get("pilot_hint") or {}
+        n_solves = len(cert["attempts"]) + len(hint.get("decoupled_attempts") or [])
+        clarabel_s = sum(a.get("solve_time") or 0.0 for a in cert["attempts"] + (hint.get("decoupled_attempts") or []))
+        note = f"{n_solves} LMI solves, Clarabel solve time {clarabel_s:.2f} s, t* = {cert['t_star']:.4g}"
+    rows.append(dict(base, part="synthesis", seconds=t_syn, ok=ok, detail=note))
+    if design is None:
+        return rows
+    f = synthesis.formulation(case)
+    t0 = time.perf_counter()
+    h = synthesis.hinf_of(plant, design, lmi.output_matrix(f["Cx"], n), lmi.output_matrix(f["Ce"], n),
+                          crosscheck=False)
+    t_h = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    eig_cl = np.linalg.eigvals(composite(plant, design)[0])
+    eig_impl = np.linalg.eigvals(implemented(plant, design)[0])
+    t_e = time.perf_counter() - t0
+    stable = bool(np.sort(eig_impl.real)[-2] < 0)   # the conserved tie-line mode sits at 0
+    rows.append(dict(base, part="verification", seconds=t_h + t_e, ok=bool(h["stable"]) and h["norm"] < case.gamma,
+                     detail=f"hinf {h['norm']:.6g} ({t_h:.3f} s), eig {len(eig_cl)}+{len(eig_impl)} ({t_e:.3f} s), "
+                            f"max Re excl. conserved {np.sort(eig_cl.real)[-2]:.3g}"))
+    t0 = time.perf_counter()
+    tr = simulate.simulate(plant, design, case)
+    t_s = time.perf_counter() - t0
+    rows.append(dict(base, part="simulation", seconds=t_s, ok=stable and bool(np.all(np.isfinite(tr.x))),
+                     detail=f"{len(tr.t)} samples x {tr.x.shape[1] + tr.z.shape[1]} states"))
+    return rows
+
+
+def exponents(df: pd.DataFrame, n_min: int = 3) -> pd.DataFrame:
+    """Least-squares slope of log(seconds) on log(N), N >= n_min, per part and topology."""
+    out = []
+    for (topo, part), g in df[df["ok"] | (df["part"] == "synthesis")].groupby(["topology", "part"], sort=False):
+        g = g[g["N"] >= n_min]
+        if len(g) >= 2:
+            slope = np.polyfit(np.log(g["N"]), np.log(g["seconds"]), 1)[0]
+            out.append({"topology": topo, "part": part, "exponent": slope, "N_range": f"{g['N'].min()}-{g['N'].max()}"})
+    return pd.DataFrame(out)
+
+
+def plot(df: pd.DataFrame, ex: pd.DataFrame, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    styles = {"chain": "-", "ring": "--"}
+    colors = {"synthesis": "C0", "verification": "C1", "simulation": "C2"}
+    for (topo, part), g in df.groupby(["topology", "part"], sort=False):
+        e = ex[(ex["topology"] == topo) & (ex["part"] == part)]
+        lab = f"{part}, {topo}" + (f" (slope {e['exponent'].iloc[0]:.2f})" if len(e) else "")
+        ax.loglog(g["N"], g["seconds"], styles[topo], marker="o", color=colors[part], label=lab)
+    ax.axhline(60.0, color="0.6", lw=0.8, ls=":")
+    ax.text(df["N"].min(), 62, "60 s goal (synthesis, N = 50)", fontsize=7, color="0.4")
+    ax.set_xlabel("number of areas N")
+    ax.set_ylabel("wall time (s)")
+    ax.set_title(f"N-area scaling ({df['case'].iloc[0]} formulation; Clarabel merge {MERGE})", fontsize=9)
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(True, which="both", lw=0.3)
+    fig.tight_layout()
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=120, metadata={"Software": None})
+    os.replace(tmp, path)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help=f"N <= 10 only ({QUICK_SIZES})")
+    ap.add_argument("--case", default="case1", help="case file whose formulation is scaled (default case1)")
+    ap.add_argument("--sizes", type=int, nargs="*", help="override the N list")
+    ap.add_argument("--workers", type=int, default=1, help="runner workers (default 1: timings not contended)")
+    ap.add_argument("--out", default=str(RESULTS))
+    args = ap.parse_args()
+    runner.configure(workers=args.workers)
+    sizes = args.sizes or (QUICK_SIZES if args.quick else SIZES)
+    tasks = [(args.case, topo, n) for n in sizes for topo in ("chain", "ring") if not (topo == "ring" and n < 3)]
+    print(f"N-area scaling, {args.case}, N = {list(sizes)}, chain and ring; Clarabel "
+          f"chordal_decomposition_merge_method = {MERGE!r} set by this benchmark for every system "
+          f"(default 'clique_graph' panics on rings of >= 4 areas in Clarabel 0.11.1)", flush=True)
+    t0 = time.perf_counter()
+    rows = [r for rs in runner.map_tasks(run_system, tasks, desc="scaling", cost_s=0.0 if args.workers == 1 else None)
+            for r in rs]
+    total = time.perf_counter() - t0
+    df = pd.DataFrame(rows)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / "scaling.csv.tmp"
+    df.to_csv(tmp, index=False, float_format="%.6g")
+    os.replace(tmp, out / "scaling.csv")
+    ex = exponents(df)
+    plot(df, ex, out / "scaling.png")
+    wide = df.pivot_table(index=["topology", "N"], columns="part", values="seconds", sort=False)[
+        [p for p in PARTS if p in set(df["part"])]]
+    print(wide.to_string(float_format=lambda x: f"{x:8.3f}"))
+    bad = df[~df["ok"]]
+    if len(bad):
+        print("not ok:")
+        print(bad[["topology", "N", "part", "detail"]].to_string(index=False))
+    print("growth exponents (slope of log t vs log N, N >= 3):")
+    print(ex.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+    syn50 = df[(df["part"] == "synthesis") & (df["N"] == 50)]
+    for _, r in syn50.iterrows():
+        print(f"N = 50 {r['topology']}: synthesis {r['seconds']:.1f} s (goal < 60 s), {r['detail']}")
+    print(f"wrote {out / 'scaling.csv'}, {out / 'scaling.png'}; total {total:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
