@@ -19,6 +19,9 @@ against each other; ``--workers 2`` uses the pool):
 * verification: the H-inf norm d -> z_c of Eq. (14) with the conserved mode removed
   (``synthesis.hinf_of``, no python-control cross-check) and the eigenvalues of Eq. (14)'s
   composite matrix and of the implemented loop;
+* hinf_ab13dd: the same norm by SLICOT's AB13DD through slycot, timed alone (the fast path
+  issue 9 item 1 puts into ``pipeline.hinf``; once it is there, "verification" is this plus
+  the eigenvalues), checked against the bisection to 1e-5;
 * simulation: ``pipeline.simulate.simulate`` over the case's horizon.
 
 Writes ``bench/results/scaling.csv`` (one row per system and part) and
@@ -62,7 +65,7 @@ QUICK_SIZES = (2, 3, 5, 10)
 TABLE1_T = (0.1986, 0.2148, 0.1830)
 MERGE = "parent_child"
 RESULTS = ROOT / "bench" / "results"
-PARTS = ("synthesis", "verification", "simulation")
+PARTS = ("synthesis", "verification", "hinf_ab13dd", "simulation")
 
 
 def n_area_system(base: System, n: int, topology: str) -> System:
@@ -119,6 +122,11 @@ def run_system(task: tuple[str, str, int]) -> list[dict]:
     rows.append(dict(base, part="verification", seconds=t_h + t_e, ok=bool(h["stable"]) and h["norm"] < case.gamma,
                      detail=f"hinf {h['norm']:.6g} ({t_h:.3f} s), eig {len(eig_cl)}+{len(eig_impl)} ({t_e:.3f} s), "
                             f"max Re excl. conserved {np.sort(eig_cl.real)[-2]:.3g}"))
+    ab = ab13dd_time(plant, design, lmi.output_matrix(f["Cx"], n), lmi.output_matrix(f["Ce"], n))
+    if ab is not None:
+        g, t_ab, t_red = ab
+        rows.append(dict(base, part="hinf_ab13dd", seconds=t_ab, ok=abs(g - h["norm"]) <= 1e-5 * h["norm"],
+                         detail=f"AB13DD {g:.6g} vs bisection {h['norm']:.6g} (+{t_red:.3f} s to build and reduce)"))
     t0 = time.perf_counter()
     tr = simulate.simulate(plant, design, case)
     t_s = time.perf_counter() - t0
@@ -127,15 +135,41 @@ def run_system(task: tuple[str, str, int]) -> list[dict]:
     return rows
 
 
+def ab13dd_time(plant, design, Cx, Ce):
+    """SLICOT AB13DD (slycot) on the loop ``hinf_of`` measures, timed alone: the fast path the
+    solver work puts into ``pipeline.hinf``; None without slycot. (norm, seconds, reduce s)."""
+    try:
+        from slycot import ab13dd
+    except ImportError:
+        return None
+    from pipeline import hinf
+    from pipeline.model import conserved_tie_mode
+
+    t0 = time.perf_counter()
+    A, B, C = composite(plant, design, Cx, Ce)
+    W = conserved_tie_mode(plant)
+    red = hinf.remove_conserved(A, B, C, np.vstack([W, np.zeros_like(W)]))
+    t_red = time.perf_counter() - t0
+    n, m, p = red.A.shape[0], red.B.shape[1], red.C.shape[0]
+    t0 = time.perf_counter()
+    g, _ = ab13dd("C", "I", "N", "Z", n, m, p, red.A, np.eye(n), red.B, red.C, np.zeros((p, m)), tol=1e-10)
+    return float(g), time.perf_counter() - t0, t_red
+
+
 def exponents(df: pd.DataFrame, n_min: int = 3) -> pd.DataFrame:
-    """Least-squares slope of log(seconds) on log(N), N >= n_min, per part and topology."""
+    """Per part and topology: the least-squares slope of log(seconds) on log(N) over N >= n_min
+    (``exponent``) and the slope between the two largest N (``exponent_last``: the growth
+    where overheads matter least). Failed parts are left out (synthesis is always kept)."""
     out = []
-    for (topo, part), g in df[df["ok"] | (df["part"] == "synthesis")].groupby(["topology", "part"], sort=False):
-        g = g[g["N"] >= n_min]
+    ok = df[df["ok"] | (df["part"] == "synthesis")]
+    for (topo, part), g in ok.groupby(["topology", "part"], sort=False):
+        g = g[g["N"] >= n_min].sort_values("N")
         if len(g) >= 2:
-            slope = np.polyfit(np.log(g["N"]), np.log(g["seconds"]), 1)[0]
-            out.append({"topology": topo, "part": part, "exponent": slope, "N_range": f"{g['N'].min()}-{g['N'].max()}"})
-    return pd.DataFrame(out)
+            x, y = np.log(g["N"].to_numpy(float)), np.log(g["seconds"].to_numpy(float))
+            out.append({"topology": topo, "part": part, "exponent": np.polyfit(x, y, 1)[0],
+                        "exponent_last": (y[-1] - y[-2]) / (x[-1] - x[-2]),
+                        "N_range": f"{g['N'].min()}-{g['N'].max()}"})
+    return pd.DataFrame(out, columns=["topology", "part", "exponent", "exponent_last", "N_range"])
 
 
 def plot(df: pd.DataFrame, ex: pd.DataFrame, path: Path) -> None:
@@ -146,7 +180,7 @@ def plot(df: pd.DataFrame, ex: pd.DataFrame, path: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
     styles = {"chain": "-", "ring": "--"}
-    colors = {"synthesis": "C0", "verification": "C1", "simulation": "C2"}
+    colors = {"synthesis": "C0", "verification": "C1", "hinf_ab13dd": "C3", "simulation": "C2"}
     for (topo, part), g in df.groupby(["topology", "part"], sort=False):
         e = ex[(ex["topology"] == topo) & (ex["part"] == part)]
         lab = f"{part}, {topo}" + (f" (slope {e['exponent'].iloc[0]:.2f})" if len(e) else "")
@@ -197,7 +231,7 @@ def main() -> None:
     if len(bad):
         print("not ok:")
         print(bad[["topology", "N", "part", "detail"]].to_string(index=False))
-    print("growth exponents (slope of log t vs log N, N >= 3):")
+    print("growth exponents (slope of log t vs log N: least squares over N >= 3, and between the two largest N):")
     print(ex.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
     syn50 = df[(df["part"] == "synthesis") & (df["N"] == 50)]
     for _, r in syn50.iterrows():
