@@ -38,6 +38,7 @@ from __future__ import annotations
 import json
 import struct
 from itertools import chain
+from operator import attrgetter
 import zlib
 from pathlib import Path
 
@@ -186,6 +187,17 @@ def encode_all(values: np.ndarray, ns: list[int], n_areas: int) -> list[bytes]:
 _MSG_RECORD = struct.Struct("<BQHIQQ")  # opcode, length, channel id, sequence, log time, publish time
 
 
+class _MessageIndex(MessageIndex):
+    """mcap's MessageIndex record, its (log time, offset) pairs packed by numpy in one call
+    (the base writes two 8-byte fields per message: 36,000 calls a case)."""
+
+    def write(self, stream) -> None:
+        stream.start_record(0x07)  # MESSAGE_INDEX
+        stream.write(struct.pack("<HI", self.channel_id, len(self.records) * 16))
+        stream.write(np.asarray(self.records, dtype="<u8").tobytes())
+        stream.finish_record()
+
+
 class FastWriter(Writer):
     """mcap's ``Writer`` with a cheaper ``add_message``: the same statistics, message index,
     chunk boundaries and bytes (tests/test_archive.py compares the files byte for byte with the
@@ -213,7 +225,7 @@ class FastWriter(Writer):
         cb.message_end_time = max(cb.message_end_time, log_time)
         index = cb.message_indices.get(channel_id)
         if index is None:
-            index = cb.message_indices[channel_id] = MessageIndex(channel_id=channel_id, records=[])
+            index = cb.message_indices[channel_id] = _MessageIndex(channel_id=channel_id, records=[])
         buf = cb.record_writer._buffer
         index.records.append((log_time, buf.tell()))
         cb.num_messages += 1
@@ -403,14 +415,15 @@ def _frames(path, design: str, n_areas: int, payloads: list[bytes], times: list[
     stamp = np.array([(m.timestamp.sec, m.timestamp.nsec) for m in msgs], dtype=np.int64).reshape(-1, 2)
     if not np.array_equal(stamp[:, 0] * 1_000_000_000 + stamp[:, 1], log):
         raise ValueError(f"{path}: {channel_topic(design)}: timestamp field disagrees with the message log time")
-    astuple = msgspec.structs.astuple
+    astuple, m = msgspec.structs.astuple, len(FIELDS)
+    pick = attrgetter(*(area_key(i) for i in areas))
+    rows = (pick(msg) for msg in msgs) if len(areas) > 1 else ((pick(msg),) for msg in msgs)
+    vals = np.fromiter(chain.from_iterable(astuple(a) for r in rows for a in r), dtype=float,
+                       count=len(msgs) * len(areas) * m).reshape(len(msgs), len(areas) * m)
     out = {}
     t = log / 1e9
-    for i in areas:
-        key = area_key(i)
-        vals = np.fromiter(chain.from_iterable(astuple(getattr(m, key)) for m in msgs), dtype=float,
-                           count=len(msgs) * len(FIELDS)).reshape(-1, len(FIELDS))
-        df = pd.DataFrame(vals, columns=list(FIELDS))
+    for k, i in enumerate(areas):
+        df = pd.DataFrame(vals[:, k * m:(k + 1) * m], columns=list(FIELDS))
         df.insert(0, "t", t)
         out[topic(design, i)] = df
     return out
