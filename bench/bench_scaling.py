@@ -92,7 +92,8 @@ def run_system(task: tuple[str, str, int]) -> list[dict]:
     lmi.CLARABEL_SETTINGS["chordal_decomposition_merge_method"] = MERGE
     case = n_area_case(load_case(ROOT / "paper_cases" / f"{case_name}.toml"), n, topology)
     plant = build_plant(case.system)
-    base = {"case": case_name, "topology": topology, "N": n, "states": plant.A.shape[0], "merge_method": MERGE}
+    base = {"case": case_name, "topology": topology, "N": n, "states": plant.A.shape[0], "merge_method": MERGE,
+            "load_avg_1min": round(os.getloadavg()[0], 2)}  # the machine is shared: read the times with this
     rows = []
     t0 = time.perf_counter()
     try:
@@ -236,7 +237,8 @@ def main() -> None:
     syn50 = df[(df["part"] == "synthesis") & (df["N"] == 50)]
     for _, r in syn50.iterrows():
         print(f"N = 50 {r['topology']}: synthesis {r['seconds']:.1f} s (goal < 60 s), {r['detail']}")
-    print(f"wrote {out / 'scaling.csv'}, {out / 'scaling.png'}; total {total:.1f} s")
+    print(f"wrote {out / 'scaling.csv'}, {out / 'scaling.png'}; total {total:.1f} s; load average "
+          f"{df['load_avg_1min'].min():.1f}-{df['load_avg_1min'].max():.1f} on {os.cpu_count()} CPUs during the run")
 
 
 if __name__ == "__main__":
