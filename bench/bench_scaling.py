@@ -26,7 +26,7 @@ against each other; ``--workers 2`` uses the pool):
 
 Writes ``bench/results/scaling.csv`` (one row per system and part) and
 ``bench/results/scaling.png`` (log-log, with the least-squares slope of log t against log N of
-each part and topology over N >= 3, printed too). Goals (issue 9): N = 50 synthesis < 60 s,
+each part and topology over N >= 3, printed too, for CPU and wall time; the plot shows CPU time). Goals (issue 9): N = 50 synthesis < 60 s,
 verification growing no faster than N^3.
 
 Clarabel 0.11.1 panics (clique_graph.rs, index out of bounds) with its default clique merge
@@ -86,8 +86,21 @@ def n_area_case(base: Case, n: int, topology: str) -> Case:
                                disturbances=dist, published=None)
 
 
+class Clock:
+    """Wall and CPU seconds of a block. On this shared machine CPU time is the steadier measure
+    (Clarabel is single-threaded and BLAS is pinned to one thread, so CPU time ~ work)."""
+
+    def __enter__(self):
+        self.w0, self.c0 = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc):
+        self.wall, self.cpu = time.perf_counter() - self.w0, time.process_time() - self.c0
+        return False
+
+
 def run_system(task: tuple[str, str, int]) -> list[dict]:
-    """One system: the three parts timed; rows for scaling.csv."""
+    """One system: the parts timed; rows for scaling.csv."""
     case_name, topology, n = task
     lmi.CLARABEL_SETTINGS["chordal_decomposition_merge_method"] = MERGE
     case = n_area_case(load_case(ROOT / "paper_cases" / f"{case_name}.toml"), n, topology)
@@ -95,50 +108,50 @@ def run_system(task: tuple[str, str, int]) -> list[dict]:
     base = {"case": case_name, "topology": topology, "N": n, "states": plant.A.shape[0], "merge_method": MERGE,
             "load_avg_1min": round(os.getloadavg()[0], 2)}  # the machine is shared: read the times with this
     rows = []
-    t0 = time.perf_counter()
-    try:
-        design, cert = synthesis.integrated(plant, case)
-        ok, note = True, ""
-    except SynthesisError as err:
-        design, cert, ok, note = None, None, False, str(err)[:200]
-    t_syn = time.perf_counter() - t0
+
+    def row(part, clk, ok, detail):
+        rows.append(dict(base, part=part, seconds=clk.wall, cpu_seconds=clk.cpu, ok=ok, detail=detail))
+
+    with Clock() as c_syn:
+        try:
+            design, cert = synthesis.integrated(plant, case)
+            ok, note = True, ""
+        except SynthesisError as err:
+            design, cert, ok, note = None, None, False, str(err)[:200]
     if cert:
         hint = cert.get("pilot_hint") or {}
-        n_solves = len(cert["attempts"]) + len(hint.get("decoupled_attempts") or [])
-        clarabel_s = sum(a.get("solve_time") or 0.0 for a in cert["attempts"] + (hint.get("decoupled_attempts") or []))
-        note = f"{n_solves} LMI solves, Clarabel solve time {clarabel_s:.2f} s, t* = {cert['t_star']:.4g}"
-    rows.append(dict(base, part="synthesis", seconds=t_syn, ok=ok, detail=note))
+        solves = cert["attempts"] + (hint.get("decoupled_attempts") or [])
+        clarabel_s = sum(a.get("solve_time") or 0.0 for a in solves)
+        note = f"{len(solves)} LMI solves, Clarabel solve time {clarabel_s:.2f} s, t* = {cert['t_star']:.4g}"
+    row("synthesis", c_syn, ok, note)
     if design is None:
         return rows
     f = synthesis.formulation(case)
-    t0 = time.perf_counter()
-    h = synthesis.hinf_of(plant, design, lmi.output_matrix(f["Cx"], n), lmi.output_matrix(f["Ce"], n),
-                          crosscheck=False)
-    t_h = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    eig_cl = np.linalg.eigvals(composite(plant, design)[0])
-    eig_impl = np.linalg.eigvals(implemented(plant, design)[0])
-    t_e = time.perf_counter() - t0
+    Cx, Ce = lmi.output_matrix(f["Cx"], n), lmi.output_matrix(f["Ce"], n)
+    with Clock() as c_ver:
+        with Clock() as c_h:
+            h = synthesis.hinf_of(plant, design, Cx, Ce, crosscheck=False)
+        eig_cl = np.linalg.eigvals(composite(plant, design)[0])
+        eig_impl = np.linalg.eigvals(implemented(plant, design)[0])
     stable = bool(np.sort(eig_impl.real)[-2] < 0)   # the conserved tie-line mode sits at 0
-    rows.append(dict(base, part="verification", seconds=t_h + t_e, ok=bool(h["stable"]) and h["norm"] < case.gamma,
-                     detail=f"hinf {h['norm']:.6g} ({t_h:.3f} s), eig {len(eig_cl)}+{len(eig_impl)} ({t_e:.3f} s), "
-                            f"max Re excl. conserved {np.sort(eig_cl.real)[-2]:.3g}"))
-    ab = ab13dd_time(plant, design, lmi.output_matrix(f["Cx"], n), lmi.output_matrix(f["Ce"], n))
+    row("verification", c_ver, bool(h["stable"]) and h["norm"] < case.gamma,
+        f"hinf {h['norm']:.6g} ({c_h.wall:.3f} s), eig {len(eig_cl)}+{len(eig_impl)} ({c_ver.wall - c_h.wall:.3f} s), "
+        f"max Re excl. conserved {np.sort(eig_cl.real)[-2]:.3g}")
+    ab = ab13dd_time(plant, design, Cx, Ce)
     if ab is not None:
-        g, t_ab, t_red = ab
-        rows.append(dict(base, part="hinf_ab13dd", seconds=t_ab, ok=abs(g - h["norm"]) <= 1e-5 * h["norm"],
-                         detail=f"AB13DD {g:.6g} vs bisection {h['norm']:.6g} (+{t_red:.3f} s to build and reduce)"))
-    t0 = time.perf_counter()
-    tr = simulate.simulate(plant, design, case)
-    t_s = time.perf_counter() - t0
-    rows.append(dict(base, part="simulation", seconds=t_s, ok=stable and bool(np.all(np.isfinite(tr.x))),
-                     detail=f"{len(tr.t)} samples x {tr.x.shape[1] + tr.z.shape[1]} states"))
+        g, c_ab, t_red = ab
+        row("hinf_ab13dd", c_ab, abs(g - h["norm"]) <= 1e-5 * h["norm"],
+            f"AB13DD {g:.6g} vs bisection {h['norm']:.6g} (+{t_red:.3f} s to build and reduce)")
+    with Clock() as c_sim:
+        tr = simulate.simulate(plant, design, case)
+    row("simulation", c_sim, stable and bool(np.all(np.isfinite(tr.x))),
+        f"{len(tr.t)} samples x {tr.x.shape[1] + tr.z.shape[1]} states")
     return rows
 
 
 def ab13dd_time(plant, design, Cx, Ce):
     """SLICOT AB13DD (slycot) on the loop ``hinf_of`` measures, timed alone: the fast path the
-    solver work puts into ``pipeline.hinf``; None without slycot. (norm, seconds, reduce s)."""
+    solver work puts into ``pipeline.hinf``; None without slycot. (norm, Clock, reduce s)."""
     try:
         from slycot import ab13dd
     except ImportError:
@@ -152,25 +165,30 @@ def ab13dd_time(plant, design, Cx, Ce):
     red = hinf.remove_conserved(A, B, C, np.vstack([W, np.zeros_like(W)]))
     t_red = time.perf_counter() - t0
     n, m, p = red.A.shape[0], red.B.shape[1], red.C.shape[0]
-    t0 = time.perf_counter()
-    g, _ = ab13dd("C", "I", "N", "Z", n, m, p, red.A, np.eye(n), red.B, red.C, np.zeros((p, m)), tol=1e-10)
-    return float(g), time.perf_counter() - t0, t_red
+    with Clock() as clk:
+        g, _ = ab13dd("C", "I", "N", "Z", n, m, p, red.A, np.eye(n), red.B, red.C, np.zeros((p, m)), tol=1e-10)
+    return float(g), clk, t_red
 
 
 def exponents(df: pd.DataFrame, n_min: int = 3) -> pd.DataFrame:
-    """Per part and topology: the least-squares slope of log(seconds) on log(N) over N >= n_min
-    (``exponent``) and the slope between the two largest N (``exponent_last``: the growth
-    where overheads matter least). Failed parts are left out (synthesis is always kept)."""
+    """Per part and topology, of wall and of CPU time: the least-squares slope of log(t) on
+    log(N) over N >= n_min, and the slope between the two largest N (``*_last``: the growth
+    where fixed overheads matter least). Failed parts are left out (synthesis is always kept)."""
     out = []
     ok = df[df["ok"] | (df["part"] == "synthesis")]
     for (topo, part), g in ok.groupby(["topology", "part"], sort=False):
         g = g[g["N"] >= n_min].sort_values("N")
-        if len(g) >= 2:
-            x, y = np.log(g["N"].to_numpy(float)), np.log(g["seconds"].to_numpy(float))
-            out.append({"topology": topo, "part": part, "exponent": np.polyfit(x, y, 1)[0],
-                        "exponent_last": (y[-1] - y[-2]) / (x[-1] - x[-2]),
-                        "N_range": f"{g['N'].min()}-{g['N'].max()}"})
-    return pd.DataFrame(out, columns=["topology", "part", "exponent", "exponent_last", "N_range"])
+        if len(g) < 2:
+            continue
+        x = np.log(g["N"].to_numpy(float))
+        rec = {"topology": topo, "part": part, "N_range": f"{g['N'].min()}-{g['N'].max()}"}
+        for col, name in (("seconds", "wall"), ("cpu_seconds", "cpu")):
+            y = np.log(np.maximum(g[col].to_numpy(float), 1e-6))
+            rec[f"exp_{name}"] = np.polyfit(x, y, 1)[0]
+            rec[f"exp_{name}_last"] = (y[-1] - y[-2]) / (x[-1] - x[-2])
+        out.append(rec)
+    return pd.DataFrame(out, columns=["topology", "part", "N_range", "exp_wall", "exp_wall_last",
+                                      "exp_cpu", "exp_cpu_last"])
 
 
 def plot(df: pd.DataFrame, ex: pd.DataFrame, path: Path) -> None:
@@ -184,12 +202,12 @@ def plot(df: pd.DataFrame, ex: pd.DataFrame, path: Path) -> None:
     colors = {"synthesis": "C0", "verification": "C1", "hinf_ab13dd": "C3", "simulation": "C2"}
     for (topo, part), g in df.groupby(["topology", "part"], sort=False):
         e = ex[(ex["topology"] == topo) & (ex["part"] == part)]
-        lab = f"{part}, {topo}" + (f" (slope {e['exponent'].iloc[0]:.2f})" if len(e) else "")
-        ax.loglog(g["N"], g["seconds"], styles[topo], marker="o", color=colors[part], label=lab)
+        lab = f"{part}, {topo}" + (f" (slope {e['exp_cpu'].iloc[0]:.2f})" if len(e) else "")
+        ax.loglog(g["N"], g["cpu_seconds"], styles[topo], marker="o", color=colors[part], label=lab)
     ax.axhline(60.0, color="0.6", lw=0.8, ls=":")
     ax.text(df["N"].min(), 62, "60 s goal (synthesis, N = 50)", fontsize=7, color="0.4")
     ax.set_xlabel("number of areas N")
-    ax.set_ylabel("wall time (s)")
+    ax.set_ylabel("CPU time (s)")
     ax.set_title(f"N-area scaling ({df['case'].iloc[0]} formulation; Clarabel merge {MERGE})", fontsize=9)
     ax.legend(fontsize=7, ncol=2)
     ax.grid(True, which="both", lw=0.3)
@@ -225,18 +243,21 @@ def main() -> None:
     os.replace(tmp, out / "scaling.csv")
     ex = exponents(df)
     plot(df, ex, out / "scaling.png")
-    wide = df.pivot_table(index=["topology", "N"], columns="part", values="seconds", sort=False)[
-        [p for p in PARTS if p in set(df["part"])]]
-    print(wide.to_string(float_format=lambda x: f"{x:8.3f}"))
+    for col, what in (("seconds", "wall"), ("cpu_seconds", "CPU")):
+        wide = df.pivot_table(index=["topology", "N"], columns="part", values=col, sort=False)[
+            [p for p in PARTS if p in set(df["part"])]]
+        print(f"{what} time (s):")
+        print(wide.to_string(float_format=lambda x: f"{x:8.3f}"))
     bad = df[~df["ok"]]
     if len(bad):
         print("not ok:")
         print(bad[["topology", "N", "part", "detail"]].to_string(index=False))
-    print("growth exponents (slope of log t vs log N: least squares over N >= 3, and between the two largest N):")
+    print("growth exponents, slope of log t on log N (least squares over N >= 3; _last: between the two largest N):")
     print(ex.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
     syn50 = df[(df["part"] == "synthesis") & (df["N"] == 50)]
     for _, r in syn50.iterrows():
-        print(f"N = 50 {r['topology']}: synthesis {r['seconds']:.1f} s (goal < 60 s), {r['detail']}")
+        print(f"N = 50 {r['topology']}: synthesis {r['seconds']:.1f} s wall, {r['cpu_seconds']:.1f} s CPU "
+              f"(goal < 60 s), {r['detail']}")
     print(f"wrote {out / 'scaling.csv'}, {out / 'scaling.png'}; total {total:.1f} s; load average "
           f"{df['load_avg_1min'].min():.1f}-{df['load_avg_1min'].max():.1f} on {os.cpu_count()} CPUs during the run")
 
