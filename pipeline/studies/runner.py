@@ -34,6 +34,10 @@ worker's numpy starts single-threaded, and every chunk calls ``pin_blas`` throug
 which also covers Dask workers we did not start). Measured in issue 9: threaded OpenBLAS made the
 run 1/0.88 slower, and a 30x30 expm took 6.5 ms threaded against 0.04 ms single-threaded.
 
+Spawned workers import the caller's ``__main__`` module: a script that can reach the pool must
+keep its work under ``if __name__ == "__main__":`` (the CLI and bench scripts do). Dask workers
+must have this package installed (the tasks are module-level functions, pickled by reference).
+
 Progress: a tqdm bar on stderr (count, rate, ETA) for any study of 2 or more tasks that lasts
 more than ``PROGRESS_DELAY_S``; quiet when stderr is not a TTY, with ``LFC_PROGRESS=0`` or
 ``configure(progress=False)``.
