@@ -80,6 +80,28 @@ def v1_read(path: Path) -> dict[str, pd.DataFrame]:
     return out
 
 
+def v1_encoders(trs, repeat: int) -> tuple[float, float]:
+    """The first layout's two encoders on the same messages: json.dumps per message against the
+    %-template of ``encode_fast`` (whose comment claimed 5x). Best CPU seconds of each."""
+    rows = [r for tr in trs for i in range(tr.n_areas) for r in tr.area_frame(i)[list(archive.FIELDS)].to_numpy().tolist()]
+    ns = list(range(len(rows)))
+    keys = archive.FIELDS
+
+    def dumps():
+        return [json.dumps({"timestamp": {"sec": n // 10**9, "nsec": n % 10**9}, **dict(zip(keys, r))},
+                           separators=(",", ":"), allow_nan=False).encode() for r, n in zip(rows, ns)]
+
+    def template():
+        return [(V1_TEMPLATE % (n // 10**9, n % 10**9, *r)).encode() for r, n in zip(rows, ns)]
+
+    assert dumps() == template()
+    out = []
+    for fn in (dumps, template):
+        best(fn, repeat)
+        out.append(CPU[-1])
+    return out[0], out[1]
+
+
 def best(fn, repeat: int) -> tuple[float, object]:
     """Best wall time of ``repeat`` runs, and the last result. The CPU time of the same runs is
     kept in ``CPU`` (the machine is shared: CPU time shows contention that wall time hides)."""
@@ -131,6 +153,11 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="lfc-bench-archive-") as tmp:
         for name in ("case1", "case2"):
             rows += bench_case(name, Path(tmp), args.repeat)
+        case = load_case(ROOT / "paper_cases" / "case1.toml")
+        plant = build_plant(case.system)
+        pub = from_published(case.published, plant)
+        trs = [simulate.simulate(plant, Design(n, pub.areas), case) for n in ("published", "integrated", "separated")]
+        t_dumps, t_tmpl = v1_encoders(trs, args.repeat)
     df = pd.DataFrame(rows)
     df["write+read_s"] = df["write_s"] + df["decode_s"]
     import os
@@ -138,11 +165,15 @@ def main() -> None:
           f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs:")
     with pd.option_context("display.width", 160, "display.max_colwidth", 40):
         print(df.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
+    print(f"v1 encoders, case1's 54,009 messages, CPU: json.dumps {t_dumps:.3f} s, encode_fast template "
+          f"{t_tmpl:.3f} s ({t_dumps / t_tmpl:.2f}x; the old comment said 5x)")
+    df["write+read_cpu_s"] = df["write_cpu_s"] + df["decode_cpu_s"]
     for name, g in df.groupby("case", sort=False):
         v1, v2 = g.iloc[0], g.iloc[-1]
-        print(f"{name}: write+read {v1['write+read_s']:.3f} s -> {v2['write+read_s']:.3f} s "
-              f"({v1['write+read_s'] / v2['write+read_s']:.1f}x; target <= 0.3 s), "
-              f"decode {v1['decode_s']:.3f} s -> {v2['decode_s']:.3f} s (target < 0.2 s)")
+        for sfx, what in (("_s", "wall"), ("_cpu_s", "CPU")):
+            a, b = v1[f"write+read{sfx}"], v2[f"write+read{sfx}"]
+            print(f"{name} {what}: write+read {a:.3f} s -> {b:.3f} s ({a / b:.1f}x; target <= 0.3 s), "
+                  f"decode {v1[f'decode{sfx}']:.3f} s -> {v2[f'decode{sfx}']:.3f} s (target < 0.2 s)")
 
 
 if __name__ == "__main__":

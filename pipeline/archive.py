@@ -15,10 +15,11 @@ the same frames (column t in s, then ``FIELDS``) as before, so metrics, figures 
 comparison did not change.
 
 Why this layout and these codecs (bench/bench_archive.py, Case 1: 3 designs x 3 areas x 6001
-samples, side by side in one run; numbers in its docstring): the first layout, one message
+samples, side by side in one run, prints the numbers): the first layout, one message
 per design, area and sample (54,009 messages), spent its time per message, not per byte:
 mcap's Python writer and reader cost ~5-10 us a message, and %-formatting the floats (the old
-``encode_fast``, measured 1.3x json.dumps, not the 5x its comment claimed) and json.loads
+``encode_fast``: 1.3x json.dumps in issue 9, 1.5x in bench_archive, not the 5x its comment
+claimed) and json.loads
 per topic the rest. Wider messages (one per design and sample: 18,003) cut the per-message
 cost threefold; msgspec encodes and decodes the floats in C; the reader
 (``_iter_chunk_messages``) decompresses each chunk and walks its records with
@@ -176,7 +177,8 @@ def encode(row: list[float], n: int, n_areas: int) -> bytes:
 def encode_all(values: np.ndarray, ns: list[int], n_areas: int) -> list[bytes]:
     """Every message of one design (``values`` from ``design_values``, ``ns`` the log times).
 
-    Structs, not dicts: 0.045 s against 0.065 s for 6001 three-area messages (bench_archive).
+    Structs, not dicts: 0.045 s against 0.065 s for 6001 three-area messages (micro-benchmark at
+    the commit that chose them).
     """
     m, msg, area, stamp, enc = len(FIELDS), message_type(n_areas), _AREA, _STAMP, _ENCODER.encode
     cuts = [(i * m, (i + 1) * m) for i in range(n_areas)]
@@ -202,7 +204,8 @@ class FastWriter(Writer):
     """mcap's ``Writer`` with a cheaper ``add_message``: the same statistics, message index,
     chunk boundaries and bytes (tests/test_archive.py compares the files byte for byte with the
     base class), one ``struct.pack`` and one buffer write per message instead of a ``Message``
-    object and seven writes. Measured by bench/bench_archive.py (about 8 us -> 2 us a message).
+    object and seven writes. Measured (18,003 messages of 1.7 kB, add + finish, no compression,
+    best of 3 CPU time, loaded machine): 6.4 us -> 4.1 us a message; the rest is chunk building.
     It reaches into the base class's private state, so it falls back to the base method unless
     that state is there (mcap is pinned in requirements.lock; the byte test catches a change)."""
 
