@@ -19,8 +19,7 @@ samples, side by side in one run, prints the numbers): the first layout, one mes
 per design, area and sample (54,009 messages), spent its time per message, not per byte:
 mcap's Python writer and reader cost ~5-10 us a message, and %-formatting the floats (the old
 ``encode_fast``: 1.3x json.dumps in issue 9, 1.5x in bench_archive, not the 5x its comment
-claimed) and json.loads
-per topic the rest. Wider messages (one per design and sample: 18,003) cut the per-message
+claimed) and json.loads per topic the rest. Wider messages (one per design and sample: 18,003) cut the per-message
 cost threefold; msgspec encodes and decodes the floats in C; the reader
 (``_iter_chunk_messages``) decompresses each chunk and walks its records with
 ``struct.unpack_from`` instead of mcap's record objects (mcap's reader is the cross-check in
