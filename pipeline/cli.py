@@ -94,7 +94,14 @@ def parser() -> argparse.ArgumentParser:
     c = sub.add_parser("check", help="validate one case, system or published-gains file")
     c.add_argument("file")
     c.set_defaults(func=_check)
-    r = sub.add_parser("reproduce", help="run every stage for every case file")
+    # Where the studies' tasks run (pipeline.studies.runner): the same options for every command that runs stages.
+    engine = argparse.ArgumentParser(add_help=False)
+    engine.add_argument("--dask", metavar="ADDRESS", default=None,
+                        help="send the studies' tasks to this Dask scheduler (default: $DASK_SCHEDULER_ADDRESS; "
+                             "unset: in-process or a local process pool)")
+    engine.add_argument("--workers", type=int, default=None,
+                        help="local process pool size (default: $LFC_WORKERS, else the CPU count)")
+    r = sub.add_parser("reproduce", help="run every stage for every case file", parents=[engine])
     r.add_argument("--cases", default=str(ROOT / "paper_cases"))
     r.add_argument("--out", default=str(ROOT / "artifacts"))
     r.add_argument("--force", action="store_true", help="rerun stages whose inputs are unchanged")
@@ -103,7 +110,8 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--dry-run", action="store_true",
                    help="validate, lock, check the manifest and list the stages that would run; write no artifact")
     r.set_defaults(func=_reproduce)
-    cmp = sub.add_parser("compare", help="regenerate into a fresh folder and compare with the reference set")
+    cmp = sub.add_parser("compare", help="regenerate into a fresh folder and compare with the reference set",
+                         parents=[engine])
     cmp.add_argument("--cases", default=str(ROOT / "paper_cases"))
     cmp.add_argument("--reference", default=str(ROOT / "artifacts" / "reference"))
     cmp.set_defaults(func=_compare)
@@ -124,6 +132,14 @@ def _one_line(text: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv`` and run one command; the one top-level handler maps every failure to a status."""
     args = parser().parse_args(argv)       # argparse's own usage errors exit 2 with its message
+    from .studies import runner
+
+    try:
+        # before the stages import numpy's heavy users: pins BLAS to one thread here and in every worker
+        runner.configure(dask_address=getattr(args, "dask", None), workers=getattr(args, "workers", None))
+    except ValueError as err:  # e.g. --workers 0, LFC_WORKERS=x
+        print(f"error: {_one_line(err)}", file=sys.stderr)
+        return EXIT_INPUT
     try:
         return args.func(args)
     except InputError as err:

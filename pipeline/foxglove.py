@@ -1,7 +1,8 @@
 """``artifacts/foxglove_layout.json``: a Foxglove layout plotting Delta f_i of the three designs, one Plot panel per area.
 
-Topics and field names come from :mod:`pipeline.archive` (``/<design>/area<i>``,
-field ``df`` in Hz), so the layout cannot drift from the archive. The file is
+Channels and field paths come from :mod:`pipeline.archive` (one channel ``/<design>`` per
+design, a message field ``area<i>`` per area with ``df`` in Hz inside, so the plotted path is
+``/<design>.area<i>.df``), so the layout cannot drift from the archive. The file is
 committed; ``python -m pipeline.foxglove`` rewrites it, and a test checks that
 the committed file equals what this module writes.
 """
@@ -10,7 +11,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from .archive import topic
+from .archive import area_key, channel_topic
 
 DESIGNS = ("published", "integrated", "separated")
 LABEL = {"published": "printed gains (simulated here)", "integrated": "our integrated design",
@@ -21,7 +22,7 @@ LAYOUT_PATH = Path(__file__).resolve().parent.parent / "artifacts" / "foxglove_l
 
 def _plot(area: int, field: str = "df") -> dict:
     return {"title": f"Delta f_{area} (Hz), area {area}",
-            "paths": [{"value": f"{topic(d, area - 1)}.{field}", "enabled": True, "timestampMethod": "receiveTime",
+            "paths": [{"value": f"{channel_topic(d)}.{area_key(area - 1)}.{field}", "enabled": True, "timestampMethod": "receiveTime",
                        "label": LABEL[d], "color": COLORS[d]} for d in DESIGNS],
             "showXAxisLabels": True, "showYAxisLabels": True, "showLegend": True, "legendDisplay": "top",
             "showPlotValuesInLegend": False, "isSynced": True, "xAxisVal": "timestamp", "sidebarDimension": 240}
