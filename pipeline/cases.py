@@ -79,7 +79,7 @@ MATRIX_MAX = 1e6                                    # |entry| of an explicit C_x
 MAX_SIM_VALUES = 10 ** 8                            # 0.8 GB of float64
 MAX_ARCHIVE_BYTES = 1_000_000_000
 #: Designs simulated per case (published, integrated, separated: pipeline.simulate) and states per area
-#: of the composite loop Eq. (14) (5 plant + 5 estimation-error states).
+#: (5 states x_i and 5 estimation errors e_i) of the composite loop, Eq. (14).
 DESIGNS_PER_CASE = 3
 STATES_PER_AREA = 10
 #: Measured archive bytes per message (case 1: 11.8 MB for 54009 messages, 218 B), rounded up.

@@ -187,8 +187,9 @@ def test_foxglove_layout_committed_and_current():
     lay = json_loads(committed)
     paths = [p["value"] for c in lay["configById"].values() for p in c["paths"]]
     assert len(lay["configById"]) == 3 and len(paths) == 9
-    assert "/separated/area3.df" in paths and all(p.split(".")[1] in archive.FIELDS for p in paths)
-    assert {p.split(".")[0] for p in paths} == {archive.topic(d, a) for d in foxglove.DESIGNS for a in range(3)}
+    assert "/separated.area3.df" in paths and all(p.split(".")[2] in archive.FIELDS for p in paths)
+    assert {p.split(".")[0] for p in paths} == {archive.channel_topic(d) for d in foxglove.DESIGNS}
+    assert {p.split(".")[1] for p in paths} == {archive.area_key(a) for a in range(3)}
 
 
 def json_loads(s):

@@ -62,6 +62,8 @@ def _fake(monkeypatch, plant_case, sep_ok):
         return dataclasses.replace(pub, areas=areas), ""
 
     monkeypatch.setattr(S, "synthesize", fake)
+    # the stand-in lives in this process only: keep the study's tasks here (one worker = in-process)
+    monkeypatch.setenv("LFC_WORKERS", "1")
     return calls
 
 
@@ -98,6 +100,7 @@ def test_fragile_verdict_is_found_with_its_cell(case2, monkeypatch):
         return _res(3.0 if case.eps2 == top else 1.0, 1.0)
 
     monkeypatch.setattr(S, "cell_task", canned)
+    monkeypatch.setenv("LFC_WORKERS", "1")   # the canned stand-in lives in this process only
     grid, extra = S.study(case2)
     summ = S.summarise(case2, grid, extra).iloc[0]
     assert bool(summ["fragile"]) and summ["verdict_if_not_fragile"] == ""
