@@ -390,6 +390,10 @@ def run_stages(stages: list[Stage], out: Path, manifest: dict, force: bool, log=
             log(f"{st.name:<22} skipped  {time.perf_counter() - t0:6.2f} s")
             continue
         ran.append(st.name)
+        if not dry_run and len(ran) == 1 and any(x.module.startswith("studies.") for x in stages):
+            # the first stage that runs: if studies lie ahead, let the pool's workers start beside it
+            from .studies import runner
+            runner.prestart()
         if dry_run:
             dirty |= {out / rel for rel in (rec or {}).get("outputs", {})}
             log(f"{st.name:<22} would run")

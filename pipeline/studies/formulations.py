@@ -7,7 +7,6 @@ holds numbers and booleans as 0/1, ``text`` holds statuses and reasons; area 0 =
 """
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -71,20 +70,17 @@ def _sweep_group(plant: Plant, case: Case, Cx, Ce, variants: tuple, analyse_publ
     spec = case_spec(plant, case, Cx=Cx, Ce=Ce)
     dec = None
     for vname in sorted(variants, key=lambda v: v != "decoupled"):   # decoupled first: its scaling is a hint
-        t0 = time.perf_counter()
         hints = (dec.scaling,) if vname != "decoupled" and dec is not None and dec.certified else ()
         out = rule_design(spec, vname, hints)
         if vname == "decoupled":
             dec = out.pilot
-        elapsed = time.perf_counter() - t0
         hint = hints[0] if hints else None
         row = {"variant": vname, "Cx": Cx, "Ce": Ce, "objective": rule.NAME, "certified": out.certified,
                "reason": out.reason, "t_star": out.t_star, "t_status": out.t_status,
-               "t_recomputed": out.pilot.t_recomputed, "solve_time_s": elapsed,
+               "t_recomputed": out.pilot.t_recomputed,
                "n_solves": len(out.attempts), "pilot_hint": "decoupled" if hint is not None else "",
                "in_case_file": (vname == f["variant"] and Cx == f["Cx"] and Ce == f["Ce"])}
         if pub is not None and analyse_published:
-            t1 = time.perf_counter()
             sc = out.scaling if out.certified else (dec.scaling if dec is not None and dec.certified else None)
             po = lmi.analyse_gains(spec, vname, (pubK, pubL1), scaling=sc)
             row["published_certified"] = po.certified
@@ -92,7 +88,6 @@ def _sweep_group(plant: Plant, case: Case, Cx, Ce, variants: tuple, analyse_publ
             row["published_t_status"] = po.t_status
             row["published_t_recomputed"] = po.t_recomputed
             row["published_n_solves"] = len(po.attempts)
-            row["published_time_s"] = time.perf_counter() - t1
         if out.K is not None:
             d = from_K_L1("candidate", out.K, out.L1, plant)
             row["hinf_identity"] = hinf_of(plant, d, lmi.output_matrix("identity", N),

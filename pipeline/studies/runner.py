@@ -149,6 +149,36 @@ def local_pool(workers: int | None = None) -> Executor:
     return _state["pool"]
 
 
+#: Modules a worker imports while it starts (the studies' heavy imports: numpy, scipy, clarabel).
+WARM_MODULES = ("pipeline.integrated", "pipeline.separated", "pipeline.studies.robustness",
+                "pipeline.studies.sensitivity", "pipeline.studies.formulations", "pipeline.studies.feasible_set")
+
+
+def _warm(modules: tuple[str, ...]) -> int:
+    import importlib
+
+    for m in modules:
+        importlib.import_module(m)
+    return os.getpid()
+
+
+def prestart() -> None:
+    """Start the local pool now, in the background, so its workers spawn and import while the
+    main process works (a run that will reach a study calls this before its first stage).
+
+    Why: starting the pool costs ~3.5 s (spawn + imports) and the cost rule keeps a study
+    in-process unless the pool is running or the study is long; started early, the start
+    overlaps with the synthesis stage and every later study finds a warm pool. No-op with
+    Dask, with one worker, or inside a worker."""
+    if dask_address() or os.environ.get(_ENV_IN_WORKER) == "1" or n_workers() <= 1:
+        return
+    if _state["pool"] is not None:
+        return
+    pool = local_pool()
+    for _ in range(_state["pool_workers"]):
+        pool.submit(_warm, WARM_MODULES)
+
+
 def dask_executor(address: str) -> Executor:
     """``distributed.Client(address).get_executor()``, one client per address per run."""
     if _state["client"] is None or _state["client_address"] != address:
