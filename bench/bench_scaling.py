@@ -14,10 +14,10 @@ Parts timed for each system (wall time, single BLAS thread, one task at a time t
 ``pipeline.studies.runner.map_tasks`` in-process by default so the parts are not timed
 against each other; ``--workers 2`` uses the pool):
 
-* synthesis: ``pipeline.synthesis.integrated`` (the stage's procedure: decoupled pilot hint,
+* synthesis: ``pipeline.integrated.integrated`` (the stage's procedure: decoupled pilot hint,
   pilots, design, t*), with the number of LMI solves;
 * verification: the H-inf norm d -> z_c of Eq. (14) with the conserved mode removed
-  (``synthesis.hinf_of``, no python-control cross-check) and the eigenvalues of Eq. (14)'s
+  (``checks.hinf_of``, no python-control cross-check) and the eigenvalues of Eq. (14)'s
   composite matrix and of the implemented loop;
 * hinf_ab13dd: the same norm by SLICOT's AB13DD through slycot, timed alone (the fast path
   issue 9 item 1 puts into ``pipeline.hinf``; once it is there, "verification" is this plus
@@ -30,10 +30,10 @@ each part and topology over N >= 3, printed too, for CPU and wall time; the plot
 verification growing no faster than N^3.
 
 Clarabel 0.11.1 panics (clique_graph.rs, index out of bounds) with its default clique merge
-on rings of 4 or more areas; until ``lmi.solve`` catches that and retries, this benchmark sets
-``chordal_decomposition_merge_method = "parent_child"`` in ``lmi.CLARABEL_SETTINGS`` for every
-system (one setting for all N, so the exponents compare like with like). It says so in its
-output and in the CSV (column merge_method).
+on rings of 4 or more areas; ``lmi.solve`` catches that and retries with
+``chordal_decomposition_merge_method = "parent_child"``, so this benchmark runs the pipeline's
+own settings. (Forcing ``parent_child`` for every system, as an earlier version did, made the
+design rule's solve end ``optimal_inaccurate`` on the 3-, 5- and 10-area systems: measured.)
 """
 from __future__ import annotations
 
@@ -54,7 +54,7 @@ runner.configure()
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pipeline import lmi, simulate, synthesis  # noqa: E402
+from pipeline import checks, integrated, lmi, simulate  # noqa: E402
 from pipeline.cases import Case, Disturbance, System, load_case  # noqa: E402
 from pipeline.closedloop import composite, implemented  # noqa: E402
 from pipeline.errors import SynthesisError  # noqa: E402
@@ -63,7 +63,7 @@ from pipeline.model import build_plant  # noqa: E402
 SIZES = (2, 3, 5, 10, 20, 50)
 QUICK_SIZES = (2, 3, 5, 10)
 TABLE1_T = (0.1986, 0.2148, 0.1830)
-MERGE = "parent_child"
+MERGE = "default (parent_child retried after a panic)"
 RESULTS = ROOT / "bench" / "results"
 PARTS = ("synthesis", "verification", "hinf_ab13dd", "simulation")
 
@@ -102,7 +102,6 @@ class Clock:
 def run_system(task: tuple[str, str, int]) -> list[dict]:
     """One system: the parts timed; rows for scaling.csv."""
     case_name, topology, n = task
-    lmi.CLARABEL_SETTINGS["chordal_decomposition_merge_method"] = MERGE
     case = n_area_case(load_case(ROOT / "paper_cases" / f"{case_name}.toml"), n, topology)
     plant = build_plant(case.system)
     base = {"case": case_name, "topology": topology, "N": n, "states": plant.A.shape[0], "merge_method": MERGE,
@@ -114,7 +113,7 @@ def run_system(task: tuple[str, str, int]) -> list[dict]:
 
     with Clock() as c_syn:
         try:
-            design, cert = synthesis.integrated(plant, case)
+            design, cert = integrated.integrated(plant, case)
             ok, note = True, ""
         except SynthesisError as err:
             design, cert, ok, note = None, None, False, str(err)[:200]
@@ -126,11 +125,11 @@ def run_system(task: tuple[str, str, int]) -> list[dict]:
     row("synthesis", c_syn, ok, note)
     if design is None:
         return rows
-    f = synthesis.formulation(case)
+    f = integrated.formulation(case)
     Cx, Ce = lmi.output_matrix(f["Cx"], n), lmi.output_matrix(f["Ce"], n)
     with Clock() as c_ver:
         with Clock() as c_h:
-            h = synthesis.hinf_of(plant, design, Cx, Ce, crosscheck=False)
+            h = checks.hinf_of(plant, design, Cx, Ce, crosscheck=False)
         eig_cl = np.linalg.eigvals(composite(plant, design)[0])
         eig_impl = np.linalg.eigvals(implemented(plant, design)[0])
     stable = bool(np.sort(eig_impl.real)[-2] < 0)   # the conserved tie-line mode sits at 0
@@ -238,8 +237,7 @@ def main() -> None:
     sizes = args.sizes or (QUICK_SIZES if args.quick else SIZES)
     tasks = [(args.case, topo, n) for n in sizes for topo in ("chain", "ring") if not (topo == "ring" and n < 3)]
     print(f"N-area scaling, {args.case}, N = {list(sizes)}, chain and ring; Clarabel "
-          f"chordal_decomposition_merge_method = {MERGE!r} set by this benchmark for every system "
-          f"(default 'clique_graph' panics on rings of >= 4 areas in Clarabel 0.11.1)", flush=True)
+          f"chordal decomposition merge: {MERGE} (the pipeline's own settings)", flush=True)
     t0 = time.perf_counter()
     rows = [r for rs in runner.map_tasks(run_system, tasks, desc="scaling", cost_s=0.0 if args.workers == 1 else None)
             for r in rs]
