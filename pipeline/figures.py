@@ -46,7 +46,10 @@ from .cases import Case  # noqa: E402
 FIG_DIR = "figures"
 #: Legend text per design: what each curve is, not where its gains come from.
 LEGEND = {"published": "printed gains (simulated here)", "integrated": "our integrated design",
-          "separated": "separated baseline"}
+          "separated": "separated baseline",
+          "integrated_at_separated_gamma": "our integrated design at the baseline's gamma",
+          "integrated_coupled": "our integrated design, interactions kept",
+          "separated_matched": "separated baseline at matched effort"}
 STYLE = {"published": dict(color="0.25", ls="--", lw=1.1, marker="x"),
          "integrated": dict(color="C0", ls="-", lw=1.2, marker="o"),
          "separated": dict(color="C3", ls="-.", lw=1.2, marker="s")}

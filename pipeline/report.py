@@ -44,7 +44,6 @@ SCOPES = [("paper", "Claims about the paper's printed results"),
 #: Tables known by name; any other CSV in a case folder is rendered generically in its case section.
 KNOWN_TABLES = {"gains.csv", "synthesis_gains.csv", "gain_comparison.csv", "consistency.csv", "eigenvalues.csv",
                 "verification.csv", "formulations.csv", "metrics.csv"}
-STUDY_TABLES = ("feasible_set.csv", "sensitivity.csv", "robustness.csv")
 #: Run-dependent columns never shown outside the volatile block.
 TIME_COLUMNS = re.compile(r"(^|_)time_s$|solve_time|wall")
 _TIMING = re.compile(r"\b\d+(?:\.\d+)?\s?s (?:for|wall|per)\b|\bwall time\b|\bseconds\b", re.I)
@@ -123,22 +122,50 @@ def headline(claims: pd.DataFrame) -> str:
     return f"{len(rows)} {what}: " + ", ".join(parts) + "."
 
 
+#: Widths (characters) of the ledger's shortened cells; the full texts are in claims.csv.
+LEDGER_WIDTH = {"claim": 100, "reading": 90, "check": 80, "measured": 180}
+
+
+def _reading_cell(reading, implied) -> str:
+    text = _short(reading, LEDGER_WIDTH["reading"])
+    mark = str(implied).strip().lower()
+    return text + (" **(implied)**" if mark in ("yes", "true") else "")
+
+
 def ledger_table(rows: pd.DataFrame) -> pd.DataFrame:
-    """Verdict beside the paper's sentence, then how it was read, checked and what was measured."""
-    cols = {"id": "id", "verdict": "verdict", "claim": "the paper's sentence", "reading": "reading",
-            "implied_by_paper": "reading implied by the paper", "design": "design", "check": "check",
-            "measured": "measured", "section": "section"}
-    present = [c for c in cols if c in rows.columns]
-    out = rows[present].copy()
-    if "claim" in out:
-        out["claim"] = out["claim"].map(lambda s: f"\u201c{s}\u201d")
-    return out.rename(columns=cols)
+    """One line per ledger row: the quoted claim and the check once per claim id (later rows of the same id
+    leave them blank, read them upwards), the reading (marked where the paper's equations imply it), the
+    design, what was measured, shortened (the full text is in ``claims.csv``), and the verdict, never dropped."""
+    out = []
+    prev_id, prev_check = None, None
+    for r in rows.to_dict("records"):
+        cid = r.get("id", "")
+        first = cid != prev_id
+        check = str(r.get("check", "") or "")
+        row = {"id": cid}
+        if "claim" in r:
+            row["the paper's sentence"] = f"\u201c{_short(r['claim'], LEDGER_WIDTH['claim'])}\u201d" if first else ""
+        if "reading" in r:
+            row["reading"] = _reading_cell(r["reading"], r.get("implied_by_paper", ""))
+        if "design" in r:
+            row["design"] = "" if pd.isna(r["design"]) else r["design"]
+        if "check" in r:
+            row["check"] = _short(check, LEDGER_WIDTH["check"]) if first or check != prev_check else "(same)"
+        if "measured" in r:
+            row["measured"] = _short(r["measured"], LEDGER_WIDTH["measured"])
+        row["verdict"] = r.get("verdict", "")
+        out.append(row)
+        prev_id, prev_check = cid, check
+    return pd.DataFrame(out)
 
 
 def ledger_section(claims: pd.DataFrame) -> list[str]:
     lines = ["## Ledger", "",
-             "Every checkable sentence of Sections 3 and 4, one row per claim, reading and design "
-             "(`claims.csv`). The reading is stated before measuring and applied to every design alike.", ""]
+             "Every checkable sentence of Sections 3 and 4, one row per claim, reading and design. The reading "
+             "is stated before measuring and applied to every design alike; where the paper admits two readings "
+             "each has its row, and the one its own equations imply is marked **(implied)**. Long texts are shortened here "
+             "(ending in ...); `claims.csv` holds them in full. A blank sentence or \u201c(same)\u201d check "
+             "repeats the row above.", ""]
     if "scope" not in claims.columns:
         return lines + [headline(claims), "", md_table(ledger_table(claims)), ""]
     for scope, title in SCOPES:
@@ -252,8 +279,9 @@ def _generic(df: pd.DataFrame, max_rows: int = 40) -> pd.DataFrame:
     if not keys or not nums:
         return df.head(max_rows).assign(**{"(first rows)": f"{max_rows} of {len(df)}"})
     g = df.groupby(keys, sort=False)[nums]
-    out = g.median().add_suffix(" median").join(g.min().add_suffix(" min")).join(g.max().add_suffix(" max"))
-    out.insert(0, "rows", g.size())
+    # one concat, not repeated inserts: a wide study table would fragment the frame (pandas PerformanceWarning)
+    out = pd.concat([g.size().rename("rows"), g.median().add_suffix(" median"), g.min().add_suffix(" min"),
+                     g.max().add_suffix(" max")], axis=1)
     return out.reset_index()
 
 
@@ -263,6 +291,116 @@ def _verification(v: pd.DataFrame | None, checks: list[str]) -> pd.DataFrame | N
     rows = v[v["check"].isin(checks)]
     cols = [c for c in ("design", "check", "value", "comparison", "limit", "passed") if c in rows.columns]
     return rows[cols]
+
+
+def _consistency_summary(df: pd.DataFrame) -> pd.DataFrame:
+    """Per case and condition: largest residual over the areas, its rounding bound and how many areas pass."""
+    rows = []
+    for (case, cond), g in df.groupby(["case", "condition"], sort=False):
+        k = g["max_residual"].idxmax()
+        rows.append({"case": case, "condition": cond, "equation": g["equation"].iloc[0],
+                     "largest residual": g.loc[k, "max_residual"], "area": g.loc[k, "area"],
+                     "printed precision there": g.loc[k, "printed_precision"],
+                     "areas passing": f"{int(g['passed'].astype(str).str.lower().eq('true').sum())}/{len(g)}"})
+    return pd.DataFrame(rows)
+
+
+def _certified_grid(f: pd.DataFrame) -> pd.DataFrame:
+    """One row per variant, one column per (C_x, C_e): 'yes'/'no' and the feasp-like margin t*."""
+    def cell(g: pd.DataFrame) -> str:
+        r = g.iloc[0]
+        ok = str(r.get("certified", "")).lower() in ("1", "true", "1.0")
+        t = r.get("t_star", np.nan)
+        return ("yes" if ok else "no") + ("" if pd.isna(t) else f" (t* {float(t):.3g})")
+    cols = {}
+    for (cx, ce), g in f.groupby(["Cx", "Ce"], sort=False):
+        cols[f"Cx {cx}, Ce {ce}"] = g.groupby("variant", sort=False).apply(cell, include_groups=False)
+    out = pd.DataFrame(cols)
+    out.index.name = "variant"
+    return out.reset_index()
+
+
+def _eig_compact(eig: pd.DataFrame) -> pd.DataFrame:
+    """Per design and system: rightmost Re per area (the slowest area) and of the interconnected loop."""
+    s = _eig_summary(eig)
+    rcol = "rightmost Re (1/s, conserved mode excluded)"
+    rows = []
+    for (d, system), g in s.groupby(["design", "system"], sort=False):
+        areas = g[g["scope"].astype(str).str.startswith("area")]
+        glob = g[~g["scope"].astype(str).str.startswith("area")]
+        row = {"design": d, "system": system,
+               "per area: rightmost Re (1/s)": areas[rcol].max() if len(areas) else np.nan,
+               "global: rightmost Re (1/s)": glob[rcol].max() if len(glob) else np.nan,
+               "global: max |Im| (rad/s)": glob["max |Im| (rad/s)"].max() if len(glob) else np.nan}
+        if "inside strip" in g:
+            row["inside strip, per area / global"] = (
+                f"{_sum_frac(areas['inside strip'])} / {_sum_frac(glob['inside strip'])}")
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _sum_frac(values) -> str:
+    num = den = 0
+    for v in values:
+        if isinstance(v, str) and "/" in v:
+            a, b = v.split("/")
+            num, den = num + int(a), den + int(b)
+    return f"{num}/{den}" if den else ""
+
+
+#: Columns of robustness.csv shown in the body (the rest: the CSV and DATA.md).
+ROBUSTNESS_COLUMNS = {"design": "design", "fraction_stable": "fraction stable", "margin_s": "margin s",
+                      "hinf_p50": "H-inf median", "hinf_p95": "H-inf p95", "peak_df_p50": "peak |df| median (Hz)",
+                      "fraction_settled": "fraction settled", "settling_p50": "settling median (s)"}
+
+
+def _robustness_summary(r: pd.DataFrame) -> pd.DataFrame:
+    cols = [c for c in ROBUSTNESS_COLUMNS if c in r.columns]
+    return r[cols].rename(columns=ROBUSTNESS_COLUMNS) if "fraction_stable" in cols else _generic(r)
+
+
+def _feasible_summary(f: pd.DataFrame) -> pd.DataFrame:
+    """Per quantity and system: how many printed values lie inside the sampled range."""
+    if not {"quantity", "inside"} <= set(f.columns):
+        return _generic(f)
+    g = f.assign(system=f["system"].fillna("") if "system" in f else "",
+                 _in=f["inside"].astype(str).str.lower() == "true")
+    out = g.groupby(["quantity", "system"], sort=False).agg(
+        inside=("_in", "sum"), entries=("_in", "size"),
+        printed_min=("printed", "min"), printed_max=("printed", "max"),
+        sampled_min=("sampled_min", "min"), sampled_max=("sampled_max", "max")).reset_index()
+    out["printed inside"] = out["inside"].astype(int).astype(str) + "/" + out["entries"].astype(str)
+    return out[["quantity", "system", "printed inside", "printed_min", "printed_max", "sampled_min", "sampled_max"]]
+
+
+def _sensitivity_table(s: pd.DataFrame) -> pd.DataFrame:
+    cols = [c for c in ("n_cells", "n_comparable", "n_integrated", "n_separated", "n_mixed", "n_not_comparable",
+                        "paper_cell_verdict", "fragile", "verdict_if_not_fragile", "flips") if c in s.columns]
+    return s[cols]
+
+
+def _promise_summary(p: pd.DataFrame) -> pd.DataFrame:
+    """robustness_promise.csv: per design and scope, checks passed of checks run, and the first failing."""
+    rows = []
+    for (d, scope), g in p.groupby(["design", "scope"], sort=False):
+        ok = g["passed"].astype(str).str.lower() == "true"
+        fail = g.loc[~ok, "check"].astype(str)
+        rows.append({"design": d, "scope": scope, "passed": f"{int(ok.sum())}/{len(g)}",
+                     "failing checks": ", ".join(fail.head(3)) + (" ..." if len(fail) > 3 else "")})
+    return pd.DataFrame(rows)
+
+
+#: Study tables of a case folder, each with its summary for the body (the CSV holds every row).
+STUDY_SUMMARIES = {
+    "robustness.csv": ("Parametric robustness (scope `beyond`), per design", _robustness_summary),
+    "robustness_promise.csv": ("The theorems' promise, checked on the global loop", _promise_summary),
+    "feasible_set.csv": ("The printed gains in the sampled certified set", _feasible_summary),
+    "sensitivity_summary.csv": ("Sensitivity of the main verdict", _sensitivity_table),
+}
+#: Tables only referenced by name from the body (their content is summarised elsewhere or is per draw).
+REFERENCED_ONLY = {"robustness_draws.csv": "one row per Monte Carlo draw",
+                   "sensitivity.csv": "one row per grid cell (the heat map above)",
+                   "readings.csv": "the second readings' quantities (ledger rows cite them)"}
 
 
 # --------------------------------------------------------------------------- figures
@@ -324,6 +462,20 @@ def caption(case: Case, kind: str, t: dict) -> str:
     if kind == "estimation_error":
         return ("Look at the scale of each design's error: the load steps are decoupled from e (cond4, Eq. (9)), "
                 "so what remains is driven by the area interactions through the error dynamics, Eq. (10).")
+    r = t.get("robustness")
+    if "robust" in kind and r is not None and {"design", "fraction_stable"} <= set(r.columns):
+        fr = ", ".join(f"{SHORT_NAME.get(d, d)} {x:.3f}" for d, x in zip(r["design"], r["fraction_stable"]))
+        return ("Compare the bars, the fraction of perturbed plants each design leaves stable (" + fr + "), then "
+                "the spread of each box, not only its median; a tick label counts the draws that are unstable or "
+                "never settle, which no box can show (`robustness.csv`).")
+    ss = t.get("sensitivity_summary")
+    if "sensitivity" in kind and ss is not None and "fragile" in ss and len(ss):
+        x = ss.iloc[0]
+        return ("Look for a change of colour between comparable cells: there the verdict 'integrated beats "
+                f"separated' would flip; here integrated is better in {int(x['n_integrated'])} of "
+                f"{int(x['n_comparable'])} comparable cells, so the verdict is "
+                + ("fragile" if str(x["fragile"]).lower() == "true" else "not fragile")
+                + " (white cells: a design not certified there; `sensitivity.csv`).")
     for word, text in STUDY_CAPTIONS:
         if word in kind:
             return text
@@ -334,6 +486,7 @@ def figure_block(case: Case, out: Path, t: dict) -> list[str]:
     """Every PNG of the case, the paper's result figures first, each with a caption."""
     d = out / case.name / "figures"
     pngs = sorted(d.glob("*.png")) if d.exists() else []
+    t = {**t, "sensitivity_summary": _csv(out / case.name / "sensitivity_summary.csv")}
     nums = _fig_numbers(case.name)
     order = {f"fig{nums['eig']}_eigenvalues": 0, f"fig{nums['df']}_frequency_deviation": 1,
              f"fig{nums['dPtie']}_tie_line_deviation": 2, f"{case.name}_control_effort": 3,
@@ -348,49 +501,178 @@ def figure_block(case: Case, out: Path, t: dict) -> list[str]:
         elif p.stem in order:
             title = f"Not in the paper: {kind.replace('_', ' ')}, {_case_title(case.name)}"
         else:
-            title = f"{kind.replace('_', ' ')}, {_case_title(case.name)}"
+            title = f"Not in the paper: {kind.replace('_', ' ')} study, {_case_title(case.name)}"
         lines += [f"![{title}]({case.name}/figures/{p.name})", "", f"*{title}.* {caption(case, kind, t)}", ""]
     return lines
 
 
 # --------------------------------------------------------------------------- sections
 
-def summary(claims: pd.DataFrame, tables: dict, cases: list[Case]) -> list[str]:
+#: Design names short enough for a sentence of the Summary (the figures' legends are longer).
+SHORT_NAME = {"published": "printed", "integrated": "integrated", "integrated_at_separated_gamma":
+              "integrated at the baseline's gamma", "separated": "separated", "separated_matched":
+              "separated at matched effort", "integrated_coupled": "integrated, interactions kept"}
+
+
+def _design_totals(m: pd.DataFrame) -> dict[str, dict[str, float]]:
+    """Per design, over areas and load steps: total ITAE and largest peak of df, largest peak |u|, total int u^2."""
+    out: dict[str, dict[str, float]] = {}
+    for d in dict.fromkeys(m["design"]):
+        s = m[m["design"] == d]
+        f, u = s[s["signal"] == "df"], s[s["signal"] == "u"]
+        out[d] = {"itae": f["itae"].sum(), "peak": f["peak"].max(),
+                  "u_peak": u["peak"].max() if len(u) else np.nan,
+                  "u2": u["integral_u2"].sum() if len(u) and "integral_u2" in u else np.nan}
+    return out
+
+
+def _verdict_of(claims: pd.DataFrame, cid: str, design: str, reading: str = "equal gamma") -> str | None:
+    if "reading" not in claims.columns or "design" not in claims.columns:
+        return None
+    r = claims[(claims["id"] == cid) & (claims["design"] == design)
+               & claims["reading"].astype(str).str.startswith(reading)]
+    return str(r["verdict"].iloc[0]) if len(r) else None
+
+
+def _separated_gamma(t: dict, case: Case) -> float | None:
+    """The gamma the separated baseline was designed at: the case's, or the smallest certifiable one."""
+    cert = (t.get("certificates") or {}).get("separated")
+    if not isinstance(cert, dict):
+        return None
+    search = cert.get("gamma_search")
+    if isinstance(search, dict) and search.get("gamma_sep") is not None:
+        return float(search["gamma_sep"])
+    return float(case.gamma)
+
+
+def _comparison_line(case: Case, claims: pd.DataFrame, t: dict) -> str | None:
+    m = t.get("metrics")
+    if m is None or "signal" not in m or "separated" not in set(m["design"]):
+        return None
+    tot = _design_totals(m)
+    g_sep = _separated_gamma(t, case)
+    gam = (f"the separated baseline is certified only from gamma = {g_sep:.3g} (its certificate) and is "
+           f"compared there" if g_sep is not None and g_sep > case.gamma * (1 + 1e-9)
+           else f"every design at gamma = {case.gamma:g}")
+    order = [d for d in ("published", "integrated", "integrated_at_separated_gamma", "separated") if d in tot]
+
+    def each(key: str, fmt: str) -> str:
+        return " / ".join(fmt.format(tot[d][key]) for d in order)
+    names = " / ".join(SHORT_NAME.get(d, d) for d in order)
+    best = min(order, key=lambda d: tot[d]["itae"])
+    cid = {"case1": "C10", "case2": "C11"}.get(case.name)
+    verdicts = []
+    for d in ("published", "integrated"):
+        v = _verdict_of(claims, cid, d) if cid else None
+        if v is not None:
+            verdicts.append(f"{SHORT_NAME[d]} {v}")
+    return (f"{_case_title(case.name)} ({gam}), {names}: total ITAE of df {each('itae', '{:.3g}')} Hz s^2, "
+            f"largest peak |df| {each('peak', '{:.3g}')} Hz; effort: largest peak |u| "
+            f"{each('u_peak', '{:.3g}')} pu, total int u^2 dt {each('u2', '{:.3g}')} pu^2 s. Lowest ITAE: "
+            f"{SHORT_NAME.get(best, best)}" + (f"; {cid} (better than separated): {', '.join(verdicts)}"
+                                                if verdicts else "") + ".")
+
+
+def _robustness_line(case: Case, out: Path) -> str | None:
+    r = _csv(out / case.name / "robustness.csv")
+    if r is None or not {"design", "fraction_stable"} <= set(r.columns):
+        return None
+    n = int(r["n_draws"].iloc[0]) if "n_draws" in r else None
+    parts = ", ".join(f"{SHORT_NAME.get(d, d)} {x:.3f}" for d, x in zip(r["design"], r["fraction_stable"]))
+    return f"{_case_title(case.name)}" + (f" ({n} draws)" if n else "") + f": {parts}"
+
+
+def _feasible_line(case: Case, out: Path) -> str | None:
+    f = _csv(out / case.name / "feasible_set.csv")
+    if f is None or not {"quantity", "inside"} <= set(f.columns):
+        return None
+    inside = f["inside"].astype(str).str.lower() == "true"
+
+    def frac(q: str, system: str | None = None) -> str | None:
+        sel = f["quantity"] == q
+        if system is not None and "system" in f:
+            sel &= f["system"].astype(str) == system
+        return f"{int(inside[sel].sum())}/{int(sel.sum())}" if sel.any() else None
+    parts = [f"{x} {what}" for x, what in ((frac("K"), "entries of K_i"), (frac("K_norm"), "areas' ||K_i||"),
+                                           (frac("eig_real", "controller"), "controller eigenvalues' Re"))
+             if x is not None]
+    n = int(f["n_samples"].max()) if "n_samples" in f else None
+    return (f"{_case_title(case.name)}: " + ", ".join(parts) + " inside the range sampled"
+            + (f" ({n} certified points)" if n else ""))
+
+
+def _sensitivity_line(case: Case, out: Path) -> str | None:
+    s = _csv(out / case.name / "sensitivity_summary.csv")
+    if s is None or s.empty or "fragile" not in s:
+        return None
+    r = s.iloc[0]
+    fragile = str(r["fragile"]).lower() == "true"
+    text = (f"{_case_title(case.name)}: integrated better in {int(r['n_integrated'])} of {int(r['n_comparable'])} "
+            f"comparable cells (of {int(r['n_cells'])}), ")
+    if fragile:
+        return text + f"fragile (flips: {r.get('flips', '')})"
+    return text + f"not fragile: {r.get('verdict_if_not_fragile', '')}"
+
+
+def _scope_counts(claims: pd.DataFrame) -> str:
+    if "scope" not in claims.columns:
+        return ""
+    parts = []
+    for scope, _ in SCOPES:
+        rows = claims[claims["scope"] == scope]
+        if len(rows):
+            counts = ", ".join(f"{int(n)} {v}" for v, n in rows["verdict"].value_counts().items())
+            parts.append(f"`{scope}` {len(rows)} rows ({counts})")
+    return "Ledger rows by scope: " + "; ".join(parts) + "."
+
+
+def summary(claims: pd.DataFrame, tables: dict, cases: list[Case], out: Path | None = None) -> list[str]:
+    """Half a page: the obstruction with its proof, then the headline results, every number read from the tables."""
     resid = []
     for c in cases:
-        v = tables[c.name].get("verification")
-        x = _ver_value(v, "lmi_as_printed", "max_rel_wT_Omega11_w")
+        x = _ver_value(tables[c.name].get("verification"), "lmi_as_printed", "max_rel_wT_Omega11_w")
         if x is not None:
             resid.append(f"{_case_title(c.name)} {x:.1e}")
     rows = paper_rows(claims)
+
+    def ids(r: pd.DataFrame) -> str:
+        return ", ".join(dict.fromkeys(r["id"])) or "none"
     ok = rows[rows["verdict"] == REPRODUCED]
     bad = rows[~rows["verdict"].isin([REPRODUCED, NOT_CHECKABLE])]
-    def listing(r: pd.DataFrame) -> str:
-        """One entry per quoted sentence, with the ids that judge it."""
-        groups = r.groupby("claim", sort=False)["id"].agg(lambda s: ", ".join(dict.fromkeys(s)))
-        return "; ".join(f"\u201c{_short(c, 60)}\u201d ({ids})" for c, ids in groups.items()) or "none"
     e14, e22 = paper.eq("closed-sys2"), paper.eq("theorem2 eq1")
     t3 = f"Eqs. ({paper.number('theorem3 eq1')})-({paper.number('theorem3 eq3')})"
-    return [
+    lines = [
         "## Summary", "",
-        "**What the paper claims.** Each area of a three-area power system gets a decentralized unknown-input "
-        "observer and a state-feedback controller. Their gains come from one LMI (Theorem 2, "
-        f"{e22}) that certifies the composite closed loop ({e14}) robustly stable with H-infinity performance "
-        f"gamma; Theorem 3 ({t3}) adds vertical strips for the eigenvalues. The paper says this integrated "
-        "design beats designing observers and controllers separately (Section 4).", "",
-        "**The obstruction, first.** The sum of the tie-line deviations, w = sum_i dPtie_i, is conserved: "
-        "w^T (A + Delta A) = 0 and w^T B = 0 (Eq. (1)). Hence w^T Omega_11 w = 0 for every Z and M_1, and the "
-        f"strict inequality Omega < 0 of {e22} (and of {t3}) cannot hold as printed: Theorems 2 and 3 are "
-        "infeasible for this plant. Measured |w^T Omega_11 w| / (||Omega_11|| ||w||^2) at random Z, M_1: "
-        + (", ".join(resid) if resid else "see verification.csv") + ". So the printed gains cannot come from the "
-        "printed LMIs; every design here comes from a stated modification (Appendix B), and each is checked "
-        f"directly on {e14} with the one forced mode removed.", "",
-        f"**What holds.** {listing(ok)}.", "",
-        f"**What does not.** {listing(bad)}.", "",
-        "**Why.** Beyond the obstruction, an LMI certifies a large set of gains, so the printed gains are one "
-        "point of it and cannot be recovered entry by entry; comparisons of designs then depend on the design "
-        "rule and on the control effort each design spends, which the ledger reports beside every verdict.", "",
-        f"**Headline.** {headline(claims)}", ""]
+        "**What the paper claims.** Decentralized unknown-input observers and state-feedback controllers for a "
+        f"three-area system, from one LMI (Theorem 2, {e22}; Theorem 3, {t3}, adds eigenvalue strips) that "
+        f"certifies the composite loop {e14} robustly stable with H-infinity level gamma, and better than designing "
+        "observers and controllers separately (Section 4).", "",
+        "**The obstruction, first.** The tie-line sum w = sum_i dPtie_i is conserved: w^T (A + Delta A) = 0 and "
+        f"w^T B = 0 (Eq. (1)), so w^T Omega_11 w = 0 for every Z, M_1, and Omega < 0 of {e22} and {t3} cannot "
+        "hold: Theorems 2 and 3 as printed are infeasible for this plant (measured |w^T Omega_11 w| / "
+        "(||Omega_11|| ||w||^2) at random Z, M_1: " + (", ".join(resid) if resid else "see verification.csv")
+        + "). Every design here uses a stated modification (Appendix B) and is checked directly on "
+        f"{e14}, the one forced mode removed.", ""]
+    comp = [x for c in cases if (x := _comparison_line(c, claims, tables[c.name])) is not None]
+    if comp:
+        c20 = [f"{SHORT_NAME[d]} {v}" for d in ("published", "integrated")
+               if (v := _verdict_of(claims, "C20", d)) is not None]
+        lines += ["**Integrated vs separated, equal gamma, effort beside** (`metrics.csv`). " + " ".join(comp)
+                  + (f" C20 (superiority in both cases): {', '.join(c20)}." if c20 else ""), ""]
+    if out is not None:
+        for title, fn, tail in (
+                ("Robustness (scope `beyond`): fraction of perturbed plants left stable", _robustness_line,
+                 "`robustness.csv`"),
+                ("Printed K in the certified set", _feasible_line, "`feasible_set.csv`"),
+                ("Sensitivity of 'integrated beats separated' over gamma, eps1, eps2", _sensitivity_line,
+                 "`sensitivity_summary.csv`")):
+            got = [x for c in cases if (x := fn(c, Path(out))) is not None]
+            if got:
+                lines += [f"**{title}** ({tail}). " + "; ".join(got) + ".", ""]
+    lines += [f"**What holds** (scope `paper`): {ids(ok)}. **What does not:** {ids(bad)}. An id in both has "
+              "readings or designs that differ (Ledger).", "",
+              f"**Headline.** {headline(claims)} {_scope_counts(claims)}", ""]
+    return lines
 
 
 def section_3_1(claims, tables, cases) -> list[str]:
@@ -401,7 +683,7 @@ def section_3_1(claims, tables, cases) -> list[str]:
               if tables[c.name].get("consistency") is not None]
     if frames:
         df = pd.concat(frames, ignore_index=True)
-        lines += [md_table(df[["case", *[c for c in df.columns if c != "case"]]]), ""]
+        lines += [md_table(_consistency_summary(df)), "", "Every area and condition: `consistency.csv`.", ""]
     return lines
 
 
@@ -418,18 +700,22 @@ def section_3_2(claims, tables, cases) -> list[str]:
     if frames:
         df = pd.concat(frames, ignore_index=True)
         lines += [md_table(df[["case", *[x for x in df.columns if x != "case"]]]), ""]
-    lines += ["Which formulations are certified (the full sweep is in Appendix C; variants in Appendix B):", ""]
+    lines += ["Which formulations are certified at the case's gamma, with the feasp-like margin t* (t* < 0 "
+              "needed; the full sweep is in Appendix C, the variants in Appendix B):", ""]
     for c in cases:
         f = tables[c.name].get("formulations")
         if f is None:
             continue
-        cols = [x for x in ("variant", "Cx", "Ce", "objective", "certified", "t_star", "in_case_file",
-                            "published_certified", "published_t_star") if x in f.columns]
-        if {"metric", "value"} <= set(f.columns):   # long layout: show the t* rows
-            sub = f[f["metric"].astype(str).str.contains("t_star|certified")]
-            lines += [f"{_case_title(c.name)}:", "", md_table(_generic(sub)), ""]
-        elif cols:
-            lines += [f"{_case_title(c.name)}:", "", md_table(f[cols]), ""]
+        if {"variant", "Cx", "Ce"} <= set(f.columns):
+            case_file = ""
+            if "in_case_file" in f:
+                sel = f[f["in_case_file"].astype(str).str.lower() == "true"]
+                if len(sel):
+                    r = sel.iloc[0]
+                    case_file = f" The case file uses `{r['variant']}` with C_x {r['Cx']}, C_e {r['Ce']}."
+            lines += [f"{_case_title(c.name)}.{case_file}", "", md_table(_certified_grid(f)), ""]
+        else:
+            lines += [f"{_case_title(c.name)}:", "", md_table(_generic(f)), ""]
     return lines
 
 
@@ -443,7 +729,8 @@ def section_3_3(claims, tables, cases) -> list[str]:
             strips = (f" Control strip {c.control_strip.a:g} < Re < {c.control_strip.b:g}, observer strip "
                       f"{c.observer_strip.a:g} < Re < {c.observer_strip.b:g}." if c.control_strip else
                       " No strip.")
-            lines += [f"{_case_title(c.name)}.{strips}", "", md_table(_eig_summary(e)), ""]
+            lines += [f"{_case_title(c.name)}.{strips}", "", md_table(_eig_compact(e)), ""]
+    lines += ["Per area and scope, with the leftmost eigenvalues: `eigenvalues.csv` (every eigenvalue).", ""]
     return lines
 
 
@@ -460,30 +747,30 @@ def case_section(case: Case, claims: pd.DataFrame, t: dict, out: Path, section: 
                   md_table(_gains_side_by_side(t["gains"])), "",
                   "Size of the gains, norm-wise (a large K buys speed with control effort):", "",
                   md_table(_gain_norms(t["gains"]), "{:.4g}"), ""]
-    g = t.get("gain_comparison")
-    if g is not None:
-        summ = g.groupby([c for c in ("design", "matrix") if c in g.columns])["rel_diff"].agg(
-            lambda s: s.abs().max()).reset_index().rename(columns={"rel_diff": "max |rel diff|"})
-        lines += ["Largest entrywise relative difference from the printed gains (`gain_comparison.csv`; an "
-                  "entrywise percentage on a tiny printed entry says little, see the norms above):", "",
-                  md_table(summ, "{:.1%}"), ""]
+    if t.get("gain_comparison") is not None:
+        lines += ["Entry by entry, every design against the printed gains: `gain_comparison.csv` (an entrywise "
+                  "percentage on a tiny printed entry says little; the normwise distances are in the synthesis "
+                  "findings below).", ""]
     m = t.get("metrics")
     if m is not None and "signal" in m:
         lines += ["### Responses", "", "Ratios of df metrics (design / printed gains), over areas and load steps; "
-                  "1 means the same response (every step in Appendix D):", "",
+                  "1 means the same response (every step in `metrics.csv`):", "",
                   md_table(_against_published(m), "{:.3g}"), ""]
         eff = _effort(m)
         if eff is not None:
             lines += ["Control effort per design (`metrics.csv`):", "", md_table(eff, "{:.3g}"), ""]
-    for name in STUDY_TABLES:
+    for name, (title, fn) in STUDY_SUMMARIES.items():
         df = _csv(d / name)
-        if df is not None:
-            lines += [f"### `{name}`", "", md_table(_generic(df)), ""]
+        if df is not None and not df.empty:
+            lines += [f"### {title} (`{name}`)", "", md_table(fn(df), "{:.3g}"), ""]
+    refs = [f"`{n}` ({what})" for n, what in REFERENCED_ONLY.items() if (d / n).exists()]
     for p in sorted(d.glob("*.csv")):
-        if p.name not in KNOWN_TABLES and p.name not in STUDY_TABLES:
+        if p.name not in KNOWN_TABLES and p.name not in STUDY_SUMMARIES and p.name not in REFERENCED_ONLY:
             df = _csv(p)
             if df is not None:
                 lines += [f"### `{p.name}`", "", md_table(_generic(df)), ""]
+    if refs:
+        lines += ["Also in the case folder: " + "; ".join(refs) + ".", ""]
     frag = []
     for name in ("findings.md", "synthesis_findings.md"):
         frag += _read_fragment(d / name, demote=2) + [""]
@@ -556,13 +843,10 @@ def appendix(cases: list[Case], tables: dict, out: Path) -> list[str]:
             f = f[[x for x in f.columns if not TIME_COLUMNS.search(str(x))]]
             lines += [f"#### {_case_title(c.name)}", "", md_table(f), ""]
             lines += _read_fragment(out / c.name / "formulations_findings.md", demote=3) + [""]
-    lines += ["### D. Frequency-deviation metrics per load step", ""]
-    for c in cases:
-        m = tables[c.name].get("metrics")
-        if m is not None and "signal" in m:
-            cols = [x for x in ("design", "area", "step", "step_time", "peak", "t_peak", "settling_time",
-                                "zero_crossings", "itae", "peak_u", "int_u2") if x in m.columns]
-            lines += [f"#### {_case_title(c.name)}", "", md_table(m[m["signal"] == "df"][cols]), ""]
+    lines += ["### D. Per-step metrics", "",
+              "Every design, area, load step, signal (df, dPtie, ACE, u) and metric, with its unit, is in each "
+              "case's `metrics.csv` (long: one value per row; columns in `DATA.md`); the body shows their ratios "
+              "and totals.", ""]
     lines += ["### E. Provenance and run times", ""]
     lines += volatile(_provenance_lines(cases, out))
     return lines
@@ -605,7 +889,7 @@ def build_report(cases: list[Case], out: Path, claims: pd.DataFrame) -> str:
              "by this pipeline, and the paper's printed numbers appear only as the reference they are compared "
              "with. Equation and figure numbers are those of the compiled paper. Also: `report.html` (the same "
              "text, self-contained), `claims.csv` (the ledger), `DATA.md` (every CSV column).", ""]
-    lines += summary(claims, tables, cases)
+    lines += summary(claims, tables, cases, out)
     lines += ledger_section(claims)
     body = {"3.1": section_3_1, "3.2": section_3_2, "3.3": section_3_3}
     by_section = {CASE_SECTION[c.name]: c for c in cases if c.name in CASE_SECTION}

@@ -77,9 +77,21 @@ def test_headline_counts_only_scope_paper(site):
     heads = re.findall(r"^### (.+)$", ledger, flags=re.M)
     assert heads == [f"{t} (scope `{s}`)" for s, t in report.SCOPES]
     paper_part = ledger.split("### ")[1]
-    assert "| id | verdict | the paper's sentence | reading |" in paper_part      # sentence beside the verdict
+    assert "| id | the paper's sentence | reading | design | check | measured | verdict |" in paper_part
     assert "“the composite closed-loop system (14) is stable”" in paper_part and "C20" not in paper_part
-    assert "frequency outputs" in paper_part
+    assert "frequency outputs" in paper_part and "C_x = C_e = I **(implied)**" in paper_part
+
+
+def test_ledger_shortens_long_texts_but_keeps_every_verdict(site):
+    case, out = site
+    long = NEW_LEDGER.assign(measured=NEW_LEDGER["measured"] + " " + "word " * 200)
+    text = report.build_report([case], out, long)
+    ledger = text.split("## Ledger")[1].split("\n## ")[0]
+    rows = [r for r in ledger.splitlines() if r.startswith("| C")]
+    assert len(rows) == len(long)                                  # one line per ledger row, none dropped
+    for line, verdict in zip(rows, long["verdict"]):
+        assert line.rstrip().endswith(f"| {verdict} |") and len(line) < 700 and "..." in line
+    assert len(ledger) < 5000
 
 
 def test_old_ledger_without_scope_still_renders(site):
@@ -149,8 +161,10 @@ def test_optional_tables_render_and_absent_ones_do_not_crash(site, tmp_path):
         study_png.unlink()
     assert "(case2/figures/sensitivity_heatmap.png)" in text and "the verdict 'integrated beats separated' flips" in text
     section = text.split("## 4.2")[1].split("\n## ")[0]
-    assert "### `robustness.csv`" in section and "| published | 600 |" in section   # 1200 rows summarised
-    assert "separated better" in section and "### `new_study.csv`" in section
+    # an unknown layout of a known study table is summarised generically: 1200 rows -> one per design
+    assert "(`robustness.csv`)" in section and "| published | 600 |" in section
+    assert "`sensitivity.csv` (one row per grid cell" in section and "### `new_study.csv`" in section
+    assert "separated better" not in section                 # per-cell tables only referenced by name
     assert "robustness" not in report.build_report([case], out, NEW_LEDGER)
 
 

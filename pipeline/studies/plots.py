@@ -19,10 +19,12 @@ from matplotlib.colors import ListedColormap  # noqa: E402
 from ..cases import Case  # noqa: E402
 from ..figures import RC, STYLE, save  # noqa: E402
 
-LEGEND = {"published": "printed gains (simulated here)", "integrated": "our integrated design",
-          "separated": "separated baseline"}
-#: Tick labels: short enough for three designs under one small panel.
-TICK = {"published": "printed gains\n(simulated here)", "integrated": "our\nintegrated", "separated": "separated\nbaseline"}
+from ..figures import LEGEND  # noqa: E402,F401  (one legend text for every figure)
+
+#: Tick labels: short enough for four designs under one small panel.
+TICK = {"published": "printed gains\n(simulated here)", "integrated": "our\nintegrated", "separated": "separated\nbaseline",
+        "integrated_at_separated_gamma": "integrated at\nbaseline's γ", "integrated_coupled": "integrated,\ninteractions kept",
+        "separated_matched": "separated,\nmatched effort"}
 
 
 def _color(design: str) -> str:
@@ -60,18 +62,19 @@ def robustness_figure(case: Case, mc: pd.DataFrame, table: pd.DataFrame, stem: P
     the draws of peak |df| (first step), 2 % settling time (absolute band) and the H-inf norm."""
     names = list(table["design"])
     with plt.rc_context(RC):
-        fig, axes = plt.subplots(1, 4, figsize=(12.8, 3.8))
+        fig, axes = plt.subplots(1, 4, figsize=(12.8, 3.9), gridspec_kw={"width_ratios": [1.15, 1, 1, 1]})
         ax = axes[0]
         x = np.arange(len(names))
         ax.bar(x, table["fraction_stable"], color=[_color(n) for n in names], alpha=0.7, gid="fraction_stable")
         for k, r in enumerate(table.itertuples()):
-            cap = "≥" if r.margin_capped else ""
-            ax.annotate(f"{r.fraction_stable:.3f}\nmargin s {cap}{r.margin_s:.2f}", (k, r.fraction_stable),
+            # short text: four designs share a small panel; "s" is explained in the title
+            cap = "≥ " if r.margin_capped else ""
+            ax.annotate(f"{r.fraction_stable:.3f}\ns {cap}{r.margin_s:.2f}", (k, r.fraction_stable),
                         ha="center", va="bottom", fontsize=6)
         ax.set_xticks(x, [TICK.get(n, n) for n in names], fontsize=6)
         ax.set_ylim(0, 1.18)
         ax.set_ylabel(f"fraction stable ({int(table['n_draws'].iloc[0])} draws)")
-        ax.set_title("Stability (global loop)", fontsize=8)
+        ax.set_title("Stability (global loop); s = uniform\nscale margin over fixed directions", fontsize=7.5)
         by = {n: mc[mc["design"] == n] for n in names}
         _box(axes[1], [by[n]["peak_df"].to_numpy(float) for n in names], names, r"peak $|\Delta f|$ (Hz)")
         axes[1].set_title("Peak frequency deviation, first step", fontsize=8)
