@@ -159,6 +159,26 @@ def ledger_table(rows: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
+def full_texts(claims: pd.DataFrame) -> dict[str, str]:
+    """{shortened ledger cell, as the table shows it: the full text} for the HTML's tooltips."""
+    out: dict[str, str] = {}
+    for col, n in LEDGER_WIDTH.items():
+        if col not in claims.columns:
+            continue
+        for v in dict.fromkeys(claims[col].dropna().astype(str)):
+            short = _short(v, n)
+            if short == v:
+                continue
+            shown = short.replace("\n", " ")
+            full = v.replace("\n", " ")
+            out[shown] = full
+            if col == "claim":
+                out[f"\u201c{shown}\u201d"] = full
+            if col == "reading":
+                out[f"{shown} **(implied)**"] = full
+    return out
+
+
 def ledger_section(claims: pd.DataFrame) -> list[str]:
     lines = ["## Ledger", "",
              "Every checkable sentence of Sections 3 and 4, one row per claim, reading and design. The reading "
@@ -919,5 +939,6 @@ def run(cases: list[Case], out: Path) -> list[Path]:
     claims = ledger(load_tables(out, [c.name for c in cases]))
     text = build_report(cases, out, claims)
     return [write_csv(out / "claims.csv", claims), write_text(out / "report.md", text),
-            write_text(out / "report.html", report_html.render(text, out, claim_ids=list(claims["id"]))),
+            write_text(out / "report.html", report_html.render(text, out, claim_ids=list(claims["id"]),
+                                                               full_texts=full_texts(claims))),
             write_text(out / "DATA.md", schema.data_dictionary())]

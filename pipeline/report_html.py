@@ -1,8 +1,9 @@
 """``artifacts/report.html``: the same Markdown as ``report.md``, rendered by markdown-it-py.
 
-Self-contained: every figure is inlined as its SVG (a ``data:image/svg+xml``
-URI, so matplotlib's ids cannot collide between figures; the PNG when no SVG
-exists), the style sheet and the small sorting script are inline, and
+Self-contained: every figure is inlined as its PNG, re-encoded with an adaptive
+palette (:func:`_light_png`; the SVGs are 2 MB together), or as its SVG (a
+``data:image/svg+xml`` URI, so matplotlib's ids cannot collide between figures)
+when there is no PNG; the style sheet and the small sorting script are inline, and
 nothing is fetched from the network. Added to the plain rendering: a table of
 contents, an anchor on every ledger row (``#claim-C05a``) with every mention
 of a claim id linked to it, sortable tables (click a header), verdict cells
@@ -89,12 +90,32 @@ def _inline_image(src: str, base: Path) -> str | None:
     if re.match(r"^[a-z]+:", src) or src.startswith("/") or ".." in Path(src).parts:
         return None   # only files of the artifact folder are inlined; nothing remote, nothing outside
     p = base / src
+    if p.exists() and p.suffix == ".png":
+        return "data:image/png;base64," + base64.b64encode(_light_png(p)).decode()
     svg = p.with_suffix(".svg")
     if svg.exists():
         return "data:image/svg+xml;base64," + base64.b64encode(svg.read_bytes()).decode()
-    if p.exists() and p.suffix == ".png":
-        return "data:image/png;base64," + base64.b64encode(p.read_bytes()).decode()
     return None
+
+
+#: Colours of the inlined PNG: the figures are line plots on white, so an adaptive palette loses nothing visible.
+PNG_COLOURS = 96
+
+
+def _light_png(p: Path) -> bytes:
+    """The PNG re-encoded with an adaptive palette: about a third of the bytes of the 24-bit file (and of the
+    SVG, whose paths carry every simulated sample), so the self-contained page stays small. Deterministic:
+    no dithering, fixed palette size, no metadata."""
+    from io import BytesIO
+
+    from PIL import Image
+
+    with Image.open(p) as im:
+        q = im.convert("RGB").quantize(colors=PNG_COLOURS, method=Image.Quantize.MEDIANCUT,
+                                       dither=Image.Dither.NONE)
+    buf = BytesIO()
+    q.save(buf, "PNG", optimize=True)
+    return buf.getvalue()
 
 
 def _link_ids(children: list[Token], pattern: re.Pattern | None) -> list[Token]:
@@ -135,8 +156,11 @@ def _cell_text(tokens: list[Token], k: int) -> str:
     return inline.content if inline else ""
 
 
-def render(markdown: str, base: Path, claim_ids: list[str] = (), title: str | None = None) -> str:
-    """The HTML page for ``markdown``; images are resolved relative to ``base`` and inlined."""
+def render(markdown: str, base: Path, claim_ids: list[str] = (), title: str | None = None,
+           full_texts: dict[str, str] | None = None) -> str:
+    """The HTML page for ``markdown``; images are resolved relative to ``base`` and inlined.
+    ``full_texts``: {a shortened table cell: its full text}, shown as the cell's tooltip."""
+    full_texts = full_texts or {}
     # Raw HTML off: text from the artifacts ("<title>", "<b>") is escaped by markdown-it, never interpreted.
     md = MarkdownIt("commonmark", {"html": False}).enable("table")
     tokens = _keep_markers(md.parse(markdown))
@@ -146,6 +170,7 @@ def render(markdown: str, base: Path, claim_ids: list[str] = (), title: str | No
     toc: list[tuple[int, str, str]] = []
     anchored: set[str] = set()
     header_cols: list[str] = []
+    sentence = ""
     col = 0
     for k, tok in enumerate(tokens):
         if tok.type == "heading_open" and tok.tag in ("h2", "h3"):
@@ -154,11 +179,18 @@ def render(markdown: str, base: Path, claim_ids: list[str] = (), title: str | No
             tok.attrSet("id", slug)
             toc.append((int(tok.tag[1]), text, slug))
         elif tok.type == "thead_open":
-            header_cols = []
+            header_cols, sentence = [], ""
         elif tok.type == "th_open":
             header_cols.append(_cell_text(tokens, k))
         elif tok.type == "tr_open":
             col = 0
+            if "the paper's sentence" in header_cols:
+                row_end = next(j for j in range(k, len(tokens)) if tokens[j].type == "tr_close")
+                cells = [j for j in range(k, row_end) if tokens[j].type == "td_open"]
+                at = header_cols.index("the paper's sentence")
+                here = _cell_text(tokens, cells[at]) if at < len(cells) else ""
+                if here:   # later rows of a claim leave the cell blank: the sentence above holds
+                    sentence = full_texts.get(here, here)
             first = tokens[k + 1] if k + 1 < len(tokens) else None
             if first is not None and first.type == "td_open" and header_cols[:1] == ["id"]:
                 cid = _cell_text(tokens, k + 1)
@@ -168,15 +200,13 @@ def render(markdown: str, base: Path, claim_ids: list[str] = (), title: str | No
         elif tok.type == "td_open":
             name = header_cols[col] if col < len(header_cols) else ""
             col += 1
+            text = _cell_text(tokens, k)
+            if text in full_texts:
+                tok.attrSet("title", full_texts[text])
             if name == "verdict":
-                v = _cell_text(tokens, k)
-                tok.attrSet("class", "verdict-" + re.sub(r"[^a-z]+", "-", v.lower()).strip("-"))
-                if "the paper's sentence" in header_cols:
-                    row_end = next(j for j in range(k, len(tokens)) if tokens[j].type == "tr_close")
-                    cells = [j for j in range(k, row_end) if tokens[j].type == "td_open"]
-                    target = header_cols.index("the paper's sentence") - (col - 1)
-                    if 0 <= target < len(cells):
-                        tok.attrSet("title", _cell_text(tokens, cells[target]))
+                tok.attrSet("class", "verdict-" + re.sub(r"[^a-z]+", "-", text.lower()).strip("-"))
+                if "the paper's sentence" in header_cols and sentence:
+                    tok.attrSet("title", sentence)
         if tok.type == "inline" and tok.children:
             for child in tok.children:
                 if child.type == "image":

@@ -188,3 +188,22 @@ def test_tables_sort_and_claims_link_in_the_browser(browser, tmp_path):
     browser.execute_script("document.querySelector('a[href=\"#claim-C12\"]').click();")
     assert browser.execute_script("return location.hash;") == "#claim-C12"
     assert browser.execute_script("return document.querySelector(':target').tagName;") == "TR"
+
+
+def test_shortened_cells_carry_the_full_text_and_png_is_inlined_light(tmp_path):
+    from PIL import Image
+
+    fig = tmp_path / "case1" / "figures"
+    fig.mkdir(parents=True)
+    rng = __import__("numpy").random.default_rng(0)
+    Image.fromarray(rng.integers(0, 255, (60, 80, 3), dtype="uint8")).save(fig / "x.png")
+    md = ("| id | the paper's sentence | measured | verdict |\n|---|---|---|---|\n"
+          "| C01 | “short ...” | 1.5 < 2 ... | reproduced |\n| C01 |  | 3 | not reproduced |\n\n"
+          "![x](case1/figures/x.png)\n")
+    html = report_html.render(md, tmp_path, claim_ids=["C01"],
+                              full_texts={"1.5 < 2 ...": "1.5 < 2 and the rest", "“short ...”": "“short and long”"})
+    assert 'title="1.5 &lt; 2 and the rest"' in html
+    assert html.count('title="“short and long”"') == 3        # the sentence cell and both verdicts
+    assert "data:image/png;base64," in html
+    first = report_html._light_png(fig / "x.png")
+    assert first == report_html._light_png(fig / "x.png") and first[:8] == b"\x89PNG\r\n\x1a\n"
