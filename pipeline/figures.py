@@ -95,7 +95,8 @@ def _area(topic_name: str) -> int:
 
 def _legend_below(fig, handles, ncol=None) -> None:
     """One legend for the whole figure, under the axes, so it never covers data."""
-    fig.legend(handles=handles, loc="lower center", ncol=ncol or min(len(handles), 4), fontsize=7,
+    # three columns at most: four long design names in one row ran off a 7-inch figure
+    fig.legend(handles=handles, loc="lower center", ncol=ncol or min(len(handles), 3), fontsize=7,
                frameon=False, bbox_to_anchor=(0.5, 0.0))
 
 
@@ -135,7 +136,7 @@ def timeseries_figure(frames: dict[str, pd.DataFrame], signals: list[str], title
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     fig.suptitle(title)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    fig.tight_layout(rect=(0, 0.06 if len(designs) <= 3 else 0.085, 1, 1))   # room for a second legend row
     _legend_below(fig, _design_handles(designs))
     return fig
 

@@ -22,7 +22,7 @@ from ..figures import RC, STYLE, save  # noqa: E402
 from ..figures import LEGEND  # noqa: E402,F401  (one legend text for every figure)
 
 #: Tick labels: short enough for four designs under one small panel.
-TICK = {"published": "printed gains\n(simulated here)", "integrated": "our\nintegrated", "separated": "separated\nbaseline",
+TICK = {"published": "printed gains\n(simulated\nhere)", "integrated": "our\nintegrated", "separated": "separated\nbaseline",
         "integrated_at_separated_gamma": "integrated at\nbaseline's γ", "integrated_coupled": "integrated,\ninteractions kept",
         "separated_matched": "separated,\nmatched effort"}
 
@@ -79,8 +79,9 @@ def robustness_figure(case: Case, mc: pd.DataFrame, table: pd.DataFrame, stem: P
         _box(axes[1], [by[n]["peak_df"].to_numpy(float) for n in names], names, r"peak $|\Delta f|$ (Hz)")
         axes[1].set_title("Peak frequency deviation, first step", fontsize=8)
         _box(axes[2], [by[n]["settling"].to_numpy(float) for n in names], names, "2 % settling time (s)",
-             bad="unstable or\nnot settled")
-        axes[2].set_title("Settling, band = 2 % of printed peak", fontsize=8)
+             bad="unsettled")
+        axes[2].set_title("Settling, band = 2 % of printed peak\n(unsettled: unstable, or not in the window)",
+                          fontsize=7.5)
         n_h = int(table["n_hinf"].iloc[0])
         _box(axes[3], [by[n].loc[by[n]["draw"] < n_h, "hinf"].to_numpy(float) for n in names], names,
              r"$\|G_{z_c d}\|_\infty$", log=True)
