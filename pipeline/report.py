@@ -123,7 +123,7 @@ def headline(claims: pd.DataFrame) -> str:
 
 
 #: Widths (characters) of the ledger's shortened cells; the full texts are in claims.csv.
-LEDGER_WIDTH = {"claim": 100, "reading": 90, "check": 80, "measured": 180}
+LEDGER_WIDTH = {"claim": 90, "reading": 80, "check": 70, "measured": 170}
 
 
 def _reading_cell(reading, implied) -> str:
@@ -348,7 +348,8 @@ def _eig_compact(eig: pd.DataFrame) -> pd.DataFrame:
     for (d, system), g in s.groupby(["design", "system"], sort=False):
         areas = g[g["scope"].astype(str).str.startswith("area")]
         glob = g[~g["scope"].astype(str).str.startswith("area")]
-        row = {"design": d, "system": system,
+        row = {"design": d, "system": "composite, Eq. (%s)" % paper.number("closed-sys2")
+               if system == "closed_loop" else system,
                "per area: rightmost Re (1/s)": areas[rcol].max() if len(areas) else np.nan,
                "global: rightmost Re (1/s)": glob[rcol].max() if len(glob) else np.nan,
                "global: max |Im| (rad/s)": glob["max |Im| (rad/s)"].max() if len(glob) else np.nan}
@@ -734,6 +735,11 @@ def section_3_2(claims, tables, cases) -> list[str]:
                     r = sel.iloc[0]
                     case_file = f" The case file uses `{r['variant']}` with C_x {r['Cx']}, C_e {r['Ce']}."
             lines += [f"{_case_title(c.name)}.{case_file}", "", md_table(_certified_grid(f)), ""]
+            if "certified" in f and "t_star" in f:
+                odd = f[(f["t_star"] < 0) & ~f["certified"].astype(str).str.lower().isin(["1", "true", "1.0"])]
+                if len(odd):
+                    lines += [f"{len(odd)} cell(s) with t* < 0 are not certified: the LMIs recomputed at the "
+                              "solution, or the conditioning bound, failed (`reason` in `formulations.csv`).", ""]
         else:
             lines += [f"{_case_title(c.name)}:", "", md_table(_generic(f)), ""]
     return lines
