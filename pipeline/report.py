@@ -262,8 +262,8 @@ def _against_published(m: pd.DataFrame) -> pd.DataFrame:
         st = (o["settling_time"] / pub["settling_time"]).dropna()
         rows.append({"design": d, "peak |df| ratio, median": pk.median(), "min": pk.min(), "max": pk.max(),
                      "settling ratio, median": st.median() if len(st) else np.nan,
-                     "settled (design / printed)": f"{int(o['settled'].sum())}/{int(pub['settled'].sum())} "
-                                                   f"of {len(o)}"})
+                     "steps settled: design": f"{int(o['settled'].sum())}/{len(o)}",
+                     "steps settled: printed": f"{int(pub['settled'].sum())}/{len(pub)}"})
     return pd.DataFrame(rows)
 
 
@@ -572,9 +572,9 @@ def _comparison_line(case: Case, claims: pd.DataFrame, t: dict) -> str | None:
         return None
     tot = _design_totals(m)
     g_sep = _separated_gamma(t, case)
-    gam = (f"the separated baseline is certified only from gamma = {g_sep:.3g} (its certificate) and is "
-           f"compared there" if g_sep is not None and g_sep > case.gamma * (1 + 1e-9)
-           else f"every design at gamma = {case.gamma:g}")
+    gam = (f"paper's gamma {case.gamma:g}; the separated baseline is certified only from gamma = {g_sep:.3g}, "
+           f"its certificate's, where the integrated design is solved again" if g_sep is not None
+           and g_sep > case.gamma * (1 + 1e-9) else f"every design at gamma = {case.gamma:g}")
     order = [d for d in ("published", "integrated", "integrated_at_separated_gamma", "separated") if d in tot]
 
     def each(key: str, fmt: str) -> str:
