@@ -14,6 +14,7 @@ CASE_ARTIFACTS = {"certificate_integrated.json", "certificate_separated.json", "
                   "verification.csv", "gain_comparison.csv", "synthesis_findings.md", "formulations.csv",
                   "formulations_findings.md", "gains.csv", "consistency.csv", "eigenvalues.csv", "findings.md",
                   "timeseries.mcap", "metrics.csv", "readings.csv", "robustness.csv", "sensitivity.csv",
+                  "sensitivity_designs.csv", "sensitivity_gains.csv",
                   "feasible_set.csv"}
 
 
@@ -82,7 +83,8 @@ def test_rerun_skips_and_a_load_step_edit_reruns_only_the_response_stages(pipeli
     assert "step = -0.03" in p.read_text()
     log = []
     run_all(run.cases, run.out, log=log.append)
-    # the response stages: the archive and what is read from it, and the two studies judged under the steps
+    # the response stages: the archive and what is read from it, and the two studies judged under the
+    # steps; the sensitivity study's syntheses (case2/sensitivity_designs) do not read the steps
     assert _ran(log) == {"case2/simulate", "case2/tabulate", "case2/figures", "case2/robustness",
                          "case2/sensitivity", "report"}, log
     assert _would_run(run) == set()

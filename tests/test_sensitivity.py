@@ -1,5 +1,6 @@
 """Sensitivity study: the verdict rule, the grid's plumbing (with a stand-in synthesis), the flip
-detection, the metrics against pipeline.metrics, and the synthesis adapter on a real cell."""
+detection, the two stages through their files (designs, then responses), the metrics against
+pipeline.metrics, and the synthesis adapter on a real cell."""
 from __future__ import annotations
 
 import dataclasses
@@ -10,6 +11,7 @@ import pytest
 
 from pipeline import metrics
 from pipeline.design import from_published
+from pipeline.errors import InputError
 from pipeline.model import build_plant
 from pipeline.simulate import simulate
 from pipeline.studies import sensitivity as S
@@ -93,14 +95,15 @@ def test_fragile_verdict_is_found_with_its_cell(case2, monkeypatch):
     largest eps2, where its ITAE is higher: fragile, and the flip names eps2 and the cell."""
     top = case2.eps2 * S.EPS_FACTORS[-1]
 
+    _fake(monkeypatch, case2, lambda g: True)    # the designs half, in-process; the responses are canned
+
     def canned(task):
-        case, which = task
+        case, which, _ = task
         if which == "separated":
             return _res(2.0, 1.0)
         return _res(3.0 if case.eps2 == top else 1.0, 1.0)
 
-    monkeypatch.setattr(S, "cell_task", canned)
-    monkeypatch.setenv("LFC_WORKERS", "1")   # the canned stand-in lives in this process only
+    monkeypatch.setattr(S, "response_task", canned)
     grid, extra = S.study(case2)
     summ = S.summarise(case2, grid, extra).iloc[0]
     assert bool(summ["fragile"]) and summ["verdict_if_not_fragile"] == ""
@@ -110,7 +113,7 @@ def test_fragile_verdict_is_found_with_its_cell(case2, monkeypatch):
     assert all(f.startswith("eps2 ") and f"-> {top:g} (separated)" in f for f in fl)
     assert summ["three_way_flips"] == summ["flips"]
 
-    monkeypatch.setattr(S, "cell_task", lambda task: _res(2.0, 1.0) if task[1] == "separated" else _res(1.0, 1.0))
+    monkeypatch.setattr(S, "response_task", lambda task: _res(2.0, 1.0) if task[1] == "separated" else _res(1.0, 1.0))
     grid, extra = S.study(case2)
     summ = S.summarise(case2, grid, extra).iloc[0]
     assert not bool(summ["fragile"]) and summ["verdict_if_not_fragile"] == "integrated beats separated"
@@ -124,3 +127,58 @@ def test_adapter_records_an_uncertifiable_cell(case1, which):
     plant = build_plant(case1.system)
     d, why = S.synthesize(plant, case1, which)
     assert d is None and "not certified" in why and str(case1.path) not in why
+
+
+def test_the_two_stages_through_their_files_give_the_in_memory_study(case2, monkeypatch, tmp_path):
+    """sensitivity_designs writes every cell's certificate status and gains; sensitivity rebuilds
+    the designs from those files, bit for bit, without a synthesis, and writes the same grid."""
+    calls = _fake(monkeypatch, case2, lambda g: g > case2.gamma)
+    grid, extra = S.study(case2)
+    cells_mem, designs_mem = S.designs_study(case2)
+    n_syn = len(calls)
+    written = S.run_designs(case2, tmp_path)
+    assert [p.name for p in written] == [S.DESIGNS_NAME, S.GAINS_NAME]
+    cells, designs = S.read_designs(tmp_path)
+    assert list(cells.columns) == S.CELLS_COLUMNS and list(pd.read_csv(written[1]).columns) == S.GAINS_COLUMNS
+    # one row per synthesis: both designs on the gamma line, the integrated one on the eps grid off it
+    n_line, n_eps = len(S.GAMMA_FACTORS), len(S.EPS_FACTORS) ** 2 - 1
+    assert len(cells) == 2 * n_line + n_eps == len(calls) - n_syn
+    assert cells.groupby("design").size().to_dict() == {"integrated": n_line + n_eps, "separated": n_line}
+    sep = cells[cells["design"] == "separated"]
+    assert list(sep["certified"]) == [g > case2.gamma for g in sep["gamma"]]
+    assert (sep["reason"][~sep["certified"]] == "not certified (stand-in)").all()
+    assert (sep["reason"][sep["certified"]] == "").all()
+    assert set(designs) == {(int(r.cell), r.design) for r in cells.itertuples() if r.certified} == set(designs_mem)
+    for k, d in designs_mem.items():
+        assert designs[k].name == k[1]
+        for a, b in zip(d.areas, designs[k].areas):
+            for m in ("K", "L1", "L", "Phi", "G", "H"):
+                assert np.array_equal(a[m], b[m]), (k, m)       # repr-exact floats: the same gains
+
+    def no_synthesis(*a):
+        raise AssertionError("the response stage must not synthesise")
+
+    monkeypatch.setattr(S, "synthesize", no_synthesis)
+    S.run(case2, tmp_path)
+    back = pd.read_csv(tmp_path / S.SENSITIVITY_NAME)
+    pd.testing.assert_frame_equal(back, pd.read_csv(_csv(tmp_path / "mem.csv", grid)))
+    summ = pd.read_csv(tmp_path / S.SUMMARY_NAME)
+    assert summ["eps_grid_gamma"].iloc[0] == extra["eps_grid_gamma"]
+
+
+def _csv(path, frame):
+    from pipeline.artifacts import write_csv
+    return write_csv(path, frame)
+
+
+def test_response_stage_refuses_designs_of_another_case_in_one_line(case2, monkeypatch, tmp_path):
+    _fake(monkeypatch, case2, lambda g: True)
+    S.run_designs(case2, tmp_path)
+    other = dataclasses.replace(case2, gamma=2 * case2.gamma)     # cells written for another gamma
+    with pytest.raises(InputError, match="sensitivity_designs.csv: cell: no separated design at gamma") as e:
+        S.run(other, tmp_path)
+    assert "\n" not in str(e.value)
+    cells = pd.read_csv(tmp_path / S.DESIGNS_NAME).drop(columns="certified")
+    cells.to_csv(tmp_path / S.DESIGNS_NAME, index=False)
+    with pytest.raises(InputError, match="sensitivity_designs.csv: columns: missing certified"):
+        S.run(case2, tmp_path)

@@ -39,10 +39,31 @@ eps1 or eps2 in the eps grid) where it changes is listed as a flip (sensitivity_
 ``flips``; ``three_way_flips`` lists the neighbours whose three-way verdict differs, e.g.
 separated -> mixed, which does not make the main verdict fragile).
 
-``run(case, outdir)`` is the stage. It reads from the case: system (Table 1), gamma, eps1, eps2,
-synthesis (formulation, Cx, Ce, objective), regions (strips), simulation (horizon, dt) and
-disturbances; no upstream artifact. Writes sensitivity.csv, sensitivity_summary.csv and
-figures/sensitivity.{png,svg}. Every synthesis goes through ``synthesize`` (one adapter).
+Two stages, split as the rest of the pipeline is (design, then response), so that an edit of a
+load step re-runs the simulations only, not the 18 syntheses (issue 9 item 3):
+
+* ``<case>/sensitivity_designs`` (``run_designs``; fields ``stages.DESIGN_FIELDS``: system
+  (Table 1), published, theorem, synthesis (gamma, eps1, eps2, formulation, Cx, Ce, objective),
+  regions (strips); no upstream artifact). Every synthesis of the grid through ``synthesize``
+  (one adapter) via ``runner.map_tasks`` in two rounds (the gamma line, then the eps grid,
+  whose gamma depends on the line's separated certificates). Writes
+    - ``sensitivity_designs.csv``, one row per synthesis (``CELLS_COLUMNS``):
+      cell (1-based synthesis point: the gamma line's cells 1 to 5 in ``GAMMA_FACTORS``
+      order, then the eps grid's cells off the line), design (integrated / separated), grid
+      (gamma_line / eps_grid), gamma (H-inf level gamma of Theorems 2-3 at the cell), eps1,
+      eps2 (the eps_1, eps_2 of the cell's LMIs), gamma_factor, eps1_factor, eps2_factor
+      (the cell's values over the case file's), certified (bool: the design passed its
+      certificate), reason (why not, empty when certified); key (cell, design);
+    - ``sensitivity_gains.csv``, the certified designs in the gains.csv layout
+      (``design.to_frame``) with the cell in front: cell, design, area (1-based), matrix (K, L1,
+      L, Phi, G, H of Eqs. (3), (11)), row, col (1-based), value (repr-exact, so the response
+      stage simulates bit-identical gains).
+* ``<case>/sensitivity`` (``run``; fields ``stages.RESPONSE_FIELDS``, i.e. the above plus
+  simulation (horizon, dt) and disturbance (load steps); needs the two files above). Simulates
+  every certified design (``response_task`` via ``map_tasks``), applies RULE and writes
+  sensitivity.csv, sensitivity_summary.csv and figures/sensitivity.{png,svg}.
+
+``study(case)`` is both halves in memory (the tests' entry point).
 """
 from __future__ import annotations
 
@@ -54,8 +75,8 @@ import pandas as pd
 
 from ..cases import Case
 from ..closedloop import implemented
-from ..design import Design
-from ..errors import SynthesisError
+from ..design import GAINS_COLUMNS as DESIGN_GAINS_COLUMNS, Design, from_frame, to_frame
+from ..errors import InputError, SynthesisError
 from ..metrics import step_windows, window_mask
 from ..model import N_STATES, I_DF, build_plant
 from ..simulate import simulate
@@ -67,10 +88,12 @@ EPS_FACTORS = (0.1, 1.0, 10.0)
 RULE = ("integrated beats separated iff both are certified at the cell's (gamma, eps1, eps2) and the "
         "integrated design's total ITAE of |df| (sum over areas and load steps) is lower AND its largest "
         "peak |df| (over areas and steps) is no larger; 'separated' for the mirror; 'mixed' otherwise")
-#: What the stage reads (for its cache key): case-file fields (the synthesis table whole:
-#: gamma, eps1, eps2, formulation, Cx, Ce, objective), and no upstream artifact.
-CASE_FIELDS = ("name", "system", "theorem", "synthesis", "regions", "simulation", "disturbance")
-INPUT_ARTIFACTS = ()
+#: The design stage's files (inputs of the response stage; their columns in the module docstring).
+DESIGNS_NAME = "sensitivity_designs.csv"
+GAINS_NAME = "sensitivity_gains.csv"
+CELLS_COLUMNS = ["cell", "design", "grid", "gamma", "eps1", "eps2", "gamma_factor", "eps1_factor", "eps2_factor",
+                 "certified", "reason"]
+GAINS_COLUMNS = ["cell", *DESIGN_GAINS_COLUMNS]
 SENSITIVITY_NAME = "sensitivity.csv"
 SUMMARY_NAME = "sensitivity_summary.csv"
 FIGURE_STEM = "sensitivity"
@@ -121,16 +144,6 @@ def design_metrics(plant, design: Design, case: Case) -> dict:
             "max_re": float(np.linalg.eigvals(Ar).real.max())}
 
 
-def cell_task(task: tuple[Case, str]) -> dict:
-    """One synthesis and its simulation: {certified, reason, metrics...}."""
-    case, which = task
-    plant = build_plant(case.system)
-    d, reason = synthesize(plant, case, which)
-    if d is None:
-        return {"certified": False, "reason": reason}
-    return {"certified": True, "reason": "", **design_metrics(plant, d, case)}
-
-
 def verdict(a: dict, b: dict) -> tuple[str, str]:
     """(verdict, reason) of integrated ``a`` against separated ``b`` by RULE."""
     if not (a["certified"] and b["certified"]):
@@ -172,38 +185,158 @@ def row(case: Case, axis: str, cell: tuple, factors: tuple, a: dict, b: dict) ->
     return r
 
 
-def study(case: Case) -> tuple[pd.DataFrame, dict]:
-    """Every cell of the grid (module docstring) and the eps grid's gamma with its reason."""
+# --------------------------------------------------------------------------- the design side
+
+def design_task(task: tuple[Case, str]) -> tuple[Design | None, str]:
+    """One synthesis at a cell: (design, "") or (None, why it is not certified)."""
+    case, which = task
+    return synthesize(build_plant(case.system), case, which)
+
+
+def eps_grid_gamma(case: Case, sep_certified: dict[float, bool]) -> tuple[float, str]:
+    """The eps grid's gamma (module docstring) from the separated baseline's certification on the
+    gamma line, ``{gamma: certified}``, and the reason in words."""
+    g0 = case.gamma
+    line = [g0 * f for f in GAMMA_FACTORS]
+    k0 = GAMMA_FACTORS.index(1.0)
+    if sep_certified[g0]:
+        return g0, "the paper's gamma (the separated baseline is certified there)"
+    above = [g for g in line[k0 + 1:] if sep_certified[g]]
+    if above:
+        return above[0], (f"the separated baseline is not certified at the paper's gamma = {g0:g}; smallest "
+                          f"gamma of the line above it where it is: {above[0]:g}")
+    return g0, f"the separated baseline is certified at no gamma of the line above the paper's; eps grid at {g0:g}"
+
+
+def _eps_cells(case: Case, g_eps: float) -> list[tuple[float, float, float, float]]:
+    """(eps1, eps2, f1, f2) of the eps grid, eps2 slowest (the row order of sensitivity.csv)."""
+    return [(case.eps1 * f1, case.eps2 * f2, f1, f2) for f2 in EPS_FACTORS for f1 in EPS_FACTORS]
+
+
+def designs_study(case: Case) -> tuple[pd.DataFrame, dict[tuple[int, str], Design]]:
+    """Every synthesis of the grid: (cells table, {(cell, design): Design} of the certified ones).
+
+    The cells table has one row per synthesis (``CELLS_COLUMNS``): the gamma line's cells
+    first (integrated and separated at each gamma, in ``GAMMA_FACTORS`` order), then the eps
+    grid's cells not on the line (integrated only), numbered from 1 in that order."""
     g0, e10, e20 = case.gamma, case.eps1, case.eps2
     line = [g0 * f for f in GAMMA_FACTORS]
     tasks = [(cell_case(case, g, e10, e20), w) for g in line for w in DESIGNS]
-    res = map_tasks(cell_task, tasks, desc=f"sensitivity gamma line {case.name}")
-    integ = {(g, e10, e20): res[2 * k] for k, g in enumerate(line)}
-    sep = {g: res[2 * k + 1] for k, g in enumerate(line)}
-    k0 = GAMMA_FACTORS.index(1.0)
-    if sep[g0]["certified"]:
-        g_eps, why = g0, "the paper's gamma (the separated baseline is certified there)"
-    else:
-        above = [g for g in line[k0 + 1:] if sep[g]["certified"]]
-        g_eps = above[0] if above else g0
-        why = (f"the separated baseline is not certified at the paper's gamma = {g0:g}; smallest gamma of the "
-               f"line above it where it is: {g_eps:g}" if above else
-               f"the separated baseline is certified at no gamma of the line above the paper's; eps grid at {g0:g}")
-    eps = [(e10 * f1, e20 * f2, f1, f2) for f2 in EPS_FACTORS for f1 in EPS_FACTORS]
-    todo = [(cell_case(case, g_eps, e1, e2), "integrated") for e1, e2, _, _ in eps if (g_eps, e1, e2) not in integ]
-    for (c, _), r in zip(todo, map_tasks(cell_task, todo, desc=f"sensitivity eps grid {case.name}")):
-        integ[(c.gamma, c.eps1, c.eps2)] = r
+    res = map_tasks(design_task, tasks, desc=f"sensitivity designs, gamma line {case.name}")
+    rows, designs = [], {}
+
+    def add(cell, c, which, factors, grid, out):
+        d, reason = out
+        rows.append({"cell": cell, "design": which, "grid": grid, "gamma": c.gamma, "eps1": c.eps1,
+                     "eps2": c.eps2, "gamma_factor": factors[0], "eps1_factor": factors[1],
+                     "eps2_factor": factors[2], "certified": d is not None, "reason": reason})
+        if d is not None:
+            designs[(cell, which)] = d
+
+    for k, f in enumerate(GAMMA_FACTORS):
+        for j, which in enumerate(DESIGNS):
+            c, _ = tasks[2 * k + j]
+            add(k + 1, c, which, (f, 1.0, 1.0), "gamma_line", res[2 * k + j])
+    sep_ok = {g: res[2 * k + 1][0] is not None for k, g in enumerate(line)}
+    g_eps, _ = eps_grid_gamma(case, sep_ok)
+    f_eps = GAMMA_FACTORS[line.index(g_eps)]
+    # an eps cell that coincides with a line cell (the paper's eps, or eps = 0) is not designed twice
+    done = {(g, e10, e20) for g in line}
+    todo, seen = [], set()
+    for e1, e2, f1, f2 in _eps_cells(case, g_eps):
+        if (g_eps, e1, e2) not in done and (e1, e2) not in seen:
+            seen.add((e1, e2))
+            todo.append(((f_eps, f1, f2), cell_case(case, g_eps, e1, e2)))
+    res = map_tasks(design_task, [(c, "integrated") for _, c in todo], desc=f"sensitivity designs, eps grid {case.name}")
+    for n, ((factors, c), out) in enumerate(zip(todo, res)):
+        add(len(GAMMA_FACTORS) + n + 1, c, "integrated", factors, "eps_grid", out)
+    return pd.DataFrame(rows, columns=CELLS_COLUMNS), designs
+
+
+def gains_frame(designs: dict[tuple[int, str], Design]) -> pd.DataFrame:
+    """The certified designs in the gains.csv layout with the cell in front (``GAINS_COLUMNS``)."""
+    frames = [to_frame(dataclasses.replace(d, name=which)).assign(cell=cell)
+              for (cell, which), d in sorted(designs.items())]
+    if not frames:
+        return pd.DataFrame(columns=GAINS_COLUMNS)
+    return pd.concat(frames, ignore_index=True)[GAINS_COLUMNS]
+
+
+def read_designs(outdir: Path) -> tuple[pd.DataFrame, dict[tuple[int, str], Design]]:
+    """The design stage's two files back: (cells table, {(cell, design): Design})."""
+    outdir = Path(outdir)
+    cells_path, gains_path = outdir / DESIGNS_NAME, outdir / GAINS_NAME
+    cells = pd.read_csv(cells_path, keep_default_na=False)
+    gains = pd.read_csv(gains_path)
+    for path, frame, cols in ((cells_path, cells, CELLS_COLUMNS), (gains_path, gains, GAINS_COLUMNS)):
+        missing = [c for c in cols if c not in frame.columns]
+        if missing:
+            raise InputError(path, "columns", f"missing {', '.join(missing)} (written by the sensitivity_designs stage)")
+    cells["certified"] = cells["certified"].map(lambda v: v is True or v == "True" or v == 1)
+    designs = {}
+    for r in cells[cells["certified"]].itertuples():
+        sub = gains[(gains["cell"] == r.cell) & (gains["design"] == r.design)]
+        if sub.empty:
+            raise InputError(gains_path, "cell", f"no gains for certified cell {r.cell} ({r.design}) of {cells_path.name}")
+        designs[(int(r.cell), r.design)] = from_frame(sub, r.design)
+    return cells, designs
+
+
+# --------------------------------------------------------------------------- the response side
+
+def response_task(task: tuple[Case, str, Design]) -> dict:
+    """One certified design simulated under the cell's case: {certified, reason, metrics...}."""
+    case, _, design = task
+    return {"certified": True, "reason": "", **design_metrics(build_plant(case.system), design, case)}
+
+
+def responses(case: Case, cells: pd.DataFrame, designs: dict[tuple[int, str], Design],
+              source: str = DESIGNS_NAME) -> tuple[pd.DataFrame, dict]:
+    """The grid's rows (sensitivity.csv) from the designs, and the eps grid's gamma with its reason.
+
+    Every certified design is simulated once (``response_task`` through ``map_tasks``); a cell
+    whose design is not certified keeps its reason. ``source`` names the cells table in errors."""
+    g0, e10, e20 = case.gamma, case.eps1, case.eps2
+    recs = cells.to_dict("records")
+    todo = [r for r in recs if (int(r["cell"]), r["design"]) in designs]
+    res = map_tasks(response_task, [(cell_case(case, r["gamma"], r["eps1"], r["eps2"]), r["design"],
+                                     designs[(int(r["cell"]), r["design"])]) for r in todo],
+                    desc=f"sensitivity responses {case.name}")
+    out = {(int(r["cell"]), r["design"]): m for r, m in zip(todo, res)}
+    integ, sep = {}, {}
+    for r in recs:
+        key = (int(r["cell"]), r["design"])
+        m = out.get(key, {"certified": False, "reason": r["reason"]})
+        if r["design"] == "integrated":
+            integ[(r["gamma"], r["eps1"], r["eps2"])] = m
+        elif r["grid"] == "gamma_line":
+            sep[r["gamma"]] = m
+    line = [g0 * f for f in GAMMA_FACTORS]
+
+    def need(d, k, what):
+        if k not in d:
+            raise InputError(source, "cell", f"no {what} (written for another case file? re-run {case.name}/sensitivity_designs)")
+        return d[k]
+
+    sep_ok = {g: need(sep, g, f"separated design at gamma = {g:.17g}")["certified"] for g in line}
+    g_eps, why = eps_grid_gamma(case, sep_ok)
     rows = []
     g_eps_factor = GAMMA_FACTORS[line.index(g_eps)]
     for g, f in zip(line, GAMMA_FACTORS):
         axis = "both" if g == g_eps else "gamma"
-        rows.append(row(case, axis, (g, e10, e20), (f, 1.0, 1.0), integ[(g, e10, e20)], sep[g]))
-    for e1, e2, f1, f2 in eps:
+        rows.append(row(case, axis, (g, e10, e20), (f, 1.0, 1.0),
+                        need(integ, (g, e10, e20), f"integrated design at gamma = {g:.17g}"), sep[g]))
+    for e1, e2, f1, f2 in _eps_cells(case, g_eps):
         if (e1, e2) == (e10, e20):
             continue
-        rows.append(row(case, "eps", (g_eps, e1, e2), (g_eps_factor, f1, f2), integ[(g_eps, e1, e2)], sep[g_eps]))
+        a = need(integ, (g_eps, e1, e2), f"integrated design at gamma = {g_eps:.17g}, eps1 = {e1:.17g}, eps2 = {e2:.17g}")
+        rows.append(row(case, "eps", (g_eps, e1, e2), (g_eps_factor, f1, f2), a, sep[g_eps]))
     return pd.DataFrame(rows), {"eps_grid_gamma": g_eps, "eps_grid_gamma_reason": why}
 
+
+def study(case: Case) -> tuple[pd.DataFrame, dict]:
+    """Both halves in memory (the two stages without their files): the grid and the eps grid's gamma."""
+    return responses(case, *designs_study(case))
 
 def _beats(r):
     return None if r["verdict"] == "not_comparable" else bool(r["integrated_beats_separated"])
@@ -258,13 +391,23 @@ def summarise(case: Case, grid: pd.DataFrame, extra: dict) -> pd.DataFrame:
         "three_way_flips": "; ".join(flips(grid, _three_way))}])
 
 
+def run_designs(case: Case, outdir: Path) -> list[Path]:
+    """Stage ``<case>/sensitivity_designs``: the case file -> sensitivity_designs.csv, sensitivity_gains.csv."""
+    from ..artifacts import write_csv
+
+    outdir = Path(outdir)
+    cells, designs = designs_study(case)
+    return [write_csv(outdir / DESIGNS_NAME, cells), write_csv(outdir / GAINS_NAME, gains_frame(designs))]
+
+
 def run(case: Case, outdir: Path) -> list[Path]:
-    """Stage: the case file -> sensitivity.csv, sensitivity_summary.csv, figures/sensitivity.{png,svg}."""
+    """Stage ``<case>/sensitivity``: sensitivity_designs.csv, sensitivity_gains.csv (and the case
+    file's load steps) -> sensitivity.csv, sensitivity_summary.csv, figures/sensitivity.{png,svg}."""
     from ..artifacts import write_csv
     from . import plots
 
     outdir = Path(outdir)
-    grid, extra = study(case)
+    grid, extra = responses(case, *read_designs(outdir), source=str(outdir / DESIGNS_NAME))
     written = [write_csv(outdir / SENSITIVITY_NAME, grid),
                write_csv(outdir / SUMMARY_NAME, summarise(case, grid, extra))]
     written += plots.sensitivity_figure(case, grid, outdir / "figures" / FIGURE_STEM)
