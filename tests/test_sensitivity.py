@@ -178,7 +178,11 @@ def test_response_stage_refuses_designs_of_another_case_in_one_line(case2, monke
     with pytest.raises(InputError, match="sensitivity_designs.csv: cell: no separated design at gamma") as e:
         S.run(other, tmp_path)
     assert "\n" not in str(e.value)
-    cells = pd.read_csv(tmp_path / S.DESIGNS_NAME).drop(columns="certified")
+    cells = pd.read_csv(tmp_path / S.DESIGNS_NAME)
+    cells.assign(certified="yes").to_csv(tmp_path / S.DESIGNS_NAME, index=False)
+    with pytest.raises(InputError, match="sensitivity_designs.csv: certified: not a boolean: 'yes'"):
+        S.run(case2, tmp_path)
+    cells = cells.drop(columns="certified")
     cells.to_csv(tmp_path / S.DESIGNS_NAME, index=False)
     with pytest.raises(InputError, match="sensitivity_designs.csv: columns: missing certified"):
         S.run(case2, tmp_path)

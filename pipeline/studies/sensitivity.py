@@ -208,7 +208,7 @@ def eps_grid_gamma(case: Case, sep_certified: dict[float, bool]) -> tuple[float,
     return g0, f"the separated baseline is certified at no gamma of the line above the paper's; eps grid at {g0:g}"
 
 
-def _eps_cells(case: Case, g_eps: float) -> list[tuple[float, float, float, float]]:
+def _eps_cells(case: Case) -> list[tuple[float, float, float, float]]:
     """(eps1, eps2, f1, f2) of the eps grid, eps2 slowest (the row order of sensitivity.csv)."""
     return [(case.eps1 * f1, case.eps2 * f2, f1, f2) for f2 in EPS_FACTORS for f1 in EPS_FACTORS]
 
@@ -243,11 +243,12 @@ def designs_study(case: Case) -> tuple[pd.DataFrame, dict[tuple[int, str], Desig
     # an eps cell that coincides with a line cell (the paper's eps, or eps = 0) is not designed twice
     done = {(g, e10, e20) for g in line}
     todo, seen = [], set()
-    for e1, e2, f1, f2 in _eps_cells(case, g_eps):
+    for e1, e2, f1, f2 in _eps_cells(case):
         if (g_eps, e1, e2) not in done and (e1, e2) not in seen:
             seen.add((e1, e2))
             todo.append(((f_eps, f1, f2), cell_case(case, g_eps, e1, e2)))
-    res = map_tasks(design_task, [(c, "integrated") for _, c in todo], desc=f"sensitivity designs, eps grid {case.name}")
+    res = map_tasks(design_task, [(c, "integrated") for _, c in todo],
+                    desc=f"sensitivity designs, eps grid {case.name}")
     for n, ((factors, c), out) in enumerate(zip(todo, res)):
         add(len(GAMMA_FACTORS) + n + 1, c, "integrated", factors, "eps_grid", out)
     return pd.DataFrame(rows, columns=CELLS_COLUMNS), designs
@@ -271,13 +272,20 @@ def read_designs(outdir: Path) -> tuple[pd.DataFrame, dict[tuple[int, str], Desi
     for path, frame, cols in ((cells_path, cells, CELLS_COLUMNS), (gains_path, gains, GAINS_COLUMNS)):
         missing = [c for c in cols if c not in frame.columns]
         if missing:
-            raise InputError(path, "columns", f"missing {', '.join(missing)} (written by the sensitivity_designs stage)")
-    cells["certified"] = cells["certified"].map(lambda v: v is True or v == "True" or v == 1)
+            raise InputError(path, "columns",
+                             f"missing {', '.join(missing)} (written by the sensitivity_designs stage)")
+    flags = {True: True, False: False, "True": True, "False": False}
+    bad = [v for v in cells["certified"] if not isinstance(v, (bool, np.bool_, str)) or v not in flags]
+    if bad:
+        raise InputError(cells_path, "certified", f"not a boolean: {bad[0]!r}")
+    cells["certified"] = cells["certified"].map(flags).astype(bool)
     designs = {}
+    by_cell = {k: g for k, g in gains.groupby(["cell", "design"], sort=False)}
     for r in cells[cells["certified"]].itertuples():
-        sub = gains[(gains["cell"] == r.cell) & (gains["design"] == r.design)]
-        if sub.empty:
-            raise InputError(gains_path, "cell", f"no gains for certified cell {r.cell} ({r.design}) of {cells_path.name}")
+        sub = by_cell.get((r.cell, r.design))
+        if sub is None:
+            raise InputError(gains_path, "cell",
+                             f"no gains for certified cell {r.cell} ({r.design}) of {cells_path.name}")
         designs[(int(r.cell), r.design)] = from_frame(sub, r.design)
     return cells, designs
 
@@ -315,7 +323,8 @@ def responses(case: Case, cells: pd.DataFrame, designs: dict[tuple[int, str], De
 
     def need(d, k, what):
         if k not in d:
-            raise InputError(source, "cell", f"no {what} (written for another case file? re-run {case.name}/sensitivity_designs)")
+            raise InputError(source, "cell", f"no {what} (written for another case file? "
+                                             f"re-run {case.name}/sensitivity_designs)")
         return d[k]
 
     sep_ok = {g: need(sep, g, f"separated design at gamma = {g:.17g}")["certified"] for g in line}
@@ -326,10 +335,11 @@ def responses(case: Case, cells: pd.DataFrame, designs: dict[tuple[int, str], De
         axis = "both" if g == g_eps else "gamma"
         rows.append(row(case, axis, (g, e10, e20), (f, 1.0, 1.0),
                         need(integ, (g, e10, e20), f"integrated design at gamma = {g:.17g}"), sep[g]))
-    for e1, e2, f1, f2 in _eps_cells(case, g_eps):
+    for e1, e2, f1, f2 in _eps_cells(case):
         if (e1, e2) == (e10, e20):
             continue
-        a = need(integ, (g_eps, e1, e2), f"integrated design at gamma = {g_eps:.17g}, eps1 = {e1:.17g}, eps2 = {e2:.17g}")
+        a = need(integ, (g_eps, e1, e2),
+                 f"integrated design at gamma = {g_eps:.17g}, eps1 = {e1:.17g}, eps2 = {e2:.17g}")
         rows.append(row(case, "eps", (g_eps, e1, e2), (g_eps_factor, f1, f2), a, sep[g_eps]))
     return pd.DataFrame(rows), {"eps_grid_gamma": g_eps, "eps_grid_gamma_reason": why}
 
