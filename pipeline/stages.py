@@ -89,7 +89,7 @@ CASE_STAGES: tuple[StageSpec, ...] = (
     StageSpec("audit", "audit", "run_with_synthesis", DESIGN_FIELDS, ("synthesis_gains.csv",)),
     StageSpec("readings", "readings", "run", DESIGN_FIELDS, ("gains.csv",)),
     StageSpec("robustness", "studies.robustness", "run", RESPONSE_FIELDS, ("gains.csv",)),
-    StageSpec("sensitivity_designs", "studies.sensitivity", "run_designs", DESIGN_FIELDS),
+    StageSpec("sensitivity_designs", "studies.sensitivity_designs", "run_designs", DESIGN_FIELDS),
     StageSpec("sensitivity", "studies.sensitivity", "run", RESPONSE_FIELDS,
               ("sensitivity_designs.csv", "sensitivity_gains.csv")),
     StageSpec("simulate", "simulate", "run", RESPONSE_FIELDS, ("gains.csv",), raw_files=True),

@@ -15,6 +15,7 @@ from pipeline.errors import InputError
 from pipeline.model import build_plant
 from pipeline.simulate import simulate
 from pipeline.studies import sensitivity as S
+from pipeline.studies import sensitivity_designs as SD
 
 
 def _res(itae, peak, ok=True):
@@ -63,7 +64,7 @@ def _fake(monkeypatch, plant_case, sep_ok):
         areas = tuple({**a, "K": (1 + 100 * case.eps2) * a["K"]} for a in pub.areas)
         return dataclasses.replace(pub, areas=areas), ""
 
-    monkeypatch.setattr(S, "synthesize", fake)
+    monkeypatch.setattr(SD, "synthesize", fake)
     # the stand-in lives in this process only: keep the study's tasks here (one worker = in-process)
     monkeypatch.setenv("LFC_WORKERS", "1")
     return calls
@@ -125,7 +126,7 @@ def test_adapter_records_an_uncertifiable_cell(case1, which):
     """Case 1's separated baseline is not certified at the paper's gamma = 7.5 (its smallest
     certifiable gamma is ~7.54, certificate_separated.json): the adapter says so, no exception."""
     plant = build_plant(case1.system)
-    d, why = S.synthesize(plant, case1, which)
+    d, why = SD.synthesize(plant, case1, which)
     assert d is None and "not certified" in why and str(case1.path) not in why
 
 
@@ -136,7 +137,7 @@ def test_the_two_stages_through_their_files_give_the_in_memory_study(case2, monk
     grid, extra = S.study(case2)
     cells_mem, designs_mem = S.designs_study(case2)
     n_syn = len(calls)
-    written = S.run_designs(case2, tmp_path)
+    written = SD.run_designs(case2, tmp_path)
     assert [p.name for p in written] == [S.DESIGNS_NAME, S.GAINS_NAME]
     cells, designs = S.read_designs(tmp_path)
     assert list(cells.columns) == S.CELLS_COLUMNS and list(pd.read_csv(written[1]).columns) == S.GAINS_COLUMNS
@@ -158,7 +159,7 @@ def test_the_two_stages_through_their_files_give_the_in_memory_study(case2, monk
     def no_synthesis(*a):
         raise AssertionError("the response stage must not synthesise")
 
-    monkeypatch.setattr(S, "synthesize", no_synthesis)
+    monkeypatch.setattr(SD, "synthesize", no_synthesis)
     S.run(case2, tmp_path)
     back = pd.read_csv(tmp_path / S.SENSITIVITY_NAME)
     pd.testing.assert_frame_equal(back, pd.read_csv(_csv(tmp_path / "mem.csv", grid)))
@@ -173,7 +174,7 @@ def _csv(path, frame):
 
 def test_response_stage_refuses_designs_of_another_case_in_one_line(case2, monkeypatch, tmp_path):
     _fake(monkeypatch, case2, lambda g: True)
-    S.run_designs(case2, tmp_path)
+    SD.run_designs(case2, tmp_path)
     other = dataclasses.replace(case2, gamma=2 * case2.gamma)     # cells written for another gamma
     with pytest.raises(InputError, match="sensitivity_designs.csv: cell: no separated design at gamma") as e:
         S.run(other, tmp_path)
@@ -186,3 +187,17 @@ def test_response_stage_refuses_designs_of_another_case_in_one_line(case2, monke
     cells.to_csv(tmp_path / S.DESIGNS_NAME, index=False)
     with pytest.raises(InputError, match="sensitivity_designs.csv: columns: missing certified"):
         S.run(case2, tmp_path)
+
+
+def test_an_edit_of_the_response_half_leaves_the_syntheses_key_alone():
+    """The stage key hashes the stage module's source and its imports: the design stage's module
+    must not import the response half (simulation, verdict rule, figure)."""
+    from pipeline.stages import CASE_STAGES, PKG, code_deps
+
+    spec = {s.name: s for s in CASE_STAGES}
+    design_deps = set(code_deps(spec["sensitivity_designs"].module))
+    response_deps = set(code_deps(spec["sensitivity"].module))
+    assert PKG / "studies" / "sensitivity.py" not in design_deps
+    assert PKG / "studies" / "sensitivity_designs.py" in response_deps      # it reads the design files
+    assert "disturbance" not in spec["sensitivity_designs"].fields and "disturbance" in spec["sensitivity"].fields
+    assert set(spec["sensitivity"].needs) == {SD.DESIGNS_NAME, SD.GAINS_NAME}
