@@ -39,14 +39,24 @@ eps1 or eps2 in the eps grid) where it changes is listed as a flip (sensitivity_
 ``flips``; ``three_way_flips`` lists the neighbours whose three-way verdict differs, e.g.
 separated -> mixed, which does not make the main verdict fragile).
 
-``run(case, outdir)`` is the stage. It reads from the case: system (Table 1), gamma, eps1, eps2,
-synthesis (formulation, Cx, Ce, objective), regions (strips), simulation (horizon, dt) and
-disturbances; no upstream artifact. Writes sensitivity.csv, sensitivity_summary.csv and
-figures/sensitivity.{png,svg}. Every synthesis goes through ``synthesize`` (one adapter).
+Two stages, split as the rest of the pipeline is (design, then response), so that an edit of a
+load step re-runs the simulations only, not the 18 syntheses (issue 9 item 3):
+
+* ``<case>/sensitivity_designs``: module ``sensitivity_designs`` (its own, so that an edit of this
+  response half leaves the syntheses' code key alone); fields ``stages.DESIGN_FIELDS``; every
+  synthesis of the grid -> ``sensitivity_designs.csv`` (one row per cell and design: cell,
+  design, grid, gamma, eps1, eps2, gamma_factor, eps1_factor, eps2_factor, certified, reason)
+  and ``sensitivity_gains.csv`` (the certified designs in the gains.csv layout with the cell:
+  cell, design, area, matrix, row, col, value); the columns are defined in that module's docstring.
+* ``<case>/sensitivity`` (``run``; fields ``stages.RESPONSE_FIELDS``, i.e. the above plus
+  simulation (horizon, dt) and disturbance (load steps); needs the two files above). Simulates
+  every certified design (``response_task`` via ``map_tasks``), applies RULE and writes
+  sensitivity.csv, sensitivity_summary.csv and figures/sensitivity.{png,svg}.
+
+``study(case)`` is both halves in memory (the tests' entry point).
 """
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -55,47 +65,23 @@ import pandas as pd
 from ..cases import Case
 from ..closedloop import implemented
 from ..design import Design
-from ..errors import SynthesisError
+from ..errors import InputError
 from ..metrics import step_windows, window_mask
 from ..model import N_STATES, I_DF, build_plant
 from ..simulate import simulate
 from .robustness import conserved_basis, reduced
 from .runner import map_tasks
+# the grid and the design half, re-exported: callers and tests see one study
+from .sensitivity_designs import (CELLS_COLUMNS, DESIGNS, DESIGNS_NAME, EPS_FACTORS, GAINS_COLUMNS,  # noqa: F401
+                                  GAINS_NAME, GAMMA_FACTORS, cell_case, designs_study, eps_grid_gamma,
+                                  read_designs, _eps_cells)
 
-GAMMA_FACTORS = (0.5, 2 ** -0.5, 1.0, 2 ** 0.5, 2.0)
-EPS_FACTORS = (0.1, 1.0, 10.0)
 RULE = ("integrated beats separated iff both are certified at the cell's (gamma, eps1, eps2) and the "
         "integrated design's total ITAE of |df| (sum over areas and load steps) is lower AND its largest "
         "peak |df| (over areas and steps) is no larger; 'separated' for the mirror; 'mixed' otherwise")
-#: What the stage reads (for its cache key): case-file fields (the synthesis table whole:
-#: gamma, eps1, eps2, formulation, Cx, Ce, objective), and no upstream artifact.
-CASE_FIELDS = ("name", "system", "theorem", "synthesis", "regions", "simulation", "disturbance")
-INPUT_ARTIFACTS = ()
 SENSITIVITY_NAME = "sensitivity.csv"
 SUMMARY_NAME = "sensitivity_summary.csv"
 FIGURE_STEM = "sensitivity"
-DESIGNS = ("integrated", "separated")
-
-
-def synthesize(plant, case: Case, which: str) -> tuple[Design | None, str]:
-    """THE adapter to the synthesis module: (design, "") or (None, why it is not certified).
-
-    The integrated design reads gamma, eps1, eps2 from ``case``; the separated baseline is
-    designed at exactly ``case.gamma`` (no gamma search: a cell that cannot be certified is
-    recorded as such).
-    """
-    from .. import integrated, separated
-
-    try:
-        if which == "integrated":
-            d, _ = integrated.integrated(plant, case)
-        else:
-            d, _ = separated.separated(plant, case, gamma=case.gamma)
-        return d, ""
-    except SynthesisError as err:
-        msg = str(err)
-        prefix = f"{case.path}: synthesis: "
-        return None, msg[len(prefix):] if msg.startswith(prefix) else msg
 
 
 def design_metrics(plant, design: Design, case: Case) -> dict:
@@ -121,16 +107,6 @@ def design_metrics(plant, design: Design, case: Case) -> dict:
             "max_re": float(np.linalg.eigvals(Ar).real.max())}
 
 
-def cell_task(task: tuple[Case, str]) -> dict:
-    """One synthesis and its simulation: {certified, reason, metrics...}."""
-    case, which = task
-    plant = build_plant(case.system)
-    d, reason = synthesize(plant, case, which)
-    if d is None:
-        return {"certified": False, "reason": reason}
-    return {"certified": True, "reason": "", **design_metrics(plant, d, case)}
-
-
 def verdict(a: dict, b: dict) -> tuple[str, str]:
     """(verdict, reason) of integrated ``a`` against separated ``b`` by RULE."""
     if not (a["certified"] and b["certified"]):
@@ -142,10 +118,6 @@ def verdict(a: dict, b: dict) -> tuple[str, str]:
     if b["itae"] < a["itae"] and b["peak_df"] <= a["peak_df"]:
         return "separated", ""
     return "mixed", ""
-
-
-def cell_case(case: Case, gamma: float, eps1: float, eps2: float) -> Case:
-    return dataclasses.replace(case, gamma=float(gamma), eps1=float(eps1), eps2=float(eps2))
 
 
 METRIC_KEYS = ("itae", "peak_df", "peak_u", "u2", "u2_dev", "K_norm", "max_re")
@@ -172,38 +144,63 @@ def row(case: Case, axis: str, cell: tuple, factors: tuple, a: dict, b: dict) ->
     return r
 
 
-def study(case: Case) -> tuple[pd.DataFrame, dict]:
-    """Every cell of the grid (module docstring) and the eps grid's gamma with its reason."""
+# --------------------------------------------------------------------------- the response side
+
+def response_task(task: tuple[Case, str, Design]) -> dict:
+    """One certified design simulated under the cell's case: {certified, reason, metrics...}."""
+    case, _, design = task
+    return {"certified": True, "reason": "", **design_metrics(build_plant(case.system), design, case)}
+
+
+def responses(case: Case, cells: pd.DataFrame, designs: dict[tuple[int, str], Design],
+              source: str = DESIGNS_NAME) -> tuple[pd.DataFrame, dict]:
+    """The grid's rows (sensitivity.csv) from the designs, and the eps grid's gamma with its reason.
+
+    Every certified design is simulated once (``response_task`` through ``map_tasks``); a cell
+    whose design is not certified keeps its reason. ``source`` names the cells table in errors."""
     g0, e10, e20 = case.gamma, case.eps1, case.eps2
+    recs = cells.to_dict("records")
+    todo = [r for r in recs if (int(r["cell"]), r["design"]) in designs]
+    res = map_tasks(response_task, [(cell_case(case, r["gamma"], r["eps1"], r["eps2"]), r["design"],
+                                     designs[(int(r["cell"]), r["design"])]) for r in todo],
+                    desc=f"sensitivity responses {case.name}")
+    out = {(int(r["cell"]), r["design"]): m for r, m in zip(todo, res)}
+    integ, sep = {}, {}
+    for r in recs:
+        key = (int(r["cell"]), r["design"])
+        m = out.get(key, {"certified": False, "reason": r["reason"]})
+        if r["design"] == "integrated":
+            integ[(r["gamma"], r["eps1"], r["eps2"])] = m
+        elif r["grid"] == "gamma_line":
+            sep[r["gamma"]] = m
     line = [g0 * f for f in GAMMA_FACTORS]
-    tasks = [(cell_case(case, g, e10, e20), w) for g in line for w in DESIGNS]
-    res = map_tasks(cell_task, tasks, desc=f"sensitivity gamma line {case.name}")
-    integ = {(g, e10, e20): res[2 * k] for k, g in enumerate(line)}
-    sep = {g: res[2 * k + 1] for k, g in enumerate(line)}
-    k0 = GAMMA_FACTORS.index(1.0)
-    if sep[g0]["certified"]:
-        g_eps, why = g0, "the paper's gamma (the separated baseline is certified there)"
-    else:
-        above = [g for g in line[k0 + 1:] if sep[g]["certified"]]
-        g_eps = above[0] if above else g0
-        why = (f"the separated baseline is not certified at the paper's gamma = {g0:g}; smallest gamma of the "
-               f"line above it where it is: {g_eps:g}" if above else
-               f"the separated baseline is certified at no gamma of the line above the paper's; eps grid at {g0:g}")
-    eps = [(e10 * f1, e20 * f2, f1, f2) for f2 in EPS_FACTORS for f1 in EPS_FACTORS]
-    todo = [(cell_case(case, g_eps, e1, e2), "integrated") for e1, e2, _, _ in eps if (g_eps, e1, e2) not in integ]
-    for (c, _), r in zip(todo, map_tasks(cell_task, todo, desc=f"sensitivity eps grid {case.name}")):
-        integ[(c.gamma, c.eps1, c.eps2)] = r
+
+    def need(d, k, what):
+        if k not in d:
+            raise InputError(source, "cell", f"no {what} (written for another case file? "
+                                             f"re-run {case.name}/sensitivity_designs)")
+        return d[k]
+
+    sep_ok = {g: need(sep, g, f"separated design at gamma = {g:.17g}")["certified"] for g in line}
+    g_eps, why = eps_grid_gamma(case, sep_ok)
     rows = []
     g_eps_factor = GAMMA_FACTORS[line.index(g_eps)]
     for g, f in zip(line, GAMMA_FACTORS):
         axis = "both" if g == g_eps else "gamma"
-        rows.append(row(case, axis, (g, e10, e20), (f, 1.0, 1.0), integ[(g, e10, e20)], sep[g]))
-    for e1, e2, f1, f2 in eps:
+        rows.append(row(case, axis, (g, e10, e20), (f, 1.0, 1.0),
+                        need(integ, (g, e10, e20), f"integrated design at gamma = {g:.17g}"), sep[g]))
+    for e1, e2, f1, f2 in _eps_cells(case):
         if (e1, e2) == (e10, e20):
             continue
-        rows.append(row(case, "eps", (g_eps, e1, e2), (g_eps_factor, f1, f2), integ[(g_eps, e1, e2)], sep[g_eps]))
+        a = need(integ, (g_eps, e1, e2),
+                 f"integrated design at gamma = {g_eps:.17g}, eps1 = {e1:.17g}, eps2 = {e2:.17g}")
+        rows.append(row(case, "eps", (g_eps, e1, e2), (g_eps_factor, f1, f2), a, sep[g_eps]))
     return pd.DataFrame(rows), {"eps_grid_gamma": g_eps, "eps_grid_gamma_reason": why}
 
+
+def study(case: Case) -> tuple[pd.DataFrame, dict]:
+    """Both halves in memory (the two stages without their files): the grid and the eps grid's gamma."""
+    return responses(case, *designs_study(case))
 
 def _beats(r):
     return None if r["verdict"] == "not_comparable" else bool(r["integrated_beats_separated"])
@@ -259,12 +256,13 @@ def summarise(case: Case, grid: pd.DataFrame, extra: dict) -> pd.DataFrame:
 
 
 def run(case: Case, outdir: Path) -> list[Path]:
-    """Stage: the case file -> sensitivity.csv, sensitivity_summary.csv, figures/sensitivity.{png,svg}."""
+    """Stage ``<case>/sensitivity``: sensitivity_designs.csv, sensitivity_gains.csv (and the case
+    file's load steps) -> sensitivity.csv, sensitivity_summary.csv, figures/sensitivity.{png,svg}."""
     from ..artifacts import write_csv
     from . import plots
 
     outdir = Path(outdir)
-    grid, extra = study(case)
+    grid, extra = responses(case, *read_designs(outdir), source=str(outdir / DESIGNS_NAME))
     written = [write_csv(outdir / SENSITIVITY_NAME, grid),
                write_csv(outdir / SUMMARY_NAME, summarise(case, grid, extra))]
     written += plots.sensitivity_figure(case, grid, outdir / "figures" / FIGURE_STEM)
