@@ -421,7 +421,9 @@ STUDY_SUMMARIES = {
 #: Tables only referenced by name from the body (their content is summarised elsewhere or is per draw).
 REFERENCED_ONLY = {"robustness_draws.csv": "one row per Monte Carlo draw",
                    "sensitivity.csv": "one row per grid cell (the heat map above)",
-                   "readings.csv": "the second readings' quantities (ledger rows cite them)"}
+                   "readings.csv": "the second readings' quantities (ledger rows cite them)",
+                   "sensitivity_designs.csv": "each grid cell's syntheses and whether they are certified",
+                   "sensitivity_gains.csv": "the certified designs of the grid cells (gains.csv layout)"}
 
 
 # --------------------------------------------------------------------------- figures
