@@ -29,3 +29,18 @@ def test_random_objective_is_seeded(case1, plant):
     b = fs.sample_objective(spec, "random_1", 7)
     c = fs.sample_objective(spec, "random_1", 8)
     assert dict(a.params)["C_sha256"] == dict(b.params)["C_sha256"] != dict(c.params)["C_sha256"]
+
+
+def test_feasible_set_figure_written_from_the_table(case2, tmp_path):
+    """The figure is drawn from feasible_set.csv's rows alone (PNG and SVG, non-empty)."""
+    import pandas as pd
+
+    from pipeline.studies import plots
+
+    rows = [("K", "", a, j, 10.0 * a, 1.0, 2.0, 5.0, a == 1, 7) for a in (1, 2, 3) for j in range(1, 6)]
+    rows += [("eig_real", s, a, j, -2.0, -5.0, -2.5, -1.5, True, 7) for s in ("controller", "observer")
+             for a in (1, 2, 3) for j in range(1, 6)]
+    tab = pd.DataFrame(rows, columns=["quantity", "system", "area", "index", "printed", "sampled_min",
+                                      "sampled_median", "sampled_max", "inside", "n_samples"])
+    out = plots.feasible_set_figure(case2, tab, tmp_path / "feasible_set")
+    assert [p.suffix for p in out] == [".png", ".svg"] and all(p.stat().st_size > 10_000 for p in out)

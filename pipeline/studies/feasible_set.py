@@ -191,9 +191,11 @@ def findings_text(case: Case, tab: pd.DataFrame, meta: dict) -> str:
 
 
 def run(case: Case, outdir: Path) -> list[Path]:
-    """Stage: feasible_set.csv and feasible_set_findings.md of one case."""
+    """Stage: feasible_set.csv, feasible_set_findings.md and figures/feasible_set.{png,svg} of one case."""
     outdir = Path(outdir)
     plant = build_plant(case.system)
     tab, meta = study(plant, case)
+    from . import plots
     return [write_csv(outdir / "feasible_set.csv", tab),
-            write_text(outdir / "feasible_set_findings.md", findings_text(case, tab, meta))]
+            write_text(outdir / "feasible_set_findings.md", findings_text(case, tab, meta)),
+            *plots.feasible_set_figure(case, tab, outdir / "figures" / "feasible_set")]

@@ -149,3 +149,51 @@ def sensitivity_figure(case: Case, grid: pd.DataFrame, stem: Path) -> list[Path]
         out = save(fig, Path(stem))
         plt.close(fig)
     return out
+
+
+def feasible_set_figure(case: Case, tab: pd.DataFrame, stem: Path) -> list[Path]:
+    """Where the printed gains sit in the sampled certified set (``feasible_set.csv``).
+
+    Left: per area and entry of K_i, the sampled range (bar, min to max over the certified
+    samples, median tick) and the printed value (marker: filled when inside the range, open
+    when outside); symlog axis, because entries span four decades and change sign. Right: the
+    real parts of the per-area controller and observer eigenvalues, same encoding (1/s)."""
+    k = tab[tab["quantity"] == "K"].reset_index(drop=True)
+    e = tab[tab["quantity"] == "eig_real"].reset_index(drop=True)
+
+    def panel(ax, rows: pd.DataFrame, labels: list[str], ylabel: str, linthresh: float):
+        x = np.arange(len(rows))
+        ax.vlines(x, rows["sampled_min"], rows["sampled_max"], color="C0", lw=4, alpha=0.35,
+                  label="sampled range (certified points)")
+        ax.scatter(x, rows["sampled_median"], marker="_", color="C0", s=60, label="sampled median")
+        inside = rows["inside"].astype(str).eq("True").to_numpy()
+        ax.scatter(x[inside], rows["printed"][inside], marker="o", color=_color("published"), s=14,
+                   label="printed value, inside")
+        ax.scatter(x[~inside], rows["printed"][~inside], marker="o", facecolors="none",
+                   edgecolors="C3", s=18, label="printed value, outside")
+        ax.set_yscale("symlog", linthresh=linthresh)
+        ax.set_xticks(x, labels, fontsize=5.5, rotation=90)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, axis="y", lw=0.3, alpha=0.6)
+
+    from ..model import STATE_NAMES
+    n = int(k["n_samples"].max()) if len(k) else 0
+    with plt.rc_context(RC):
+        fig, axes = plt.subplots(1, 2, figsize=(11.5, 4.2), gridspec_kw={"width_ratios": [1, 2]})
+        panel(axes[0], k, [f"K{int(r.area)},{STATE_NAMES[int(r.index) - 1]}" for r in k.itertuples()],
+              "entry of K_i (symlog)", 1.0)
+        axes[0].set_title(f"Controller gains K_i: {int(k['inside'].astype(str).eq('True').sum())}/{len(k)} "
+                          "printed entries inside", fontsize=8)
+        panel(axes[1], e, [f"{'c' if r.system == 'controller' else 'o'}{int(r.area)}.{int(r.index)}"
+                           for r in e.itertuples()], "Re(eigenvalue) (1/s, symlog)", 1.0)
+        axes[1].set_title(f"Per-area eigenvalues (c = A_i - B_iK_i, o = Phi_i): "
+                          f"{int(e['inside'].astype(str).eq('True').sum())}/{len(e)} printed real parts inside",
+                          fontsize=8)
+        handles, labels = axes[1].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=7, frameon=False)
+        fig.suptitle(f"The printed gains against {n} certified points of the LMI set (case file's formulation, "
+                     f"design rule's margin): {case.name}", fontsize=9)
+        fig.tight_layout(rect=(0, 0.07, 1, 1))
+        out = save(fig, Path(stem))
+        plt.close(fig)
+    return out
