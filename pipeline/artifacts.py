@@ -27,6 +27,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from . import schema
 from .errors import ConfinementError
 
 PACKAGES = ("numpy", "scipy", "cvxpy", "clarabel", "mcap", "matplotlib", "pandas", "control")
@@ -122,6 +123,10 @@ def write_json(dest, obj) -> Path:
 
 
 def write_csv(dest, frame: pd.DataFrame) -> Path:
+    """Write ``frame`` to ``dest`` after validating it against the schema of its file name
+    (``pipeline.schema``): a table, column or entry not documented there is a bug, refused with
+    :class:`~pipeline.schema.SchemaError`, so DATA.md cannot go stale."""
+    schema.validate(schema.table_of(dest), frame)
     # repr-exact floats keep reruns byte-identical and lose no digits
     return write_text(dest, frame.to_csv(index=False, float_format="%.17g", lineterminator="\n"))
 

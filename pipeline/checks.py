@@ -11,15 +11,22 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from . import audit, closedloop, hinf, lmi
+from . import audit, closedloop, hinf, lmi, schema
 from .cases import Case
 from .design import Design
 from .integrated import case_spec, formulation
 from .model import Plant, conserved_tie_mode
 
-VERIFICATION_COLUMNS = ["design", "check", "value", "limit", "passed"]
+VERIFICATION_COLUMNS = ["design", "check", "value", "comparison", "limit", "passed"]
 #: Relative agreement demanded of our H-inf bisection and python-control's (both bisect to ~1e-6).
 HINF_CROSSCHECK_RTOL = 1e-4
+
+
+def row(design: str, check: str, value: float, comparison: str, limit: float) -> tuple:
+    """One verification row; ``passed`` is ``comparison`` evaluated (``schema.holds``), so the
+    ``comparison`` column says which way the check goes and cannot disagree with ``passed``."""
+    value, limit = float(value), float(limit)
+    return (design, check, value, comparison, limit, schema.holds(comparison, value, limit))
 
 
 def hinf_of(plant: Plant, design: Design, Cx: np.ndarray, Ce: np.ndarray, crosscheck: bool = True) -> dict:
@@ -37,7 +44,7 @@ def hinf_of(plant: Plant, design: Design, Cx: np.ndarray, Ce: np.ndarray, crossc
 
 
 def verification(plant: Plant, case: Case, designs: list[Design]) -> pd.DataFrame:
-    """Rows design, check, value, limit, passed for every design (published included).
+    """Rows design, check, value, comparison, limit, passed for every design (published included).
 
     Checks: H-inf norm with C_x = C_e = I and with the case file's choice
     (< gamma), our norm vs python-control (relative difference), the conserved
@@ -56,19 +63,19 @@ def verification(plant: Plant, case: Case, designs: list[Design]) -> pd.DataFram
     for d in designs:
         for label, Cx, Ce in choices:
             h = hinf_of(plant, d, Cx, Ce)
-            rows.append((d.name, f"hinf_{label}", h["norm"], case.gamma, bool(h["norm"] < case.gamma)))
+            rows.append(row(d.name, f"hinf_{label}", h["norm"], "value < limit", case.gamma))
             if h["stable"]:
                 rel = abs(h["norm"] - h["control"]) / h["norm"] if h["norm"] > 0 else 0.0
-                rows.append((d.name, f"hinf_{label}_vs_python_control", rel, HINF_CROSSCHECK_RTOL,
-                             bool(rel <= HINF_CROSSCHECK_RTOL)))
+                rows.append(row(d.name, f"hinf_{label}_vs_python_control", rel, "value <= limit",
+                                HINF_CROSSCHECK_RTOL))
             if label == "identity":
-                rows.append((d.name, "conserved_mode_eigenvalue", float(np.max(np.abs(h["removed"]))), 1e-9,
-                             bool(len(h["removed"]) == 1 and np.max(np.abs(h["removed"])) <= 1e-9)))
+                # exactly one mode must have been removed: otherwise the value is inf, so the row fails
+                lam = float(np.max(np.abs(h["removed"]))) if len(h["removed"]) == 1 else float("inf")
+                rows.append(row(d.name, "conserved_mode_eigenvalue", lam, "|value| <= limit", 1e-9))
         checks = audit.eigen_checks(plant, case, d)
         comp = checks[("composite", "closed_loop")]
         rest = comp.values[~comp.conserved]
-        rows.append((d.name, "composite_stable_without_conserved_mode", float(rest.real.max()), 0.0,
-                     bool(rest.real.max() < 0)))
+        rows.append(row(d.name, "composite_stable_without_conserved_mode", rest.real.max(), "value < limit", 0.0))
         for (scope, system), res in checks.items():
             if scope == "composite":
                 continue
@@ -79,11 +86,11 @@ def verification(plant: Plant, case: Case, designs: list[Design]) -> pd.DataFram
                 name += "_without_conserved_mode"
             hi = float(vals.real.max())
             if strip is None:
-                rows.append((d.name, f"{name}_max_re", hi, 0.0, bool(hi < 0)))
+                rows.append(row(d.name, f"{name}_max_re", hi, "value < limit", 0.0))
             else:
                 lo = float(vals.real.min())
-                rows.append((d.name, f"{name}_max_re", hi, strip.b, bool(hi < strip.b)))
-                rows.append((d.name, f"{name}_min_re", lo, strip.a, bool(lo > strip.a)))
+                rows.append(row(d.name, f"{name}_max_re", hi, "value < limit", strip.b))
+                rows.append(row(d.name, f"{name}_min_re", lo, "value > limit", strip.a))
     rows += obstruction_rows(plant, case)
     return pd.DataFrame(rows, columns=VERIFICATION_COLUMNS)
 
@@ -103,11 +110,10 @@ def obstruction_rows(plant: Plant, case: Case) -> list[tuple]:
     """
     spec = case_spec(plant, case)
     ob = lmi.structural_obstruction(spec, lmi.VARIANTS["as_printed"], plant)
-    rows = [("lmi_as_printed", "max_rel_wT_Omega11_w", ob["max_rel_wT_Omega11_w"], OBSTRUCTION_ZERO,
-             bool(ob["max_rel_wT_Omega11_w"] <= OBSTRUCTION_ZERO))]
+    rows = [row("lmi_as_printed", "max_rel_wT_Omega11_w", ob["max_rel_wT_Omega11_w"], "value <= limit",
+                OBSTRUCTION_ZERO)]
     if ob["min_wT_strip_right_w"] is not None:
-        rows.append(("lmi_as_printed", "min_wT_strip_right_w", ob["min_wT_strip_right_w"], 0.0,
-                     bool(ob["min_wT_strip_right_w"] > 0)))
+        rows.append(row("lmi_as_printed", "min_wT_strip_right_w", ob["min_wT_strip_right_w"], "value > limit", 0.0))
     return rows
 
 

@@ -1,22 +1,28 @@
 """The one schema of every CSV the pipeline writes: meaning, units and index base of each column.
 
 ``artifacts/DATA.md`` (the data dictionary) is generated from it by
-:func:`data_dictionary`, and writers check their frames with
-:func:`validate` before writing, so the dictionary cannot go stale: a column
-that is not documented here is refused.
+:func:`data_dictionary`, and ``artifacts.write_csv`` validates every frame
+against it before writing (:func:`validate`), so the dictionary cannot go
+stale: a table or a column that is not documented here is refused, and so is
+a long table's metric / quantity name that is not documented.
 
-Conventions, the paper's: every index (area, row, col, step, and the ``i``
-in names like ``area{i}_controller``) is 1-based; time in s; frequency in
+Conventions, the paper's: every index (area, row, col, step, draw, and the
+``{i}``, ``{j}`` in column names like ``M_{i}``, ``T_{i}{j}``) is 1-based; 0
+is allowed only where a column states its special meaning (``area`` 0 = not
+per area; ``row`` = ``col`` = 0 = the whole matrix). Time in s; frequency in
 Hz; power in pu (system base); eigenvalues in 1/s (real part) and rad/s
 (imaginary part). Equation numbers are the compiled paper's
-(:mod:`pipeline.paper`).
+(:mod:`pipeline.paper`): composite loop Eq. (14), Theorem 2's LMI (22),
+Theorem 3's (27)-(29), cond1-cond4 (6)-(9), controller u_i = -K_i xhat_i (11).
+
+No import of other pipeline modules (``artifacts`` imports this one).
 
 API:
     ``TABLES``                       file name -> :class:`Table`
     ``validate(table, frame)``       raises :class:`SchemaError` (one line: table, column, problem);
                                      ``table`` is a file name, ``table_of(path)`` gives it from a path
     ``problems(table, frame)``       the same checks, as a list of strings
-    ``holds(comparison, v, limit)``  evaluates a ``verification.csv`` comparison
+    ``holds(comparison, v, limit)``  evaluates a ``comparison`` cell (verification.csv, robustness_promise.csv)
     ``data_dictionary()``            the text of ``DATA.md``
 """
 from __future__ import annotations
@@ -29,6 +35,8 @@ import numpy as np
 import pandas as pd
 
 AREA = "{i}"   # placeholder in a column name: a 1-based area number
+#: Placeholders of column names and what they match.
+PLACEHOLDERS = {"{i}": r"(?P<i>[0-9]+)", "{j}": r"(?P<j>[0-9]+)", "{design}": r"(?P<design>[a-z][a-z0-9_]*)"}
 
 
 class SchemaError(ValueError):
@@ -37,16 +45,29 @@ class SchemaError(ValueError):
 
 @dataclass(frozen=True)
 class Column:
-    name: str                 # may contain {i}: one column per area, 1-based
+    name: str                 # may contain {i}, {j} (1-based area numbers) or {design}
     meaning: str
     unit: str = "-"           # "-" dimensionless; "text" for labels
     kind: str = "float"       # float, int, bool, str
     index: bool = False       # a 1-based index
     required: bool = True
     values: tuple = ()        # allowed values of a categorical column (empty: any)
+    zero: str = ""            # an index column: what 0 means ("" = 0 is not allowed)
 
     def pattern(self) -> re.Pattern:
-        return re.compile("^" + re.escape(self.name).replace(re.escape(AREA), r"([1-9][0-9]*)") + "$")
+        p = re.escape(self.name)
+        for k, v in PLACEHOLDERS.items():
+            p = p.replace(re.escape(k), v)
+        return re.compile("^" + p + "$")
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One documented value of a long table's name column (a metric of metrics.csv, ...)."""
+    name: str
+    meaning: str
+    unit: str = "-"           # may contain {u}: the unit of the row's signal (metrics.csv)
+    per_area: bool | None = None   # True: area >= 1; False: area 0 (not per area); None: either
 
 
 @dataclass(frozen=True)
@@ -57,7 +78,8 @@ class Table:
     meaning: str
     columns: tuple[Column, ...]
     key: tuple[str, ...] = ()
-    provisional: bool = False  # columns guessed ahead of their writer: the owner must confirm them
+    entry_column: str = ""    # the column whose values ``entries`` documents
+    entries: tuple[Entry, ...] = ()
 
     def column(self, name: str) -> Column | None:
         for c in self.columns:
@@ -65,172 +87,379 @@ class Table:
                 return c
         return None
 
+    def entry(self, name: str) -> Entry | None:
+        return next((e for e in self.entries if e.name == name), None)
+
 
 def _c(name, meaning, unit="-", kind="float", **kw) -> Column:
     return Column(name, meaning, unit, kind, **kw)
+
+
+def _s(name, meaning, **kw) -> Column:
+    return Column(name, meaning, "text", "str", **kw)
+
+
+def _b(name, meaning, **kw) -> Column:
+    return Column(name, meaning, "-", "bool", **kw)
 
 
 def _idx(name, meaning, **kw) -> Column:
     return Column(name, meaning, "-", "int", index=True, **kw)
 
 
-DESIGN = _c("design", "which gains: `published` = the paper's printed gains (simulated here), `integrated` = our "
-            "integrated design, `separated` = the separated baseline, others = named variants (e.g. "
-            "`separated_matched`, `integrated_coupled`)", "text", "str")
+DESIGNS = ("published", "integrated", "separated", "integrated_at_separated_gamma", "separated_matched")
+DESIGN = _s("design", "which gains: `published` = the paper's printed gains (simulated here), `integrated` = our "
+            "integrated design, `separated` = the separated baseline, `integrated_at_separated_gamma` = the "
+            "integrated design at the baseline's gamma (only when that differs from the case's), "
+            "`separated_matched` = the baseline with matched effort, `lmi_as_printed` (verification.csv only) = "
+            "not a design: the measured obstruction of Theorems 2/3 as printed")
 AREA_COL = _idx("area", "control area i (1-based, as in the paper)")
+CASE = _s("case", "case name (`case1` = Section 4.1, `case2` = Section 4.2)")
+#: Comparison operators of a ``comparison`` cell; a cell may add a note in parentheses after it.
 COMPARISONS = ("value < limit", "value <= limit", "value > limit", "value >= limit", "|value| < limit",
                "|value| <= limit")
+_OPS = {"value < limit": lambda v, x: v < x, "value <= limit": lambda v, x: v <= x,
+        "value > limit": lambda v, x: v > x, "value >= limit": lambda v, x: v >= x,
+        "|value| < limit": lambda v, x: abs(v) < x, "|value| <= limit": lambda v, x: abs(v) <= x}
+COMPARISON = _s("comparison", "which way the check goes: `passed` = (value <op> limit), one of "
+                + ", ".join(f"`{c}`" for c in COMPARISONS) + ", optionally followed by a note in parentheses")
+SIGNAL_UNITS = {"df": "Hz", "dPtie": "pu", "ACE": "pu", "u": "pu", "d": "pu"}
+MATRICES = ("K", "L", "L1", "Phi", "G", "H")
 
-_GAIN_COLS = (DESIGN, AREA_COL,
-              _c("matrix", "which matrix of area i: K (controller, Eq. (11)), L (observer gain L_i = [L_i1, L_i2]), "
-                 "L1 (L_i1), Phi, G, H (observer, Eq. (3))", "text", "str",
-                 values=("K", "L", "L1", "L2", "Phi", "G", "H", "N")),
-              _idx("row", "row of the entry (1-based)"), _idx("col", "column of the entry (1-based)"),
-              _c("value", "the entry (units of the matrix: K in pu per state unit)"))
+_MATRIX = _s("matrix", "which matrix of area i: `K` = K_i (controller u_i = -K_i xhat_i, Eq. (11), 1 x 5), "
+             "`L` = L_i = [L_i1, L_i2] (observer gain, Eq. (3)), `L1` = L_i1, `Phi` = Phi_i, `G` = G_i, "
+             "`H` = H_i (observer, Eq. (3); related by cond1-cond4, Eqs. (6)-(9))", values=MATRICES)
+_ROW = _idx("row", "row of the entry (1-based)")
+_COL = _idx("col", "column of the entry (1-based)")
+_GAIN_COLS = (DESIGN, AREA_COL, _MATRIX, _ROW, _COL,
+              _c("value", "the entry (units of the matrix: K_i maps the states' units (Hz, pu) to pu)"))
+_STATES = ("the area's state vector is [df_i (Hz), dPg_i (pu), dPv_i (pu), dPtie_i (pu), int ACE_i (pu s)]")
+
+
+def _metric_entries():
+    return (
+        Entry("peak", "max |y| over the window (df, dPtie, ACE, u)", "{u}"),
+        Entry("t_peak", "time of the peak after the step", "s"),
+        Entry("band", "half-width of the 2 % settling band: 2 % of the printed gains' peak of that area, signal "
+              "and step, the SAME for every design", "{u}"),
+        Entry("settling_time", "time after the step of the last exit from the band; empty when the window ends "
+              "outside it", "s"),
+        Entry("settled", "1 when the window ends inside the band, else 0", "1"),
+        Entry("itae", "int (t - t_step) |y| dt over the window (trapezoid rule)", "{u} s^2"),
+        Entry("ise", "int y^2 dt over the window", "{u}^2 s"),
+        Entry("zero_crossings", "sign changes of y above a noise floor of 1e-3 of the reference peak", "count"),
+        Entry("end_value", "y at the window's last sample", "{u}"),
+        Entry("peak_rate", "max |du/dt| over the window, forward differences (a lower bound on the true peak rate "
+              "at the archive's dt)", "{u}/s"),
+        Entry("integral_u2", "int u^2 dt over the window", "{u}^2 s"),
+        Entry("increment", "signal `d`: the step of this area's load at this event (0 when the event does not "
+              "touch the area)", "{u}"))
+
+
+def _formulation_entries():
+    return (
+        Entry("objective", "design objective (text; `min_gain` = the design rule of `pipeline.rule`)", "text", False),
+        Entry("certified", "1 when the solve ended optimal and every LMI recomputed with numpy is negative "
+              "definite, else 0", "1", False),
+        Entry("reason", "why not certified (text)", "text", False),
+        Entry("t_star", "feasp-like margin t* of the min-t solve (< 0 certifies; empty unless optimal)", "-", False),
+        Entry("t_status", "solver status of the min-t solve (text)", "text", False),
+        Entry("t_recomputed", "largest eigenvalue of the LMIs recomputed with numpy at the min-t point", "-", False),
+        Entry("n_solves", "number of solves (the pilot ladder)", "count", False),
+        Entry("pilot_hint", "variant whose solution scaled this one (text; `decoupled` or empty)", "text", False),
+        Entry("published_certified", "1 when the printed gains satisfy this formulation (Z, Q free)", "1", False),
+        Entry("published_t_star", "t* with the printed gains fixed", "-", False),
+        Entry("published_t_status", "solver status of that solve (text)", "text", False),
+        Entry("published_t_recomputed", "recomputed margin with the printed gains fixed", "-", False),
+        Entry("published_n_solves", "number of solves with the printed gains fixed", "count", False),
+        Entry("hinf_identity", "||G_zcd||_inf of Eq. (14) with C_x = C_e = I, conserved mode removed", "pu/pu",
+              False),
+        Entry("hinf_choice", "||G_zcd||_inf of Eq. (14) with the row's C_x, C_e", "pu/pu", False),
+        Entry("controller", "area i's controller eigenvalues A_i - B_i K_i in the strip (or stable without one): "
+              "text `pass` / `fail`", "text", True),
+        Entry("observer", "area i's observer eigenvalues Phi_i in the strip (or stable): text `pass` / `fail`",
+              "text", True),
+        Entry("K_max_rel", "largest entrywise |K_i - K_i,pub| / |K_i,pub| (fraction, 1 = 100 %)", "-", True),
+        Entry("K_median_rel", "median entrywise relative K_i difference (fraction)", "-", True),
+        Entry("L1_max_rel", "largest entrywise relative L_i1 difference, printed entries >= 1e-3 (fraction)", "-",
+              True),
+        Entry("L1_median_rel", "median entrywise relative L_i1 difference, printed entries >= 1e-3 (fraction)", "-",
+              True),
+        Entry("L1_norm_rel", "||L_i1 - L_i1,pub||_F / ||L_i1,pub||_F (fraction)", "-", True))
+
+
+def _feasible_entries():
+    return (
+        Entry("K", "entry `index` of K_i (1 x 5, so `index` = its column; " + _STATES + ")", "pu per state unit",
+              True),
+        Entry("K_norm", "||K_i||_F (`index` 0: the whole matrix)", "pu per state unit", True),
+        Entry("eig_real", "Re of the `index`-th eigenvalue of `system` of area i, ranked by real part then "
+              "|imag|", "1/s", True),
+        Entry("eig_abs_imag", "|Im| of that eigenvalue", "rad/s", True),
+        Entry("printed_in_set", "do the printed K, L1 satisfy the set's LMIs and cond bound with Z, Q free: "
+              "`printed` 1 = yes, 0 = no (solve optimal/infeasible), empty = undecided; `system` holds the solve "
+              "status; area 0, index 0", "1", False))
+
+
+def _readings_entries():
+    return (
+        Entry("hinf_identity", "||G_zcd||_inf of Eq. (14) with C_x = C_e = I, conserved mode removed; limit = "
+              "gamma", "z_c per d"),
+        Entry("hinf_frequency_frequency", "the same with C_x = C_e = the frequency selector (z_c = the df_i and "
+              "their estimation errors)", "z_c per d"),
+        Entry("max_re_interactions_0_to_1", "largest real part of the implemented loop with every T_ij scaled by "
+              "s, over 100 grid points s in (0, 1], conserved mode excluded; limit 0", "1/s"),
+        Entry("stable_interactions_0_to_1", "1 when that is < 0 at every grid point; limit 1", "1"),
+        Entry("interaction_margin", "first s > 0 at which the loop loses stability (grid to 5, bisected to 1e-4; "
+              "5 when stable on the whole grid); limit 1", "1"))
+
+
+_SENS_METRICS = (("itae", "sum over areas and load steps of int (t - t_j) |df_i| dt over the step windows",
+                  "Hz s^2"),
+                 ("peak_df", "max over areas and steps of |df_i|", "Hz"),
+                 ("peak_u", "max over areas and time of |u_i|", "pu"),
+                 ("u2", "sum_i int u_i^2 dt over the horizon", "pu^2 s"),
+                 ("u2_dev", "sum_i int (u_i - d_i)^2 dt (transient effort)", "pu^2 s"),
+                 ("K_norm", "max_i ||K_i||_2", "pu per state unit"),
+                 ("max_re", "max Re of the implemented global loop less the conserved mode", "1/s"))
+
+_QUANT = (("p05", "5 %"), ("p50", "median"), ("p95", "95 %"))
+
+
+def _robustness_columns():
+    cols = [CASE, DESIGN, _c("n_draws", "Monte Carlo draws", kind="int"),
+            _c("seed", "SeedSequence seed of the draws", kind="int"),
+            _c("fraction_stable", "fraction of draws whose global loop (less the conserved mode) is stable"),
+            _c("n_unstable", "number of unstable draws", kind="int"),
+            _c("max_re_p95", "95 % quantile of max Re over the draws (unstable counts)", "1/s"),
+            _c("max_re_max", "largest max Re over the draws", "1/s"),
+            _c("hinf_nominal", "||G_zcd||_inf on the nominal plant (case's C_x, C_e)", "pu/pu"),
+            _c("n_hinf", "draws with an H-inf norm (the first n_hinf)", kind="int")]
+    cols += [_c(f"hinf_{k}", f"{q} quantile of the H-inf norm over those draws (inf = unstable)", "pu/pu")
+             for k, q in _QUANT]
+    cols += [_c("peak_df_nominal", "max_i max_t |df_i| after the first load step, nominal plant", "Hz")]
+    cols += [_c(f"peak_df_{k}", f"{q} quantile of peak |df| over the draws", "Hz") for k, q in _QUANT]
+    cols += [_c("settling_nominal", "max_i 2 % settling time of df_i after the first step, nominal (empty: not "
+                "settled)", "s"),
+             _c("fraction_settled", "fraction of draws settled inside the window")]
+    cols += [_c(f"settling_{k}", f"{q} quantile of the settling time (inf = not settled)", "s") for k, q in _QUANT]
+    cols += [_c("n_exact_fallback", "draws recomputed with the exact block exponential", kind="int"),
+             _c("margin_s", "deterministic margin: largest s with every direction stable on [0, s] (factors 1 + s "
+                "r v)"),
+             _b("margin_capped", "every direction stable up to the cap S_CAP = 1.9"),
+             _idx("margin_direction", "the direction that set the margin (1-based)",
+                  zero="none: every direction stable up to the cap"),
+             _c("vertex_fraction_stable", "fraction of the directions' vertices (s = 1) that are stable"),
+             _c("n_directions", "number of sign-vector directions", kind="int"),
+             _s("Cx", "C_x of z_c used for the H-inf norms"), _s("Ce", "C_e of z_c"),
+             _c("step_time", "time of the first load step (the one simulated)", "s"),
+             _c("window_s", "length of the simulated window after the step", "s"),
+             _s("band_rule", "how the settling band is set")]
+    return tuple(cols)
+
+
+def _draws_columns():
+    cols = [_idx("draw", "draw number (1-based; draw k uses SeedSequence(seed, spawn_key=(k - 1,)))")]
+    for p, what in (("M", "inertia M_i"), ("D", "damping D_i"), ("T_ch", "turbine time constant T_ch,i"),
+                    ("T_g", "governor time constant T_g,i"), ("R", "droop R_i")):
+        cols.append(_c(f"{p}_{{i}}", f"factor multiplying area i's {what} of Table 1 (i 1-based)"))
+    cols.append(_c("T_{i}{j}", "factor multiplying the tie-line coefficient T_ij = T_ji of Table 1 (i < j, 1-based)"))
+    cols += [_b("{design}_stable", "the design's global loop, less the conserved mode, is stable at this draw"),
+             _c("{design}_max_re", "its max Re (less the conserved mode)", "1/s"),
+             _c("{design}_hinf", "its ||G_zcd||_inf (inf = unstable; empty after the first n_hinf draws)", "pu/pu",
+                required=False),
+             _c("{design}_peak_df", "max_i max_t |df_i| after the first load step (inf = unstable)", "Hz"),
+             _c("{design}_settling", "max_i 2 % settling time of df_i (empty = not settled)", "s")]
+    return tuple(cols)
+
+
+def _sensitivity_columns():
+    cols = [CASE, _s("axis", "which part of the grid: `gamma` (the gamma line), `eps` (the eps grid), `both`",
+                     values=("gamma", "eps", "both")),
+            _c("gamma", "H-inf level of the cell"), _c("eps1", "eps_1 of the cell"), _c("eps2", "eps_2 of the cell"),
+            _c("gamma_factor", "gamma / the paper's gamma"), _c("eps1_factor", "eps1 / the paper's eps1"),
+            _c("eps2_factor", "eps2 / the paper's eps2"),
+            _b("{design}_certified", "the design (`integrated` or `separated`) is certified at the cell")]
+    cols += [_c(f"{{design}}_{k}", f"{m} (empty when not certified)", u, required=False) for k, m, u in _SENS_METRICS]
+    cols += [_c(f"{k}_ratio", f"integrated / separated {k} (empty when not comparable)")
+             for k in ("itae", "peak", "u2", "u2_dev")]
+    cols += [_s("verdict", "the rule (sensitivity_summary.csv `rule`) at the cell",
+                values=("integrated", "separated", "mixed", "not_comparable")),
+             _b("integrated_beats_separated", "verdict is `integrated` (empty when not comparable)"),
+             _s("reason", "why not comparable", values=("both_uncertified", "integrated_uncertified",
+                                                         "separated_uncertified")),
+             _s("{design}_note", "why that design is not certified at the cell")]
+    return tuple(cols)
+
+
+def _sensitivity_summary_columns():
+    return (CASE, _s("rule", "the one rule applied to every cell, stated before measuring"),
+            _c("n_cells", "cells of the grid", kind="int"), _c("n_comparable", "cells with both designs certified",
+                                                               kind="int"),
+            _c("n_integrated", "cells with verdict `integrated`", kind="int"),
+            _c("n_separated", "cells with verdict `separated`", kind="int"),
+            _c("n_mixed", "cells with verdict `mixed`", kind="int"),
+            _c("n_not_comparable", "cells with verdict `not_comparable`", kind="int"),
+            _c("paper_cell_gamma", "the paper's gamma"), _c("paper_cell_eps1", "the paper's eps1"),
+            _c("paper_cell_eps2", "the paper's eps2"), _s("paper_cell_verdict", "verdict at the paper's cell"),
+            _s("paper_cell_reason", "why not comparable there (empty if comparable)"),
+            _c("eps_grid_gamma", "the gamma of the eps grid"), _s("eps_grid_gamma_reason", "why that gamma"),
+            _b("fragile", "integrated_beats_separated takes both values over the comparable cells"),
+            _s("verdict_if_not_fragile", "the verdict when it is not fragile (empty otherwise)"),
+            _s("flips", "neighbouring comparable cells where integrated_beats_separated changes (`; `-separated)"),
+            _s("three_way_flips", "neighbouring cells whose three-way verdict differs"))
+
 
 TABLES: dict[str, Table] = {t.name: t for t in [
-    Table("gains.csv", "<case>/", "simulate", "every design's gain matrices, one entry per row", _GAIN_COLS,
+    Table("gains.csv", "<case>/", "audit", "every design's gain matrices, one entry per row", _GAIN_COLS,
           key=("design", "area", "matrix", "row", "col")),
     Table("synthesis_gains.csv", "<case>/", "synthesis", "the synthesised designs' gains (same layout as gains.csv)",
           _GAIN_COLS, key=("design", "area", "matrix", "row", "col")),
-    Table("gain_comparison.csv", "<case>/", "synthesis", "synthesised gains against the printed ones, entrywise", (
-        DESIGN, AREA_COL, _GAIN_COLS[2], _GAIN_COLS[3], _GAIN_COLS[4],
-        _c("published", "printed entry"), _c("reproduced", "our entry"),
-        _c("abs_diff", "|reproduced - published|"),
-        _c("rel_diff", "|reproduced - published| / |published| (fraction, 1 = 100 %)"),
-        _c("norm_rel_diff", "||M_i - M_i,pub|| / ||M_i,pub|| of the whole matrix of the area (Frobenius; fraction)",
-           required=False)),
-        key=("design", "area", "matrix", "row", "col")),
+    Table("gain_comparison.csv", "<case>/", "synthesis", "synthesised gains against the printed ones: entrywise "
+          "rows, and one normwise row per design, area and matrix (K, L1) with row = col = 0", (
+              DESIGN, AREA_COL, _MATRIX,
+              _idx("row", "row of the entry (1-based)", zero="the whole matrix (normwise row; then col = 0 too)"),
+              _idx("col", "column of the entry (1-based)", zero="the whole matrix (normwise row; then row = 0 too)"),
+              _c("published", "printed entry (normwise row: ||M_i,pub||_F)"),
+              _c("reproduced", "our entry (normwise row: ||M_i||_F)"),
+              _c("abs_diff", "|reproduced - published| (normwise row: ||M_i - M_i,pub||_F)"),
+              _c("rel_diff", "abs_diff / |published| (fraction, 1 = 100 %; empty when the printed entry is 0)")),
+          key=("design", "area", "matrix", "row", "col")),
     Table("consistency.csv", "<case>/", "audit", "cond1-cond4, Eqs. (6)-(9), for the printed gains", (
-        AREA_COL, _c("condition", "cond1 .. cond4", "text", "str", values=("cond1", "cond2", "cond3", "cond4")),
-        _c("equation", "the condition, with its compiled equation number", "text", "str"),
+        AREA_COL, _s("condition", "cond1 .. cond4", values=("cond1", "cond2", "cond3", "cond4")),
+        _s("equation", "the condition, with its compiled equation number"),
         _c("max_residual", "largest |entry| of the condition's left-hand side (units of the matrix)"),
         _c("printed_precision", "largest residual the printed digits can explain"),
-        _c("passed", "max_residual <= printed_precision", kind="bool")), key=("area", "condition")),
-    Table("eigenvalues.csv", "<case>/", "audit", "eigenvalues of every design's loops", (
+        _b("passed", "max_residual <= printed_precision")), key=("area", "condition")),
+    Table("eigenvalues.csv", "<case>/", "audit", "eigenvalues of every design's loops, one per row", (
         DESIGN,
-        _c("scope", "`area{i}` = area i's own loop; `global` = the interconnected loop; `composite` = Eq. (14)",
-           "text", "str"),
-        _c("system", "`controller` = A_i - B_i K_i (or A - BK + Delta A globally), `observer` = Phi_i (or diag "
-           "Phi_i), `closed_loop` = the composite state [x; e] of Eq. (14)", "text", "str",
+        _s("scope", "`area{i}` = area i's own loop (i 1-based); `global` = the interconnected loop; `composite` "
+           "= Eq. (14)"),
+        _s("system", "`controller` = A_i - B_i K_i (globally A + Delta A - B K), `observer` = Phi_i (globally "
+           "diag Phi_i), `closed_loop` = the composite state [x; e] of Eq. (14)",
            values=("controller", "observer", "closed_loop")),
         _c("real", "Re lambda", "1/s"), _c("imag", "Im lambda", "rad/s"),
-        _c("strip_low", "left edge a of Theorem 3's strip a < Re < b (empty without a strip)", "1/s",
-           required=False),
-        _c("strip_high", "right edge b of the strip", "1/s", required=False),
-        _c("inside", "a < Re lambda < b (empty without a strip)", kind="str", required=False),
-        _c("mode", "`conserved_tie_sum` for the eigenvalue of sum_i dPtie_i, 0 for every gain (Eq. (1))",
-           "text", "str", required=False)), key=("design", "scope", "system")),
-    Table("verification.csv", "<case>/", "synthesis", "checks independent of the LMIs, one per row", (
-        DESIGN, _c("check", "what is measured; names carry 1-based area numbers (`area2_observer_max_re`)",
-                   "text", "str"),
-        _c("value", "measured value (units of the check: 1/s for eigenvalue bounds, pu/pu for H-inf norms)"),
-        _c("limit", "the bound it is compared with"),
-        _c("comparison", "which way: passed = (value <op> limit)", "text", "str", values=COMPARISONS,
-           required=False),
-        _c("passed", "the comparison holds", kind="bool")), key=("design", "check")),
-    Table("formulations.csv", "<case>/", "synthesis", "the formulation sweep: one row per LMI variant x (C_x, C_e) "
-          "(wide layout; to become long: one row per formulation, metric and area)", (
-        _c("variant", "LMI variant (see the report's appendix): as_printed, decoupled, "
-           "interactions_as_uncertainty, ...", "text", "str"),
-        _c("Cx", "performance output C_x of z_c: identity, frequency, zero", "text", "str"),
-        _c("Ce", "performance output C_e of z_c", "text", "str"),
-        _c("objective", "design objective (min_t = feasp's auxiliary problem)", "text", "str"),
-        _c("certified", "solve optimal and every LMI recomputed negative definite", kind="bool"),
-        _c("reason", "why not certified", "text", "str", required=False),
-        _c("t_star", "feasp-like margin t* (< 0 certifies)", required=False),
-        _c("t_status", "solver status of the min-t solve", "text", "str", required=False),
-        _c("t_recomputed", "largest eigenvalue of the LMIs recomputed with numpy at the solution", required=False),
-        _c("solve_time_s", "wall time of the row's solves", "s", required=False),
-        _c("n_solves", "number of solves (pilot ladder)", kind="int", required=False),
-        _c("pilot_hint", "variant whose solution scaled this one (pilot)", "text", "str", required=False),
-        _c("in_case_file", "this row is the case file's formulation", kind="bool", required=False),
-        _c("published_certified", "the printed gains satisfy this formulation (Z, Q free)", kind="bool",
-           required=False),
-        _c("published_t_star", "t* with the printed gains fixed", required=False),
-        _c("published_t_status", "solver status", "text", "str", required=False),
-        _c("published_t_recomputed", "recomputed margin", required=False),
-        _c("published_n_solves", "number of solves", kind="int", required=False),
-        _c("published_time_s", "wall time", "s", required=False),
-        _c("hinf_identity", "||G_zcd||_inf of Eq. (14) with C_x = C_e = I", "pu/pu", required=False),
-        _c("hinf_choice", "||G_zcd||_inf with the row's C_x, C_e", "pu/pu", required=False),
-        _c("area{i}_controller", "area i's controller eigenvalues in the strip / stable", "text", "str",
-           required=False, values=("pass", "fail")),
-        _c("area{i}_observer", "area i's observer eigenvalues in the strip / stable", "text", "str",
-           required=False, values=("pass", "fail")),
-        _c("K_max_rel_area{i}", "largest entrywise |K - K_pub| / |K_pub| in area i (fraction)", required=False),
-        _c("K_median_rel_area{i}", "median entrywise relative K difference (fraction)", required=False),
-        _c("L1_max_rel_area{i}", "largest entrywise relative L_i1 difference (fraction)", required=False),
-        _c("L1_median_rel_area{i}", "median entrywise relative L_i1 difference (fraction)", required=False),
-        _c("L1_norm_rel_area{i}", "||L_i1 - L_i1,pub|| / ||L_i1,pub|| (fraction)", required=False)),
-        key=("variant", "Cx", "Ce")),
-    Table("metrics.csv", "<case>/", "metrics", "time-response metrics per design, area, signal and load step", (
-        DESIGN, AREA_COL,
-        _c("signal", "df (Hz), dPtie (pu), ACE (pu), u (pu)", "text", "str"),
-        _c("unit", "unit of the signal (ITAE is this unit x s^2, ISE this unit^2 x s)", "text", "str"),
-        _idx("step", "load step, in time order (1-based)"),
-        _c("step_time", "time of the step", "s"), _c("window_end", "end of the step's window (next step or horizon)",
-                                                      "s"),
-        _c("step_areas", "areas stepped at step_time (1-based)", "text", "str"),
-        _c("step_pu", "step sizes of those areas", "pu", "str"),
-        _c("peak", "max |y| over the window", "signal unit"), _c("t_peak", "time of the peak after the step", "s"),
-        _c("final_value", "target y_f of the settling band (0 for LFC signals)", "signal unit"),
-        _c("band", "half-width of the 2 % settling band", "signal unit"),
-        _c("settled", "the window ends inside the band", kind="bool"),
-        _c("settling_time", "2 % settling time after the step (empty if not settled)", "s", required=False),
-        _c("itae", "int (t - t_step) |y - y_f| dt over the window", "signal unit x s^2"),
-        _c("ise", "int (y - y_f)^2 dt over the window", "signal unit^2 x s"),
-        _c("zero_crossings", "sign changes of y - y_f above the noise floor", kind="int"),
-        _c("end_value", "y at the end of the window", "signal unit"),
-        _c("peak_u", "max |u_i| over the window", "pu", required=False),
-        _c("peak_du", "max |du_i/dt| over the window", "pu/s", required=False),
-        _c("int_u2", "int u_i^2 dt over the window", "pu^2 s", required=False)),
-        key=("design", "area", "signal", "step")),
-    Table("feasible_set.csv", "<case>/", "studies", "the printed gains' place in the certified LMI set (sampled)", (
-        _c("quantity", "what is sampled: a gain entry K_i(r, c) or a closed-loop eigenvalue", "text", "str"),
-        _idx("area", "area i (1-based)", required=False),
-        _c("sampled_min", "smallest value over the sampled certified points"),
-        _c("sampled_max", "largest value over the sampled certified points"),
-        _c("printed", "the printed value"),
-        _c("inside", "sampled_min <= printed <= sampled_max", kind="bool")), provisional=True),
-    Table("sensitivity.csv", "<case>/", "studies", "'integrated beats separated' on a grid of gamma, eps1, eps2", (
-        _c("gamma", "H-inf level of the cell"), _c("eps1", "eps_1 of the cell"), _c("eps2", "eps_2 of the cell"),
-        _c("verdict", "which way the verdict goes in the cell", "text", "str")), provisional=True),
-    Table("robustness.csv", "<case>/", "studies", "parametric Monte Carlo on Table 1, gains fixed", (
-        DESIGN, _idx("draw", "draw number (1-based)", required=False),
-        _c("stable", "global loop stable, less the conserved mode", kind="bool", required=False),
-        _c("fraction_stable", "fraction of draws stable", required=False),
-        _c("hinf", "H-inf norm of Eq. (14)", "pu/pu", required=False),
-        _c("peak_df", "peak |df| under the paper's load steps", "Hz", required=False),
-        _c("settling_time", "2 % settling time", "s", required=False)), provisional=True),
-    Table("claims.csv", "", "claims", "the claims ledger: one row per claim, reading and design", (
-        _c("id", "claim id (C01 ...)", "text", "str"),
-        _c("scope", "`paper` (the paper's printed results), `ours` (our designs against the paper's method), "
-           "`beyond` (studies the paper does not make); the headline counts only `paper`", "text", "str",
-           required=False, values=("paper", "ours", "beyond")),
-        _c("section", "paper section (compiled numbering)", "text", "str"),
-        _c("claim", "the paper's sentence, quoted", "text", "str"),
-        _c("reading", "how the sentence is read, stated before measuring", "text", "str", required=False),
-        _c("implied_by_paper", "this reading is the one the paper's own equations imply", kind="bool",
-           required=False),
-        _c("design", "design the row judges", "text", "str", required=False),
-        _c("check", "what is computed", "text", "str"),
-        _c("measured", "the numbers", "text", "str"),
-        _c("verdict", "reproduced / not reproduced / not checkable (with the reason) / ...", "text", "str")),
+        _c("strip_low", "left edge a of Theorem 3's strip a < Re < b (empty without a strip)", "1/s"),
+        _c("strip_high", "right edge b of the strip (empty without a strip)", "1/s"),
+        _b("inside", "a < Re lambda < b (empty without a strip)"),
+        _s("mode", "`conserved_tie_sum` for the eigenvalue 0 of sum_i dPtie_i, conserved for every gain "
+           "(Eq. (1)); empty otherwise", values=("conserved_tie_sum",))), key=("design", "scope", "system")),
+    Table("verification.csv", "<case>/", "checks", "checks independent of the LMIs, one per row", (
+        DESIGN, _s("check", "what is measured: `hinf_<Cx>_<Ce>` (||G_zcd||_inf of Eq. (14) vs gamma), "
+                   "`..._vs_python_control` (relative difference of our norm and python-control's), "
+                   "`conserved_mode_eigenvalue`, `composite_stable_without_conserved_mode`, "
+                   "`<scope>_<system>[_without_conserved_mode]_max_re` / `_min_re` (vs the strip's b / a, or 0), "
+                   "`gamma_sep` (the baseline's gamma vs the case's), and for `lmi_as_printed` the obstruction "
+                   "`max_rel_wT_Omega11_w`, `min_wT_strip_right_w`; scopes carry 1-based area numbers "
+                   "(`area2_observer_max_re`)"),
+        _c("value", "measured value (units of the check: 1/s for eigenvalue bounds, pu/pu for H-inf norms, "
+           "fraction for relative differences)"),
+        COMPARISON,
+        _c("limit", "the bound it is compared with (same unit as value)"),
+        _b("passed", "the comparison holds")), key=("design", "check")),
+    Table("formulations.csv", "<case>/", "studies/formulations", "the formulation sweep, tidy: one row per "
+          "formulation (variant, C_x, C_e), metric and area; numbers and booleans (as 1/0) in `value`, statuses "
+          "and reasons in `text`", (
+              _s("variant", "LMI variant (report appendix B): `as_printed`, `decoupled`, "
+                 "`interactions_as_uncertainty`"),
+              _s("Cx", "performance output C_x of z_c = C_x x + C_e e: `identity`, `frequency` (the df_i), `zero`",
+                 values=("identity", "frequency", "zero")),
+              _s("Ce", "performance output C_e of z_c", values=("identity", "frequency", "zero")),
+              _b("in_case_file", "this formulation is the case file's (the integrated design)"),
+              _s("metric", "what the row holds (table below)"),
+              _idx("area", "area i of a per-area metric (1-based)", zero="not per area"),
+              _c("value", "the metric's number (booleans as 1/0; empty for a text metric or when not computed)",
+                 "see metric"),
+              _s("text", "the metric's text (empty for a numeric metric)")),
+          key=("variant", "Cx", "Ce", "metric", "area"), entry_column="metric", entries=_formulation_entries()),
+    Table("metrics.csv", "<case>/", "metrics", "time-response and control-effort metrics, tidy: one value per "
+          "row, per design, area, signal, load step and metric; the window runs from the step to the next one "
+          "(or to the horizon), y_f = 0", (
+              DESIGN, AREA_COL,
+              _s("signal", "`df` (Hz), `dPtie` (pu), `ACE` (pu), `u` (pu, u_i = -K_i xhat_i, Eq. (11)), `d` (pu, "
+                 "the load)", values=tuple(SIGNAL_UNITS)),
+              _idx("step", "load step, in time order (1-based)"),
+              _c("step_time", "time of the step", "s"),
+              _c("window_end", "end of the step's window (next step or horizon)", "s"),
+              _s("metric", "which metric (table below)"),
+              _c("value", "the metric's value, in `unit`", "see unit"),
+              _s("unit", "unit of value (the table below, with {u} = the signal's unit)")),
+          key=("design", "area", "signal", "step", "metric"), entry_column="metric", entries=_metric_entries()),
+    Table("readings.csv", "<case>/", "readings", "numbers the claims' second readings need, per design of "
+          "gains.csv and quantity", (
+              DESIGN, _s("quantity", "which number (table below)"), _c("value", "the number, in `unit`", "see unit"),
+              _c("limit", "the bound the claim compares it with", "see unit"),
+              _s("unit", "unit of value and limit (the table below)"), _s("note", "how it was computed")),
+          key=("design", "quantity"), entry_column="quantity", entries=_readings_entries()),
+    Table("feasible_set.csv", "<case>/", "studies/feasible_set", "the printed gains' place in the certified LMI "
+          "set, sampled by 30 objectives: one row per quantity, area and index", (
+              _s("quantity", "what is sampled (table below)"),
+              _s("system", "`controller` (A_i - B_i K_i) or `observer` (Phi_i) for eigenvalues; empty for K; the "
+                 "solve status for `printed_in_set`"),
+              _idx("area", "area i (1-based)", zero="not per area (`printed_in_set`)"),
+              _idx("index", "position: entry of K_i, or the rank of the eigenvalue (1-based)",
+                   zero="the whole matrix (`K_norm`) or no position (`printed_in_set`)"),
+              _c("printed", "the printed gains' value", "see quantity"),
+              _c("sampled_min", "smallest value over the certified sample points", "see quantity"),
+              _c("sampled_median", "median over the certified sample points", "see quantity"),
+              _c("sampled_max", "largest value over the certified sample points", "see quantity"),
+              _b("inside", "sampled_min <= printed <= sampled_max (printed_in_set: the printed gains are in the set)"),
+              _c("n_samples", "certified sample points", kind="int")),
+          key=("quantity", "system", "area", "index"), entry_column="quantity", entries=_feasible_entries()),
+    Table("sensitivity.csv", "<case>/", "studies/sensitivity", "'integrated beats separated' on a cross of gamma, "
+          "eps1, eps2 cells; `{design}` is `integrated` or `separated`", _sensitivity_columns(),
+          key=("axis", "gamma", "eps1", "eps2")),
+    Table("sensitivity_summary.csv", "<case>/", "studies/sensitivity", "the sensitivity study in one row",
+          _sensitivity_summary_columns(), key=("case",)),
+    Table("robustness.csv", "<case>/", "studies/robustness", "parametric Monte Carlo on Table 1 (gains fixed) "
+          "and the deterministic margin, one row per design", _robustness_columns(), key=("case", "design")),
+    Table("robustness_draws.csv", "<case>/", "studies/robustness", "the Monte Carlo per draw: the perturbation "
+          "factors and every design's results (`{design}` = a design name of gains.csv)", _draws_columns(),
+          key=("draw",)),
+    Table("robustness_promise.csv", "<case>/", "studies/robustness", "the paper's promise (Section 3.3: Eq. (14) "
+          "robustly asymptotically stable) checked on the global loop, one row per design and check", (
+              DESIGN, _s("scope", "`paper` (on Eq. (14)) or `beyond`", values=("paper", "ours", "beyond")),
+              _s("check", "what is measured (`composite_eq14_max_re`, `deltaA_scale_...`, `tie_scale_...`, ...)"),
+              _s("reading", "how the promise is read, stated before measuring"),
+              _c("value", "measured value (1/s for max Re, a scale factor s for the scale checks)"),
+              COMPARISON, _c("limit", "the bound (same unit as value)"), _b("passed", "the comparison holds"),
+              _s("note", "grid and bisection used")), key=("design", "check")),
+    Table("claims.csv", "", "report", "the claims ledger: one row per claim, reading and design", (
+        _s("id", "claim id (C01 ..., B01 ... for claims beyond the paper; a, b = readings)"),
+        _s("scope", "`paper` (the paper's printed results), `ours` (our designs against the paper's method), "
+           "`beyond` (studies the paper does not make); the headline counts only `paper`",
+           values=("paper", "ours", "beyond")),
+        _s("section", "paper section(s) and figures (compiled numbering)"),
+        _s("claim", "the paper's sentence, quoted"),
+        _s("reading", "how the sentence is read, stated before measuring"),
+        _s("implied_by_paper", "`yes` when this reading is the one the paper's own equations imply, `no` when it "
+           "is ours; empty when there is one reading", values=("yes", "no")),
+        _s("design", "design the row judges (empty: not about one design)"),
+        _s("check", "what is computed, and from which artifact"),
+        _s("measured", "the numbers"),
+        _s("verdict", "`reproduced`, `not reproduced` or `not checkable`")),
         key=("id", "reading", "design")),
 ]}
 
 
 # --------------------------------------------------------------------------- checks
 
+def operator_of(comparison: str) -> str | None:
+    """The operator of a comparison cell (``"value > limit (stable beyond ...)"`` -> ``"value > limit"``)."""
+    c = str(comparison)
+    op = c.split(" (", 1)[0]
+    if op not in _OPS or (op != c and not c.endswith(")")):
+        return None
+    return op
+
+
 def holds(comparison: str, value: float, limit: float) -> bool:
-    """``holds("value < limit", 1.99, 7.5) is True``."""
-    ops = {"value < limit": lambda v, x: v < x, "value <= limit": lambda v, x: v <= x,
-           "value > limit": lambda v, x: v > x, "value >= limit": lambda v, x: v >= x,
-           "|value| < limit": lambda v, x: abs(v) < x, "|value| <= limit": lambda v, x: abs(v) <= x}
-    if comparison not in ops:
-        raise SchemaError(f"comparison {comparison!r}: not one of {', '.join(COMPARISONS)}")
-    return bool(ops[comparison](value, limit))
+    """``holds("value < limit", 1.99, 7.5) is True``; a note in parentheses after the operator is allowed."""
+    op = operator_of(comparison)
+    if op is None:
+        raise SchemaError(f"comparison {comparison!r}: not one of {', '.join(COMPARISONS)} (optionally with a "
+                          "note in parentheses)")
+    return bool(_OPS[op](value, limit))
 
 
 def _as_bool(v):
@@ -239,6 +468,101 @@ def _as_bool(v):
     if isinstance(v, str) and v in ("True", "False"):
         return v == "True"
     return None
+
+
+def _empty(v) -> bool:
+    return v is None or v is pd.NA or (isinstance(v, float) and math.isnan(v)) or (isinstance(v, str) and v == "")
+
+
+def _column_problems(table: str, col: Column, name: str, s: pd.Series) -> list[str]:
+    out = []
+    present = s[[not _empty(v) for v in s]]
+    if col.kind in ("float", "int") or col.index:
+        num = pd.to_numeric(present, errors="coerce")
+        if num.isna().any():
+            return [f"{table}: column {name!r}: non-numeric value {present[num.isna()].iloc[0]!r}"]
+        vals = num.to_numpy(float)
+        finite = vals[np.isfinite(vals)]
+        if (col.kind == "int" or col.index) and not np.all(np.mod(finite, 1) == 0):
+            out.append(f"{table}: column {name!r}: non-integer value")
+        if col.index and len(vals):
+            low = 0 if col.zero else 1
+            if vals.min() < low:
+                out.append(f"{table}: column {name!r}: index {vals.min():g} < 1 (indices are 1-based"
+                           + (f"; 0 = {col.zero}" if col.zero else "") + ")")
+    elif col.kind == "bool":
+        bad = [v for v in present if _as_bool(v) is None]
+        if bad:
+            out.append(f"{table}: column {name!r}: not a boolean: {bad[0]!r}")
+    if col.values:
+        bad = sorted({str(v) for v in present} - {str(v) for v in col.values})
+        if bad:
+            out.append(f"{table}: column {name!r}: value {bad[0]!r} not in {', '.join(map(str, col.values))}")
+    if name == "comparison":
+        bad = [v for v in present if operator_of(v) is None]
+        if bad:
+            out.append(f"{table}: column {name!r}: value {bad[0]!r} not in {', '.join(COMPARISONS)}")
+    m = col.pattern().match(name)
+    for g in ("i", "j"):
+        if m and g in m.groupdict() and int(m.group(g)) < 1:
+            out.append(f"{table}: column {name!r}: area number {m.group(g)} < 1 (areas are 1-based)")
+    return out
+
+
+def _row_problems(t: Table, frame: pd.DataFrame) -> list[str]:
+    """Checks across the columns of a row: comparison vs passed, documented entries, units, area 0."""
+    out = []
+    names = set(map(str, frame.columns))
+    table = t.name
+    if {"comparison", "value", "limit", "passed"} <= names:
+        for k, r in enumerate(frame[["comparison", "value", "limit", "passed"]].itertuples(index=False)):
+            comp, v, lim, p = r.comparison, r.value, r.limit, _as_bool(r.passed)
+            if operator_of(comp) is None or p is None:
+                continue
+            try:
+                v, lim = float(v), float(lim)
+            except (TypeError, ValueError):
+                continue
+            if math.isnan(v) or math.isnan(lim):
+                continue
+            if holds(comp, v, lim) != p:
+                check = frame["check"].iloc[k] if "check" in names else ""
+                out.append(f"{table}: row {k + 1} ({check}): passed = {p} but {comp} is {not p} for value {v:g}, "
+                           f"limit {lim:g}")
+    if {"row", "col"} <= names and any(c.zero for c in t.columns if c.name in ("row", "col")):
+        r0 = pd.to_numeric(frame["row"], errors="coerce") == 0
+        c0 = pd.to_numeric(frame["col"], errors="coerce") == 0
+        bad = np.flatnonzero((r0 != c0).to_numpy())
+        if len(bad):
+            out.append(f"{table}: row {bad[0] + 1}: row = 0 only with col = 0 (the whole matrix)")
+    if t.entry_column and t.entry_column in names:
+        ec = t.entry_column
+        sig = frame["signal"].astype(str) if "signal" in names else None
+        area = pd.to_numeric(frame["area"], errors="coerce") if "area" in names else None
+        both = {"value", "text"} <= names
+        for k, name in enumerate(frame[ec].astype(str)):
+            e = t.entry(name)
+            if e is None:
+                out.append(f"{table}: column {ec!r}: value {name!r} not documented (add an Entry in pipeline/schema.py)")
+                break
+            if "unit" in names and e.unit not in ("text", "see quantity"):
+                want = e.unit.replace("{u}", SIGNAL_UNITS.get(sig.iloc[k], "?")) if sig is not None else e.unit
+                got = frame["unit"].iloc[k]
+                if str(got) != want:
+                    out.append(f"{table}: row {k + 1} ({name}): unit {got!r}, the schema says {want!r}")
+                    break
+            if area is not None and e.per_area is not None and not math.isnan(area.iloc[k]):
+                if e.per_area != (area.iloc[k] >= 1):
+                    out.append(f"{table}: row {k + 1} ({name}): area {area.iloc[k]:g}, but the metric is "
+                               + ("per area (area >= 1)" if e.per_area else "not per area (area 0)"))
+                    break
+            if both:
+                v, txt = frame["value"].iloc[k], frame["text"].iloc[k]
+                if e.unit == "text" and not _empty(v) or e.unit != "text" and not _empty(txt):
+                    out.append(f"{table}: row {k + 1} ({name}): a {'text' if e.unit == 'text' else 'numeric'} "
+                               f"metric with value {v!r}, text {txt!r}")
+                    break
+    return out
 
 
 def problems(table: str, frame: pd.DataFrame) -> list[str]:
@@ -250,43 +574,14 @@ def problems(table: str, frame: pd.DataFrame) -> list[str]:
     for name in frame.columns:
         col = t.column(str(name))
         if col is None:
-            out.append(f"{table}: column {name!r}: not in the schema")
+            out.append(f"{table}: column {name!r}: not in the schema (document it in pipeline/schema.py)")
             continue
-        s = frame[name]
-        present = s[s.notna() & (s.astype(str) != "")]
-        if col.kind in ("float", "int") or col.index:
-            num = pd.to_numeric(present, errors="coerce")
-            if num.isna().any():
-                out.append(f"{table}: column {name!r}: non-numeric value {present[num.isna()].iloc[0]!r}")
-                continue
-            if (col.kind == "int" or col.index) and not np.all(np.mod(num.to_numpy(float), 1) == 0):
-                out.append(f"{table}: column {name!r}: non-integer value")
-            if col.index and len(num) and num.min() < 1:
-                out.append(f"{table}: column {name!r}: index {num.min():g} < 1 (indices are 1-based)")
-        elif col.kind == "bool":
-            bad = [v for v in present if _as_bool(v) is None]
-            if bad:
-                out.append(f"{table}: column {name!r}: not a boolean: {bad[0]!r}")
-        if col.values:
-            bad = sorted({str(v) for v in present} - {str(v) for v in col.values})
-            if bad:
-                out.append(f"{table}: column {name!r}: value {bad[0]!r} not in {', '.join(map(str, col.values))}")
-        m = col.pattern().match(str(name))
-        if m and m.groups() and int(m.group(1)) < 1:
-            out.append(f"{table}: column {name!r}: area number < 1")
+        out += _column_problems(table, col, str(name), frame[name])
     names = [str(c) for c in frame.columns]
     for col in t.columns:
         if col.required and not any(col.pattern().match(n) for n in names):
             out.append(f"{table}: column {col.name!r}: missing")
-    if {"comparison", "value", "limit", "passed"} <= set(names):
-        for k, r in frame.iterrows():
-            v, lim, p = r["value"], r["limit"], _as_bool(r["passed"])
-            if r["comparison"] in COMPARISONS and p is not None and all(
-                    isinstance(x, (int, float)) and math.isfinite(x) for x in (v, lim)):
-                if holds(r["comparison"], v, lim) != p:
-                    out.append(f"{table}: row {k + 1} ({r.get('check', '')}): passed = {p} but "
-                               f"{r['comparison']} is {not p} for value {v:g}, limit {lim:g}")
-    return out
+    return out + _row_problems(t, frame)
 
 
 def table_of(path) -> str:
@@ -305,27 +600,48 @@ def validate(table: str, frame: pd.DataFrame) -> pd.DataFrame:
 # --------------------------------------------------------------------------- DATA.md
 
 def _cell(s: str) -> str:
-    return str(s).replace("|", "\\|")
+    return str(s).replace("|", "\\|").replace("\n", " ")
 
 
 def data_dictionary() -> str:
     """Markdown text of ``artifacts/DATA.md``: every table and column with meaning, unit and index base."""
     lines = ["# Data dictionary", "",
-             "Generated from `pipeline/schema.py` (the schema every CSV writer validates against), so it "
-             "matches the files. Conventions, the paper's: every index is **1-based** (areas, matrix rows and "
-             "columns, load steps, and the `{i}` in column names); time in s, frequency in Hz, power in pu; "
-             "eigenvalues: real part in 1/s, imaginary part in rad/s. Equation numbers are the compiled paper's.",
-             "", "`<case>` is the case name (`case1`, `case2`). Empty cells mean 'not applicable'.", ""]
+             "Generated from `pipeline/schema.py`, the schema every CSV is validated against when it is written "
+             "(`pipeline.artifacts.write_csv`), so it matches the files: a table, column or metric name not "
+             "listed here cannot be written.", "",
+             "Conventions, the paper's: every index is **1-based** (areas, matrix rows and columns, load steps, "
+             "draws, and the `{i}`, `{j}` in column names); 0 appears only where a column says what it means "
+             "(`area` 0 = not per area; `row` = `col` = 0 = the whole matrix). `{design}` in a column name stands "
+             "for a design name. Time in s, frequency in Hz, power in pu (system base); eigenvalues: real part "
+             "in 1/s, imaginary part in rad/s; `-` = dimensionless. Equation and figure numbers are the compiled "
+             "paper's (composite loop Eq. (14), Theorem 2's LMI (22), Theorem 3's (27)-(29), cond1-cond4 "
+             "(6)-(9)).", "",
+             "`<case>` is the case name (`case1`, `case2`). Empty cells mean 'not applicable' or 'not computed'; "
+             "booleans are `True`/`False` (in `value` columns of long tables, 1/0).", "",
+             "Tables: " + ", ".join(f"[`{t.name}`](#{t.name.replace('.', '')})" for t in TABLES.values()) + ".",
+             ""]
     for t in TABLES.values():
-        where = f"artifacts/{t.folder.replace('<case>', '&lt;case&gt;')}{t.name}"
-        lines += [f"## `{t.name}`", "", f"{t.meaning}. File: `{where}`; written by `pipeline/{t.writer}`."
-                  + (f" Key: {', '.join(f'`{k}`' for k in t.key)}." if t.key else "")
-                  + (" *Provisional: columns listed ahead of the writer.*" if t.provisional else ""), "",
+        where = f"artifacts/{t.folder}{t.name}"
+        lines += [f"## `{t.name}`", "", f"{t.meaning}. File: `{where}`; written by `pipeline/{t.writer}.py`."
+                  + (f" Key: {', '.join(f'`{k}`' for k in t.key)}." if t.key else ""), "",
                   "| column | meaning | unit | type | index base | required |", "|---|---|---|---|---|---|"]
         for c in t.columns:
             kind = c.kind + (f" ({', '.join(f'`{v}`' for v in c.values)})" if c.values else "")
-            base = "1" if c.index or AREA in c.name else ""
+            base = ("1" + (f"; 0 = {c.zero}" if c.zero else "")) if c.index else (
+                "1" if "{i}" in c.name or "{j}" in c.name else "")
             lines.append(f"| `{_cell(c.name)}` | {_cell(c.meaning)} | {_cell(c.unit)} | {_cell(kind)} | {base} | "
                          f"{'yes' if c.required else 'no'} |")
+        if t.entries:
+            per = any(e.per_area is not None for e in t.entries)
+            lines += ["", f"Values of `{t.entry_column}`:", "",
+                      f"| `{t.entry_column}` | meaning | unit |" + (" per area |" if per else ""),
+                      "|---|---|---|" + ("---|" if per else "")]
+            for e in t.entries:
+                pa = ("" if not per else " yes |" if e.per_area else " no (area 0) |" if e.per_area is False
+                      else " |")
+                lines.append(f"| `{e.name}` | {_cell(e.meaning)} | {_cell(e.unit)} |{pa}")
+            if any("{u}" in e.unit for e in t.entries):
+                lines += ["", "{u} = the unit of the row's signal: "
+                          + ", ".join(f"`{k}` {v}" for k, v in SIGNAL_UNITS.items()) + "."]
         lines.append("")
     return "\n".join(lines)

@@ -41,7 +41,7 @@ def gamma_rows(case: Case, cert_sep: dict) -> pd.DataFrame:
     g = cert_sep.get("gamma_search")
     rows = []
     if g is not None:
-        rows.append(("separated", "gamma_sep", g["gamma_sep"], case.gamma, bool(g["gamma_sep"] <= case.gamma)))
+        rows.append(checks.row("separated", "gamma_sep", g["gamma_sep"], "value <= limit", case.gamma))
     return pd.DataFrame(rows, columns=checks.VERIFICATION_COLUMNS)
 
 

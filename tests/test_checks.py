@@ -41,8 +41,8 @@ def test_obstruction_rows_confirm_the_printed_lmis_cannot_hold(case1, case2, pla
     from pipeline.checks import OBSTRUCTION_ZERO, obstruction_rows
     from pipeline.integrated import case_spec
     r1 = obstruction_rows(plant, case1)
-    assert [(d, c, ok) for d, c, _, _, ok in r1] == [("lmi_as_printed", "max_rel_wT_Omega11_w", True)]
-    r2 = {c: (v, ok) for _, c, v, _, ok in obstruction_rows(plant, case2)}
+    assert [(d, c, ok) for d, c, _, _, _, ok in r1] == [("lmi_as_printed", "max_rel_wT_Omega11_w", True)]
+    r2 = {c: (v, ok) for _, c, v, _, _, ok in obstruction_rows(plant, case2)}
     assert r2["max_rel_wT_Omega11_w"][1]
     assert r2["min_wT_strip_right_w"][0] > 0 and r2["min_wT_strip_right_w"][1]
     # the same measurement on the variant without Delta A Z in Omega_11 is far from zero: the check can fail

@@ -15,15 +15,15 @@ from simcase import stage_inputs, write_short_case
 
 NEW_LEDGER = pd.DataFrame([
     # id, scope, section, claim, reading, implied_by_paper, design, check, measured, verdict
-    ("C05", "paper", "3.2, 4.1", "the composite closed-loop system (14) is stable", "C_x = C_e = I", True,
+    ("C05", "paper", "3.2, 4.1", "the composite closed-loop system (14) is stable", "C_x = C_e = I", "yes",
      "published", "H-inf norm", "1.99 < 7.5", "reproduced"),
-    ("C05", "paper", "3.2, 4.2", "the composite closed-loop system (14) is stable", "frequency outputs", False,
+    ("C05", "paper", "3.2, 4.2", "the composite closed-loop system (14) is stable", "frequency outputs", "no",
      "published", "H-inf norm", "4.44 > 1", "not reproduced"),
-    ("C06", "ours", "3.2", "the composite closed-loop system (14) is stable", "C_x = C_e = I", True,
+    ("C06", "ours", "3.2", "the composite closed-loop system (14) is stable", "C_x = C_e = I", "yes",
      "integrated", "H-inf norm", "2.03 < 7.5", "reproduced"),
-    ("C07", "ours", "4.1", "eigenvalues almost on the real axis", "interconnected loop", True, "integrated",
+    ("C07", "ours", "4.1", "eigenvalues almost on the real axis", "interconnected loop", "yes", "integrated",
      "damping", "0.9", "reproduced"),
-    ("C20", "beyond", "4.2", "robust against Table 1 changes", "Monte Carlo +-30 %", False, "separated",
+    ("C20", "beyond", "4.2", "robust against Table 1 changes", "Monte Carlo +-30 %", "no", "separated",
      "fraction stable", "0.97", "reproduced"),
 ], columns=["id", "scope", "section", "claim", "reading", "implied_by_paper", "design", "check", "measured",
             "verdict"])
@@ -133,11 +133,11 @@ def test_optional_tables_render_and_absent_ones_do_not_crash(site, tmp_path):
     case, out = site
     d = out / "case2"
     rng = np.random.default_rng(1)
-    write_csv(d / "robustness.csv", pd.DataFrame({"design": np.repeat(["published", "integrated"], 600),
-                                                  "draw": np.tile(np.arange(1, 601), 2),
-                                                  "hinf": rng.uniform(1, 2, 1200)}))
-    write_csv(d / "sensitivity.csv", pd.DataFrame({"gamma": [0.5, 1.0], "eps1": [1e-4] * 2, "eps2": [1e-3] * 2,
-                                                   "verdict": ["integrated better", "separated better"]}))
+    # stand-ins with other columns than the studies write: plain to_csv (write_csv validates the real schema)
+    pd.DataFrame({"design": np.repeat(["published", "integrated"], 600), "draw": np.tile(np.arange(1, 601), 2),
+                  "hinf": rng.uniform(1, 2, 1200)}).to_csv(d / "robustness.csv", index=False)
+    pd.DataFrame({"gamma": [0.5, 1.0], "eps1": [1e-4] * 2, "eps2": [1e-3] * 2,
+                  "verdict": ["integrated better", "separated better"]}).to_csv(d / "sensitivity.csv", index=False)
     pd.DataFrame({"x": [1, 2]}).to_csv(d / "new_study.csv", index=False)   # a table the schema does not know yet
     study_png = d / "figures" / "sensitivity_heatmap.png"
     study_png.write_bytes((d / "figures" / "fig6_eigenvalues.png").read_bytes())
@@ -157,10 +157,10 @@ def test_optional_tables_render_and_absent_ones_do_not_crash(site, tmp_path):
 def test_sweep_table_once(site, tmp_path):
     case, out = site
     d = out / "case2"
-    write_csv(d / "formulations.csv", pd.DataFrame({"variant": ["as_printed", "decoupled"], "Cx": ["identity"] * 2,
-                                                    "Ce": ["identity"] * 2, "objective": ["min_t"] * 2,
-                                                    "certified": [False, True], "t_star": [8e-4, -0.3],
-                                                    "solve_time_s": [1.3, 0.7], "K_max_rel_area1": [np.nan, 0.8]}))
+    pd.DataFrame({"variant": ["as_printed", "decoupled"], "Cx": ["identity"] * 2,      # the old wide layout
+                  "Ce": ["identity"] * 2, "objective": ["min_t"] * 2, "certified": [False, True],
+                  "t_star": [8e-4, -0.3], "solve_time_s": [1.3, 0.7],
+                  "K_max_rel_area1": [np.nan, 0.8]}).to_csv(d / "formulations.csv", index=False)
     try:
         text = report.build_report([case], out, NEW_LEDGER)
     finally:

@@ -425,7 +425,8 @@ def margin_direction(task: tuple[System, Space, tuple[Design, ...], np.ndarray])
 def margins(system: System, space: Space, designs, dirs: np.ndarray) -> list[dict]:
     """Per design: margin_s = min over the directions of the first unstable s (the largest s at
     which every direction is stable on [0, s]), capped flag, the binding direction, and the
-    fraction of the directions' vertices (s = 1) that are stable."""
+    fraction of the directions' vertices (s = 1) that are stable. margin_direction is 1-based, like
+    every index of the artifacts; 0 = none (every direction stable up to the cap)."""
     per = map_tasks(margin_direction, [(system, space, tuple(designs), v) for v in dirs],
                     desc="robustness margins")
     rows = []
@@ -434,7 +435,7 @@ def margins(system: System, space: Space, designs, dirs: np.ndarray) -> list[dic
         k = int(np.argmin(s))
         rows.append({"design": d.name, "margin_s": float(s[k]),
                      "margin_capped": bool(all(p[d.name]["capped"] for p in per)),
-                     "margin_direction": k if not per[k][d.name]["capped"] else -1,
+                     "margin_direction": k + 1 if not per[k][d.name]["capped"] else 0,
                      "vertex_fraction_stable": float(np.mean([p[d.name]["vertex_stable"] for p in per]))})
     return rows
 
@@ -613,6 +614,7 @@ def run(case: Case, outdir: Path) -> list[Path]:
         for col in ("stable", "max_re", "hinf", "peak_df", "settling"):
             wide[f"{d.name}_{col}"] = sub[col].reindex(wide["draw"]).to_numpy()
     wide = wide[["draw", *[c for c in wide.columns if c != "draw"]]]
+    wide["draw"] += 1          # 1-based in the artifact, like every index; draw k used spawn key k - 1
     written = [write_csv(outdir / ROBUSTNESS_NAME, table), write_csv(outdir / DRAWS_NAME, wide),
                write_csv(outdir / PROMISE_NAME, promise_rows(case, designs))]
     written += plots.robustness_figure(case, mc, table, outdir / "figures" / FIGURE_STEM)
