@@ -107,12 +107,17 @@ def _idx(name, meaning, **kw) -> Column:
     return Column(name, meaning, "-", "int", index=True, **kw)
 
 
-DESIGNS = ("published", "integrated", "separated", "integrated_at_separated_gamma", "separated_matched")
-DESIGN = _s("design", "which gains: `published` = the paper's printed gains (simulated here), `integrated` = our "
-            "integrated design, `separated` = the separated baseline, `integrated_at_separated_gamma` = the "
-            "integrated design at the baseline's gamma (only when that differs from the case's), "
-            "`separated_matched` = the baseline with matched effort, `lmi_as_printed` (verification.csv only) = "
-            "not a design: the measured obstruction of Theorems 2/3 as printed")
+#: Design names (the ``design`` column and ``{design}`` in column names), listed once in DATA.md.
+DESIGN_NAMES = (
+    ("published", "the paper's printed gains, simulated here (not the paper's own figures)"),
+    ("integrated", "our integrated design (the case file's formulation, Theorem 2/3 as we read them)"),
+    ("separated", "the separated baseline (controller and observer designed apart, same indices)"),
+    ("integrated_at_separated_gamma", "the integrated design at the baseline's gamma (only when that differs "
+     "from the case's)"),
+    ("separated_matched", "the baseline re-designed with its controller gain bounds capped at the integrated "
+     "design's rho_K,i (matched effort; only when their ||K_i|| differ a lot)"),
+    ("lmi_as_printed", "verification.csv only; not a design: the measured obstruction of Theorems 2/3 as printed"))
+DESIGN = _s("design", "which gains (see Designs above)")
 AREA_COL = _idx("area", "control area i (1-based, as in the paper)")
 CASE = _s("case", "case name (`case1` = Section 4.1, `case2` = Section 4.2)")
 #: Comparison operators of a ``comparison`` cell; a cell may add a note in parentheses after it.
@@ -141,7 +146,7 @@ def _metric_entries():
         Entry("peak", "max |y| over the window (df, dPtie, ACE, u)", "{u}"),
         Entry("t_peak", "time of the peak after the step", "s"),
         Entry("band", "half-width of the 2 % settling band: 2 % of the printed gains' peak of that area, signal "
-              "and step, the SAME for every design", "{u}"),
+              "and step (without them, the largest peak over the designs), the SAME for every design", "{u}"),
         Entry("settling_time", "time after the step of the last exit from the band; empty when the window ends "
               "outside it", "s"),
         Entry("settled", "1 when the window ends inside the band, else 0", "1"),
@@ -343,7 +348,7 @@ TABLES: dict[str, Table] = {t.name: t for t in [
         _c("strip_high", "right edge b of the strip (empty without a strip)", "1/s"),
         _b("inside", "a < Re lambda < b (empty without a strip)"),
         _s("mode", "`conserved_tie_sum` for the eigenvalue 0 of sum_i dPtie_i, conserved for every gain "
-           "(Eq. (1)); empty otherwise", values=("conserved_tie_sum",))), key=("design", "scope", "system")),
+           "(Eq. (1)); empty otherwise", values=("conserved_tie_sum",)))),
     Table("verification.csv", "<case>/", "checks", "checks independent of the LMIs, one per row", (
         DESIGN, _s("check", "what is measured: `hinf_<Cx>_<Ce>` (||G_zcd||_inf of Eq. (14) vs gamma), "
                    "`..._vs_python_control` (relative difference of our norm and python-control's), "
@@ -535,6 +540,12 @@ def _row_problems(t: Table, frame: pd.DataFrame) -> list[str]:
         bad = np.flatnonzero((r0 != c0).to_numpy())
         if len(bad):
             out.append(f"{table}: row {bad[0] + 1}: row = 0 only with col = 0 (the whole matrix)")
+    if t.key and set(t.key) <= names:
+        dup = np.flatnonzero(frame.duplicated(list(t.key), keep="first").to_numpy())
+        if len(dup):
+            k = dup[0]
+            out.append(f"{table}: row {k + 1}: key ({', '.join(t.key)}) = "
+                       f"({', '.join(str(frame[c].iloc[k]) for c in t.key)}) repeats an earlier row")
     if t.entry_column and t.entry_column in names:
         ec = t.entry_column
         sig = frame["signal"].astype(str) if "signal" in names else None
@@ -618,12 +629,15 @@ def data_dictionary() -> str:
              "(6)-(9)).", "",
              "`<case>` is the case name (`case1`, `case2`). Empty cells mean 'not applicable' or 'not computed'; "
              "booleans are `True`/`False` (in `value` columns of long tables, 1/0).", "",
+             "Designs (the `design` column, and `{design}` in column names):", "",
+             *[f"- `{n}`: {m}" for n, m in DESIGN_NAMES], "",
              "Tables: " + ", ".join(f"[`{t.name}`](#{t.name.replace('.', '')})" for t in TABLES.values()) + ".",
              ""]
     for t in TABLES.values():
         where = f"artifacts/{t.folder}{t.name}"
-        lines += [f"## `{t.name}`", "", f"{t.meaning}. File: `{where}`; written by `pipeline/{t.writer}.py`."
-                  + (f" Key: {', '.join(f'`{k}`' for k in t.key)}." if t.key else ""), "",
+        lines += [f"## `{t.name}`", "", f"{t.meaning[0].upper() + t.meaning[1:]}. File: `{where}`; written by "
+                  f"`pipeline/{t.writer}.py`."
+                  + (f" Key (unique per row): {', '.join(f'`{k}`' for k in t.key)}." if t.key else ""), "",
                   "| column | meaning | unit | type | index base | required |", "|---|---|---|---|---|---|"]
         for c in t.columns:
             kind = c.kind + (f" ({', '.join(f'`{v}`' for v in c.values)})" if c.values else "")

@@ -36,6 +36,11 @@ def test_each_problem_is_one_line_naming_table_and_column(edit, message):
     assert message in str(e.value) and "\n" not in str(e.value)
 
 
+def test_a_key_repeated_is_refused():
+    with pytest.raises(schema.SchemaError, match=r"gains.csv: row 2: key .* = \(published, 1, K, 1, 1\) repeats"):
+        schema.validate("gains.csv", _gains().assign(area=[1, 1], col=[1, 1]))
+
+
 def test_unknown_table_refused():
     with pytest.raises(schema.SchemaError, match="no schema"):
         schema.validate("new_table.csv", _gains())
