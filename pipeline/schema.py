@@ -133,7 +133,7 @@ MATRICES = ("K", "L", "L1", "Phi", "G", "H")
 
 _MATRIX = _s("matrix", "which matrix of area i: `K` = K_i (controller u_i = -K_i xhat_i, Eq. (11), 1 x 5), "
              "`L` = L_i = [L_i1, L_i2] (observer gain, Eq. (3)), `L1` = L_i1, `Phi` = Phi_i, `G` = G_i, "
-             "`H` = H_i (observer, Eq. (3); related by cond1-cond4, Eqs. (6)-(9))", values=MATRICES)
+             "`H` = H_i (the observer of Eq. (3))", values=MATRICES)
 _ROW = _idx("row", "row of the entry (1-based)")
 _COL = _idx("col", "column of the entry (1-based)")
 _GAIN_COLS = (DESIGN, AREA_COL, _MATRIX, _ROW, _COL,
