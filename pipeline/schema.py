@@ -423,7 +423,7 @@ TABLES: dict[str, Table] = {t.name: t for t in [
           key=("draw",)),
     Table("robustness_promise.csv", "<case>/", "studies/robustness", "the paper's promise (Section 3.3: Eq. (14) "
           "robustly asymptotically stable) checked on the global loop, one row per design and check", (
-              DESIGN, _s("scope", "`paper` (on Eq. (14)) or `beyond`", values=("paper", "ours", "beyond")),
+              DESIGN, _s("scope", "`paper` (on Eq. (14)) or `beyond`", values=("paper", "beyond")),
               _s("check", "what is measured (`composite_eq14_max_re`, `deltaA_scale_...`, `tie_scale_...`, ...)"),
               _s("reading", "how the promise is read, stated before measuring"),
               _c("value", "measured value (1/s for max Re, a scale factor s for the scale checks)"),
