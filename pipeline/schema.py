@@ -414,6 +414,25 @@ TABLES: dict[str, Table] = {t.name: t for t in [
     Table("sensitivity.csv", "<case>/", "studies/sensitivity", "'integrated beats separated' on a cross of gamma, "
           "eps1, eps2 cells; `{design}` is `integrated` or `separated`", _sensitivity_columns(),
           key=("axis", "gamma", "eps1", "eps2")),
+    Table("sensitivity_designs.csv", "<case>/", "studies/sensitivity_designs", "the sensitivity study's syntheses: "
+          "one row per grid cell and design, with whether it is certified", (
+              _idx("cell", "synthesis point of the grid (1-based): the gamma line's cells first, in gamma order, "
+                   "then the eps grid's cells off the line"),
+              _s("design", "`integrated` (our integrated design) or `separated` (the separated baseline)",
+                 values=("integrated", "separated")),
+              _s("grid", "`gamma_line` (gamma varied at the paper's eps) or `eps_grid` (eps1 x eps2 at the eps "
+                 "grid's gamma)", values=("gamma_line", "eps_grid")),
+              _c("gamma", "H-inf level gamma of the cell (Theorems 2, 3: Eqs. (22), (27)-(29))"),
+              _c("eps1", "eps_1 of the cell"), _c("eps2", "eps_2 of the cell"),
+              _c("gamma_factor", "gamma / the case file's gamma"), _c("eps1_factor", "eps1 / the case file's eps1"),
+              _c("eps2_factor", "eps2 / the case file's eps2"),
+              _b("certified", "the design passed its certificate at the cell"),
+              _s("reason", "why it is not certified (empty when certified)", required=False)),
+          key=("cell", "design")),
+    Table("sensitivity_gains.csv", "<case>/", "studies/sensitivity_designs", "the certified designs of the "
+          "sensitivity study's cells (gains.csv layout, with the cell)",
+          (_idx("cell", "synthesis point of the grid (1-based; sensitivity_designs.csv)"), *_GAIN_COLS),
+          key=("cell", "design", "area", "matrix", "row", "col")),
     Table("sensitivity_summary.csv", "<case>/", "studies/sensitivity", "the sensitivity study in one row",
           _sensitivity_summary_columns(), key=("case",)),
     Table("robustness.csv", "<case>/", "studies/robustness", "parametric Monte Carlo on Table 1 (gains fixed) "
