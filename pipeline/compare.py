@@ -409,11 +409,22 @@ def format_mismatches(rows: list[Mismatch]) -> str:
 
 
 def _reference_files(artifacts: Path) -> list[Path]:
-    """What a run's output folder contributes to the reference set (relative paths)."""
+    """What a run's output folder contributes to the reference set (relative paths): the files its
+    manifest lists as written by a stage, and the manifest (not files that merely sit in the
+    folder, such as the committed Foxglove layout, which no stage writes)."""
     out = []
+    written = None
+    mpath = artifacts / "manifest.json"
+    if mpath.exists():
+        try:
+            written = set(json.loads(mpath.read_text()).get("artifacts", {})) | {"manifest.json"}
+        except (ValueError, AttributeError):
+            written = None
     for p in sorted(artifacts.rglob("*")):
         rel = p.relative_to(artifacts)
         if not p.is_file() or rel.parts[0] == "reference" or any(s.startswith(".") for s in rel.parts):
+            continue
+        if written is not None and str(rel) not in written:
             continue
         if ".corrupt-" in p.name or (p.suffix == ".mcap" and p.stat().st_size >= ARCHIVE_COPY_LIMIT):
             continue
