@@ -422,7 +422,7 @@ TABLES: dict[str, Table] = {t.name: t for t in [
                  values=("integrated", "separated")),
               _s("grid", "`gamma_line` (gamma varied at the paper's eps) or `eps_grid` (eps1 x eps2 at the eps "
                  "grid's gamma)", values=("gamma_line", "eps_grid")),
-              _c("gamma", "H-inf level gamma of the cell (Theorems 2, 3: Eqs. (22), (27)-(29))"),
+              _c("gamma", "gamma of the cell (the level in the LMIs of Eqs. (22), (27)-(29))"),
               _c("eps1", "eps_1 of the cell"), _c("eps2", "eps_2 of the cell"),
               _c("gamma_factor", "gamma / the case file's gamma"), _c("eps1_factor", "eps1 / the case file's eps1"),
               _c("eps2_factor", "eps2 / the case file's eps2"),

@@ -162,7 +162,7 @@ def test_the_two_stages_through_their_files_give_the_in_memory_study(case2, monk
     monkeypatch.setattr(SD, "synthesize", no_synthesis)
     S.run(case2, tmp_path)
     back = pd.read_csv(tmp_path / S.SENSITIVITY_NAME)
-    pd.testing.assert_frame_equal(back, pd.read_csv(_csv(tmp_path / "mem.csv", grid)))
+    pd.testing.assert_frame_equal(back, pd.read_csv(_csv(tmp_path / "mem" / S.SENSITIVITY_NAME, grid)))
     summ = pd.read_csv(tmp_path / S.SUMMARY_NAME)
     assert summ["eps_grid_gamma"].iloc[0] == extra["eps_grid_gamma"]
 
