@@ -267,7 +267,8 @@ def test_fuzz_long(tmp_path):
 @given(step=st.sampled_from([0.0, -1.0, 1e-300, 1e308, math.nan, 0.2, -0.05]),
        horizon=st.sampled_from([60.0, 1e308, 59.0, 61.0]))
 def test_fuzz_reproduce_of_the_cheap_stages(pipeline_run, tmp_path_factory, step, horizon):
-    """A real reproduce after a load-schedule mutation: only simulate, tabulate, figures, report may run."""
+    """A real reproduce after a load-schedule mutation: only the response stages (simulate, tabulate, figures,
+    the studies' response halves robustness and sensitivity) and the report may run."""
     run = pipeline_run.copy(tmp_path_factory.mktemp("cheap"))
     p = run.cases / "case2.toml"
     data = tomllib.loads(p.read_text())
@@ -280,5 +281,7 @@ def test_fuzz_reproduce_of_the_cheap_stages(pipeline_run, tmp_path_factory, step
     assert _snapshot(run.out.parent, run.out) == before
     if rc == 0:
         ran = {ln.split()[0] for ln in err.splitlines() if " ran " in ln}
-        assert ran <= {"case2/simulate", "case2/tabulate", "case2/figures", "report"}, ran
+        # the response stages: the archive and what is read from it, and the two studies judged under the steps
+        assert ran <= {"case2/simulate", "case2/tabulate", "case2/figures", "case2/robustness",
+                       "case2/sensitivity", "report"}, ran
     os.sync()
