@@ -37,10 +37,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import closedloop, eigen, hinf
+from . import checks, closedloop, eigen, lmi
 from .cases import Case, System
 from .design import Design, from_frame
-from .model import I_DF, N_STATES, Plant, build_plant, conserved_tie_mode
+from .model import Plant, build_plant, conserved_tie_mode
 
 READINGS_NAME = "readings.csv"
 COLUMNS = ["design", "quantity", "value", "limit", "unit", "note"]
@@ -49,22 +49,14 @@ S_MAX, S_STEP, S_TOL = 5.0, 0.05, 1e-4
 
 
 def frequency_selector(n_areas: int) -> np.ndarray:
-    """n x n selector of the df_i entries (the case files' C = "frequency")."""
-    n = N_STATES * n_areas
-    M = np.zeros((n, n))
-    for i in range(n_areas):
-        M[N_STATES * i + I_DF, N_STATES * i + I_DF] = 1.0
-    return M
+    """n x n selector of the df_i entries (the case files' C = "frequency", ``lmi.output_matrix``)."""
+    return lmi.output_matrix("frequency", n_areas)
 
 
 def hinf_composite(plant: Plant, design: Design, Cx: np.ndarray, Ce: np.ndarray) -> float:
-    """||G_{z_c d}||_inf of Eq. (14), conserved mode removed; inf when the rest is not Hurwitz."""
-    A, B, C = closedloop.composite(plant, design, Cx, Ce)
-    W = conserved_tie_mode(plant)
-    red = hinf.remove_conserved(A, B, C, np.vstack([W, np.zeros_like(W)]))
-    if not np.all(np.linalg.eigvals(red.A).real < 0):
-        return float("inf")
-    return float(hinf.hinf_norm(red.A, red.B, red.C)[0])
+    """||G_{z_c d}||_inf of Eq. (14), conserved mode removed; inf when the rest is not Hurwitz
+    (``checks.hinf_of``, without its python-control cross-check)."""
+    return float(checks.hinf_of(plant, design, Cx, Ce, crosscheck=False)["norm"])
 
 
 def scaled_system(system: System, s: float) -> System:

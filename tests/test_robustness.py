@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 from pipeline import closedloop
+from pipeline.metrics import settling_time
 from pipeline.design import from_published
 from pipeline.model import build_plant
 from pipeline.simulate import simulate
@@ -138,11 +139,11 @@ def test_exact_fallback_agrees(case2, monkeypatch):
 def test_settling_with_an_absolute_band():
     t = np.linspace(0.0, 10.0, 10001)
     y = np.exp(-t)
-    assert R.settling_abs(t, y, 0.02) == pytest.approx(np.log(50.0), abs=1e-6)
+    assert settling_time(t, y, limit=0.02) == pytest.approx(np.log(50.0), abs=1e-6)
     # the band is absolute: a response half as large settles earlier by ln 2
-    assert R.settling_abs(t, 0.5 * y, 0.02) == pytest.approx(np.log(25.0), abs=1e-6)
-    assert np.isnan(R.settling_abs(t, np.ones_like(t), 0.5))
-    assert R.settling_abs(t, 0.01 * y, 0.02) == 0.0
+    assert settling_time(t, 0.5 * y, limit=0.02) == pytest.approx(np.log(25.0), abs=1e-6)
+    assert np.isnan(settling_time(t, np.ones_like(t), limit=0.5))
+    assert settling_time(t, 0.01 * y, limit=0.02) == 0.0
 
 
 def test_first_failure_bisects_and_caps():

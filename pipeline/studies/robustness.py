@@ -95,6 +95,8 @@ import scipy.linalg as sla
 from .. import closedloop, eigen, hinf, lmi
 from ..cases import Case, System
 from ..design import Design, from_frame
+from ..metrics import settling_time
+from ..readings import scaled_system
 from ..model import I_DF, N_STATES, Plant, build_plant, conserved_tie_mode
 from ..simulate import Schedule, exact_response, ordered_designs, step_maps
 from .runner import map_tasks
@@ -268,20 +270,6 @@ def step_response(Ar: np.ndarray, br: np.ndarray, Cr: np.ndarray, win: StepWindo
     return s @ Cr.T, True
 
 
-def settling_abs(tau: np.ndarray, y: np.ndarray, limit: float) -> float:
-    """Time after which |y| stays <= limit (an absolute band), interpolated at the last exit; NaN if
-    the last sample is outside; tau[0] if never outside."""
-    dev = np.abs(y)
-    outside = np.nonzero(dev > limit)[0]
-    if outside.size == 0:
-        return float(tau[0])
-    k = outside[-1]
-    if k == len(tau) - 1:
-        return float("nan")
-    frac = (dev[k] - limit) / (dev[k] - dev[k + 1])
-    return float(tau[k] + frac * (tau[k + 1] - tau[k]))
-
-
 # --------------------------------------------------------------------------- one evaluation
 
 @dataclass(frozen=True)
@@ -333,7 +321,7 @@ def evaluate(plant: Plant, design: Design, setup: Setup, with_hinf: bool,
     y, exact = step_response(Ar, Br @ setup.window.d, Cdf @ V, setup.window, (lam, T))
     tau = np.arange(setup.window.n_samples) * setup.window.dt
     peaks = np.abs(y).max(axis=0)
-    settle = [settling_abs(tau, y[:, i], setup.bands[i]) for i in range(y.shape[1])]
+    settle = [settling_time(tau, y[:, i], limit=setup.bands[i]) for i in range(y.shape[1])]
     out.update(peak_df=float(peaks.max()), exact=exact,
                settling=float("nan") if np.any(np.isnan(settle)) else float(max(settle)))
     if with_hinf:
@@ -458,10 +446,6 @@ def max_re_less_conserved(M: np.ndarray, W: np.ndarray) -> float:
     return float(vals[~flag].real.max())
 
 
-def tie_scaled(system: System, s: float) -> System:
-    return dataclasses.replace(system, T=system.T * s)
-
-
 #: The sentence of the paper the promise rows test (Section 3.3, first sentence).
 PAPER_QUOTE = ("Theorems 1 and 2 based on H-inf optimization can ensure that the composite closed-loop system (14) "
                "is robustly asymptotically stable")
@@ -507,7 +491,7 @@ def promise_rows(case: Case, designs: list[Design]) -> pd.DataFrame:
                 "counts at s != 1: the tie-line sum is not conserved there)", v, "value < limit", 0.0, v < 0)
 
         def ok_tie(s, d=d):
-            return stable_plant(build_plant(tie_scaled(case.system, s)), d)
+            return stable_plant(build_plant(scaled_system(case.system, s)), d)
 
         up = np.geomspace(2 ** 0.125, TIE_HI, 32)
         down = np.geomspace(2 ** -0.125, TIE_LO, 32)

@@ -66,7 +66,8 @@ from ..cases import Case
 from ..closedloop import implemented
 from ..design import Design
 from ..errors import InputError
-from ..metrics import step_windows, window_mask
+from ..metrics import integral_square, step_windows, window_mask
+from ..metrics import itae as metric_itae
 from ..model import N_STATES, I_DF, build_plant
 from ..simulate import simulate
 from .robustness import conserved_basis, reduced
@@ -96,13 +97,13 @@ def design_metrics(plant, design: Design, case: Case) -> dict:
         tau = t[m] - t0
         for i in range(plant.n_areas):
             y = np.abs(tr.x[m, N_STATES * i + I_DF])
-            itae += float(np.trapezoid(tau * y, tau))
+            itae += metric_itae(tau, y, t0=0.0)
             peak = max(peak, float(y.max()))
     M, Bd, _ = implemented(plant, design)
     Ar, _, _ = reduced(M, Bd, conserved_basis(plant))
     return {"itae": itae, "peak_df": peak, "peak_u": float(np.abs(tr.u).max()),
-            "u2": float(sum(np.trapezoid(tr.u[:, i] ** 2, t) for i in range(tr.u.shape[1]))),
-            "u2_dev": float(sum(np.trapezoid((tr.u[:, i] - tr.d[:, i]) ** 2, t) for i in range(tr.u.shape[1]))),
+            "u2": float(sum(integral_square(t, tr.u[:, i]) for i in range(tr.u.shape[1]))),
+            "u2_dev": float(sum(integral_square(t, tr.u[:, i] - tr.d[:, i]) for i in range(tr.u.shape[1]))),
             "K_norm": float(max(np.linalg.norm(a["K"], 2) for a in design.areas)),
             "max_re": float(np.linalg.eigvals(Ar).real.max())}
 
