@@ -35,12 +35,7 @@ ROBUST_FRACTION = 0.99
 def table(t: dict, case: str | None, name: str):
     if case is None or case not in t:
         return None
-    df = t[case].get(name)
-    if name == "formulations" and df is not None and "metric" in df:
-        # formulations.csv is tidy (one row per formulation, metric and area); the checks read it wide
-        from .studies.formulations import wide
-        df = wide(df)
-    return df
+    return t[case].get(name)
 
 
 def theorems(t: dict) -> dict[str, int]:

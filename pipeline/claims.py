@@ -66,6 +66,11 @@ def load_tables(out: Path, cases: list[str]) -> dict:
     for c in cases:
         d = Path(out) / c
         t[c] = {name: _read_csv(d / f"{name}.csv") for name in TABLES}
+        f = t[c].get("formulations")
+        if f is not None and "metric" in f:
+            # formulations.csv is tidy (one row per formulation, metric and area); every reader wants it wide
+            from .studies.formulations import wide
+            t[c]["formulations"] = wide(f)
         certs = {}
         for p in sorted(d.glob("certificate_*.json")):
             try:
