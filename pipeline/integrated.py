@@ -64,6 +64,8 @@ class RuleOutcome:
     cond_Z: list | None = None
     cond_Q: list | None = None
     attempts: list = field(default_factory=list)
+    #: the coordinates of the design point's solve (the pilot's, or a polish step's: rule.POLISH_MAX)
+    rule_scaling: lmi.Scaling | None = None
 
     @property
     def t_star(self):
@@ -75,7 +77,7 @@ class RuleOutcome:
 
     @property
     def scaling(self):
-        return self.pilot.scaling
+        return self.rule_scaling if self.rule_scaling is not None else self.pilot.scaling
 
 
 def rule_design(spec: lmi.Spec, variant: str, hints: tuple = (), kappa: float = rule.KAPPA,
@@ -97,6 +99,24 @@ def rule_design(spec: lmi.Spec, variant: str, hints: tuple = (), kappa: float = 
         out.reason = f"rule {rule.NAME}: solver status {pt.status} (feasibility point certified, t* = {lmi._fmt(pilot.t_star)})"
         return out
     ok, why, ch, bounds = rule.recheck(spec, variant, pilot.scaling, pt, kappa)
+    sc = pilot.scaling
+    if ok:
+        def resolve(cur):
+            sc2 = lmi.Scaling.from_point(cur[0].Z, cur[0].Q)       # Zh, Qh unit-diagonal at the optimum
+            p2, b2 = rule.solve_rule(spec, variant, sc2, w, kappa=kappa, radius=radius)
+            out.attempts.append({"purpose": f"design: rule {rule.NAME} (polish)", "objective": rule.NAME,
+                                 "status": p2.status, "iterations": p2.iterations, "solve_time": p2.solve_time,
+                                 "wall_time": p2.wall_time + b2.build_time, "t": None})
+            if p2.Z is None:
+                return None
+            r2 = rule.recheck(spec, variant, sc2, p2, kappa)
+            if not r2[0]:
+                return None
+            return (p2, sc2, r2), rule.objective_value(p2.rho_K, p2.rho_L, w)
+
+        (pt, sc, (ok, why, ch, bounds)), _, _ = rule.polish(
+            (pt, sc, (ok, why, ch, bounds)), rule.objective_value(pt.rho_K, pt.rho_L, w), resolve)
+        out.point, out.rule_scaling = pt, sc
     out.certified, out.reason, out.checks, out.bounds = ok, why, ch, bounds
     out.K, out.L1, out.cond_Z, out.cond_Q = lmi.gains(pt.Z, pt.Q, pt.M1, pt.M2)
     return out

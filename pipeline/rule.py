@@ -42,6 +42,11 @@ holds fixed ("the same performance indices"). ``min_gamma`` is used for one thin
 smallest certifiable gamma (``integrated.smallest_gamma``, ``separated.smallest_gamma``: one
 solve each, the same margin and (R3)), where a design does not exist at the paper's gamma.
 
+Polish. The solve is repeated in the coordinates of its own optimum while the objective falls
+(``POLISH_MAX``, ``polish``): Clarabel's "Solved" can be far from the minimum in poorly centred
+coordinates (measured: 19.3 against 1.03, Case 1's separated observers), and the same loop is
+applied to every design.
+
 Everything is imposed in the scaled coordinates of ``lmi.Scaling`` (Z = D_z Zh D_z,
 M_1 = M1h D_z, ...): (R1) is congruent to [[rho I, M1h], [M1h^T, Zh]] >= 0 by diag(I, D_z),
 (R3) becomes Zh - z D_z^{-2} >= 0, so rho, z, q mean the same in both coordinates.
@@ -50,7 +55,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cvxpy as cp
 import numpy as np
 
 from . import lmi
@@ -69,29 +73,70 @@ SOLVE_MARGIN = 10 * lmi.DELTA
 NAME = "min_gain"
 DOC = ("minimise sum_i (rho_K,i / w_K,i + rho_L,i / w_L,i), rho_K,i >= tr K_i Z_i K_i^T, rho_L,i >= "
        "tr L_i1^T Q_i L_i1 (Schur LMIs), s.t. the LMIs at the margin and z_i I <= Z_i <= kappa z_i I, "
-       "q_i I <= Q_i <= kappa q_i I; w = the bounds at the formulation's feasibility point")
+       "q_i I <= Q_i <= kappa q_i I; w = the bounds at the formulation's feasibility point; polished: re-solved "
+       "in the coordinates of its own optimum while the objective falls by more than 1e-3 (at most 3 times)")
 
 
-def bound_constraints(Xh, Mh, d: np.ndarray, kappa: float, part: str, w: float = 1.0):
-    """(R1) or (R2) and (R3) of one block, in scaled coordinates: (constraints, rho / w, floor).
+def bound_lmis(Xh, Mh, R, floor, d: np.ndarray, kappa: float, part: str, w: float = 1.0, bmat=np.block):
+    """(R1) or (R2) and (R3) of one block, in scaled coordinates: ([G, X_low, X_high], each >= 0).
 
     part "controller": Xh = Zh_i, Mh = M1h_i (m x n); "observer": Xh = Qh_i, Mh = M2h_i (n x p).
-    d: the block's diagonal scaling (X = diag(d) Xh diag(d)). w: the bound's unit (``weights``);
+    R (k x k, symmetric) and ``floor`` (scalar) are decision variables: rho = tr R is the gain
+    bound in the unit w, (R3) is floor I <= X <= kappa floor I.
+    d: the block's scaling (X = T Xh T^T, T = diag(d) or d). w: the bound's unit (``weights``);
     [[rho I, M], [M^T, X]] >= 0 is imposed as its congruent [[rho / w I, M / sqrt(w)], [., X]].
+    Written with the arithmetic common to cvxpy and ``sdp.Affine`` (``bmat`` of either).
     """
-    floor = cp.Variable()
-    Mh = Mh / np.sqrt(w)
-    k = Mh.shape[0] if part == "controller" else Mh.shape[1]
-    R = cp.Variable((k, k), symmetric=True)
-    if part == "controller":
-        G = cp.bmat([[R, Mh], [Mh.T, Xh]])
-    else:
-        G = cp.bmat([[R, Mh.T], [Mh, Xh]])
-    rho = cp.trace(R)
+    Mh = Mh * (1.0 / np.sqrt(w))
+    G = bmat([[R, Mh], [Mh.T, Xh]]) if part == "controller" else bmat([[R, Mh.T], [Mh, Xh]])
     d = np.asarray(d, dtype=float)
     Ti = np.linalg.inv(d) if d.ndim == 2 else np.diag(1.0 / d)
     Di = Ti @ Ti.T      # X - f I >= 0 <=> Xh - f T^-1 T^-T >= 0 for X = T Xh T^T
-    return [(G + G.T) / 2 >> 0, Xh - floor * Di >> 0, kappa * floor * Di - Xh >> 0], rho, floor
+    return [G, Xh - floor * Di, kappa * floor * Di - Xh]
+
+
+#: Polish (every design alike): after the rule's solve, re-solve it in the coordinates of its own
+#: optimum (the scaling that makes the optimum's Z_i, Q_i, or the area's X, the identity or
+#: unit-diagonal) while the objective falls by more than POLISH_RTOL, at most POLISH_MAX times;
+#: the certified point of lowest objective is the design. Why: Clarabel reports "Solved" at points
+#: far from the rule's minimum when the solve's coordinates are poorly centred. Measured (Case 1,
+#: separated baseline, observer of area 3 at gamma = 7.5, clarabel 0.11.1): "Solved" with
+#: tr L^T Q L = 19.285 in the coordinates of the feasibility point, while a point of the same
+#: problem solved in other coordinates (d = 10 I) has 1.024 and satisfies the first problem's
+#: constraints (scaled lambda_max -1.85e-4 < -1e-5); with tolerances 1e-11 the solve stops at
+#: max_iter. Re-centred solves from three different starts reach 1.0298-1.0299 (separated
+#: observers of Case 1: 20.3, 17.3, 19.3 before, about 1.03, 0.99, 1.01 after). The integrated
+#: designs move by less than 1e-3 (Case 2: objective 0.131244 at the pilot's scaling, 0.131291
+#: re-centred, so the first point is kept; Case 1: the re-centred solve ends optimal_inaccurate).
+POLISH_MAX = 3
+POLISH_RTOL = 1e-3
+
+
+def objective_value(rho_K, rho_L, weights: dict) -> float:
+    """The rule's objective sum_i rho_K,i / w_K,i + rho_L,i / w_L,i."""
+    return float(sum(r / w for r, w in zip(rho_K, weights["K"])) + sum(r / w for r, w in zip(rho_L, weights["L"])))
+
+
+def polish(first, value: float, resolve, max_steps: int = POLISH_MAX, rtol: float = POLISH_RTOL):
+    """The polish loop (``POLISH_MAX``), shared by every design.
+
+    ``first``: the certified design point and ``value`` its objective; ``resolve(point)`` re-solves
+    the rule in that point's own coordinates and returns (point, objective) of a certified point,
+    or None. Returns (best point, its objective, number of re-solves made)."""
+    best, best_v, steps = first, value, 0
+    while steps < max_steps:
+        steps += 1
+        out = resolve(best)
+        if out is None:
+            break
+        pt, v = out
+        if v < best_v:
+            falling = v < best_v * (1 - rtol)
+            best, best_v = pt, v
+            if falling:
+                continue
+        break
+    return best, best_v, steps
 
 
 def weights_at(Z, Q, M1, M2) -> dict:

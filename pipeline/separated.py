@@ -47,7 +47,7 @@ import warnings
 import cvxpy as cp
 import numpy as np
 
-from . import lmi, rule
+from . import lmi, rule, sdp
 from .cases import Case
 from .design import Design, from_K_L1
 from .errors import SynthesisError
@@ -113,68 +113,131 @@ def _congruence(spec: Spec, i: int, part: str, name: str, T: np.ndarray) -> np.n
 SEPARATED_LADDER = (1e-2, 1e0, 1e-4, 1e2, 1e4)
 
 
-def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=lmi.RADIUS, kappa=rule.KAPPA,
-                w=1.0, cap=None, settings=None):
-    """One solve of area i's ``part``: objective "min_t" (pilot), "min_gain" (the rule), "min_gamma"."""
-    t0 = time.perf_counter()
-    X = cp.Variable((N_STATES, N_STATES), symmetric=True)
-    Mh = cp.Variable((spec.Bi[i].shape[1], N_STATES)) if part == "controller" else cp.Variable((N_STATES, spec.Ci[i].shape[0]))
+#: How an area problem reaches Clarabel: "clarabel" builds the conic data directly
+#: (``sdp.Program``), "cvxpy" through cvxpy (the cross-check in the tests). Why: cvxpy's
+#: canonicalisation of these problems cost 58 ms per solve, against 21 to 70 ms for Clarabel's
+#: own solve (profile of a cold ``make reproduce``: 304 area solves, 17.6 s of 21.0 s in
+#: ``get_problem_data``; issue 9).
+BACKEND = "clarabel"
+
+
+def _area_problem(spec, i, part, objective, d, X, Mh, t, g2, R, floor, margin, kappa, w, cap, bmat, trace, eye):
+    """The constraints and cost of one area problem, in the arithmetic of either backend.
+
+    Returns (constraints, cost, rho): constraints are ("nsd", Y, margin) for sym Y <= -margin I,
+    ("psd", G) for sym G >= 0, ("nonneg", e) for e >= 0; cost None for a feasibility problem."""
     D = d if d.ndim == 2 else np.diag(d)
     Xs = D @ X @ D.T
     Ms = Mh @ D.T if part == "controller" else D @ Mh
-    L = separated_lmis(spec, i, part, Xs, Ms, bmat=cp.bmat)
-    t = cp.Variable() if objective == "min_t" else None
-    g2 = cp.Variable(nonneg=True) if objective == "min_gamma" else None
     cons = []
-    for name, expr in L.items():
+    for name, expr in separated_lmis(spec, i, part, Xs, Ms, bmat=bmat).items():
         S = _congruence(spec, i, part, name, D)
         Y = S @ expr @ S.T
-        Y = (Y + Y.T) / 2
         k = Y.shape[0]
         if g2 is not None and name.startswith("Hinf"):
             E = np.zeros((k, k))
-            nd = k - 2 * N_STATES if part == "controller" else k - 2 * N_STATES
+            nd = k - 2 * N_STATES
             E[N_STATES:N_STATES + nd, N_STATES:N_STATES + nd] = np.eye(nd)
-            Y = Y + (1.0 - g2 / spec.gamma ** 2) * E
-        cons.append(Y << (t * np.eye(k) if t is not None else -margin * np.eye(k)))
+            Y = Y + E - g2 * (E / spec.gamma ** 2)
+        cons.append(("nsd", Y - t * eye(k), 0.0) if t is not None else ("nsd", Y, margin))
     rho = None
     if objective == "feasibility":
-        cost = cp.Constant(0.0)
+        cost = None
     elif t is not None:
-        cons.append(cp.norm(cp.hstack([cp.vec(X, order="F"), cp.vec(Mh, order="F")]), 2) <= radius)
         cost = t
     else:
-        bc, rho, _ = rule.bound_constraints(X, Mh, d, kappa, part, w)
+        bl = rule.bound_lmis(X, Mh, R, floor, d, kappa, part, w, bmat=bmat)
         if objective == "min_gain":
-            cons += bc
+            cons += [("psd", G) for G in bl]
+            rho = trace(R)
             cost = rho
             if cap is not None:
-                cons.append(rho <= cap / w)
+                cons.append(("nonneg", (cap / w) - rho))
         else:
-            cons += bc[1:]      # (R3) only
+            cons += [("psd", G) for G in bl[1:]]      # (R3) only
+            cons.append(("nonneg", g2))
             cost = g2
-    prob = cp.Problem(cp.Minimize(cost), cons)
-    build_time = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            prob.solve(solver=cp.CLARABEL, **dict(lmi.CLARABEL_SETTINGS, **(settings or {})))
-        status = prob.status
-    except cp.error.SolverError:
-        status = "solver_error"
-    st = prob.solver_stats
+    return cons, cost, rho
+
+
+def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=lmi.RADIUS, kappa=rule.KAPPA,
+                w=1.0, cap=None, settings=None, backend=None):
+    """One solve of area i's ``part``: objective "min_t" (pilot), "min_gain" (the rule), "min_gamma",
+    "feasibility". ``backend``: ``BACKEND`` by default."""
+    t0 = time.perf_counter()
+    n = N_STATES
+    mshape = (spec.Bi[i].shape[1], n) if part == "controller" else (n, spec.Ci[i].shape[0])
+    k = mshape[0] if part == "controller" else mshape[1]
+    names = {"X": ((n, n), True), "M": (mshape, False)}
+    if objective == "min_t":
+        names["t"] = ((), False)
+    if objective == "min_gamma":
+        names["g2"] = ((), False)
+    if objective in ("min_gain", "min_gamma"):
+        names["floor"] = ((), False)
+    if objective == "min_gain":
+        names["R"] = ((k, k), True)
+    opts = dict(lmi.CLARABEL_SETTINGS, **(settings or {}))
+    if (backend or BACKEND) == "clarabel":
+        prog = sdp.Program(names)
+        v = prog.x
+        cons, cost, rho = _area_problem(spec, i, part, objective, d, v["X"], v["M"], v.get("t"), v.get("g2"),
+                                        v.get("R"), v.get("floor"), margin, kappa, w, cap,
+                                        bmat=sdp.bmat, trace=sdp.trace, eye=np.eye)
+        for c in cons:
+            if c[0] == "nsd":
+                prog.nsd(c[1], c[2])
+            elif c[0] == "psd":
+                prog.psd(c[1])
+            else:
+                prog.nonneg(c[1])
+        if objective == "min_t":
+            prog.norm_le(["X", "M"], radius)
+        prog.minimize(cost)
+        res = prog.solve(opts, t0)
+        status, vals = res.status, res.values
+        iters, stime, wall = res.iterations, res.solver_time, res.wall_time
+        get = (lambda name: vals[name]) if vals is not None else None
+    else:
+        vv = {nm: (cp.Variable() if len(shp) == 0 else cp.Variable(shp, symmetric=sym)) for nm, (shp, sym) in names.items()}
+        cons, cost, rho = _area_problem(spec, i, part, objective, d, vv["X"], vv["M"], vv.get("t"), vv.get("g2"),
+                                        vv.get("R"), vv.get("floor"), margin, kappa, w, cap,
+                                        bmat=cp.bmat, trace=cp.trace, eye=np.eye)
+        cc = []
+        for c in cons:
+            if c[0] == "nsd":
+                cc.append((c[1] + c[1].T) / 2 << -c[2] * np.eye(c[1].shape[0]))
+            elif c[0] == "psd":
+                cc.append((c[1] + c[1].T) / 2 >> 0)
+            else:
+                cc.append(c[1] >= 0)
+        if objective == "min_t":
+            cc.append(cp.norm(cp.hstack([cp.vec(vv["X"], order="F"), cp.vec(vv["M"], order="F")]), 2) <= radius)
+        prob = cp.Problem(cp.Minimize(cost if cost is not None else cp.Constant(0.0)), cc)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                prob.solve(solver=cp.CLARABEL, **opts)
+            status = prob.status
+        except cp.error.SolverError:
+            status = "solver_error"
+        st = prob.solver_stats
+        iters = None if st is None or st.num_iters is None else int(st.num_iters)
+        stime = None if st is None or st.solve_time is None else float(st.solve_time)
+        wall = time.perf_counter() - t0
+        get = (lambda name: (float(vv[name].value) if vv[name].ndim == 0 else vv[name].value)) \
+            if status == cp.OPTIMAL else None
+    ok = status == cp.OPTIMAL
     rec = {"purpose": f"{part} area {i + 1}: {objective}", "objective": objective, "status": status,
-           "iterations": None if st is None or st.num_iters is None else int(st.num_iters),
-           "solve_time": None if st is None or st.solve_time is None else float(st.solve_time),
-           "wall_time": time.perf_counter() - t1 + build_time,
-           "t": float(t.value) if t is not None and status == cp.OPTIMAL else None,
-           "gamma": float(np.sqrt(g2.value)) if g2 is not None and status == cp.OPTIMAL else None,
-           "rho": float(rho.value) * w if rho is not None and objective == "min_gain" and status == cp.OPTIMAL else None}
-    if status != cp.OPTIMAL:
+           "iterations": iters, "solve_time": stime, "wall_time": wall,
+           "t": float(get("t")) if objective == "min_t" and ok else None,
+           "gamma": float(np.sqrt(max(get("g2"), 0.0))) if objective == "min_gamma" and ok else None,
+           "rho": float(np.trace(get("R"))) * w if objective == "min_gain" and ok else None}
+    if not ok:
         return rec, None, None
-    Xv = D @ X.value @ D.T
-    Mv = Mh.value @ D.T if part == "controller" else D @ Mh.value
+    D = d if d.ndim == 2 else np.diag(d)
+    Xv = D @ get("X") @ D.T
+    Mv = get("M") @ D.T if part == "controller" else D @ get("M")
     return rec, (Xv + Xv.T) / 2, Mv
 
 
@@ -256,6 +319,25 @@ def separated_area(spec: Spec, i: int, part: str, kappa: float = rule.KAPPA, cap
         Xv = None
     if Xv is None:
         return dict(fail, reason=f"{part} area {i + 1}: rule {rule.NAME}: status {rec['status']}")
+
+    def acceptable(X, M, dd):
+        ok_, _, _ = recheck(spec, i, part, X, M, dd)
+        c = np.linalg.cond(X)
+        return ok_ and (c <= 1.01 * kappa if k2 == kappa else c < k2 / 1.01)
+
+    def resolve(pt):
+        # Xh = I at the current optimum, else unit diagonal (measured: the first alone stalls with
+        # optimal_inaccurate from 2 of 3 starts, the pair reaches the same minimum to 0.13 %)
+        for dd in (np.linalg.cholesky(pt[1]), np.diag(np.sqrt(np.diag(pt[1])))):
+            r2, X2, M2 = _solve_once(spec, i, part, "min_gain", dd, kappa=k2, w=w, cap=cap, settings=st)
+            r2["purpose"] += " (polish)"
+            attempts.append(r2)
+            if X2 is not None and acceptable(X2, M2, dd):
+                return (r2, X2, M2, dd), r2["rho"]
+        return None
+
+    if acceptable(Xv, Mv, d):
+        (rec, Xv, Mv, d), _, _ = rule.polish((rec, Xv, Mv, d), rec["rho"], resolve)
     ok, why, checks = recheck(spec, i, part, Xv, Mv, d)
     b = rule.bound_check(Xv, Mv, rec["rho"], kappa, part)
     if ok and b["cond"] > 1.01 * kappa:

@@ -117,17 +117,41 @@ def test_direct_solve_is_deterministic_with_and_without_the_cache(case1, plant):
         assert np.array_equal(x, y) and np.array_equal(x, z)
 
 
-def test_solve_lmis_lyapunov_and_min_t():
-    """A P + P A^T <= -margin I, P >= margin I for a Hurwitz A: the point passes numpy's check;
-    min t of the same LMIs (radius 10) is negative; for an unstable A it is not (the check can fail)."""
+def test_program_lyapunov_min_t_and_cost():
+    """sdp.Program: A P + P A^T <= -margin I, P >= margin I for a Hurwitz A passes numpy's check;
+    min t of the same LMIs (||P||_F <= 10) is negative, and for an unstable A it is not (the check
+    can fail); min tr P with a nonnegative-cone bound gives the value cvxpy gives."""
+    import cvxpy as cp
     A = np.array([[-1.0, 2.0], [0.0, -3.0]])
 
-    def fn(A):
-        return lambda b, bmat: {"lyap": (A @ b[0] + b[0] @ A.T, None), "pos": (-b[0], None)}
+    def prog(A, t=False):
+        p = sdp.Program({"P": ((2, 2), True), **({"t": ((), False)} if t else {})})
+        P = p.x["P"]
+        if t:
+            p.nsd(A @ P + P @ A.T - p.x["t"] * np.eye(2))
+            p.nsd(-P - p.x["t"] * np.eye(2))
+            p.norm_le(["P"], 10.0)
+            p.minimize(p.x["t"])
+        else:
+            p.nsd(A @ P + P @ A.T, 1e-3)
+            p.nsd(-P, 1e-3)
+        return p.solve()
 
-    r = sdp.solve_lmis(fn(A), [(2, 2)], [True], margin=1e-3)
+    r = prog(A)
     assert r.status == "optimal"
-    P = r.mats[0]
+    P = r.values["P"]
     assert np.linalg.eigvalsh(A @ P + P @ A.T).max() <= -1e-3 * 0.99 and np.linalg.eigvalsh(P).min() >= 1e-3 * 0.99
-    assert sdp.solve_lmis(fn(A), [(2, 2)], [True], main="t", radius=10.0).t < 0
-    assert sdp.solve_lmis(fn(-A), [(2, 2)], [True], main="t", radius=10.0).t >= -1e-8
+    assert prog(A, t=True).values["t"] < 0
+    assert prog(-A, t=True).values["t"] >= -1e-8
+    p = sdp.Program({"P": ((2, 2), True), "s": ((), False)})
+    P, s_ = p.x["P"], p.x["s"]
+    p.nsd(A @ P + P @ A.T + np.eye(2))
+    p.nonneg(s_ - 0.5)
+    p.psd(P - s_ * np.eye(2))
+    p.minimize(sdp.trace(P))
+    r = p.solve()
+    Pc, sc = cp.Variable((2, 2), symmetric=True), cp.Variable()
+    q = cp.Problem(cp.Minimize(cp.trace(Pc)), [A @ Pc + Pc @ A.T + np.eye(2) << 0, sc >= 0.5, Pc - sc * np.eye(2) >> 0])
+    q.solve(solver=cp.CLARABEL)
+    assert r.status == "optimal" and np.trace(r.values["P"]) == pytest.approx(q.value, rel=1e-6)
+    assert r.values["s"] >= 0.5 - 1e-8

@@ -53,3 +53,59 @@ def test_matched_effort_below_the_baselines_minimum_is_infeasible_without_a_solv
     ref = {"rule": {"rho_K": [r / 2 for r in cs["rule"]["rho_K"]]}}
     d, rec = separated.matched(plant, case1, ref, cs["parameters"]["gamma"], own=cs)
     assert d is None and not rec["certified"] and "minimum" in rec["reason"]
+
+
+def test_direct_and_cvxpy_backends_build_the_same_area_problem(case1, plant):
+    """One area problem, the same scaling and settings, both backends: the same optimum (the
+    direct data are the cross-checked translation of the cvxpy problem)."""
+    spec = integrated.case_spec(plant, case1)
+    d = np.full(5, 1.0)
+    out = {}
+    for be in ("cvxpy", "clarabel"):
+        rec, X, M = separated._solve_once(spec, 0, "observer", "min_gain", d, w=1.0, backend=be)
+        assert rec["status"] == "optimal"
+        out[be] = (rec["rho"], X, M)
+    assert out["clarabel"][0] == pytest.approx(out["cvxpy"][0], rel=1e-5)
+    for a, b in zip(out["cvxpy"][1:], out["clarabel"][1:]):
+        assert np.abs(a - b).max() <= 1e-3 * np.abs(a).max()
+    for be in ("cvxpy", "clarabel"):       # min_t and min_gamma too
+        r_t, _, _ = separated._solve_once(spec, 0, "controller", "min_t", d, backend=be)
+        r_g, _, _ = separated._solve_once(spec, 0, "controller", "min_gamma", d, backend=be)
+        out[be] = (r_t["t"], r_g["gamma"])
+    # min t is solved to about 1 % only, by either backend (measured: t* = -5.58e-4 by cvxpy and
+    # -5.55e-4 direct at the default tolerances; cvxpy at 1e-12 moves to -5.61e-4, the direct solve
+    # ends optimal_inaccurate), so the pilot uses t* for its sign against SOLVE_MARGIN only
+    assert out["clarabel"][0] == pytest.approx(out["cvxpy"][0], rel=2e-2)
+    assert out["clarabel"][0] < -rule.SOLVE_MARGIN and out["cvxpy"][0] < -rule.SOLVE_MARGIN
+    assert out["clarabel"][1] == pytest.approx(out["cvxpy"][1], rel=1e-4)
+
+
+def test_polish_reaches_the_same_minimum_from_different_coordinates(case1, plant):
+    """Case 1's observer of area 3: Clarabel's first "Solved" depends on the coordinates by a factor
+    of up to 20 (rule.POLISH_MAX's docstring: 19.3, 5.09, 2.18 from these three starts); after the
+    polish they agree to half a percent (measured 0.13 %: the loop stops when a re-solve gains less
+    than POLISH_RTOL, so it is no sharper than that), and the polish is never worse than the first."""
+    spec = integrated.case_spec(plant, case1)
+    i, part = 2, "observer"
+    _, best = separated._pilot(spec, i, part)
+    _, Xf, Mf = separated._solve_once(spec, i, part, "feasibility", np.sqrt(np.diag(best[0])))
+    w = rule.bound_check(Xf, Mf, 1.0, 1.0, part)["gain_bound"]
+    finals, firsts = [], []
+    for d in (np.linalg.cholesky(Xf), np.diag(np.sqrt(np.diag(Xf))), np.eye(5)):
+        rec, X, M = separated._solve_once(spec, i, part, "min_gain", d, w=w)
+        firsts.append(rec["rho"])
+
+        def resolve(pt):        # the baseline's own order: Xh = I, then unit diagonal
+            for dd in (np.linalg.cholesky(pt[0]), np.diag(np.sqrt(np.diag(pt[0])))):
+                r2, X2, M2 = separated._solve_once(spec, i, part, "min_gain", dd, w=w)
+                if X2 is not None:
+                    return (X2, M2), r2["rho"]
+            return None
+
+        _, v, _ = rule.polish((X, M), rec["rho"], resolve)
+        assert v <= rec["rho"]
+        finals.append(v)
+    assert max(firsts) / min(firsts) > 2           # the defect the polish is for is present
+    assert max(finals) / min(finals) - 1 < 5e-3
+    full = separated.separated_area(spec, i, part)
+    assert full["certified"] and full["bound"]["gain_bound"] == pytest.approx(min(finals), rel=5e-3)
