@@ -46,6 +46,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+# every timed solve is a real Clarabel call (sdp._MEMO would answer repeats in no time)
+os.environ["LFC_SOLVE_MEMO"] = "0"
 
 from pipeline.studies import runner  # noqa: E402  (pins BLAS before numpy loads)
 

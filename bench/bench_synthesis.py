@@ -25,6 +25,7 @@ Best of ``REPEAT`` for every timing.
 """
 from __future__ import annotations
 
+import os
 import sys
 import tempfile
 import time
@@ -38,6 +39,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import cvxpy as cp  # noqa: E402
+
+# every timed solve is a real Clarabel call (sdp._MEMO would answer repeats in no time)
+os.environ["LFC_SOLVE_MEMO"] = "0"
 
 from pipeline import closedloop, hinf, lmi, synthesis  # noqa: E402
 from pipeline.cases import load_case  # noqa: E402

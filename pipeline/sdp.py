@@ -396,8 +396,55 @@ def run_with_fallback(call, opts: dict):
     return None, attempt, msg
 
 
+#: In-process memo of solves: the same (P, q, A, b, cones, settings), byte for byte, is solved once
+#: per process. Why: a cold reproduce solved 402 conic problems directly, 79 of them repeats of an
+#: earlier one (the decoupled pilot and the design of each formulation recur in synthesize, the
+#: sweep, the feasible set and the sensitivity grid's centre; measured, issue 9). Clarabel is
+#: deterministic (tests/test_sdp.py: bit-identical points), so a repeat returns what its solve
+#: would return. ``LFC_SOLVE_MEMO=0`` turns it off (the benchmarks that time solves do).
+MEMO_MAX = 4096
+_MEMO: dict = {}
+MEMO_STATS = {"hits": 0, "misses": 0}
+
+
+def _memo_key(P, q, A, b, cones, opts) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for M in (P, A):
+        M = sp.csc_matrix(M)
+        h.update(repr(M.shape).encode())
+        for arr in (M.indptr, M.indices, M.data):
+            h.update(np.ascontiguousarray(arr).tobytes())
+    for arr in (q, b):
+        h.update(np.ascontiguousarray(np.asarray(arr, dtype=float)).tobytes())
+    h.update(repr([repr(c) for c in cones]).encode())
+    h.update(repr(sorted(opts.items())).encode())
+    return h.hexdigest()
+
+
 def solve_conic(P, q, A, b, cones, opts: dict) -> ConicResult:
-    """Clarabel on (P, q, A, b, cones), panics caught and retried (``run_with_fallback``)."""
+    """Clarabel on (P, q, A, b, cones), panics caught and retried (``run_with_fallback``); a repeat
+    of an earlier problem of this process is answered from ``_MEMO``."""
+    memo = os.environ.get("LFC_SOLVE_MEMO", "1") != "0"
+    if memo:
+        key = _memo_key(P, q, A, b, cones, opts)
+        hit = _MEMO.get(key)
+        if hit is not None:
+            MEMO_STATS["hits"] += 1
+            return ConicResult(hit.status, None if hit.x is None else hit.x.copy(), hit.iterations,
+                               0.0, hit.solve_time, hit.message)
+        MEMO_STATS["misses"] += 1
+    res = _solve_conic(P, q, A, b, cones, opts)
+    if memo:
+        if len(_MEMO) >= MEMO_MAX:
+            _MEMO.pop(next(iter(_MEMO)))
+        _MEMO[key] = ConicResult(res.status, None if res.x is None else res.x.copy(), res.iterations,
+                                 res.solver_time, res.solve_time, res.message)
+    return res
+
+
+def _solve_conic(P, q, A, b, cones, opts: dict) -> ConicResult:
     import clarabel
 
     def call(o):
@@ -419,68 +466,103 @@ def solve_conic(P, q, A, b, cones, opts: dict) -> ConicResult:
     return ConicResult(status, x, int(r.iterations), wall, float(r.solve_time), msg)
 
 
-# --------------------------------------------------------------------------- a small generic LMI problem
+# --------------------------------------------------------------------------- a small generic conic program
+
+
+def trace(X: Affine) -> Affine:
+    """tr X of a square Affine (a scalar Affine)."""
+    return Affine(np.trace(X.data, axis1=1, axis2=2))
 
 
 @dataclass
-class LMIResult:
+class ProgramResult:
     status: str
-    mats: list | None          # the decision matrices at the solution (status optimal only)
-    t: float | None
+    values: dict | None        # name -> the decision matrix (or float) at the solution (status optimal only)
     iterations: int | None
     solver_time: float         # Clarabel's own setup + solve (s)
-    wall_time: float           # everything (s)
+    wall_time: float           # everything: building the data and the solve (s)
     message: str = ""
 
 
-def solve_lmis(fn, shapes: list[tuple], symmetric: list[bool], *, main: str = "margin", margin: float = 1e-6,
-               radius: float | None = None, opts: dict | None = None) -> LMIResult:
-    """Solve {S X S <= -margin I} (``main="margin"``) or min t s.t. {S X S <= t I} (``main="t"``).
+class Program:
+    """A small conic program over named decision matrices, written with numpy arithmetic.
 
-    ``fn(blocks, bmat) -> {name: (X, s)}`` builds each matrix inequality X <= 0 from the
-    decision matrices ``blocks`` (``Affine``, shapes ``shapes``, symmetric ones by their
-    upper triangle) with the arithmetic of numpy (``bmat`` for block matrices); ``s`` is the
-    diagonal of the congruence S (None: S = I). ``radius``: ||vec(all blocks)||_2 <= radius.
-    For the per-area problems of a separated design this replaces a cvxpy problem, with
-    the same cones and the same panic fallback as ``lmi.solve``.
+    ``Program({"X": ((5, 5), True), "M": ((1, 5), False), "t": ((), False)})`` declares the
+    decision matrices (symmetric ones by their upper triangle; shape () a scalar); ``p.x[name]`` is
+    each as an ``Affine``. Constraints: ``psd(X)`` (sym X >= 0), ``nsd(X, margin)`` (sym X <=
+    -margin I), ``nonneg(e)`` (scalar e >= 0), ``norm_le(names, r)`` (||vec of those matrices||_2
+    <= r, the Frobenius norm of each); ``minimize(e)``; ``solve(opts)``. The data go to Clarabel
+    directly (``solve_conic``: the panic fallback included); a cvxpy problem with the same
+    constraints is the cross-check in the tests. For the per-area problems of the separated
+    baseline, where cvxpy's canonicalisation cost more than Clarabel's solve (issue 9).
     """
-    import clarabel
 
-    t0 = time.perf_counter()
-    nm = sum(s[0] * (s[0] + 1) // 2 if y else s[0] * s[1] for s, y in zip(shapes, symmetric))
-    nx = nm + (1 if main == "t" else 0)
-    blocks, w, _ = unit_blocks(shapes, symmetric, 1 + nx, 0)
-    trip, bs, cones = [], [], []
-    if radius is not None:
-        trip.append((np.arange(1, nm + 1), np.arange(nm), -w, nm + 1))
-        bs.append(np.concatenate([[radius], np.zeros(nm)]))
-        cones.append(clarabel.SecondOrderConeT(nm + 1))
-    for name, (X, s) in fn(blocks, bmat).items():
+    def __init__(self, variables: dict):
+        self.names = list(variables)
+        shapes = [tuple(shp) if len(shp) else (1, 1) for shp, _ in variables.values()]
+        sym = [bool(y) for _, y in variables.values()]
+        self._shapes, self._sym = shapes, sym
+        nx = sum(s[0] * (s[0] + 1) // 2 if y else s[0] * s[1] for s, y in zip(shapes, sym))
+        blocks, self._w, _ = unit_blocks(shapes, sym, 1 + nx, 0)
+        self.nx = nx
+        self._scalar = [len(v[0]) == 0 for v in variables.values()]
+        self.x = {n: (Affine(b.data[:, 0, 0]) if sc else b) for n, b, sc in zip(self.names, blocks, self._scalar)}
+        self._slices, k = {}, 0
+        for n, s, y in zip(self.names, shapes, sym):
+            m = s[0] * (s[0] + 1) // 2 if y else s[0] * s[1]
+            self._slices[n] = slice(k, k + m)
+            k += m
+        self._rows: list = []          # (A triplets rows, cols, vals, b, cone)
+        self._cost = np.zeros(nx)
+
+    # constraints are s = b - A x in a cone
+    def psd(self, X: Affine, name: str = "") -> None:
+        import clarabel
+
         blk = psd_block(name, X)
-        r = np.ones(len(blk.const)) if s is None else np.asarray(s)[blk.rows] * np.asarray(s)[blk.cols]
-        diag = (blk.rows == blk.cols).astype(float)
-        rows, cols, vals = [blk.crow], [blk.ccol], [blk.cval * r[blk.crow]]
-        b = -r * blk.const
-        if main == "t":
-            nz = np.flatnonzero(diag)
-            rows.append(nz)
-            cols.append(np.full(nz.size, nm))
-            vals.append(-diag[nz])
-        else:
-            b = b - margin * diag
-        trip.append((np.concatenate(rows), np.concatenate(cols), np.concatenate(vals), len(b)))
-        bs.append(b)
-        cones.append(clarabel.PSDTriangleConeT(blk.n))
-    off = np.concatenate([[0], np.cumsum([x[3] for x in trip])])
-    A = sp.csc_matrix((np.concatenate([x[2] for x in trip]),
-                       (np.concatenate([x[0] + o for x, o in zip(trip, off)]), np.concatenate([x[1] for x in trip]))),
-                      shape=(int(off[-1]), nx))
-    q = np.zeros(nx)
-    if main == "t":
-        q[nm] = 1.0
-    res = solve_conic(sp.csc_matrix((nx, nx)), q, A, np.concatenate(bs), cones, dict(opts or {}))
-    mats = t = None
-    if res.status == "optimal":
-        mats, _ = unpack(res.x, shapes, symmetric, 0)
-        t = float(res.x[nm]) if main == "t" else None
-    return LMIResult(res.status, mats, t, res.iterations, res.solver_time, time.perf_counter() - t0, res.message)
+        self._rows.append((blk.crow, blk.ccol, -blk.cval, blk.const.copy(), clarabel.PSDTriangleConeT(blk.n)))
+
+    def nsd(self, X: Affine, margin: float = 0.0, name: str = "") -> None:
+        import clarabel
+
+        blk = psd_block(name, X)
+        b = -blk.const - margin * (blk.rows == blk.cols)
+        self._rows.append((blk.crow, blk.ccol, blk.cval, b, clarabel.PSDTriangleConeT(blk.n)))
+
+    def nonneg(self, e: Affine) -> None:
+        import clarabel
+
+        nz = np.flatnonzero(e.data[1:])
+        self._rows.append((np.zeros(nz.size, dtype=np.int64), nz, -e.data[1:][nz], np.array([e.data[0]]),
+                           clarabel.NonnegativeConeT(1)))
+
+    def norm_le(self, names: list[str], radius: float) -> None:
+        import clarabel
+
+        idx = np.concatenate([np.arange(self.nx)[self._slices[n]] for n in names])
+        self._rows.append((np.arange(1, idx.size + 1), idx, -self._w[idx], np.concatenate([[radius], np.zeros(idx.size)]),
+                           clarabel.SecondOrderConeT(idx.size + 1)))
+
+    def minimize(self, e: Affine | None) -> None:
+        self._cost = np.zeros(self.nx) if e is None else np.asarray(e.data[1:], dtype=float).copy()
+
+    def data(self):
+        """Clarabel's (P, q, A, b, cones)."""
+        sizes = [len(r[3]) for r in self._rows]
+        off = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        A = sp.csc_matrix((np.concatenate([r[2] for r in self._rows]),
+                           (np.concatenate([r[0] + o for r, o in zip(self._rows, off)]),
+                            np.concatenate([r[1] for r in self._rows]))), shape=(int(off[-1]), self.nx))
+        return sp.csc_matrix((self.nx, self.nx)), self._cost, A, np.concatenate([r[3] for r in self._rows]), \
+            [r[4] for r in self._rows]
+
+    def value(self, x: np.ndarray) -> dict:
+        mats, _ = unpack(x, self._shapes, self._sym, 0)
+        return {n: (float(m[0, 0]) if sc else m) for n, m, sc in zip(self.names, mats, self._scalar)}
+
+    def solve(self, opts: dict | None = None, t0: float | None = None) -> ProgramResult:
+        t0 = time.perf_counter() if t0 is None else t0
+        P, q, A, b, cones = self.data()
+        res = solve_conic(P, q, A, b, cones, dict(opts or {}))
+        values = self.value(res.x) if res.status == "optimal" else None
+        return ProgramResult(res.status, values, res.iterations, res.solver_time, time.perf_counter() - t0, res.message)

@@ -155,3 +155,22 @@ def test_program_lyapunov_min_t_and_cost():
     q.solve(solver=cp.CLARABEL)
     assert r.status == "optimal" and np.trace(r.values["P"]) == pytest.approx(q.value, rel=1e-6)
     assert r.values["s"] >= 0.5 - 1e-8
+
+
+def test_a_repeated_problem_is_answered_from_the_memo_with_the_same_point(case1, plant, monkeypatch):
+    """sdp._MEMO: the second solve of byte-identical data makes no Clarabel call and returns the
+    first solve's point bit for bit; LFC_SOLVE_MEMO=0 solves again (and gets the same point)."""
+    spec = lmi.make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
+    sdp._MEMO.clear()
+    h0 = sdp.MEMO_STATS["hits"]
+    a = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
+    b = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
+    assert sdp.MEMO_STATS["hits"] == h0 + 1 and b.clarabel_time == 0.0 < a.clarabel_time
+    monkeypatch.setenv("LFC_SOLVE_MEMO", "0")
+    c = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
+    assert sdp.MEMO_STATS["hits"] == h0 + 1 and c.clarabel_time > 0
+    for x, y, z in zip(a.Z + a.M1, b.Z + b.M1, c.Z + c.M1):
+        assert np.array_equal(x, y) and np.array_equal(x, z)
+    monkeypatch.delenv("LFC_SOLVE_MEMO")
+    d = lmi.solve(lmi.build(spec, "decoupled", "feasibility"), {"max_iter": 199})   # other settings: solved
+    assert sdp.MEMO_STATS["hits"] == h0 + 1 and d.clarabel_time > 0
