@@ -71,6 +71,53 @@ def sweep_findings_text(case: Case, f: dict, sweep: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
+def polish_rows(certs: dict) -> list[dict]:
+    """Per design and problem: the rule's objective at its first solve and after the polish
+    (``rule.polish``), from the certificates' attempts. Integrated: the whole objective; separated:
+    per area problem, the gain bound rho (``tr R`` times its unit)."""
+    rows = []
+    for name, c in certs.items():
+        if "parameters" not in c:
+            continue
+        if c.get("formulation", {}).get("variant") == "separated":
+            for i, area in enumerate(c.get("areas") or []):
+                for part, rec in area.items():
+                    att = [a for a in rec.get("attempts") or [] if a.get("objective") == "min_gain"]
+                    first = [a for a in att if "(polish)" not in a["purpose"] and a.get("rho") is not None]
+                    pol = [a for a in att if "(polish)" in a["purpose"]]
+                    if not first:
+                        continue
+                    final = (rec.get("bound") or {}).get("rho")     # the accepted (certified) solve's
+                    rows.append({"design": name, "problem": f"{part} area {i + 1}", "first": first[-1]["rho"],
+                                 "polished": final if final is not None else float("nan"), "resolves": len(pol)})
+        else:
+            att = [a for a in c.get("attempts") or [] if a.get("objective") == rule.NAME and "value" in a]
+            first = [a for a in att if "(polish)" not in a["purpose"] and a.get("value") is not None]
+            if not first:
+                continue
+            pol = [a for a in att if "(polish)" in a["purpose"]]
+            r = c.get("rule") or {}
+            final = (rule.objective_value(r["rho_K"], r["rho_L"], r["weights"])
+                     if r.get("rho_K") and r.get("rho_L") and r.get("weights") else float("nan"))
+            rows.append({"design": name, "problem": "all areas (objective)", "first": first[-1]["value"],
+                         "polished": final, "resolves": len(pol)})
+    return rows
+
+
+def polish_lines(certs: dict) -> list[str]:
+    rows = polish_rows(certs)
+    if not rows:
+        return []
+    out = ["## Polish of the rule's solve (every design)", "",
+           "Clarabel's \"Solved\" depends on the coordinates of the solve; the rule is re-solved in the "
+           "coordinates of its own optimum while the objective falls by more than "
+           f"{rule.POLISH_RTOL:g} (at most {rule.POLISH_MAX}, `pipeline/rule.py`). Objective at the first "
+           "solve and after:", "", "| design | problem | first solve | after polish | polish solves |", "|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['design']} | {r['problem']} | {r['first']:.4g} | {r['polished']:.4g} | {r['resolves']} |")
+    return out + [""]
+
+
 def synthesis_text(case: Case, certs: dict, ver: pd.DataFrame, comp: pd.DataFrame, designs: list) -> str:
     """synthesis_findings.md: the design rule, every design's gamma, gain bounds, checks and distances."""
     ci, cs = certs["integrated"], certs["separated"]
@@ -109,6 +156,7 @@ def synthesis_text(case: Case, certs: dict, ver: pd.DataFrame, comp: pd.DataFram
         lines += ["## Interactions kept (`integrated_coupled`)", "", f"Variant `{c['variant']}` with the strips: "
                   + ("certified at gamma = " + f"{c.get('gamma_design'):.4g}" if c.get("certified") else
                      f"not certified: {c.get('reason')}") + ".", ""]
+    lines += polish_lines(certs)
     lines += ["## Checks (verification.csv)", "", "| design | H-inf (C=I) | global strips / stability |", "|---|---|---|"]
     for name in ver.design.unique():
         v = ver[ver.design == name]

@@ -81,9 +81,10 @@ class RuleOutcome:
 
 
 def rule_design(spec: lmi.Spec, variant: str, hints: tuple = (), kappa: float = rule.KAPPA,
-                radius: float | None = None) -> RuleOutcome:
-    """Steps 1-2 of the module docstring. ``radius``: for the R-independence test only."""
-    pilot = lmi.synthesize(spec, variant, "feasibility", hints=hints)
+                radius: float | None = None, t_star: bool = True) -> RuleOutcome:
+    """Steps 1-2 of the module docstring. ``radius``: for the R-independence test only; ``t_star``:
+    as ``lmi.synthesize``'s."""
+    pilot = lmi.synthesize(spec, variant, "feasibility", hints=hints, t_star=t_star)
     out = RuleOutcome(variant, False, pilot.reason, pilot, attempts=list(pilot.attempts))
     if not pilot.certified:
         out.reason = pilot.reason or "no certified feasibility point"
@@ -93,7 +94,8 @@ def rule_design(spec: lmi.Spec, variant: str, hints: tuple = (), kappa: float = 
     pt, b = rule.solve_rule(spec, variant, pilot.scaling, w, kappa=kappa, radius=radius)
     out.attempts.append({"purpose": f"design: rule {rule.NAME}", "objective": rule.NAME, "status": pt.status,
                          "iterations": pt.iterations, "solve_time": pt.solve_time,
-                         "wall_time": pt.wall_time + b.build_time, "t": None})
+                         "wall_time": pt.wall_time + b.build_time, "t": None,
+                         "value": rule.objective_value(pt.rho_K, pt.rho_L, w) if pt.Z is not None else None})
     out.weights, out.point = w, pt
     if pt.Z is None:
         out.reason = f"rule {rule.NAME}: solver status {pt.status} (feasibility point certified, t* = {lmi._fmt(pilot.t_star)})"
@@ -106,7 +108,8 @@ def rule_design(spec: lmi.Spec, variant: str, hints: tuple = (), kappa: float = 
             p2, b2 = rule.solve_rule(spec, variant, sc2, w, kappa=kappa, radius=radius)
             out.attempts.append({"purpose": f"design: rule {rule.NAME} (polish)", "objective": rule.NAME,
                                  "status": p2.status, "iterations": p2.iterations, "solve_time": p2.solve_time,
-                                 "wall_time": p2.wall_time + b2.build_time, "t": None})
+                                 "wall_time": p2.wall_time + b2.build_time, "t": None,
+                                 "value": rule.objective_value(p2.rho_K, p2.rho_L, w) if p2.Z is not None else None})
             if p2.Z is None:
                 return None
             r2 = rule.recheck(spec, variant, sc2, p2, kappa)
@@ -122,12 +125,12 @@ def rule_design(spec: lmi.Spec, variant: str, hints: tuple = (), kappa: float = 
     return out
 
 
-def decoupled_hint(spec: lmi.Spec, variant: str, decoupled: lmi.Outcome | None = None):
+def decoupled_hint(spec: lmi.Spec, variant: str, decoupled: lmi.Outcome | None = None, t_star: bool = True):
     """(hints, decoupled pilot outcome): the decoupled variant's scaling as the first pilot scaling."""
     if variant == "decoupled":
         return (), None
     if decoupled is None:
-        decoupled = lmi.synthesize(spec, "decoupled", "feasibility")
+        decoupled = lmi.synthesize(spec, "decoupled", "feasibility", t_star=t_star)
     return ((decoupled.scaling,) if decoupled.certified else ()), decoupled
 
 
@@ -171,7 +174,7 @@ def certificate(name: str, case: Case, spec: lmi.Spec, out: RuleOutcome, Cx, Ce,
 
 
 def integrated(plant: Plant, case: Case, gamma: float | None = None, variant: str | None = None,
-               name: str = "integrated", hints: tuple | None = None) -> tuple[Design, dict]:
+               name: str = "integrated", hints: tuple | None = None, t_star: bool = True) -> tuple[Design, dict]:
     """The integrated design of the case file's formulation (or ``variant``) at ``gamma``
     (default the case's); SynthesisError unless certified. ``hints``: pilot scalings to try
     first (default: the decoupled variant's, solved here); they change the conditioning of the
@@ -183,10 +186,10 @@ def integrated(plant: Plant, case: Case, gamma: float | None = None, variant: st
     v = variant or f["variant"]
     spec = case_spec(plant, case, gamma=gamma)
     if hints is None:
-        hints, dec = decoupled_hint(spec, v)
+        hints, dec = decoupled_hint(spec, v, t_star=t_star)
     else:
         dec = None
-    out = rule_design(spec, v, hints)
+    out = rule_design(spec, v, hints, t_star=t_star)
     obstruction = lmi.structural_obstruction(spec, lmi.VARIANTS[v], plant) if lmi.VARIANTS[v].delta_a_in_omega11 else None
     cert = certificate(name, case, spec, out, f["Cx"], f["Ce"], obstruction,
                        {"pilot_hint": None if dec is None else

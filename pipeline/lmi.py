@@ -1274,7 +1274,7 @@ def _t_star(spec, variant, scalings, margin, radius, fixed_gains, attempts):
 
 
 def synthesize(spec: Spec, variant: Variant | str, objective="feasibility", fixed_gains=None,
-               margin: float = DELTA, radius: float = RADIUS, hints: tuple = ()) -> Outcome:
+               margin: float = DELTA, radius: float = RADIUS, hints: tuple = (), t_star: bool = True) -> Outcome:
     """Solve one formulation reliably and say why if it cannot be certified.
 
     0. If the LMI is infeasible by algebra (``structural_infeasibility``: ``as_printed``
@@ -1299,6 +1299,9 @@ def synthesize(spec: Spec, variant: Variant | str, objective="feasibility", fixe
     ``objective`` is a name of ``OBJECTIVES`` or an ``Objective``; the pilots are always
     ``feasibility`` at spec.gamma. With ``gamma2`` (``min_gamma``) the design point is
     re-checked at its own gamma^2 (``Outcome.extra``). Deterministic: fixed ladder, fixed settings.
+    ``t_star=False``: step 3 is skipped when the design is certified (t* is then None, its status
+    says so); for callers that use the design only (the sensitivity grid's cells, measured: 24 of
+    its 66 solves), an uncertified verdict still carries its t*.
     """
     if isinstance(variant, str):
         variant = VARIANTS[variant]
@@ -1341,6 +1344,8 @@ def synthesize(spec: Spec, variant: Variant | str, objective="feasibility", fixe
     if design_is_t:
         sol = best[0]
         t_star, t_status, t_rec = sol.t, sol.status, _max_scaled(best[2])
+    elif not t_star and best is not None and best[3]:
+        t_star, t_status, t_rec = None, "not computed (design certified; t* not requested)", None
     else:
         retry = [t_sc] + [s for _, s in ladder if s is not t_sc]
         t_star, t_status, t_sc, t_rec = _t_star(spec, variant, retry, margin, radius, fixed_gains, attempts)

@@ -70,7 +70,7 @@ def synthesize(plant, case: Case, which: str) -> tuple[Design | None, str]:
 
     try:
         if which == "integrated":
-            d, _ = integrated.integrated(plant, case)
+            d, _ = integrated.integrated(plant, case, t_star=False)     # a cell uses the design only
         else:
             d, _ = separated.separated(plant, case, gamma=case.gamma)
         return d, ""

@@ -1,0 +1,27 @@
+"""pipeline.findings: the synthesis findings' polish table, read from the certificates of the session's run."""
+import json
+
+from pipeline import findings, rule
+
+
+def _certs(out, case):
+    return {p.stem.removeprefix("certificate_"): json.loads(p.read_text())
+            for p in sorted((out / case).glob("certificate_*.json"))}
+
+
+def test_polish_table_shows_the_first_solve_and_the_accepted_point(pipeline_run):
+    """Case 1's separated observers: the first "Solved" is far above the rule's minimum and the polish
+    brings it down by more than 10x (the defect of rule.POLISH_MAX's docstring); no row is worse
+    after the polish, and every design of both cases has a row."""
+    for case in ("case1", "case2"):
+        certs = _certs(pipeline_run.out, case)
+        rows = findings.polish_rows(certs)
+        assert {r["design"] for r in rows} >= {"integrated", "separated"}
+        for r in rows:
+            assert r["polished"] <= r["first"] * (1 + 1e-9), r
+            assert 1 <= r["resolves"] <= 2 * rule.POLISH_MAX
+        text = "\n".join(findings.polish_lines(certs))
+        assert "| separated | observer area 3 |" in text
+    rows = findings.polish_rows(_certs(pipeline_run.out, "case1"))
+    obs = [r for r in rows if r["design"] == "separated" and r["problem"].startswith("observer")]
+    assert len(obs) == 3 and all(r["first"] / r["polished"] > 10 for r in obs)
