@@ -207,6 +207,21 @@ def _inside(path: Path, rel: str, fld: str) -> Path:
     return path.parent / rel
 
 
+def first_step_window(case: "Case") -> dict:
+    """The first load step and the window it owns: {time (s), d (pu per area), end (s), dt (s)}.
+
+    ``end`` is the next event's time, else the horizon. The studies that judge the response to the
+    first step only (``studies.robustness``) read nothing else of the schedule, so this is also
+    their cache key's share of the case file (``stages.DERIVED``).
+    """
+    times = sorted({x.time for x in case.disturbances})
+    d = [0.0] * case.system.n_areas
+    for x in case.disturbances:
+        if x.time == times[0]:
+            d[x.area] += x.step
+    return {"time": times[0], "d": d, "end": times[1] if len(times) > 1 else case.horizon, "dt": case.dt}
+
+
 def _canonical(value) -> str:
     return json.dumps(value, sort_keys=True, separators=(",", ":"), default=str)
 

@@ -8,7 +8,10 @@ lock file. A field enters the key as the canonical JSON of its *parsed* value
 (``Case.fields``), so comments never change a key and an edit re-runs only the
 stages that read the edited field; ``system`` and ``published`` enter as the
 parsed content of the file they name. ``simulate`` also hashes the raw bytes of
-the input files, because the archive attaches them verbatim.
+the input files, because the archive attaches them verbatim. A stage that
+reads only part of a field keys on that part (``StageSpec.derived``,
+``DERIVED``): the robustness study reads the first load step and its window,
+so an edit of a later step does not rerun it.
 
 A stage whose key and outputs match the manifest's record is skipped. The
 manifest is rewritten atomically after every stage, so a run killed at any
@@ -56,7 +59,7 @@ from pathlib import Path
 from typing import Callable
 
 from .artifacts import confined, provenance, remove_stale_temps, sha256, write_json
-from .cases import CASE_KEYS, Case, case_files, load_cases, work_estimate  # noqa: F401 (case_files: CLI)
+from .cases import CASE_KEYS, Case, case_files, first_step_window, load_cases, work_estimate  # noqa: F401 (case_files: CLI)
 from .errors import InputError, LockBusy
 
 PKG = Path(__file__).resolve().parent
@@ -81,6 +84,13 @@ class StageSpec:
     fields: tuple[str, ...]                 # case-file fields it reads (its cache key's params)
     needs: tuple[str, ...] = ()             # files in the case folder written by earlier stages
     raw_files: bool = False                 # also key on the input files' bytes (copied into an artifact)
+    derived: tuple[str, ...] = ()           # names of DERIVED: parts of a field, for a stage that reads no more
+
+
+#: Parts of a case-file field that a stage reads instead of the whole field (its key holds the part):
+#: the robustness study judges the response to the first load step only, so an edit of a later step
+#: does not rerun it (measured: 4-7 s of the 14 s a load-step edit cost).
+DERIVED: dict[str, Callable[[Case], object]] = {"first_step_window": first_step_window}
 
 
 CASE_STAGES: tuple[StageSpec, ...] = (
@@ -88,7 +98,7 @@ CASE_STAGES: tuple[StageSpec, ...] = (
     StageSpec("sweep", "synthesis", "run_sweep", DESIGN_FIELDS),
     StageSpec("audit", "audit", "run_with_synthesis", DESIGN_FIELDS, ("synthesis_gains.csv",)),
     StageSpec("readings", "readings", "run", DESIGN_FIELDS, ("gains.csv",)),
-    StageSpec("robustness", "studies.robustness", "run", RESPONSE_FIELDS, ("gains.csv",)),
+    StageSpec("robustness", "studies.robustness", "run", DESIGN_FIELDS, ("gains.csv",), derived=("first_step_window",)),
     StageSpec("sensitivity_designs", "studies.sensitivity_designs", "run_designs", DESIGN_FIELDS),
     StageSpec("sensitivity", "studies.sensitivity", "run", RESPONSE_FIELDS,
               ("sensitivity_designs.csv", "sensitivity_gains.csv")),
@@ -184,8 +194,10 @@ def _call(module: str, func: str, *args) -> Callable[[], list[Path]]:
     return run
 
 
-def _params(case: Case, fields) -> dict[str, str]:
-    return {f"{case.name}.{k}": case.fields.get(k, "absent") for k in fields} | {f"{case.name}.<file>": case.path.name}
+def _params(case: Case, fields, derived=()) -> dict[str, str]:
+    return ({f"{case.name}.{k}": case.fields.get(k, "absent") for k in fields}
+            | {f"{case.name}.<{k}>": json.dumps(DERIVED[k](case), sort_keys=True, default=str) for k in derived}
+            | {f"{case.name}.<file>": case.path.name})
 
 
 def _raw(case: Case) -> dict[str, str]:
@@ -196,7 +208,7 @@ def _raw(case: Case) -> dict[str, str]:
 def _case_stages(case: Case, out: Path) -> list[Stage]:
     d = out / case.name
     return [Stage(f"{case.name}/{s.name}", s.module, _call(s.module, s.func, case, d), [d / n for n in s.needs],
-                  params=_params(case, s.fields) | (_raw(case) if s.raw_files else {}))
+                  params=_params(case, s.fields, s.derived) | (_raw(case) if s.raw_files else {}))
             for s in CASE_STAGES]
 
 

@@ -93,7 +93,7 @@ import pandas as pd
 import scipy.linalg as sla
 
 from .. import closedloop, eigen, hinf, lmi
-from ..cases import Case, System
+from ..cases import Case, System, first_step_window
 from ..design import Design, from_frame
 from ..metrics import settling_time
 from ..readings import scaled_system
@@ -223,14 +223,10 @@ class StepWindow:
 
 
 def first_step(case: Case) -> StepWindow:
-    times = sorted({x.time for x in case.disturbances})
-    d = np.zeros(case.system.n_areas)
-    for x in case.disturbances:
-        if x.time == times[0]:
-            d[x.area] += x.step
-    end = times[1] if len(times) > 1 else case.horizon
-    n = int(round((end - times[0]) / case.dt)) + (0 if len(times) > 1 else 1)
-    return StepWindow(d=d, time=times[0], dt=case.dt, n_samples=n)
+    w = first_step_window(case)
+    single = len({x.time for x in case.disturbances}) == 1     # the window then includes the horizon's sample
+    n = int(round((w["end"] - w["time"]) / w["dt"])) + (1 if single else 0)
+    return StepWindow(d=np.asarray(w["d"], dtype=float), time=w["time"], dt=w["dt"], n_samples=n)
 
 
 def step_response(Ar: np.ndarray, br: np.ndarray, Cr: np.ndarray, win: StepWindow,
