@@ -107,7 +107,9 @@ def bound_lmis(Xh, Mh, R, floor, d: np.ndarray, kappa: float, part: str, w: floa
 #: max_iter. Re-centred solves from three different starts reach 1.0298-1.0299 (separated
 #: observers of Case 1: 20.3, 17.3, 19.3 before, about 1.03, 0.99, 1.01 after). The integrated
 #: designs move by less than 1e-3 (Case 2: objective 0.131244 at the pilot's scaling, 0.131291
-#: re-centred, so the first point is kept; Case 1: the re-centred solve ends optimal_inaccurate).
+#: re-centred, so the first point is kept; Case 1: the re-centred solve ends optimal_inaccurate,
+#: and solves at the pilot's scaling x 0.3, 3, 10 give 0.06456, 0.06418, 0.06552 against the
+#: design's 0.06415: none lower, a spread of 2 %, tests/test_rule.py).
 POLISH_MAX = 3
 POLISH_RTOL = 1e-3
 

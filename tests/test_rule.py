@@ -54,3 +54,26 @@ def test_bound_check_by_hand():
     # observer: L1 = X^-1 M, L1^T X L1 = M^T X^-1 M
     Mo = np.array([[1.0], [1.0]])
     assert rule.bound_check(X, Mo, 0, 10.0, "observer")["gain_bound"] == pytest.approx(0.5 + 2.0)
+
+
+def test_integrated_case1_design_is_the_lowest_of_solves_in_other_coordinates(case1, plant):
+    """The polish cannot re-solve Case 1's integrated rule (its re-centred solve ends
+    optimal_inaccurate), so the first "Solved" is checked another way: the same problem solved at
+    the pilot's scaling times 0.3, 3 and 10 finds no certified point lower than the design by more
+    than POLISH_RTOL (measured: 0.06456, 0.06418, 0.06552 against 0.06415)."""
+    import numpy as np
+    from pipeline import integrated, lmi, rule
+    spec = integrated.case_spec(plant, case1)
+    variant = integrated.formulation(case1)["variant"]
+    hints, _ = integrated.decoupled_hint(spec, variant)
+    out = integrated.rule_design(spec, variant, hints)
+    assert out.certified
+    v0 = rule.objective_value(out.point.rho_K, out.point.rho_L, out.weights)
+    base, found = out.pilot.scaling, []
+    for f in (0.3, 3.0, 10.0):
+        sc = lmi.Scaling(tuple(np.asarray(base.z) * f), tuple(np.asarray(base.q) * f))
+        pt, _ = rule.solve_rule(spec, variant, sc, out.weights)
+        if pt.Z is not None and rule.recheck(spec, variant, sc, pt)[0]:
+            found.append(rule.objective_value(pt.rho_K, pt.rho_L, out.weights))
+    assert len(found) >= 2
+    assert min(found) >= v0 * (1 - rule.POLISH_RTOL)
