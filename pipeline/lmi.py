@@ -203,7 +203,9 @@ def make_spec(plant: Plant, gamma: float, eps1: float, eps2: float, Cx="identity
 
 
 def _blkdiag(mats, bmat):
-    """Block-diagonal of numpy arrays or cvxpy expressions."""
+    """Block-diagonal of numpy arrays, cvxpy expressions or ``sdp.Affine`` blocks."""
+    if bmat is sdp.bmat:
+        return sdp.blkdiag(mats)
     k = len(mats)
     rows = []
     for i in range(k):

@@ -26,6 +26,7 @@ requires s_0 >= ||s_1||_2.
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import sys
 import tempfile
@@ -210,11 +211,34 @@ def unpack(x: np.ndarray, shapes: list[tuple], symmetric: list[bool], offset: in
     return out, k
 
 
+@functools.lru_cache(maxsize=256)
 def triu_index(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Row and column indices of Clarabel's svec order (upper triangle, column by column)."""
+    """Row and column indices of Clarabel's svec order (upper triangle, column by column).
+
+    Cached (read-only arrays): an N = 50 synthesis asked for them 41,200 times, 11.6 s of its 131 s
+    (profile, issue 9)."""
     cols = np.concatenate([np.full(j + 1, j) for j in range(n)])
     rows = np.concatenate([np.arange(j + 1) for j in range(n)])
+    rows.flags.writeable = False
+    cols.flags.writeable = False
     return rows, cols
+
+
+def blkdiag(mats) -> Affine:
+    """Block-diagonal of Affine (and constant) blocks as one dense Affine, placed in one array
+    (``lmi._blkdiag`` with ``bmat`` = ``bmat``: N^2 zero blocks and their concatenation cost 14 s
+    of an N = 50 synthesis, profile of issue 9)."""
+    K = next(m.K for m in mats if isinstance(m, Affine))
+    shapes = [_shape2(m) for m in mats]
+    out = np.zeros((K, sum(r for r, _ in shapes), sum(c for _, c in shapes)))
+    r0 = c0 = 0
+    for m, (r, c) in zip(mats, shapes):
+        if isinstance(m, Affine):
+            out[:, r0:r0 + r, c0:c0 + c] = m.data if m.data.ndim == 3 else m.data[:, None, None]
+        else:
+            out[0, r0:r0 + r, c0:c0 + c] = m
+        r0, c0 = r0 + r, c0 + c
+    return Affine(out)
 
 
 def svec(M: np.ndarray) -> np.ndarray:
@@ -259,6 +283,10 @@ def psd_block(name: str, X: Affine) -> PSDBlock:
     if not isinstance(X, Blocks):
         w = np.where(r == c, 1.0, SQRT2)
         D = X.data
+        if not D[1:].any():     # no decision variable enters (an area's LMI in another area's chunk)
+            const = 0.5 * (D[0, r, c] + D[0, c, r]) * w
+            e = np.zeros(0, dtype=np.int64)
+            return PSDBlock(name, n, const, e, e.copy(), np.zeros(0), X.K - 1, r, c)
         vals = 0.5 * (D[:, r, c] + D[:, c, r]) * w[None, :]     # (K, ntri)
         k, e = np.nonzero(vals[1:])
         return PSDBlock(name, n, vals[0].copy(), e, k, vals[1:][k, e], X.K - 1, r, c)
