@@ -166,6 +166,38 @@ def hinf_rows(path: Path) -> list[tuple]:
     return out
 
 
+def separated_rows(case, spec) -> list[tuple]:
+    """Every area problem of the separated baseline (pipeline.separated), the rule's min_gain and
+    the pilot's min_t at d = 1, through cvxpy and through sdp.Program: (case, problem, objective,
+    path, wall s, clarabel s, status)."""
+    import clarabel
+
+    from pipeline import separated
+    rows = []
+    d = np.ones(5)
+    for i in range(spec.N):
+        for part in separated.PARTS:
+            for objective in ("min_gain", "min_t"):
+                for backend in ("cvxpy", "clarabel"):
+                    def run():
+                        _TimedClarabel.real, _TimedClarabel.total = clarabel.DefaultSolver, 0.0
+                        if backend == "cvxpy":
+                            clarabel.DefaultSolver = _TimedClarabel
+                        try:
+                            t0 = time.perf_counter()
+                            rec, _, _ = separated._solve_once(spec, i, part, objective, d, backend=backend)
+                            wall = time.perf_counter() - t0
+                        finally:
+                            clarabel.DefaultSolver = _TimedClarabel.real
+                        # the direct path records Clarabel's own setup + solve wall time itself
+                        clar = _TimedClarabel.total if backend == "cvxpy" else rec["clarabel_time"]
+                        return wall, clar, rec["status"]
+                    wall, clar, status = _best(run)
+                    rows.append((case.name, f"{part} area {i + 1}", objective,
+                                 "cvxpy" if backend == "cvxpy" else "direct (sdp.Program)", wall, clar, status))
+    return rows
+
+
 def main(argv: list[str]) -> int:
     paths = [Path(p) for p in argv] or sorted((ROOT / "paper_cases").glob("case*.toml"))
     print("per-solve overhead: everything but Clarabel's own setup + solve, as a share of the solve's wall time")
@@ -179,6 +211,16 @@ def main(argv: list[str]) -> int:
             ov = (r[4] - r[5]) / r[4] if r[4] == r[4] else float("nan")
             print(f"{r[0]:6s} {r[1]:28s} {r[2]:12s} {r[3]:28s} {r[4]:8.3f} {r[5]:10.3f} {100 * ov:8.1f}%  {r[6]}")
     print()
+    print("separated baseline's area problems (pipeline.separated, d = 1): the same overhead, per backend")
+    print(f"{'case':6s} {'problem':18s} {'objective':10s} {'path':22s} {'wall s':>8s} {'clarabel s':>10s} "
+          f"{'overhead':>9s}  status")
+    for p in paths:
+        case = load_case(p)
+        spec = synthesis.case_spec(build_plant(case.system), case)
+        for r in separated_rows(case, spec):
+            ov = (r[4] - r[5]) / r[4]
+            print(f"{r[0]:6s} {r[1]:18s} {r[2]:10s} {r[3]:22s} {r[4]:8.4f} {r[5]:10.4f} {100 * ov:8.1f}%  {r[6]}")
+    print()
     print(f"{'case':6s} {'variant':28s} {'solves':>6s} {'driver s':>9s}  verdict")
     for p in paths:
         case = load_case(p)
@@ -186,23 +228,24 @@ def main(argv: list[str]) -> int:
         for r in driver_rows(case, spec):
             print(f"{r[0]:6s} {r[1]:28s} {r[2]:6d} {r[3]:9.2f}  {r[4]}")
     print()
-    print("synthesis stages end to end, LMI backend cvxpy (before) and direct (after), paired "
-          "(in-process sweep, workers=1, so that both arms use the backend set here; the separated "
-          "baseline's own solves go through cvxpy in both)")
+    print("synthesis stages end to end, LMI backends cvxpy (before) and direct (after), paired "
+          "(in-process sweep, workers=1, so that both arms use the backends set here: the integrated "
+          "LMIs' lmi.BACKEND and the separated baseline's separated.BACKEND)")
     print(f"{'case':6s} {'stage':10s} {'cvxpy s':>8s} {'direct s':>9s}")
-    default = lmi.BACKEND
+    from pipeline import separated
+    default = (lmi.BACKEND, separated.BACKEND)
     for p in paths:
         case = load_case(p)
         for name, fn in (("run", synthesis.run), ("run_sweep", partial(synthesis.run_sweep, workers=1))):
             walls = []
             for backend in ("cvxpy", "clarabel"):
-                lmi.BACKEND = backend
+                lmi.BACKEND = separated.BACKEND = backend
                 lmi._COEF_CACHE.clear()
                 with tempfile.TemporaryDirectory() as d:
                     t0 = time.perf_counter()
                     fn(case, Path(d))
                     walls.append(time.perf_counter() - t0)
-            lmi.BACKEND = default
+            lmi.BACKEND, separated.BACKEND = default
             print(f"{case.name:6s} {name:10s} {walls[0]:8.2f} {walls[1]:9.2f}")
     print()
     print("H-inf norm of Eq. (14), conserved mode removed, printed gains, C_x = C_e = I (best time)")

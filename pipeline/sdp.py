@@ -507,9 +507,10 @@ class ProgramResult:
     status: str
     values: dict | None        # name -> the decision matrix (or float) at the solution (status optimal only)
     iterations: int | None
-    solver_time: float         # Clarabel's own setup + solve (s)
+    solver_time: float         # Clarabel's own setup + solve, wall (s)
     wall_time: float           # everything: building the data and the solve (s)
     message: str = ""
+    solve_time: float = float("nan")    # Clarabel's reported solve time (s)
 
 
 class Program:
@@ -593,4 +594,5 @@ class Program:
         P, q, A, b, cones = self.data()
         res = solve_conic(P, q, A, b, cones, dict(opts or {}))
         values = self.value(res.x) if res.status == "optimal" else None
-        return ProgramResult(res.status, values, res.iterations, res.solver_time, time.perf_counter() - t0, res.message)
+        return ProgramResult(res.status, values, res.iterations, res.solver_time, time.perf_counter() - t0, res.message,
+                             res.solve_time)

@@ -196,7 +196,8 @@ def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=lm
         prog.minimize(cost)
         res = prog.solve(opts, t0)
         status, vals = res.status, res.values
-        iters, stime, wall = res.iterations, res.solver_time, res.wall_time
+        iters, stime, wall = res.iterations, res.solve_time, res.wall_time
+        clarabel_time = res.solver_time
         get = (lambda name: vals[name]) if vals is not None else None
     else:
         vv = {nm: (cp.Variable() if len(shp) == 0 else cp.Variable(shp, symmetric=sym)) for nm, (shp, sym) in names.items()}
@@ -225,11 +226,12 @@ def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=lm
         iters = None if st is None or st.num_iters is None else int(st.num_iters)
         stime = None if st is None or st.solve_time is None else float(st.solve_time)
         wall = time.perf_counter() - t0
+        clarabel_time = float("nan")        # inside cvxpy's solve, not separable here
         get = (lambda name: (float(vv[name].value) if vv[name].ndim == 0 else vv[name].value)) \
             if status == cp.OPTIMAL else None
     ok = status == cp.OPTIMAL
     rec = {"purpose": f"{part} area {i + 1}: {objective}", "objective": objective, "status": status,
-           "iterations": iters, "solve_time": stime, "wall_time": wall,
+           "iterations": iters, "solve_time": stime, "wall_time": wall, "clarabel_time": clarabel_time,
            "t": float(get("t")) if objective == "min_t" and ok else None,
            "gamma": float(np.sqrt(max(get("g2"), 0.0))) if objective == "min_gamma" and ok else None,
            "rho": float(np.trace(get("R"))) * w if objective == "min_gain" and ok else None}
