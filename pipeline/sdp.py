@@ -365,33 +365,58 @@ def _settings(opts: dict):
     return s
 
 
+#: The file that holds fd 2 during a solve, created once per process and emptied before each use
+#: (a TemporaryFile per solve cost about 0.15 ms of a 4 ms solve's overhead: profile, issue 9).
+_HOLD = {"file": None, "pid": None, "busy": False}
+
+
 @contextlib.contextmanager
 def _stderr_held():
     """Hold what is written to file descriptor 2 (Rust's panic hook writes there, with a
     backtrace when RUST_BACKTRACE is set); ``held.release()`` writes it out, else it is dropped."""
     class Held:
-        def __init__(self, f):
-            self.f, self.keep = f, False
+        def __init__(self):
+            self.keep = False
 
         def release(self):
             self.keep = True
 
+    own = None
+    if _HOLD["busy"]:                   # nested use: a file of its own
+        own = tempfile.TemporaryFile()
+        f = own
+    else:
+        if _HOLD["file"] is None or _HOLD["pid"] != os.getpid():
+            _HOLD["file"], _HOLD["pid"] = tempfile.TemporaryFile(), os.getpid()
+        f = _HOLD["file"]
+        _HOLD["busy"] = True
+    fd = f.fileno()
+    os.ftruncate(fd, 0)
+    os.lseek(fd, 0, os.SEEK_SET)
     sys.stderr.flush()
     saved = os.dup(2)
-    with tempfile.TemporaryFile() as f:
-        os.dup2(f.fileno(), 2)
-        held = Held(f)
-        try:
-            yield held
-        finally:
-            sys.stderr.flush()
-            os.dup2(saved, 2)
-            os.close(saved)
-            if held.keep:
-                f.seek(0)
-                data = f.read()
-                if data:
-                    os.write(2, data)
+    os.dup2(fd, 2)
+    held = Held()
+    try:
+        yield held
+    finally:
+        sys.stderr.flush()
+        os.dup2(saved, 2)
+        os.close(saved)
+        if own is None:
+            _HOLD["busy"] = False
+        if held.keep:
+            os.lseek(fd, 0, os.SEEK_SET)
+            chunks = []
+            while True:
+                b = os.read(fd, 65536)
+                if not b:
+                    break
+                chunks.append(b)
+            if chunks:
+                os.write(2, b"".join(chunks))
+        if own is not None:
+            own.close()
 
 
 def run_with_fallback(call, opts: dict):
