@@ -208,9 +208,10 @@ def _inside(path: Path, rel: str, fld: str) -> Path:
 
 
 def first_step_window(case: "Case") -> dict:
-    """The first load step and the window it owns: {time (s), d (pu per area), end (s), dt (s)}.
+    """The first load step and the window it owns: {time (s), d (pu per area), end (s), dt (s),
+    to_horizon}.
 
-    ``end`` is the next event's time, else the horizon. The studies that judge the response to the
+    ``end`` is the next event's time, else the horizon (``to_horizon``: no next event). The studies that judge the response to the
     first step only (``studies.robustness``) read nothing else of the schedule, so this is also
     their cache key's share of the case file (``stages.DERIVED``).
     """
@@ -219,7 +220,8 @@ def first_step_window(case: "Case") -> dict:
     for x in case.disturbances:
         if x.time == times[0]:
             d[x.area] += x.step
-    return {"time": times[0], "d": d, "end": times[1] if len(times) > 1 else case.horizon, "dt": case.dt}
+    return {"time": times[0], "d": d, "end": times[1] if len(times) > 1 else case.horizon, "dt": case.dt,
+            "to_horizon": len(times) == 1}
 
 
 def _canonical(value) -> str:

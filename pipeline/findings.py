@@ -71,6 +71,13 @@ def sweep_findings_text(case: Case, f: dict, sweep: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _first_and_polish(attempts: list, objective: str, key: str) -> tuple[float | None, int]:
+    """(value ``key`` of the last rule solve before the polish, number of polish solves)."""
+    att = [a for a in attempts or [] if a.get("objective") == objective]
+    first = [a for a in att if "(polish)" not in a["purpose"] and a.get(key) is not None]
+    return (first[-1][key] if first else None), sum("(polish)" in a["purpose"] for a in att)
+
+
 def polish_rows(certs: dict) -> list[dict]:
     """Per design and problem: the rule's objective at its first solve and after the polish
     (``rule.polish``), from the certificates' attempts. Integrated: the whole objective; separated:
@@ -82,25 +89,21 @@ def polish_rows(certs: dict) -> list[dict]:
         if c.get("formulation", {}).get("variant") == "separated":
             for i, area in enumerate(c.get("areas") or []):
                 for part, rec in area.items():
-                    att = [a for a in rec.get("attempts") or [] if a.get("objective") == "min_gain"]
-                    first = [a for a in att if "(polish)" not in a["purpose"] and a.get("rho") is not None]
-                    pol = [a for a in att if "(polish)" in a["purpose"]]
-                    if not first:
+                    first, n_pol = _first_and_polish(rec.get("attempts"), "min_gain", "rho")
+                    if first is None:
                         continue
                     final = (rec.get("bound") or {}).get("rho")     # the accepted (certified) solve's
-                    rows.append({"design": name, "problem": f"{part} area {i + 1}", "first": first[-1]["rho"],
-                                 "polished": final if final is not None else float("nan"), "resolves": len(pol)})
+                    rows.append({"design": name, "problem": f"{part} area {i + 1}", "first": first,
+                                 "polished": final if final is not None else float("nan"), "resolves": n_pol})
         else:
-            att = [a for a in c.get("attempts") or [] if a.get("objective") == rule.NAME and "value" in a]
-            first = [a for a in att if "(polish)" not in a["purpose"] and a.get("value") is not None]
-            if not first:
+            first, n_pol = _first_and_polish(c.get("attempts"), rule.NAME, "value")
+            if first is None:
                 continue
-            pol = [a for a in att if "(polish)" in a["purpose"]]
             r = c.get("rule") or {}
             final = (rule.objective_value(r["rho_K"], r["rho_L"], r["weights"])
                      if r.get("rho_K") and r.get("rho_L") and r.get("weights") else float("nan"))
-            rows.append({"design": name, "problem": "all areas (objective)", "first": first[-1]["value"],
-                         "polished": final, "resolves": len(pol)})
+            rows.append({"design": name, "problem": "all areas (objective)", "first": first,
+                         "polished": final, "resolves": n_pol})
     return rows
 
 

@@ -91,11 +91,16 @@ def rule_design(spec: lmi.Spec, variant: str, hints: tuple = (), kappa: float = 
         return out
     sol = pilot.solution
     w = rule.weights_at(sol.Z, sol.Q, sol.M1, sol.M2)
+    def attempt(purpose, p, b):
+        """Record one rule solve; returns its objective (None without a point)."""
+        v = rule.objective_value(p.rho_K, p.rho_L, w) if p.Z is not None else None
+        out.attempts.append({"purpose": purpose, "objective": rule.NAME, "status": p.status,
+                             "iterations": p.iterations, "solve_time": p.solve_time,
+                             "wall_time": p.wall_time + b.build_time, "t": None, "value": v})
+        return v
+
     pt, b = rule.solve_rule(spec, variant, pilot.scaling, w, kappa=kappa, radius=radius)
-    out.attempts.append({"purpose": f"design: rule {rule.NAME}", "objective": rule.NAME, "status": pt.status,
-                         "iterations": pt.iterations, "solve_time": pt.solve_time,
-                         "wall_time": pt.wall_time + b.build_time, "t": None,
-                         "value": rule.objective_value(pt.rho_K, pt.rho_L, w) if pt.Z is not None else None})
+    value = attempt(f"design: rule {rule.NAME}", pt, b)
     out.weights, out.point = w, pt
     if pt.Z is None:
         out.reason = f"rule {rule.NAME}: solver status {pt.status} (feasibility point certified, t* = {lmi._fmt(pilot.t_star)})"
@@ -106,19 +111,13 @@ def rule_design(spec: lmi.Spec, variant: str, hints: tuple = (), kappa: float = 
         def resolve(cur):
             sc2 = lmi.Scaling.from_point(cur[0].Z, cur[0].Q)       # Zh, Qh unit-diagonal at the optimum
             p2, b2 = rule.solve_rule(spec, variant, sc2, w, kappa=kappa, radius=radius)
-            out.attempts.append({"purpose": f"design: rule {rule.NAME} (polish)", "objective": rule.NAME,
-                                 "status": p2.status, "iterations": p2.iterations, "solve_time": p2.solve_time,
-                                 "wall_time": p2.wall_time + b2.build_time, "t": None,
-                                 "value": rule.objective_value(p2.rho_K, p2.rho_L, w) if p2.Z is not None else None})
-            if p2.Z is None:
+            v2 = attempt(f"design: rule {rule.NAME} (polish)", p2, b2)
+            if v2 is None:
                 return None
             r2 = rule.recheck(spec, variant, sc2, p2, kappa)
-            if not r2[0]:
-                return None
-            return (p2, sc2, r2), rule.objective_value(p2.rho_K, p2.rho_L, w)
+            return ((p2, sc2, r2), v2) if r2[0] else None
 
-        (pt, sc, (ok, why, ch, bounds)), _, _ = rule.polish(
-            (pt, sc, (ok, why, ch, bounds)), rule.objective_value(pt.rho_K, pt.rho_L, w), resolve)
+        (pt, sc, (ok, why, ch, bounds)), _, _ = rule.polish((pt, sc, (ok, why, ch, bounds)), value, resolve)
         out.point, out.rule_scaling = pt, sc
     out.certified, out.reason, out.checks, out.bounds = ok, why, ch, bounds
     out.K, out.L1, out.cond_Z, out.cond_Q = lmi.gains(pt.Z, pt.Q, pt.M1, pt.M2)

@@ -556,16 +556,14 @@ class Program:
         shapes = [tuple(shp) if len(shp) else (1, 1) for shp, _ in variables.values()]
         sym = [bool(y) for _, y in variables.values()]
         self._shapes, self._sym = shapes, sym
-        nx = sum(s[0] * (s[0] + 1) // 2 if y else s[0] * s[1] for s, y in zip(shapes, sym))
+        sizes = [s[0] * (s[0] + 1) // 2 if y else s[0] * s[1] for s, y in zip(shapes, sym)]
+        starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        nx = int(starts[-1])
         blocks, self._w, _ = unit_blocks(shapes, sym, 1 + nx, 0)
         self.nx = nx
         self._scalar = [len(v[0]) == 0 for v in variables.values()]
         self.x = {n: (Affine(b.data[:, 0, 0]) if sc else b) for n, b, sc in zip(self.names, blocks, self._scalar)}
-        self._slices, k = {}, 0
-        for n, s, y in zip(self.names, shapes, sym):
-            m = s[0] * (s[0] + 1) // 2 if y else s[0] * s[1]
-            self._slices[n] = slice(k, k + m)
-            k += m
+        self._slices = {n: slice(int(a), int(z)) for n, a, z in zip(self.names, starts[:-1], starts[1:])}
         self._rows: list = []          # (A triplets rows, cols, vals, b, cone)
         self._cost = np.zeros(nx)
 

@@ -60,6 +60,7 @@ from typing import Callable
 
 from .artifacts import confined, provenance, remove_stale_temps, sha256, write_json
 from .cases import CASE_KEYS, Case, case_files, first_step_window, load_cases, work_estimate  # noqa: F401 (case_files: CLI)
+from .cases import _canonical      # the canonical JSON of Case.fields, for the derived parts too
 from .errors import InputError, LockBusy
 
 PKG = Path(__file__).resolve().parent
@@ -196,7 +197,7 @@ def _call(module: str, func: str, *args) -> Callable[[], list[Path]]:
 
 def _params(case: Case, fields, derived=()) -> dict[str, str]:
     return ({f"{case.name}.{k}": case.fields.get(k, "absent") for k in fields}
-            | {f"{case.name}.<{k}>": json.dumps(DERIVED[k](case), sort_keys=True, default=str) for k in derived}
+            | {f"{case.name}.<{k}>": _canonical(DERIVED[k](case)) for k in derived}
             | {f"{case.name}.<file>": case.path.name})
 
 

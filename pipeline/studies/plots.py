@@ -100,6 +100,16 @@ VERDICTS = {"integrated": (0, "integrated better"), "separated": (1, "separated 
 _CMAP = ListedColormap(["#4c9be8", "#e8704c", "#d9d9d9", "#ffffff"])
 
 
+def _finish_below(fig, handles, labels, title: str, stem) -> list[Path]:
+    """Legend in four columns under the axes, the title, the layout, PNG + SVG; the figure closed."""
+    fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=7, frameon=False)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    out = save(fig, Path(stem))
+    plt.close(fig)
+    return out
+
+
 def _cell_text(r) -> str:
     if r.verdict == "not_comparable":
         return r.reason.replace("_", " ").replace(" uncertified", "\nuncertified")
@@ -141,14 +151,9 @@ def sensitivity_figure(case: Case, grid: pd.DataFrame, stem: Path) -> list[Path]
         ax.set_ylabel(r"$\varepsilon_2$ (paper: %g)" % case.eps2)
         ax.set_title(r"Verdict over $\varepsilon_1 \times \varepsilon_2$ at $\gamma$ = %.3g" % g_eps, fontsize=8)
         handles = [plt.Rectangle((0, 0), 1, 1, fc=_CMAP(k), ec="0.5") for k in range(4)]
-        fig.legend(handles, [VERDICTS[v][1] for v in VERDICTS], loc="lower center", ncol=4, fontsize=7,
-                   frameon=False)
-        fig.suptitle(f"Sensitivity of 'integrated beats separated' (lower total ITAE of Δf and no larger peak): "
-                     f"{case.name}", fontsize=9)
-        fig.tight_layout(rect=(0, 0.07, 1, 1))
-        out = save(fig, Path(stem))
-        plt.close(fig)
-    return out
+        return _finish_below(fig, handles, [VERDICTS[v][1] for v in VERDICTS],
+                             f"Sensitivity of 'integrated beats separated' (lower total ITAE of Δf and no larger "
+                             f"peak): {case.name}", stem)
 
 
 def feasible_set_figure(case: Case, tab: pd.DataFrame, stem: Path) -> list[Path]:
@@ -190,10 +195,6 @@ def feasible_set_figure(case: Case, tab: pd.DataFrame, stem: Path) -> list[Path]
                           f"{int(e['inside'].astype(str).eq('True').sum())}/{len(e)} printed real parts inside",
                           fontsize=8)
         handles, labels = axes[1].get_legend_handles_labels()
-        fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=7, frameon=False)
-        fig.suptitle(f"The printed gains against {n} certified points of the LMI set (case file's formulation, "
-                     f"design rule's margin): {case.name}", fontsize=9)
-        fig.tight_layout(rect=(0, 0.07, 1, 1))
-        out = save(fig, Path(stem))
-        plt.close(fig)
-    return out
+        return _finish_below(fig, handles, labels,
+                             f"The printed gains against {n} certified points of the LMI set (case file's "
+                             f"formulation, design rule's margin): {case.name}", stem)

@@ -224,8 +224,8 @@ class StepWindow:
 
 def first_step(case: Case) -> StepWindow:
     w = first_step_window(case)
-    single = len({x.time for x in case.disturbances}) == 1     # the window then includes the horizon's sample
-    n = int(round((w["end"] - w["time"]) / w["dt"])) + (1 if single else 0)
+    # a window that runs to the horizon includes the horizon's sample
+    n = int(round((w["end"] - w["time"]) / w["dt"])) + (1 if w["to_horizon"] else 0)
     return StepWindow(d=np.asarray(w["d"], dtype=float), time=w["time"], dt=w["dt"], n_samples=n)
 
 
