@@ -47,7 +47,8 @@ def _box(ax, data: list[np.ndarray], names: list[str], ylabel: str, log: bool = 
     labels = []
     for n, d in zip(names, data):
         n_bad = int(np.count_nonzero(~np.isfinite(d)))
-        labels.append(TICK.get(n, n) + (f"\n{n_bad} {bad}" if n_bad else ""))
+        # count and word on two lines: "1000 unsettled" was wider than a box column and ran into the next label
+        labels.append(TICK.get(n, n) + (f"\n{n_bad}\n{bad}" if n_bad else ""))
     ax.set_xticks(pos, labels, fontsize=6)
     ax.set_xlim(0.4, len(names) + 0.6)
     ax.set_ylabel(ylabel)
