@@ -22,6 +22,10 @@ class InputError(Exception):
         self.problem = problem
         super().__init__(f"{self.file}: {field}: {problem}")
 
+    def __reduce__(self):
+        # a stage that fails in a pool worker sends its error back pickled (stages._run_graph)
+        return InputError, (self.file, self.field, self.problem)
+
 
 class SynthesisError(Exception):
     """A synthesis that produced no certified solution: infeasible, uncertifiable,
@@ -37,6 +41,10 @@ class ConfinementError(InputError):
 
     def __init__(self, path, root, why: str):
         super().__init__(path, "<write>", f"refused: {why} (output folder {root})")
+        self._args = (path, root, why)
+
+    def __reduce__(self):
+        return ConfinementError, self._args
 
 
 class LockBusy(OSError):

@@ -476,15 +476,60 @@ def _memo_key(P, q, A, b, cones, opts) -> str:
     return h.hexdigest()
 
 
+#: Folder shared by the processes of one run (``shared_memo``): a solve of one worker answers the
+#: same problem in another. Why: the stage graph runs synthesize, the sweep and the sensitivity
+#: grid in different workers, and they share the decoupled pilots and designs (measured: 157 of 845
+#: solve calls of a cold run are repeats, most across stages).
+_SHARED: dict = {"dir": None}
+
+
+@contextlib.contextmanager
+def shared_memo(folder: str | None):
+    """Within the block, the memo also reads and writes ``folder`` (one .npz per problem, written
+    atomically: two workers that solve the same problem write the same bytes)."""
+    saved = _SHARED["dir"]
+    _SHARED["dir"] = folder
+    try:
+        yield
+    finally:
+        _SHARED["dir"] = saved
+
+
+def _shared_get(key: str) -> ConicResult | None:
+    folder = _SHARED["dir"]
+    if folder is None:
+        return None
+    try:
+        with np.load(os.path.join(folder, key + ".npz"), allow_pickle=False) as z:
+            x = z["x"] if z["has_x"] else None
+            return ConicResult(str(z["status"]), None if x is None else np.array(x), int(z["iterations"]),
+                               0.0, float(z["solve_time"]), str(z["message"]))
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def _shared_put(key: str, res: ConicResult) -> None:
+    folder = _SHARED["dir"]
+    if folder is None:
+        return
+    fd, tmp = tempfile.mkstemp(dir=folder, suffix=".npz")
+    with os.fdopen(fd, "wb") as fh:
+        np.savez(fh, status=res.status, has_x=res.x is not None,
+                 x=res.x if res.x is not None else np.zeros(0), iterations=res.iterations or 0,
+                 solve_time=res.solve_time, message=res.message)
+    os.replace(tmp, os.path.join(folder, key + ".npz"))
+
+
 def solve_conic(P, q, A, b, cones, opts: dict) -> ConicResult:
     """Clarabel on (P, q, A, b, cones), panics caught and retried (``run_with_fallback``); a repeat
-    of an earlier problem of this process is answered from ``_MEMO``."""
+    of an earlier problem of this process (or of the run, ``shared_memo``) is answered from the memo."""
     memo = os.environ.get("LFC_SOLVE_MEMO", "1") != "0"
     if memo:
         key = _memo_key(P, q, A, b, cones, opts)
-        hit = _MEMO.get(key)
+        hit = _MEMO.get(key) or _shared_get(key)
         if hit is not None:
             MEMO_STATS["hits"] += 1
+            _MEMO.setdefault(key, hit)
             return ConicResult(hit.status, None if hit.x is None else hit.x.copy(), hit.iterations,
                                0.0, hit.solve_time, hit.message)
         MEMO_STATS["misses"] += 1
@@ -494,6 +539,7 @@ def solve_conic(P, q, A, b, cones, opts: dict) -> ConicResult:
             _MEMO.pop(next(iter(_MEMO)))
         _MEMO[key] = ConicResult(res.status, None if res.x is None else res.x.copy(), res.iterations,
                                  res.solver_time, res.solve_time, res.message)
+        _shared_put(key, res)
     return res
 
 

@@ -1,4 +1,4 @@
-"""Named, cached stages: ``make reproduce`` runs them in order.
+"""Named, cached stages: ``make reproduce`` runs them as a graph of files.
 
 A stage is a thin function from files to files. It declares what it reads:
 the case-file fields (``StageSpec.fields``, like DVC's per-stage params), the
@@ -34,10 +34,22 @@ Before any stage runs, :func:`run_all`:
 
 Every write of the run happens inside ``pipeline.artifacts.confined(out)``.
 
+Running (``run_stages``): the stages whose upstream stages are all fresh are
+judged first, in plan order, and skipped here when fresh. The rest run in plan
+order in this process, or, when they have independent branches and enough
+expected work to pay for the process pool (the cost rule of ``studies.runner``),
+as a Dask graph on that pool: an edge from each stage to the stages that write
+the files it needs (``StageSpec.writes``, checked when the stage has run), and
+from the report to every case stage; the ready stage on the longest expected
+path goes first (expected seconds: the folder's last run, else the committed
+reference's). Every input a stage hashed must be what its producer recorded
+(``check_inputs_current``), so a missing edge is caught, not silently stale.
+
 Adding a stage: one ``StageSpec`` line in ``CASE_STAGES`` (per case) naming
 the module, the function ``run(case, outdir) -> list[Path]``, the case-file
-fields it reads and the files (in the case folder) it needs from earlier
-stages. The report depends on every output of every case stage, whatever they are.
+fields it reads, the files (in the case folder) it needs from earlier stages
+and the files it writes that later stages need. The report depends on every
+output of every case stage, whatever they are.
 """
 from __future__ import annotations
 
@@ -86,6 +98,7 @@ class StageSpec:
     needs: tuple[str, ...] = ()             # files in the case folder written by earlier stages
     raw_files: bool = False                 # also key on the input files' bytes (copied into an artifact)
     derived: tuple[str, ...] = ()           # names of DERIVED: parts of a field, for a stage that reads no more
+    writes: tuple[str, ...] = ()            # files of the case folder that later stages need (checked)
 
 
 #: Parts of a case-file field that a stage reads instead of the whole field (its key holds the part):
@@ -95,15 +108,18 @@ DERIVED: dict[str, Callable[[Case], object]] = {"first_step_window": first_step_
 
 
 CASE_STAGES: tuple[StageSpec, ...] = (
-    StageSpec("synthesize", "synthesis", "run", DESIGN_FIELDS),
+    StageSpec("synthesize", "synthesis", "run", DESIGN_FIELDS, writes=("synthesis_gains.csv",)),
     StageSpec("sweep", "synthesis", "run_sweep", DESIGN_FIELDS),
-    StageSpec("audit", "audit", "run_with_synthesis", DESIGN_FIELDS, ("synthesis_gains.csv",)),
+    StageSpec("audit", "audit", "run_with_synthesis", DESIGN_FIELDS, ("synthesis_gains.csv",),
+              writes=("gains.csv", "eigenvalues.csv")),
     StageSpec("readings", "readings", "run", DESIGN_FIELDS, ("gains.csv",)),
     StageSpec("robustness", "studies.robustness", "run", DESIGN_FIELDS, ("gains.csv",), derived=("first_step_window",)),
-    StageSpec("sensitivity_designs", "studies.sensitivity_designs", "run_designs", DESIGN_FIELDS),
+    StageSpec("sensitivity_designs", "studies.sensitivity_designs", "run_designs", DESIGN_FIELDS,
+              writes=("sensitivity_designs.csv", "sensitivity_gains.csv")),
     StageSpec("sensitivity", "studies.sensitivity", "run", RESPONSE_FIELDS,
               ("sensitivity_designs.csv", "sensitivity_gains.csv")),
-    StageSpec("simulate", "simulate", "run", RESPONSE_FIELDS, ("gains.csv",), raw_files=True),
+    StageSpec("simulate", "simulate", "run", RESPONSE_FIELDS, ("gains.csv",), raw_files=True,
+              writes=("timeseries.mcap",)),
     StageSpec("tabulate", "metrics", "run", RESPONSE_FIELDS, ("timeseries.mcap",)),
     StageSpec("figures", "figures", "run", RESPONSE_FIELDS, ("timeseries.mcap", "eigenvalues.csv")),
 )
@@ -185,6 +201,8 @@ class Stage:
     outputs: list[Path] = field(default_factory=list)   # filled from what func returns
     params: dict[str, str] = field(default_factory=dict)  # "<case>.<field>" -> canonical parsed value
     after: tuple[str, ...] = ()    # stages whose recorded outputs are all inputs of this one
+    deps: tuple[str, ...] | None = None   # stages that must finish first; None = every earlier stage
+    writes: tuple[Path, ...] = ()  # outputs later stages need: a run that does not write them is a bug
 
 
 def _call(module: str, func: str, *args) -> Callable[[], list[Path]]:
@@ -206,10 +224,27 @@ def _raw(case: Case) -> dict[str, str]:
     return {f"{case.name}.<bytes of {Path(p).name}>": sha256(p) for p in case.input_files}
 
 
+def _producers(specs: tuple[StageSpec, ...]) -> dict[str, tuple[str, ...]]:
+    """Per stage, the earlier stages that write the files it needs (``StageSpec.writes``): the
+    edges of the stage graph. A need no earlier stage writes is a bug in ``CASE_STAGES``."""
+    deps = {}
+    for k, s in enumerate(specs):
+        found = []
+        for need in s.needs:
+            src = [t.name for t in specs[:k] if need in t.writes]
+            if not src:
+                raise ValueError(f"stage {s.name!r} needs {need!r}, which no earlier stage of CASE_STAGES writes")
+            found.append(src[-1])
+        deps[s.name] = tuple(dict.fromkeys(found))
+    return deps
+
+
 def _case_stages(case: Case, out: Path) -> list[Stage]:
     d = out / case.name
+    deps = _producers(CASE_STAGES)
     return [Stage(f"{case.name}/{s.name}", s.module, _call(s.module, s.func, case, d), [d / n for n in s.needs],
-                  params=_params(case, s.fields, s.derived) | (_raw(case) if s.raw_files else {}))
+                  params=_params(case, s.fields, s.derived) | (_raw(case) if s.raw_files else {}),
+                  deps=tuple(f"{case.name}/{t}" for t in deps[s.name]), writes=tuple(d / n for n in s.writes))
             for s in CASE_STAGES]
 
 
@@ -220,8 +255,9 @@ def plan(cases: list[Case], out: Path) -> list[Stage]:
     params = {}
     for c in cases:
         params |= _params(c, CASE_KEYS)
+    names = tuple(s.name for s in stages)
     report = Stage("report", "report", _call("report", "run", cases, out), [], params=params,
-                   after=tuple(s.name for s in stages))
+                   after=names, deps=names)
     return stages + [report]
 
 
@@ -389,43 +425,275 @@ def _heartbeat(name: str, log, every: float = 5.0):
 
 
 def run_stages(stages: list[Stage], out: Path, manifest: dict, force: bool, log=print,
-               dry_run: bool = False, hasher=None) -> list[str]:
-    """Run (or, with ``dry_run``, only judge) each stage in order; returns the names that ran / would run."""
-    mpath = out / "manifest.json"
-    prov = None
+               dry_run: bool = False, hasher=None, forbid=()) -> list[str]:
+    """Run (or, with ``dry_run``, only judge) the stages; returns the names that ran / would run.
+
+    First, in plan order, every stage whose upstream stages are all fresh is judged here: a fresh
+    one is skipped at once (a warm run never starts a process). What remains runs either in
+    plan order in this process, or, when it is long enough and has independent branches
+    (``_use_graph``), as the stage graph on the run's process pool (``_run_graph``).
+    """
     hasher = hasher or _Hashes()
-    ran = []
-    dirty: set[Path] = set()        # dry run: outputs of stages that would run (their new bytes are unknown)
+    if dry_run:
+        return _judge(stages, out, manifest, force, log, hasher)
+    todo = _pending(stages, out, manifest, force, log, hasher)
+    if not todo:
+        return []
+    if _use_graph(todo, stages, manifest):
+        ran = _run_graph(todo, stages, out, manifest, force, log, tuple(forbid))
+    else:
+        ran = _run_serial(todo, stages, out, manifest, force, log, hasher)
+    check_inputs_current(manifest, [s.name for s in stages])
+    return ran
+
+
+def _judge(stages, out, manifest, force, log, hasher) -> list[str]:
+    """Dry run: which stages would run (an upstream that would run makes its dependents run)."""
+    ran, dirty = [], set()
     for st in stages:
-        key, hashes = _key(st, out, manifest, hasher)
+        key, _ = _key(st, out, manifest, hasher)
         rec = manifest["stages"].get(st.name)
-        t0 = time.perf_counter()
-        upstream_dirty = dry_run and (any(Path(p) in dirty for p in st.inputs) or any(a in ran for a in st.after))
+        upstream_dirty = any(Path(p) in dirty for p in st.inputs) or any(a in ran for a in st.after)
         if not force and not upstream_dirty and _fresh(rec, key, out, hasher):
+            log(f"{st.name:<22} skipped  {0.0:6.2f} s")
+            continue
+        ran.append(st.name)
+        dirty |= {out / rel for rel in (rec or {}).get("outputs", {})}
+        log(f"{st.name:<22} would run")
+    return ran
+
+
+def _deps(st: Stage, stages: list[Stage]) -> tuple[str, ...]:
+    if st.deps is not None:
+        return st.deps
+    names = [s.name for s in stages]
+    return tuple(names[:names.index(st.name)])
+
+
+def _pending(stages, out, manifest, force, log, hasher) -> list[Stage]:
+    """Skip (and log) each stage that is fresh and whose upstream stages were all skipped; the
+    rest, in plan order. A stage downstream of one that runs is judged after that one ran."""
+    todo, waiting = [], set()
+    for st in stages:
+        if force or waiting.intersection(_deps(st, stages)):
+            todo.append(st)
+            waiting.add(st.name)
+            continue
+        t0 = time.perf_counter()
+        key, _ = _key(st, out, manifest, hasher)
+        if _fresh(manifest["stages"].get(st.name), key, out, hasher):
+            log(f"{st.name:<22} skipped  {time.perf_counter() - t0:6.2f} s")
+        else:
+            todo.append(st)
+            waiting.add(st.name)
+    return todo
+
+
+def _record(st: Stage, key: str, hashes: dict, written, out: Path, seconds: float) -> dict:
+    outputs = {}
+    for p in written:
+        rel = str(Path(p).resolve().relative_to(out.resolve()))
+        outputs[rel] = {"sha256": sha256(p), "size": Path(p).stat().st_size}
+    missing = [str(p) for p in st.writes if str(Path(p).resolve().relative_to(out.resolve())) not in outputs]
+    if missing:   # a dependent would read a stale copy: the stage graph is wrong (a bug, not input)
+        raise RuntimeError(f"stage {st.name} did not write {', '.join(missing)}, which its StageSpec.writes declares")
+    return {"key": key, "inputs": hashes, "outputs": outputs, "seconds": round(seconds, 3)}
+
+
+def _commit(manifest: dict, name: str, rec: dict, mpath: Path, first: bool) -> None:
+    manifest["stages"][name] = rec
+    if first:                                        # provenance of the run that last wrote anything
+        manifest["provenance"] = provenance()
+    _write_manifest(mpath, manifest)
+
+
+def _run_serial(todo, stages, out, manifest, force, log, hasher) -> list[str]:
+    ran = []
+    for st in todo:
+        key, hashes = _key(st, out, manifest, hasher)
+        t0 = time.perf_counter()
+        if not force and _fresh(manifest["stages"].get(st.name), key, out, hasher):
             log(f"{st.name:<22} skipped  {time.perf_counter() - t0:6.2f} s")
             continue
         ran.append(st.name)
-        if not dry_run and len(ran) == 1 and any(x.module.startswith("studies.") for x in stages):
+        if len(ran) == 1 and any(x.module.startswith("studies.") for x in todo):
             # the first stage that runs: if studies lie ahead, let the pool's workers start beside it
             from .studies import runner
             runner.prestart()
-        if dry_run:
-            dirty |= {out / rel for rel in (rec or {}).get("outputs", {})}
-            log(f"{st.name:<22} would run")
-            continue
         with _heartbeat(st.name, log):
             written = st.func()
-        outputs = {}
-        for p in written:
-            rel = str(Path(p).resolve().relative_to(out.resolve()))
-            outputs[rel] = {"sha256": sha256(p), "size": Path(p).stat().st_size}
-        manifest["stages"][st.name] = {"key": key, "inputs": hashes, "outputs": outputs,
-                                       "seconds": round(time.perf_counter() - t0, 3)}
-        if prov is None:  # provenance of the run that last wrote anything
-            prov = manifest["provenance"] = provenance()
-        _write_manifest(mpath, manifest)
+        _commit(manifest, st.name, _record(st, key, hashes, written, out, time.perf_counter() - t0),
+                out / "manifest.json", first=len(ran) == 1)
         log(f"{st.name:<22} ran      {time.perf_counter() - t0:6.2f} s")
     return ran
+
+
+# --------------------------------------------------------------------------- the stage graph
+
+#: Assumed seconds of a stage with no recorded run (a cold run), for ``_use_graph``.
+UNKNOWN_STAGE_S = 5.0
+
+
+def _use_graph(todo: list[Stage], stages: list[Stage], manifest: dict) -> bool:
+    """The stage graph goes to the process pool when the stages to run have two that do not
+    depend on each other and their estimated serial time (each stage's last recorded seconds,
+    ``UNKNOWN_STAGE_S`` if none) pays for the pool: the cost rule of ``studies.runner``. A Dask
+    address keeps the stages here (their files are written on this machine) and sends the
+    studies' tasks to the cluster."""
+    from .studies import runner
+
+    if runner.dask_address() or runner.in_worker() or runner.n_workers() <= 1 or len(todo) < 2:
+        return False
+    anc: dict[str, set[str]] = {}
+    for st in stages:
+        anc[st.name] = set()
+        for d in _deps(st, stages):
+            anc[st.name] |= {d} | anc.get(d, set())
+    names = [s.name for s in todo]
+    if all(b in anc[a] for i, a in enumerate(names) for b in names[:i]):
+        return False                                 # a chain: nothing could run beside anything
+    est = sum(_seconds(n, manifest) for n in names)
+    return runner.worth_pool(est)
+
+
+@functools.lru_cache(maxsize=1)
+def _reference_seconds() -> dict[str, float]:
+    try:
+        stages = json.loads((REFERENCE / "manifest.json").read_text())["stages"]
+        return {n: float(r["seconds"]) for n, r in stages.items() if "seconds" in r}
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+
+
+def _seconds(name: str, manifest: dict) -> float:
+    """A stage's expected seconds: its last run in this folder, else in the committed reference
+    set, else ``UNKNOWN_STAGE_S``. Only for scheduling; no output depends on it."""
+    rec = manifest["stages"].get(name) or {}
+    if "seconds" in rec:
+        return float(rec["seconds"])
+    return _reference_seconds().get(name, UNKNOWN_STAGE_S)
+
+
+def _path_lengths(todo: list[Stage], stages: list[Stage], manifest: dict) -> dict[str, float]:
+    """Per stage to run: its expected seconds plus the longest chain of dependents after it (the
+    critical-path priority of list scheduling)."""
+    names = {s.name for s in todo}
+    below: dict[str, list[str]] = {n: [] for n in names}
+    for st in todo:
+        for d in _deps(st, stages):
+            if d in names:
+                below[d].append(st.name)
+    out: dict[str, float] = {}
+    for st in reversed(todo):                       # plan order is a topological order
+        out[st.name] = _seconds(st.name, manifest) + max((out[c] for c in below[st.name]), default=0.0)
+    return out
+
+
+@dataclass(frozen=True)
+class _Job:
+    """What a pool worker needs to judge and run one stage (picklable)."""
+
+    stage: Stage
+    out: Path
+    record: dict | None          # the stage's record in the manifest at the start of the run
+    done: dict                   # records of its upstream stages that were skipped (fresh)
+    force: bool
+    forbid: tuple[Path, ...]
+    memo_dir: str
+
+
+def _execute(job: _Job, *upstream) -> tuple[str, dict, bool]:
+    """Pool side: the stage's key (its upstream outputs are on disk by now), a skip when it is
+    fresh, else the stage itself, confined to the output folder. Returns (name, record, ran)."""
+    from . import sdp
+    from .studies import runner
+
+    t0 = time.perf_counter()
+    runner.configure(progress=False)               # the run's heartbeat lines say what runs
+    records = dict(job.done) | {name: rec for name, rec, _ in upstream}
+    key, hashes = _key(job.stage, job.out, {"stages": records})
+    if not job.force and _fresh(job.record, key, job.out):
+        return job.stage.name, job.record, False
+    with confined(job.out, forbid=job.forbid), sdp.shared_memo(job.memo_dir):
+        written = job.stage.func()
+    return job.stage.name, _record(job.stage, key, hashes, written, job.out, time.perf_counter() - t0), True
+
+
+def _run_graph(todo, stages, out, manifest, force, log, forbid) -> list[str]:
+    """The stages to run as a Dask graph (edges ``_deps``) on the run's process pool, through
+    Dask's local scheduler (``dask.multiprocessing.get``): every stage runs in a worker, its
+    studies in-process there, two stages at a time on two workers. Measured (issue 9): a cold
+    run's stages take 66 s one after another; the studies' own pool kept 1.5 of the 2 cores
+    busy, the graph keeps both. The manifest is written here, after each stage, as before.
+    Identical conic problems of different workers are solved once (``sdp.shared_memo``)."""
+    import tempfile
+
+    from .studies import runner
+
+    names = {s.name for s in todo}
+    memo_dir = tempfile.mkdtemp(prefix="lfc-solves-")
+    dsk = {}
+    for st in todo:
+        deps = _deps(st, stages)
+        done = {d: manifest["stages"][d] for d in deps if d not in names and d in manifest["stages"]}
+        job = _Job(st, out, record=manifest["stages"].get(st.name), done=done, force=force, forbid=forbid,
+                   memo_dir=memo_dir)
+        dsk[st.name] = (_execute, job, *[d for d in deps if d in names])
+    ran: list[str] = []
+    started: dict[str, float] = {}
+
+    def pretask(key, dsk, state):
+        started[key] = time.perf_counter()
+
+    def posttask(key, result, dsk, state, worker_id):
+        name, rec, did_run = result
+        seconds = time.perf_counter() - started.pop(key, time.perf_counter())
+        if did_run:
+            ran.append(name)
+            _commit(manifest, name, rec, out / "manifest.json", first=len(ran) == 1)
+        log(f"{name:<22} {'ran     ' if did_run else 'skipped '} {seconds:6.2f} s")
+
+    try:
+        with _beats(started, log):
+            runner.run_graph(dsk, [s.name for s in todo], pretask=pretask, posttask=posttask,
+                             priority=_path_lengths(todo, stages, manifest))
+    finally:
+        shutil.rmtree(memo_dir, ignore_errors=True)
+    return ran
+
+
+@contextlib.contextmanager
+def _beats(started: dict, log, every: float = 5.0):
+    """The graph's heartbeat: every ``every`` seconds, one line per stage still running."""
+    stop = threading.Event()
+
+    def beat():
+        while not stop.wait(every):
+            now = time.perf_counter()
+            for name, t0 in list(started.items()):
+                log(f"{name:<22} running  {now - t0:6.1f} s ...")
+
+    th = threading.Thread(target=beat, daemon=True)
+    th.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        th.join()
+
+
+def check_inputs_current(manifest: dict, names) -> None:
+    """Every input that the record of a stage of ``names`` (this run's plan) hashed and another
+    stage wrote has that stage's recorded bytes: no stage read a stale copy of an upstream file
+    (the graph's edges are right). RuntimeError (a bug) otherwise."""
+    written = {f"out:{rel}": (name, meta["sha256"]) for name, rec in manifest["stages"].items()
+               for rel, meta in rec["outputs"].items()}
+    for name in names:
+        rec = manifest["stages"].get(name)
+        for rel, h in (rec or {}).get("inputs", {}).items():
+            if rel in written and written[rel][1] != h:
+                raise RuntimeError(f"stage {name} read {rel[4:]} with sha256 {h[:12]}..., but stage "
+                                   f"{written[rel][0]} recorded {written[rel][1][:12]}...: stage order bug")
 
 
 @contextlib.contextmanager
@@ -501,7 +769,8 @@ def run_all(cases_dir: Path, out: Path, force: bool = False, log=None, wait: flo
         hasher = _Hashes()
         verify_artifacts(manifest, out, log, hasher)
         t0 = time.perf_counter()
-        run_stages(plan(cases, out), out, manifest, force, log, dry_run=dry_run, hasher=hasher)
+        run_stages(plan(cases, out), out, manifest, force, log, dry_run=dry_run, hasher=hasher,
+                   forbid=(out / "reference", REFERENCE))
         log(f"{'total':<22}          {time.perf_counter() - t0:6.2f} s")
     return 0
 

@@ -174,3 +174,23 @@ def test_a_repeated_problem_is_answered_from_the_memo_with_the_same_point(case1,
     monkeypatch.delenv("LFC_SOLVE_MEMO")
     d = lmi.solve(lmi.build(spec, "decoupled", "feasibility"), {"max_iter": 199})   # other settings: solved
     assert sdp.MEMO_STATS["hits"] == h0 + 1 and d.clarabel_time > 0
+
+
+def test_shared_memo_answers_a_problem_solved_by_another_process(case1, plant, tmp_path):
+    """sdp.shared_memo: a solve is written to the run's folder and answers the same problem in a
+    process whose own memo has never seen it (here: the in-process memo cleared), bit for bit;
+    outside the block the folder is neither read nor written."""
+    spec = lmi.make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
+    sdp._MEMO.clear()
+    with sdp.shared_memo(str(tmp_path)):
+        a = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
+    assert len(list(tmp_path.glob("*.npz"))) == 1 and a.clarabel_time > 0
+    sdp._MEMO.clear()
+    with sdp.shared_memo(str(tmp_path)):
+        b = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
+    assert b.clarabel_time == 0.0 and b.status == a.status
+    for x, y in zip(a.Z + a.M1, b.Z + b.M1):
+        assert np.array_equal(x, y)
+    sdp._MEMO.clear()
+    c = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))        # no folder: solved again
+    assert c.clarabel_time > 0 and len(list(tmp_path.glob("*.npz"))) == 1

@@ -122,3 +122,99 @@ def test_adding_a_case_stage_is_one_spec_line(monkeypatch, tmp_path):
     assert "case1/robustness" in plan[-1].after                   # the report follows every case stage
     key, hashes = stages._key(st, tmp_path, {"stages": {}})
     assert any(k.endswith("studies/runner.py") for k in hashes)
+
+
+def _graph(tmp_path, fail_b=False):
+    """a and b independent, c reads both: the edges come from ``deps``, not plan order."""
+    out = tmp_path / "out"
+
+    def stage_a():
+        return [write_text(out / "a.txt", (tmp_path / "in.txt").read_text())]
+
+    def stage_b():
+        if fail_b:
+            from pipeline.errors import InputError
+            raise InputError("case9.toml", "system.T", "not symmetric")
+        return [write_text(out / "b.txt", "b")]
+
+    def stage_c():
+        return [write_text(out / "c.txt", (out / "a.txt").read_text() + (out / "b.txt").read_text())]
+
+    return out, [Stage("a", "model", stage_a, [tmp_path / "in.txt"], deps=(), writes=(out / "a.txt",)),
+                 Stage("b", "model", stage_b, [], deps=(), writes=(out / "b.txt",)),
+                 Stage("c", "model", stage_c, [out / "a.txt", out / "b.txt"], deps=("a", "b"))]
+
+
+def test_stage_graph_on_the_pool_runs_each_stage_after_its_producers(tmp_path, monkeypatch):
+    """The stage graph (``_run_graph``): every stage runs in a pool worker, a stage after the
+    stages it depends on, the manifest records each; a rerun skips in this process; an upstream
+    change reruns its dependents only."""
+    from pipeline import stages
+
+    monkeypatch.setattr(stages, "_use_graph", lambda *a: True)
+    (tmp_path / "in.txt").write_text("x")
+    out, plan = _graph(tmp_path)
+    m, log = _manifest(), []
+    assert sorted(run_stages(plan, out, m, False, log=log.append)) == ["a", "b", "c"]
+    assert (out / "c.txt").read_text() == "xb"
+    on_disk = json.loads((out / "manifest.json").read_text())
+    assert set(on_disk["stages"]) == {"a", "b", "c"} and "provenance" in on_disk
+    assert run_stages(plan, out, m, False, log=log.append) == []
+    (tmp_path / "in.txt").write_text("y")
+    assert run_stages(plan, out, m, False, log=log.append) == ["a", "c"]
+    assert (out / "c.txt").read_text() == "yb"
+
+
+def test_stage_graph_error_in_a_worker_reaches_the_caller_as_itself(tmp_path, monkeypatch):
+    """An InputError raised in a pool worker arrives as an InputError (one line for the CLI, exit 2):
+    it survives pickling; the stages that completed are recorded, the failed one and its dependents not."""
+    from pipeline import stages
+    from pipeline.errors import InputError
+
+    monkeypatch.setattr(stages, "_use_graph", lambda *a: True)
+    (tmp_path / "in.txt").write_text("x")
+    out, plan = _graph(tmp_path, fail_b=True)
+    with pytest.raises(InputError) as err:
+        run_stages(plan, out, _manifest(), False, log=lambda s: None)
+    assert err.value.field == "system.T" and str(err.value) == "case9.toml: system.T: not symmetric"
+    recorded = set(json.loads((out / "manifest.json").read_text())["stages"]) if (out / "manifest.json").exists() else set()
+    assert "b" not in recorded and "c" not in recorded
+
+
+def test_case_stage_edges_match_what_the_stages_write():
+    """Every need of a case stage has a producer (``StageSpec.writes``), and in the committed
+    reference manifest that producer wrote the file: the graph's edges are the data flow."""
+    from pipeline import stages
+
+    deps = stages._producers(stages.CASE_STAGES)
+    ref = json.loads((stages.REFERENCE / "manifest.json").read_text())["stages"]
+    by_name = {s.name: s for s in stages.CASE_STAGES}
+    for spec in stages.CASE_STAGES:
+        for need in spec.needs:
+            producer = next(p for p in deps[spec.name] if need in by_name[p].writes)
+            assert f"case1/{need}" in ref[f"case1/{producer}"]["outputs"]
+        for w in spec.writes:
+            assert f"case1/{w}" in ref[f"case1/{spec.name}"]["outputs"]
+    bad = stages.CASE_STAGES + (stages.StageSpec("x", "model", "f", (), ("nowhere.csv",)),)
+    with pytest.raises(ValueError, match="nowhere.csv"):
+        stages._producers(bad)
+
+
+def test_a_stage_that_read_a_stale_upstream_file_is_a_bug():
+    from pipeline.stages import check_inputs_current
+
+    h1, h2 = "1" * 64, "2" * 64
+    m = {"stages": {"a": {"key": "k", "inputs": {}, "outputs": {"a.txt": {"sha256": h1, "size": 1}}},
+                    "b": {"key": "k", "inputs": {"out:a.txt": h2}, "outputs": {}}}}
+    check_inputs_current(m, ["a"])                   # b is not in this run's plan
+    with pytest.raises(RuntimeError, match="stage order bug"):
+        check_inputs_current(m, ["a", "b"])
+
+
+def test_path_lengths_put_the_longest_chain_first():
+    from pipeline.stages import _path_lengths
+
+    plan = [Stage("a", "model", None, [], deps=()), Stage("b", "model", None, [], deps=()),
+            Stage("c", "model", None, [], deps=("a",))]
+    m = {"stages": {"a": {"seconds": 1.0}, "b": {"seconds": 2.5}, "c": {"seconds": 2.0}}}
+    assert _path_lengths(plan, plan, m) == {"a": 3.0, "b": 2.5, "c": 2.0}

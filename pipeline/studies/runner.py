@@ -209,6 +209,41 @@ def shutdown() -> None:
 atexit.register(shutdown)
 
 
+def in_worker() -> bool:
+    """True inside a worker of the local pool (a stage or a study's task runs there)."""
+    return os.environ.get(_ENV_IN_WORKER) == "1"
+
+
+def worth_pool(total_s: float) -> bool:
+    """The cost rule: ``total_s`` serial seconds pay for the local pool (started or not)."""
+    return total_s > (POOL_WARM_S if _state["pool"] is not None else POOL_COLD_S)
+
+
+def run_graph(dsk: dict, keys: list, pretask=None, posttask=None, priority: dict | None = None) -> list:
+    """A Dask task graph (``{key: (func, *args)}``, a key among the args stands for its result)
+    on the local pool, by Dask's local scheduler (``dask.multiprocessing.get``: cloudpickle for
+    the tasks, at most one task per worker at a time). ``pretask(key, dsk, state)`` and
+    ``posttask(key, result, dsk, state, worker_id)`` run in this process, before a task is
+    submitted and after it returns (``dask.local.get_async`` callbacks). ``priority``: of the
+    ready tasks the one with the largest value is submitted first (the caller's estimate of the
+    longest path through the task; Dask's own order knows no durations and started the short
+    stages first: measured 61 s against 34 s expected). An exception in a task is raised here."""
+    import dask.multiprocessing
+
+    def order_ready(state):
+        if priority:
+            state["ready"].sort(key=lambda k: priority.get(k, 0.0))    # get_async pops the last
+
+    def post(key, result, dsk, state, worker_id):
+        if posttask:
+            posttask(key, result, dsk, state, worker_id)
+        order_ready(state)                 # runs after Dask queued the newly ready tasks
+
+    callbacks = [(None, lambda dsk, state: order_ready(state), pretask, post, None)]
+    return dask.multiprocessing.get(dsk, keys, pool=local_pool(), chunksize=1, optimize_graph=False,
+                                    callbacks=callbacks)
+
+
 def get_executor(n_tasks: int | None = None, cost_s: float | None = None) -> Executor | None:
     """The executor for ``n_tasks`` tasks of ``cost_s`` serial seconds each, or None for
     in-process (the rule is in the module docstring). Without ``cost_s`` the local pool is
