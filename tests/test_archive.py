@@ -222,6 +222,20 @@ def test_fast_writer_writes_the_bytes_mcap_writer_would(written, tmp_path):
     assert a.read_bytes() == b.read_bytes()
 
 
+@pytest.mark.parametrize("chunk_size", [1, 2000, 8192, 65536])
+def test_fast_writer_bytes_across_chunk_boundaries(written, tmp_path, monkeypatch, chunk_size):
+    """FastWriter.add_message closes chunks where mcap's Writer does: identical bytes with chunks
+    of one message, of a few, and of many (the short case fits in one 1 MiB chunk, so the test
+    above never crosses a chunk boundary)."""
+    case, trs, _, gains = written
+    monkeypatch.setattr(archive, "CHUNK_SIZE", chunk_size)
+    a = archive.write_archive(tmp_path / "fast.mcap", case, trs, gains, prov=FIXED_PROV)
+    b = archive.write_archive(tmp_path / "lib.mcap", case, trs, gains, prov=FIXED_PROV, writer_class=Writer)
+    assert a.read_bytes() == b.read_bytes()
+    with open(a, "rb") as fh:
+        assert make_reader(fh).get_summary().statistics.chunk_count > (1 if chunk_size < 65536 else 0)
+
+
 def test_chunk_reader_agrees_with_mcap_reader(written):
     """Our chunk walker yields exactly mcap's messages (channel, log time, bytes), in file order."""
     _, _, path, _ = written
