@@ -85,7 +85,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from functools import partial
 
-import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import block_diag
@@ -94,6 +93,9 @@ from . import sdp
 from .errors import SynthesisError
 from .model import I_DF, N_STATES, Plant, conserved_tie_mode
 from .observer import decoupling_H, psi
+
+#: Solve statuses, cvxpy's own strings (cvxpy is imported only by its backend: ~1.4 s a process).
+OPTIMAL, OPTIMAL_INACCURATE = "optimal", "optimal_inaccurate"
 
 # --------------------------------------------------------------------------- variants
 
@@ -812,6 +814,7 @@ def build(spec: Spec, variant: Variant | str, objective="min_t", scaling: Scalin
 
 
 def _build_cvxpy(spec, variant, obj, scaling, margin, radius, fixed_gains) -> Built:
+    import cvxpy as cp   # the cross-check backend only: importing cvxpy costs ~1.4 s a process
     t0 = time.perf_counter()
     N = spec.N
     Zh = [cp.Variable((a.shape[0], a.shape[0]), symmetric=True, name=f"Zh{i + 1}") for i, a in enumerate(spec.Ai)]
@@ -1020,10 +1023,10 @@ def _solve_direct(built: Built, opts: dict) -> Solution:
         Zh, Qh = mats[:N], mats[N:2 * N]
         M1h, M2h = (mats[2 * N:3 * N], mats[3 * N:]) if built.fixed is None else (None, None)
         pt = _unscale(spec, built.scaling, Zh, Qh, M1h, M2h, built.fixed)
-        if status == cp.OPTIMAL:
+        if status == OPTIMAL:
             point = pt
             extra = {name: float(res.x[c["nm"] + j] * c["scalar_factor"][j]) for j, name in enumerate(c["names"])}
-        elif status == cp.OPTIMAL_INACCURATE:
+        elif status == OPTIMAL_INACCURATE:
             inaccurate = pt
     Z, Q, M1, M2 = point if point is not None else (None, None, None, None)
     return Solution(status=status, solver="CLARABEL", solver_version=clarabel.__version__,
@@ -1033,6 +1036,7 @@ def _solve_direct(built: Built, opts: dict) -> Solution:
 
 
 def _solve_cvxpy(built: Built, opts: dict) -> Solution:
+    import cvxpy as cp
     import clarabel
 
     t0 = time.perf_counter()
@@ -1056,7 +1060,7 @@ def _solve_cvxpy(built: Built, opts: dict) -> Solution:
     st = built.problem.solver_stats
     iters = getattr(st, "num_iters", None) if st is not None else None
     stime = getattr(st, "solve_time", None) if st is not None else None
-    ok = status == cp.OPTIMAL
+    ok = status == OPTIMAL
     sc, N = built.scaling, built.spec.N
     Dz = [np.diag(sc.zi(i)) for i in range(N)]
     Dq = [np.diag(sc.qi(i)) for i in range(N)]
@@ -1068,7 +1072,7 @@ def _solve_cvxpy(built: Built, opts: dict) -> Solution:
                 [Dq[i] @ _val(built.M2[i]) if built.fixed is None else _val(built.M2[i]) for i in range(N)])
 
     inaccurate = None
-    if status == cp.OPTIMAL_INACCURATE and all(v.value is not None for v in built.Z + built.Q):
+    if status == OPTIMAL_INACCURATE and all(v.value is not None for v in built.Z + built.Q):
         inaccurate = point()
     Z, Q, M1, M2 = point() if ok else (None, None, None, None)
     extra = ({name: float(np.asarray(v.value).reshape(-1)[0]) for name, v in built.scalars.items()}
@@ -1270,7 +1274,7 @@ def _t_star(spec, variant, scalings, margin, radius, fixed_gains, attempts):
             Zi, Qi, M1i, M2i = st.inaccurate
             pt = (Zi, Qi, *(_moments_from(Zi, Qi, M1i, M2i, fixed_gains)))
         t_rec = _max_scaled(recheck(spec, variant, sc, *pt)) if pt is not None else None
-        if st.status == cp.OPTIMAL:
+        if st.status == OPTIMAL:
             break
     return st.t, st.status, sc_used, t_rec
 
@@ -1321,7 +1325,7 @@ def synthesize(spec: Spec, variant: Variant | str, objective="feasibility", fixe
             b = build(spec, variant, "feasibility", sc, margin, radius, fixed_gains)
             sol = solve(b)
             attempts.append(_attempt(label, b, sol))
-            if sol.status == cp.OPTIMAL and all(np.linalg.eigvalsh(z).min() > 0 for z in sol.Z + sol.Q):
+            if sol.status == OPTIMAL and all(np.linalg.eigvalsh(z).min() > 0 for z in sol.Z + sol.Q):
                 pilot, pilot_sc = sol, sc
                 break
         n_pilots = len(attempts)
@@ -1403,7 +1407,7 @@ def analyse_gains(spec: Spec, variant: Variant | str, fixed_gains: tuple, scalin
         bt = build(spec, variant, "min_t", sc, margin, radius, fixed_gains)
         st = solve(bt, settings)
         attempts.append(_attempt("analysis: feasp-like min t with the gains fixed" + label, bt, st))
-        if st.status == cp.OPTIMAL:
+        if st.status == OPTIMAL:
             M1, M2 = _moments(st, fixed_gains)
             ch = recheck(spec, variant, sc, st.Z, st.Q, M1, M2)
             ok, why = certified(ch, margin)

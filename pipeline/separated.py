@@ -44,7 +44,6 @@ from __future__ import annotations
 import time
 import warnings
 
-import cvxpy as cp
 import numpy as np
 
 from . import lmi, rule, sdp
@@ -200,6 +199,7 @@ def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=lm
         clarabel_time = res.solver_time
         get = (lambda name: vals[name]) if vals is not None else None
     else:
+        import cvxpy as cp   # the cross-check backend only (tests): importing cvxpy costs ~1.4 s a process
         vv = {nm: (cp.Variable() if len(shp) == 0 else cp.Variable(shp, symmetric=sym)) for nm, (shp, sym) in names.items()}
         cons, cost, rho = _area_problem(spec, i, part, objective, d, vv["X"], vv["M"], vv.get("t"), vv.get("g2"),
                                         vv.get("R"), vv.get("floor"), margin, kappa, w, cap,
@@ -228,8 +228,8 @@ def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=lm
         wall = time.perf_counter() - t0
         clarabel_time = float("nan")        # inside cvxpy's solve, not separable here
         get = (lambda name: (float(vv[name].value) if vv[name].ndim == 0 else vv[name].value)) \
-            if status == cp.OPTIMAL else None
-    ok = status == cp.OPTIMAL
+            if status == lmi.OPTIMAL else None
+    ok = status == lmi.OPTIMAL
     rec = {"purpose": f"{part} area {i + 1}: {objective}", "objective": objective, "status": status,
            "iterations": iters, "solve_time": stime, "wall_time": wall, "clarabel_time": clarabel_time,
            "t": float(get("t")) if objective == "min_t" and ok else None,
