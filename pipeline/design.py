@@ -10,10 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-from scipy.linalg import block_diag
 
 from .cases import PrintedGains
-from .model import Plant
+from .model import Plant, block_diagonal
 from .observer import L1_from_Phi, observer_from_L1
 
 #: Matrices stored per area, in the order written to gains.csv.
@@ -30,7 +29,7 @@ class Design:
 
     def blk(self, matrix: str) -> np.ndarray:
         """Block-diagonal composite of one matrix (K, L1, Phi, ...) over the areas."""
-        return block_diag(*(a[matrix] for a in self.areas))
+        return block_diagonal([a[matrix] for a in self.areas])
 
 
 def from_published(printed: tuple[PrintedGains, ...], plant: Plant, name: str = "published") -> Design:

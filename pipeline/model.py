@@ -10,8 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import block_diag
-
 from .cases import Area, System
 
 N_STATES = 5
@@ -21,6 +19,18 @@ N_DIST = 1
 STATE_NAMES = ("df", "dPm", "dPv", "dPtie", "intACE")
 #: Index of the tie-line power deviation and frequency deviation in x_i.
 I_DF, I_DPTIE = 0, 3
+
+
+def block_diagonal(mats) -> np.ndarray:
+    """diag(M_1, ..., M_N) of 2-D float blocks: ``scipy.linalg.block_diag``'s result, placed in one
+    array (scipy's costs ~50 us a call; the robustness study builds ~5,000 plants a case)."""
+    mats = [np.atleast_2d(np.asarray(m, dtype=float)) for m in mats]
+    out = np.zeros((sum(m.shape[0] for m in mats), sum(m.shape[1] for m in mats)))
+    r = c = 0
+    for m in mats:
+        out[r:r + m.shape[0], c:c + m.shape[1]] = m
+        r, c = r + m.shape[0], c + m.shape[1]
+    return out
 
 
 def area_matrices(area: Area, tie_sum: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -84,8 +94,8 @@ def build_plant(system: System) -> Plant:
         for j in range(N):
             if i != j:
                 dA[N_STATES * i:N_STATES * (i + 1), N_STATES * j:N_STATES * (j + 1)] = interaction(T[i, j])
-    return Plant(Ai=Ai, Bi=Bi, Fi=Fi, Ci=Ci, A=block_diag(*Ai), dA=dA, B=block_diag(*Bi),
-                 F=block_diag(*Fi), C=block_diag(*Ci), beta=np.array([a.beta for a in system.areas]))
+    return Plant(Ai=Ai, Bi=Bi, Fi=Fi, Ci=Ci, A=block_diagonal(Ai), dA=dA, B=block_diagonal(Bi),
+                 F=block_diagonal(Fi), C=block_diagonal(Ci), beta=np.array([a.beta for a in system.areas]))
 
 
 def conserved_tie_mode(plant: Plant) -> np.ndarray:

@@ -80,3 +80,17 @@ def test_disconnected_system_has_one_mode_per_island():
     T[:2, 2:] = T[2:, :2] = 0.0       # two islands of two areas
     W = conserved_tie_mode(build_plant(System("islands", s.areas, T)))
     assert W.shape[1] == 2
+
+
+def test_block_diagonal_is_scipys_block_diag():
+    """model.block_diagonal replaces scipy.linalg.block_diag on the hot paths: same array, bit for bit."""
+    import numpy as np
+    from scipy.linalg import block_diag
+
+    from pipeline.model import block_diagonal
+
+    rng = np.random.default_rng(1)
+    for shapes in ([(5, 5)] * 3, [(1, 5)] * 2, [(5, 1)] * 3, [(3, 5)], [(0, 0), (2, 2)], [(5, 3), (5, 5)]):
+        mats = [rng.normal(size=s) for s in shapes]
+        a, b = block_diag(*mats), block_diagonal(mats)
+        assert a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b)
