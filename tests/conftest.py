@@ -41,17 +41,63 @@ class PipelineRun:
         return PipelineRun(dest / "cases", dest / "artifacts", list(self.log))
 
 
-@pytest.fixture(scope="session")
-def pipeline_run(tmp_path_factory) -> PipelineRun:
-    """Every stage of every paper case, once per session, in a temporary folder."""
+#: The session's end-to-end run: started in a background process when collection finishes, so it
+#: overlaps the unit tests (the tests that read it are moved to the end). Why: the run is ~60 s of
+#: CPU on 2 cores and the unit tests ~55 s; one after the other they took 106-134 s (issue 9).
+_E2E: dict = {}
+
+
+def _uses_run(item) -> bool:
+    return "pipeline_run" in getattr(item, "fixturenames", ())
+
+
+def pytest_collection_modifyitems(session, config, items):
+    first = [it for it in items if not _uses_run(it)]
+    items[:] = first + [it for it in items if _uses_run(it)]
+
+
+def pytest_collection_finish(session):
+    if any(_uses_run(it) for it in session.items):
+        _start_run()
+
+
+def _start_run() -> None:
+    import os
+    import shutil
+    import subprocess
+    import sys
+    import tempfile
+
+    if _E2E:
+        return
+    root = Path(tempfile.mkdtemp(prefix="lfc-e2e-"))
+    cases, out = root / "cases", root / "artifacts"
+    shutil.copytree(CASES, cases)
+    err = open(root / "stderr.log", "wb")
+    proc = subprocess.Popen([sys.executable, "-m", "pipeline", "reproduce", "--cases", str(cases), "--out", str(out)],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err, env=os.environ | {"LFC_PROGRESS": "0"})
+    _E2E.update(root=root, cases=cases, out=out, proc=proc, err=err)
+
+
+def pytest_sessionfinish(session, exitstatus):
     import shutil
 
-    from pipeline.stages import run_all
+    proc = _E2E.get("proc")
+    if proc is not None:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        _E2E["err"].close()
+        shutil.rmtree(_E2E["root"], ignore_errors=True)
 
-    root = tmp_path_factory.mktemp("e2e")
-    cases = root / "cases"
-    shutil.copytree(CASES, cases)
-    out = root / "artifacts"
-    log: list[str] = []
-    assert run_all(cases, out, log=log.append) == 0
-    return PipelineRun(cases, out, log)
+
+@pytest.fixture(scope="session")
+def pipeline_run() -> PipelineRun:
+    """Every stage of every paper case, once per session, in a temporary folder: ``python -m
+    pipeline reproduce`` as a user runs it (started by ``pytest_collection_finish``); ``log`` is
+    its stderr, line by line."""
+    _start_run()
+    rc = _E2E["proc"].wait()
+    log = (_E2E["root"] / "stderr.log").read_text().splitlines()
+    assert rc == 0, "\n".join(log[-30:])
+    return PipelineRun(_E2E["cases"], _E2E["out"], log)
