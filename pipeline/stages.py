@@ -599,7 +599,7 @@ class _Job:
     done: dict                   # records of its upstream stages that were skipped (fresh)
     force: bool
     forbid: tuple[Path, ...]
-    memo_dir: str
+    memo_dir: str | None
 
 
 def _execute(job: _Job, *upstream) -> tuple[str, dict, bool]:
@@ -631,7 +631,10 @@ def _run_graph(todo, stages, out, manifest, force, log, forbid) -> list[str]:
     from .studies import runner
 
     names = {s.name for s in todo}
-    memo_dir = tempfile.mkdtemp(prefix="lfc-solves-")
+    try:
+        memo_dir = tempfile.mkdtemp(prefix="lfc-solves-")
+    except OSError:          # no writable temporary folder: every worker keeps its own memo only
+        memo_dir = None
     dsk = {}
     for st in todo:
         deps = _deps(st, stages)
@@ -658,7 +661,8 @@ def _run_graph(todo, stages, out, manifest, force, log, forbid) -> list[str]:
             runner.run_graph(dsk, [s.name for s in todo], pretask=pretask, posttask=posttask,
                              priority=_path_lengths(todo, stages, manifest))
     finally:
-        shutil.rmtree(memo_dir, ignore_errors=True)
+        if memo_dir is not None:
+            shutil.rmtree(memo_dir, ignore_errors=True)
     return ran
 
 
