@@ -57,7 +57,7 @@ t (``objective="min_t"``) is in the scaled coordinates, and both are recorded.
 
 Backends (``build(..., backend=)``, default ``BACKEND = "clarabel"``): Clarabel's
 conic data assembled directly from the LMIs' affine coefficients (``pipeline.sdp``;
-``lmis`` evaluated on ``sdp.Affine`` blocks, coefficients cached per formulation in
+``lmis`` evaluated on ``sdp.SparseAffine`` blocks, coefficients cached per formulation in
 the unscaled variables, so a new scaling only rescales rows and columns), or cvxpy,
 kept as the cross-check in the tests. Both pose the same problem. Measured
 (``bench/bench_synthesis.py``): everything but Clarabel's own setup + solve is
@@ -708,8 +708,6 @@ def _fingerprint(spec: Spec, variant: Variant, fixed_gains, g2: bool) -> str:
 #: the design solve and t* of one formulation share one evaluation.
 _COEF_CACHE: "OrderedDict[str, dict]" = OrderedDict()
 _COEF_CACHE_SIZE = 64
-#: Dense entries per chunk of the coefficient evaluation (memory bound for large N).
-_CHUNK_ENTRIES = 4_000_000
 
 
 def main_coefficients(spec: Spec, variant: Variant, fixed_gains=None, g2: bool = False) -> dict:
@@ -717,69 +715,37 @@ def main_coefficients(spec: Spec, variant: Variant, fixed_gains=None, g2: bool =
 
     Columns: the scalars of ``_layout`` (``sdp.unit_blocks`` order, unscaled: the unit
     matrices are Z_i, Q_i, M_1i, M_2i themselves), then gamma^2 when ``g2``. Evaluated by
-    running ``lmis`` on ``sdp.Affine`` blocks, in chunks of variables when the problem is large.
+    running ``lmis`` once on ``sdp.SparseAffine`` unit blocks: the same numbers as on dense
+    ``sdp.Affine`` blocks (tests/test_lmi.py: bit-identical Clarabel data), without the dense
+    (K, n, n) tensors whose evaluation, in 200 chunks of variables, took 52 of an N = 50
+    synthesis' 84 s (profile).
     """
     key = _fingerprint(spec, variant, fixed_gains, g2)
     if key in _COEF_CACHE:
         _COEF_CACHE.move_to_end(key)
         return _COEF_CACHE[key]
-    shapes, sym = _layout(spec, fixed_gains)
-    sizes = [s[0] * (s[0] + 1) // 2 if y else s[0] * s[1] for s, y in zip(shapes, sym)]
-    nm = sum(sizes)
-    order = sum(block_sizes(spec, variant))
-    per_var = 2 * order * order
-    chunks, cur, cur_n = [], [], 0
-    for g, k in enumerate(sizes):
-        if cur and (cur_n + k + 2) * per_var > _CHUNK_ENTRIES:
-            chunks.append(cur)
-            cur, cur_n = [], 0
-        cur.append(g)
-        cur_n += k
-    chunks.append(cur)
-    starts = np.concatenate([[0], np.cumsum(sizes)])
-    results = []
-    for ci, chunk in enumerate(chunks):
-        nk = sum(sizes[g] for g in chunk) + (1 if g2 and ci == 0 else 0)
-        K = 1 + nk
-        blocks, off = [], 0
-        for g, (shp, y) in enumerate(zip(shapes, sym)):
-            if g in chunk:
-                b, _, off = sdp.unit_blocks([shp], [y], K, off)
-                blocks.append(b[0])
-            else:
-                blocks.append(sdp.Affine(np.zeros((K,) + shp)))
-        g2expr = None
-        if g2:
-            d = np.zeros(K)
-            if ci == 0:
-                d[K - 1] = 1.0
-            g2expr = sdp.Affine(d)
-        N = spec.N
-        Z, Q = blocks[:N], blocks[N:2 * N]
-        if fixed_gains is None:
-            M1, M2 = blocks[2 * N:3 * N], blocks[3 * N:]
-        else:
-            M1 = [np.asarray(fixed_gains[0][i]) @ Z[i] for i in range(N)]
-            M2 = [Q[i] @ np.asarray(fixed_gains[1][i]) for i in range(N)]
-        L = lmis(spec, variant, Z, Q, M1, M2, bmat=sdp.bmat, g2=g2expr)
-        part = {name: sdp.psd_block(name, X) for name, X in L.items()}
-        # place this chunk's columns in the full layout
-        cols = np.concatenate([np.arange(starts[g], starts[g + 1]) for g in chunk]
-                              + ([np.array([nm])] if g2 and ci == 0 else []))
-        ncol = nm + (1 if g2 else 0)
-        for name, b in part.items():
-            b.ccol, b.nx = cols[b.ccol], ncol
-        results.append(part)
-    out = results[0]
-    for part in results[1:]:          # disjoint columns: the triplets concatenate
-        for name, b in part.items():
-            o = out[name]
-            o.crow, o.ccol, o.cval = (np.concatenate([o.crow, b.crow]), np.concatenate([o.ccol, b.ccol]),
-                                      np.concatenate([o.cval, b.cval]))
+    out = {name: sdp.psd_block(name, X) for name, X in _unit_lmis(spec, variant, fixed_gains, g2).items()}
     _COEF_CACHE[key] = out
     if len(_COEF_CACHE) > _COEF_CACHE_SIZE:
         _COEF_CACHE.popitem(last=False)
     return out
+
+
+def _unit_lmis(spec: Spec, variant: Variant, fixed_gains, g2: bool) -> dict:
+    """``lmis`` on ``sdp.SparseAffine`` unit blocks of every unscaled scalar (and gamma^2 when ``g2``)."""
+    shapes, sym = _layout(spec, fixed_gains)
+    nm = sum(s[0] * (s[0] + 1) // 2 if y else s[0] * s[1] for s, y in zip(shapes, sym))
+    K = 1 + nm + (1 if g2 else 0)
+    blocks, _, _ = sdp.sparse_unit_blocks(shapes, sym, K, 0)
+    g2expr = sdp.sparse_scalar(nm, K) if g2 else None
+    N = spec.N
+    Z, Q = blocks[:N], blocks[N:2 * N]
+    if fixed_gains is None:
+        M1, M2 = blocks[2 * N:3 * N], blocks[3 * N:]
+    else:
+        M1 = [np.asarray(fixed_gains[0][i]) @ Z[i] for i in range(N)]
+        M2 = [Q[i] @ np.asarray(fixed_gains[1][i]) for i in range(N)]
+    return lmis(spec, variant, Z, Q, M1, M2, bmat=sdp.bmat, g2=g2expr)
 
 
 def build(spec: Spec, variant: Variant | str, objective="min_t", scaling: Scaling | None = None,
@@ -909,14 +875,10 @@ def _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains) -> B
     # the objective's own terms, evaluated directly in the scaled decision vector
     if obj.extra is not None or obj.cost is not None:
         K = 1 + nx
-        blocks, _, _ = sdp.unit_blocks(shapes, sym, K, 0)
+        blocks, _, _ = sdp.sparse_unit_blocks(shapes, sym, K, 0)
         Zh, Qh = blocks[:N], blocks[N:2 * N]
         M1h, M2h = (blocks[2 * N:3 * N], blocks[3 * N:]) if fixed_gains is None else (None, None)
-        s = {}
-        for k, name in enumerate(names):
-            d = np.zeros(K)
-            d[1 + nm + k] = cs[nm + k]
-            s[name] = sdp.Affine(d)
+        s = {name: sdp.sparse_scalar(nm + k, K, cs[nm + k]) for k, name in enumerate(names)}
         Z, Q, M1, M2 = _unscale(spec, scaling, Zh, Qh, M1h, M2h, fixed_gains)
         for name, X in (obj.extra(spec, Z, Q, M1, M2, s, sdp.bmat) if obj.extra else {}).items():
             blk = sdp.psd_block(name, X)
@@ -931,8 +893,8 @@ def _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains) -> B
         if obj.cost is not None:
             args = (Zh, Qh, M1h, M2h) if obj.cost_scaled else (Z, Q, M1, M2)
             cost = obj.cost(*args, s)
-            if isinstance(cost, sdp.Affine):
-                q = cost.data.reshape(K, -1)[1:, 0].copy()
+            if isinstance(cost, (sdp.Affine, sdp.SparseAffine)):
+                q = sdp.linear_part(cost)
     else:
         q = np.zeros(nx)
     if obj.radius:

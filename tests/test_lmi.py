@@ -233,3 +233,50 @@ def test_objective_validation():
     with pytest.raises(ValueError, match="gamma2"):
         lmi.Objective("bad", scalars=("a",), gamma2="b")
     assert lmi.as_objective("min_t").radius and not lmi.as_objective("min_gamma").radius
+
+
+def _dense_scalar(index, K, value=1.0):
+    d = np.zeros(K)
+    d[1 + index] = value
+    return lmi.sdp.Affine(d)
+
+
+@pytest.mark.parametrize("which", ["case1", "case2"])
+def test_sparse_assembly_gives_the_dense_assembly_clarabel_data(which, request, monkeypatch):
+    """Clarabel's (P, q, A, b) built with ``sdp.SparseAffine`` (the default) and with dense
+    ``sdp.Affine`` unit blocks (the evaluation before the sparse one) are bit-identical (b: the
+    sign of its zeros too), for every variant, the rule's objectives, t in both coordinates,
+    min_gamma (gamma^2 a variable), a linear cost and fixed gains."""
+    from pipeline import integrated, rule
+    from pipeline.model import build_plant
+    case = request.getfixturevalue(which)
+    plant = build_plant(case.system)
+    spec = integrated.case_spec(plant, case)
+    rng = np.random.default_rng(5)
+    sc = lmi.Scaling(tuple(10 ** rng.uniform(-2, -1, spec.n)), tuple(10 ** rng.uniform(1, 3, spec.n)))
+    w = {"K": [1.0 + i for i in range(spec.N)], "L": [2.0 + i for i in range(spec.N)]}
+    objs = [rule.objective(spec, w), rule.gamma_objective(spec), "min_t", "min_t_original", "min_gamma",
+            _objective("linear", spec)]
+    d = from_published(case.published, plant)
+    gains = ([a["K"] for a in d.areas], [a["L1"] for a in d.areas])
+    builds = [(v, o, None) for v in lmi.VARIANTS for o in objs] + [(v, "min_t", gains) for v in lmi.VARIANTS]
+
+    def data():
+        lmi._COEF_CACHE.clear()
+        out = []
+        for v, o, g in builds:
+            c = lmi.build(spec, v, o, sc, fixed_gains=g).conic
+            A = c["A"].tocsc()
+            out.append((A.indptr, A.indices, A.data, c["b"], c["q"], c["P"].nnz))
+        return out
+
+    sparse = data()
+    monkeypatch.setattr(lmi.sdp, "sparse_unit_blocks", lmi.sdp.unit_blocks)
+    monkeypatch.setattr(lmi.sdp, "sparse_scalar", _dense_scalar)
+    dense = data()
+    lmi._COEF_CACHE.clear()
+    for (v, o, g), a, b in zip(builds, sparse, dense):
+        label = (v, getattr(o, "name", o), g is not None)
+        for x, y in zip(a[:5], b[:5]):
+            assert x.dtype == y.dtype and np.array_equal(x, y) and np.array_equal(np.signbit(x), np.signbit(y)), label
+        assert a[5] == b[5] == 0

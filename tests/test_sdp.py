@@ -174,3 +174,52 @@ def test_a_repeated_problem_is_answered_from_the_memo_with_the_same_point(case1,
     monkeypatch.delenv("LFC_SOLVE_MEMO")
     d = lmi.solve(lmi.build(spec, "decoupled", "feasibility"), {"max_iter": 199})   # other settings: solved
     assert sdp.MEMO_STATS["hits"] == h0 + 1 and d.clarabel_time > 0
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal bit for bit, the sign of zeros included."""
+    return a.shape == b.shape and np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
+
+
+def test_sparse_affine_is_the_dense_arithmetic_bit_for_bit():
+    """SparseAffine gives the coefficients Affine gives, value for value (the sign of zero constants
+    too), on unit blocks (products formed term by term) and on dense coefficients (the dense
+    fallback), for every operation ``lmi.lmis`` and the objectives use; and ``psd_block`` of its
+    ``bmat`` is that of ``Blocks``."""
+    rng = np.random.default_rng(4)
+    shapes, sym = [(3, 3), (3, 3), (2, 3)], [True, False, False]
+    K = 1 + 6 + 9 + 6 + 1
+    dense, _, _ = sdp.unit_blocks(shapes, sym, K, 0)
+    sparse, _, _ = sdp.sparse_unit_blocks(shapes, sym, K, 0)
+    d = np.zeros(K)
+    d[K - 1] = 2.5
+    dense.append(sdp.Affine(d))
+    sparse.append(sdp.sparse_scalar(K - 2, K, 2.5))
+    A, B, C = rng.standard_normal((3, 3)), rng.standard_normal((3, 3)), rng.standard_normal((2, 2))
+    A[0, 1] = 0.0
+
+    def exprs(Z, X, M, s, bmat, blkdiag):
+        Y = A @ X @ B                    # the second product sums several terms: dense fallback
+        return {"A Z B": A @ Z @ B, "Y - Y.T / 3": Y - Y.T / 3, "-Z + 2 - c Z.T": -Z + 2.0 - C[0, 0] * Z.T,
+                "s I": -s * np.eye(3) + Z, "M.T C": M.T @ C, "elementwise": Z * B, "Z + Z.T": Z + Z.T,
+                "bmat": -bmat([[s * np.eye(2), M], [M.T, Z]]), "blkdiag": blkdiag([Z, X.T, M @ B]),
+                "bmat blocks": bmat([[Z + Z.T, np.zeros((3, 2)), A @ Z], [np.zeros((2, 3)), -np.eye(2), M],
+                                     [(A @ Z).T, M.T, -Z / 7.0]])}
+
+    de, se = exprs(*dense, sdp.bmat, sdp.blkdiag), exprs(*sparse, sdp.bmat, sdp.blkdiag)
+    for name in de:
+        assert isinstance(se[name], sdp.SparseAffine), name
+        got = se[name].to_affine().data
+        # the constant term bit for bit; a zero coefficient is not stored (its sign is never read)
+        assert _same(got[0], de[name].data[0]) and np.array_equal(got[1:], de[name].data[1:]), name
+    for name in ("Z + Z.T", "bmat", "bmat blocks", "s I"):
+        a, b = sdp.psd_block(name, de[name]), sdp.psd_block(name, se[name])
+        assert _same(a.const, b.const), name
+        oa, ob = np.lexsort((a.crow, a.ccol)), np.lexsort((b.crow, b.ccol))
+        for x, y in ((a.crow, b.crow), (a.ccol, b.ccol), (a.cval, b.cval)):
+            assert _same(x[oa], y[ob]), name
+    assert _same(sdp.linear_part(sparse[3] * 2.0 + 1.0), sdp.linear_part(dense[3] * 2.0 + 1.0))
+    with pytest.raises(TypeError, match="not affine"):
+        sparse[0] @ sparse[1]
+    with pytest.raises(TypeError, match="do not mix"):
+        sparse[0] + dense[0]
