@@ -38,6 +38,7 @@ design rule's solve end ``optimal_inaccurate`` on the 3-, 5- and 10-area systems
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import os
 import sys
@@ -101,6 +102,26 @@ class Clock:
         return False
 
 
+@contextlib.contextmanager
+def _clarabel_calls():
+    """Every Clarabel call made inside the block (``sdp._solve_conic`` results, the decoupled
+    pilot's included: the certificate records only the design's own attempts)."""
+    from pipeline import sdp
+
+    calls, real = [], sdp._solve_conic
+
+    def counted(*a, **k):
+        r = real(*a, **k)
+        calls.append(r)
+        return r
+
+    sdp._solve_conic = counted
+    try:
+        yield calls
+    finally:
+        sdp._solve_conic = real
+
+
 def run_system(task: tuple[str, str, int]) -> list[dict]:
     """One system: the parts timed; rows for scaling.csv."""
     case_name, topology, n = task
@@ -113,17 +134,15 @@ def run_system(task: tuple[str, str, int]) -> list[dict]:
     def row(part, clk, ok, detail):
         rows.append(dict(base, part=part, seconds=clk.wall, cpu_seconds=clk.cpu, ok=ok, detail=detail))
 
-    with Clock() as c_syn:
+    with Clock() as c_syn, _clarabel_calls() as calls:
         try:
             design, cert = integrated.integrated(plant, case)
             ok, note = True, ""
         except SynthesisError as err:
             design, cert, ok, note = None, None, False, str(err)[:200]
     if cert:
-        hint = cert.get("pilot_hint") or {}
-        solves = cert["attempts"] + (hint.get("decoupled_attempts") or [])
-        clarabel_s = sum(a.get("solve_time") or 0.0 for a in solves)
-        note = f"{len(solves)} LMI solves, Clarabel solve time {clarabel_s:.2f} s, t* = {cert['t_star']:.4g}"
+        clarabel_s = sum(r.solve_time for r in calls if r.solve_time == r.solve_time)
+        note = f"{len(calls)} LMI solves, Clarabel solve time {clarabel_s:.2f} s, t* = {cert['t_star']:.4g}"
     row("synthesis", c_syn, ok, note)
     if design is None:
         return rows

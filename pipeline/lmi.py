@@ -304,11 +304,6 @@ def lmis(spec: Spec, variant: Variant, Z, Q, M1, M2, bmat=np.block, g2=None) -> 
     return out
 
 
-def block_sizes(spec: Spec, variant: Variant) -> list[int]:
-    n, q, r = spec.n, sum(f.shape[1] for f in spec.Fi), spec.Cx.shape[0]
-    return [n, n, q, r, n, n, n, n] if variant.interaction_bound else [n, n, q, r, n, n]
-
-
 # --------------------------------------------------------------------------- structural argument
 
 
