@@ -349,11 +349,24 @@ C20_CHECK = ("the same design in both paper cases: C10's check in the Theorem 2 
              "under this reading; reproduced when both are")
 
 
+#: wide(metrics) per long table object: one ledger reads the same metrics.csv ~30 times (measured:
+#: 140 pivots of 6 ms in five ledgers of the claims tests). Keyed by identity, checked on use.
+_WIDE: dict[int, tuple[pd.DataFrame, pd.DataFrame]] = {}
+
+
 def _metrics(t, case) -> pd.DataFrame | None:
+    """The case's metrics table, one column per metric (readers select from it, never modify it)."""
     m = table(t, case, "metrics")
     if m is None or m.empty:
         return None
-    return wide(m) if "metric" in m.columns else m
+    if "metric" not in m.columns:
+        return m
+    hit = _WIDE.get(id(m))
+    if hit is None or hit[0] is not m:
+        if len(_WIDE) >= 8:
+            _WIDE.pop(next(iter(_WIDE)))
+        hit = _WIDE[id(m)] = (m, wide(m))
+    return hit[1]
 
 
 def effort(m: pd.DataFrame, d: str) -> dict[str, float] | None:
