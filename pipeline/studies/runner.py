@@ -17,8 +17,8 @@ Where the tasks run (``get_executor`` / ``map_tasks``), in this order:
    task runs in-process and is timed (or the caller's ``cost_s`` per task is used), and the
    rest go to the local pool only when their estimated serial time exceeds ``POOL_COLD_S``
    (pool not yet started) or ``POOL_WARM_S`` (already running). Why those numbers: starting the
-   pool costs about 3.5 s on this 2-core machine (spawned workers import numpy, scipy, cvxpy;
-   issue 9), so with 2 workers a pool only pays off for more than ~2 x 3.5 = 7 s of serial work;
+   pool costs about 3.5 s on this 2-core machine (spawned workers import numpy, scipy, pandas,
+   clarabel; issue 9), so with 2 workers a pool only pays off for more than ~2 x 3.5 = 7 s of serial work;
    once it is running, dispatch costs about 1 ms per chunk.
 
 The local pool is a ``ProcessPoolExecutor`` with the ``spawn`` context (no fork of a process
@@ -33,6 +33,10 @@ worker (the ``*_NUM_THREADS`` variables are set in ``os.environ`` before a worke
 worker's numpy starts single-threaded, and every chunk calls ``pin_blas`` through threadpoolctl,
 which also covers Dask workers we did not start). Measured in issue 9: threaded OpenBLAS made the
 run 1/0.88 slower, and a 30x30 expm took 6.5 ms threaded against 0.04 ms single-threaded.
+
+The same pool runs the stage graph of ``make reproduce`` (``run_graph``: ``pipeline.stages``
+hands it a Dask graph of stages, Dask's local scheduler walks it), so a stage that runs in a
+worker runs its studies in-process there (rule 3) and the two workers each hold one stage.
 
 Spawned workers import the caller's ``__main__`` module: a script that can reach the pool must
 keep its work under ``if __name__ == "__main__":`` (the CLI and bench scripts do). Dask workers
