@@ -52,7 +52,7 @@ from .design import Design, from_K_L1
 from .errors import SynthesisError
 from .integrated import GAMMA_TOL, case_spec, formulation
 from .lmi import N_STATES, Spec, _sym_bmat
-from .model import Plant
+from .model import Plant, block_diagonal
 
 PARTS = ("controller", "observer")
 
@@ -104,8 +104,7 @@ def _congruence(spec: Spec, i: int, part: str, name: str, T: np.ndarray) -> np.n
     w = N_STATES * (spec.N - 1)
     rest = (np.concatenate([np.full(q, 1 / spec.gamma), np.full(w, 1 / spec.gamma), np.ones(N_STATES)])
             if part == "controller" else np.concatenate([np.full(w, 1 / spec.gamma), np.ones(N_STATES)]))
-    from scipy.linalg import block_diag
-    return block_diag(Ti, np.diag(rest))
+    return block_diagonal([Ti, np.diag(rest)])
 
 
 #: Uniform starting scales for the separated area problems (Z_i or Q_i ~ s I).
