@@ -193,10 +193,11 @@ def ab13dd_time(plant, design, Cx, Ce):
 def exponents(df: pd.DataFrame, n_min: int = 3) -> pd.DataFrame:
     """Per part and topology, of wall and of CPU time: the least-squares slope of log(t) on
     log(N) over N >= n_min, and the slope between the two largest N (``*_last``: the growth
-    where fixed overheads matter least). Failed parts are left out (synthesis is always kept)."""
+    where fixed overheads matter least). Every part that ran is kept: ``ok`` is a verdict (the
+    verification's H-inf below gamma, the synthesis certified), not a failed timing; leaving the
+    N >= 10 verifications out (their H-inf is above gamma) fitted that slope on N = 3-5 alone."""
     out = []
-    ok = df[df["ok"] | (df["part"] == "synthesis")]
-    for (topo, part), g in ok.groupby(["topology", "part"], sort=False):
+    for (topo, part), g in df.groupby(["topology", "part"], sort=False):
         g = g[g["N"] >= n_min].sort_values("N")
         if len(g) < 2:
             continue
