@@ -194,7 +194,7 @@ def integrated(plant: Plant, case: Case, gamma: float | None = None, variant: st
                        {"pilot_hint": None if dec is None else
                         {"source": "scaling of the decoupled variant's feasibility point at the same spec",
                          "decoupled_certified": dec.certified, "decoupled_t_star": dec.t_star,
-                         "used": dec.certified}})
+                         "used": dec.certified, "attempts": dec.attempts}})
     if not out.certified:
         raise SynthesisError(f"{case.path}: synthesis: {name} design ({v}, C_x={lmi.choice_label(f['Cx'])}, "
                              f"C_e={lmi.choice_label(f['Ce'])}, gamma={spec.gamma:g}) not certified: {out.reason}; "

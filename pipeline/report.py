@@ -893,7 +893,9 @@ def _provenance_lines(cases: list[Case], out: Path) -> list[str]:
                 if isinstance(v, dict)]
         total = sum(float(r["seconds (last run that wrote it)"] or 0) for r in rows)
         lines += ["Stage run times (`manifest.json`):", "", md_table(pd.DataFrame(rows), "{:.2f}"),
-                  "", f"Total: {total:.1f} s.", ""]
+                  "", f"Sum of the stage times: {total:.1f} s. Independent stages run side by side on the "
+                  "process pool (`pipeline/stages.py`), so a cold run's wall time is shorter; `make bench` "
+                  "measures both.", ""]
     lines += ["Case files: " + ", ".join(f"`{c.path.name}`" for c in cases) + "."]
     return lines
 

@@ -121,3 +121,13 @@ def test_infeasible_gamma_is_one_line_and_exit_3(tmp_path, capsys):
     assert rc == 3, err
     lines = [line for line in err.splitlines() if line.startswith("error:")]
     assert len(lines) == 1 and "case2.toml: synthesis" in lines[0] and "Traceback" not in err
+
+
+def test_certificate_records_the_decoupled_pilots_solves(pipeline_run):
+    """Case 1's integrated design starts from the decoupled variant's scaling: the solves that made
+    that hint are in its certificate with the design's own attempts (status, time, iterations)."""
+    cert = json.loads((pipeline_run.out / "case1" / "certificate_integrated.json").read_text())
+    hint = cert["pilot_hint"]
+    assert hint["used"] and hint["decoupled_certified"] and hint["attempts"]
+    assert all(a["status"] and a["wall_time"] > 0 and a["iterations"] for a in hint["attempts"])
+    assert any(a["status"] == "optimal" for a in hint["attempts"])
