@@ -218,3 +218,36 @@ def test_path_lengths_put_the_longest_chain_first():
             Stage("c", "model", None, [], deps=("a",))]
     m = {"stages": {"a": {"seconds": 1.0}, "b": {"seconds": 2.5}, "c": {"seconds": 2.0}}}
     assert _path_lengths(plan, plan, m) == {"a": 3.0, "b": 2.5, "c": 2.0}
+
+
+def test_a_failed_stage_graph_does_not_wait_for_the_other_running_stage(tmp_path, monkeypatch):
+    """When one stage fails, the stage still running beside it is killed (runner.abandon_pool), so
+    the error reaches the user at once instead of after that stage; it leaves no record."""
+    import time
+
+    from pipeline import stages
+    from pipeline.errors import SynthesisError
+    from pipeline.studies import runner
+
+    monkeypatch.setattr(stages, "_use_graph", lambda *a: True)
+    out = tmp_path / "out"
+
+    def slow():
+        time.sleep(60)
+        return [write_text(out / "slow.txt", "done")]
+
+    def fail():
+        time.sleep(0.5)
+        raise SynthesisError("case9.toml: synthesis: not certified (simulated)")
+
+    plan = [Stage("slow", "model", slow, [], deps=()), Stage("fail", "model", fail, [], deps=())]
+    pool = runner.local_pool()
+    for f in [pool.submit(time.sleep, 0.3) for _ in range(runner.n_workers())]:
+        f.result()
+    procs = list(pool._processes.values())           # the workers the graph will run on
+    with pytest.raises(SynthesisError):
+        run_stages(plan, out, _manifest(), False, log=lambda s: None)
+    assert runner._state["pool"] is None and procs and not any(p.is_alive() for p in procs)
+    assert not (out / "slow.txt").exists()
+    recorded = json.loads((out / "manifest.json").read_text())["stages"] if (out / "manifest.json").exists() else {}
+    assert "slow" not in recorded and "fail" not in recorded

@@ -213,6 +213,22 @@ def shutdown() -> None:
 atexit.register(shutdown)
 
 
+def abandon_pool() -> None:
+    """Stop the local pool now, killing the tasks its workers are running. For a stage graph that
+    failed: the other stage still running would otherwise hold the exit until it finished
+    (measured: an error after 1.6 s, the process exit after 21 s beside a 20 s stage). A killed
+    stage leaves only complete files (every write is a rename) and temporary files that the next
+    run removes; its manifest record is not written, so it reruns."""
+    pool = _state["pool"]
+    _state["pool"], _state["pool_workers"] = None, 0
+    if pool is None:
+        return
+    for proc in list(getattr(pool, "_processes", {}).values()):
+        if proc.is_alive():
+            proc.terminate()
+    pool.shutdown(wait=True, cancel_futures=True)
+
+
 def in_worker() -> bool:
     """True inside a worker of the local pool (a stage or a study's task runs there)."""
     return os.environ.get(_ENV_IN_WORKER) == "1"
@@ -244,8 +260,12 @@ def run_graph(dsk: dict, keys: list, pretask=None, posttask=None, priority: dict
         order_ready(state)                 # runs after Dask queued the newly ready tasks
 
     callbacks = [(None, lambda dsk, state: order_ready(state), pretask, post, None)]
-    return dask.multiprocessing.get(dsk, keys, pool=local_pool(), chunksize=1, optimize_graph=False,
-                                    callbacks=callbacks)
+    try:
+        return dask.multiprocessing.get(dsk, keys, pool=local_pool(), chunksize=1, optimize_graph=False,
+                                        callbacks=callbacks)
+    except BaseException:
+        abandon_pool()            # one task failed (or Ctrl-C): the others' results are not wanted
+        raise
 
 
 def get_executor(n_tasks: int | None = None, cost_s: float | None = None) -> Executor | None:
