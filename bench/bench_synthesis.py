@@ -49,6 +49,9 @@ from pipeline.design import from_published  # noqa: E402
 from pipeline.model import build_plant, conserved_tie_mode  # noqa: E402
 
 REPEAT = 3
+#: The separated baseline's area problems take 3-30 ms: best of 3 of those moved the overhead share
+#: by +-6 points between runs (22-29 % for the same row), so they are timed best of 15.
+AREA_REPEAT = 15
 CANON_BACKENDS = ("CPP", "SCIPY", "COO")
 
 
@@ -192,7 +195,7 @@ def separated_rows(case, spec) -> list[tuple]:
                         # the direct path records Clarabel's own setup + solve wall time itself
                         clar = _TimedClarabel.total if backend == "cvxpy" else rec["clarabel_time"]
                         return wall, clar, rec["status"]
-                    wall, clar, status = _best(run)
+                    wall, clar, status = _best(run, AREA_REPEAT)
                     rows.append((case.name, f"{part} area {i + 1}", objective,
                                  "cvxpy" if backend == "cvxpy" else "direct (sdp.Program)", wall, clar, status))
     return rows
