@@ -408,20 +408,8 @@ def _write_manifest(path: Path, manifest: dict) -> None:
 @contextlib.contextmanager
 def _heartbeat(name: str, log, every: float = 5.0):
     """A long stage shows progress: one 'still running' line every ``every`` seconds."""
-    stop = threading.Event()
-    t0 = time.perf_counter()
-
-    def beat():
-        while not stop.wait(every):
-            log(f"{name:<22} running  {time.perf_counter() - t0:6.1f} s ...")
-
-    th = threading.Thread(target=beat, daemon=True)
-    th.start()
-    try:
+    with _beats({name: time.perf_counter()}, log, every):
         yield
-    finally:
-        stop.set()
-        th.join()
 
 
 def run_stages(stages: list[Stage], out: Path, manifest: dict, force: bool, log=print,
@@ -668,7 +656,8 @@ def _run_graph(todo, stages, out, manifest, force, log, forbid) -> list[str]:
 
 @contextlib.contextmanager
 def _beats(started: dict, log, every: float = 5.0):
-    """The graph's heartbeat: every ``every`` seconds, one line per stage still running."""
+    """Every ``every`` seconds, one 'still running' line per stage of ``started`` (name -> start
+    time; the graph adds and removes stages as they start and end)."""
     stop = threading.Event()
 
     def beat():
