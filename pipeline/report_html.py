@@ -85,13 +85,36 @@ def _slug(text: str, used: set[str]) -> str:
     return s
 
 
-def _inline_image(src: str, base: Path) -> str | None:
-    """The figure as a data URI: the SVG beside the PNG when there is one."""
+def _local_image(src: str, base: Path) -> Path | None:
     if re.match(r"^[a-z]+:", src) or src.startswith("/") or ".." in Path(src).parts:
         return None   # only files of the artifact folder are inlined; nothing remote, nothing outside
-    p = base / src
+    return base / src
+
+
+def _light_pngs(tokens, base: Path) -> dict[Path, bytes]:
+    """``_light_png`` of every PNG the page shows, two at a time in threads (Pillow releases the
+    GIL while it quantizes and compresses). Why: 16 figures took 1.5 s one after another, alone at
+    the end of a cold run (the report follows every stage); 0.8 s in two threads, the same bytes."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    paths = []
+    for tok in tokens:
+        for child in (tok.children or []) if tok.type == "inline" else []:
+            p = _local_image(child.attrGet("src") or "", base) if child.type == "image" else None
+            if p is not None and p.suffix == ".png" and p.exists() and p not in paths:
+                paths.append(p)
+    with ThreadPoolExecutor(max_workers=2) as ex:
+        return dict(zip(paths, ex.map(_light_png, paths)))
+
+
+def _inline_image(src: str, base: Path, light: dict[Path, bytes] | None = None) -> str | None:
+    """The figure as a data URI: the SVG beside the PNG when there is one."""
+    p = _local_image(src, base)
+    if p is None:
+        return None
     if p.exists() and p.suffix == ".png":
-        return "data:image/png;base64," + base64.b64encode(_light_png(p)).decode()
+        data = (light or {}).get(p) or _light_png(p)
+        return "data:image/png;base64," + base64.b64encode(data).decode()
     svg = p.with_suffix(".svg")
     if svg.exists():
         return "data:image/svg+xml;base64," + base64.b64encode(svg.read_bytes()).decode()
@@ -164,6 +187,7 @@ def render(markdown: str, base: Path, claim_ids: list[str] = (), title: str | No
     # Raw HTML off: text from the artifacts ("<title>", "<b>") is escaped by markdown-it, never interpreted.
     md = MarkdownIt("commonmark", {"html": False}).enable("table")
     tokens = _keep_markers(md.parse(markdown))
+    light = _light_pngs(tokens, Path(base))
     ids = sorted({str(i) for i in claim_ids if str(i).strip()}, key=len, reverse=True)
     pattern = re.compile(r"(?<![\w-])(?:" + "|".join(map(re.escape, ids)) + r")(?![\w-])") if ids else None
     used: set[str] = set()
@@ -210,7 +234,7 @@ def render(markdown: str, base: Path, claim_ids: list[str] = (), title: str | No
         if tok.type == "inline" and tok.children:
             for child in tok.children:
                 if child.type == "image":
-                    uri = _inline_image(child.attrGet("src") or "", Path(base))
+                    uri = _inline_image(child.attrGet("src") or "", Path(base), light)
                     if uri:
                         child.attrSet("src", uri)
                     else:
