@@ -1048,6 +1048,14 @@ def _val(x):
 # --------------------------------------------------------------------------- re-check
 
 
+def spectral_norm_sym(eigenvalues: np.ndarray) -> float:
+    """||L||_2 of a symmetric L from its eigenvalues: max |lambda| (the singular values of a
+    symmetric matrix are |lambda|). Why not ``np.linalg.norm(L, 2)``: that is an SVD beside the
+    eigendecomposition the re-check computes anyway; at N = 50 the SVDs were 5.7 s of a 34 s
+    synthesis (cProfile). The two agree to rounding (tests/test_lmi.py)."""
+    return float(max(abs(eigenvalues.min()), abs(eigenvalues.max())))
+
+
 def recheck(spec: Spec, variant: Variant, scaling: Scaling, Z, Q, M1, M2, g2: float | None = None) -> dict:
     """Largest eigenvalue of every LMI at a point, recomputed with numpy.
 
@@ -1066,8 +1074,9 @@ def recheck(spec: Spec, variant: Variant, scaling: Scaling, Z, Q, M1, M2, g2: fl
         L = (L + L.T) / 2
         s = scaling.congruence(spec, variant, name)
         Ls = s[:, None] * L * s[None, :]
-        nrm = float(np.linalg.norm(Ls, 2))
-        out[name] = {"lmax": float(np.linalg.eigvalsh(L).max()), "lmax_scaled": float(np.linalg.eigvalsh(Ls).max()),
+        ev = np.linalg.eigvalsh(Ls)
+        nrm = spectral_norm_sym(ev)
+        out[name] = {"lmax": float(np.linalg.eigvalsh(L).max()), "lmax_scaled": float(ev.max()),
                      "norm_scaled": nrm, "float_floor": float(L.shape[0] * np.finfo(float).eps * nrm)}
     return out
 
