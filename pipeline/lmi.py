@@ -87,11 +87,10 @@ from functools import partial
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg import block_diag
 
 from . import sdp
 from .errors import SynthesisError
-from .model import I_DF, N_STATES, Plant, conserved_tie_mode
+from .model import I_DF, N_STATES, Plant, block_diagonal, conserved_tie_mode
 from .observer import decoupling_H, psi
 
 #: Solve statuses, cvxpy's own strings (cvxpy is imported only by its backend: ~1.4 s a process).
@@ -263,7 +262,7 @@ def lmis(spec: Spec, variant: Variant, Z, Q, M1, M2, bmat=np.block, g2=None) -> 
     O22_blocks = [x + x.T for x in X22]
     O22 = _blkdiag(O22_blocks, bmat)
     I = np.eye(n)
-    up = {(0, 0): O11, (0, 2): block_diag(*spec.Fi), (0, 3): Zb @ spec.Cx.T,
+    up = {(0, 0): O11, (0, 2): block_diagonal(spec.Fi), (0, 3): Zb @ spec.Cx.T,
           (0, 6): _blkdiag([spec.Bi[i] @ M1[i] for i in range(N)], bmat),
           (1, 1): O22, (1, 3): spec.Ce.T, (1, 7): I,
           (2, 2): -(spec.gamma ** 2 if g2 is None else g2) * np.eye(q), (3, 3): -np.eye(r),
@@ -283,8 +282,8 @@ def lmis(spec: Spec, variant: Variant, Z, Q, M1, M2, bmat=np.block, g2=None) -> 
     out = {"Omega": _sym_bmat(up, sizes, bmat)}
     if spec.control_strips is not None:
         if variant.delta_a_in_omega11:
-            a = block_diag(*[s[0] * np.eye(z.shape[0]) for s, z in zip(spec.control_strips, spec.Ai)])
-            b = block_diag(*[s[1] * np.eye(z.shape[0]) for s, z in zip(spec.control_strips, spec.Ai)])
+            a = block_diagonal([s[0] * np.eye(z.shape[0]) for s, z in zip(spec.control_strips, spec.Ai)])
+            b = block_diagonal([s[1] * np.eye(z.shape[0]) for s, z in zip(spec.control_strips, spec.Ai)])
             out["strip_control_right"] = O11 - 2 * b @ Zb
             out["strip_control_left"] = -O11 + 2 * a @ Zb
         else:
@@ -1190,8 +1189,8 @@ def structural_infeasibility(spec: Spec, variant: Variant, tol: float = 1e-12) -
         return None
     from scipy.linalg import null_space
 
-    A = block_diag(*spec.Ai) + spec.dA
-    B = block_diag(*spec.Bi)
+    A = block_diagonal(spec.Ai) + spec.dA
+    B = block_diagonal(spec.Bi)
     M = np.hstack([A, B])
     W = null_space(M.T, rcond=1e-10)
     if W.shape[1] == 0:

@@ -297,10 +297,6 @@ def psd_block(name: str, X: Affine) -> PSDBlock:
     if not isinstance(X, Blocks):
         w = np.where(r == c, 1.0, SQRT2)
         D = X.data
-        if not D[1:].any():     # no decision variable enters (an area's LMI in another area's chunk)
-            const = 0.5 * (D[0, r, c] + D[0, c, r]) * w
-            e = np.zeros(0, dtype=np.int64)
-            return PSDBlock(name, n, const, e, e.copy(), np.zeros(0), X.K - 1, r, c)
         vals = 0.5 * (D[:, r, c] + D[:, c, r]) * w[None, :]     # (K, ntri)
         k, e = np.nonzero(vals[1:])
         return PSDBlock(name, n, vals[0].copy(), e, k, vals[1:][k, e], X.K - 1, r, c)

@@ -174,7 +174,7 @@ def prestart() -> None:
     in-process unless the pool is running or the study is long; started early, the start
     overlaps with the synthesis stage and every later study finds a warm pool. No-op with
     Dask, with one worker, or inside a worker."""
-    if dask_address() or os.environ.get(_ENV_IN_WORKER) == "1" or n_workers() <= 1:
+    if dask_address() or in_worker() or n_workers() <= 1:
         return
     if _state["pool"] is not None:
         return
@@ -275,15 +275,13 @@ def get_executor(n_tasks: int | None = None, cost_s: float | None = None) -> Exe
     address = dask_address()
     if address:
         return dask_executor(address)
-    if os.environ.get(_ENV_IN_WORKER) == "1" or (n_tasks is not None and n_tasks <= 1):
+    if in_worker() or (n_tasks is not None and n_tasks <= 1):
         return None
     if n_workers() <= 1:
         return None
-    pool_running = _state["pool"] is not None
     if cost_s is None:
-        return _state["pool"] if pool_running else None
-    total = cost_s * (n_tasks if n_tasks is not None else 1)
-    if total > (POOL_WARM_S if pool_running else POOL_COLD_S):
+        return _state["pool"]            # the pool only if it is already running
+    if worth_pool(cost_s * (n_tasks if n_tasks is not None else 1)):
         return local_pool()
     return None
 
