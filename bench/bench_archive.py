@@ -8,13 +8,16 @@ then, best of ``R`` runs each, side by side in this one process:
 * v1: the first layout (one JSON message per design, area and sample; %-formatted floats,
   mcap's ``Writer.add_message``; mcap's ``iter_messages`` and one ``json.loads`` per topic),
   kept here verbatim as the reference;
-* v2 with mcap's ``Writer`` (``archive.write_archive(..., writer_class=Writer)``): the wide
-  layout and msgspec, the library's per-message path;
-* v2: ``pipeline.archive`` as the stages run it (``FastWriter``; its own chunk reader).
+* v2: the second layout (one JSON message per design and sample, msgspec structs, the
+  ``FastWriter``; read back with mcap's chunk records and one msgspec decode per channel),
+  kept here as the reference the CDR layout was chosen against;
+* v3 with mcap's ``Writer`` (``archive.write_archive(..., writer_class=Writer)``): the CDR
+  layout, the library's per-message path;
+* v3: ``pipeline.archive`` as the stages run it (CDR, ``FastWriter``, its chunk reader).
 
-"decode" is ``read_topics(path)`` of every topic, what tabulate (metrics) and figures each do;
-"write + read" is the issue 9 target (<= 0.3 s a case; decode < 0.2 s). Every v2 read is
-checked to give the v1 frames exactly. Timings are printed, never asserted.
+"decode" is ``read_topics(path)`` (v3) of every topic, what tabulate (metrics) and figures each do;
+"write + read" is the issue 9 target (<= 0.3 s a case; decode < 0.2 s). Every v2 and v3
+read is checked to give the v1 frames exactly. Timings are printed, never asserted.
 """
 from __future__ import annotations
 
@@ -23,11 +26,14 @@ import json
 import sys
 import tempfile
 import time
+from itertools import chain
+from operator import attrgetter
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import msgspec  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
@@ -78,6 +84,72 @@ def v1_read(path: Path) -> dict[str, pd.DataFrame]:
         df.insert(0, "t", np.array(times[name]) / 1e9)
         out[name] = df
     return out
+
+
+V2_AREA = msgspec.defstruct("AreaSample", [(f, float) for f in archive.FIELDS], forbid_unknown_fields=True, gc=False)
+V2_STAMP = msgspec.defstruct("Time", [("sec", int), ("nsec", int)], forbid_unknown_fields=True, gc=False)
+
+
+def v2_message(n_areas: int) -> type:
+    return msgspec.defstruct(f"DesignSample{n_areas}", [("timestamp", V2_STAMP)] +
+                             [(archive.area_key(i), V2_AREA) for i in range(n_areas)], forbid_unknown_fields=True, gc=False)
+
+
+def v2_write(dest: Path, trajectories) -> Path:
+    """The second layout's message path (metadata and attachments cost the same in every layout)."""
+    n_areas, m = trajectories[0].n_areas, len(archive.FIELDS)
+    ns = archive.time_ns(trajectories[0].area_frame(0)["t"].to_numpy()).tolist()
+    msg, enc, cuts = v2_message(n_areas), msgspec.json.Encoder().encode, [(i * m, (i + 1) * m) for i in range(n_areas)]
+    with open(dest, "wb") as fh:
+        w = archive.FastWriter(fh, chunk_size=archive.CHUNK_SIZE, compression=CompressionType.ZSTD,
+                               index_types=IndexType.ALL, repeat_channels=True, repeat_schemas=True, use_chunking=True,
+                               use_statistics=True, use_summary_offsets=True, enable_crcs=True, enable_data_crcs=True)
+        w.start(profile="")
+        sid = w.register_schema("lfc.DesignSample", "jsonschema", b"{}")
+        channels = []
+        for tr in trajectories:
+            vals = archive.design_values(tr)
+            data = [enc(msg(V2_STAMP(n // 1_000_000_000, n % 1_000_000_000), *[V2_AREA(*r[a:b]) for a, b in cuts]))
+                    for r, n in zip(vals.tolist(), ns)]
+            channels.append((w.register_channel(f"/{tr.design}", "json", sid, {"design": tr.design}), data))
+        for k, n in enumerate(ns):
+            for cid, data in channels:
+                w.add_message(cid, log_time=n, data=data[k], publish_time=n, sequence=k)
+        w.finish()
+    return dest
+
+
+def v2_read(path: Path, n_areas: int) -> dict[str, pd.DataFrame]:
+    """The second layout's reader as it was: the pipeline's chunk walk (``archive._iter_chunks``:
+    variable-size JSON records take its record-by-record path), one msgspec decode per channel."""
+    dec, m = msgspec.json.Decoder(list[v2_message(n_areas)]), len(archive.FIELDS)
+    pick = attrgetter(*(archive.area_key(i) for i in range(n_areas)))
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+        design = {cid: ch.metadata["design"] for cid, ch in summary.channels.items()}
+        data = {cid: [] for cid in design}
+        times = {cid: [] for cid in design}
+        for cids, ts, payloads in archive._iter_chunks(fh, summary):
+            for cid, t, p in zip(cids.tolist(), ts.tolist(), payloads):
+                data[cid].append(p)
+                times[cid].append(t)
+    out = {}
+    for cid, payloads in data.items():
+        msgs = dec.decode(b"[" + b",".join(payloads) + b"]")
+        vals = np.fromiter(chain.from_iterable(msgspec.structs.astuple(a) for r in msgs for a in pick(r)), dtype=float,
+                           count=len(msgs) * n_areas * m).reshape(len(msgs), n_areas * m)
+        t = np.array(times[cid], dtype=np.int64) / 1e9
+        for i in range(n_areas):
+            df = pd.DataFrame(vals[:, i * m:(i + 1) * m], columns=list(archive.FIELDS))
+            df.insert(0, "t", t)
+            out[archive.topic(design[cid], i)] = df
+    return out
+
+
+def check_equal(got: dict, ref: dict) -> None:
+    assert list(got) == list(ref), (list(got), list(ref))
+    for k in ref:
+        assert np.array_equal(got[k].to_numpy(), ref[k].to_numpy()), k
 
 
 def v1_encoders(trs, repeat: int) -> tuple[float, float]:
@@ -132,13 +204,17 @@ def bench_case(name: str, tmp: Path, repeat: int) -> list[dict]:
     rows.append({"case": name, "layout": "v1 per-area JSON, mcap Writer/reader", "messages": n_msg_v1,
                  "MB": p1.stat().st_size / 1e6, "write_s": tw, "decode_s": tr_,
                  "write_cpu_s": CPU[-2], "decode_cpu_s": CPU[-1]})
-    for label, cls in (("v2 wide msgspec, mcap Writer", Writer), ("v2 wide msgspec, FastWriter", archive.FastWriter)):
-        tw, p2 = best(lambda: archive.write_archive(tmp / "v2.mcap", case, trs, gains, prov=FIXED_PROV,
+    tw, p2 = best(lambda: v2_write(tmp / "v2.mcap", trs), repeat)
+    tr_, got = best(lambda: v2_read(p2, trs[0].n_areas), repeat)
+    check_equal(got, ref)
+    rows.append({"case": name, "layout": "v2 wide JSON msgspec, FastWriter", "messages": len(trs) * len(trs[0].t),
+                 "MB": p2.stat().st_size / 1e6, "write_s": tw, "decode_s": tr_,
+                 "write_cpu_s": CPU[-2], "decode_cpu_s": CPU[-1]})
+    for label, cls in (("v3 CDR, mcap Writer", Writer), ("v3 CDR, FastWriter (pipeline)", archive.FastWriter)):
+        tw, p2 = best(lambda: archive.write_archive(tmp / "v3.mcap", case, trs, gains, prov=FIXED_PROV,
                                                     writer_class=cls), repeat)
         tr_, got = best(lambda: archive.read_topics(p2), repeat)
-        assert list(got) == list(ref), (list(got), list(ref))
-        for k in ref:
-            assert np.array_equal(got[k].to_numpy(), ref[k].to_numpy()), k
+        check_equal(got, ref)
         rows.append({"case": name, "layout": label, "messages": len(trs) * len(trs[0].t),
                      "MB": p2.stat().st_size / 1e6, "write_s": tw, "decode_s": tr_,
                      "write_cpu_s": CPU[-2], "decode_cpu_s": CPU[-1]})
@@ -161,7 +237,7 @@ def main() -> None:
     df = pd.DataFrame(rows)
     df["write+read_s"] = df["write_s"] + df["decode_s"]
     import os
-    print(f"archive per case, best of {args.repeat} wall and CPU (v2 reads checked equal to v1's frames); "
+    print(f"archive per case, best of {args.repeat} wall and CPU (v2 and v3 reads checked equal to v1's frames); "
           f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs:")
     with pd.option_context("display.width", 160, "display.max_colwidth", 40):
         print(df.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
@@ -169,11 +245,12 @@ def main() -> None:
           f"{t_tmpl:.3f} s ({t_dumps / t_tmpl:.2f}x; the old comment said 5x)")
     df["write+read_cpu_s"] = df["write_cpu_s"] + df["decode_cpu_s"]
     for name, g in df.groupby("case", sort=False):
-        v1, v2 = g.iloc[0], g.iloc[-1]
+        v1, v2, v3 = g.iloc[0], g.iloc[1], g.iloc[-1]
         for sfx, what in (("_s", "wall"), ("_cpu_s", "CPU")):
-            a, b = v1[f"write+read{sfx}"], v2[f"write+read{sfx}"]
-            print(f"{name} {what}: write+read {a:.3f} s -> {b:.3f} s ({a / b:.1f}x; target <= 0.3 s), "
-                  f"decode {v1[f'decode{sfx}']:.3f} s -> {v2[f'decode{sfx}']:.3f} s (target < 0.2 s)")
+            a, b, c = (v[f"write+read{sfx}"] for v in (v1, v2, v3))
+            print(f"{name} {what}: write+read v1 {a:.3f} s, v2 JSON {b:.3f} s, v3 CDR {c:.3f} s "
+                  f"({b / c:.1f}x v2; target <= 0.3 s); decode v1 {v1[f'decode{sfx}']:.3f} s, "
+                  f"v2 {v2[f'decode{sfx}']:.3f} s, v3 {v3[f'decode{sfx}']:.3f} s (target < 0.2 s)")
 
 
 if __name__ == "__main__":

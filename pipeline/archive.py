@@ -1,34 +1,43 @@
 """MCAP archive of the simulated responses: ``artifacts/<case>/timeseries.mcap``.
 
-Layout: one JSON channel per design (``/published``, ``/integrated``, ...), one message per
-grid sample holding every area: ``{"timestamp": {sec, nsec}, "area1": {df, dPm, ...},
-"area2": {...}, ...}``. Log time = publish time = simulation time in ns (t = 0 at the start
+Layout: one CDR channel per design (``/published``, ``/integrated``, ...) under the ROS 2
+profile, one message per grid sample holding every area: ``timestamp`` (a
+``builtin_interfaces/Time``), then ``area1``, ``area2``, ... each a ``lfc_msgs/AreaSample``
+of ``FIELDS`` as float64. Log time = publish time = simulation time in ns (t = 0 at the start
 of the run), repeated in ``timestamp`` so Foxglove's Plot panel can use either; a curve is
-the message path ``/published.area1.df``. Units are in the JSON schema's property
-descriptions. Metadata records carry the provenance (package versions, git commit, hashes of
-the case, system, published-gain and gains files, time step); the input files themselves are
-attached.
+the message path ``/published.area1.df`` (message fields are ``FIELDS`` in ROS 2 spelling,
+:func:`wire_name`: ``dPtie`` is ``dptie``). The schema is the ``ros2msg`` text
+(:func:`schema`): every field carries its meaning and unit as a comment (``# ... [Hz]``).
+Metadata records carry the provenance (package versions, git commit, hashes of the case,
+system, published-gain and gains files, time step); the input files themselves are attached.
 
 The readers keep the logical topics of the first layout, ``/<design>/area<i>``
 (``topic``): ``list_topics``, ``read_topics`` and ``read_topic`` return the same names and
 the same frames (column t in s, then ``FIELDS``) as before, so metrics, figures and the
 comparison did not change.
 
-Why this layout and these codecs (bench/bench_archive.py, Case 1: 3 designs x 3 areas x 6001
-samples, side by side in one run, prints the numbers): the first layout, one message
-per design, area and sample (54,009 messages), spent its time per message, not per byte:
-mcap's Python writer and reader cost ~5-10 us a message, and %-formatting the floats (the old
-``encode_fast``: 1.3x json.dumps in issue 9, 1.5x in bench_archive, not the 5x its comment
-claimed) and json.loads per topic the rest. Wider messages (one per design and sample: 18,003) cut the per-message
-cost threefold; msgspec encodes and decodes the floats in C; the reader
-(``_iter_chunk_messages``) decompresses each chunk and walks its records with
-``struct.unpack_from`` instead of mcap's record objects (mcap's reader is the cross-check in
-tests/test_archive.py).
+Why this layout and this encoding (bench/bench_archive.py prints the numbers, side by side in
+one run; Case 1: 3 designs x 3 areas x 6001 samples):
+
+* The first layout, one JSON message per design, area and sample (54,009 messages), spent its
+  time per message: mcap's Python writer and reader cost ~5-10 us a message, and %-formatting
+  the floats (the old ``encode_fast``: 1.3x json.dumps in issue 9, 1.5x in bench_archive, not
+  the 5x its comment claimed) and json.loads the rest.
+* One JSON message per design and sample (18,003 messages, msgspec in C) cut that about 4x,
+  to 0.37-0.39 s a case for write + read back, of which ~0.1 s formatting and ~0.05 s parsing
+  decimal text, and 3.9 MB of zstd chunks.
+* CDR (this layout): every message of a file has the same fixed size (4-byte encapsulation
+  header, 8-byte time, 8 bytes a value, no padding: doubles land 8-aligned), so a design's
+  messages are one numpy array written with ``tobytes`` and read back with one
+  ``np.frombuffer`` per chunk, bit for bit, and binary doubles compress better than decimal
+  text (2.2-2.5 MB). Write + read back: 0.08 s a case (decode 0.014 s), 4-5x the JSON
+  layout's 0.36-0.39 s in the same run. CDR with a ``ros2msg`` schema is a well-known MCAP encoding that Foxglove
+  decodes and plots natively; tests/test_archive.py decodes every message with
+  mcap-ros2-support-fast (a third-party CDR decoder) as the cross-check of ours.
 
 Determinism: fixed writer options (zstd chunks of ``CHUNK_SIZE``, all indexes, CRCs),
 messages written in time order, attachment and metadata times 0, no wall-clock time
-anywhere, floats as shortest round-trip decimal (msgspec), so they read back bit for bit.
-Same inputs and same code -> same bytes.
+anywhere, values as IEEE doubles. Same inputs and same code -> same bytes.
 
 Everything downstream (metrics, figures, the comparison) reads curves back through
 :func:`read_topic` / :func:`read_topics`; nothing re-simulates.
@@ -37,12 +46,9 @@ from __future__ import annotations
 
 import json
 import struct
-from itertools import chain
-from operator import attrgetter
 import zlib
 from pathlib import Path
 
-import msgspec
 import numpy as np
 import pandas as pd
 from mcap.reader import make_reader
@@ -54,11 +60,15 @@ from .cases import Case
 from .model import STATE_NAMES
 
 ARCHIVE_NAME = "timeseries.mcap"
-SCHEMA_NAME = "lfc.DesignSample"
-PROFILE = ""  # no ROS profile: plain JSON channels
+SCHEMA_NAME = "lfc_msgs/msg/DesignSample"
+AREA_TYPE = "lfc_msgs/AreaSample"
+PROFILE = "ros2"  # CDR channels with ros2msg schemas: the MCAP ROS 2 profile
+MESSAGE_ENCODING, SCHEMA_ENCODING = "cdr", "ros2msg"
 #: 1 MiB uncompressed per chunk (the library default), fixed here so reruns
 #: chunk identically whatever the library's default becomes.
 CHUNK_SIZE = 1024 * 1024
+#: CDR encapsulation header: representation CDR_LE (0x0001, big-endian on the wire), options 0.
+CDR_LE = b"\x00\x01\x00\x00"
 
 _STATE_UNITS = {"df": "Hz", "dPm": "pu", "dPv": "pu", "dPtie": "pu", "intACE": "pu s"}
 _STATE_TEXT = {"df": "frequency deviation Delta f_i", "dPm": "mechanical power deviation Delta P_mi",
@@ -83,27 +93,41 @@ FIELDS = tuple(f for f, _, _ in _fields())
 UNITS = {f: u for f, u, _ in _fields()}
 
 
+def wire_name(field: str) -> str:
+    """The message field of column ``field`` (``FIELDS``): lower case with underscores
+    (``dPm`` -> ``dpm``, ``intACE_hat`` -> ``int_ace_hat``), because ROS 2 field names must match
+    ``[a-z](_?[a-z0-9]+)*`` (rosidl's rule, which Foxglove's ros2msg parser enforces: it
+    refuses the whole schema otherwise). The readers give the frames ``FIELDS`` names."""
+    return field.replace("intACE", "int_ace").replace("ACE", "ace").lower()
+
+
 def area_key(area: int) -> str:
     """Message field of zero-based area ``area`` (printed from 1 like the paper)."""
     return f"area{area + 1}"
 
 
-def schema(n_areas: int) -> dict:
-    """JSON schema of one message of an ``n_areas`` system (Foxglove reads ``description`` as
-    help text). The area object is written out for every area: no ``$ref`` for a viewer to resolve."""
-    area_props = {f: {"type": "number", "description": f"{text} [{unit}]"} for f, unit, text in _fields()}
-    props = {"timestamp": {
-        "type": "object", "title": "time",
-        "description": "simulation time since the start of the run (s = sec + nsec 1e-9)",
-        "properties": {"sec": {"type": "integer", "minimum": 0},
-                       "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
-        "required": ["sec", "nsec"], "additionalProperties": False}}
-    for i in range(n_areas):
-        props[area_key(i)] = {"type": "object", "title": f"area {i + 1}",
-                              "description": f"signals of control area {i + 1}",
-                              "properties": area_props, "required": list(FIELDS), "additionalProperties": False}
-    return {"title": SCHEMA_NAME, "type": "object", "properties": props,
-            "required": ["timestamp", *(area_key(i) for i in range(n_areas))], "additionalProperties": False}
+_RULE = "=" * 80
+
+
+def schema(n_areas: int) -> str:
+    """``ros2msg`` text of one message of an ``n_areas`` system: the message, then each type it
+    uses after a ``MSG:`` separator (the concatenated form rosbag2 writes and Foxglove reads).
+    Every value field's comment ends with its unit in brackets."""
+    lines = [f"# {SCHEMA_NAME}: one simulation sample of every control area of one design",
+             "builtin_interfaces/Time timestamp  # simulation time since the start of the run [s]"]
+    lines += [f"{AREA_TYPE} {area_key(i)}  # signals of control area {i + 1}" for i in range(n_areas)]
+    lines += [_RULE, f"MSG: {AREA_TYPE}"]
+    lines += [f"float64 {wire_name(f)}  # {text} [{unit}]" for f, unit, text in _fields()]
+    lines += [_RULE, "MSG: builtin_interfaces/Time", "int32 sec  # [s]", "uint32 nanosec  # [ns]"]
+    return "\n".join(lines) + "\n"
+
+
+def payload_dtype(n_areas: int) -> np.dtype:
+    """numpy view of one CDR message (little-endian, no padding: after the 4-byte encapsulation
+    header the body starts at offset 0, the time's two 4-byte fields fill 8 bytes and every
+    float64 is then 8-aligned, as CDR requires)."""
+    return np.dtype([("encapsulation", "V4"), ("sec", "<i4"), ("nanosec", "<u4"),
+                     ("values", "<f8", (n_areas * len(FIELDS),))])
 
 
 def channel_topic(design: str) -> str:
@@ -133,8 +157,8 @@ def _flat(prefix: str, obj) -> dict[str, str]:
 
 
 def _check_finite(name: str, values: np.ndarray, ns: np.ndarray) -> None:
-    """JSON has no NaN/Infinity (msgspec would write null), and a non-finite sample is a bug
-    upstream: refuse it."""
+    """A non-finite sample is a bug upstream (CDR would store it, a plot would hide it):
+    refuse it."""
     if not np.all(np.isfinite(values)):
         r, c = np.argwhere(~np.isfinite(values))[0]
         raise ValueError(f"{name}: non-finite value {values[r, c]} in field {FIELDS[c % len(FIELDS)]} "
@@ -149,40 +173,21 @@ def design_values(tr) -> np.ndarray:
     return np.hstack([tr.area_frame(i)[list(FIELDS)].to_numpy(dtype=float) for i in range(tr.n_areas)])
 
 
-_ENCODER = msgspec.json.Encoder()
-# gc=False: numbers only, no reference cycles possible, so the collector need not track the
-# ~70,000 instances a case's decode makes.
-_AREA = msgspec.defstruct("AreaSample", [(f, float) for f in FIELDS], forbid_unknown_fields=True, gc=False)
-_STAMP = msgspec.defstruct("Time", [("sec", int), ("nsec", int)], forbid_unknown_fields=True, gc=False)
-_MESSAGES: dict[int, type] = {}
-
-
-def message_type(n_areas: int) -> type:
-    """msgspec Struct of one message of an ``n_areas`` system (encodes fields in declaration
-    order; decodes strictly: every field, nothing else, numbers only)."""
-    if n_areas not in _MESSAGES:
-        _MESSAGES[n_areas] = msgspec.defstruct(
-            f"DesignSample{n_areas}", [("timestamp", _STAMP)] + [(area_key(i), _AREA) for i in range(n_areas)],
-            forbid_unknown_fields=True, gc=False)
-    return _MESSAGES[n_areas]
+def encode_all(values: np.ndarray, ns: np.ndarray, n_areas: int) -> np.ndarray:
+    """Every message of one design as one array of ``payload_dtype(n_areas)`` (``values`` from
+    ``design_values``, ``ns`` the log times in ns); ``out[k].tobytes()`` is message k's CDR."""
+    ns = np.asarray(ns, dtype=np.int64)
+    out = np.empty(len(ns), dtype=payload_dtype(n_areas))
+    out["encapsulation"] = np.frombuffer(CDR_LE, dtype="V4")[0]
+    out["sec"], out["nanosec"] = np.divmod(ns, 1_000_000_000)
+    out["values"] = values
+    return out
 
 
 def encode(row: list[float], n: int, n_areas: int) -> bytes:
-    """One message: timestamp {sec, nsec} then area1..areaN, each with ``FIELDS`` in order
-    (``row`` area-major, as from ``design_values``)."""
-    return encode_all(np.asarray([row], dtype=float), [n], n_areas)[0]
-
-
-def encode_all(values: np.ndarray, ns: list[int], n_areas: int) -> list[bytes]:
-    """Every message of one design (``values`` from ``design_values``, ``ns`` the log times).
-
-    Structs, not dicts: 0.045 s against 0.065 s for 6001 three-area messages (micro-benchmark at
-    the commit that chose them).
-    """
-    m, msg, area, stamp, enc = len(FIELDS), message_type(n_areas), _AREA, _STAMP, _ENCODER.encode
-    cuts = [(i * m, (i + 1) * m) for i in range(n_areas)]
-    return [enc(msg(stamp(n // 1_000_000_000, n % 1_000_000_000), *[area(*r[a:b]) for a, b in cuts]))
-            for r, n in zip(values.tolist(), ns)]
+    """One message: timestamp then area1..areaN, each with ``FIELDS`` in order (``row``
+    area-major, as from ``design_values``)."""
+    return encode_all(np.asarray([row], dtype=float), [n], n_areas).tobytes()
 
 
 _MSG_RECORD = struct.Struct("<BQHIQQ")  # opcode, length, channel id, sequence, log time, publish time
@@ -262,6 +267,8 @@ def write_archive(dest: str | Path, case: Case, trajectories, gains_path: str | 
         raise ValueError(f"trajectories have different sample counts {sorted(grids)}")
     ns = time_ns(t)
     ns_list = ns.tolist()
+    if ns_list and (ns_list[0] < 0 or ns_list[-1] // 1_000_000_000 > np.iinfo(np.int32).max):
+        raise ValueError(f"simulation times {t[0]:g}..{t[-1]:g} s do not fit builtin_interfaces/Time")
 
     sim_meta = {
         "case": case.name, "case_file": Path(case.path).name, "case_sha256": sha256(case.path),
@@ -271,6 +278,7 @@ def write_archive(dest: str | Path, case: Case, trajectories, gains_path: str | 
         "designs": ",".join(tr.design for tr in trajectories),
         "n_areas": str(n_areas),
         "layout": "one channel per design, one message per sample, fields area<i>.<signal>",
+        "encoding": f"{MESSAGE_ENCODING} little-endian, schema {SCHEMA_NAME} ({SCHEMA_ENCODING})",
         "disturbances": json.dumps([{"time_s": d.time, "area": d.area + 1, "step_pu": d.step}
                                     for d in case.disturbances]),
     }
@@ -287,8 +295,7 @@ def write_archive(dest: str | Path, case: Case, trajectories, gains_path: str | 
                         enable_crcs=True, enable_data_crcs=True)
         writer.start(profile=PROFILE)
         try:
-            sid = writer.register_schema(SCHEMA_NAME, "jsonschema",
-                                         json.dumps(schema(n_areas), sort_keys=True).encode())
+            sid = writer.register_schema(SCHEMA_NAME, SCHEMA_ENCODING, schema(n_areas).encode())
             channels = []
             for tr, vals in zip(trajectories, values):
                 name = channel_topic(tr.design)
@@ -296,8 +303,9 @@ def write_archive(dest: str | Path, case: Case, trajectories, gains_path: str | 
                         "gains_source": (f"{Path(gains_path).name} design={tr.design}"
                                          if gains_path is not None else "in-memory design")}
                 _check_finite(name, vals, ns)
-                channels.append((writer.register_channel(name, "json", sid, meta),
-                                 encode_all(vals, ns_list, n_areas)))
+                raw, size = encode_all(vals, ns, n_areas).tobytes(), payload_dtype(n_areas).itemsize
+                channels.append((writer.register_channel(name, MESSAGE_ENCODING, sid, meta),
+                                 [raw[i:i + size] for i in range(0, len(raw), size)]))
             # Time order across channels: a reader streaming the file sees every
             # design at each instant together.
             add = writer.add_message
@@ -350,12 +358,53 @@ def list_topics(path: str | Path) -> list[str]:
     return [topic(d, i) for d, n in _channel_areas(path, summary.channels).values() for i in range(n)]
 
 
-def _iter_chunk_messages(fh, summary, wanted: set[int]):
-    """(channel id, log time, data) of the messages of channels ``wanted``, in file order.
+#: One MCAP message record (opcode, record length, channel id, sequence, log time, publish time).
+_RECORD_HEAD = [("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
+                ("log_time", "<u8"), ("publish_time", "<u8")]
 
-    Reads each chunk once, checks its CRC, and walks the records with ``struct.unpack_from``
-    (mcap's reader builds a record object per message: ~5x slower here). Only zstd, lz4-free
-    uncompressed ("") chunks, i.e. what ``write_archive`` writes, are accepted.
+
+def _chunk_records(ci, data: bytes):
+    """The message records of one decompressed chunk: (channel ids, log times, payloads as a
+    (n, size) uint8 array, or lists of bytes when the sizes differ).
+
+    Leading schema and channel records are walked one by one; the messages after them are
+    viewed as one numpy record array when every record has the first one's size (what
+    ``write_archive`` writes), and walked one by one otherwise."""
+    p, end = 0, len(data)
+    while p < end:
+        op, length = _REC.unpack_from(data, p)
+        if op == _OP_MESSAGE:
+            break
+        p += 9 + length
+    if p > end:
+        raise ValueError(f"chunk at {ci.chunk_start_offset}: records overrun the chunk (corrupt archive)")
+    if p == end:
+        return np.zeros(0, np.uint16), np.zeros(0, np.uint64), np.zeros((0, 0), np.uint8)
+    size = 9 + length
+    if (end - p) % size == 0:
+        rec = np.frombuffer(data, dtype=np.dtype(_RECORD_HEAD + [("payload", "u1", (size - 31,))]), offset=p)
+        if np.all(rec["op"] == _OP_MESSAGE) and np.all(rec["length"] == length):
+            return rec["channel"], rec["log_time"], rec["payload"]
+    cids, times, payloads = [], [], []
+    while p < end:
+        op, length = _REC.unpack_from(data, p)
+        if op == _OP_MESSAGE:
+            cid, _, log_time, _ = _MSG.unpack_from(data, p + 9)
+            cids.append(cid)
+            times.append(log_time)
+            payloads.append(data[p + 9 + _MSG.size:p + 9 + length])
+        p += 9 + length
+    if p != end:
+        raise ValueError(f"chunk at {ci.chunk_start_offset}: records overrun the chunk (corrupt archive)")
+    return np.array(cids, np.uint16), np.array(times, np.uint64), payloads
+
+
+def _iter_chunks(fh, summary):
+    """Every chunk's records (``_chunk_records``), in file order.
+
+    Reads each chunk once and checks its size and CRC (mcap's reader builds a record object
+    per message: ~5x slower here). Only zstd and uncompressed ("") chunks, i.e. what
+    ``write_archive`` writes, are accepted.
     """
     import zstandard
 
@@ -383,49 +432,45 @@ def _iter_chunk_messages(fh, summary, wanted: set[int]):
             raise ValueError(f"chunk at {ci.chunk_start_offset}: compression {compression!r} not supported")
         if len(data) != size or (crc != 0 and zlib.crc32(data) != crc):
             raise ValueError(f"chunk at {ci.chunk_start_offset}: CRC or size mismatch (corrupt archive)")
-        p, end = 0, len(data)
-        unpack_rec, unpack_msg = _REC.unpack_from, _MSG.unpack_from
-        while p < end:
-            op, length = unpack_rec(data, p)
-            if op == _OP_MESSAGE:
-                cid, _, log_time, _ = unpack_msg(data, p + 9)
-                if cid in wanted:
-                    yield cid, log_time, data[p + 9 + _MSG.size:p + 9 + length]
-            p += 9 + length
-        if p != end:
-            raise ValueError(f"chunk at {ci.chunk_start_offset}: records overrun the chunk (corrupt archive)")
+        yield _chunk_records(ci, data)
 
 
-_DECODERS: dict[int, msgspec.json.Decoder] = {}
+def _check_schema(path, summary, layout) -> None:
+    """Every channel this reader decodes is CDR with this layout's schema, word for word (the
+    payload view relies on its field order)."""
+    for cid, (design, n) in layout.items():
+        ch = summary.channels[cid]
+        sch = summary.schemas.get(ch.schema_id)
+        if (ch.message_encoding != MESSAGE_ENCODING or sch is None or sch.encoding != SCHEMA_ENCODING
+                or sch.name != SCHEMA_NAME or sch.data != schema(n).encode()):
+            raise ValueError(f"{path}: channel {ch.topic} is not {MESSAGE_ENCODING} with this layout's "
+                             f"{SCHEMA_NAME} schema of {n} areas")
 
 
-def _decoder(n_areas: int) -> msgspec.json.Decoder:
-    if n_areas not in _DECODERS:
-        _DECODERS[n_areas] = msgspec.json.Decoder(list[message_type(n_areas)])
-    return _DECODERS[n_areas]
-
-
-def _frames(path, design: str, n_areas: int, payloads: list[bytes], times: list[int],
+def _frames(path, design: str, n_areas: int, payloads, times: np.ndarray,
             areas: list[int]) -> dict[str, pd.DataFrame]:
-    log = np.array(times, dtype=np.int64)
+    log = times.astype(np.int64)
     if np.any(np.diff(log) < 0):
         raise ValueError(f"{path}: messages of {channel_topic(design)} are not in log-time order")
-    try:
-        msgs = _decoder(n_areas).decode(b"[" + b",".join(payloads) + b"]")
-    except msgspec.ValidationError as err:
-        raise ValueError(f"{path}: {channel_topic(design)}: message does not match the schema: {err}") from None
-    stamp = np.array([(m.timestamp.sec, m.timestamp.nsec) for m in msgs], dtype=np.int64).reshape(-1, 2)
-    if not np.array_equal(stamp[:, 0] * 1_000_000_000 + stamp[:, 1], log):
+    dt = payload_dtype(n_areas)
+    if not isinstance(payloads, np.ndarray):
+        sizes = {len(p) for p in payloads}
+        payloads = (np.frombuffer(b"".join(payloads), np.uint8).reshape(len(payloads), -1)
+                    if sizes == {dt.itemsize} else None)
+    if payloads is None or payloads.shape[1] != dt.itemsize:
+        raise ValueError(f"{path}: {channel_topic(design)}: message does not match the schema "
+                         f"({dt.itemsize} bytes of CDR for {n_areas} areas)")
+    msgs = np.ascontiguousarray(payloads).view(dt).reshape(-1)
+    if np.any(msgs["encapsulation"] != np.frombuffer(CDR_LE, dtype="V4")[0]):
+        raise ValueError(f"{path}: {channel_topic(design)}: message does not match the schema "
+                         f"(encapsulation header not CDR little-endian)")
+    if not np.array_equal(msgs["sec"].astype(np.int64) * 1_000_000_000 + msgs["nanosec"], log):
         raise ValueError(f"{path}: {channel_topic(design)}: timestamp field disagrees with the message log time")
-    astuple, m = msgspec.structs.astuple, len(FIELDS)
-    pick = attrgetter(*(area_key(i) for i in areas))
-    rows = (pick(msg) for msg in msgs) if len(areas) > 1 else ((pick(msg),) for msg in msgs)
-    vals = np.fromiter(chain.from_iterable(astuple(a) for r in rows for a in r), dtype=float,
-                       count=len(msgs) * len(areas) * m).reshape(len(msgs), len(areas) * m)
+    m, vals = len(FIELDS), msgs["values"]
     out = {}
     t = log / 1e9
-    for k, i in enumerate(areas):
-        df = pd.DataFrame(vals[:, k * m:(k + 1) * m], columns=list(FIELDS))
+    for i in areas:
+        df = pd.DataFrame(vals[:, i * m:(i + 1) * m], columns=list(FIELDS))
         df.insert(0, "t", t)
         out[topic(design, i)] = df
     return out
@@ -446,20 +491,28 @@ def read_topics(path: str | Path, topics: list[str] | None = None) -> dict[str, 
         for name in names:
             cid, i = available[name]
             want.setdefault(cid, []).append(i)
-        payloads: dict[int, list[bytes]] = {cid: [] for cid in want}
-        times: dict[int, list[int]] = {cid: [] for cid in want}
-        for cid, log_time, data in _iter_chunk_messages(fh, summary, set(want)):
-            payloads[cid].append(data)
-            times[cid].append(log_time)
+        _check_schema(path, summary, {cid: layout[cid] for cid in want})
+        parts: dict[int, list] = {cid: [] for cid in want}
+        for cids, times, payloads in _iter_chunks(fh, summary):
+            for cid in want:
+                sel = cids == cid
+                if np.any(sel):
+                    parts[cid].append((times[sel], payloads[sel] if isinstance(payloads, np.ndarray)
+                                       else [p for p, s in zip(payloads, sel) if s]))
     counts = summary.statistics.channel_message_counts if summary.statistics else {}
     out: dict[str, pd.DataFrame] = {}
     for cid, areas in want.items():
-        if not payloads[cid]:
-            raise KeyError(f"{path}: no messages on channel {channel_topic(layout[cid][0])}")
-        if counts and counts.get(cid, len(payloads[cid])) != len(payloads[cid]):
-            raise ValueError(f"{path}: {channel_topic(layout[cid][0])}: {len(payloads[cid])} messages read, "
-                             f"statistics say {counts[cid]}")
-        out.update(_frames(path, layout[cid][0], layout[cid][1], payloads[cid], times[cid], areas))
+        name = channel_topic(layout[cid][0])
+        if not parts[cid]:
+            raise KeyError(f"{path}: no messages on channel {name}")
+        times = np.concatenate([t for t, _ in parts[cid]])
+        if all(isinstance(p, np.ndarray) for _, p in parts[cid]) and len({p.shape[1] for _, p in parts[cid]}) == 1:
+            payloads = np.concatenate([p for _, p in parts[cid]])
+        else:
+            payloads = [bytes(r) for _, p in parts[cid] for r in p]
+        if counts and counts.get(cid, len(times)) != len(times):
+            raise ValueError(f"{path}: {name}: {len(times)} messages read, statistics say {counts[cid]}")
+        out.update(_frames(path, layout[cid][0], layout[cid][1], payloads, times, areas))
     return {name: out[name] for name in available if name in out}
 
 

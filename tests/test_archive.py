@@ -5,7 +5,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import re
 import shutil
+import struct
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +16,7 @@ import numpy as np
 import pytest
 from mcap.reader import NonSeekingReader, make_reader
 from mcap.writer import Writer
+from mcap_ros2_support_fast.decoder import DecoderFactory
 
 from pipeline import archive, simulate
 from pipeline.cases import load_case
@@ -52,7 +55,7 @@ def test_every_topic_reads_back_exactly(written):
             assert len(f) == n
             want = tr.area_frame(i)
             assert list(f.columns) == ["t", *archive.FIELDS]
-            # JSON floats are written as shortest round-trip repr: exact read-back.
+            # IEEE doubles in CDR: exact read-back.
             np.testing.assert_array_equal(f[list(archive.FIELDS)].to_numpy(), want[list(archive.FIELDS)].to_numpy())
             np.testing.assert_allclose(f["t"].to_numpy(), want["t"].to_numpy(), rtol=0, atol=1e-12)
     one = archive.read_topic(path, "/integrated/area2")
@@ -64,43 +67,52 @@ def test_every_topic_reads_back_exactly(written):
 def test_schema_and_messages(written):
     _, trs, path, _ = written
     with open(path, "rb") as fh:
-        summary = make_reader(fh).get_summary()
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        assert reader.get_header().profile == "ros2"
     assert len(summary.schemas) == 1
     sch = next(iter(summary.schemas.values()))
-    assert sch.encoding == "jsonschema"
-    js = json.loads(sch.data)
+    assert (sch.encoding, sch.name) == ("ros2msg", "lfc_msgs/msg/DesignSample")
+    text = sch.data.decode()
     fields = ["df", "dPm", "dPv", "dPtie", "intACE", "ACE", "u", "d"] + \
         [f"{n}_hat" for n in STATE_NAMES] + [f"{n}_err" for n in STATE_NAMES]
     areas = ["area1", "area2", "area3"]
-    assert set(js["properties"]) == {"timestamp", *areas}
-    for a in areas:
-        props = js["properties"][a]["properties"]
-        assert set(props) == set(fields) and js["properties"][a]["required"] == fields
-        for f in fields:  # units in every description, numbers only
-            assert props[f]["type"] == "number"
-            assert props[f]["description"].endswith(("[Hz]", "[pu]", "[pu s]"))
-        assert props["df"]["description"].endswith("[Hz]")
-    assert set(js["properties"]["timestamp"]["properties"]) == {"sec", "nsec"}
+    main, area_def, time_def = text.split("=" * 80 + "\n")
+    assert [ln.split()[:2] for ln in main.splitlines() if not ln.startswith("#")] == \
+        [["builtin_interfaces/Time", "timestamp"]] + [["lfc_msgs/AreaSample", a] for a in areas]
+    lines = area_def.splitlines()
+    assert lines[0] == "MSG: lfc_msgs/AreaSample"
+    wire = [archive.wire_name(f) for f in fields]
+    assert [ln.split()[:2] for ln in lines[1:]] == [["float64", f] for f in wire]
+    # ROS 2 field names (rosidl; Foxglove's ros2msg parser refuses any other): lower case.
+    assert all(re.fullmatch(r"[a-z](?:_?[a-z0-9]+)*", f) for f in wire) and len(set(wire)) == len(wire)
+    assert wire[:8] == ["df", "dpm", "dpv", "dptie", "int_ace", "ace", "u", "d"]
+    for ln in lines[1:]:  # units in every field's comment
+        assert " # " in ln and ln.endswith(("[Hz]", "[pu]", "[pu s]")), ln
+    assert lines[1].endswith("[Hz]")
+    assert time_def.splitlines()[0] == "MSG: builtin_interfaces/Time"
+    # Foxglove's ros2msg line rule (@foxglove/rosmsg buildRos2Type, for lines without arrays,
+    # defaults or constants): every line is a comment, a MSG: separator or "type name # ...".
+    for ln in text.splitlines():
+        assert (ln.startswith("#") or ln == "=" * 80 or re.fullmatch(r"MSG: [^ ]+", ln)
+                or re.fullmatch(r"[a-zA-Z0-9_/]+\s+[a-z](?:_?[a-z0-9]+)*\s*(?:#.*)?", ln)), ln
     assert [c.topic for _, c in sorted(summary.channels.items())] == ["/published", "/integrated"]
     for ch in summary.channels.values():
-        assert ch.message_encoding == "json" and ch.metadata["n_areas"] == "3"
+        assert ch.message_encoding == "cdr" and ch.metadata["n_areas"] == "3"
 
-    def no_constant(name):
-        raise AssertionError(f"non-JSON constant {name} in a message")
-
-    # Every message read by mcap's reader and the standard json module: the schema's shape,
-    # log time = publish time = timestamp, and values equal to the trajectory's.
+    # Every message decoded by a third-party CDR decoder (mcap-ros2-support-fast, driven by the
+    # schema text): the schema's shape, log time = publish time = timestamp, and values equal
+    # to the trajectory's, bit for bit.
     by_design = {tr.design: archive.design_values(tr) for tr in trs}
+    seen = 0
     with open(path, "rb") as fh:
-        for k, (_, ch, msg) in enumerate(make_reader(fh).iter_messages()):
-            obj = json.loads(msg.data, parse_constant=no_constant)
-            assert list(obj) == ["timestamp", *areas]
-            assert all(list(obj[a]) == fields for a in areas)
-            assert obj["timestamp"]["sec"] * 10**9 + obj["timestamp"]["nsec"] == msg.log_time == msg.publish_time
-            row = [obj[a][f] for a in areas for f in fields]
+        for _, ch, msg, obj in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            stamp = obj.timestamp
+            assert stamp.sec * 10**9 + stamp.nanosec == msg.log_time == msg.publish_time
+            row = [getattr(getattr(obj, a), f) for a in areas for f in wire]
             np.testing.assert_array_equal(row, by_design[ch.metadata["design"]][msg.sequence])
-            if k > 2000:
-                break
+            seen += 1
+    assert seen == sum(len(v) for v in by_design.values())
 
 
 def test_structure_indexes_and_crcs(written):
@@ -200,18 +212,19 @@ def test_failure_mid_stream_also_safe(written, tmp_path, monkeypatch):
 
 
 def test_encoder_round_trips_every_float_exactly():
-    """msgspec writes shortest round-trip decimals: json.loads gives the same doubles back,
-    across magnitudes, signed zeros and subnormals."""
+    """CDR stores IEEE doubles: the message's bytes are the header, the time and the values
+    themselves, across magnitudes, signed zeros and subnormals."""
     rng = np.random.default_rng(0)
     m = len(archive.FIELDS)
     for _ in range(300):
         row = rng.normal(size=2 * m) * 10.0 ** rng.integers(-310, 300, size=2 * m)
         row[:3] = 0.0, -0.0, 5e-324
         n = int(rng.integers(0, 10 ** 12))
-        obj = json.loads(archive.encode(row.tolist(), n, 2))
-        assert obj["timestamp"] == {"sec": n // 10 ** 9, "nsec": n % 10 ** 9}
-        back = [obj[a][f] for a in ("area1", "area2") for f in archive.FIELDS]
-        assert np.array_equal(np.array(back), row) and np.signbit(back[1])
+        data = archive.encode(row.tolist(), n, 2)
+        assert data[:4] == b"\x00\x01\x00\x00" and len(data) == 12 + 8 * 2 * m
+        assert struct.unpack_from("<iI", data, 4) == (n // 10 ** 9, n % 10 ** 9)
+        back = np.frombuffer(data, "<f8", offset=12)
+        assert np.array_equal(back, row) and np.signbit(back[1])
 
 
 def test_fast_writer_writes_the_bytes_mcap_writer_would(written, tmp_path):
@@ -236,16 +249,33 @@ def test_fast_writer_bytes_across_chunk_boundaries(written, tmp_path, monkeypatc
         assert make_reader(fh).get_summary().statistics.chunk_count > (1 if chunk_size < 65536 else 0)
 
 
-def test_chunk_reader_agrees_with_mcap_reader(written):
-    """Our chunk walker yields exactly mcap's messages (channel, log time, bytes), in file order."""
+def test_chunk_reader_agrees_with_mcap_reader(written, tmp_path):
+    """Our chunk walker yields exactly mcap's messages (channel, log time, bytes), in file order:
+    through the one-array view (equal-size records) and through the record-by-record walk
+    (a file whose messages differ in size)."""
     _, _, path, _ = written
-    with open(path, "rb") as fh:
-        summary = make_reader(fh).get_summary()
-        ours = [(c, t, bytes(d)) for c, t, d in archive._iter_chunk_messages(fh, summary, set(summary.channels))]
-    with open(path, "rb") as fh:
-        theirs = [(ch.id, m.log_time, m.data) for _, ch, m in
-                  make_reader(fh, validate_crcs=True).iter_messages(log_time_order=False)]
-    assert ours == theirs
+
+    def ours(p):
+        with open(p, "rb") as fh:
+            summary = make_reader(fh).get_summary()
+            return [(int(c), int(t), bytes(d)) for cids, ts, ps in archive._iter_chunks(fh, summary)
+                    for c, t, d in zip(cids, ts, ps)]
+
+    def theirs(p):
+        with open(p, "rb") as fh:
+            return [(ch.id, m.log_time, m.data) for _, ch, m in
+                    make_reader(fh, validate_crcs=True).iter_messages(log_time_order=False)]
+
+    assert ours(path) == theirs(path)
+    mixed = tmp_path / "mixed.mcap"
+    with open(mixed, "wb") as fh:
+        w = Writer(fh)
+        w.start()
+        cid = w.register_channel("/x", "raw", 0)
+        for k in range(50):
+            w.add_message(cid, log_time=k, data=bytes(range(k % 7)), publish_time=k)
+        w.finish()
+    assert ours(mixed) == theirs(mixed) and len(ours(mixed)) == 50
 
 
 def test_corrupt_chunk_is_refused(written, tmp_path):
@@ -261,19 +291,27 @@ def test_corrupt_chunk_is_refused(written, tmp_path):
         archive.read_topics(bad)
 
 
-def test_reader_refuses_messages_off_schema(written, tmp_path):
-    """A message missing a field (written by hand with mcap's Writer) is refused by the typed decode."""
-    case, trs, _, _ = written
+@pytest.mark.parametrize("defect", ["short message", "other schema", "big-endian"])
+def test_reader_refuses_messages_off_schema(tmp_path, defect):
+    """A message one value short, a channel whose schema text is not this layout's, a payload in
+    big-endian CDR (written by hand with mcap's Writer): each refused with a one-line reason."""
     path = tmp_path / "off.mcap"
+    data = archive.encode([0.0] * len(archive.FIELDS), 0, 1)
+    text = archive.schema(1)
+    if defect == "short message":
+        data = data[:-8]
+    elif defect == "other schema":
+        text = text.replace("float64 dpm ", "float64 dpmech ")
+    else:
+        data = b"\x00\x00\x00\x00" + data[4:]
     with open(path, "wb") as fh:
         w = Writer(fh)
-        w.start()
-        sid = w.register_schema(archive.SCHEMA_NAME, "jsonschema", json.dumps(archive.schema(1)).encode())
-        cid = w.register_channel("/x", "json", sid, {"design": "x", "n_areas": "1"})
-        msg = json.loads(archive.encode([0.0] * len(archive.FIELDS), 0, 1))
-        del msg["area1"]["df"]
-        w.add_message(cid, log_time=0, data=json.dumps(msg).encode(), publish_time=0)
+        w.start(profile="ros2")
+        sid = w.register_schema(archive.SCHEMA_NAME, "ros2msg", text.encode())
+        cid = w.register_channel("/x", "cdr", sid, {"design": "x", "n_areas": "1"})
+        w.add_message(cid, log_time=0, data=data, publish_time=0)
         w.finish()
     assert archive.list_topics(path) == ["/x/area1"]
-    with pytest.raises(ValueError, match="schema"):
+    with pytest.raises(ValueError, match="schema") as err:
         archive.read_topics(path)
+    assert "\n" not in str(err.value)
