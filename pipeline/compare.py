@@ -124,9 +124,11 @@ def digest_frame(df: pd.DataFrame, window: int) -> dict:
 
 def digest_archive(path: Path, window: int = 100) -> dict:
     """Per topic :func:`digest_frame` of the decoded archive (a corrupt file raises, never digests)."""
-    from .archive import list_topics, read_topic
+    from .archive import read_topics
 
-    return {topic: digest_frame(read_topic(path, topic), window) for topic in list_topics(path)}
+    # one pass over the file for every topic (read_topic per topic decompressed every chunk
+    # once per topic: 21 passes for the two paper cases)
+    return {topic: digest_frame(df, window) for topic, df in read_topics(path).items()}
 
 
 def compare_digest(fresh: dict, ref: dict, name: str, tol: dict) -> list[Mismatch]:
@@ -282,6 +284,10 @@ def split_numbers(text: str) -> tuple[list[str], list[tuple[int, float, float]]]
 
 
 def compare_text(fresh: str, ref: str, name: str, tol: dict) -> list[Mismatch]:
+    if fresh == ref:
+        # the same text has the same skeleton and the same numbers (NUMBER matches finite
+        # decimals only): nothing to report, without splitting ~1 MB of SVG twice
+        return []
     atol, rtol = tol.get("atol", 0.0), tol.get("rtol", 0.0)
     fs, fn = split_numbers(fresh)
     rs, rn = split_numbers(ref)
@@ -304,7 +310,13 @@ def compare_png(fresh: Path, ref: Path, name: str, tol: dict) -> list[Mismatch]:
     from PIL import Image
 
     try:
-        a = np.asarray(Image.open(fresh).convert("RGBA"), dtype=np.int16)
+        data = fresh.read_bytes()
+        if data == ref.read_bytes():
+            # the same bytes are the same pixels: only readability is left to check (verify()
+            # walks the chunks and their CRCs without decoding the image)
+            Image.open(io.BytesIO(data)).verify()
+            return []
+        a = np.asarray(Image.open(io.BytesIO(data)).convert("RGBA"), dtype=np.int16)
     except Exception as err:                     # an unreadable PNG is a mismatch, not a crash
         return [Mismatch(name, "file", "readable", f"{type(err).__name__}", "readable", "readable")]
     b = np.asarray(Image.open(ref).convert("RGBA"), dtype=np.int16)

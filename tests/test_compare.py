@@ -239,6 +239,13 @@ def test_png_changed_or_deleted_fails(tmp_path):
     (refdir / "tolerances.toml").write_text("[png]\nchannel_threshold = 64\nmax_fraction = 2e-4\n")
     (refdir / "c" / "figures" / "fig3.png").write_bytes(ref.read_bytes())
     assert [(r.file, r.fresh) for r in compare.compare_dirs(freshdir, refdir)] == [("c/figures/fig3.png", "missing")]
+    # identical bytes skip the decode but not the readability check: the same corrupt PNG
+    # (a flipped byte inside its image data, CRC now wrong) on both sides is still a mismatch
+    bad = bytearray(ref.read_bytes())
+    bad[len(bad) // 2] ^= 0xFF
+    ref.write_bytes(bytes(bad))
+    new.write_bytes(bytes(bad))
+    assert [r.quantity for r in compare.compare_png(new, ref, "f.png", sec)] == ["readable"]
 
 
 def test_svg_data_change_fails_but_renumbered_ids_pass():
