@@ -315,3 +315,36 @@ def test_reader_refuses_messages_off_schema(tmp_path, defect):
     with pytest.raises(ValueError, match="schema") as err:
         archive.read_topics(path)
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.slow
+def test_foxglove_libraries_decode_every_message(written, tmp_path):
+    """Foxglove's own ros2msg parser and CDR reader (tests/foxglove: @foxglove/rosmsg,
+    @foxglove/rosmsg2-serialization, @mcap/core, pinned by its package-lock.json, installed with
+    ``npm ci`` from the npm registry) accept the schema and decode every message to the
+    trajectories' values, bit for bit. Needs node and npm; skipped, saying so, without them."""
+    node, npm = shutil.which("node"), shutil.which("npm")
+    if not (node and npm):
+        pytest.skip("node/npm not installed: Foxglove's decoder not run")
+    _, trs, path, _ = written
+    src = Path(__file__).with_name("foxglove")
+    work = tmp_path / "fox"
+    work.mkdir()
+    for name in ("package.json", "package-lock.json", "decode.mjs"):
+        shutil.copy(src / name, work / name)
+    inst = subprocess.run([npm, "ci", "--no-audit", "--no-fund", "--ignore-scripts"], cwd=work,
+                          capture_output=True, text=True, timeout=300)
+    assert inst.returncode == 0, inst.stdout + inst.stderr
+    out = tmp_path / "decoded"
+    out.mkdir()
+    run = subprocess.run([node, "decode.mjs", str(path), str(out)], cwd=work, capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr
+    channels = [json.loads(line) for line in run.stdout.splitlines()]
+    assert [c["topic"] for c in channels] == ["/published", "/integrated"]
+    wire = [archive.wire_name(f) for f in archive.FIELDS]
+    for c, tr in zip(channels, trs):
+        assert c["areas"] == ["area1", "area2", "area3"] and c["fields"] == wire
+        rows = np.fromfile(out / f"{tr.design}.f64", dtype="<f8").reshape(c["messages"], -1)
+        np.testing.assert_array_equal(rows[:, 0], archive.time_ns(tr.area_frame(0)["t"].to_numpy()))
+        np.testing.assert_array_equal(rows[:, 1:], archive.design_values(tr))
