@@ -31,9 +31,12 @@ one run; Case 1: 3 designs x 3 areas x 6001 samples):
   messages are one numpy array written with ``tobytes`` and read back with one
   ``np.frombuffer`` per chunk, bit for bit, and binary doubles compress better than decimal
   text (2.2-2.5 MB). Write + read back: 0.08 s a case (decode 0.014 s), 4-5x the JSON
-  layout's 0.36-0.39 s in the same run. CDR with a ``ros2msg`` schema is a well-known MCAP encoding that Foxglove
-  decodes and plots natively; tests/test_archive.py decodes every message with
-  mcap-ros2-support-fast (a third-party CDR decoder) as the cross-check of ours.
+  layout's 0.36-0.39 s in the same run. CDR with a ``ros2msg`` schema is a well-known MCAP
+  encoding that Foxglove decodes and plots natively. tests/test_archive.py decodes every
+  message with two third-party decoders as the cross-check of ours: mcap-ros2-support-fast
+  (Python), and Foxglove's own @foxglove/rosmsg + @foxglove/rosmsg2-serialization (node,
+  pinned in tests/foxglove; slow marker), which refused the first draft's field names
+  (``Invalid field name: dPm``): hence :func:`wire_name`.
 
 Determinism: fixed writer options (zstd chunks of ``CHUNK_SIZE``, all indexes, CRCs),
 messages written in time order, attachment and metadata times 0, no wall-clock time
