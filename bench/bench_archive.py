@@ -1,9 +1,12 @@
 """MCAP archive: write, read back and decode per case, the first layout against the current one.
 
 Run with ``make bench`` (or ``python bench/bench_archive.py [--repeat R]``). For each paper case,
-three designs (the published gains under the names published, integrated, separated: the
-archive's cost depends on the sample and area counts, not on the gains) are simulated once;
-then, best of ``R`` runs each, side by side in this one process:
+the designs a reproduce archives (the printed gains, and the designs of the committed reference
+``artifacts/reference/<case>/synthesis_gains.csv``: 4 in Case 1, 3 in Case 2) are simulated
+once, so the archive holds what the pipeline's holds (an earlier version archived the printed
+gains three times under three names, on the claim that only sample and area counts matter:
+identical channels compress far better, so it understated size and zstd time, and the JSON
+layout's decode); then, best of ``R`` runs each, side by side in this one process:
 
 * v1: the first layout (one JSON message per design, area and sample; %-formatted floats,
   mcap's ``Writer.add_message``; mcap's ``iter_messages`` and one ``json.loads`` per topic),
@@ -41,7 +44,7 @@ from mcap.writer import CompressionType, IndexType, Writer  # noqa: E402
 
 from pipeline import archive, simulate  # noqa: E402
 from pipeline.cases import load_case  # noqa: E402
-from pipeline.design import Design, from_published  # noqa: E402
+from pipeline.design import from_frame, from_published  # noqa: E402
 from pipeline.model import build_plant  # noqa: E402
 
 FIXED_PROV = {"python": "bench", "packages": {}, "git_commit": "", "git_dirty": False}
@@ -190,11 +193,16 @@ def best(fn, repeat: int) -> tuple[float, object]:
 CPU: list[float] = []
 
 
+def archived_designs(case, plant) -> list:
+    """The printed gains and the reference set's synthesised designs (a reproduce's gains.csv)."""
+    ref = pd.read_csv(ROOT / "artifacts" / "reference" / case.name / "synthesis_gains.csv")
+    return [from_published(case.published, plant)] + [from_frame(ref, n) for n in dict.fromkeys(ref["design"])]
+
+
 def bench_case(name: str, tmp: Path, repeat: int) -> list[dict]:
     case = load_case(ROOT / "paper_cases" / f"{name}.toml")
     plant = build_plant(case.system)
-    pub = from_published(case.published, plant)
-    trs = [simulate.simulate(plant, Design(n, pub.areas), case) for n in ("published", "integrated", "separated")]
+    trs = [simulate.simulate(plant, d, case) for d in archived_designs(case, plant)]
     gains = tmp / "gains.csv"
     gains.write_text("design,area,matrix,row,col,value\n")
     n_msg_v1 = sum(tr.n_areas for tr in trs) * len(trs[0].t)
@@ -231,9 +239,9 @@ def main() -> None:
             rows += bench_case(name, Path(tmp), args.repeat)
         case = load_case(ROOT / "paper_cases" / "case1.toml")
         plant = build_plant(case.system)
-        pub = from_published(case.published, plant)
-        trs = [simulate.simulate(plant, Design(n, pub.areas), case) for n in ("published", "integrated", "separated")]
+        trs = [simulate.simulate(plant, d, case) for d in archived_designs(case, plant)]
         t_dumps, t_tmpl = v1_encoders(trs, args.repeat)
+        n_v1 = sum(tr.n_areas for tr in trs) * len(trs[0].t)
     df = pd.DataFrame(rows)
     df["write+read_s"] = df["write_s"] + df["decode_s"]
     import os
@@ -241,7 +249,7 @@ def main() -> None:
           f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs:")
     with pd.option_context("display.width", 160, "display.max_colwidth", 40):
         print(df.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
-    print(f"v1 encoders, case1's 54,009 messages, CPU: json.dumps {t_dumps:.3f} s, encode_fast template "
+    print(f"v1 encoders, case1's {n_v1:,} messages, CPU: json.dumps {t_dumps:.3f} s, encode_fast template "
           f"{t_tmpl:.3f} s ({t_dumps / t_tmpl:.2f}x; the old comment said 5x)")
     df["write+read_cpu_s"] = df["write_cpu_s"] + df["decode_cpu_s"]
     for name, g in df.groupby("case", sort=False):

@@ -17,21 +17,21 @@ the same frames (column t in s, then ``FIELDS``) as before, so metrics, figures 
 comparison did not change.
 
 Why this layout and this encoding (bench/bench_archive.py prints the numbers, side by side in
-one run; Case 1: 3 designs x 3 areas x 6001 samples):
+one run, on the designs a reproduce archives; Case 1: 4 designs x 3 areas x 6001 samples):
 
-* The first layout, one JSON message per design, area and sample (54,009 messages), spent its
+* The first layout, one JSON message per design, area and sample (72,012 messages), spent its
   time per message: mcap's Python writer and reader cost ~5-10 us a message, and %-formatting
   the floats (the old ``encode_fast``: 1.3x json.dumps in issue 9, 1.5x in bench_archive, not
   the 5x its comment claimed) and json.loads the rest.
-* One JSON message per design and sample (18,003 messages, msgspec in C) cut that about 4x,
-  to 0.37-0.39 s a case for write + read back, of which ~0.1 s formatting and ~0.05 s parsing
-  decimal text, and 3.9 MB of zstd chunks.
+* One JSON message per design and sample (24,004 messages, msgspec in C) cut that about 3.5x,
+  to 0.48-0.67 s a case for write + read back (Case 2, Case 1), most of it formatting and
+  parsing decimal text, in 10.3-14.4 MB of zstd chunks.
 * CDR (this layout): every message of a file has the same fixed size (4-byte encapsulation
   header, 8-byte time, 8 bytes a value, no padding: doubles land 8-aligned), so a design's
   messages are one numpy array written with ``tobytes`` and read back with one
   ``np.frombuffer`` per chunk, bit for bit, and binary doubles compress better than decimal
-  text (2.2-2.5 MB). Write + read back: 0.08 s a case (decode 0.014 s), 4-5x the JSON
-  layout's 0.36-0.39 s in the same run. CDR with a ``ros2msg`` schema is a well-known MCAP
+  text (6.5-9.5 MB). Write + read back: 0.12-0.16 s a case (decode 0.02-0.03 s), 4x the
+  JSON layout in the same run. CDR with a ``ros2msg`` schema is a well-known MCAP
   encoding that Foxglove decodes and plots natively. tests/test_archive.py decodes every
   message with two third-party decoders as the cross-check of ours: mcap-ros2-support-fast
   (Python), and Foxglove's own @foxglove/rosmsg + @foxglove/rosmsg2-serialization (node,
