@@ -24,7 +24,8 @@ against each other; ``--workers 2`` uses the pool):
   the eigenvalues), checked against the bisection to 1e-5;
 * simulation: ``pipeline.simulate.simulate`` over the case's horizon.
 
-Writes ``bench/results/scaling.csv`` (one row per system and part) and
+Writes ``bench/results/scaling.csv`` (one row per system and part), ``scaling.txt`` (the
+printed tables) and
 ``bench/results/scaling.png`` (log-log, with the least-squares slope of log t against log N of
 each part and topology over N >= 3, printed too, for CPU and wall time; the plot shows CPU time). Goals (issue 9): N = 50 synthesis < 60 s,
 verification growing no faster than N^3.
@@ -258,8 +259,9 @@ def main() -> None:
     runner.configure(workers=args.workers)
     sizes = args.sizes or (QUICK_SIZES if args.quick else SIZES)
     tasks = [(args.case, topo, n) for n in sizes for topo in ("chain", "ring") if not (topo == "ring" and n < 3)]
-    print(f"N-area scaling, {args.case}, N = {list(sizes)}, chain and ring; Clarabel "
-          f"chordal decomposition merge: {MERGE} (the pipeline's own settings)", flush=True)
+    header = (f"N-area scaling, {args.case}, N = {list(sizes)}, chain and ring; Clarabel "
+              f"chordal decomposition merge: {MERGE} (the pipeline's own settings)")
+    print(header, flush=True)
     t0 = time.perf_counter()
     rows = [r for rs in runner.map_tasks(run_system, tasks, desc="scaling", cost_s=0.0 if args.workers == 1 else None)
             for r in rs]
@@ -272,24 +274,33 @@ def main() -> None:
     os.replace(tmp, out / "scaling.csv")
     ex = exponents(df)
     plot(df, ex, out / "scaling.png")
+    text = [header]
+
+    def say(line: str) -> None:
+        print(line)
+        text.append(line)
+
     for col, what in (("seconds", "wall"), ("cpu_seconds", "CPU")):
         wide = df.pivot_table(index=["topology", "N"], columns="part", values=col, sort=False)[
             [p for p in PARTS if p in set(df["part"])]]
-        print(f"{what} time (s):")
-        print(wide.to_string(float_format=lambda x: f"{x:8.3f}"))
+        say(f"{what} time (s):")
+        say(wide.to_string(float_format=lambda x: f"{x:8.3f}"))
     bad = df[~df["ok"]]
     if len(bad):
-        print("not ok:")
-        print(bad[["topology", "N", "part", "detail"]].to_string(index=False))
-    print("growth exponents, slope of log t on log N (least squares over N >= 3; _last: between the two largest N):")
-    print(ex.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
+        say("not ok:")
+        say(bad[["topology", "N", "part", "detail"]].to_string(index=False))
+    say("growth exponents, slope of log t on log N (least squares over N >= 3; _last: between the two largest N):")
+    say(ex.to_string(index=False, float_format=lambda x: f"{x:.2f}"))
     syn50 = df[(df["part"] == "synthesis") & (df["N"] == 50)]
     for _, r in syn50.iterrows():
-        print(f"N = 50 {r['topology']}: synthesis {r['seconds']:.1f} s wall, {r['cpu_seconds']:.1f} s CPU "
-              f"(goal < 60 s), {r['detail']}")
-    print(f"wrote {out / 'scaling.csv'}, {out / 'scaling.png'}; total {total:.1f} s; load average "
-          f"{df['load_avg_1min'].min():.1f}-{df['load_avg_1min'].max():.1f} on {os.cpu_count()} CPUs during the run")
-
+        say(f"N = 50 {r['topology']}: synthesis {r['seconds']:.1f} s wall, {r['cpu_seconds']:.1f} s CPU "
+            f"(goal < 60 s), {r['detail']}")
+    say(f"wrote {out / 'scaling.csv'}, {out / 'scaling.png'}, {out / 'scaling.txt'}; total {total:.1f} s; load average "
+        f"{df['load_avg_1min'].min():.1f}-{df['load_avg_1min'].max():.1f} on {os.cpu_count()} CPUs during the run")
+    # the printed tables beside the csv they come from, so the two cannot drift apart
+    tmp = out / "scaling.txt.tmp"
+    tmp.write_text("\n".join(text) + "\n")
+    os.replace(tmp, out / "scaling.txt")
 
 if __name__ == "__main__":
     main()
