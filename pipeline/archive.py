@@ -450,17 +450,30 @@ def _check_schema(path, summary, layout) -> None:
                              f"{SCHEMA_NAME} schema of {n} areas")
 
 
-def _frames(path, design: str, n_areas: int, payloads, times: np.ndarray,
+def _rows(parts: list, size: int) -> np.ndarray | None:
+    """One channel's payloads, chunk by chunk (``_chunk_records``: arrays, or lists of bytes), as
+    one (n, size) uint8 array; None when any message is not ``size`` bytes."""
+    rows = []
+    for p in parts:
+        if not isinstance(p, np.ndarray):
+            if any(len(x) != size for x in p):
+                return None
+            p = np.frombuffer(b"".join(p), np.uint8).reshape(len(p), size)
+        elif p.shape[1] != size:
+            return None
+        rows.append(p)
+    return np.concatenate(rows)
+
+
+def _frames(path, design: str, n_areas: int, payloads: np.ndarray | None, times: np.ndarray,
             areas: list[int]) -> dict[str, pd.DataFrame]:
+    """The frames of one channel's areas ``areas``; ``payloads`` from ``_rows`` (None: a message
+    of the wrong size)."""
     log = times.astype(np.int64)
     if np.any(np.diff(log) < 0):
         raise ValueError(f"{path}: messages of {channel_topic(design)} are not in log-time order")
     dt = payload_dtype(n_areas)
-    if not isinstance(payloads, np.ndarray):
-        sizes = {len(p) for p in payloads}
-        payloads = (np.frombuffer(b"".join(payloads), np.uint8).reshape(len(payloads), -1)
-                    if sizes == {dt.itemsize} else None)
-    if payloads is None or payloads.shape[1] != dt.itemsize:
+    if payloads is None:
         raise ValueError(f"{path}: {channel_topic(design)}: message does not match the schema "
                          f"({dt.itemsize} bytes of CDR for {n_areas} areas)")
     msgs = np.ascontiguousarray(payloads).view(dt).reshape(-1)
@@ -509,10 +522,7 @@ def read_topics(path: str | Path, topics: list[str] | None = None) -> dict[str, 
         if not parts[cid]:
             raise KeyError(f"{path}: no messages on channel {name}")
         times = np.concatenate([t for t, _ in parts[cid]])
-        if all(isinstance(p, np.ndarray) for _, p in parts[cid]) and len({p.shape[1] for _, p in parts[cid]}) == 1:
-            payloads = np.concatenate([p for _, p in parts[cid]])
-        else:
-            payloads = [bytes(r) for _, p in parts[cid] for r in p]
+        payloads = _rows([p for _, p in parts[cid]], payload_dtype(layout[cid][1]).itemsize)
         if counts and counts.get(cid, len(times)) != len(times):
             raise ValueError(f"{path}: {name}: {len(times)} messages read, statistics say {counts[cid]}")
         out.update(_frames(path, layout[cid][0], layout[cid][1], payloads, times, areas))
