@@ -1073,11 +1073,17 @@ def recheck(spec: Spec, variant: Variant, scaling: Scaling, Z, Q, M1, M2, g2: fl
         L = (L + L.T) / 2
         s = scaling.congruence(spec, variant, name)
         Ls = s[:, None] * L * s[None, :]
-        ev = np.linalg.eigvalsh(Ls)
-        nrm = spectral_norm_sym(ev)
-        out[name] = {"lmax": float(np.linalg.eigvalsh(L).max()), "lmax_scaled": float(ev.max()),
-                     "norm_scaled": nrm, "float_floor": float(L.shape[0] * np.finfo(float).eps * nrm)}
+        out[name] = check_entry(L, Ls)
     return out
+
+
+def check_entry(L: np.ndarray, Ls: np.ndarray) -> dict:
+    """One LMI's re-check record (``recheck``; ``separated.recheck`` per area): L in the original
+    coordinates, Ls = S L S symmetric; the keys ``certified`` reads."""
+    ev = np.linalg.eigvalsh(Ls)
+    nrm = spectral_norm_sym(ev)
+    return {"lmax": float(np.linalg.eigvalsh(L).max()), "lmax_scaled": float(ev.max()),
+            "norm_scaled": nrm, "float_floor": float(L.shape[0] * np.finfo(float).eps * nrm)}
 
 
 def recheck_extra(spec: Spec, objective, scaling: Scaling, Z, Q, M1, M2, values: dict) -> dict:

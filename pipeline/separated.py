@@ -265,10 +265,7 @@ def recheck(spec, i, part, X, M, d, margin=lmi.DELTA):
         S = _congruence(spec, i, part, name, d if d.ndim == 2 else np.diag(d))
         Ls = S @ Lm @ S.T
         Ls = (Ls + Ls.T) / 2
-        ev = np.linalg.eigvalsh(Ls)
-        nrm = lmi.spectral_norm_sym(ev)
-        checks[name] = {"lmax": float(np.linalg.eigvalsh(Lm).max()), "lmax_scaled": float(ev.max()),
-                        "norm_scaled": nrm, "float_floor": float(Lm.shape[0] * np.finfo(float).eps * nrm)}
+        checks[name] = lmi.check_entry(Lm, Ls)
     ok, why = lmi.certified(checks, margin)
     return ok, why, checks
 
