@@ -40,7 +40,7 @@ import msgspec  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
-from mcap.writer import CompressionType, IndexType, Writer  # noqa: E402
+from mcap.writer import Writer  # noqa: E402
 
 from pipeline import archive, simulate  # noqa: E402
 from pipeline.cases import load_case  # noqa: E402
@@ -59,9 +59,7 @@ def v1_write(dest: Path, trajectories) -> Path:
             frames[f"/{tr.design}/area{i + 1}"] = tr.area_frame(i)
     ns = archive.time_ns(next(iter(frames.values()))["t"].to_numpy())
     with open(dest, "wb") as fh:
-        w = Writer(fh, chunk_size=archive.CHUNK_SIZE, compression=CompressionType.ZSTD, index_types=IndexType.ALL,
-                   repeat_channels=True, repeat_schemas=True, use_chunking=True, use_statistics=True,
-                   use_summary_offsets=True, enable_crcs=True, enable_data_crcs=True)
+        w = Writer(fh, **archive.writer_options())
         w.start(profile="")
         sid = w.register_schema("lfc.AreaSample", "jsonschema", b"{}")
         channels = [(w.register_channel(name, "json", sid, {}), f[list(archive.FIELDS)].to_numpy().tolist())
@@ -104,9 +102,7 @@ def v2_write(dest: Path, trajectories) -> Path:
     ns = archive.time_ns(trajectories[0].area_frame(0)["t"].to_numpy()).tolist()
     msg, enc, cuts = v2_message(n_areas), msgspec.json.Encoder().encode, [(i * m, (i + 1) * m) for i in range(n_areas)]
     with open(dest, "wb") as fh:
-        w = archive.FastWriter(fh, chunk_size=archive.CHUNK_SIZE, compression=CompressionType.ZSTD,
-                               index_types=IndexType.ALL, repeat_channels=True, repeat_schemas=True, use_chunking=True,
-                               use_statistics=True, use_summary_offsets=True, enable_crcs=True, enable_data_crcs=True)
+        w = archive.FastWriter(fh, **archive.writer_options())
         w.start(profile="")
         sid = w.register_schema("lfc.DesignSample", "jsonschema", b"{}")
         channels = []

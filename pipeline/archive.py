@@ -245,6 +245,14 @@ class FastWriter(Writer):
             self._Writer__finalize_chunk()
 
 
+def writer_options() -> dict:
+    """The mcap ``Writer`` options of every archive (fixed: same inputs, same bytes): zstd chunks
+    of ``CHUNK_SIZE``, every index, statistics, summary offsets and CRCs."""
+    return dict(chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD, index_types=IndexType.ALL,
+                repeat_channels=True, repeat_schemas=True, use_chunking=True, use_statistics=True,
+                use_summary_offsets=True, enable_crcs=True, enable_data_crcs=True)
+
+
 def write_archive(dest: str | Path, case: Case, trajectories, gains_path: str | Path | None = None,
                   prov: dict | None = None, writer_class: type = FastWriter) -> Path:
     """Write every trajectory (``simulate.Trajectory``) to one MCAP file, atomically.
@@ -292,10 +300,7 @@ def write_archive(dest: str | Path, case: Case, trajectories, gains_path: str | 
         sim_meta["gains_sha256"] = sha256(gains_path)
 
     with atomic_path(dest, suffix=".mcap") as tmp, open(tmp, "wb") as fh:
-        writer = writer_class(fh, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD,
-                        index_types=IndexType.ALL, repeat_channels=True, repeat_schemas=True,
-                        use_chunking=True, use_statistics=True, use_summary_offsets=True,
-                        enable_crcs=True, enable_data_crcs=True)
+        writer = writer_class(fh, **writer_options())
         writer.start(profile=PROFILE)
         try:
             sid = writer.register_schema(SCHEMA_NAME, SCHEMA_ENCODING, schema(n_areas).encode())
