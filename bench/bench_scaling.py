@@ -302,5 +302,6 @@ def main() -> None:
     tmp.write_text("\n".join(text) + "\n")
     os.replace(tmp, out / "scaling.txt")
 
+
 if __name__ == "__main__":
     main()
