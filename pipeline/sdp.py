@@ -790,6 +790,9 @@ def _memo_key(P, q, A, b, cones, opts) -> str:
 #: grid in different workers, and they share the decoupled pilots and designs (measured: 157 of 845
 #: solve calls of a cold run are repeats, most across stages).
 _SHARED: dict = {"dir": None}
+#: A run uses this folder instead of a temporary one of its own, and keeps it (``stages``): for a
+#: caller that shares one memo between processes, as the test session does with its end-to-end run.
+MEMO_DIR_ENV = "LFC_SOLVE_MEMO_DIR"
 
 
 @contextlib.contextmanager

@@ -613,16 +613,21 @@ def _run_graph(todo, stages, out, manifest, force, log, forbid) -> list[str]:
     studies in-process there, two stages at a time on two workers. Measured (issue 9): a cold
     run's stages take 66 s one after another; the studies' own pool kept 1.5 of the 2 cores
     busy, the graph keeps both. The manifest is written here, after each stage, as before.
-    Identical conic problems of different workers are solved once (``sdp.shared_memo``)."""
+    Identical conic problems of different workers are solved once (``sdp.shared_memo``), in a
+    temporary folder of the run, or in the folder ``LFC_SOLVE_MEMO_DIR`` names (kept: its owner
+    shares it with other processes, as the test session does with its end-to-end run)."""
     import tempfile
 
+    from . import sdp
     from .studies import runner
 
     names = {s.name for s in todo}
-    try:
-        memo_dir = tempfile.mkdtemp(prefix="lfc-solves-")
-    except OSError:          # no writable temporary folder: every worker keeps its own memo only
-        memo_dir = None
+    memo_dir, owned = os.environ.get(sdp.MEMO_DIR_ENV) or None, False
+    if memo_dir is None:
+        try:
+            memo_dir, owned = tempfile.mkdtemp(prefix="lfc-solves-"), True
+        except OSError:          # no writable temporary folder: every worker keeps its own memo only
+            memo_dir = None
     dsk = {}
     for st in todo:
         deps = _deps(st, stages)
@@ -649,7 +654,7 @@ def _run_graph(todo, stages, out, manifest, force, log, forbid) -> list[str]:
             runner.run_graph(dsk, [s.name for s in todo], pretask=pretask, posttask=posttask,
                              priority=_path_lengths(todo, stages, manifest))
     finally:
-        if memo_dir is not None:
+        if owned:
             shutil.rmtree(memo_dir, ignore_errors=True)
     return ran
 

@@ -1,3 +1,4 @@
+import contextlib
 from pathlib import Path
 
 import pytest
@@ -57,8 +58,31 @@ def pytest_collection_modifyitems(session, config, items):
 
 
 def pytest_collection_finish(session):
+    _share_solves()
     if any(_uses_run(it) for it in session.items):
         _start_run()
+
+
+#: One solve memo for the session: the tests and the end-to-end run read and write the same folder
+#: (``sdp.shared_memo``, ``LFC_SOLVE_MEMO_DIR``), so a conic problem either of them has solved is
+#: not solved again by the other (Clarabel is deterministic: a hit is the point a solve would give,
+#: tests/test_sdp.py). Why: measured, 130 of the test process's 204 Clarabel calls are problems the
+#: end-to-end run also solves (issue 9: "reuse the designs the end-to-end fixture already computed").
+#: A test that needs a solve of its own uses ``sdp.shared_memo(None)`` and clears ``sdp._MEMO``.
+_SOLVES: dict = {}
+
+
+def _share_solves() -> None:
+    import tempfile
+
+    from pipeline import sdp
+
+    if _SOLVES:
+        return
+    folder = tempfile.mkdtemp(prefix="lfc-test-solves-")
+    stack = contextlib.ExitStack()
+    stack.enter_context(sdp.shared_memo(folder))
+    _SOLVES.update(dir=folder, stack=stack)
 
 
 def _start_run() -> None:
@@ -74,8 +98,9 @@ def _start_run() -> None:
     cases, out = root / "cases", root / "artifacts"
     shutil.copytree(CASES, cases)
     err = open(root / "stderr.log", "wb")
+    env = os.environ | {"LFC_PROGRESS": "0"} | ({"LFC_SOLVE_MEMO_DIR": _SOLVES["dir"]} if _SOLVES else {})
     proc = subprocess.Popen([sys.executable, "-m", "pipeline", "reproduce", "--cases", str(cases), "--out", str(out)],
-                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err, env=os.environ | {"LFC_PROGRESS": "0"})
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err, env=env)
     _E2E.update(root=root, cases=cases, out=out, proc=proc, err=err)
 
 
@@ -89,6 +114,9 @@ def pytest_sessionfinish(session, exitstatus):
             proc.wait()
         _E2E["err"].close()
         shutil.rmtree(_E2E["root"], ignore_errors=True)
+    if _SOLVES:
+        _SOLVES["stack"].close()
+        shutil.rmtree(_SOLVES["dir"], ignore_errors=True)
 
 
 @pytest.fixture(scope="session")

@@ -159,8 +159,14 @@ def test_program_lyapunov_min_t_and_cost():
 
 def test_a_repeated_problem_is_answered_from_the_memo_with_the_same_point(case1, plant, monkeypatch):
     """sdp._MEMO: the second solve of byte-identical data makes no Clarabel call and returns the
-    first solve's point bit for bit; LFC_SOLVE_MEMO=0 solves again (and gets the same point)."""
+    first solve's point bit for bit; LFC_SOLVE_MEMO=0 solves again (and gets the same point).
+    Without the session's shared folder (tests/conftest.py), so that the first solve is a solve."""
     spec = lmi.make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
+    with sdp.shared_memo(None):
+        _repeated_problem(spec, monkeypatch)
+
+
+def _repeated_problem(spec, monkeypatch):
     sdp._MEMO.clear()
     h0 = sdp.MEMO_STATS["hits"]
     a = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
@@ -192,7 +198,8 @@ def test_shared_memo_answers_a_problem_solved_by_another_process(case1, plant, t
     for x, y in zip(a.Z + a.M1, b.Z + b.M1):
         assert np.array_equal(x, y)
     sdp._MEMO.clear()
-    c = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))        # no folder: solved again
+    with sdp.shared_memo(None):
+        c = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))    # no folder: solved again
     assert c.clarabel_time > 0 and len(list(tmp_path.glob("*.npz"))) == 1
 
 

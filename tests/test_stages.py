@@ -251,3 +251,29 @@ def test_a_failed_stage_graph_does_not_wait_for_the_other_running_stage(tmp_path
     assert not (out / "slow.txt").exists()
     recorded = json.loads((out / "manifest.json").read_text())["stages"] if (out / "manifest.json").exists() else {}
     assert "slow" not in recorded and "fail" not in recorded
+
+
+def test_stage_graph_solve_memo_folder_is_the_run_s_own_or_the_one_named(tmp_path, monkeypatch):
+    """Pool workers share one solve memo folder (``sdp.shared_memo``): a temporary one of the run,
+    removed at its end, or the folder ``LFC_SOLVE_MEMO_DIR`` names, which the run keeps (its owner,
+    e.g. the test session, shares it with other processes)."""
+    from pathlib import Path
+
+    from pipeline import sdp, stages
+
+    monkeypatch.setattr(stages, "_use_graph", lambda *a: True)
+    out = tmp_path / "out"
+
+    def stage_a():
+        return [write_text(out / "a.txt", str(sdp._SHARED["dir"]))]
+
+    plan = [Stage("a", "model", stage_a, [], deps=(), writes=(out / "a.txt",))]
+    monkeypatch.delenv(sdp.MEMO_DIR_ENV, raising=False)
+    run_stages(plan, out, _manifest(), True, log=lambda s: None)
+    own = Path((out / "a.txt").read_text())
+    assert own.name.startswith("lfc-solves-") and not own.exists()
+    named = tmp_path / "memo"
+    named.mkdir()
+    monkeypatch.setenv(sdp.MEMO_DIR_ENV, str(named))
+    run_stages(plan, out, _manifest(), True, log=lambda s: None)
+    assert (out / "a.txt").read_text() == str(named) and named.is_dir()
