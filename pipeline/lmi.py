@@ -595,6 +595,12 @@ def as_objective(objective) -> Objective:
 
 #: Clarabel settings, explicit. Chordal decomposition is on: with it off, one min-t solve
 #: of Case 2 took 34-58 s instead of 0.2-0.5 s (measured, clarabel 0.11 via cvxpy 1.9.3).
+#: Tolerances 1e-9, not Clarabel's default 1e-8 (tol_ktratio 1e-6). Measured with the defaults
+#: (issue 9, clarabel 0.11.1, the serial run): the run took 60.7 s instead of 65.5 s. The designs
+#: moved: the Case 1 integrated polish re-solve ends optimal and is accepted, L1 moves by 2.2 %
+#: (relative Frobenius), and the Case 1 design at the separated gamma moves by 11 % (K) and 20 %
+#: (L1). No claim verdict changed (96 ledger rows). These are not tolerance-level changes for
+#: 7 % of the run time, so the settings stay.
 CLARABEL_SETTINGS = dict(tol_gap_abs=1e-9, tol_gap_rel=1e-9, tol_feas=1e-9, tol_ktratio=1e-7,
                          max_iter=200, chordal_decomposition_enable=True, presolve_enable=True,
                          equilibrate_enable=True)
