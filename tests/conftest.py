@@ -98,7 +98,9 @@ def _start_run() -> None:
     cases, out = root / "cases", root / "artifacts"
     shutil.copytree(CASES, cases)
     err = open(root / "stderr.log", "wb")
-    env = os.environ | {"LFC_PROGRESS": "0"} | ({"LFC_SOLVE_MEMO_DIR": _SOLVES["dir"]} if _SOLVES else {})
+    from pipeline import sdp
+
+    env = os.environ | {"LFC_PROGRESS": "0"} | ({sdp.MEMO_DIR_ENV: _SOLVES["dir"]} if _SOLVES else {})
     proc = subprocess.Popen([sys.executable, "-m", "pipeline", "reproduce", "--cases", str(cases), "--out", str(out)],
                             cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err, env=env)
     _E2E.update(root=root, cases=cases, out=out, proc=proc, err=err)
