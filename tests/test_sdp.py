@@ -163,23 +163,19 @@ def test_a_repeated_problem_is_answered_from_the_memo_with_the_same_point(case1,
     Without the session's shared folder (tests/conftest.py), so that the first solve is a solve."""
     spec = lmi.make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
     with sdp.shared_memo(None):
-        _repeated_problem(spec, monkeypatch)
-
-
-def _repeated_problem(spec, monkeypatch):
-    sdp._MEMO.clear()
-    h0 = sdp.MEMO_STATS["hits"]
-    a = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
-    b = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
-    assert sdp.MEMO_STATS["hits"] == h0 + 1 and b.clarabel_time == 0.0 < a.clarabel_time
-    monkeypatch.setenv("LFC_SOLVE_MEMO", "0")
-    c = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
-    assert sdp.MEMO_STATS["hits"] == h0 + 1 and c.clarabel_time > 0
-    for x, y, z in zip(a.Z + a.M1, b.Z + b.M1, c.Z + c.M1):
-        assert np.array_equal(x, y) and np.array_equal(x, z)
-    monkeypatch.delenv("LFC_SOLVE_MEMO")
-    d = lmi.solve(lmi.build(spec, "decoupled", "feasibility"), {"max_iter": 199})   # other settings: solved
-    assert sdp.MEMO_STATS["hits"] == h0 + 1 and d.clarabel_time > 0
+        sdp._MEMO.clear()
+        h0 = sdp.MEMO_STATS["hits"]
+        a = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
+        b = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
+        assert sdp.MEMO_STATS["hits"] == h0 + 1 and b.clarabel_time == 0.0 < a.clarabel_time
+        monkeypatch.setenv("LFC_SOLVE_MEMO", "0")
+        c = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
+        assert sdp.MEMO_STATS["hits"] == h0 + 1 and c.clarabel_time > 0
+        for x, y, z in zip(a.Z + a.M1, b.Z + b.M1, c.Z + c.M1):
+            assert np.array_equal(x, y) and np.array_equal(x, z)
+        monkeypatch.delenv("LFC_SOLVE_MEMO")
+        d = lmi.solve(lmi.build(spec, "decoupled", "feasibility"), {"max_iter": 199})   # other settings: solved
+        assert sdp.MEMO_STATS["hits"] == h0 + 1 and d.clarabel_time > 0
 
 
 def test_shared_memo_answers_a_problem_solved_by_another_process(case1, plant, tmp_path):
