@@ -924,6 +924,7 @@ class Program:
         self._slices = {n: slice(int(a), int(z)) for n, a, z in zip(self.names, starts[:-1], starts[1:])}
         self._rows: list = []          # (A triplets rows, cols, vals, b, cone)
         self._cost = np.zeros(nx)
+        self._quad = np.zeros(nx)      # diagonal of Clarabel's P (``prox``)
 
     # constraints are s = b - A x in a cone
     def psd(self, X: Affine, name: str = "") -> None:
@@ -956,6 +957,22 @@ class Program:
     def minimize(self, e: Affine | None) -> None:
         self._cost = np.zeros(self.nx) if e is None else np.asarray(e.data[1:], dtype=float).copy()
 
+    def prox(self, name: str, center, weight: float) -> None:
+        """Add weight * ||X - center||_F^2 to the cost (X the decision matrix ``name``; a quadratic
+        term, Clarabel's P): each scalar counts with its Frobenius weight squared (2 off the
+        diagonal of a symmetric matrix), so the term is the Frobenius distance itself."""
+        sl = self._slices[name]
+        shp, sym = self._shapes[self.names.index(name)], self._sym[self.names.index(name)]
+        c = np.atleast_2d(np.asarray(center, dtype=float)).reshape(shp)
+        if sym:
+            r, cc = triu_index(shp[0])
+            x0 = c[r, cc]
+        else:
+            x0 = c.reshape(-1, order="F")
+        w = weight * self._w[sl] ** 2
+        self._quad[sl] += 2.0 * w
+        self._cost[sl] += -2.0 * w * x0
+
     def data(self):
         """Clarabel's (P, q, A, b, cones)."""
         sizes = [len(r[3]) for r in self._rows]
@@ -963,7 +980,7 @@ class Program:
         A = sp.csc_matrix((np.concatenate([r[2] for r in self._rows]),
                            (np.concatenate([r[0] + o for r, o in zip(self._rows, off)]),
                             np.concatenate([r[1] for r in self._rows]))), shape=(int(off[-1]), self.nx))
-        return sp.csc_matrix((self.nx, self.nx)), self._cost, A, np.concatenate([r[3] for r in self._rows]), \
+        return sp.diags(self._quad, format="csc"), self._cost, A, np.concatenate([r[3] for r in self._rows]), \
             [r[4] for r in self._rows]
 
     def value(self, x: np.ndarray) -> dict:
@@ -974,6 +991,6 @@ class Program:
         t0 = time.perf_counter() if t0 is None else t0
         P, q, A, b, cones = self.data()
         res = solve_conic(P, q, A, b, cones, dict(opts or {}))
-        values = self.value(res.x) if res.status == "optimal" else None
+        values = self.value(res.x) if res.status in ("optimal", "optimal_inaccurate") and res.x is not None else None
         return ProgramResult(res.status, values, res.iterations, res.solver_time, time.perf_counter() - t0, res.message,
                              res.solve_time)

@@ -1,0 +1,83 @@
+"""Inner convex approximation (pipeline.ica): the bound it relies on, and the steps it takes."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import CASES
+from pipeline import dissipative, ica
+from pipeline.cases import load_case
+from pipeline.model import build_plant
+
+
+def _areas(case_file="case1.toml"):
+    from pipeline.lmi import output_matrix
+
+    case = load_case(CASES / case_file)
+    plant = build_plant(case.system)
+    N = plant.n_areas
+    return case, plant, dissipative.area_data(plant, output_matrix("identity", N), output_matrix("identity", N),
+                                              case.system.T)
+
+
+def _rand_point(rng, N=3):
+    P = []
+    for _ in range(N):
+        G = rng.standard_normal((10, 10))
+        P.append(G @ G.T + np.eye(10))
+    return ica.Point(K=[rng.standard_normal((1, 5)) for _ in range(N)],
+                     L1=[rng.standard_normal((5, 3)) for _ in range(N)], P=P, c=1.3, beta=0.7)
+
+
+def test_young_bound_is_an_inner_approximation():
+    """At any point theta and linearisation point theta_0, the Schur complement of the ICA block is >=
+    the exact LMI (so ICA <= 0 implies exact <= 0), with equality at theta = theta_0."""
+    case, plant, areas = _areas()
+    rng = np.random.default_rng(11)
+    pb = ica.Problem(areas=areas, gamma=2.0)
+    for _ in range(5):
+        th, lin = _rand_point(rng), _rand_point(rng)
+        th_d = {"P": th.P, "K": th.K, "L1": th.L1, "O": None, "U": None, "R": None, "S": None, "c": th.c,
+                "beta": th.beta, "g2": 4.0}
+        for (name, M, n), i in zip(ica.lmis(pb, th_d, lin, np.block), range(3)):
+            lead, off, tail = M[:n, :n], M[:n, n:], M[n:, n:]
+            schur = lead - off @ np.linalg.solve(tail, off.T)
+            L, Nm = dissipative.hinf_pencil(areas[i], th.P[i], th.K[i], th.L1[i], th.c, th.beta, 4.0)
+            exact = L + pb.delta * Nm
+            gap = np.linalg.eigvalsh((schur - exact + (schur - exact).T) / 2).min()
+            assert gap >= -1e-8 * np.abs(exact).max(), (name, gap)
+        at = {"P": lin.P, "K": lin.K, "L1": lin.L1, "O": None, "U": None, "R": None, "S": None, "c": lin.c,
+              "beta": lin.beta, "g2": 4.0}
+        for (name, M, n), i in zip(ica.lmis(pb, at, lin, np.block), range(3)):
+            L, Nm = dissipative.hinf_pencil(areas[i], lin.P[i], lin.K[i], lin.L1[i], lin.c, lin.beta, 4.0)
+            np.testing.assert_allclose(M[:n, :n], L + pb.delta * Nm, rtol=1e-12, atol=1e-9)
+            assert not np.any(M[:n, n:])
+
+
+def test_a_rule_step_from_a_certified_point_stays_certified_and_does_not_raise_the_rule():
+    """Case 1: the start's analysis certifies some gamma; at that gamma a rule step's point passes the
+    numpy re-check and its rule value is at most the start's (the step keeps the start feasible)."""
+    case, plant, areas = _areas()
+    K, L1 = ica.start_gains(areas, [1.0] * 5, [1.0] * 5)
+    pb = ica.Problem(areas=areas, gamma=None)
+    pt, an = ica.initial_point(pb, K, L1)
+    g = an["gamma"] * 1.05
+    pb = ica.Problem(areas=areas, gamma=g)
+    assert ica.check(pb, pt, g)[0]
+    sub, sp = ica._sub_problem(pb, 0), ica._sub_point(pt, 0)
+    r = ica.step(sub, sp, 2)
+    ok, why, _ = ica.check(sub, r["point"], g)
+    assert ok, why
+    assert ica.objective_value(sub, r["point"]) <= ica.objective_value(sub, sp) * (1 + 1e-6)
+
+
+def test_distinct_groups_identical_areas():
+    """Areas with the same matrices and gains share one key; a changed gain separates them."""
+    case, plant, areas = _areas()
+    same = [areas[0], areas[0], areas[1]]
+    K = [np.ones((1, 5))] * 3
+    L1 = [np.zeros((5, 3))] * 3
+    _, rep = ica.distinct(same, K, L1)
+    assert rep == [0, 0, 2]
+    _, rep = ica.distinct(same, [np.ones((1, 5)), 2 * np.ones((1, 5)), np.ones((1, 5))], L1)
+    assert rep == [0, 1, 2]
