@@ -58,11 +58,12 @@ runner.configure()
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pipeline import checks, integrated, lmi, simulate  # noqa: E402
+from pipeline import checks, integrated, simulate  # noqa: E402
 from pipeline.cases import Case, Disturbance, System, load_case  # noqa: E402
 from pipeline.closedloop import composite, implemented  # noqa: E402
 from pipeline.errors import SynthesisError  # noqa: E402
 from pipeline.model import build_plant  # noqa: E402
+from pipeline.outputs import output_matrix  # noqa: E402
 
 SIZES = (2, 3, 5, 10, 20, 50)
 QUICK_SIZES = (2, 3, 5, 10)
@@ -148,7 +149,7 @@ def run_system(task: tuple[str, str, int]) -> list[dict]:
     if design is None:
         return rows
     f = integrated.formulation(case)
-    Cx, Ce = lmi.output_matrix(f["Cx"], n), lmi.output_matrix(f["Ce"], n)
+    Cx, Ce = output_matrix(f["Cx"], n), output_matrix(f["Ce"], n)
     with Clock() as c_ver:
         with Clock() as c_h:
             h = checks.hinf_of(plant, design, Cx, Ce, crosscheck=False)

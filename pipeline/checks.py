@@ -16,6 +16,7 @@ from .cases import Case
 from .design import Design
 from .integrated import case_spec, formulation
 from .model import Plant, conserved_tie_mode
+from .outputs import choice_label, output_matrix
 
 VERIFICATION_COLUMNS = ["design", "check", "value", "comparison", "limit", "passed"]
 #: Relative agreement demanded of our H-inf bisection and python-control's (both bisect to ~1e-6).
@@ -55,10 +56,10 @@ def verification(plant: Plant, case: Case, designs: list[Design]) -> pd.DataFram
     """
     f = formulation(case)
     N = plant.n_areas
-    choices = [("identity", lmi.output_matrix("identity", N), lmi.output_matrix("identity", N))]
+    choices = [("identity", output_matrix("identity", N), output_matrix("identity", N))]
     if not (f["Cx"] == "identity" and f["Ce"] == "identity"):
-        choices.append((f"{lmi.choice_label(f['Cx'])}_{lmi.choice_label(f['Ce'])}",
-                        lmi.output_matrix(f["Cx"], N), lmi.output_matrix(f["Ce"], N)))
+        choices.append((f"{choice_label(f['Cx'])}_{choice_label(f['Ce'])}",
+                        output_matrix(f["Cx"], N), output_matrix(f["Ce"], N)))
     rows = []
     for d in designs:
         for label, Cx, Ce in choices:

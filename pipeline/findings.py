@@ -6,6 +6,7 @@ import pandas as pd
 
 from . import lmi, rule
 from .cases import Case
+from .outputs import choice_label
 
 
 def _pct(x):
@@ -23,7 +24,7 @@ def sweep_findings_text(case: Case, f: dict, sweep: pd.DataFrame) -> str:
     """formulations_findings.md: what the formulation sweep shows."""
     lines = [f"# Formulation sweep findings: {case.name}", "",
              f"{len(sweep)} rows (variant x C_x, C_e) in formulations.csv; the case file's formulation is "
-             f"`{f['variant']}`, C_x = {lmi.choice_label(f['Cx'])}, C_e = {lmi.choice_label(f['Ce'])} "
+             f"`{f['variant']}`, C_x = {choice_label(f['Cx'])}, C_e = {choice_label(f['Ce'])} "
              "(column in_case_file); its row comes from the same solves as the integrated design.", ""]
     sp = sweep[sweep.variant == "as_printed"]
     lines += ["## As printed", "",

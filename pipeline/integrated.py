@@ -27,6 +27,7 @@ from .cases import Case
 from .design import Design, from_K_L1
 from .errors import SynthesisError
 from .model import Plant
+from .outputs import choice_label
 
 #: Relative step above the smallest certifiable gamma at which a design is made (and below which
 #: the test checks that none exists).
@@ -146,7 +147,7 @@ def certificate(name: str, case: Case, spec: lmi.Spec, out: RuleOutcome, Cx, Ce,
     cert = {
         "design": name, "case": case.name, "theorem": case.theorem,
         "formulation": {"variant": out.variant, "doc": lmi.VARIANTS[out.variant].doc,
-                        "Cx": lmi.choice_label(Cx), "Ce": lmi.choice_label(Ce), "objective": rule.NAME,
+                        "Cx": choice_label(Cx), "Ce": choice_label(Ce), "objective": rule.NAME,
                         "objective_doc": rule.DOC},
         "parameters": {"gamma": spec.gamma, "case_gamma": case.gamma, "eps1": spec.eps1, "eps2": spec.eps2,
                        "control_strips": spec.control_strips, "observer_strips": spec.observer_strips},
@@ -196,8 +197,8 @@ def integrated(plant: Plant, case: Case, gamma: float | None = None, variant: st
                          "decoupled_certified": dec.certified, "decoupled_t_star": dec.t_star,
                          "used": dec.certified, "attempts": dec.attempts}})
     if not out.certified:
-        raise SynthesisError(f"{case.path}: synthesis: {name} design ({v}, C_x={lmi.choice_label(f['Cx'])}, "
-                             f"C_e={lmi.choice_label(f['Ce'])}, gamma={spec.gamma:g}) not certified: {out.reason}; "
+        raise SynthesisError(f"{case.path}: synthesis: {name} design ({v}, C_x={choice_label(f['Cx'])}, "
+                             f"C_e={choice_label(f['Ce'])}, gamma={spec.gamma:g}) not certified: {out.reason}; "
                              f"feasp-like t* = {lmi._fmt(out.t_star)}")
     return from_K_L1(name, out.K, out.L1, plant), cert
 

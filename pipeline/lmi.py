@@ -90,8 +90,9 @@ import scipy.sparse as sp
 
 from . import sdp
 from .errors import SynthesisError
-from .model import I_DF, N_STATES, Plant, block_diagonal, conserved_tie_mode
+from .model import N_STATES, Plant, block_diagonal, conserved_tie_mode
 from .observer import decoupling_H, psi
+from .outputs import output_matrix
 
 #: Solve statuses, cvxpy's own strings (cvxpy is imported only by its backend: ~1.4 s a process).
 OPTIMAL, OPTIMAL_INACCURATE = "optimal", "optimal_inaccurate"
@@ -116,36 +117,6 @@ VARIANTS = {
         "Omega_11 without Delta A Z; Delta A enters only through the eps1 bound (Omega_15)"),
     "decoupled": Variant("decoupled", False, False, "Delta A left out of the LMI entirely"),
 }
-
-#: Named choices of C_x, C_e (the paper: "given constant matrices", z_c in R^n).
-OUTPUT_CHOICES = ("identity", "frequency", "zero")
-
-
-def output_matrix(choice, n_areas: int) -> np.ndarray:
-    """C_x or C_e (r x n) from a case-file choice.
-
-    identity: z_c = x + e (n rows); frequency: n rows, ones only at the df_i
-    entries (z_c = frequency deviations and their estimation errors); zero: an
-    n x n zero matrix; an explicit array is returned as is.
-    """
-    n = N_STATES * n_areas
-    if isinstance(choice, np.ndarray):
-        return np.asarray(choice, dtype=float)
-    if choice == "identity":
-        return np.eye(n)
-    if choice == "frequency":
-        M = np.zeros((n, n))
-        for i in range(n_areas):
-            M[N_STATES * i + I_DF, N_STATES * i + I_DF] = 1.0
-        return M
-    if choice == "zero":
-        return np.zeros((n, n))
-    raise ValueError(f"unknown output choice {choice!r}")
-
-
-def choice_label(choice) -> str:
-    return "matrix" if isinstance(choice, np.ndarray) else str(choice)
-
 
 # --------------------------------------------------------------------------- problem data
 

@@ -37,10 +37,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import checks, closedloop, eigen, lmi
+from . import checks, closedloop, eigen
 from .cases import Case, System
 from .design import Design, from_frame
 from .model import Plant, build_plant, conserved_tie_mode
+from .outputs import output_matrix
 
 READINGS_NAME = "readings.csv"
 COLUMNS = ["design", "quantity", "value", "limit", "unit", "note"]
@@ -49,8 +50,8 @@ S_MAX, S_STEP, S_TOL = 5.0, 0.05, 1e-4
 
 
 def frequency_selector(n_areas: int) -> np.ndarray:
-    """n x n selector of the df_i entries (the case files' C = "frequency", ``lmi.output_matrix``)."""
-    return lmi.output_matrix("frequency", n_areas)
+    """n x n selector of the df_i entries (the case files' C = "frequency", ``output_matrix``)."""
+    return output_matrix("frequency", n_areas)
 
 
 def hinf_composite(plant: Plant, design: Design, Cx: np.ndarray, Ce: np.ndarray) -> float:

@@ -53,6 +53,7 @@ from .errors import SynthesisError
 from .integrated import GAMMA_TOL, case_spec, formulation
 from .lmi import N_STATES, Spec, _sym_bmat
 from .model import Plant, block_diagonal
+from .outputs import choice_label
 
 PARTS = ("controller", "observer")
 
@@ -418,7 +419,7 @@ def separated(plant: Plant, case: Case, gamma: float | None = None, caps: dict |
     import clarabel
     cert = {"design": name, "case": case.name, "theorem": case.theorem,
             "formulation": {"variant": "separated", "doc": "pipeline.separated docstring, (S1)-(S5)",
-                            "Cx": lmi.choice_label(f["Cx"]), "Ce": lmi.choice_label(f["Ce"]), "objective": rule.NAME,
+                            "Cx": choice_label(f["Cx"]), "Ce": choice_label(f["Ce"]), "objective": rule.NAME,
                             "objective_doc": rule.DOC},
             "parameters": {"gamma": spec.gamma, "case_gamma": case.gamma, "eps1": spec.eps1, "eps2": spec.eps2,
                            "eps_role": "recorded, enter no LMI: the couplings they weight are absent by separation",

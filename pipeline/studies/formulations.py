@@ -21,6 +21,7 @@ from ..findings import sweep_findings_text
 from ..gaindiff import relative_errors
 from ..integrated import case_spec, formulation, rule_design
 from ..model import Plant, build_plant
+from ..outputs import output_matrix
 from .runner import map_tasks
 
 #: C_x / C_e pairs of the sweep (the paper never states them).
@@ -90,8 +91,8 @@ def _sweep_group(plant: Plant, case: Case, Cx, Ce, variants: tuple, analyse_publ
             row["published_n_solves"] = len(po.attempts)
         if out.K is not None:
             d = from_K_L1("candidate", out.K, out.L1, plant)
-            row["hinf_identity"] = hinf_of(plant, d, lmi.output_matrix("identity", N),
-                                           lmi.output_matrix("identity", N), crosscheck=False)["norm"]
+            row["hinf_identity"] = hinf_of(plant, d, output_matrix("identity", N),
+                                           output_matrix("identity", N), crosscheck=False)["norm"]
             row["hinf_choice"] = hinf_of(plant, d, spec.Cx, spec.Ce, crosscheck=False)["norm"]
             row.update(strip_summary(plant, case, d))
             if pub is not None:
