@@ -47,6 +47,7 @@ from pipeline import closedloop, hinf, lmi, synthesis  # noqa: E402
 from pipeline.cases import load_case  # noqa: E402
 from pipeline.design import from_published  # noqa: E402
 from pipeline.model import build_plant, conserved_tie_mode  # noqa: E402
+from pipeline.variants import VARIANTS  # noqa: E402
 
 REPEAT = 3
 #: The separated baseline's area problems take 3-30 ms: best of 3 of those moved the overhead share
@@ -142,7 +143,7 @@ def overhead_rows(case, spec, vname) -> list[tuple]:
 
 def driver_rows(case, spec) -> list[tuple]:
     rows = []
-    for vname in lmi.VARIANTS:
+    for vname in VARIANTS:
         lmi._COEF_CACHE.clear()
         t0 = time.perf_counter()
         out = lmi.synthesize(spec, vname, synthesis.formulation(case)["objective"])

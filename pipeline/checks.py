@@ -17,6 +17,7 @@ from .design import Design
 from .integrated import case_spec, formulation
 from .model import Plant, conserved_tie_mode
 from .outputs import choice_label, output_matrix
+from .variants import VARIANTS
 
 VERIFICATION_COLUMNS = ["design", "check", "value", "comparison", "limit", "passed"]
 #: Relative agreement demanded of our H-inf bisection and python-control's (both bisect to ~1e-6).
@@ -110,7 +111,7 @@ def obstruction_rows(plant: Plant, case: Case) -> list[tuple]:
     strip LMI (22) is impossible too).
     """
     spec = case_spec(plant, case)
-    ob = lmi.structural_obstruction(spec, lmi.VARIANTS["as_printed"], plant)
+    ob = lmi.structural_obstruction(spec, VARIANTS["as_printed"], plant)
     rows = [row("lmi_as_printed", "max_rel_wT_Omega11_w", ob["max_rel_wT_Omega11_w"], "value <= limit",
                 OBSTRUCTION_ZERO)]
     if ob["min_wT_strip_right_w"] is not None:

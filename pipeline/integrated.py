@@ -28,6 +28,7 @@ from .design import Design, from_K_L1
 from .errors import SynthesisError
 from .model import Plant
 from .outputs import choice_label
+from .variants import VARIANTS
 
 #: Relative step above the smallest certifiable gamma at which a design is made (and below which
 #: the test checks that none exists).
@@ -146,7 +147,7 @@ def certificate(name: str, case: Case, spec: lmi.Spec, out: RuleOutcome, Cx, Ce,
     pt = out.point
     cert = {
         "design": name, "case": case.name, "theorem": case.theorem,
-        "formulation": {"variant": out.variant, "doc": lmi.VARIANTS[out.variant].doc,
+        "formulation": {"variant": out.variant, "doc": VARIANTS[out.variant].doc,
                         "Cx": choice_label(Cx), "Ce": choice_label(Ce), "objective": rule.NAME,
                         "objective_doc": rule.DOC},
         "parameters": {"gamma": spec.gamma, "case_gamma": case.gamma, "eps1": spec.eps1, "eps2": spec.eps2,
@@ -190,7 +191,7 @@ def integrated(plant: Plant, case: Case, gamma: float | None = None, variant: st
     else:
         dec = None
     out = rule_design(spec, v, hints, t_star=t_star)
-    obstruction = lmi.structural_obstruction(spec, lmi.VARIANTS[v], plant) if lmi.VARIANTS[v].delta_a_in_omega11 else None
+    obstruction = lmi.structural_obstruction(spec, VARIANTS[v], plant) if VARIANTS[v].delta_a_in_omega11 else None
     cert = certificate(name, case, spec, out, f["Cx"], f["Ce"], obstruction,
                        {"pilot_hint": None if dec is None else
                         {"source": "scaling of the decoupled variant's feasibility point at the same spec",

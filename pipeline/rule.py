@@ -58,6 +58,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import lmi
+from .variants import VARIANTS
 
 #: Conditioning bound of Z_i and Q_i (R3). 1e5, not the solver's default 1e4: Case 2's integrated
 #: problem has no point with cond <= 1e4 (measured: infeasible_inaccurate), and one bound serves
@@ -190,7 +191,7 @@ def recheck(spec: lmi.Spec, variant, scaling: lmi.Scaling, pt: Point, kappa: flo
     bound may exceed rho by that much; it is reported, and (R3) must hold to 1 % (the
     conditioning bound is a design choice, not a certificate; cond a little above kappa
     would certify the same LMIs)."""
-    variant = lmi.VARIANTS[variant] if isinstance(variant, str) else variant
+    variant = VARIANTS[variant] if isinstance(variant, str) else variant
     ch = lmi.recheck(spec, variant, scaling, pt.Z, pt.Q, pt.M1, pt.M2)
     ok, why = lmi.certified(ch, margin)
     bounds = []

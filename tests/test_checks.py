@@ -6,6 +6,7 @@ import pytest
 
 from pipeline import checks, lmi
 from pipeline.design import from_published
+from pipeline.variants import VARIANTS
 
 
 def test_verification_of_published_case1(case1, plant):
@@ -46,5 +47,5 @@ def test_obstruction_rows_confirm_the_printed_lmis_cannot_hold(case1, case2, pla
     assert r2["max_rel_wT_Omega11_w"][1]
     assert r2["min_wT_strip_right_w"][0] > 0 and r2["min_wT_strip_right_w"][1]
     # the same measurement on the variant without Delta A Z in Omega_11 is far from zero: the check can fail
-    ob = lmi.structural_obstruction(case_spec(plant, case1), lmi.VARIANTS["interactions_as_uncertainty"], plant)
+    ob = lmi.structural_obstruction(case_spec(plant, case1), VARIANTS["interactions_as_uncertainty"], plant)
     assert ob["max_rel_wT_Omega11_w"] > 1e3 * OBSTRUCTION_ZERO

@@ -6,6 +6,7 @@ from pipeline import lmi
 from pipeline.cases import load_case
 from pipeline.design import from_published
 from pipeline.errors import InputError
+from pipeline.variants import VARIANTS
 
 
 @pytest.fixture(scope="module")
@@ -16,14 +17,14 @@ def spec1(case1, plant):
 def test_as_printed_quadratic_form_vanishes_on_the_conserved_mode(spec1, case2, plant):
     """w^T Omega_11 w = 0 for every Z, M1 (the reason Omega < 0 is impossible); the variant
     without Delta A Z does not have it, so the check can fail."""
-    ob = lmi.structural_obstruction(spec1, lmi.VARIANTS["as_printed"], plant)
+    ob = lmi.structural_obstruction(spec1, VARIANTS["as_printed"], plant)
     assert ob["max_rel_wT_Omega11_w"] < 1e-13
-    other = lmi.structural_obstruction(spec1, lmi.VARIANTS["interactions_as_uncertainty"], plant)
+    other = lmi.structural_obstruction(spec1, VARIANTS["interactions_as_uncertainty"], plant)
     assert other["max_rel_wT_Omega11_w"] > 1e-3
     # Theorem 3: with b_1 = -1, w^T (Omega_11 - 2 b_1 Z) w = 2 w^T Z w > 0
     spec2 = lmi.make_spec(plant, case2.gamma, case2.eps1, case2.eps2, control_strip=case2.control_strip,
                           observer_strip=case2.observer_strip)
-    assert lmi.structural_obstruction(spec2, lmi.VARIANTS["as_printed"], plant)["min_wT_strip_right_w"] > 0
+    assert lmi.structural_obstruction(spec2, VARIANTS["as_printed"], plant)["min_wT_strip_right_w"] > 0
 
 
 def test_as_printed_is_not_certified_and_its_margin_is_not_negative(spec1):
@@ -39,14 +40,14 @@ def test_variant_is_certified_and_recheck_reproduces_it(spec1):
     assert out.certified, out.reason
     assert out.t_star < -lmi.DELTA
     sol = out.solution
-    checks = lmi.recheck(spec1, lmi.VARIANTS[out.variant], out.scaling, sol.Z, sol.Q, sol.M1, sol.M2)
+    checks = lmi.recheck(spec1, VARIANTS[out.variant], out.scaling, sol.Z, sol.Q, sol.M1, sol.M2)
     assert lmi.certified(checks, lmi.DELTA)[0]
     assert all(np.linalg.eigvalsh(z).min() > 0 for z in sol.Z + sol.Q)
     for K, z, m in zip(out.K, sol.Z, sol.M1):
         assert np.allclose(K @ z, m, rtol=1e-9, atol=1e-12)
     assert out.total_time < 5.0
     # a tampered point must fail the same re-check (the check can fail)
-    bad = lmi.recheck(spec1, lmi.VARIANTS[out.variant], out.scaling, [-z for z in sol.Z], sol.Q, sol.M1, sol.M2)
+    bad = lmi.recheck(spec1, VARIANTS[out.variant], out.scaling, [-z for z in sol.Z], sol.Q, sol.M1, sol.M2)
     ok, why = lmi.certified(bad, lmi.DELTA)
     assert not ok and why
 
@@ -57,7 +58,7 @@ def test_omega_size_and_symmetry(spec1):
     Q = [np.eye(5) * 1e2 for _ in range(3)]
     M1 = [rng.standard_normal((1, 5)) for _ in range(3)]
     M2 = [rng.standard_normal((5, 3)) for _ in range(3)]
-    for name, v in lmi.VARIANTS.items():
+    for name, v in VARIANTS.items():
         L = lmi.lmis(spec1, v, Z, Q, M1, M2)["Omega"]
         assert np.allclose(L, L.T)
         assert L.shape[0] == (15 * 7 + 3 if v.interaction_bound else 15 * 5 + 3)
@@ -120,7 +121,7 @@ def test_direct_backend_agrees_with_cvxpy(which, request, plant):
     both must pass the numpy re-check."""
     case = request.getfixturevalue(which)
     spec, vname = _case_formulation(case, plant)
-    v = lmi.VARIANTS[vname]
+    v = VARIANTS[vname]
     for objective in ("feasibility", "min_t"):
         a = lmi.solve(lmi.build(spec, vname, objective, backend="cvxpy"))
         b = lmi.solve(lmi.build(spec, vname, objective, backend="clarabel"))
@@ -146,13 +147,13 @@ def test_direct_backend_agrees_with_cvxpy_with_fixed_gains(case1, plant):
         s = lmi.solve(lmi.build(spec, vname, "feasibility", sc, fixed_gains=gains, backend=backend))
         assert s.status == "optimal", (backend, s.status)
         M1, M2 = lmi._moments(s, gains)
-        assert lmi.certified(lmi.recheck(spec, lmi.VARIANTS[vname], sc, s.Z, s.Q, M1, M2), lmi.DELTA)[0], backend
+        assert lmi.certified(lmi.recheck(spec, VARIANTS[vname], sc, s.Z, s.Q, M1, M2), lmi.DELTA)[0], backend
 
 
 def test_coefficients_are_exact_and_cached(spec1):
     """lmis() at a random point equals the assembled affine data at that point (the backend
     solves the LMIs the re-check tests), and the second build reuses the cached coefficients."""
-    v = lmi.VARIANTS["interactions_as_uncertainty"]
+    v = VARIANTS["interactions_as_uncertainty"]
     blocks = lmi.main_coefficients(spec1, v)
     assert lmi.main_coefficients(spec1, v) is blocks
     rng = np.random.default_rng(3)
@@ -196,7 +197,7 @@ def test_builtin_objectives_solve_and_the_recheck_certifies(which, oname, reques
     assert out.attempts[-1]["status"] == "optimal" or out.attempts[-2]["status"] == "optimal"
     design = [a for a in out.attempts if a["purpose"].startswith("design")][0]
     assert design["status"] == "optimal", design     # the objective's own solve, not the pilot fallback
-    sol, v = out.solution, lmi.VARIANTS[vname]
+    sol, v = out.solution, VARIANTS[vname]
     g2 = out.extra.get("gamma2") if out.extra else None
     ok, why = lmi.certified(lmi.recheck(spec, v, out.scaling, sol.Z, sol.Q, sol.M1, sol.M2, g2=g2), lmi.DELTA)
     assert ok, why
@@ -259,7 +260,7 @@ def test_sparse_assembly_gives_the_dense_assembly_clarabel_data(which, request, 
             _objective("linear", spec)]
     d = from_published(case.published, plant)
     gains = ([a["K"] for a in d.areas], [a["L1"] for a in d.areas])
-    builds = [(v, o, None) for v in lmi.VARIANTS for o in objs] + [(v, "min_t", gains) for v in lmi.VARIANTS]
+    builds = [(v, o, None) for v in VARIANTS for o in objs] + [(v, "min_t", gains) for v in VARIANTS]
 
     def data():
         lmi._COEF_CACHE.clear()

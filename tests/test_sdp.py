@@ -6,6 +6,7 @@ import pytest
 
 from pipeline import lmi, sdp
 from pipeline.model import build_plant
+from pipeline.variants import VARIANTS
 
 
 def _affine(rng, shape, K):
@@ -101,7 +102,7 @@ def test_ring_of_four_areas_panics_by_default_and_solves_after_the_retry(case1, 
     sol = lmi.solve(b)
     assert sol.status == "optimal", sol.message
     assert "panicked" in sol.message and "\n" not in sol.message
-    checks = lmi.recheck(spec, lmi.VARIANTS["interactions_as_uncertainty"], b.scaling, sol.Z, sol.Q, sol.M1, sol.M2)
+    checks = lmi.recheck(spec, VARIANTS["interactions_as_uncertainty"], b.scaling, sol.Z, sol.Q, sol.M1, sol.M2)
     assert lmi.certified(checks, lmi.DELTA)[0]
 
 

@@ -33,6 +33,7 @@ from ..cases import Case
 from ..design import from_K_L1, from_published
 from ..integrated import case_spec, decoupled_hint, formulation, rule_design
 from ..model import Plant, build_plant
+from ..variants import VARIANTS
 from .runner import map_tasks
 
 N_SAMPLES = 30
@@ -79,7 +80,7 @@ def _sample(task) -> dict:
     out = {"kind": kind, "seed": seed, "status": sol.status, "certified": False, "K": None, "L1": None}
     if sol.Z is None:
         return out
-    ch = lmi.recheck(spec, lmi.VARIANTS[variant], scaling, sol.Z, sol.Q, sol.M1, sol.M2)
+    ch = lmi.recheck(spec, VARIANTS[variant], scaling, sol.Z, sol.Q, sol.M1, sol.M2)
     ok, _ = lmi.certified(ch, lmi.DELTA)
     K, L1, cz, cq = lmi.gains(sol.Z, sol.Q, sol.M1, sol.M2)
     out.update(certified=bool(ok and max(cz + cq) <= 1.01 * rule.KAPPA), K=K, L1=L1)
@@ -140,7 +141,7 @@ def printed_in_set(spec: lmi.Spec, variant: str, scaling, published) -> dict:
     if sol.Z is not None:
         M1 = [k @ z for k, z in zip(fixed[0], sol.Z)]
         M2 = [q @ l for q, l in zip(sol.Q, fixed[1])]
-        ok = lmi.certified(lmi.recheck(spec, lmi.VARIANTS[variant], scaling, sol.Z, sol.Q, M1, M2), lmi.DELTA)[0]
+        ok = lmi.certified(lmi.recheck(spec, VARIANTS[variant], scaling, sol.Z, sol.Q, M1, M2), lmi.DELTA)[0]
     return {"status": sol.status, "certified": bool(ok)}
 
 

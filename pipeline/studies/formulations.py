@@ -22,6 +22,7 @@ from ..gaindiff import relative_errors
 from ..integrated import case_spec, formulation, rule_design
 from ..model import Plant, build_plant
 from ..outputs import output_matrix
+from ..variants import VARIANTS
 from .runner import map_tasks
 
 #: C_x / C_e pairs of the sweep (the paper never states them).
@@ -31,7 +32,7 @@ KEYS = ["variant", "Cx", "Ce"]
 TIDY_COLUMNS = KEYS + ["in_case_file", "metric", "area", "value", "text"]
 
 
-def formulations(plant: Plant, case: Case, variants=tuple(lmi.VARIANTS), outputs=SWEEP_OUTPUTS,
+def formulations(plant: Plant, case: Case, variants=tuple(VARIANTS), outputs=SWEEP_OUTPUTS,
                  analyse_published: bool = True) -> pd.DataFrame:
     """One row per variant x (C_x, C_e): verdict, t*, time, H-inf norm, strips, distance to the published gains.
 

@@ -18,7 +18,7 @@ Grid (a cross, stated before measuring):
 Both designs at a cell use the cell's gamma (like for like); the separated baseline has no eps
 (``synthesis`` module docstring: eps1, eps2 bound couplings it ignores), so it is designed once
 per gamma and shared by the cells with that gamma. Case 2's integrated formulation
-(``decoupled``, case2.toml) has no eps1 term either (``lmi.VARIANTS``: no interaction bound), so
+(``decoupled``, case2.toml) has no eps1 term either (``variants.VARIANTS``: no interaction bound), so
 its cells move with eps2 only: measured, the three eps1 columns are identical.
 
 The rule, ONE for every cell (``RULE``): both designs must be certified at the cell (else the cell

@@ -1,0 +1,48 @@
+"""Named variants of the LMIs of Theorem 2 (Eq. (22)) and Theorem 3 (Eqs. (27)-(29)): which parts of Delta A they keep.
+
+The case file selects one by name (``VARIANTS``); ``omega.lmis`` reads the two switches.
+
+* ``as_printed``: exactly Theorem 2/3. Structurally infeasible: w = sum_i dPtie_i
+  satisfies w^T (A + Delta A) = 0 and w^T B = 0 (``model.conserved_tie_mode``),
+  so for every Z, M_1, w^T Omega_11 w = 2 w^T (A + Delta A) Z w - 2 w^T B M_1 w = 0
+  and Omega < 0 is impossible; with b_1 < 0 the strip of Eq. (28) is too
+  (w^T (Omega_11 - 2 b_1 Z) w = -2 b_1 w^T Z w > 0). ``obstruction.structural_obstruction``
+  returns these numbers.
+* ``interactions_as_uncertainty``: Omega_11 = He(diag(A_i Z_i - B_i M_1i)), i.e.
+  Delta A Z removed from Omega_11 only; Omega_15 = Z Delta A^T (the eps1 bound of
+  the e-equation's Psi Delta A x) is kept. This is the paper's own sentence
+  "the area-interactions Delta A x are treated as system uncertainty" taken at
+  its word for the x-equation. Cost: the x-equation of the certified system has
+  no Delta A x, so the LMI no longer certifies Eq. (14) itself.
+* ``decoupled``: Delta A removed from the LMI altogether (Omega_11^2 = 0 and the
+  rows/columns 5 and 6 of the eps1 bound dropped). Omega is then block-diagonal
+  per area after a permutation: N independent integrated designs.
+
+No variant can certify Eq. (14) itself: its matrix has an eigenvalue at 0 for
+every decentralised (or centralised) K (the conserved mode), and a strict
+Lyapunov inequality is impossible for a matrix with an eigenvalue on the
+imaginary axis. Every feasible variant certifies a modified system; the true
+loop is checked a posteriori (``pipeline.checks.verification``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Variant:
+    """Which parts of Delta A the LMI keeps (see the module docstring)."""
+
+    name: str
+    delta_a_in_omega11: bool      # Omega_11^2 = Delta A Z in Omega_11
+    interaction_bound: bool       # rows/cols 5, 6: eps1 bound of Psi Delta A x
+    doc: str
+
+
+VARIANTS = {
+    "as_printed": Variant("as_printed", True, True, "Theorem 2/3 exactly as printed"),
+    "interactions_as_uncertainty": Variant(
+        "interactions_as_uncertainty", False, True,
+        "Omega_11 without Delta A Z; Delta A enters only through the eps1 bound (Omega_15)"),
+    "decoupled": Variant("decoupled", False, False, "Delta A left out of the LMI entirely"),
+}
