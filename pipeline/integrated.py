@@ -28,6 +28,7 @@ from .design import Design, from_K_L1
 from .errors import SynthesisError
 from .model import Plant
 from .outputs import choice_label
+from .spec import Spec, make_spec
 from .variants import VARIANTS
 
 #: Relative step above the smallest certifiable gamma at which a design is made (and below which
@@ -42,9 +43,9 @@ def formulation(case: Case) -> dict:
             "Ce": s.get("Ce", "identity"), "objective": s.get("objective", rule.NAME)}
 
 
-def case_spec(plant: Plant, case: Case, Cx=None, Ce=None, gamma: float | None = None) -> lmi.Spec:
+def case_spec(plant: Plant, case: Case, Cx=None, Ce=None, gamma: float | None = None) -> Spec:
     f = formulation(case)
-    return lmi.make_spec(plant, case.gamma if gamma is None else gamma, case.eps1, case.eps2,
+    return make_spec(plant, case.gamma if gamma is None else gamma, case.eps1, case.eps2,
                          f["Cx"] if Cx is None else Cx, f["Ce"] if Ce is None else Ce,
                          case.control_strip, case.observer_strip)
 
@@ -82,7 +83,7 @@ class RuleOutcome:
         return self.rule_scaling if self.rule_scaling is not None else self.pilot.scaling
 
 
-def rule_design(spec: lmi.Spec, variant: str, hints: tuple = (), kappa: float = rule.KAPPA,
+def rule_design(spec: Spec, variant: str, hints: tuple = (), kappa: float = rule.KAPPA,
                 radius: float | None = None, t_star: bool = True) -> RuleOutcome:
     """Steps 1-2 of the module docstring. ``radius``: for the R-independence test only; ``t_star``:
     as ``lmi.synthesize``'s."""
@@ -126,7 +127,7 @@ def rule_design(spec: lmi.Spec, variant: str, hints: tuple = (), kappa: float = 
     return out
 
 
-def decoupled_hint(spec: lmi.Spec, variant: str, decoupled: lmi.Outcome | None = None, t_star: bool = True):
+def decoupled_hint(spec: Spec, variant: str, decoupled: lmi.Outcome | None = None, t_star: bool = True):
     """(hints, decoupled pilot outcome): the decoupled variant's scaling as the first pilot scaling."""
     if variant == "decoupled":
         return (), None
@@ -141,7 +142,7 @@ def _checks_json(checks: dict | None) -> dict | None:
     return {k: {kk: float(vv) for kk, vv in v.items()} for k, v in checks.items()}
 
 
-def certificate(name: str, case: Case, spec: lmi.Spec, out: RuleOutcome, Cx, Ce, obstruction: dict | None,
+def certificate(name: str, case: Case, spec: Spec, out: RuleOutcome, Cx, Ce, obstruction: dict | None,
                 extra: dict | None = None) -> dict:
     """The certificate of an integrated design: the same fields as the separated one's."""
     pt = out.point
@@ -204,7 +205,7 @@ def integrated(plant: Plant, case: Case, gamma: float | None = None, variant: st
     return from_K_L1(name, out.K, out.L1, plant), cert
 
 
-def smallest_gamma(spec: lmi.Spec, variant: str, scaling: lmi.Scaling, kappa: float = rule.KAPPA) -> dict:
+def smallest_gamma(spec: Spec, variant: str, scaling: lmi.Scaling, kappa: float = rule.KAPPA) -> dict:
     """min gamma s.t. the formulation's LMIs at the rule's margin and (R3) (one solve).
 
     Omega is affine in gamma^2 (Omega_33 = -gamma^2 I), so this is one SDP; its value is the

@@ -58,6 +58,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import lmi
+from .spec import Spec
 from .variants import VARIANTS
 
 #: Conditioning bound of Z_i and Q_i (R3). 1e5, not the solver's default 1e4: Case 2's integrated
@@ -183,7 +184,7 @@ class Point:
     gamma: float | None = None
 
 
-def recheck(spec: lmi.Spec, variant, scaling: lmi.Scaling, pt: Point, kappa: float = KAPPA,
+def recheck(spec: Spec, variant, scaling: lmi.Scaling, pt: Point, kappa: float = KAPPA,
             margin: float = lmi.DELTA) -> tuple[bool, str, dict, list]:
     """Every LMI and (R1)-(R3) recomputed with numpy: (certified, reason, lmi checks, bound checks).
 
@@ -273,7 +274,7 @@ def _cost_g2(Z, Q, M1, M2, s):
     return s["gamma2"]
 
 
-def objective(spec: lmi.Spec, weights: dict, kappa: float = KAPPA) -> "lmi.Objective":
+def objective(spec: Spec, weights: dict, kappa: float = KAPPA) -> "lmi.Objective":
     """The rule as an ``lmi.Objective`` (solved by the direct Clarabel backend)."""
     from functools import partial
     N = spec.N
@@ -288,7 +289,7 @@ def objective(spec: lmi.Spec, weights: dict, kappa: float = KAPPA) -> "lmi.Objec
         scalar_scale=lambda sp, sc: _scalar_scale(sp, sc, w), doc=DOC)
 
 
-def gamma_objective(spec: lmi.Spec, kappa: float = KAPPA) -> "lmi.Objective":
+def gamma_objective(spec: Spec, kappa: float = KAPPA) -> "lmi.Objective":
     """min gamma^2 at the rule's margin with (R3): the smallest gamma at which the rule has a point."""
     from functools import partial
     N = spec.N
@@ -303,7 +304,7 @@ def gamma_objective(spec: lmi.Spec, kappa: float = KAPPA) -> "lmi.Objective":
         params=(("kappa", float(kappa)),), doc="min gamma^2 at the rule's margin with cond(Z_i), cond(Q_i) <= kappa")
 
 
-def solve_rule(spec: lmi.Spec, variant, scaling: lmi.Scaling, weights: dict, kappa: float = KAPPA,
+def solve_rule(spec: Spec, variant, scaling: lmi.Scaling, weights: dict, kappa: float = KAPPA,
                radius: float | None = None):
     """The rule's solve through lmi.build/solve: (Point, built). ``radius``: tests only."""
     obj = objective(spec, weights, kappa)
@@ -322,7 +323,7 @@ def solve_rule(spec: lmi.Spec, variant, scaling: lmi.Scaling, weights: dict, kap
                  [ex[rk[i]] for i in range(N)], [sum(ex[x] for x in rl[i]) for i in range(N)]), b
 
 
-def solve_gamma(spec: lmi.Spec, variant, scaling: lmi.Scaling, kappa: float = KAPPA) -> dict:
+def solve_gamma(spec: Spec, variant, scaling: lmi.Scaling, kappa: float = KAPPA) -> dict:
     b = lmi.build(spec, variant, gamma_objective(spec, kappa), scaling, margin=SOLVE_MARGIN)
     sol = lmi.solve(b)
     g2 = (sol.extra or {}).get("gamma2") if sol.status == "optimal" else None

@@ -51,9 +51,10 @@ from .cases import Case
 from .design import Design, from_K_L1
 from .errors import SynthesisError
 from .integrated import GAMMA_TOL, case_spec, formulation
-from .lmi import N_STATES, Spec, _sym_bmat
-from .model import Plant, block_diagonal
+from .lmi import _sym_bmat
+from .model import N_STATES, Plant, block_diagonal
 from .outputs import choice_label
+from .spec import Spec
 
 PARTS = ("controller", "observer")
 

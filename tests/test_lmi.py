@@ -6,12 +6,13 @@ from pipeline import lmi
 from pipeline.cases import load_case
 from pipeline.design import from_published
 from pipeline.errors import InputError
+from pipeline.spec import make_spec
 from pipeline.variants import VARIANTS
 
 
 @pytest.fixture(scope="module")
 def spec1(case1, plant):
-    return lmi.make_spec(plant, case1.gamma, case1.eps1, case1.eps2, "frequency", "frequency")
+    return make_spec(plant, case1.gamma, case1.eps1, case1.eps2, "frequency", "frequency")
 
 
 def test_as_printed_quadratic_form_vanishes_on_the_conserved_mode(spec1, case2, plant):
@@ -22,7 +23,7 @@ def test_as_printed_quadratic_form_vanishes_on_the_conserved_mode(spec1, case2, 
     other = lmi.structural_obstruction(spec1, VARIANTS["interactions_as_uncertainty"], plant)
     assert other["max_rel_wT_Omega11_w"] > 1e-3
     # Theorem 3: with b_1 = -1, w^T (Omega_11 - 2 b_1 Z) w = 2 w^T Z w > 0
-    spec2 = lmi.make_spec(plant, case2.gamma, case2.eps1, case2.eps2, control_strip=case2.control_strip,
+    spec2 = make_spec(plant, case2.gamma, case2.eps1, case2.eps2, control_strip=case2.control_strip,
                           observer_strip=case2.observer_strip)
     assert lmi.structural_obstruction(spec2, VARIANTS["as_printed"], plant)["min_wT_strip_right_w"] > 0
 
@@ -69,7 +70,7 @@ def test_published_case1_gains_satisfy_the_variant_not_the_printed_lmi(case1, pl
     (C_x = C_e = I) has a certified (Z, Q); as printed it cannot (structural)."""
     d = from_published(case1.published, plant)
     gains = ([a["K"] for a in d.areas], [a["L1"] for a in d.areas])
-    spec = lmi.make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
+    spec = make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
     ok = lmi.synthesize(spec, "interactions_as_uncertainty", "feasibility", fixed_gains=gains)
     assert ok.certified, ok.reason
     bad = lmi.synthesize(spec, "as_printed", "feasibility", fixed_gains=gains)

@@ -6,6 +6,7 @@ import pytest
 
 from pipeline import lmi, sdp
 from pipeline.model import build_plant
+from pipeline.spec import make_spec
 from pipeline.variants import VARIANTS
 
 
@@ -97,7 +98,7 @@ def test_ring_of_four_areas_panics_by_default_and_solves_after_the_retry(case1, 
     """Table 1 areas repeated on a ring of 4: clarabel 0.11.1's default clique merge panics
     (clique_graph.rs); the solve must retry with parent_child and certify, with no traceback."""
     plant = build_plant(_ring(case1, 4))
-    spec = lmi.make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
+    spec = make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
     b = lmi.build(spec, "interactions_as_uncertainty", "feasibility", backend=backend)
     sol = lmi.solve(b)
     assert sol.status == "optimal", sol.message
@@ -108,7 +109,7 @@ def test_ring_of_four_areas_panics_by_default_and_solves_after_the_retry(case1, 
 
 def test_direct_solve_is_deterministic_with_and_without_the_cache(case1, plant):
     """Same formulation solved with the coefficient cache empty and filled: bit-identical point."""
-    spec = lmi.make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
+    spec = make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
     lmi._COEF_CACHE.clear()
     a = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
     b = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
@@ -162,7 +163,7 @@ def test_a_repeated_problem_is_answered_from_the_memo_with_the_same_point(case1,
     """sdp._MEMO: the second solve of byte-identical data makes no Clarabel call and returns the
     first solve's point bit for bit; LFC_SOLVE_MEMO=0 solves again (and gets the same point).
     Without the session's shared folder (tests/conftest.py), so that the first solve is a solve."""
-    spec = lmi.make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
+    spec = make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
     with sdp.shared_memo(None):
         sdp._MEMO.clear()
         h0 = sdp.MEMO_STATS["hits"]
@@ -183,7 +184,7 @@ def test_shared_memo_answers_a_problem_solved_by_another_process(case1, plant, t
     """sdp.shared_memo: a solve is written to the run's folder and answers the same problem in a
     process whose own memo has never seen it (here: the in-process memo cleared), bit for bit;
     outside the block the folder is neither read nor written."""
-    spec = lmi.make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
+    spec = make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
     sdp._MEMO.clear()
     with sdp.shared_memo(str(tmp_path)):
         a = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))

@@ -33,6 +33,7 @@ from ..cases import Case
 from ..design import from_K_L1, from_published
 from ..integrated import case_spec, decoupled_hint, formulation, rule_design
 from ..model import Plant, build_plant
+from ..spec import Spec
 from ..variants import VARIANTS
 from .runner import map_tasks
 
@@ -46,7 +47,7 @@ def _cost_trace(Z, Q, M1, M2, s, sign):
     return sign * sum(lmi._inner(np.eye(z.shape[0]), z) for z in Z)
 
 
-def sample_objective(spec: lmi.Spec, kind: str, seed: int | None, kappa: float = rule.KAPPA) -> lmi.Objective:
+def sample_objective(spec: Spec, kind: str, seed: int | None, kappa: float = rule.KAPPA) -> lmi.Objective:
     """The set's constraints (R3) with one objective of the module docstring (radius on)."""
     base = rule.gamma_objective(spec, kappa)
     cond_only = replace(base, name=kind, scalars=tuple(s for s in base.scalars if s != "gamma2"), gamma2=None,
@@ -62,7 +63,7 @@ def sample_objective(spec: lmi.Spec, kind: str, seed: int | None, kappa: float =
     return replace(cond_only, cost=lin.cost, cost_scaled=True, params=cond_only.params + lin.params)
 
 
-def _shapes(spec: lmi.Spec):
+def _shapes(spec: Spec):
     N = spec.N
     n = [a.shape[0] for a in spec.Ai]
     return ([np.zeros((n[i], n[i])) for i in range(N)], [np.zeros((n[i], n[i])) for i in range(N)],
@@ -127,7 +128,7 @@ def _row(q, system, area, index, printed, vals):
     return (q, system, area, index, printed, lo, med, hi, bool(lo <= printed <= hi), int(len(vals)))
 
 
-def printed_in_set(spec: lmi.Spec, variant: str, scaling, published) -> dict:
+def printed_in_set(spec: Spec, variant: str, scaling, published) -> dict:
     """Do the printed gains satisfy the set (LMIs at the margin, cond <= kappa), Z and Q free?"""
     base = rule.gamma_objective(spec)
     obj = replace(base, name="printed_in_set", scalars=tuple(s for s in base.scalars if s != "gamma2"),
