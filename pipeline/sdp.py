@@ -4,7 +4,7 @@ Why: cvxpy's canonicalisation of one LMI problem of this project (one PSD cone o
 order 78 or 108, 92 to 152 scalars) took 80 to 210 ms, more than Clarabel's own
 setup and solve (issue 9; profile in the commit message). The LMIs are affine
 in the decision vector x, so ``L(x) = L_0 + sum_k x_k L_k`` exactly, and the
-coefficients L_k are what the numpy arithmetic of ``lmi.lmis`` computes when
+coefficients L_k are what the numpy arithmetic of ``omega.lmis`` computes when
 it is fed ``Affine`` blocks instead of arrays: the same code builds the
 solver's data, cvxpy's constraints (cross-check, tests) and the numpy re-check.
 
@@ -159,7 +159,7 @@ def _shape2(b):
 
 
 def bmat(rows) -> Affine:
-    """Block matrix of Affine and constant blocks (the ``bmat`` argument of ``lmi.lmis``); of
+    """Block matrix of Affine and constant blocks (the ``bmat`` argument of ``omega.lmis``); of
     SparseAffine and constant blocks, one SparseAffine."""
     if any(isinstance(b, SparseAffine) for row in rows for b in row):
         return _sparse_grid(rows, from_bmat=True)
@@ -234,7 +234,7 @@ def triu_index(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 def blkdiag(mats) -> Affine:
     """Block-diagonal of Affine (and constant) blocks as one dense Affine, placed in one array
-    (``lmi._blkdiag`` with ``bmat`` = ``bmat``: N^2 zero blocks and their concatenation cost 14 s
+    (``omega._blkdiag`` with ``bmat`` = ``bmat``: N^2 zero blocks and their concatenation cost 14 s
     of an N = 50 synthesis, profile of issue 9). Of SparseAffine blocks, one SparseAffine."""
     if any(isinstance(m, SparseAffine) for m in mats):
         sz = [_shape2(m) for m in mats]

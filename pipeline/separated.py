@@ -51,8 +51,8 @@ from .cases import Case
 from .design import Design, from_K_L1
 from .errors import SynthesisError
 from .integrated import GAMMA_TOL, case_spec, formulation
-from .lmi import _sym_bmat
 from .model import N_STATES, Plant, block_diagonal
+from .omega import _sym_bmat
 from .outputs import choice_label
 from .spec import Spec
 

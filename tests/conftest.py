@@ -25,6 +25,13 @@ def plant(case1):
     return build_plant(case1.system)
 
 
+@pytest.fixture(scope="module")
+def spec1(case1, plant):
+    """Case 1's LMI data with frequency outputs (C_x = C_e = the df_i selector)."""
+    from pipeline.spec import make_spec
+    return make_spec(plant, case1.gamma, case1.eps1, case1.eps2, "frequency", "frequency")
+
+
 class PipelineRun:
     """The one end-to-end run of a pytest session: ``cases`` (a copy of paper_cases/), ``out`` and the log.
 

@@ -6,13 +6,9 @@ from pipeline import lmi
 from pipeline.cases import load_case
 from pipeline.design import from_published
 from pipeline.errors import InputError
+from pipeline.omega import lmis
 from pipeline.spec import make_spec
 from pipeline.variants import VARIANTS
-
-
-@pytest.fixture(scope="module")
-def spec1(case1, plant):
-    return make_spec(plant, case1.gamma, case1.eps1, case1.eps2, "frequency", "frequency")
 
 
 def test_as_printed_quadratic_form_vanishes_on_the_conserved_mode(spec1, case2, plant):
@@ -51,18 +47,6 @@ def test_variant_is_certified_and_recheck_reproduces_it(spec1):
     bad = lmi.recheck(spec1, VARIANTS[out.variant], out.scaling, [-z for z in sol.Z], sol.Q, sol.M1, sol.M2)
     ok, why = lmi.certified(bad, lmi.DELTA)
     assert not ok and why
-
-
-def test_omega_size_and_symmetry(spec1):
-    rng = np.random.default_rng(1)
-    Z = [np.eye(5) * 1e-3 for _ in range(3)]
-    Q = [np.eye(5) * 1e2 for _ in range(3)]
-    M1 = [rng.standard_normal((1, 5)) for _ in range(3)]
-    M2 = [rng.standard_normal((5, 3)) for _ in range(3)]
-    for name, v in VARIANTS.items():
-        L = lmi.lmis(spec1, v, Z, Q, M1, M2)["Omega"]
-        assert np.allclose(L, L.T)
-        assert L.shape[0] == (15 * 7 + 3 if v.interaction_bound else 15 * 5 + 3)
 
 
 def test_published_case1_gains_satisfy_the_variant_not_the_printed_lmi(case1, plant):
@@ -163,7 +147,7 @@ def test_coefficients_are_exact_and_cached(spec1):
     x = rng.standard_normal(nm)
     mats, _ = lmi.sdp.unpack(x, shapes, sym, 0)
     N = spec1.N
-    L = lmi.lmis(spec1, v, mats[:N], mats[N:2 * N], mats[2 * N:3 * N], mats[3 * N:])
+    L = lmis(spec1, v, mats[:N], mats[N:2 * N], mats[2 * N:3 * N], mats[3 * N:])
     for name, blk in blocks.items():
         ref = lmi.sdp.svec((L[name] + L[name].T) / 2)
         assert np.allclose(blk.const + blk.coef @ x, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max()), name

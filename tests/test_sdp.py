@@ -209,7 +209,7 @@ def _same(a: np.ndarray, b: np.ndarray) -> bool:
 def test_sparse_affine_is_the_dense_arithmetic_bit_for_bit():
     """SparseAffine gives the coefficients Affine gives, value for value (the sign of zero constants
     too), on unit blocks (products formed term by term) and on dense coefficients (the dense
-    fallback), for every operation ``lmi.lmis`` and the objectives use; and ``psd_block`` of its
+    fallback), for every operation ``omega.lmis`` and the objectives use; and ``psd_block`` of its
     ``bmat`` is that of ``Blocks``."""
     rng = np.random.default_rng(4)
     shapes, sym = [(3, 3), (3, 3), (2, 3)], [True, False, False]
