@@ -11,13 +11,13 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from . import audit, closedloop, hinf, lmi, schema
+from . import audit, closedloop, hinf, schema
 from .cases import Case
 from .design import Design
-from .integrated import case_spec, formulation
+from .integrated import formulation
 from .model import Plant, conserved_tie_mode
+from .obstruction import structural_obstruction
 from .outputs import choice_label, output_matrix
-from .variants import VARIANTS
 
 VERIFICATION_COLUMNS = ["design", "check", "value", "comparison", "limit", "passed"]
 #: Relative agreement demanded of our H-inf bisection and python-control's (both bisect to ~1e-6).
@@ -110,8 +110,8 @@ def obstruction_rows(plant: Plant, case: Case) -> list[tuple]:
     the smallest w^T (Omega_11 - 2 b_1 Z) w (passed = it is > 0, so the right
     strip LMI (22) is impossible too).
     """
-    spec = case_spec(plant, case)
-    ob = lmi.structural_obstruction(spec, VARIANTS["as_printed"], plant)
+    strip = case.control_strip
+    ob = structural_obstruction(plant, None if strip is None else [strip.b] * plant.n_areas)
     rows = [row("lmi_as_printed", "max_rel_wT_Omega11_w", ob["max_rel_wT_Omega11_w"], "value <= limit",
                 OBSTRUCTION_ZERO)]
     if ob["min_wT_strip_right_w"] is not None:

@@ -27,6 +27,7 @@ from .cases import Case
 from .design import Design, from_K_L1
 from .errors import SynthesisError
 from .model import Plant
+from .obstruction import structural_obstruction
 from .outputs import choice_label
 from .spec import Spec, make_spec
 from .variants import VARIANTS
@@ -192,7 +193,8 @@ def integrated(plant: Plant, case: Case, gamma: float | None = None, variant: st
     else:
         dec = None
     out = rule_design(spec, v, hints, t_star=t_star)
-    obstruction = lmi.structural_obstruction(spec, VARIANTS[v], plant) if VARIANTS[v].delta_a_in_omega11 else None
+    b1 = None if spec.control_strips is None else [b for _, b in spec.control_strips]
+    obstruction = structural_obstruction(plant, b1) if VARIANTS[v].delta_a_in_omega11 else None
     cert = certificate(name, case, spec, out, f["Cx"], f["Ce"], obstruction,
                        {"pilot_hint": None if dec is None else
                         {"source": "scaling of the decoupled variant's feasibility point at the same spec",

@@ -41,51 +41,15 @@ from functools import partial
 import numpy as np
 import scipy.sparse as sp
 
-from . import sdp
+from . import obstruction, sdp
 from .errors import SynthesisError
-from .model import N_STATES, Plant, block_diagonal, conserved_tie_mode
+from .model import N_STATES, block_diagonal
 from .omega import lmis
 from .spec import Spec
 from .variants import VARIANTS, Variant
 
 #: Solve statuses, cvxpy's own strings (cvxpy is imported only by its backend: ~1.4 s a process).
 OPTIMAL, OPTIMAL_INACCURATE = "optimal", "optimal_inaccurate"
-
-# --------------------------------------------------------------------------- structural argument
-
-
-def structural_obstruction(spec: Spec, variant: Variant, plant: Plant, rng_seed: int = 0, draws: int = 5) -> dict:
-    """w^T Omega_11 w and w^T (Omega_11 - 2 b_1 Z) w at random Z > 0, M_1 (as_printed: 0 and > 0).
-
-    w is the conserved mode from the left null space of [A + Delta A, B]
-    (computed, not assumed). Returns the largest |w^T Omega_11 w| / (||Omega_11|| ||w||^2)
-    over the draws and, for Theorem 3, the smallest w^T (Omega_11 - 2 b_1 Z) w.
-    Omega < 0 needs w_e^T Omega w_e < 0 for w_e = (w, 0, ..., 0), so a zero
-    quadratic form for every draw is the reason the LMI cannot be feasible
-    (it is an identity in Z, M_1; the draws only confirm the algebra numerically).
-    """
-    W = conserved_tie_mode(plant)
-    w = W[:, 0]
-    rng = np.random.default_rng(rng_seed)
-    rel, strip = [], []
-    N = spec.N
-    for _ in range(draws):
-        Z = []
-        for i in range(N):
-            G = rng.standard_normal((5, 5))
-            Z.append(G @ G.T + 0.1 * np.eye(5))
-        M1 = [rng.standard_normal((1, 5)) for _ in range(N)]
-        Q = [np.eye(5) for _ in range(N)]
-        M2 = [np.zeros((5, 3)) for _ in range(N)]
-        L = lmis(spec, variant, Z, Q, M1, M2)
-        n = spec.n
-        O11 = L["Omega"][:n, :n]
-        rel.append(abs(w @ O11 @ w) / (np.linalg.norm(O11, 2) * (w @ w)))
-        if "strip_control_right" in L:
-            strip.append(float(w @ L["strip_control_right"] @ w))
-    return {"w": w.tolist(), "max_rel_wT_Omega11_w": float(max(rel)),
-            "min_wT_strip_right_w": float(min(strip)) if strip else None, "draws": draws}
-
 
 # --------------------------------------------------------------------------- scaling
 
@@ -510,7 +474,7 @@ def build(spec: Spec, variant: Variant | str, objective="min_t", scaling: Scalin
       LMI and ||(Zh, Qh, M1h, M2h)||_2 <= radius. t* < -margin means strictly
       feasible with margin; t* >= 0 proves infeasibility of the scaled LMIs up
       to the radius (for ``as_printed``, t* >= 0 for any radius, by
-      ``structural_obstruction``).
+      ``obstruction.structural_obstruction``).
     * ``min_t_original``, ``min_gamma``, ``min_gain``, ``Objective.linear``: see ``Objective``.
     Both backends pose the same problem: same variables (a symmetric block by its upper
     triangle), same cones, same radius vector (vec of the full blocks).
@@ -900,7 +864,7 @@ class Outcome:
     with numpy at the point that solve returned (``optimal`` or ``optimal_inaccurate``),
     i.e. the margin that point actually achieves (an upper bound of t* when the point is
     within the radius). ``structural`` is set when the pilots were skipped because the
-    LMI is infeasible by algebra (``structural_infeasibility``).
+    LMI is infeasible by algebra (``obstruction.structural_infeasibility``).
     """
 
     variant: str
@@ -934,32 +898,15 @@ def _attempt(purpose: str, built: Built, sol: Solution) -> dict:
             "solve_time": sol.solve_time, "wall_time": sol.wall_time + built.build_time, "t": sol.t}
 
 
-def structural_infeasibility(spec: Spec, variant: Variant, tol: float = 1e-12) -> dict | None:
-    """The algebraic reason Omega < 0 cannot hold, from the spec alone, or None.
+def _structural(spec: Spec, variant: Variant) -> dict | None:
+    """``obstruction.structural_infeasibility`` of the drift of the variant's Omega_11, or None.
 
-    With Delta A Z in Omega_11 (``as_printed``): if w^T [A + Delta A, B] = 0 for some
-    w != 0 (the conserved sum of tie-line deviations), then w^T Omega_11 w =
-    2 w^T (A + Delta A) Z w - 2 w^T B M_1 w = 0 for *every* Z, M_1 (and so for M_1 = K Z
-    with any fixed K), and (w, 0, ..., 0)^T Omega (w, 0, ..., 0) = 0 rules out Omega < 0.
-    w is computed as the left null space of [A + Delta A, B] (relative residual <= tol),
-    not assumed. Returns {"w", "residual"} or None (no such w, or the variant has no
-    Delta A Z in Omega_11).
+    Only a variant with Delta A Z in Omega_11 (``as_printed``) has the drift A + Delta A whose
+    left null space meets B's; the others have none by construction.
     """
     if not variant.delta_a_in_omega11:
         return None
-    from scipy.linalg import null_space
-
-    A = block_diagonal(spec.Ai) + spec.dA
-    B = block_diagonal(spec.Bi)
-    M = np.hstack([A, B])
-    W = null_space(M.T, rcond=1e-10)
-    if W.shape[1] == 0:
-        return None
-    w = W[:, 0]
-    res = float(np.linalg.norm(w @ M) / np.linalg.norm(M))
-    if res > tol:
-        return None
-    return {"w": w.tolist(), "residual": res}
+    return obstruction.structural_infeasibility(block_diagonal(spec.Ai) + spec.dA, block_diagonal(spec.Bi))
 
 
 #: Retries of a min-t solve that ended anything but ``optimal``: first the same problem with
@@ -1008,7 +955,7 @@ def synthesize(spec: Spec, variant: Variant | str, objective="feasibility", fixe
                margin: float = DELTA, radius: float = RADIUS, hints: tuple = (), t_star: bool = True) -> Outcome:
     """Solve one formulation reliably and say why if it cannot be certified.
 
-    0. If the LMI is infeasible by algebra (``structural_infeasibility``: ``as_printed``
+    0. If the LMI is infeasible by algebra (``obstruction.structural_infeasibility``: ``as_printed``
        with a conserved mode), no pilot can succeed and none is run: the verdict is the
        structural reason plus t* (step 3). This skips only solves whose failure is proved.
     1. Pilot: the feasibility problem at the scalings ``hints`` (e.g. that of a
@@ -1042,7 +989,7 @@ def synthesize(spec: Spec, variant: Variant | str, objective="feasibility", fixe
     pilot = pilot_sc = None
     ladder = [(f"pilot at hint {k + 1}", h) for k, h in enumerate(hints)]
     ladder += [(f"pilot s_z={sz:g} s_q={sq:g}", Scaling.uniform(sz, sq, spec.n)) for sz, sq in SCALING_LADDER]
-    structural = structural_infeasibility(spec, variant)
+    structural = _structural(spec, variant)
     best = None
     design_is_t = False
     if structural is None:
@@ -1122,7 +1069,7 @@ def analyse_gains(spec: Spec, variant: Variant | str, fixed_gains: tuple, scalin
     """
     if isinstance(variant, str):
         variant = VARIANTS[variant]
-    structural = structural_infeasibility(spec, variant)
+    structural = _structural(spec, variant)
     sc = scaling or (hints[0] if hints else default_scaling(spec))
     attempts = []
     ladder = [Scaling.uniform(sz, sq, spec.n) for sz, sq in SCALING_LADDER]

@@ -4,9 +4,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from pipeline import checks, lmi
+from pipeline import checks
 from pipeline.design import from_published
-from pipeline.variants import VARIANTS
+from pipeline.obstruction import structural_obstruction
 
 
 def test_verification_of_published_case1(case1, plant):
@@ -40,12 +40,11 @@ def test_verification_detects_a_violated_gamma(case2, plant):
 
 def test_obstruction_rows_confirm_the_printed_lmis_cannot_hold(case1, case2, plant):
     from pipeline.checks import OBSTRUCTION_ZERO, obstruction_rows
-    from pipeline.integrated import case_spec
     r1 = obstruction_rows(plant, case1)
     assert [(d, c, ok) for d, c, _, _, _, ok in r1] == [("lmi_as_printed", "max_rel_wT_Omega11_w", True)]
     r2 = {c: (v, ok) for _, c, v, _, _, ok in obstruction_rows(plant, case2)}
     assert r2["max_rel_wT_Omega11_w"][1]
     assert r2["min_wT_strip_right_w"][0] > 0 and r2["min_wT_strip_right_w"][1]
     # the same measurement on the variant without Delta A Z in Omega_11 is far from zero: the check can fail
-    ob = lmi.structural_obstruction(case_spec(plant, case1), VARIANTS["interactions_as_uncertainty"], plant)
+    ob = structural_obstruction(plant, delta_a=False)
     assert ob["max_rel_wT_Omega11_w"] > 1e3 * OBSTRUCTION_ZERO

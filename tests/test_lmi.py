@@ -11,19 +11,6 @@ from pipeline.spec import make_spec
 from pipeline.variants import VARIANTS
 
 
-def test_as_printed_quadratic_form_vanishes_on_the_conserved_mode(spec1, case2, plant):
-    """w^T Omega_11 w = 0 for every Z, M1 (the reason Omega < 0 is impossible); the variant
-    without Delta A Z does not have it, so the check can fail."""
-    ob = lmi.structural_obstruction(spec1, VARIANTS["as_printed"], plant)
-    assert ob["max_rel_wT_Omega11_w"] < 1e-13
-    other = lmi.structural_obstruction(spec1, VARIANTS["interactions_as_uncertainty"], plant)
-    assert other["max_rel_wT_Omega11_w"] > 1e-3
-    # Theorem 3: with b_1 = -1, w^T (Omega_11 - 2 b_1 Z) w = 2 w^T Z w > 0
-    spec2 = make_spec(plant, case2.gamma, case2.eps1, case2.eps2, control_strip=case2.control_strip,
-                          observer_strip=case2.observer_strip)
-    assert lmi.structural_obstruction(spec2, VARIANTS["as_printed"], plant)["min_wT_strip_right_w"] > 0
-
-
 def test_as_printed_is_not_certified_and_its_margin_is_not_negative(spec1):
     out = lmi.synthesize(spec1, "as_printed", "min_t")
     assert not out.certified

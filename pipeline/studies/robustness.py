@@ -27,7 +27,7 @@ Eq. (14), ``beyond`` for the others):
   Finding (measured, every design, both cases): the mode at 0 moves right for s > 1 (max Re
   ~ +0.02 at s = 1.01), so s* = 1 to the bisection tolerance: Delta A can be shrunk (s in [0, 1]
   is stable) but not grown by any amount. No gain can change this: it is the same conserved
-  mode that makes Theorems 2 and 3 as printed infeasible (``lmi.structural_obstruction``).
+  mode that makes Theorems 2 and 3 as printed infeasible (``obstruction.structural_obstruction``).
 * ``tie_scale``: the physical version, T_ij -> s T_ij in A AND Delta A (the tie-line sum stays
   conserved and is removed exactly), designs fixed: the interval [s_lo, s_hi] around 1 on a
   log grid of [``TIE_LO``, ``TIE_HI``], edges bisected.
