@@ -14,10 +14,9 @@ import pandas as pd
 from . import audit, closedloop, hinf, schema
 from .cases import Case
 from .design import Design
-from .integrated import formulation
 from .model import Plant, conserved_tie_mode
 from .obstruction import structural_obstruction
-from .outputs import choice_label, output_matrix
+from .outputs import case_choices, choice_label, output_matrix
 
 VERIFICATION_COLUMNS = ["design", "check", "value", "comparison", "limit", "passed"]
 #: Relative agreement demanded of our H-inf bisection and python-control's (both bisect to ~1e-6).
@@ -55,12 +54,11 @@ def verification(plant: Plant, case: Case, designs: list[Design]) -> pd.DataFram
     largest real part (< b, or < 0 without strips) and the smallest (> a),
     the global controller without its conserved eigenvalue.
     """
-    f = formulation(case)
+    Cx, Ce = case_choices(case.synthesis)
     N = plant.n_areas
     choices = [("identity", output_matrix("identity", N), output_matrix("identity", N))]
-    if not (f["Cx"] == "identity" and f["Ce"] == "identity"):
-        choices.append((f"{choice_label(f['Cx'])}_{choice_label(f['Ce'])}",
-                        output_matrix(f["Cx"], N), output_matrix(f["Ce"], N)))
+    if not (Cx == "identity" and Ce == "identity"):
+        choices.append((f"{choice_label(Cx)}_{choice_label(Ce)}", output_matrix(Cx, N), output_matrix(Ce, N)))
     rows = []
     for d in designs:
         for label, Cx, Ce in choices:

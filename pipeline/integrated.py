@@ -28,7 +28,7 @@ from .design import Design, from_K_L1
 from .errors import SynthesisError
 from .model import Plant
 from .obstruction import structural_obstruction
-from .outputs import choice_label
+from .outputs import case_choices, choice_label
 from .spec import Spec, make_spec
 from .variants import VARIANTS
 
@@ -40,8 +40,9 @@ GAMMA_TOL = 0.01
 def formulation(case: Case) -> dict:
     """The case file's synthesis choices, with the defaults written out."""
     s = case.synthesis
-    return {"variant": s.get("formulation", "as_printed"), "Cx": s.get("Cx", "identity"),
-            "Ce": s.get("Ce", "identity"), "objective": s.get("objective", rule.NAME)}
+    Cx, Ce = case_choices(s)
+    return {"variant": s.get("formulation", "as_printed"), "Cx": Cx, "Ce": Ce,
+            "objective": s.get("objective", rule.NAME)}
 
 
 def case_spec(plant: Plant, case: Case, Cx=None, Ce=None, gamma: float | None = None) -> Spec:

@@ -37,3 +37,8 @@ def output_matrix(choice, n_areas: int) -> np.ndarray:
 
 def choice_label(choice) -> str:
     return "matrix" if isinstance(choice, np.ndarray) else str(choice)
+
+
+def case_choices(synthesis: dict) -> tuple:
+    """(C_x, C_e) choices of a case's ``[synthesis]`` table; a missing one is the identity (as the case loader assumes)."""
+    return synthesis.get("Cx", "identity"), synthesis.get("Ce", "identity")

@@ -4,7 +4,7 @@ import pytest
 
 from pipeline.cases import OUTPUT_CHOICES
 from pipeline.model import N_STATES
-from pipeline.outputs import choice_label, output_matrix
+from pipeline.outputs import case_choices, choice_label, output_matrix
 
 
 def test_every_case_file_choice_has_a_matrix():
@@ -20,3 +20,8 @@ def test_every_case_file_choice_has_a_matrix():
         output_matrix("voltage", n_areas)
     m = np.ones((2, n))
     assert np.array_equal(output_matrix(m, n_areas), m) and choice_label(m) == "matrix"
+
+
+def test_missing_choices_are_the_identity():
+    assert case_choices({}) == ("identity", "identity")
+    assert case_choices({"Cx": "frequency"}) == ("frequency", "identity")

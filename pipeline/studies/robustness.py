@@ -97,7 +97,7 @@ from ..cases import Case, System, first_step_window
 from ..design import Design, from_frame
 from ..metrics import settling_time
 from ..model import I_DF, N_STATES, Plant, build_plant, conserved_tie_mode
-from ..outputs import choice_label, output_matrix
+from ..outputs import case_choices, choice_label, output_matrix
 from ..readings import scaled_system
 from .runner import map_tasks
 from ..simulate import Schedule, exact_response, ordered_designs, step_maps
@@ -549,8 +549,8 @@ def summary(case: Case, setup: Setup, mc: pd.DataFrame, nominal: dict, margin_ro
         row["n_exact_fallback"] = int(sub["exact"].sum())
         row.update({k: mrg[d.name][k] for k in ("margin_s", "margin_capped", "margin_direction",
                                                 "vertex_fraction_stable")})
-        row.update({"n_directions": N_DIRECTIONS, "Cx": choice_label(case.synthesis.get("Cx", "identity")),
-                    "Ce": choice_label(case.synthesis.get("Ce", "identity")),
+        cx, ce = case_choices(case.synthesis)
+        row.update({"n_directions": N_DIRECTIONS, "Cx": choice_label(cx), "Ce": choice_label(ce),
                     "step_time": setup.window.time, "window_s": setup.window.n_samples * setup.window.dt,
                     "band_rule": f"{BAND:g} x printed gains' nominal peak |df_i| (area i, first step)"})
         rows.append(row)
@@ -561,8 +561,7 @@ def make_setup(case: Case, designs: list[Design], seed: int = SEED, n_hinf: int 
     """The Monte Carlo's fixed data; the bands come from the printed gains' nominal response
     (the design named ``published``; the first design if there is none, stated in the docstring)."""
     plant = build_plant(case.system)
-    Cx = output_matrix(case.synthesis.get("Cx", "identity"), plant.n_areas)
-    Ce = output_matrix(case.synthesis.get("Ce", "identity"), plant.n_areas)
+    Cx, Ce = (output_matrix(c, plant.n_areas) for c in case_choices(case.synthesis))
     win = first_step(case)
     ref = next((d for d in designs if d.name == "published"), designs[0])
     probe = Setup(case.system, parameter_space(case.system), tuple(fixed(d) for d in designs), Cx, Ce, win,
