@@ -47,6 +47,7 @@ from pipeline import closedloop, hinf, lmi, synthesis  # noqa: E402
 from pipeline.cases import load_case  # noqa: E402
 from pipeline.design import from_published  # noqa: E402
 from pipeline.model import build_plant, conserved_tie_mode  # noqa: E402
+from pipeline.scaling import SCALING_LADDER, Scaling  # noqa: E402
 from pipeline.variants import VARIANTS  # noqa: E402
 
 REPEAT = 3
@@ -105,7 +106,7 @@ def _best(fn, repeat=REPEAT):
 
 def overhead_rows(case, spec, vname) -> list[tuple]:
     rows = []
-    other = lmi.Scaling.uniform(*lmi.SCALING_LADDER[1], spec.n)
+    other = Scaling.uniform(*SCALING_LADDER[1], spec.n)
     for objective in ("feasibility", "min_t"):
         for cb in CANON_BACKENDS:
             def run_cvxpy():

@@ -29,6 +29,7 @@ from .errors import SynthesisError
 from .model import Plant
 from .obstruction import structural_obstruction
 from .outputs import case_choices, choice_label
+from .scaling import Scaling, default_scaling
 from .spec import Spec, make_spec
 from .variants import VARIANTS
 
@@ -70,7 +71,7 @@ class RuleOutcome:
     cond_Q: list | None = None
     attempts: list = field(default_factory=list)
     #: the coordinates of the design point's solve (the pilot's, or a polish step's: rule.POLISH_MAX)
-    rule_scaling: lmi.Scaling | None = None
+    rule_scaling: Scaling | None = None
 
     @property
     def t_star(self):
@@ -114,7 +115,7 @@ def rule_design(spec: Spec, variant: str, hints: tuple = (), kappa: float = rule
     sc = pilot.scaling
     if ok:
         def resolve(cur):
-            sc2 = lmi.Scaling.from_point(cur[0].Z, cur[0].Q)       # Zh, Qh unit-diagonal at the optimum
+            sc2 = Scaling.from_point(cur[0].Z, cur[0].Q)       # Zh, Qh unit-diagonal at the optimum
             p2, b2 = rule.solve_rule(spec, variant, sc2, w, kappa=kappa, radius=radius)
             v2 = attempt(f"design: rule {rule.NAME} (polish)", p2, b2)
             if v2 is None:
@@ -208,7 +209,7 @@ def integrated(plant: Plant, case: Case, gamma: float | None = None, variant: st
     return from_K_L1(name, out.K, out.L1, plant), cert
 
 
-def smallest_gamma(spec: Spec, variant: str, scaling: lmi.Scaling, kappa: float = rule.KAPPA) -> dict:
+def smallest_gamma(spec: Spec, variant: str, scaling: Scaling, kappa: float = rule.KAPPA) -> dict:
     """min gamma s.t. the formulation's LMIs at the rule's margin and (R3) (one solve).
 
     Omega is affine in gamma^2 (Omega_33 = -gamma^2 I), so this is one SDP; its value is the
@@ -235,7 +236,7 @@ def coupled_at_smallest_gamma(plant: Plant, case: Case, variant: str = "interact
     it, so raising gamma cannot keep the interactions. Returns (design or None, record)."""
     spec0 = case_spec(plant, case)
     hints, dec = decoupled_hint(spec0, variant)
-    sc = hints[0] if hints else lmi.default_scaling(spec0)
+    sc = hints[0] if hints else default_scaling(spec0)
     rec = {"design": name, "variant": variant, "case_gamma": case.gamma, "t_star": {}}
     for k in COUPLED_GAMMAS:
         spec = case_spec(plant, case, gamma=k * case.gamma)

@@ -47,7 +47,7 @@ Polish. The solve is repeated in the coordinates of its own optimum while the ob
 coordinates (measured: 19.3 against 1.03, Case 1's separated observers), and the same loop is
 applied to every design.
 
-Everything is imposed in the scaled coordinates of ``lmi.Scaling`` (Z = D_z Zh D_z,
+Everything is imposed in the scaled coordinates of ``scaling.Scaling`` (Z = D_z Zh D_z,
 M_1 = M1h D_z, ...): (R1) is congruent to [[rho I, M1h], [M1h^T, Zh]] >= 0 by diag(I, D_z),
 (R3) becomes Zh - z D_z^{-2} >= 0, so rho, z, q mean the same in both coordinates.
 """
@@ -58,6 +58,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import lmi
+from .scaling import Scaling
 from .spec import Spec
 from .variants import VARIANTS
 
@@ -184,7 +185,7 @@ class Point:
     gamma: float | None = None
 
 
-def recheck(spec: Spec, variant, scaling: lmi.Scaling, pt: Point, kappa: float = KAPPA,
+def recheck(spec: Spec, variant, scaling: Scaling, pt: Point, kappa: float = KAPPA,
             margin: float = lmi.DELTA) -> tuple[bool, str, dict, list]:
     """Every LMI and (R1)-(R3) recomputed with numpy: (certified, reason, lmi checks, bound checks).
 
@@ -304,7 +305,7 @@ def gamma_objective(spec: Spec, kappa: float = KAPPA) -> "lmi.Objective":
         params=(("kappa", float(kappa)),), doc="min gamma^2 at the rule's margin with cond(Z_i), cond(Q_i) <= kappa")
 
 
-def solve_rule(spec: Spec, variant, scaling: lmi.Scaling, weights: dict, kappa: float = KAPPA,
+def solve_rule(spec: Spec, variant, scaling: Scaling, weights: dict, kappa: float = KAPPA,
                radius: float | None = None):
     """The rule's solve through lmi.build/solve: (Point, built). ``radius``: tests only."""
     obj = objective(spec, weights, kappa)
@@ -323,7 +324,7 @@ def solve_rule(spec: Spec, variant, scaling: lmi.Scaling, weights: dict, kappa: 
                  [ex[rk[i]] for i in range(N)], [sum(ex[x] for x in rl[i]) for i in range(N)]), b
 
 
-def solve_gamma(spec: Spec, variant, scaling: lmi.Scaling, kappa: float = KAPPA) -> dict:
+def solve_gamma(spec: Spec, variant, scaling: Scaling, kappa: float = KAPPA) -> dict:
     b = lmi.build(spec, variant, gamma_objective(spec, kappa), scaling, margin=SOLVE_MARGIN)
     sol = lmi.solve(b)
     g2 = (sol.extra or {}).get("gamma2") if sol.status == "optimal" else None

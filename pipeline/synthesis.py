@@ -23,13 +23,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import checks, findings, gaindiff, integrated, lmi, separated
+from . import checks, findings, gaindiff, integrated, separated
 from .artifacts import provenance, write_csv, write_json, write_text
 from .cases import Case
 from .design import from_published, to_frame
 from .errors import SynthesisError
 from .integrated import case_spec, formulation  # noqa: F401  (re-exported: callers of the old synthesis API)
 from .model import build_plant
+from .scaling import Scaling
 
 #: Effort ratio (||K_i|| of one design over the other's, either way) above which a matched-effort
 #: baseline is added (issue 8 item 5).
@@ -70,7 +71,7 @@ def run(case: Case, outdir: Path) -> list[Path]:
     if g_sep != case.gamma:
         sc = c_int["scaling"]
         d, c = integrated.integrated(plant, case, gamma=g_sep, name="integrated_at_separated_gamma",
-                                     hints=(lmi.Scaling(tuple(sc["z"]), tuple(sc["q"])),))
+                                     hints=(Scaling(tuple(sc["z"]), tuple(sc["q"])),))
         designs.append(d)
         certs[d.name] = c
     ratio = effort_ratio(d_sep, d_int)

@@ -7,6 +7,7 @@ from pipeline.cases import load_case
 from pipeline.design import from_published
 from pipeline.errors import InputError
 from pipeline.omega import lmis
+from pipeline.scaling import Scaling, default_scaling
 from pipeline.spec import make_spec
 from pipeline.variants import VARIANTS
 
@@ -98,7 +99,7 @@ def test_direct_backend_agrees_with_cvxpy(which, request, plant):
         a = lmi.solve(lmi.build(spec, vname, objective, backend="cvxpy"))
         b = lmi.solve(lmi.build(spec, vname, objective, backend="clarabel"))
         assert a.status == b.status == "optimal", (objective, a.status, b.status)
-        sc = lmi.default_scaling(spec)
+        sc = default_scaling(spec)
         for s in (a, b):
             assert lmi.certified(lmi.recheck(spec, v, sc, s.Z, s.Q, s.M1, s.M2), lmi.DELTA)[0] or objective == "min_t"
         if objective == "min_t":
@@ -226,7 +227,7 @@ def test_sparse_assembly_gives_the_dense_assembly_clarabel_data(which, request, 
     plant = build_plant(case.system)
     spec = integrated.case_spec(plant, case)
     rng = np.random.default_rng(5)
-    sc = lmi.Scaling(tuple(10 ** rng.uniform(-2, -1, spec.n)), tuple(10 ** rng.uniform(1, 3, spec.n)))
+    sc = Scaling(tuple(10 ** rng.uniform(-2, -1, spec.n)), tuple(10 ** rng.uniform(1, 3, spec.n)))
     w = {"K": [1.0 + i for i in range(spec.N)], "L": [2.0 + i for i in range(spec.N)]}
     objs = [rule.objective(spec, w), rule.gamma_objective(spec), "min_t", "min_t_original", "min_gamma",
             _objective("linear", spec)]

@@ -2,8 +2,9 @@
 import numpy as np
 import pytest
 
-from pipeline import integrated, lmi, rule
+from pipeline import integrated, rule
 from pipeline.model import build_plant
+from pipeline.scaling import Scaling
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +63,7 @@ def test_integrated_case1_design_is_the_lowest_of_solves_in_other_coordinates(ca
     the pilot's scaling times 0.3, 3 and 10 finds no certified point lower than the design by more
     than POLISH_RTOL (measured: 0.06456, 0.06418, 0.06552 against 0.06415)."""
     import numpy as np
-    from pipeline import integrated, lmi, rule
+    from pipeline import integrated, rule
     spec = integrated.case_spec(plant, case1)
     variant = integrated.formulation(case1)["variant"]
     hints, _ = integrated.decoupled_hint(spec, variant)
@@ -71,7 +72,7 @@ def test_integrated_case1_design_is_the_lowest_of_solves_in_other_coordinates(ca
     v0 = rule.objective_value(out.point.rho_K, out.point.rho_L, out.weights)
     base, found = out.pilot.scaling, []
     for f in (0.3, 3.0, 10.0):
-        sc = lmi.Scaling(tuple(np.asarray(base.z) * f), tuple(np.asarray(base.q) * f))
+        sc = Scaling(tuple(np.asarray(base.z) * f), tuple(np.asarray(base.q) * f))
         pt, _ = rule.solve_rule(spec, variant, sc, out.weights)
         if pt.Z is not None and rule.recheck(spec, variant, sc, pt)[0]:
             found.append(rule.objective_value(pt.rho_K, pt.rho_L, out.weights))
