@@ -10,7 +10,7 @@ bound at a fixed margin, cond(Z_i), cond(Q_i) <= kappa). Procedure (``rule_desig
    certified). For a variant other than ``decoupled``, the decoupled variant's scaling is the
    first pilot scaling (``hints``; measured, it gives Z, Q of the right size state by state).
 2. At that point's scaling and with its gain bounds as units (``rule.weights_at``), the rule's
-   problem (``rule.solve_rule``, an ``lmi.Objective`` on the solver's direct backend); its point is certified only when every LMI and (R3) re-check
+   problem (``rule.solve_rule``, an ``objectives.Objective`` on the solver's direct backend); its point is certified only when every LMI and (R3) re-check
    with numpy (``rule.recheck``).
 
 Where the case gamma admits no design, ``smallest_gamma`` finds the smallest certifiable gamma in

@@ -58,6 +58,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import lmi
+from .objectives import Objective
 from .scaling import Scaling
 from .spec import Spec
 from .variants import VARIANTS
@@ -208,7 +209,7 @@ def recheck(spec: Spec, variant, scaling: Scaling, pt: Point, kappa: float = KAP
     return ok, why, ch, bounds
 
 
-# --------------------------------------------------------------------------- as lmi.Objective (direct backend)
+# --------------------------------------------------------------------------- as objectives.Objective (direct backend)
 
 
 def _names(N: int, p: list[int]):
@@ -275,14 +276,14 @@ def _cost_g2(Z, Q, M1, M2, s):
     return s["gamma2"]
 
 
-def objective(spec: Spec, weights: dict, kappa: float = KAPPA) -> "lmi.Objective":
-    """The rule as an ``lmi.Objective`` (solved by the direct Clarabel backend)."""
+def objective(spec: Spec, weights: dict, kappa: float = KAPPA) -> "Objective":
+    """The rule as an ``objectives.Objective`` (solved by the direct Clarabel backend)."""
     from functools import partial
     N = spec.N
     p = [spec.Ci[i].shape[0] for i in range(N)]
     rk, rl, zn, qn = _names(N, p)
     w = {"K": [float(x) for x in weights["K"]], "L": [float(x) for x in weights["L"]]}
-    return lmi.Objective(
+    return Objective(
         NAME, scalars=tuple(rk + [x for r in rl for x in r] + zn + qn),
         extra=partial(_extra, kappa=float(kappa), bounds=True),
         congruence=lambda sp, sc, name: _congruence(sp, sc, name, w),
@@ -290,14 +291,14 @@ def objective(spec: Spec, weights: dict, kappa: float = KAPPA) -> "lmi.Objective
         scalar_scale=lambda sp, sc: _scalar_scale(sp, sc, w), doc=DOC)
 
 
-def gamma_objective(spec: Spec, kappa: float = KAPPA) -> "lmi.Objective":
+def gamma_objective(spec: Spec, kappa: float = KAPPA) -> "Objective":
     """min gamma^2 at the rule's margin with (R3): the smallest gamma at which the rule has a point."""
     from functools import partial
     N = spec.N
     p = [spec.Ci[i].shape[0] for i in range(N)]
     _, _, zn, qn = _names(N, p)
     one = {"K": [1.0] * N, "L": [1.0] * N}
-    return lmi.Objective(
+    return Objective(
         "min_gamma_rule", scalars=("gamma2",) + tuple(zn + qn), gamma2="gamma2",
         extra=partial(_extra, kappa=float(kappa), bounds=False),
         congruence=lambda sp, sc, name: _congruence(sp, sc, name, one), cost=_cost_g2,

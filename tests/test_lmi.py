@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from lmicase import case_formulation, objective_for
 from pipeline import lmi
 from pipeline.cases import load_case
 from pipeline.design import from_published
@@ -75,11 +76,6 @@ def test_case_file_rejects_cx_ce_row_mismatch(tmp_path):
         load_case(p2)
 
 
-def _case_formulation(case, plant):
-    from pipeline import synthesis
-    return synthesis.case_spec(plant, case), synthesis.formulation(case)["variant"]
-
-
 @pytest.mark.parametrize("which", ["case1", "case2"])
 def test_direct_backend_agrees_with_cvxpy(which, request, plant):
     """The case files' formulations (Case 1: interactions_as_uncertainty, C = I; Case 2:
@@ -93,7 +89,7 @@ def test_direct_backend_agrees_with_cvxpy(which, request, plant):
     points are not unique (measured differences 1.3e-10 on Case 1, 1.7e-3 on Case 2);
     both must pass the numpy re-check."""
     case = request.getfixturevalue(which)
-    spec, vname = _case_formulation(case, plant)
+    spec, vname = case_formulation(case, plant)
     v = VARIANTS[vname]
     for objective in ("feasibility", "min_t"):
         a = lmi.solve(lmi.build(spec, vname, objective, backend="cvxpy"))
@@ -114,7 +110,7 @@ def test_direct_backend_agrees_with_cvxpy_with_fixed_gains(case1, plant):
     the formulation's own design: same status through both backends, both points certified."""
     d = from_published(case1.published, plant)
     gains = ([a["K"] for a in d.areas], [a["L1"] for a in d.areas])
-    spec, vname = _case_formulation(case1, plant)
+    spec, vname = case_formulation(case1, plant)
     sc = lmi.synthesize(spec, vname, "feasibility").scaling
     for backend in ("cvxpy", "clarabel"):
         s = lmi.solve(lmi.build(spec, vname, "feasibility", sc, fixed_gains=gains, backend=backend))
@@ -141,74 +137,6 @@ def test_coefficients_are_exact_and_cached(spec1):
         assert np.allclose(blk.const + blk.coef @ x, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max()), name
 
 
-def _random_C(spec, seed):
-    rng = np.random.default_rng(seed)
-    N = spec.N
-    return ([rng.standard_normal((5, 5)) for _ in range(N)], [rng.standard_normal((5, 5)) for _ in range(N)],
-            [rng.standard_normal((1, 5)) for _ in range(N)], [rng.standard_normal((5, 3)) for _ in range(N)])
-
-
-def _objective(name, spec):
-    return lmi.Objective.linear(_random_C(spec, 7)) if name == "linear" else name
-
-
-@pytest.mark.parametrize("which,oname", [
-    ("case1", "min_gamma"), ("case1", "min_gain"), ("case1", "linear"),
-    ("case2", "min_gamma"),
-    pytest.param("case2", "min_gain", marks=pytest.mark.xfail(strict=True, reason=(
-        "measured: Clarabel ends NumericalError/InsufficientProgress (solver_error) on Case 2 decoupled with "
-        "the strips, through cvxpy and the direct backend alike, for kappa 1e4..1e12, with and without the "
-        "radius; the driver then falls back to the pilot point. Split: the L-part (gain_L, min rho_L) alone "
-        "fails; the K-part alone solves (rho_K = 8.55) but with cond(Z_i) <= 1e4 ends infeasible_inaccurate "
-        "(the pilot's cond(Z_i) is 5e4..9e4)"))),
-    ("case2", "linear")])
-def test_builtin_objectives_solve_and_the_recheck_certifies(which, oname, request, plant):
-    case = request.getfixturevalue(which)
-    spec, vname = _case_formulation(case, plant)
-    out = lmi.synthesize(spec, vname, _objective(oname, spec))
-    assert out.certified, out.reason
-    assert out.attempts[-1]["status"] == "optimal" or out.attempts[-2]["status"] == "optimal"
-    design = [a for a in out.attempts if a["purpose"].startswith("design")][0]
-    assert design["status"] == "optimal", design     # the objective's own solve, not the pilot fallback
-    sol, v = out.solution, VARIANTS[vname]
-    g2 = out.extra.get("gamma2") if out.extra else None
-    ok, why = lmi.certified(lmi.recheck(spec, v, out.scaling, sol.Z, sol.Q, sol.M1, sol.M2, g2=g2), lmi.DELTA)
-    assert ok, why
-    if oname == "min_gamma":
-        assert 0 < out.extra["gamma2"] < spec.gamma ** 2
-        # at gamma slightly below the optimum the same point fails the re-check (the check can fail)
-        bad = lmi.recheck(spec, v, out.scaling, sol.Z, sol.Q, sol.M1, sol.M2, g2=0.5 * g2)
-        assert not lmi.certified(bad, lmi.DELTA)[0]
-    if oname == "min_gain":
-        assert max(c["lmax_scaled"] for c in out.extra_checks.values()) <= 1e-7
-        kappa = dict(lmi.OBJECTIVES["min_gain"].params)["kappa"]
-        for i, (K, z, q) in enumerate(zip(out.K, sol.Z, sol.Q)):
-            assert np.linalg.cond(z) <= kappa * (1 + 1e-6) and np.linalg.cond(q) <= kappa * (1 + 1e-6)
-            # what the objective bounds: ||K_i||^2 <= rho_K / z (up to the solver tolerance)
-            assert np.linalg.norm(K, 2) ** 2 <= out.extra["rho_K"] / out.extra["z"] * (1 + 1e-6)
-            assert K @ z @ K.T <= out.extra["rho_K"] * (1 + 1e-6)
-
-
-def test_objectives_agree_across_backends(case1, plant):
-    """min_gamma and a linear functional, one design solve each through both backends."""
-    spec, vname = _case_formulation(case1, plant)
-    sc = lmi.synthesize(spec, vname, "feasibility").scaling
-    for obj in ("min_gamma", lmi.Objective.linear(_random_C(spec, 7))):
-        a = lmi.solve(lmi.build(spec, vname, obj, sc, backend="cvxpy"))
-        b = lmi.solve(lmi.build(spec, vname, obj, sc, backend="clarabel"))
-        assert a.status == b.status == "optimal"
-        if obj == "min_gamma":
-            assert b.extra["gamma2"] == pytest.approx(a.extra["gamma2"], rel=1e-4)
-
-
-def test_objective_validation():
-    with pytest.raises(ValueError, match="unknown objective"):
-        lmi.as_objective("fastest")
-    with pytest.raises(ValueError, match="gamma2"):
-        lmi.Objective("bad", scalars=("a",), gamma2="b")
-    assert lmi.as_objective("min_t").radius and not lmi.as_objective("min_gamma").radius
-
-
 def _dense_scalar(index, K, value=1.0):
     d = np.zeros(K)
     d[1 + index] = value
@@ -230,7 +158,7 @@ def test_sparse_assembly_gives_the_dense_assembly_clarabel_data(which, request, 
     sc = Scaling(tuple(10 ** rng.uniform(-2, -1, spec.n)), tuple(10 ** rng.uniform(1, 3, spec.n)))
     w = {"K": [1.0 + i for i in range(spec.N)], "L": [2.0 + i for i in range(spec.N)]}
     objs = [rule.objective(spec, w), rule.gamma_objective(spec), "min_t", "min_t_original", "min_gamma",
-            _objective("linear", spec)]
+            objective_for("linear", spec)]
     d = from_published(case.published, plant)
     gains = ([a["K"] for a in d.areas], [a["L1"] for a in d.areas])
     builds = [(v, o, None) for v in VARIANTS for o in objs] + [(v, "min_t", gains) for v in VARIANTS]

@@ -9,7 +9,7 @@ on the set otherwise). It is sampled by N_SAMPLES objectives, each one task of
 * ``min_gain``: the design rule itself (the integrated design's point);
 * ``min_trace_Z`` / ``max_trace_Z``: sum_i tr Z_i (original coordinates) down and up;
 * ``random_k``: <C_k, (Zh, Qh, M1h, M2h)> with C_k standard normal (seed SEED + k), in the
-  scaled coordinates where the radius lives (``lmi.Objective.linear``'s convention).
+  scaled coordinates where the radius lives (``objectives.Objective.linear``'s convention).
 
 Every sample point is re-checked with numpy (``lmi.recheck``, ``lmi.certified``); only certified
 points count. Per entry of K_i and per eigenvalue (per area, controller A_i - B_i K_i and
@@ -33,6 +33,7 @@ from ..cases import Case
 from ..design import from_K_L1, from_published
 from ..integrated import case_spec, decoupled_hint, formulation, rule_design
 from ..model import Plant, build_plant
+from ..objectives import Objective, _inner
 from ..spec import Spec
 from ..variants import VARIANTS
 from .runner import map_tasks
@@ -44,10 +45,10 @@ COLUMNS = ["quantity", "system", "area", "index", "printed", "sampled_min", "sam
 
 
 def _cost_trace(Z, Q, M1, M2, s, sign):
-    return sign * sum(lmi._inner(np.eye(z.shape[0]), z) for z in Z)
+    return sign * sum(_inner(np.eye(z.shape[0]), z) for z in Z)
 
 
-def sample_objective(spec: Spec, kind: str, seed: int | None, kappa: float = rule.KAPPA) -> lmi.Objective:
+def sample_objective(spec: Spec, kind: str, seed: int | None, kappa: float = rule.KAPPA) -> Objective:
     """The set's constraints (R3) with one objective of the module docstring (radius on)."""
     base = rule.gamma_objective(spec, kappa)
     cond_only = replace(base, name=kind, scalars=tuple(s for s in base.scalars if s != "gamma2"), gamma2=None,
@@ -59,7 +60,7 @@ def sample_objective(spec: Spec, kind: str, seed: int | None, kappa: float = rul
     C = tuple([rng.standard_normal(a.shape) for a in shapes] for shapes in _shapes(spec))
     nrm = np.sqrt(sum(float(np.sum(c ** 2)) for cs in C for c in cs))
     C = tuple([c / nrm for c in cs] for cs in C)
-    lin = lmi.Objective.linear(C, name=kind)
+    lin = Objective.linear(C, name=kind)
     return replace(cond_only, cost=lin.cost, cost_scaled=True, params=cond_only.params + lin.params)
 
 
