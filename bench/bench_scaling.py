@@ -31,7 +31,7 @@ each part and topology over N >= 3, printed too, for CPU and wall time; the plot
 verification growing no faster than N^3.
 
 Clarabel 0.11.1 panics (clique_graph.rs, index out of bounds) with its default clique merge
-on rings of 4 or more areas; ``lmi.solve`` catches that and retries with
+on rings of 4 or more areas; ``conic.solve`` catches that and retries with
 ``chordal_decomposition_merge_method = "parent_child"``, so this benchmark runs the pipeline's
 own settings. (Forcing ``parent_child`` for every system, as an earlier version did, made the
 design rule's solve end ``optimal_inaccurate`` on the 3-, 5- and 10-area systems: measured.)

@@ -43,7 +43,7 @@ import cvxpy as cp  # noqa: E402
 # every timed solve is a real Clarabel call (sdp._MEMO would answer repeats in no time)
 os.environ["LFC_SOLVE_MEMO"] = "0"
 
-from pipeline import closedloop, hinf, lmi, synthesis  # noqa: E402
+from pipeline import closedloop, conic, hinf, lmi, synthesis  # noqa: E402
 from pipeline.cases import load_case  # noqa: E402
 from pipeline.design import from_published  # noqa: E402
 from pipeline.model import build_plant, conserved_tie_mode  # noqa: E402
@@ -89,7 +89,7 @@ def _timed_cvxpy_solve(problem, **kw) -> float:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            problem.solve(solver=cp.CLARABEL, **kw, **lmi.CLARABEL_SETTINGS)
+            problem.solve(solver=cp.CLARABEL, **kw, **conic.CLARABEL_SETTINGS)
     finally:
         clarabel.DefaultSolver = _TimedClarabel.real
     return _TimedClarabel.total
@@ -111,7 +111,7 @@ def overhead_rows(case, spec, vname) -> list[tuple]:
         for cb in CANON_BACKENDS:
             def run_cvxpy():
                 t0 = time.perf_counter()
-                b = lmi.build(spec, vname, objective, backend="cvxpy")
+                b = conic.build(spec, vname, objective, backend="cvxpy")
                 clar = _timed_cvxpy_solve(b.problem, canon_backend=cb)
                 return time.perf_counter() - t0, clar, b.problem.status, b
             try:
@@ -130,11 +130,11 @@ def overhead_rows(case, spec, vname) -> list[tuple]:
 
         def direct(cold):
             if cold:
-                lmi._COEF_CACHE.clear()
+                conic._COEF_CACHE.clear()
             else:
-                lmi.build(spec, vname, objective, other)     # fills the cache at another scaling
+                conic.build(spec, vname, objective, other)     # fills the cache at another scaling
             t0 = time.perf_counter()
-            sol = lmi.solve(lmi.build(spec, vname, objective))
+            sol = conic.solve(conic.build(spec, vname, objective))
             return time.perf_counter() - t0, sol.clarabel_time, sol.status
         for cold in (True, False):
             wall, clar, status = _best(lambda: direct(cold))
@@ -145,7 +145,7 @@ def overhead_rows(case, spec, vname) -> list[tuple]:
 def driver_rows(case, spec) -> list[tuple]:
     rows = []
     for vname in VARIANTS:
-        lmi._COEF_CACHE.clear()
+        conic._COEF_CACHE.clear()
         t0 = time.perf_counter()
         out = lmi.synthesize(spec, vname, synthesis.formulation(case)["objective"])
         wall = time.perf_counter() - t0
@@ -235,22 +235,22 @@ def main(argv: list[str]) -> int:
     print()
     print("synthesis stages end to end, LMI backends cvxpy (before) and direct (after), paired "
           "(in-process sweep, workers=1, so that both arms use the backends set here: the integrated "
-          "LMIs' lmi.BACKEND and the separated baseline's separated.BACKEND)")
+          "LMIs' conic.BACKEND and the separated baseline's separated.BACKEND)")
     print(f"{'case':6s} {'stage':10s} {'cvxpy s':>8s} {'direct s':>9s}")
     from pipeline import separated
-    default = (lmi.BACKEND, separated.BACKEND)
+    default = (conic.BACKEND, separated.BACKEND)
     for p in paths:
         case = load_case(p)
         for name, fn in (("run", synthesis.run), ("run_sweep", partial(synthesis.run_sweep, workers=1))):
             walls = []
             for backend in ("cvxpy", "clarabel"):
-                lmi.BACKEND = separated.BACKEND = backend
-                lmi._COEF_CACHE.clear()
+                conic.BACKEND = separated.BACKEND = backend
+                conic._COEF_CACHE.clear()
                 with tempfile.TemporaryDirectory() as d:
                     t0 = time.perf_counter()
                     fn(case, Path(d))
                     walls.append(time.perf_counter() - t0)
-            lmi.BACKEND, separated.BACKEND = default
+            conic.BACKEND, separated.BACKEND = default
             print(f"{case.name:6s} {name:10s} {walls[0]:8.2f} {walls[1]:9.2f}")
     print()
     print("H-inf norm of Eq. (14), conserved mode removed, printed gains, C_x = C_e = I (best time)")

@@ -51,7 +51,7 @@ GAIN_MATRICES = ("K", "N", "G", "H", "L")
 #: Formulation variants known to the synthesis stage (see pipeline.lmi).
 FORMULATIONS = ("as_printed", "interactions_as_uncertainty", "decoupled")
 OUTPUT_CHOICES = ("identity", "frequency", "zero")
-#: Design objectives of the synthesis (see pipeline.lmi.build): feasp's min-t or a margin feasibility problem.
+#: Design objectives of the synthesis (see pipeline.conic.build): feasp's min-t or a margin feasibility problem.
 OBJECTIVES = ("min_gain", "min_t", "feasibility")
 
 #: A case name: it becomes a folder name under the output folder.

@@ -4,8 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from . import lmi, rule
+from . import rule
 from .cases import Case
+from .conic import DELTA
 from .outputs import choice_label
 
 
@@ -127,7 +128,7 @@ def synthesis_text(case: Case, certs: dict, ver: pd.DataFrame, comp: pd.DataFram
     ci, cs = certs["integrated"], certs["separated"]
     lines = [f"# Synthesis findings: {case.name}", "", "## Design rule (every design)", "",
              f"`{rule.NAME}`: {rule.DOC}; kappa = {rule.KAPPA:g}, solve margin {rule.SOLVE_MARGIN:g}, certificate "
-             f"margin {lmi.DELTA / 2:g} (scaled coordinates). No radius bound: the design does not depend on one "
+             f"margin {DELTA / 2:g} (scaled coordinates). No radius bound: the design does not depend on one "
              "(tests/test_rule.py). Units w of each bound: its value at the formulation's feasibility point.", "",
              "## Designs", "", "| design | gamma | eps1 | eps2 | C_x | C_e | objective | rho_K per area |", "|---|---|---|---|---|---|---|---|"]
     for name, c in certs.items():

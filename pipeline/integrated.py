@@ -24,6 +24,7 @@ import numpy as np
 
 from . import lmi, rule
 from .cases import Case
+from .conic import CLARABEL_SETTINGS, DELTA, build, solve
 from .design import Design, from_K_L1
 from .errors import SynthesisError
 from .model import Plant
@@ -160,7 +161,7 @@ def certificate(name: str, case: Case, spec: Spec, out: RuleOutcome, Cx, Ce, obs
                  "weights": out.weights, "rho_K": pt.rho_K if pt else None, "rho_L": pt.rho_L if pt else None,
                  "bounds_recomputed": out.bounds, "radius": None},
         "solver": "CLARABEL", "solver_version": out.pilot.solution.solver_version if out.pilot.solution else None,
-        "solver_settings": lmi.CLARABEL_SETTINGS, "margin": lmi.DELTA,
+        "solver_settings": CLARABEL_SETTINGS, "margin": DELTA,
         "status": pt.status if pt else None, "iterations": pt.iterations if pt else None,
         "solve_time_s": pt.solve_time if pt else None,
         "total_wall_time_s": float(sum(a["wall_time"] for a in out.attempts)),
@@ -240,7 +241,7 @@ def coupled_at_smallest_gamma(plant: Plant, case: Case, variant: str = "interact
     rec = {"design": name, "variant": variant, "case_gamma": case.gamma, "t_star": {}}
     for k in COUPLED_GAMMAS:
         spec = case_spec(plant, case, gamma=k * case.gamma)
-        sol = lmi.solve(lmi.build(spec, variant, "min_t", sc))
+        sol = solve(build(spec, variant, "min_t", sc))
         rec["t_star"][f"{k * case.gamma:g}"] = {"t_star": sol.t, "status": sol.status}
     g = smallest_gamma(spec0, variant, sc)
     rec["smallest_gamma"] = g

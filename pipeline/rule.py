@@ -58,6 +58,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import lmi
+from .conic import DELTA, RADIUS, build, solve
 from .objectives import Objective
 from .scaling import Scaling
 from .spec import Spec
@@ -68,11 +69,11 @@ from .variants import VARIANTS
 #: every design of both cases. In Case 1 the bound on Z does not bind at 1e5 (K identical to 1e-3
 #: at kappa = 1e4 and 1e5, measured); in Case 2 it binds (cond(Z_i) = 1e5 at the optimum).
 KAPPA = 1e5
-#: Margin of the rule's solve, in the scaled coordinates: ten times the certificate's (lmi.DELTA).
+#: Margin of the rule's solve, in the scaled coordinates: ten times the certificate's (conic.DELTA).
 #: The rule's optimum lies on the margin; Clarabel meets it only to ~1e-7 on Case 2's scaled
 #: Omega (measured: recomputed -2.3e-7 where -1e-6 was imposed), so the solve asks for 10 DELTA
 #: and the certificate checks DELTA / 2 (``lmi.certified``), as for every other design.
-SOLVE_MARGIN = 10 * lmi.DELTA
+SOLVE_MARGIN = 10 * DELTA
 #: Name of the rule, recorded in every certificate.
 NAME = "min_gain"
 DOC = ("minimise sum_i (rho_K,i / w_K,i + rho_L,i / w_L,i), rho_K,i >= tr K_i Z_i K_i^T, rho_L,i >= "
@@ -187,7 +188,7 @@ class Point:
 
 
 def recheck(spec: Spec, variant, scaling: Scaling, pt: Point, kappa: float = KAPPA,
-            margin: float = lmi.DELTA) -> tuple[bool, str, dict, list]:
+            margin: float = DELTA) -> tuple[bool, str, dict, list]:
     """Every LMI and (R1)-(R3) recomputed with numpy: (certified, reason, lmi checks, bound checks).
 
     (R1)/(R2) are tight at the optimum up to the solver's tolerance, so the recomputed gain
@@ -308,13 +309,13 @@ def gamma_objective(spec: Spec, kappa: float = KAPPA) -> "Objective":
 
 def solve_rule(spec: Spec, variant, scaling: Scaling, weights: dict, kappa: float = KAPPA,
                radius: float | None = None):
-    """The rule's solve through lmi.build/solve: (Point, built). ``radius``: tests only."""
+    """The rule's solve through build/solve: (Point, built). ``radius``: tests only."""
     obj = objective(spec, weights, kappa)
     if radius is not None:
         from dataclasses import replace
         obj = replace(obj, radius=True)
-    b = lmi.build(spec, variant, obj, scaling, margin=SOLVE_MARGIN, radius=radius or lmi.RADIUS)
-    sol = lmi.solve(b)
+    b = build(spec, variant, obj, scaling, margin=SOLVE_MARGIN, radius=radius or RADIUS)
+    sol = solve(b)
     N = spec.N
     p = [spec.Ci[i].shape[0] for i in range(N)]
     rk, rl, _, _ = _names(N, p)
@@ -326,8 +327,8 @@ def solve_rule(spec: Spec, variant, scaling: Scaling, weights: dict, kappa: floa
 
 
 def solve_gamma(spec: Spec, variant, scaling: Scaling, kappa: float = KAPPA) -> dict:
-    b = lmi.build(spec, variant, gamma_objective(spec, kappa), scaling, margin=SOLVE_MARGIN)
-    sol = lmi.solve(b)
+    b = build(spec, variant, gamma_objective(spec, kappa), scaling, margin=SOLVE_MARGIN)
+    sol = solve(b)
     g2 = (sol.extra or {}).get("gamma2") if sol.status == "optimal" else None
     return {"gamma_min": None if g2 is None else float(np.sqrt(g2)), "status": sol.status,
             "iterations": sol.iterations, "wall_time_s": sol.wall_time + b.build_time}

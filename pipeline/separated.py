@@ -48,6 +48,7 @@ import numpy as np
 
 from . import lmi, rule, sdp
 from .cases import Case
+from .conic import CLARABEL_SETTINGS, DELTA, OPTIMAL, RADIUS
 from .design import Design, from_K_L1
 from .errors import SynthesisError
 from .integrated import GAMMA_TOL, case_spec, formulation
@@ -160,7 +161,7 @@ def _area_problem(spec, i, part, objective, d, X, Mh, t, g2, R, floor, margin, k
     return cons, cost, rho
 
 
-def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=lmi.RADIUS, kappa=rule.KAPPA,
+def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=RADIUS, kappa=rule.KAPPA,
                 w=1.0, cap=None, settings=None, backend=None):
     """One solve of area i's ``part``: objective "min_t" (pilot), "min_gain" (the rule), "min_gamma",
     "feasibility". ``backend``: ``BACKEND`` by default."""
@@ -177,7 +178,7 @@ def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=lm
         names["floor"] = ((), False)
     if objective == "min_gain":
         names["R"] = ((k, k), True)
-    opts = dict(lmi.CLARABEL_SETTINGS, **(settings or {}))
+    opts = dict(CLARABEL_SETTINGS, **(settings or {}))
     if (backend or BACKEND) == "clarabel":
         prog = sdp.Program(names)
         v = prog.x
@@ -229,8 +230,8 @@ def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=lm
         wall = time.perf_counter() - t0
         clarabel_time = float("nan")        # inside cvxpy's solve, not separable here
         get = (lambda name: (float(vv[name].value) if vv[name].ndim == 0 else vv[name].value)) \
-            if status == lmi.OPTIMAL else None
-    ok = status == lmi.OPTIMAL
+            if status == OPTIMAL else None
+    ok = status == OPTIMAL
     rec = {"purpose": f"{part} area {i + 1}: {objective}", "objective": objective, "status": status,
            "iterations": iters, "solve_time": stime, "wall_time": wall, "clarabel_time": clarabel_time,
            "t": float(get("t")) if objective == "min_t" and ok else None,
@@ -260,7 +261,7 @@ def _pilot(spec, i, part):
     return attempts, best
 
 
-def recheck(spec, i, part, X, M, d, margin=lmi.DELTA):
+def recheck(spec, i, part, X, M, d, margin=DELTA):
     checks = {}
     for name, Lm in separated_lmis(spec, i, part, X, M).items():
         Lm = (Lm + Lm.T) / 2
@@ -430,8 +431,8 @@ def separated(plant: Plant, case: Case, gamma: float | None = None, caps: dict |
                      "rho_L": [res[(i, "observer")]["bound"]["gain_bound"] for i in range(plant.n_areas)],
                      "caps": None if caps is None else {f"{p} area {i + 1}": v for (i, p), v in caps.items()},
                      "radius": None},
-            "solver": "CLARABEL", "solver_version": clarabel.__version__, "solver_settings": lmi.CLARABEL_SETTINGS,
-            "margin": lmi.DELTA, "certified": True, "areas": areas, "gamma_search": search}
+            "solver": "CLARABEL", "solver_version": clarabel.__version__, "solver_settings": CLARABEL_SETTINGS,
+            "margin": DELTA, "certified": True, "areas": areas, "gamma_search": search}
     return from_K_L1(name, K, L1, plant), cert
 
 

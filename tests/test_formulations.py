@@ -1,7 +1,7 @@
 """The formulation sweep (pipeline.studies.formulations): rows by the rule, tidy output."""
 import pandas as pd
 
-from pipeline import lmi
+from pipeline.conic import DELTA
 from pipeline.studies import formulations
 
 
@@ -10,7 +10,7 @@ def test_formulations_sweep_rows_and_tidy(case1, plant):
                                    outputs=(("frequency", "frequency"),), analyse_published=False)
     assert len(df) == 2
     ap = df[df.variant == "as_printed"].iloc[0]
-    assert not ap.certified and ap.t_star > -lmi.DELTA
+    assert not ap.certified and ap.t_star > -DELTA
     dc = df[df.variant == "decoupled"].iloc[0]
     assert dc.certified and dc.t_star < 0 and dc.objective == "min_gain"
     t = formulations.tidy(df)

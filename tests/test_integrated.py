@@ -2,14 +2,15 @@
 import numpy as np
 import pytest
 
-from pipeline import audit, integrated, lmi, rule
+from pipeline import audit, integrated, rule
+from pipeline.conic import DELTA
 from pipeline.errors import SynthesisError
 
 
 def test_case2_integrated_is_certified_and_in_its_strips(case2, plant):
     d, cert = integrated.integrated(plant, case2)
     assert cert["certified"] and cert["status"] == "optimal" and cert["formulation"]["objective"] == rule.NAME
-    assert all(v["lmax_scaled"] <= -lmi.DELTA / 2 for v in cert["lmi_lambda_max"].values())
+    assert all(v["lmax_scaled"] <= -DELTA / 2 for v in cert["lmi_lambda_max"].values())
     assert max(cert["cond_Z"]) <= 1.01 * rule.KAPPA
     checks = audit.eigen_checks(plant, case2, d)
     for i in (1, 2, 3):

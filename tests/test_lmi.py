@@ -1,14 +1,12 @@
-"""Theorem 2/3 LMIs: structural infeasibility as printed, certified variants, re-checks that can fail."""
+"""The solve driver (pipeline.lmi): as printed not certified, certified variants, re-checks that can fail."""
 import numpy as np
 import pytest
 
-from lmicase import case_formulation, objective_for
 from pipeline import lmi
 from pipeline.cases import load_case
+from pipeline.conic import DELTA
 from pipeline.design import from_published
 from pipeline.errors import InputError
-from pipeline.omega import lmis
-from pipeline.scaling import Scaling, default_scaling
 from pipeline.spec import make_spec
 from pipeline.variants import VARIANTS
 
@@ -18,23 +16,23 @@ def test_as_printed_is_not_certified_and_its_margin_is_not_negative(spec1):
     assert not out.certified
     assert out.reason
     # t* >= 0 structurally; the solver meets it to ~1e-9, far inside the 1e-6 margin
-    assert out.t_status == "optimal" and out.t_star > -lmi.DELTA
+    assert out.t_status == "optimal" and out.t_star > -DELTA
 
 
 def test_variant_is_certified_and_recheck_reproduces_it(spec1):
     out = lmi.synthesize(spec1, "interactions_as_uncertainty", "min_t")
     assert out.certified, out.reason
-    assert out.t_star < -lmi.DELTA
+    assert out.t_star < -DELTA
     sol = out.solution
     checks = lmi.recheck(spec1, VARIANTS[out.variant], out.scaling, sol.Z, sol.Q, sol.M1, sol.M2)
-    assert lmi.certified(checks, lmi.DELTA)[0]
+    assert lmi.certified(checks, DELTA)[0]
     assert all(np.linalg.eigvalsh(z).min() > 0 for z in sol.Z + sol.Q)
     for K, z, m in zip(out.K, sol.Z, sol.M1):
         assert np.allclose(K @ z, m, rtol=1e-9, atol=1e-12)
     assert out.total_time < 5.0
     # a tampered point must fail the same re-check (the check can fail)
     bad = lmi.recheck(spec1, VARIANTS[out.variant], out.scaling, [-z for z in sol.Z], sol.Q, sol.M1, sol.M2)
-    ok, why = lmi.certified(bad, lmi.DELTA)
+    ok, why = lmi.certified(bad, DELTA)
     assert not ok and why
 
 
@@ -47,7 +45,7 @@ def test_published_case1_gains_satisfy_the_variant_not_the_printed_lmi(case1, pl
     ok = lmi.synthesize(spec, "interactions_as_uncertainty", "feasibility", fixed_gains=gains)
     assert ok.certified, ok.reason
     bad = lmi.synthesize(spec, "as_printed", "feasibility", fixed_gains=gains)
-    assert not bad.certified and bad.t_star > -lmi.DELTA
+    assert not bad.certified and bad.t_star > -DELTA
 
 
 def _case_with(tmp_path, extra: str):
@@ -74,114 +72,6 @@ def test_case_file_rejects_cx_ce_row_mismatch(tmp_path):
     p2.write_text(p.replace('Cx = "identity"', f"Cx = {rows}"))
     with pytest.raises(InputError, match="same number of rows"):
         load_case(p2)
-
-
-@pytest.mark.parametrize("which", ["case1", "case2"])
-def test_direct_backend_agrees_with_cvxpy(which, request, plant):
-    """The case files' formulations (Case 1: interactions_as_uncertainty, C = I; Case 2:
-    decoupled with the strips), both objectives, through cvxpy and through the direct
-    assembly. Same status; min-t optimum t* to 5e-3 relative; feasibility points to 1e-2
-    relative. Why not tighter: both backends pose the same problem, but Clarabel's
-    'optimal' min-t point is itself not reproducible beyond that: on Case 1 (decoupled,
-    C = frequency) equivalent configurations of the *same* cvxpy problem gave t* =
-    -0.56968 (defaults), -0.57282 (equilibration off), and the direct data -0.57021,
-    -0.57408 (decomposition off), every point within the radius (measured). Feasibility
-    points are not unique (measured differences 1.3e-10 on Case 1, 1.7e-3 on Case 2);
-    both must pass the numpy re-check."""
-    case = request.getfixturevalue(which)
-    spec, vname = case_formulation(case, plant)
-    v = VARIANTS[vname]
-    for objective in ("feasibility", "min_t"):
-        a = lmi.solve(lmi.build(spec, vname, objective, backend="cvxpy"))
-        b = lmi.solve(lmi.build(spec, vname, objective, backend="clarabel"))
-        assert a.status == b.status == "optimal", (objective, a.status, b.status)
-        sc = default_scaling(spec)
-        for s in (a, b):
-            assert lmi.certified(lmi.recheck(spec, v, sc, s.Z, s.Q, s.M1, s.M2), lmi.DELTA)[0] or objective == "min_t"
-        if objective == "min_t":
-            assert b.t == pytest.approx(a.t, rel=5e-3)
-        else:
-            for x, y in zip(a.Z + a.Q + a.M1 + a.M2, b.Z + b.Q + b.M1 + b.M2):
-                assert np.abs(x - y).max() <= 1e-2 * np.abs(x).max()
-
-
-def test_direct_backend_agrees_with_cvxpy_with_fixed_gains(case1, plant):
-    """Analysis of the printed Case 1 gains (M1 = K Z, M2 = Q L1), feasibility at the scaling of
-    the formulation's own design: same status through both backends, both points certified."""
-    d = from_published(case1.published, plant)
-    gains = ([a["K"] for a in d.areas], [a["L1"] for a in d.areas])
-    spec, vname = case_formulation(case1, plant)
-    sc = lmi.synthesize(spec, vname, "feasibility").scaling
-    for backend in ("cvxpy", "clarabel"):
-        s = lmi.solve(lmi.build(spec, vname, "feasibility", sc, fixed_gains=gains, backend=backend))
-        assert s.status == "optimal", (backend, s.status)
-        M1, M2 = lmi._moments(s, gains)
-        assert lmi.certified(lmi.recheck(spec, VARIANTS[vname], sc, s.Z, s.Q, M1, M2), lmi.DELTA)[0], backend
-
-
-def test_coefficients_are_exact_and_cached(spec1):
-    """lmis() at a random point equals the assembled affine data at that point (the backend
-    solves the LMIs the re-check tests), and the second build reuses the cached coefficients."""
-    v = VARIANTS["interactions_as_uncertainty"]
-    blocks = lmi.main_coefficients(spec1, v)
-    assert lmi.main_coefficients(spec1, v) is blocks
-    rng = np.random.default_rng(3)
-    shapes, sym = lmi._layout(spec1, None)
-    nm = sum(s[0] * (s[0] + 1) // 2 if y else s[0] * s[1] for s, y in zip(shapes, sym))
-    x = rng.standard_normal(nm)
-    mats, _ = lmi.sdp.unpack(x, shapes, sym, 0)
-    N = spec1.N
-    L = lmis(spec1, v, mats[:N], mats[N:2 * N], mats[2 * N:3 * N], mats[3 * N:])
-    for name, blk in blocks.items():
-        ref = lmi.sdp.svec((L[name] + L[name].T) / 2)
-        assert np.allclose(blk.const + blk.coef @ x, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max()), name
-
-
-def _dense_scalar(index, K, value=1.0):
-    d = np.zeros(K)
-    d[1 + index] = value
-    return lmi.sdp.Affine(d)
-
-
-@pytest.mark.parametrize("which", ["case1", "case2"])
-def test_sparse_assembly_gives_the_dense_assembly_clarabel_data(which, request, monkeypatch):
-    """Clarabel's (P, q, A, b) built with ``sdp.SparseAffine`` (the default) and with dense
-    ``sdp.Affine`` unit blocks (the evaluation before the sparse one) are bit-identical (b: the
-    sign of its zeros too), for every variant, the rule's objectives, t in both coordinates,
-    min_gamma (gamma^2 a variable), a linear cost and fixed gains."""
-    from pipeline import integrated, rule
-    from pipeline.model import build_plant
-    case = request.getfixturevalue(which)
-    plant = build_plant(case.system)
-    spec = integrated.case_spec(plant, case)
-    rng = np.random.default_rng(5)
-    sc = Scaling(tuple(10 ** rng.uniform(-2, -1, spec.n)), tuple(10 ** rng.uniform(1, 3, spec.n)))
-    w = {"K": [1.0 + i for i in range(spec.N)], "L": [2.0 + i for i in range(spec.N)]}
-    objs = [rule.objective(spec, w), rule.gamma_objective(spec), "min_t", "min_t_original", "min_gamma",
-            objective_for("linear", spec)]
-    d = from_published(case.published, plant)
-    gains = ([a["K"] for a in d.areas], [a["L1"] for a in d.areas])
-    builds = [(v, o, None) for v in VARIANTS for o in objs] + [(v, "min_t", gains) for v in VARIANTS]
-
-    def data():
-        lmi._COEF_CACHE.clear()
-        out = []
-        for v, o, g in builds:
-            c = lmi.build(spec, v, o, sc, fixed_gains=g).conic
-            A = c["A"].tocsc()
-            out.append((A.indptr, A.indices, A.data, c["b"], c["q"], c["P"].nnz))
-        return out
-
-    sparse = data()
-    monkeypatch.setattr(lmi.sdp, "sparse_unit_blocks", lmi.sdp.unit_blocks)
-    monkeypatch.setattr(lmi.sdp, "sparse_scalar", _dense_scalar)
-    dense = data()
-    lmi._COEF_CACHE.clear()
-    for (v, o, g), a, b in zip(builds, sparse, dense):
-        label = (v, getattr(o, "name", o), g is not None)
-        for x, y in zip(a[:5], b[:5]):
-            assert x.dtype == y.dtype and np.array_equal(x, y) and np.array_equal(np.signbit(x), np.signbit(y)), label
-        assert a[5] == b[5] == 0
 
 
 def test_spectral_norm_of_a_symmetric_matrix_from_its_eigenvalues():

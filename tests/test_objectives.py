@@ -4,6 +4,7 @@ import pytest
 
 from lmicase import case_formulation, objective_for, random_C
 from pipeline import lmi
+from pipeline.conic import DELTA, build, solve
 from pipeline.objectives import OBJECTIVES, Objective, as_objective
 from pipeline.variants import VARIANTS
 
@@ -28,13 +29,13 @@ def test_builtin_objectives_solve_and_the_recheck_certifies(which, oname, reques
     assert design["status"] == "optimal", design     # the objective's own solve, not the pilot fallback
     sol, v = out.solution, VARIANTS[vname]
     g2 = out.extra.get("gamma2") if out.extra else None
-    ok, why = lmi.certified(lmi.recheck(spec, v, out.scaling, sol.Z, sol.Q, sol.M1, sol.M2, g2=g2), lmi.DELTA)
+    ok, why = lmi.certified(lmi.recheck(spec, v, out.scaling, sol.Z, sol.Q, sol.M1, sol.M2, g2=g2), DELTA)
     assert ok, why
     if oname == "min_gamma":
         assert 0 < out.extra["gamma2"] < spec.gamma ** 2
         # at gamma slightly below the optimum the same point fails the re-check (the check can fail)
         bad = lmi.recheck(spec, v, out.scaling, sol.Z, sol.Q, sol.M1, sol.M2, g2=0.5 * g2)
-        assert not lmi.certified(bad, lmi.DELTA)[0]
+        assert not lmi.certified(bad, DELTA)[0]
     if oname == "min_gain":
         assert max(c["lmax_scaled"] for c in out.extra_checks.values()) <= 1e-7
         kappa = dict(OBJECTIVES["min_gain"].params)["kappa"]
@@ -50,8 +51,8 @@ def test_objectives_agree_across_backends(case1, plant):
     spec, vname = case_formulation(case1, plant)
     sc = lmi.synthesize(spec, vname, "feasibility").scaling
     for obj in ("min_gamma", Objective.linear(random_C(spec, 7))):
-        a = lmi.solve(lmi.build(spec, vname, obj, sc, backend="cvxpy"))
-        b = lmi.solve(lmi.build(spec, vname, obj, sc, backend="clarabel"))
+        a = solve(build(spec, vname, obj, sc, backend="cvxpy"))
+        b = solve(build(spec, vname, obj, sc, backend="clarabel"))
         assert a.status == b.status == "optimal"
         if obj == "min_gamma":
             assert b.extra["gamma2"] == pytest.approx(a.extra["gamma2"], rel=1e-4)

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from pipeline import lmi, sdp
+from pipeline.conic import DELTA, _COEF_CACHE, build, solve
 from pipeline.model import build_plant
 from pipeline.spec import make_spec
 from pipeline.variants import VARIANTS
@@ -99,22 +100,22 @@ def test_ring_of_four_areas_panics_by_default_and_solves_after_the_retry(case1, 
     (clique_graph.rs); the solve must retry with parent_child and certify, with no traceback."""
     plant = build_plant(_ring(case1, 4))
     spec = make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
-    b = lmi.build(spec, "interactions_as_uncertainty", "feasibility", backend=backend)
-    sol = lmi.solve(b)
+    b = build(spec, "interactions_as_uncertainty", "feasibility", backend=backend)
+    sol = solve(b)
     assert sol.status == "optimal", sol.message
     assert "panicked" in sol.message and "\n" not in sol.message
     checks = lmi.recheck(spec, VARIANTS["interactions_as_uncertainty"], b.scaling, sol.Z, sol.Q, sol.M1, sol.M2)
-    assert lmi.certified(checks, lmi.DELTA)[0]
+    assert lmi.certified(checks, DELTA)[0]
 
 
 def test_direct_solve_is_deterministic_with_and_without_the_cache(case1, plant):
     """Same formulation solved with the coefficient cache empty and filled: bit-identical point."""
     spec = make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
-    lmi._COEF_CACHE.clear()
-    a = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
-    b = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
-    lmi._COEF_CACHE.clear()
-    c = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
+    _COEF_CACHE.clear()
+    a = solve(build(spec, "decoupled", "feasibility"))
+    b = solve(build(spec, "decoupled", "feasibility"))
+    _COEF_CACHE.clear()
+    c = solve(build(spec, "decoupled", "feasibility"))
     for x, y, z in zip(a.Z + a.M1, b.Z + b.M1, c.Z + c.M1):
         assert np.array_equal(x, y) and np.array_equal(x, z)
 
@@ -167,16 +168,16 @@ def test_a_repeated_problem_is_answered_from_the_memo_with_the_same_point(case1,
     with sdp.shared_memo(None):
         sdp._MEMO.clear()
         h0 = sdp.MEMO_STATS["hits"]
-        a = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
-        b = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
+        a = solve(build(spec, "decoupled", "feasibility"))
+        b = solve(build(spec, "decoupled", "feasibility"))
         assert sdp.MEMO_STATS["hits"] == h0 + 1 and b.clarabel_time == 0.0 < a.clarabel_time
         monkeypatch.setenv("LFC_SOLVE_MEMO", "0")
-        c = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
+        c = solve(build(spec, "decoupled", "feasibility"))
         assert sdp.MEMO_STATS["hits"] == h0 + 1 and c.clarabel_time > 0
         for x, y, z in zip(a.Z + a.M1, b.Z + b.M1, c.Z + c.M1):
             assert np.array_equal(x, y) and np.array_equal(x, z)
         monkeypatch.delenv("LFC_SOLVE_MEMO")
-        d = lmi.solve(lmi.build(spec, "decoupled", "feasibility"), {"max_iter": 199})   # other settings: solved
+        d = solve(build(spec, "decoupled", "feasibility"), {"max_iter": 199})   # other settings: solved
         assert sdp.MEMO_STATS["hits"] == h0 + 1 and d.clarabel_time > 0
 
 
@@ -187,17 +188,17 @@ def test_shared_memo_answers_a_problem_solved_by_another_process(case1, plant, t
     spec = make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
     sdp._MEMO.clear()
     with sdp.shared_memo(str(tmp_path)):
-        a = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
+        a = solve(build(spec, "decoupled", "feasibility"))
     assert len(list(tmp_path.glob("*.npz"))) == 1 and a.clarabel_time > 0
     sdp._MEMO.clear()
     with sdp.shared_memo(str(tmp_path)):
-        b = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))
+        b = solve(build(spec, "decoupled", "feasibility"))
     assert b.clarabel_time == 0.0 and b.status == a.status
     for x, y in zip(a.Z + a.M1, b.Z + b.M1):
         assert np.array_equal(x, y)
     sdp._MEMO.clear()
     with sdp.shared_memo(None):
-        c = lmi.solve(lmi.build(spec, "decoupled", "feasibility"))    # no folder: solved again
+        c = solve(build(spec, "decoupled", "feasibility"))    # no folder: solved again
     assert c.clarabel_time > 0 and len(list(tmp_path.glob("*.npz"))) == 1
 
 

@@ -2,7 +2,7 @@
 
 The set: the case file's formulation (variant, C_x, C_e, strips, gamma, eps) at the rule's margin
 (``rule.SOLVE_MARGIN``) with the rule's conditioning bound cond(Z_i), cond(Q_i) <= kappa and the
-radius ||(Zh, Qh, M1h, M2h)||_2 <= lmi.RADIUS of feasp (needed: a linear functional is unbounded
+radius ||(Zh, Qh, M1h, M2h)||_2 <= RADIUS of feasp (needed: a linear functional is unbounded
 on the set otherwise). It is sampled by N_SAMPLES objectives, each one task of
 ``studies.runner.map_tasks`` with its own seed:
 
@@ -30,6 +30,7 @@ import pandas as pd
 from .. import closedloop, lmi, rule
 from ..artifacts import write_csv, write_text
 from ..cases import Case
+from ..conic import DELTA, RADIUS, build, solve
 from ..design import from_K_L1, from_published
 from ..integrated import case_spec, decoupled_hint, formulation, rule_design
 from ..model import Plant, build_plant
@@ -75,15 +76,15 @@ def _shapes(spec: Spec):
 def _sample(task) -> dict:
     """One task: (spec, variant, scaling, kind, seed) -> {"kind", "status", "certified", "K", "L1"}."""
     spec, variant, scaling, kind, seed = task
-    b = lmi.build(spec, variant, sample_objective(spec, kind, seed), scaling, margin=rule.SOLVE_MARGIN)
-    sol = lmi.solve(b)
+    b = build(spec, variant, sample_objective(spec, kind, seed), scaling, margin=rule.SOLVE_MARGIN)
+    sol = solve(b)
     if sol.status != "optimal":     # the retry of every other solve: equilibration off, same tolerances
-        sol = lmi.solve(b, lmi.RETRY_SETTINGS)
+        sol = solve(b, lmi.RETRY_SETTINGS)
     out = {"kind": kind, "seed": seed, "status": sol.status, "certified": False, "K": None, "L1": None}
     if sol.Z is None:
         return out
     ch = lmi.recheck(spec, VARIANTS[variant], scaling, sol.Z, sol.Q, sol.M1, sol.M2)
-    ok, _ = lmi.certified(ch, lmi.DELTA)
+    ok, _ = lmi.certified(ch, DELTA)
     K, L1, cz, cq = lmi.gains(sol.Z, sol.Q, sol.M1, sol.M2)
     out.update(certified=bool(ok and max(cz + cq) <= 1.01 * rule.KAPPA), K=K, L1=L1)
     return out
@@ -135,15 +136,15 @@ def printed_in_set(spec: Spec, variant: str, scaling, published) -> dict:
     obj = replace(base, name="printed_in_set", scalars=tuple(s for s in base.scalars if s != "gamma2"),
                   gamma2=None, cost=None)
     fixed = ([a["K"] for a in published.areas], [a["L1"] for a in published.areas])
-    b = lmi.build(spec, variant, obj, scaling, margin=rule.SOLVE_MARGIN, fixed_gains=fixed)
-    sol = lmi.solve(b)
+    b = build(spec, variant, obj, scaling, margin=rule.SOLVE_MARGIN, fixed_gains=fixed)
+    sol = solve(b)
     if sol.status != "optimal":
-        sol = lmi.solve(b, lmi.RETRY_SETTINGS)
+        sol = solve(b, lmi.RETRY_SETTINGS)
     ok = False
     if sol.Z is not None:
         M1 = [k @ z for k, z in zip(fixed[0], sol.Z)]
         M2 = [q @ l for q, l in zip(sol.Q, fixed[1])]
-        ok = lmi.certified(lmi.recheck(spec, VARIANTS[variant], scaling, sol.Z, sol.Q, M1, M2), lmi.DELTA)[0]
+        ok = lmi.certified(lmi.recheck(spec, VARIANTS[variant], scaling, sol.Z, sol.Q, M1, M2), DELTA)[0]
     return {"status": sol.status, "certified": bool(ok)}
 
 
@@ -179,7 +180,7 @@ def findings_text(case: Case, tab: pd.DataFrame, meta: dict) -> str:
     lines = [f"# Feasible set: {case.name}", "",
              f"{meta['n_objectives']} objectives (min gain, min/max tr Z, {meta['n_objectives'] - 3} random linear "
              f"functionals) over the case file's formulation at the rule's margin, cond <= {rule.KAPPA:g}, radius "
-             f"{lmi.RADIUS:g}: {meta['n_certified']} certified points (statuses: "
+             f"{RADIUS:g}: {meta['n_certified']} certified points (statuses: "
              + ", ".join(f"{v} {meta['statuses'].count(v)}" for v in sorted(set(map(str, meta['statuses']))))
              + "). Printed gains in that set (Z, Q free): "
              + ("yes" if meta["printed_in_set"]["certified"] else

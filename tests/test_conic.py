@@ -1,0 +1,120 @@
+"""The conic problem and its solve (pipeline.conic): both backends pose the same problem, the
+coefficients are exact and cached, the sparse assembly is the dense one bit for bit."""
+import numpy as np
+import pytest
+
+from lmicase import case_formulation, objective_for
+from pipeline import lmi, sdp
+from pipeline.conic import DELTA, _COEF_CACHE, _layout, build, main_coefficients, solve
+from pipeline.design import from_published
+from pipeline.omega import lmis
+from pipeline.scaling import Scaling, default_scaling
+from pipeline.variants import VARIANTS
+
+
+@pytest.mark.parametrize("which", ["case1", "case2"])
+def test_direct_backend_agrees_with_cvxpy(which, request, plant):
+    """The case files' formulations (Case 1: interactions_as_uncertainty, C = I; Case 2:
+    decoupled with the strips), both objectives, through cvxpy and through the direct
+    assembly. Same status; min-t optimum t* to 5e-3 relative; feasibility points to 1e-2
+    relative. Why not tighter: both backends pose the same problem, but Clarabel's
+    'optimal' min-t point is itself not reproducible beyond that: on Case 1 (decoupled,
+    C = frequency) equivalent configurations of the *same* cvxpy problem gave t* =
+    -0.56968 (defaults), -0.57282 (equilibration off), and the direct data -0.57021,
+    -0.57408 (decomposition off), every point within the radius (measured). Feasibility
+    points are not unique (measured differences 1.3e-10 on Case 1, 1.7e-3 on Case 2);
+    both must pass the numpy re-check."""
+    case = request.getfixturevalue(which)
+    spec, vname = case_formulation(case, plant)
+    v = VARIANTS[vname]
+    for objective in ("feasibility", "min_t"):
+        a = solve(build(spec, vname, objective, backend="cvxpy"))
+        b = solve(build(spec, vname, objective, backend="clarabel"))
+        assert a.status == b.status == "optimal", (objective, a.status, b.status)
+        sc = default_scaling(spec)
+        for s in (a, b):
+            assert lmi.certified(lmi.recheck(spec, v, sc, s.Z, s.Q, s.M1, s.M2), DELTA)[0] or objective == "min_t"
+        if objective == "min_t":
+            assert b.t == pytest.approx(a.t, rel=5e-3)
+        else:
+            for x, y in zip(a.Z + a.Q + a.M1 + a.M2, b.Z + b.Q + b.M1 + b.M2):
+                assert np.abs(x - y).max() <= 1e-2 * np.abs(x).max()
+
+
+def test_direct_backend_agrees_with_cvxpy_with_fixed_gains(case1, plant):
+    """Analysis of the printed Case 1 gains (M1 = K Z, M2 = Q L1), feasibility at the scaling of
+    the formulation's own design: same status through both backends, both points certified."""
+    d = from_published(case1.published, plant)
+    gains = ([a["K"] for a in d.areas], [a["L1"] for a in d.areas])
+    spec, vname = case_formulation(case1, plant)
+    sc = lmi.synthesize(spec, vname, "feasibility").scaling
+    for backend in ("cvxpy", "clarabel"):
+        s = solve(build(spec, vname, "feasibility", sc, fixed_gains=gains, backend=backend))
+        assert s.status == "optimal", (backend, s.status)
+        M1, M2 = lmi._moments(s, gains)
+        assert lmi.certified(lmi.recheck(spec, VARIANTS[vname], sc, s.Z, s.Q, M1, M2), DELTA)[0], backend
+
+
+def test_coefficients_are_exact_and_cached(spec1):
+    """lmis() at a random point equals the assembled affine data at that point (the backend
+    solves the LMIs the re-check tests), and the second build reuses the cached coefficients."""
+    v = VARIANTS["interactions_as_uncertainty"]
+    blocks = main_coefficients(spec1, v)
+    assert main_coefficients(spec1, v) is blocks
+    rng = np.random.default_rng(3)
+    shapes, sym = _layout(spec1, None)
+    nm = sum(s[0] * (s[0] + 1) // 2 if y else s[0] * s[1] for s, y in zip(shapes, sym))
+    x = rng.standard_normal(nm)
+    mats, _ = sdp.unpack(x, shapes, sym, 0)
+    N = spec1.N
+    L = lmis(spec1, v, mats[:N], mats[N:2 * N], mats[2 * N:3 * N], mats[3 * N:])
+    for name, blk in blocks.items():
+        ref = sdp.svec((L[name] + L[name].T) / 2)
+        assert np.allclose(blk.const + blk.coef @ x, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max()), name
+
+
+def _dense_scalar(index, K, value=1.0):
+    d = np.zeros(K)
+    d[1 + index] = value
+    return sdp.Affine(d)
+
+
+@pytest.mark.parametrize("which", ["case1", "case2"])
+def test_sparse_assembly_gives_the_dense_assembly_clarabel_data(which, request, monkeypatch):
+    """Clarabel's (P, q, A, b) built with ``sdp.SparseAffine`` (the default) and with dense
+    ``sdp.Affine`` unit blocks (the evaluation before the sparse one) are bit-identical (b: the
+    sign of its zeros too), for every variant, the rule's objectives, t in both coordinates,
+    min_gamma (gamma^2 a variable), a linear cost and fixed gains."""
+    from pipeline import integrated, rule
+    from pipeline.model import build_plant
+    case = request.getfixturevalue(which)
+    plant = build_plant(case.system)
+    spec = integrated.case_spec(plant, case)
+    rng = np.random.default_rng(5)
+    sc = Scaling(tuple(10 ** rng.uniform(-2, -1, spec.n)), tuple(10 ** rng.uniform(1, 3, spec.n)))
+    w = {"K": [1.0 + i for i in range(spec.N)], "L": [2.0 + i for i in range(spec.N)]}
+    objs = [rule.objective(spec, w), rule.gamma_objective(spec), "min_t", "min_t_original", "min_gamma",
+            objective_for("linear", spec)]
+    d = from_published(case.published, plant)
+    gains = ([a["K"] for a in d.areas], [a["L1"] for a in d.areas])
+    builds = [(v, o, None) for v in VARIANTS for o in objs] + [(v, "min_t", gains) for v in VARIANTS]
+
+    def data():
+        _COEF_CACHE.clear()
+        out = []
+        for v, o, g in builds:
+            c = build(spec, v, o, sc, fixed_gains=g).conic
+            A = c["A"].tocsc()
+            out.append((A.indptr, A.indices, A.data, c["b"], c["q"], c["P"].nnz))
+        return out
+
+    sparse = data()
+    monkeypatch.setattr(sdp, "sparse_unit_blocks", sdp.unit_blocks)
+    monkeypatch.setattr(sdp, "sparse_scalar", _dense_scalar)
+    dense = data()
+    _COEF_CACHE.clear()
+    for (v, o, g), a, b in zip(builds, sparse, dense):
+        label = (v, getattr(o, "name", o), g is not None)
+        for x, y in zip(a[:5], b[:5]):
+            assert x.dtype == y.dtype and np.array_equal(x, y) and np.array_equal(np.signbit(x), np.signbit(y)), label
+        assert a[5] == b[5] == 0
