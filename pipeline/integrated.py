@@ -30,6 +30,7 @@ from .errors import SynthesisError
 from .model import Plant
 from .obstruction import structural_obstruction
 from .outputs import case_choices, choice_label
+from .recheck import gains
 from .scaling import Scaling, default_scaling
 from .spec import Spec, make_spec
 from .variants import VARIANTS
@@ -127,7 +128,7 @@ def rule_design(spec: Spec, variant: str, hints: tuple = (), kappa: float = rule
         (pt, sc, (ok, why, ch, bounds)), _, _ = rule.polish((pt, sc, (ok, why, ch, bounds)), value, resolve)
         out.point, out.rule_scaling = pt, sc
     out.certified, out.reason, out.checks, out.bounds = ok, why, ch, bounds
-    out.K, out.L1, out.cond_Z, out.cond_Q = lmi.gains(pt.Z, pt.Q, pt.M1, pt.M2)
+    out.K, out.L1, out.cond_Z, out.cond_Q = gains(pt.Z, pt.Q, pt.M1, pt.M2)
     return out
 
 

@@ -57,9 +57,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import lmi
 from .conic import DELTA, RADIUS, build, solve
 from .objectives import Objective
+from .recheck import certified, recheck as recheck_lmis     # rule.recheck below adds the rule's bounds
 from .scaling import Scaling
 from .spec import Spec
 from .variants import VARIANTS
@@ -72,7 +72,7 @@ KAPPA = 1e5
 #: Margin of the rule's solve, in the scaled coordinates: ten times the certificate's (conic.DELTA).
 #: The rule's optimum lies on the margin; Clarabel meets it only to ~1e-7 on Case 2's scaled
 #: Omega (measured: recomputed -2.3e-7 where -1e-6 was imposed), so the solve asks for 10 DELTA
-#: and the certificate checks DELTA / 2 (``lmi.certified``), as for every other design.
+#: and the certificate checks DELTA / 2 (``recheck.certified``), as for every other design.
 SOLVE_MARGIN = 10 * DELTA
 #: Name of the rule, recorded in every certificate.
 NAME = "min_gain"
@@ -196,8 +196,8 @@ def recheck(spec: Spec, variant, scaling: Scaling, pt: Point, kappa: float = KAP
     conditioning bound is a design choice, not a certificate; cond a little above kappa
     would certify the same LMIs)."""
     variant = VARIANTS[variant] if isinstance(variant, str) else variant
-    ch = lmi.recheck(spec, variant, scaling, pt.Z, pt.Q, pt.M1, pt.M2)
-    ok, why = lmi.certified(ch, margin)
+    ch = recheck_lmis(spec, variant, scaling, pt.Z, pt.Q, pt.M1, pt.M2)
+    ok, why = certified(ch, margin)
     bounds = []
     for i in range(spec.N):
         for part, X, M, rho in (("controller", pt.Z[i], pt.M1[i], pt.rho_K[i] if pt.rho_K else np.nan),

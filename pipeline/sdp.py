@@ -353,7 +353,7 @@ class SparseAffine:
     (measured: 3.9 s against 0.2 s for the 96 builds of the paper cases' formulations).
 
     The arithmetic is that of ``Affine``, value for value, so the solver's data do not change
-    (tests/test_sdp.py, tests/test_lmi.py: bit-identical): the constant term goes through the
+    (tests/test_sdp.py, tests/test_conic.py: bit-identical): the constant term goes through the
     same numpy operations; a sum or a negation is one floating-point operation per entry either
     way; a product with a constant matrix is formed term by term only when every entry of the
     result is a single product (each row of each C_k has at most one nonzero for X @ C, each

@@ -55,6 +55,7 @@ from .integrated import GAMMA_TOL, case_spec, formulation
 from .model import N_STATES, Plant, block_diagonal
 from .omega import _sym_bmat
 from .outputs import choice_label
+from .recheck import certified, check_entry
 from .spec import Spec
 
 PARTS = ("controller", "observer")
@@ -268,8 +269,8 @@ def recheck(spec, i, part, X, M, d, margin=DELTA):
         S = _congruence(spec, i, part, name, d if d.ndim == 2 else np.diag(d))
         Ls = S @ Lm @ S.T
         Ls = (Ls + Ls.T) / 2
-        checks[name] = lmi.check_entry(Lm, Ls)
-    ok, why = lmi.certified(checks, margin)
+        checks[name] = check_entry(Lm, Ls)
+    ok, why = certified(checks, margin)
     return ok, why, checks
 
 

@@ -8,6 +8,7 @@ from pipeline import lmi, sdp
 from pipeline.conic import DELTA, _COEF_CACHE, _layout, build, main_coefficients, solve
 from pipeline.design import from_published
 from pipeline.omega import lmis
+from pipeline.recheck import certified, recheck
 from pipeline.scaling import Scaling, default_scaling
 from pipeline.variants import VARIANTS
 
@@ -33,7 +34,7 @@ def test_direct_backend_agrees_with_cvxpy(which, request, plant):
         assert a.status == b.status == "optimal", (objective, a.status, b.status)
         sc = default_scaling(spec)
         for s in (a, b):
-            assert lmi.certified(lmi.recheck(spec, v, sc, s.Z, s.Q, s.M1, s.M2), DELTA)[0] or objective == "min_t"
+            assert certified(recheck(spec, v, sc, s.Z, s.Q, s.M1, s.M2), DELTA)[0] or objective == "min_t"
         if objective == "min_t":
             assert b.t == pytest.approx(a.t, rel=5e-3)
         else:
@@ -52,7 +53,7 @@ def test_direct_backend_agrees_with_cvxpy_with_fixed_gains(case1, plant):
         s = solve(build(spec, vname, "feasibility", sc, fixed_gains=gains, backend=backend))
         assert s.status == "optimal", (backend, s.status)
         M1, M2 = lmi._moments(s, gains)
-        assert lmi.certified(lmi.recheck(spec, VARIANTS[vname], sc, s.Z, s.Q, M1, M2), DELTA)[0], backend
+        assert certified(recheck(spec, VARIANTS[vname], sc, s.Z, s.Q, M1, M2), DELTA)[0], backend
 
 
 def test_coefficients_are_exact_and_cached(spec1):

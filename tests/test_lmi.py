@@ -7,6 +7,7 @@ from pipeline.cases import load_case
 from pipeline.conic import DELTA
 from pipeline.design import from_published
 from pipeline.errors import InputError
+from pipeline.recheck import certified, recheck
 from pipeline.spec import make_spec
 from pipeline.variants import VARIANTS
 
@@ -24,15 +25,15 @@ def test_variant_is_certified_and_recheck_reproduces_it(spec1):
     assert out.certified, out.reason
     assert out.t_star < -DELTA
     sol = out.solution
-    checks = lmi.recheck(spec1, VARIANTS[out.variant], out.scaling, sol.Z, sol.Q, sol.M1, sol.M2)
-    assert lmi.certified(checks, DELTA)[0]
+    checks = recheck(spec1, VARIANTS[out.variant], out.scaling, sol.Z, sol.Q, sol.M1, sol.M2)
+    assert certified(checks, DELTA)[0]
     assert all(np.linalg.eigvalsh(z).min() > 0 for z in sol.Z + sol.Q)
     for K, z, m in zip(out.K, sol.Z, sol.M1):
         assert np.allclose(K @ z, m, rtol=1e-9, atol=1e-12)
     assert out.total_time < 5.0
     # a tampered point must fail the same re-check (the check can fail)
-    bad = lmi.recheck(spec1, VARIANTS[out.variant], out.scaling, [-z for z in sol.Z], sol.Q, sol.M1, sol.M2)
-    ok, why = lmi.certified(bad, DELTA)
+    bad = recheck(spec1, VARIANTS[out.variant], out.scaling, [-z for z in sol.Z], sol.Q, sol.M1, sol.M2)
+    ok, why = certified(bad, DELTA)
     assert not ok and why
 
 
@@ -72,16 +73,3 @@ def test_case_file_rejects_cx_ce_row_mismatch(tmp_path):
     p2.write_text(p.replace('Cx = "identity"', f"Cx = {rows}"))
     with pytest.raises(InputError, match="same number of rows"):
         load_case(p2)
-
-
-def test_spectral_norm_of_a_symmetric_matrix_from_its_eigenvalues():
-    """lmi.spectral_norm_sym (the re-check's ||S L S||_2) is numpy's 2-norm to rounding, for
-    indefinite, negative definite and badly scaled symmetric matrices."""
-    import numpy as np
-
-    rng = np.random.default_rng(3)
-    for n, scale in ((5, 1.0), (40, 1e-6), (78, 1e8)):
-        A = rng.normal(size=(n, n)) * scale
-        for L in ((A + A.T) / 2, -(A @ A.T) - np.eye(n) * scale):
-            ref = np.linalg.norm(L, 2)
-            assert abs(lmi.spectral_norm_sym(np.linalg.eigvalsh(L)) - ref) <= 1e-12 * ref

@@ -6,6 +6,7 @@ from lmicase import case_formulation, objective_for, random_C
 from pipeline import lmi
 from pipeline.conic import DELTA, build, solve
 from pipeline.objectives import OBJECTIVES, Objective, as_objective
+from pipeline.recheck import certified, recheck
 from pipeline.variants import VARIANTS
 
 
@@ -29,13 +30,13 @@ def test_builtin_objectives_solve_and_the_recheck_certifies(which, oname, reques
     assert design["status"] == "optimal", design     # the objective's own solve, not the pilot fallback
     sol, v = out.solution, VARIANTS[vname]
     g2 = out.extra.get("gamma2") if out.extra else None
-    ok, why = lmi.certified(lmi.recheck(spec, v, out.scaling, sol.Z, sol.Q, sol.M1, sol.M2, g2=g2), DELTA)
+    ok, why = certified(recheck(spec, v, out.scaling, sol.Z, sol.Q, sol.M1, sol.M2, g2=g2), DELTA)
     assert ok, why
     if oname == "min_gamma":
         assert 0 < out.extra["gamma2"] < spec.gamma ** 2
         # at gamma slightly below the optimum the same point fails the re-check (the check can fail)
-        bad = lmi.recheck(spec, v, out.scaling, sol.Z, sol.Q, sol.M1, sol.M2, g2=0.5 * g2)
-        assert not lmi.certified(bad, DELTA)[0]
+        bad = recheck(spec, v, out.scaling, sol.Z, sol.Q, sol.M1, sol.M2, g2=0.5 * g2)
+        assert not certified(bad, DELTA)[0]
     if oname == "min_gain":
         assert max(c["lmax_scaled"] for c in out.extra_checks.values()) <= 1e-7
         kappa = dict(OBJECTIVES["min_gain"].params)["kappa"]

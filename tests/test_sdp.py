@@ -4,9 +4,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from pipeline import lmi, sdp
+from pipeline import sdp
 from pipeline.conic import DELTA, _COEF_CACHE, build, solve
 from pipeline.model import build_plant
+from pipeline.recheck import certified, recheck
 from pipeline.spec import make_spec
 from pipeline.variants import VARIANTS
 
@@ -104,8 +105,8 @@ def test_ring_of_four_areas_panics_by_default_and_solves_after_the_retry(case1, 
     sol = solve(b)
     assert sol.status == "optimal", sol.message
     assert "panicked" in sol.message and "\n" not in sol.message
-    checks = lmi.recheck(spec, VARIANTS["interactions_as_uncertainty"], b.scaling, sol.Z, sol.Q, sol.M1, sol.M2)
-    assert lmi.certified(checks, DELTA)[0]
+    checks = recheck(spec, VARIANTS["interactions_as_uncertainty"], b.scaling, sol.Z, sol.Q, sol.M1, sol.M2)
+    assert certified(checks, DELTA)[0]
 
 
 def test_direct_solve_is_deterministic_with_and_without_the_cache(case1, plant):

@@ -11,7 +11,7 @@ on the set otherwise). It is sampled by N_SAMPLES objectives, each one task of
 * ``random_k``: <C_k, (Zh, Qh, M1h, M2h)> with C_k standard normal (seed SEED + k), in the
   scaled coordinates where the radius lives (``objectives.Objective.linear``'s convention).
 
-Every sample point is re-checked with numpy (``lmi.recheck``, ``lmi.certified``); only certified
+Every sample point is re-checked with numpy (``recheck.recheck``, ``recheck.certified``); only certified
 points count. Per entry of K_i and per eigenvalue (per area, controller A_i - B_i K_i and
 observer Phi_i, ranked by real part) the sampled min / median / max, the printed value and
 whether it lies in [min, max] are written to feasible_set.csv (``COLUMNS``, one row per
@@ -35,6 +35,7 @@ from ..design import from_K_L1, from_published
 from ..integrated import case_spec, decoupled_hint, formulation, rule_design
 from ..model import Plant, build_plant
 from ..objectives import Objective, _inner
+from ..recheck import certified, gains, recheck
 from ..spec import Spec
 from ..variants import VARIANTS
 from .runner import map_tasks
@@ -83,9 +84,9 @@ def _sample(task) -> dict:
     out = {"kind": kind, "seed": seed, "status": sol.status, "certified": False, "K": None, "L1": None}
     if sol.Z is None:
         return out
-    ch = lmi.recheck(spec, VARIANTS[variant], scaling, sol.Z, sol.Q, sol.M1, sol.M2)
-    ok, _ = lmi.certified(ch, DELTA)
-    K, L1, cz, cq = lmi.gains(sol.Z, sol.Q, sol.M1, sol.M2)
+    ch = recheck(spec, VARIANTS[variant], scaling, sol.Z, sol.Q, sol.M1, sol.M2)
+    ok, _ = certified(ch, DELTA)
+    K, L1, cz, cq = gains(sol.Z, sol.Q, sol.M1, sol.M2)
     out.update(certified=bool(ok and max(cz + cq) <= 1.01 * rule.KAPPA), K=K, L1=L1)
     return out
 
@@ -144,7 +145,7 @@ def printed_in_set(spec: Spec, variant: str, scaling, published) -> dict:
     if sol.Z is not None:
         M1 = [k @ z for k, z in zip(fixed[0], sol.Z)]
         M2 = [q @ l for q, l in zip(sol.Q, fixed[1])]
-        ok = lmi.certified(lmi.recheck(spec, VARIANTS[variant], scaling, sol.Z, sol.Q, M1, M2), DELTA)[0]
+        ok = certified(recheck(spec, VARIANTS[variant], scaling, sol.Z, sol.Q, M1, M2), DELTA)[0]
     return {"status": sol.status, "certified": bool(ok)}
 
 
