@@ -48,7 +48,7 @@ AREA_KEYS = ("T_ch", "T_g", "R", "D", "M", "beta")
 #: Per-area parameters that must be > 0 (all of them: see _AREA_WHY).
 POSITIVE_KEYS = AREA_KEYS
 GAIN_MATRICES = ("K", "N", "G", "H", "L")
-#: Formulation variants known to the synthesis stage (see pipeline.lmi).
+#: Formulation variants known to the synthesis stage (see pipeline.variants).
 FORMULATIONS = ("as_printed", "interactions_as_uncertainty", "decoupled")
 OUTPUT_CHOICES = ("identity", "frequency", "zero")
 #: Design objectives of the synthesis (see pipeline.conic.build): feasp's min-t or a margin feasibility problem.
@@ -501,7 +501,7 @@ def load_case(path: str | Path) -> Case:
     for key in ("Cx", "Ce"):
         if key in syn:
             synthesis[key] = _output_choice(path, syn[key], f"synthesis.{key}", n)
-    # a missing C_x / C_e is the identity (n rows), as in pipeline.lmi
+    # a missing C_x / C_e is the identity (n rows), as in pipeline.outputs.case_choices
     rows = {k: (synthesis[k].shape[0] if k in synthesis and not isinstance(synthesis[k], str) else n)
             for k in ("Cx", "Ce")}
     if len(set(rows.values())) > 1:

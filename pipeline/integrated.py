@@ -1,7 +1,7 @@
 """The integrated design (Theorem 2, Eq. (22); Theorem 3, Eq. (27)-(29)) by the design rule.
 
 One LMI problem for all areas with block-diagonal Z, Q, M_1, M_2 in the formulation the case
-file names (``[synthesis] formulation, Cx, Ce``; ``pipeline.lmi`` gives the variants and why
+file names (``[synthesis] formulation, Cx, Ce``; ``pipeline.variants`` gives the variants and why
 ``as_printed`` is infeasible), and the design point fixed by ``pipeline.rule`` (minimum gain
 bound at a fixed margin, cond(Z_i), cond(Q_i) <= kappa). Procedure (``rule_design``):
 

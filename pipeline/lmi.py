@@ -1,15 +1,24 @@
-"""LMI builders for Theorem 2 (Eq. (22)) and Theorem 3 (Eq. (27)-(29)), with named variants.
+"""The solve driver for one LMI formulation of Theorem 2 (Eq. (22)) / Theorem 3 (Eqs. (27)-(29)): certified, or why not.
 
+``synthesize`` (pilot ladder, rescale, the objective's solve, the feasp-like margin t*) and
+``analyse_gains`` (do given K, L1 satisfy a formulation?) return an ``Outcome``. What they drive
+lives in modules of its own:
+
+* ``variants``: the named variants (which parts of Delta A the LMI keeps) and why ``as_printed``
+  cannot hold; ``spec``: the problem's data as arrays; ``omega``: the LMIs themselves;
+* ``scaling``: the coordinates every LMI is solved in; ``objectives``: what a solve minimises;
+* ``conic``: the conic problem and Clarabel's solve; ``recheck``: the numpy re-check that is
+  the certificate;
+* ``obstruction``: the algebraic reason ``as_printed`` is infeasible, from the plant's arrays.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import obstruction
 from .conic import DELTA, OPTIMAL, RADIUS, Built, Solution, build, solve
-from .errors import SynthesisError
 from .model import block_diagonal
 from .objectives import as_objective
 from .recheck import certified, gains, recheck, recheck_extra
@@ -64,10 +73,10 @@ def _attempt(purpose: str, built: Built, sol: Solution) -> dict:
 
 
 def _structural(spec: Spec, variant: Variant) -> dict | None:
-    """``obstruction.structural_infeasibility`` of the drift of the variant's Omega_11, or None.
+    """``obstruction.structural_infeasibility`` of the variant's Omega_11 = He(A Z - B M_1), or None.
 
-    Only a variant with Delta A Z in Omega_11 (``as_printed``) has the drift A + Delta A whose
-    left null space meets B's; the others have none by construction.
+    Made for the variants with Delta A Z in Omega_11 (``as_printed``), whose drift is A + Delta A;
+    for the others it is not made (None).
     """
     if not variant.delta_a_in_omega11:
         return None

@@ -15,7 +15,7 @@ and a product of two decision-dependent expressions raises TypeError, so an
 expression that is not affine cannot be built by mistake. Nothing is obtained
 by subtracting evaluations, so the coefficients carry no cancellation error.
 ``SparseAffine`` is the same arithmetic, value for value, with the coefficients stored as
-sparse triplets; ``lmi`` builds every LMI with it (the dense tensor is (K, n, n), too large
+sparse triplets; ``conic`` builds every LMI with it (the dense tensor is (K, n, n), too large
 at N = 50 areas); ``Affine`` remains for ``Program`` and as the tests' reference.
 
 Clarabel's conventions (clarabel 0.11): minimise x^T P x / 2 + q^T x subject to
