@@ -309,7 +309,7 @@ def gamma_objective(spec: Spec, kappa: float = KAPPA) -> "Objective":
 
 def solve_rule(spec: Spec, variant, scaling: Scaling, weights: dict, kappa: float = KAPPA,
                radius: float | None = None):
-    """The rule's solve through build/solve: (Point, built). ``radius``: tests only."""
+    """The rule's solve through conic.build/solve: (Point, built). ``radius``: tests only."""
     obj = objective(spec, weights, kappa)
     if radius is not None:
         from dataclasses import replace

@@ -2,7 +2,7 @@
 
 The set: the case file's formulation (variant, C_x, C_e, strips, gamma, eps) at the rule's margin
 (``rule.SOLVE_MARGIN``) with the rule's conditioning bound cond(Z_i), cond(Q_i) <= kappa and the
-radius ||(Zh, Qh, M1h, M2h)||_2 <= RADIUS of feasp (needed: a linear functional is unbounded
+radius ||(Zh, Qh, M1h, M2h)||_2 <= conic.RADIUS of feasp (needed: a linear functional is unbounded
 on the set otherwise). It is sampled by N_SAMPLES objectives, each one task of
 ``studies.runner.map_tasks`` with its own seed:
 
