@@ -11,11 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from . import audit, closedloop, hinf, lmi, schema
+from . import audit, closedloop, hinf, schema
 from .cases import Case
 from .design import Design
-from .integrated import case_spec, formulation
 from .model import Plant, conserved_tie_mode
+from .obstruction import structural_obstruction
+from .outputs import case_choices, choice_label, output_matrix
 
 VERIFICATION_COLUMNS = ["design", "check", "value", "comparison", "limit", "passed"]
 #: Relative agreement demanded of our H-inf bisection and python-control's (both bisect to ~1e-6).
@@ -53,12 +54,11 @@ def verification(plant: Plant, case: Case, designs: list[Design]) -> pd.DataFram
     largest real part (< b, or < 0 without strips) and the smallest (> a),
     the global controller without its conserved eigenvalue.
     """
-    f = formulation(case)
+    Cx, Ce = case_choices(case.synthesis)
     N = plant.n_areas
-    choices = [("identity", lmi.output_matrix("identity", N), lmi.output_matrix("identity", N))]
-    if not (f["Cx"] == "identity" and f["Ce"] == "identity"):
-        choices.append((f"{lmi.choice_label(f['Cx'])}_{lmi.choice_label(f['Ce'])}",
-                        lmi.output_matrix(f["Cx"], N), lmi.output_matrix(f["Ce"], N)))
+    choices = [("identity", output_matrix("identity", N), output_matrix("identity", N))]
+    if not (Cx == "identity" and Ce == "identity"):
+        choices.append((f"{choice_label(Cx)}_{choice_label(Ce)}", output_matrix(Cx, N), output_matrix(Ce, N)))
     rows = []
     for d in designs:
         for label, Cx, Ce in choices:
@@ -108,8 +108,8 @@ def obstruction_rows(plant: Plant, case: Case) -> list[tuple]:
     the smallest w^T (Omega_11 - 2 b_1 Z) w (passed = it is > 0, so the right
     strip LMI (22) is impossible too).
     """
-    spec = case_spec(plant, case)
-    ob = lmi.structural_obstruction(spec, lmi.VARIANTS["as_printed"], plant)
+    strip = case.control_strip
+    ob = structural_obstruction(plant, None if strip is None else [strip.b] * plant.n_areas)
     rows = [row("lmi_as_printed", "max_rel_wT_Omega11_w", ob["max_rel_wT_Omega11_w"], "value <= limit",
                 OBSTRUCTION_ZERO)]
     if ob["min_wT_strip_right_w"] is not None:

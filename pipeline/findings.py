@@ -4,8 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from . import lmi, rule
+from . import rule
 from .cases import Case
+from .conic import DELTA
+from .outputs import choice_label
 
 
 def _pct(x):
@@ -23,7 +25,7 @@ def sweep_findings_text(case: Case, f: dict, sweep: pd.DataFrame) -> str:
     """formulations_findings.md: what the formulation sweep shows."""
     lines = [f"# Formulation sweep findings: {case.name}", "",
              f"{len(sweep)} rows (variant x C_x, C_e) in formulations.csv; the case file's formulation is "
-             f"`{f['variant']}`, C_x = {lmi.choice_label(f['Cx'])}, C_e = {lmi.choice_label(f['Ce'])} "
+             f"`{f['variant']}`, C_x = {choice_label(f['Cx'])}, C_e = {choice_label(f['Ce'])} "
              "(column in_case_file); its row comes from the same solves as the integrated design.", ""]
     sp = sweep[sweep.variant == "as_printed"]
     lines += ["## As printed", "",
@@ -126,7 +128,7 @@ def synthesis_text(case: Case, certs: dict, ver: pd.DataFrame, comp: pd.DataFram
     ci, cs = certs["integrated"], certs["separated"]
     lines = [f"# Synthesis findings: {case.name}", "", "## Design rule (every design)", "",
              f"`{rule.NAME}`: {rule.DOC}; kappa = {rule.KAPPA:g}, solve margin {rule.SOLVE_MARGIN:g}, certificate "
-             f"margin {lmi.DELTA / 2:g} (scaled coordinates). No radius bound: the design does not depend on one "
+             f"margin {DELTA / 2:g} (scaled coordinates). No radius bound: the design does not depend on one "
              "(tests/test_rule.py). Units w of each bound: its value at the formulation's feasibility point.", "",
              "## Designs", "", "| design | gamma | eps1 | eps2 | C_x | C_e | objective | rho_K per area |", "|---|---|---|---|---|---|---|---|"]
     for name, c in certs.items():

@@ -1,7 +1,7 @@
 """The integrated design (Theorem 2, Eq. (22); Theorem 3, Eq. (27)-(29)) by the design rule.
 
 One LMI problem for all areas with block-diagonal Z, Q, M_1, M_2 in the formulation the case
-file names (``[synthesis] formulation, Cx, Ce``; ``pipeline.lmi`` gives the variants and why
+file names (``[synthesis] formulation, Cx, Ce``; ``pipeline.variants`` gives the variants and why
 ``as_printed`` is infeasible), and the design point fixed by ``pipeline.rule`` (minimum gain
 bound at a fixed margin, cond(Z_i), cond(Q_i) <= kappa). Procedure (``rule_design``):
 
@@ -10,7 +10,7 @@ bound at a fixed margin, cond(Z_i), cond(Q_i) <= kappa). Procedure (``rule_desig
    certified). For a variant other than ``decoupled``, the decoupled variant's scaling is the
    first pilot scaling (``hints``; measured, it gives Z, Q of the right size state by state).
 2. At that point's scaling and with its gain bounds as units (``rule.weights_at``), the rule's
-   problem (``rule.solve_rule``, an ``lmi.Objective`` on the solver's direct backend); its point is certified only when every LMI and (R3) re-check
+   problem (``rule.solve_rule``, an ``objectives.Objective`` on the solver's direct backend); its point is certified only when every LMI and (R3) re-check
    with numpy (``rule.recheck``).
 
 Where the case gamma admits no design, ``smallest_gamma`` finds the smallest certifiable gamma in
@@ -24,9 +24,16 @@ import numpy as np
 
 from . import lmi, rule
 from .cases import Case
+from .conic import CLARABEL_SETTINGS, DELTA, build, solve
 from .design import Design, from_K_L1
 from .errors import SynthesisError
 from .model import Plant
+from .obstruction import structural_obstruction
+from .outputs import case_choices, choice_label
+from .recheck import gains
+from .scaling import Scaling, default_scaling
+from .spec import Spec, make_spec
+from .variants import VARIANTS
 
 #: Relative step above the smallest certifiable gamma at which a design is made (and below which
 #: the test checks that none exists).
@@ -36,13 +43,14 @@ GAMMA_TOL = 0.01
 def formulation(case: Case) -> dict:
     """The case file's synthesis choices, with the defaults written out."""
     s = case.synthesis
-    return {"variant": s.get("formulation", "as_printed"), "Cx": s.get("Cx", "identity"),
-            "Ce": s.get("Ce", "identity"), "objective": s.get("objective", rule.NAME)}
+    Cx, Ce = case_choices(s)
+    return {"variant": s.get("formulation", "as_printed"), "Cx": Cx, "Ce": Ce,
+            "objective": s.get("objective", rule.NAME)}
 
 
-def case_spec(plant: Plant, case: Case, Cx=None, Ce=None, gamma: float | None = None) -> lmi.Spec:
+def case_spec(plant: Plant, case: Case, Cx=None, Ce=None, gamma: float | None = None) -> Spec:
     f = formulation(case)
-    return lmi.make_spec(plant, case.gamma if gamma is None else gamma, case.eps1, case.eps2,
+    return make_spec(plant, case.gamma if gamma is None else gamma, case.eps1, case.eps2,
                          f["Cx"] if Cx is None else Cx, f["Ce"] if Ce is None else Ce,
                          case.control_strip, case.observer_strip)
 
@@ -65,7 +73,7 @@ class RuleOutcome:
     cond_Q: list | None = None
     attempts: list = field(default_factory=list)
     #: the coordinates of the design point's solve (the pilot's, or a polish step's: rule.POLISH_MAX)
-    rule_scaling: lmi.Scaling | None = None
+    rule_scaling: Scaling | None = None
 
     @property
     def t_star(self):
@@ -80,7 +88,7 @@ class RuleOutcome:
         return self.rule_scaling if self.rule_scaling is not None else self.pilot.scaling
 
 
-def rule_design(spec: lmi.Spec, variant: str, hints: tuple = (), kappa: float = rule.KAPPA,
+def rule_design(spec: Spec, variant: str, hints: tuple = (), kappa: float = rule.KAPPA,
                 radius: float | None = None, t_star: bool = True) -> RuleOutcome:
     """Steps 1-2 of the module docstring. ``radius``: for the R-independence test only; ``t_star``:
     as ``lmi.synthesize``'s."""
@@ -109,7 +117,7 @@ def rule_design(spec: lmi.Spec, variant: str, hints: tuple = (), kappa: float = 
     sc = pilot.scaling
     if ok:
         def resolve(cur):
-            sc2 = lmi.Scaling.from_point(cur[0].Z, cur[0].Q)       # Zh, Qh unit-diagonal at the optimum
+            sc2 = Scaling.from_point(cur[0].Z, cur[0].Q)       # Zh, Qh unit-diagonal at the optimum
             p2, b2 = rule.solve_rule(spec, variant, sc2, w, kappa=kappa, radius=radius)
             v2 = attempt(f"design: rule {rule.NAME} (polish)", p2, b2)
             if v2 is None:
@@ -120,11 +128,11 @@ def rule_design(spec: lmi.Spec, variant: str, hints: tuple = (), kappa: float = 
         (pt, sc, (ok, why, ch, bounds)), _, _ = rule.polish((pt, sc, (ok, why, ch, bounds)), value, resolve)
         out.point, out.rule_scaling = pt, sc
     out.certified, out.reason, out.checks, out.bounds = ok, why, ch, bounds
-    out.K, out.L1, out.cond_Z, out.cond_Q = lmi.gains(pt.Z, pt.Q, pt.M1, pt.M2)
+    out.K, out.L1, out.cond_Z, out.cond_Q = gains(pt.Z, pt.Q, pt.M1, pt.M2)
     return out
 
 
-def decoupled_hint(spec: lmi.Spec, variant: str, decoupled: lmi.Outcome | None = None, t_star: bool = True):
+def decoupled_hint(spec: Spec, variant: str, decoupled: lmi.Outcome | None = None, t_star: bool = True):
     """(hints, decoupled pilot outcome): the decoupled variant's scaling as the first pilot scaling."""
     if variant == "decoupled":
         return (), None
@@ -139,14 +147,14 @@ def _checks_json(checks: dict | None) -> dict | None:
     return {k: {kk: float(vv) for kk, vv in v.items()} for k, v in checks.items()}
 
 
-def certificate(name: str, case: Case, spec: lmi.Spec, out: RuleOutcome, Cx, Ce, obstruction: dict | None,
+def certificate(name: str, case: Case, spec: Spec, out: RuleOutcome, Cx, Ce, obstruction: dict | None,
                 extra: dict | None = None) -> dict:
     """The certificate of an integrated design: the same fields as the separated one's."""
     pt = out.point
     cert = {
         "design": name, "case": case.name, "theorem": case.theorem,
-        "formulation": {"variant": out.variant, "doc": lmi.VARIANTS[out.variant].doc,
-                        "Cx": lmi.choice_label(Cx), "Ce": lmi.choice_label(Ce), "objective": rule.NAME,
+        "formulation": {"variant": out.variant, "doc": VARIANTS[out.variant].doc,
+                        "Cx": choice_label(Cx), "Ce": choice_label(Ce), "objective": rule.NAME,
                         "objective_doc": rule.DOC},
         "parameters": {"gamma": spec.gamma, "case_gamma": case.gamma, "eps1": spec.eps1, "eps2": spec.eps2,
                        "control_strips": spec.control_strips, "observer_strips": spec.observer_strips},
@@ -154,7 +162,7 @@ def certificate(name: str, case: Case, spec: lmi.Spec, out: RuleOutcome, Cx, Ce,
                  "weights": out.weights, "rho_K": pt.rho_K if pt else None, "rho_L": pt.rho_L if pt else None,
                  "bounds_recomputed": out.bounds, "radius": None},
         "solver": "CLARABEL", "solver_version": out.pilot.solution.solver_version if out.pilot.solution else None,
-        "solver_settings": lmi.CLARABEL_SETTINGS, "margin": lmi.DELTA,
+        "solver_settings": CLARABEL_SETTINGS, "margin": DELTA,
         "status": pt.status if pt else None, "iterations": pt.iterations if pt else None,
         "solve_time_s": pt.solve_time if pt else None,
         "total_wall_time_s": float(sum(a["wall_time"] for a in out.attempts)),
@@ -189,20 +197,21 @@ def integrated(plant: Plant, case: Case, gamma: float | None = None, variant: st
     else:
         dec = None
     out = rule_design(spec, v, hints, t_star=t_star)
-    obstruction = lmi.structural_obstruction(spec, lmi.VARIANTS[v], plant) if lmi.VARIANTS[v].delta_a_in_omega11 else None
+    b1 = None if spec.control_strips is None else [b for _, b in spec.control_strips]
+    obstruction = structural_obstruction(plant, b1) if VARIANTS[v].delta_a_in_omega11 else None
     cert = certificate(name, case, spec, out, f["Cx"], f["Ce"], obstruction,
                        {"pilot_hint": None if dec is None else
                         {"source": "scaling of the decoupled variant's feasibility point at the same spec",
                          "decoupled_certified": dec.certified, "decoupled_t_star": dec.t_star,
                          "used": dec.certified, "attempts": dec.attempts}})
     if not out.certified:
-        raise SynthesisError(f"{case.path}: synthesis: {name} design ({v}, C_x={lmi.choice_label(f['Cx'])}, "
-                             f"C_e={lmi.choice_label(f['Ce'])}, gamma={spec.gamma:g}) not certified: {out.reason}; "
+        raise SynthesisError(f"{case.path}: synthesis: {name} design ({v}, C_x={choice_label(f['Cx'])}, "
+                             f"C_e={choice_label(f['Ce'])}, gamma={spec.gamma:g}) not certified: {out.reason}; "
                              f"feasp-like t* = {lmi._fmt(out.t_star)}")
     return from_K_L1(name, out.K, out.L1, plant), cert
 
 
-def smallest_gamma(spec: lmi.Spec, variant: str, scaling: lmi.Scaling, kappa: float = rule.KAPPA) -> dict:
+def smallest_gamma(spec: Spec, variant: str, scaling: Scaling, kappa: float = rule.KAPPA) -> dict:
     """min gamma s.t. the formulation's LMIs at the rule's margin and (R3) (one solve).
 
     Omega is affine in gamma^2 (Omega_33 = -gamma^2 I), so this is one SDP; its value is the
@@ -229,11 +238,11 @@ def coupled_at_smallest_gamma(plant: Plant, case: Case, variant: str = "interact
     it, so raising gamma cannot keep the interactions. Returns (design or None, record)."""
     spec0 = case_spec(plant, case)
     hints, dec = decoupled_hint(spec0, variant)
-    sc = hints[0] if hints else lmi.default_scaling(spec0)
+    sc = hints[0] if hints else default_scaling(spec0)
     rec = {"design": name, "variant": variant, "case_gamma": case.gamma, "t_star": {}}
     for k in COUPLED_GAMMAS:
         spec = case_spec(plant, case, gamma=k * case.gamma)
-        sol = lmi.solve(lmi.build(spec, variant, "min_t", sc))
+        sol = solve(build(spec, variant, "min_t", sc))
         rec["t_star"][f"{k * case.gamma:g}"] = {"t_star": sol.t, "status": sol.status}
     g = smallest_gamma(spec0, variant, sc)
     rec["smallest_gamma"] = g

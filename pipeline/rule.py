@@ -47,7 +47,7 @@ Polish. The solve is repeated in the coordinates of its own optimum while the ob
 coordinates (measured: 19.3 against 1.03, Case 1's separated observers), and the same loop is
 applied to every design.
 
-Everything is imposed in the scaled coordinates of ``lmi.Scaling`` (Z = D_z Zh D_z,
+Everything is imposed in the scaled coordinates of ``scaling.Scaling`` (Z = D_z Zh D_z,
 M_1 = M1h D_z, ...): (R1) is congruent to [[rho I, M1h], [M1h^T, Zh]] >= 0 by diag(I, D_z),
 (R3) becomes Zh - z D_z^{-2} >= 0, so rho, z, q mean the same in both coordinates.
 """
@@ -57,18 +57,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import lmi
+from .conic import DELTA, RADIUS, build, solve
+from .objectives import Objective
+from .recheck import certified, recheck as recheck_lmis     # rule.recheck below adds the rule's bounds
+from .scaling import Scaling
+from .spec import Spec
+from .variants import VARIANTS
 
 #: Conditioning bound of Z_i and Q_i (R3). 1e5, not the solver's default 1e4: Case 2's integrated
 #: problem has no point with cond <= 1e4 (measured: infeasible_inaccurate), and one bound serves
 #: every design of both cases. In Case 1 the bound on Z does not bind at 1e5 (K identical to 1e-3
 #: at kappa = 1e4 and 1e5, measured); in Case 2 it binds (cond(Z_i) = 1e5 at the optimum).
 KAPPA = 1e5
-#: Margin of the rule's solve, in the scaled coordinates: ten times the certificate's (lmi.DELTA).
+#: Margin of the rule's solve, in the scaled coordinates: ten times the certificate's (conic.DELTA).
 #: The rule's optimum lies on the margin; Clarabel meets it only to ~1e-7 on Case 2's scaled
 #: Omega (measured: recomputed -2.3e-7 where -1e-6 was imposed), so the solve asks for 10 DELTA
-#: and the certificate checks DELTA / 2 (``lmi.certified``), as for every other design.
-SOLVE_MARGIN = 10 * lmi.DELTA
+#: and the certificate checks DELTA / 2 (``recheck.certified``), as for every other design.
+SOLVE_MARGIN = 10 * DELTA
 #: Name of the rule, recorded in every certificate.
 NAME = "min_gain"
 DOC = ("minimise sum_i (rho_K,i / w_K,i + rho_L,i / w_L,i), rho_K,i >= tr K_i Z_i K_i^T, rho_L,i >= "
@@ -182,17 +187,17 @@ class Point:
     gamma: float | None = None
 
 
-def recheck(spec: lmi.Spec, variant, scaling: lmi.Scaling, pt: Point, kappa: float = KAPPA,
-            margin: float = lmi.DELTA) -> tuple[bool, str, dict, list]:
+def recheck(spec: Spec, variant, scaling: Scaling, pt: Point, kappa: float = KAPPA,
+            margin: float = DELTA) -> tuple[bool, str, dict, list]:
     """Every LMI and (R1)-(R3) recomputed with numpy: (certified, reason, lmi checks, bound checks).
 
     (R1)/(R2) are tight at the optimum up to the solver's tolerance, so the recomputed gain
     bound may exceed rho by that much; it is reported, and (R3) must hold to 1 % (the
     conditioning bound is a design choice, not a certificate; cond a little above kappa
     would certify the same LMIs)."""
-    variant = lmi.VARIANTS[variant] if isinstance(variant, str) else variant
-    ch = lmi.recheck(spec, variant, scaling, pt.Z, pt.Q, pt.M1, pt.M2)
-    ok, why = lmi.certified(ch, margin)
+    variant = VARIANTS[variant] if isinstance(variant, str) else variant
+    ch = recheck_lmis(spec, variant, scaling, pt.Z, pt.Q, pt.M1, pt.M2)
+    ok, why = certified(ch, margin)
     bounds = []
     for i in range(spec.N):
         for part, X, M, rho in (("controller", pt.Z[i], pt.M1[i], pt.rho_K[i] if pt.rho_K else np.nan),
@@ -205,7 +210,7 @@ def recheck(spec: lmi.Spec, variant, scaling: lmi.Scaling, pt: Point, kappa: flo
     return ok, why, ch, bounds
 
 
-# --------------------------------------------------------------------------- as lmi.Objective (direct backend)
+# --------------------------------------------------------------------------- as objectives.Objective (direct backend)
 
 
 def _names(N: int, p: list[int]):
@@ -272,14 +277,14 @@ def _cost_g2(Z, Q, M1, M2, s):
     return s["gamma2"]
 
 
-def objective(spec: lmi.Spec, weights: dict, kappa: float = KAPPA) -> "lmi.Objective":
-    """The rule as an ``lmi.Objective`` (solved by the direct Clarabel backend)."""
+def objective(spec: Spec, weights: dict, kappa: float = KAPPA) -> "Objective":
+    """The rule as an ``objectives.Objective`` (solved by the direct Clarabel backend)."""
     from functools import partial
     N = spec.N
     p = [spec.Ci[i].shape[0] for i in range(N)]
     rk, rl, zn, qn = _names(N, p)
     w = {"K": [float(x) for x in weights["K"]], "L": [float(x) for x in weights["L"]]}
-    return lmi.Objective(
+    return Objective(
         NAME, scalars=tuple(rk + [x for r in rl for x in r] + zn + qn),
         extra=partial(_extra, kappa=float(kappa), bounds=True),
         congruence=lambda sp, sc, name: _congruence(sp, sc, name, w),
@@ -287,14 +292,14 @@ def objective(spec: lmi.Spec, weights: dict, kappa: float = KAPPA) -> "lmi.Objec
         scalar_scale=lambda sp, sc: _scalar_scale(sp, sc, w), doc=DOC)
 
 
-def gamma_objective(spec: lmi.Spec, kappa: float = KAPPA) -> "lmi.Objective":
+def gamma_objective(spec: Spec, kappa: float = KAPPA) -> "Objective":
     """min gamma^2 at the rule's margin with (R3): the smallest gamma at which the rule has a point."""
     from functools import partial
     N = spec.N
     p = [spec.Ci[i].shape[0] for i in range(N)]
     _, _, zn, qn = _names(N, p)
     one = {"K": [1.0] * N, "L": [1.0] * N}
-    return lmi.Objective(
+    return Objective(
         "min_gamma_rule", scalars=("gamma2",) + tuple(zn + qn), gamma2="gamma2",
         extra=partial(_extra, kappa=float(kappa), bounds=False),
         congruence=lambda sp, sc, name: _congruence(sp, sc, name, one), cost=_cost_g2,
@@ -302,15 +307,15 @@ def gamma_objective(spec: lmi.Spec, kappa: float = KAPPA) -> "lmi.Objective":
         params=(("kappa", float(kappa)),), doc="min gamma^2 at the rule's margin with cond(Z_i), cond(Q_i) <= kappa")
 
 
-def solve_rule(spec: lmi.Spec, variant, scaling: lmi.Scaling, weights: dict, kappa: float = KAPPA,
+def solve_rule(spec: Spec, variant, scaling: Scaling, weights: dict, kappa: float = KAPPA,
                radius: float | None = None):
-    """The rule's solve through lmi.build/solve: (Point, built). ``radius``: tests only."""
+    """The rule's solve through conic.build/solve: (Point, built). ``radius``: tests only."""
     obj = objective(spec, weights, kappa)
     if radius is not None:
         from dataclasses import replace
         obj = replace(obj, radius=True)
-    b = lmi.build(spec, variant, obj, scaling, margin=SOLVE_MARGIN, radius=radius or lmi.RADIUS)
-    sol = lmi.solve(b)
+    b = build(spec, variant, obj, scaling, margin=SOLVE_MARGIN, radius=radius or RADIUS)
+    sol = solve(b)
     N = spec.N
     p = [spec.Ci[i].shape[0] for i in range(N)]
     rk, rl, _, _ = _names(N, p)
@@ -321,9 +326,9 @@ def solve_rule(spec: lmi.Spec, variant, scaling: lmi.Scaling, weights: dict, kap
                  [ex[rk[i]] for i in range(N)], [sum(ex[x] for x in rl[i]) for i in range(N)]), b
 
 
-def solve_gamma(spec: lmi.Spec, variant, scaling: lmi.Scaling, kappa: float = KAPPA) -> dict:
-    b = lmi.build(spec, variant, gamma_objective(spec, kappa), scaling, margin=SOLVE_MARGIN)
-    sol = lmi.solve(b)
+def solve_gamma(spec: Spec, variant, scaling: Scaling, kappa: float = KAPPA) -> dict:
+    b = build(spec, variant, gamma_objective(spec, kappa), scaling, margin=SOLVE_MARGIN)
+    sol = solve(b)
     g2 = (sol.extra or {}).get("gamma2") if sol.status == "optimal" else None
     return {"gamma_min": None if g2 is None else float(np.sqrt(g2)), "status": sol.status,
             "iterations": sol.iterations, "wall_time_s": sol.wall_time + b.build_time}

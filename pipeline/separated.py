@@ -48,11 +48,15 @@ import numpy as np
 
 from . import lmi, rule, sdp
 from .cases import Case
+from .conic import CLARABEL_SETTINGS, DELTA, OPTIMAL, RADIUS
 from .design import Design, from_K_L1
 from .errors import SynthesisError
 from .integrated import GAMMA_TOL, case_spec, formulation
-from .lmi import N_STATES, Spec, _sym_bmat
-from .model import Plant, block_diagonal
+from .model import N_STATES, Plant, block_diagonal
+from .omega import _sym_bmat
+from .outputs import choice_label
+from .recheck import certified, check_entry
+from .spec import Spec
 
 PARTS = ("controller", "observer")
 
@@ -158,7 +162,7 @@ def _area_problem(spec, i, part, objective, d, X, Mh, t, g2, R, floor, margin, k
     return cons, cost, rho
 
 
-def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=lmi.RADIUS, kappa=rule.KAPPA,
+def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=RADIUS, kappa=rule.KAPPA,
                 w=1.0, cap=None, settings=None, backend=None):
     """One solve of area i's ``part``: objective "min_t" (pilot), "min_gain" (the rule), "min_gamma",
     "feasibility". ``backend``: ``BACKEND`` by default."""
@@ -175,7 +179,7 @@ def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=lm
         names["floor"] = ((), False)
     if objective == "min_gain":
         names["R"] = ((k, k), True)
-    opts = dict(lmi.CLARABEL_SETTINGS, **(settings or {}))
+    opts = dict(CLARABEL_SETTINGS, **(settings or {}))
     if (backend or BACKEND) == "clarabel":
         prog = sdp.Program(names)
         v = prog.x
@@ -227,8 +231,8 @@ def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=lm
         wall = time.perf_counter() - t0
         clarabel_time = float("nan")        # inside cvxpy's solve, not separable here
         get = (lambda name: (float(vv[name].value) if vv[name].ndim == 0 else vv[name].value)) \
-            if status == lmi.OPTIMAL else None
-    ok = status == lmi.OPTIMAL
+            if status == OPTIMAL else None
+    ok = status == OPTIMAL
     rec = {"purpose": f"{part} area {i + 1}: {objective}", "objective": objective, "status": status,
            "iterations": iters, "solve_time": stime, "wall_time": wall, "clarabel_time": clarabel_time,
            "t": float(get("t")) if objective == "min_t" and ok else None,
@@ -258,15 +262,15 @@ def _pilot(spec, i, part):
     return attempts, best
 
 
-def recheck(spec, i, part, X, M, d, margin=lmi.DELTA):
+def recheck(spec, i, part, X, M, d, margin=DELTA):
     checks = {}
     for name, Lm in separated_lmis(spec, i, part, X, M).items():
         Lm = (Lm + Lm.T) / 2
         S = _congruence(spec, i, part, name, d if d.ndim == 2 else np.diag(d))
         Ls = S @ Lm @ S.T
         Ls = (Ls + Ls.T) / 2
-        checks[name] = lmi.check_entry(Lm, Ls)
-    ok, why = lmi.certified(checks, margin)
+        checks[name] = check_entry(Lm, Ls)
+    ok, why = certified(checks, margin)
     return ok, why, checks
 
 
@@ -418,7 +422,7 @@ def separated(plant: Plant, case: Case, gamma: float | None = None, caps: dict |
     import clarabel
     cert = {"design": name, "case": case.name, "theorem": case.theorem,
             "formulation": {"variant": "separated", "doc": "pipeline.separated docstring, (S1)-(S5)",
-                            "Cx": lmi.choice_label(f["Cx"]), "Ce": lmi.choice_label(f["Ce"]), "objective": rule.NAME,
+                            "Cx": choice_label(f["Cx"]), "Ce": choice_label(f["Ce"]), "objective": rule.NAME,
                             "objective_doc": rule.DOC},
             "parameters": {"gamma": spec.gamma, "case_gamma": case.gamma, "eps1": spec.eps1, "eps2": spec.eps2,
                            "eps_role": "recorded, enter no LMI: the couplings they weight are absent by separation",
@@ -428,8 +432,8 @@ def separated(plant: Plant, case: Case, gamma: float | None = None, caps: dict |
                      "rho_L": [res[(i, "observer")]["bound"]["gain_bound"] for i in range(plant.n_areas)],
                      "caps": None if caps is None else {f"{p} area {i + 1}": v for (i, p), v in caps.items()},
                      "radius": None},
-            "solver": "CLARABEL", "solver_version": clarabel.__version__, "solver_settings": lmi.CLARABEL_SETTINGS,
-            "margin": lmi.DELTA, "certified": True, "areas": areas, "gamma_search": search}
+            "solver": "CLARABEL", "solver_version": clarabel.__version__, "solver_settings": CLARABEL_SETTINGS,
+            "margin": DELTA, "certified": True, "areas": areas, "gamma_search": search}
     return from_K_L1(name, K, L1, plant), cert
 
 

@@ -2,16 +2,16 @@
 
 The set: the case file's formulation (variant, C_x, C_e, strips, gamma, eps) at the rule's margin
 (``rule.SOLVE_MARGIN``) with the rule's conditioning bound cond(Z_i), cond(Q_i) <= kappa and the
-radius ||(Zh, Qh, M1h, M2h)||_2 <= lmi.RADIUS of feasp (needed: a linear functional is unbounded
+radius ||(Zh, Qh, M1h, M2h)||_2 <= conic.RADIUS of feasp (needed: a linear functional is unbounded
 on the set otherwise). It is sampled by N_SAMPLES objectives, each one task of
 ``studies.runner.map_tasks`` with its own seed:
 
 * ``min_gain``: the design rule itself (the integrated design's point);
 * ``min_trace_Z`` / ``max_trace_Z``: sum_i tr Z_i (original coordinates) down and up;
 * ``random_k``: <C_k, (Zh, Qh, M1h, M2h)> with C_k standard normal (seed SEED + k), in the
-  scaled coordinates where the radius lives (``lmi.Objective.linear``'s convention).
+  scaled coordinates where the radius lives (``objectives.Objective.linear``'s convention).
 
-Every sample point is re-checked with numpy (``lmi.recheck``, ``lmi.certified``); only certified
+Every sample point is re-checked with numpy (``recheck.recheck``, ``recheck.certified``); only certified
 points count. Per entry of K_i and per eigenvalue (per area, controller A_i - B_i K_i and
 observer Phi_i, ranked by real part) the sampled min / median / max, the printed value and
 whether it lies in [min, max] are written to feasible_set.csv (``COLUMNS``, one row per
@@ -30,9 +30,14 @@ import pandas as pd
 from .. import closedloop, lmi, rule
 from ..artifacts import write_csv, write_text
 from ..cases import Case
+from ..conic import DELTA, RADIUS, build, solve
 from ..design import from_K_L1, from_published
 from ..integrated import case_spec, decoupled_hint, formulation, rule_design
 from ..model import Plant, build_plant
+from ..objectives import Objective, _inner
+from ..recheck import certified, gains, recheck
+from ..spec import Spec
+from ..variants import VARIANTS
 from .runner import map_tasks
 
 N_SAMPLES = 30
@@ -42,10 +47,10 @@ COLUMNS = ["quantity", "system", "area", "index", "printed", "sampled_min", "sam
 
 
 def _cost_trace(Z, Q, M1, M2, s, sign):
-    return sign * sum(lmi._inner(np.eye(z.shape[0]), z) for z in Z)
+    return sign * sum(_inner(np.eye(z.shape[0]), z) for z in Z)
 
 
-def sample_objective(spec: lmi.Spec, kind: str, seed: int | None, kappa: float = rule.KAPPA) -> lmi.Objective:
+def sample_objective(spec: Spec, kind: str, seed: int | None, kappa: float = rule.KAPPA) -> Objective:
     """The set's constraints (R3) with one objective of the module docstring (radius on)."""
     base = rule.gamma_objective(spec, kappa)
     cond_only = replace(base, name=kind, scalars=tuple(s for s in base.scalars if s != "gamma2"), gamma2=None,
@@ -57,11 +62,11 @@ def sample_objective(spec: lmi.Spec, kind: str, seed: int | None, kappa: float =
     C = tuple([rng.standard_normal(a.shape) for a in shapes] for shapes in _shapes(spec))
     nrm = np.sqrt(sum(float(np.sum(c ** 2)) for cs in C for c in cs))
     C = tuple([c / nrm for c in cs] for cs in C)
-    lin = lmi.Objective.linear(C, name=kind)
+    lin = Objective.linear(C, name=kind)
     return replace(cond_only, cost=lin.cost, cost_scaled=True, params=cond_only.params + lin.params)
 
 
-def _shapes(spec: lmi.Spec):
+def _shapes(spec: Spec):
     N = spec.N
     n = [a.shape[0] for a in spec.Ai]
     return ([np.zeros((n[i], n[i])) for i in range(N)], [np.zeros((n[i], n[i])) for i in range(N)],
@@ -72,16 +77,16 @@ def _shapes(spec: lmi.Spec):
 def _sample(task) -> dict:
     """One task: (spec, variant, scaling, kind, seed) -> {"kind", "status", "certified", "K", "L1"}."""
     spec, variant, scaling, kind, seed = task
-    b = lmi.build(spec, variant, sample_objective(spec, kind, seed), scaling, margin=rule.SOLVE_MARGIN)
-    sol = lmi.solve(b)
+    b = build(spec, variant, sample_objective(spec, kind, seed), scaling, margin=rule.SOLVE_MARGIN)
+    sol = solve(b)
     if sol.status != "optimal":     # the retry of every other solve: equilibration off, same tolerances
-        sol = lmi.solve(b, lmi.RETRY_SETTINGS)
+        sol = solve(b, lmi.RETRY_SETTINGS)
     out = {"kind": kind, "seed": seed, "status": sol.status, "certified": False, "K": None, "L1": None}
     if sol.Z is None:
         return out
-    ch = lmi.recheck(spec, lmi.VARIANTS[variant], scaling, sol.Z, sol.Q, sol.M1, sol.M2)
-    ok, _ = lmi.certified(ch, lmi.DELTA)
-    K, L1, cz, cq = lmi.gains(sol.Z, sol.Q, sol.M1, sol.M2)
+    ch = recheck(spec, VARIANTS[variant], scaling, sol.Z, sol.Q, sol.M1, sol.M2)
+    ok, _ = certified(ch, DELTA)
+    K, L1, cz, cq = gains(sol.Z, sol.Q, sol.M1, sol.M2)
     out.update(certified=bool(ok and max(cz + cq) <= 1.01 * rule.KAPPA), K=K, L1=L1)
     return out
 
@@ -126,21 +131,21 @@ def _row(q, system, area, index, printed, vals):
     return (q, system, area, index, printed, lo, med, hi, bool(lo <= printed <= hi), int(len(vals)))
 
 
-def printed_in_set(spec: lmi.Spec, variant: str, scaling, published) -> dict:
+def printed_in_set(spec: Spec, variant: str, scaling, published) -> dict:
     """Do the printed gains satisfy the set (LMIs at the margin, cond <= kappa), Z and Q free?"""
     base = rule.gamma_objective(spec)
     obj = replace(base, name="printed_in_set", scalars=tuple(s for s in base.scalars if s != "gamma2"),
                   gamma2=None, cost=None)
     fixed = ([a["K"] for a in published.areas], [a["L1"] for a in published.areas])
-    b = lmi.build(spec, variant, obj, scaling, margin=rule.SOLVE_MARGIN, fixed_gains=fixed)
-    sol = lmi.solve(b)
+    b = build(spec, variant, obj, scaling, margin=rule.SOLVE_MARGIN, fixed_gains=fixed)
+    sol = solve(b)
     if sol.status != "optimal":
-        sol = lmi.solve(b, lmi.RETRY_SETTINGS)
+        sol = solve(b, lmi.RETRY_SETTINGS)
     ok = False
     if sol.Z is not None:
         M1 = [k @ z for k, z in zip(fixed[0], sol.Z)]
         M2 = [q @ l for q, l in zip(sol.Q, fixed[1])]
-        ok = lmi.certified(lmi.recheck(spec, lmi.VARIANTS[variant], scaling, sol.Z, sol.Q, M1, M2), lmi.DELTA)[0]
+        ok = certified(recheck(spec, VARIANTS[variant], scaling, sol.Z, sol.Q, M1, M2), DELTA)[0]
     return {"status": sol.status, "certified": bool(ok)}
 
 
@@ -176,7 +181,7 @@ def findings_text(case: Case, tab: pd.DataFrame, meta: dict) -> str:
     lines = [f"# Feasible set: {case.name}", "",
              f"{meta['n_objectives']} objectives (min gain, min/max tr Z, {meta['n_objectives'] - 3} random linear "
              f"functionals) over the case file's formulation at the rule's margin, cond <= {rule.KAPPA:g}, radius "
-             f"{lmi.RADIUS:g}: {meta['n_certified']} certified points (statuses: "
+             f"{RADIUS:g}: {meta['n_certified']} certified points (statuses: "
              + ", ".join(f"{v} {meta['statuses'].count(v)}" for v in sorted(set(map(str, meta['statuses']))))
              + "). Printed gains in that set (Z, Q free): "
              + ("yes" if meta["printed_in_set"]["certified"] else
