@@ -66,11 +66,20 @@ SETTINGS = dict(tol_gap_abs=1e-9, tol_gap_rel=1e-9, tol_feas=1e-9, tol_ktratio=1
                 chordal_decomposition_enable=True, presolve_enable=True, equilibrate_enable=True)
 #: Margin of every LMI in the certificate's own coordinates (1/s: V' <= -DELTA V at d = 0).
 DELTA = 1e-4
-#: Conditioning floor of every Lyapunov matrix: X >= tr(X) / (KAPPA n) I.
-KAPPA = 1e10
-#: Proximal weight (scaled coordinates) and its factor on a rejected step.
-MU = 1e-3
+#: Conditioning floor of every Lyapunov matrix: X >= tr(X) / (kappa n) I (``Problem.kappa``), tried in this
+#: order (``sound.start``: the first that certifies the start). Why bound it at all, and low: the
+#: solver's error in a Lyapunov matrix grows with its condition number, and the iteration carries it
+#: on. Measured (Case 1, the same run under OPENBLAS_CORETYPE=Sandybridge, 15 rule steps): cond <= 1e10
+#: gave gains 23 % (K) and 37 % (L1) apart, 1e5 gave 0.27 % and 2.3 %, 1e4 2.4e-5 and 2.8e-4. Case 2's
+#: start (LQR gains ~1200, needed to put A - BK + Delta A in the strip) has no certificate with cond <= 1e4.
+KAPPA_LADDER = (1e4, 1e5, 1e6)
+KAPPA = KAPPA_LADDER[0]
+#: Proximal weight (scaled coordinates) and its factor on a rejected step. 1e-2, not 1e-3: measured
+#: with cond <= 1e4, the gains' spread across floating-point paths 1.1e-3 -> 2.4e-5 (K).
+MU = 1e-2
 MU_RETRY = 10.0
+#: Where the iterates are recorded when not None (a list): the tests and the spread study read it.
+TRACE: list | None = None
 #: Bound on tr(P_i) of the analysis (P -> infinity proves nothing more and is unbounded otherwise).
 TRACE_MAX = 1e12
 
@@ -103,6 +112,7 @@ class Problem:
     delta: float = DELTA
     observer_weight: float = 1e-3
     caps: tuple | None = None             # per area: upper bound of rho_K,i (None: none)
+    kappa: float = KAPPA                  # conditioning floor of every Lyapunov matrix (``_floor``)
 
 
 # --------------------------------------------------------------------------- start
@@ -209,10 +219,10 @@ def lmis(pb: Problem, th: dict, lin: Point, bmat) -> list[tuple[str, object, int
     return out
 
 
-def _floor(X, n: int):
-    """X - tr(X) / (KAPPA n) I >= 0: positive definite with cond(X) <= KAPPA n (numpy or ``Affine``)."""
+def _floor(X, n: int, kappa: float):
+    """X - tr(X) / (kappa n) I >= 0: positive definite with cond(X) <= kappa n (numpy or ``Affine``)."""
     tr = np.trace(X) if isinstance(X, np.ndarray) else sdp.trace(X)
-    return X - (tr * (1.0 / (KAPPA * n))) * np.eye(n)
+    return X - (tr * (1.0 / (kappa * n))) * np.eye(n)
 
 
 def _at(pb: Problem, lin: Point, g2: float) -> dict:
@@ -242,8 +252,8 @@ def _frame(X0: np.ndarray) -> np.ndarray:
 
 
 def _centre(T: np.ndarray, X0: np.ndarray) -> np.ndarray:
-    Ti = np.diag(1.0 / np.diag(T))
-    return _symm(Ti @ X0 @ Ti)
+    Ti = np.linalg.inv(T)
+    return _symm(Ti @ X0 @ Ti.T)
 
 
 def _symm(X):
@@ -263,10 +273,15 @@ def _gain_scale(G: np.ndarray) -> np.ndarray:
 
 
 def step(pb: Problem, lin: Point, phase: int, mu: float = MU, objective: str = "rule",
-         free_multipliers: bool = False) -> dict:
+         free_multipliers: bool = False, coords: Point | None = None) -> dict:
     """One convex subproblem around ``lin``: phase 1 minimises sigma (every LMI's leading block shifted
     by sigma I, scaled coordinates), phase 2 the rule (``objective`` "rule") or gamma^2 ("min_gamma").
+    ``coords``: the point whose coordinates the solve uses (frames, gain scales, the LMIs' congruence);
+    default ``lin``. The problem itself (linearisation, proximal centre) is ``lin``'s whatever
+    ``coords`` is: a second pass in the coordinates of the first pass's solution (``polished_step``)
+    solves the same problem better centred.
     Returns {"status", "point" (or None), "sigma", "rho", "gamma", "iterations", "solve_time", ...}."""
+    co = lin if coords is None else coords
     t0 = time.perf_counter()
     N = len(pb.areas)
     obs_left = False      # left halves: certified per iterate by a Lyapunov equation (``left_halves``)
@@ -292,23 +307,23 @@ def step(pb: Problem, lin: Point, phase: int, mu: float = MU, objective: str = "
     T = {}
     th = {"P": [], "K": [], "L1": [], "O": [None] * N if pb.observer is not None else None,
           "U": [None] * N if obs_left else None, "R": None, "S": None}
-    KS = [_gain_scale(k) for k in lin.K]
-    LS = [_gain_scale(m) for m in lin.L1]
+    KS = [_gain_scale(k) for k in co.K]
+    LS = [_gain_scale(m) for m in co.L1]
     for i in range(N):
-        T[f"P{i}"] = _frame(lin.P[i])
+        T[f"P{i}"] = _frame(co.P[i])
         th["P"].append(T[f"P{i}"] @ x[f"P{i}"] @ T[f"P{i}"].T)
         th["K"].append(x[f"K{i}"] * KS[i])
         th["L1"].append(x[f"L{i}"] * LS[i])
         for key in ("O", "U"):
             if f"{key}{i}" in names:
-                T[f"{key}{i}"] = _frame(getattr(lin, key)[i])
+                T[f"{key}{i}"] = _frame(getattr(co, key)[i])
                 th[key][i] = T[f"{key}{i}"] @ x[f"{key}{i}"] @ T[f"{key}{i}"].T
     for key in ("R", "S"):
         if key in names:
-            T[key] = _frame(getattr(lin, key))
+            T[key] = _frame(getattr(co, key))
             th[key] = T[key] @ x[key] @ T[key].T
     if free_multipliers:
-        cs, bs = max(lin.c, 1e-12), max(lin.beta, 1e-12)
+        cs, bs = max(co.c, 1e-12), max(co.beta, 1e-12)
         th["c"], th["beta"] = x["c"] * cs, x["beta"] * bs
         prog.nonneg(x["c"])
         prog.nonneg(x["beta"])
@@ -316,7 +331,7 @@ def step(pb: Problem, lin: Point, phase: int, mu: float = MU, objective: str = "
         th["c"], th["beta"] = lin.c, lin.beta
     g2_0 = pb.gamma ** 2 if pb.gamma is not None else lin_gamma2(pb, lin)
     th["g2"] = x["g2"] * g2_0 if pb.gamma is None else pb.gamma ** 2
-    num = {name: M for name, M, _ in lmis(pb, _at(pb, lin, g2_0), lin, np.block)}
+    num = {name: M for name, M, _ in lmis(pb, _at(pb, co, g2_0), lin, np.block)}
     for name, M, n_lead in lmis(pb, th, lin, sdp.bmat):
         dg = np.abs(np.diag(num[name]))
         s = 1.0 / np.sqrt(np.maximum(dg, 1e-12 * max(1.0, float(dg.max()))))
@@ -330,7 +345,7 @@ def step(pb: Problem, lin: Point, phase: int, mu: float = MU, objective: str = "
             [(f"{k}{i}", th[k][i]) for k in ("O", "U") if th[k] is not None for i in range(N)] + \
             [(k, th[k]) for k in ("R", "S") if th[k] is not None]:
         Ti = np.linalg.inv(T[key])
-        prog.psd(Ti @ _floor(X, X.shape[0]) @ Ti.T)
+        prog.psd(Ti @ _floor(X, X.shape[0], pb.kappa) @ Ti.T)
     rho0 = []
     for i in range(N):
         r0 = max(_rho(lin.K[i], lin.P[i]), 1e-12)
@@ -457,7 +472,7 @@ ANALYSIS_PASSES = 3
 
 
 def analyse(areas: list[AreaData], K, L1, delta: float = DELTA, passes: int = ANALYSIS_PASSES,
-            multipliers: tuple | None = None) -> dict:
+            multipliers: tuple | None = None, kappa: float = KAPPA_LADDER[-1]) -> dict:
     """The smallest gamma the H-inf part of the certificate proves for fixed gains: min gamma^2 over
     (P_1, ..., P_N, c, beta), one SDP (the gains are data, nothing is bilinear), solved ``passes``
     times, each pass in the coordinates of the previous one's point (P_i = T_i Ph_i T_i^T, T_i the
@@ -482,7 +497,7 @@ def analyse(areas: list[AreaData], K, L1, delta: float = DELTA, passes: int = AN
         cur["c"], cur["beta"] = multipliers
     best, log = None, []
     for k in range(passes):
-        r = _analyse_once(areas, K, L1, uniq, rep, cur, delta, multipliers is not None)
+        r = _analyse_once(areas, K, L1, uniq, rep, cur, delta, multipliers is not None, kappa)
         log.append({"pass": k + 1, "status": r["status"], "gamma": r["gamma"], "iterations": r["iterations"],
                     "wall_time": r["wall_time"]})
         if r["P"] is None:
@@ -524,7 +539,7 @@ def _floored(P: np.ndarray) -> np.ndarray:
     return (U * w) @ U.T
 
 
-def _analyse_once(areas, K, L1, uniq, rep, cur, delta, fixed: bool) -> dict:
+def _analyse_once(areas, K, L1, uniq, rep, cur, delta, fixed: bool, kappa: float) -> dict:
     t0 = time.perf_counter()
     names = {"g2": ((), False)} if fixed else {"c": ((), False), "beta": ((), False), "g2": ((), False)}
     names.update({f"P{j}": ((10, 10), True) for j in uniq})
@@ -543,7 +558,7 @@ def _analyse_once(areas, K, L1, uniq, rep, cur, delta, fixed: bool) -> dict:
         s = 1.0 / np.sqrt(np.maximum(dg, 1e-12 * max(1.0, float(dg.max()))))
         prog.nsd((Lam + delta * N) * np.outer(s, s))
         Ti = np.linalg.inv(T[j])
-        prog.psd(Ti @ _floor(P, 10) @ Ti.T)
+        prog.psd(Ti @ _floor(P, 10, kappa) @ Ti.T)
         prog.nonneg(1.0 - sdp.trace(P) * (1.0 / TRACE_MAX))
     if not fixed:
         prog.nonneg(x["c"])
@@ -597,12 +612,12 @@ def initial_point(pb: Problem, K, L1) -> tuple[Point, dict]:
     strips (``_lyap``). Returns (point, the analysis record)."""
     K = [np.atleast_2d(np.asarray(k, dtype=float)) for k in K]
     L1 = [np.asarray(m, dtype=float) for m in L1]
-    joint = analyse(pb.areas, K, L1, pb.delta)
+    joint = analyse(pb.areas, K, L1, pb.delta, kappa=pb.kappa)
     if joint.get("c") is None:
         c, beta = 1.0, 1.0
     else:
         c, beta = _round(max(joint["c"], 1e-9)), _round(max(joint["beta"], 1e-9))
-    an = analyse(pb.areas, K, L1, pb.delta, multipliers=(c, beta))
+    an = analyse(pb.areas, K, L1, pb.delta, multipliers=(c, beta), kappa=pb.kappa)
     an["joint"] = {k: joint.get(k) for k in ("gamma", "c", "beta", "status", "passes")}
     P = [np.eye(10) for _ in pb.areas] if an.get("P_list") is None else [_pd(p) for p in an["P_list"]]
     pt = Point(K=K, L1=L1, P=P, c=c, beta=beta)
@@ -703,14 +718,23 @@ def _iterate_decomposed(pb: Problem, start: Point, n_feasibility: int, n_rule: i
             if ok2:
                 pt, checks, gamma, rec["accepted"] = m["point"], ch2, g, True
         steps.append(rec)
+        if TRACE is not None:
+            TRACE.append(("multiplier", k, _snapshot(pt)))
         cand = area_steps(2, k, gamma)
         g = max(_sub_gamma(cand, pb, j) for j in uniq) * (1 + 1e-7) if objective == "min_gamma" else gamma
         ok2, why2, ch2 = check(pb, cand, g)
         if ok2:
             pt, checks, gamma = cand, ch2, g
+        if TRACE is not None:
+            TRACE.append(("areas", k, _snapshot(pt)))
         steps[-1]["value"] = objective_value(pb, pt)
     return {"certified": True, "reason": "", "point": pt, "checks": checks, "steps": steps, "gamma": gamma,
             "distinct_areas": len(uniq)}
+
+
+def _snapshot(pt: Point) -> dict:
+    return {"K": [np.array(k) for k in pt.K], "L1": [np.array(m) for m in pt.L1], "c": pt.c, "beta": pt.beta,
+            "P": [np.array(p) for p in pt.P]}
 
 
 def _sub_gamma(pt: Point, pb: Problem, i: int) -> float:
@@ -778,7 +802,7 @@ def multiplier_step(pb: Problem, pt: Point, gamma: float, mode: str, mu: float =
         sc = 1.0 / np.sqrt(np.maximum(dg, 1e-12 * max(1.0, float(dg.max()))))
         prog.nsd((Lam + pb.delta * N) * np.outer(sc, sc))
         Ti = np.linalg.inv(T[j])
-        prog.psd(Ti @ _floor(P, 10) @ Ti.T)
+        prog.psd(Ti @ _floor(P, 10, pb.kappa) @ Ti.T)
         KK0 = np.hstack([pt.K[j], -pt.K[j]])
         G = sdp.bmat([[(x[f"rho{j}"] * rho0[j]) * np.eye(1), KK0], [KK0.T, P]])
         G0 = np.block([[rho0[j] * np.eye(1), KK0], [KK0.T, pt.P[j]]])
@@ -813,7 +837,7 @@ def _sub_problem(pb: Problem, j: int, gamma: float | None = None) -> Problem:
     """Area j alone, c and beta fixed (the point's); ``gamma`` fixes a free gamma at that value."""
     return Problem(areas=[pb.areas[j]], gamma=pb.gamma if gamma is None else gamma, observer=pb.observer,
                    control=None, delta=pb.delta, observer_weight=pb.observer_weight,
-                   caps=None if pb.caps is None else (pb.caps[j],))
+                   caps=None if pb.caps is None else (pb.caps[j],), kappa=pb.kappa)
 
 
 def _sub_point(pt: Point, j: int) -> Point:

@@ -16,7 +16,8 @@ Choices, each recorded in the certificate:
 * The start weights: the first rung of ``START_LADDER`` (LQR state weights diag(q, 1, 1, q, r q)
   for df, dPm, dPv, dPtie, int ACE and observer weights 10^m I) whose design has its eigenvalues in
   the case's strips (Theorem 3) or is stable (Theorem 2), and that the certificate's analysis
-  certifies at some gamma: a stated rule, not a tuned number.
+  certifies at some gamma with the first conditioning bound of ``ica.KAPPA_LADDER`` that admits one
+  (why a low bound matters: ``ica.KAPPA_LADDER``): a stated rule, not a tuned number.
   Measured (Case 2): q = 1 leaves the inter-area mode of A - BK + Delta A at Re = -0.035 (strip:
   Re < -1), and phase 1 from there moved it by 0.002 in 40 steps; q = 1e4 puts it at -1.31.
 * The observer criterion (Case 1, no strips): Re lambda(Phi_i) < -``observer_decay``. Without it the
@@ -35,6 +36,7 @@ from .cases import Case
 from .design import Design, from_K_L1
 from .errors import SynthesisError
 from .model import Plant, conserved_tie_mode
+from .outputs import case_choices, output_matrix
 
 NAME = "keeps_delta_a"
 LOOP = "true_loop"
@@ -60,10 +62,8 @@ def rule_parameters(case: Case) -> dict:
 
 
 def output_matrices(case: Case, N: int) -> tuple[np.ndarray, np.ndarray]:
-    from .lmi import output_matrix
-
-    s = case.synthesis
-    return output_matrix(s.get("Cx", "identity"), N), output_matrix(s.get("Ce", "identity"), N)
+    cx, ce = case_choices(case.synthesis)
+    return output_matrix(cx, N), output_matrix(ce, N)
 
 
 def problem(plant: Plant, case: Case, gamma: float | None, caps=None, observer_decay: float | None = None,
@@ -111,10 +111,12 @@ def start(pb: ica.Problem) -> tuple[ica.Point, dict, dict]:
         tried.append(rec)
         if not ok:
             continue
-        pt, an = ica.initial_point(pb, K, L1)
-        rec["analysis_gamma"] = an["gamma"]
-        if an["gamma"] is not None:
-            return pt, an, {"qx": qx, "qo": qo, "ladder": tried}
+        for kappa in ica.KAPPA_LADDER:
+            pb.kappa = kappa
+            pt, an = ica.initial_point(pb, K, L1)
+            rec[f"analysis_gamma_kappa_{kappa:g}"] = an["gamma"]
+            if an["gamma"] is not None:
+                return pt, an, {"qx": qx, "qo": qo, "kappa": kappa, "ladder": tried}
     raise SynthesisError(f"{NAME}: no rung of the start ladder (LQR weights 1 .. 1e5) has its eigenvalues in the "
                          f"strips and a certified analysis: the certificate's phase 1 needs such a start")
 

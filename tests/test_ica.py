@@ -11,7 +11,7 @@ from pipeline.model import build_plant
 
 
 def _areas(case_file="case1.toml"):
-    from pipeline.lmi import output_matrix
+    from pipeline.outputs import output_matrix
 
     case = load_case(CASES / case_file)
     plant = build_plant(case.system)
