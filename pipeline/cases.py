@@ -48,8 +48,12 @@ AREA_KEYS = ("T_ch", "T_g", "R", "D", "M", "beta")
 #: Per-area parameters that must be > 0 (all of them: see _AREA_WHY).
 POSITIVE_KEYS = AREA_KEYS
 GAIN_MATRICES = ("K", "N", "G", "H", "L")
-#: Formulation variants known to the synthesis stage (see pipeline.variants).
-FORMULATIONS = ("as_printed", "interactions_as_uncertainty", "decoupled")
+#: Formulation variants known to the synthesis stage: the LMIs of Theorems 2/3 and their simplified
+#: variants (pipeline.variants), and ``keeps_delta_a``, the integrated design certified on the true loop
+#: (pipeline.sound). ``simplified`` names the variant of the paper's LMIs that the studies of those LMIs
+#: (formulation sweep, feasible set, sensitivity) use when the design is keeps_delta_a.
+LMI_VARIANTS = ("as_printed", "interactions_as_uncertainty", "decoupled")
+FORMULATIONS = LMI_VARIANTS + ("keeps_delta_a",)
 OUTPUT_CHOICES = ("identity", "frequency", "zero")
 #: Design objectives of the synthesis (see pipeline.conic.build): feasp's min-t or a margin feasibility problem.
 OBJECTIVES = ("min_gain", "min_t", "feasibility")
@@ -434,7 +438,11 @@ def _load_published(path: Path, n_areas: int, n_states: int = 5, n_inputs: int =
 # --------------------------------------------------------------------------- case
 
 CASE_KEYS = ("name", "system", "published", "theorem", "synthesis", "regions", "simulation", "disturbance")
-SYNTHESIS_KEYS = ("gamma", "eps1", "eps2", "formulation", "Cx", "Ce", "objective")
+SYNTHESIS_KEYS = ("gamma", "eps1", "eps2", "formulation", "Cx", "Ce", "objective", "simplified", "observer_decay",
+                  "observer_weight", "rule_steps")
+#: Ranges of the rule parameters of the keeps_delta_a design (pipeline.sound): observer decay alpha
+#: (1/s, 0 = none), observer weight w_L (>= 0), rule steps (a fixed count: pipeline.ica).
+RULE_RANGES = {"observer_decay": (0.0, 1e3), "observer_weight": (0.0, 1e6), "rule_steps": (0, 200)}
 
 
 def _strip(path, value, fld: str) -> Strip:
@@ -493,6 +501,20 @@ def load_case(path: str | Path) -> Case:
         if f not in FORMULATIONS:
             raise InputError(path, "synthesis.formulation", f"unknown formulation {f!r} (allowed: {', '.join(FORMULATIONS)})")
         synthesis["formulation"] = f
+    if "simplified" in syn:
+        f = _string(path, syn["simplified"], "synthesis.simplified")
+        if f not in LMI_VARIANTS:
+            raise InputError(path, "synthesis.simplified", f"unknown variant {f!r} (allowed: {', '.join(LMI_VARIANTS)})")
+        synthesis["simplified"] = f
+    for key, (lo, hi) in RULE_RANGES.items():
+        if key in syn:
+            if key == "rule_steps":
+                v = syn[key]
+                if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+                    raise InputError(path, f"synthesis.{key}", f"must be an integer in [{lo}, {hi}], got {v!r}")
+                synthesis[key] = int(v)
+            else:
+                synthesis[key] = _in_range(path, _number(path, syn[key], f"synthesis.{key}"), f"synthesis.{key}", lo, hi)
     if "objective" in syn:
         o = _string(path, syn["objective"], "synthesis.objective")
         if o not in OBJECTIVES:

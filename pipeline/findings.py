@@ -123,10 +123,45 @@ def polish_lines(certs: dict) -> list[str]:
     return out + [""]
 
 
+def certified_loops_lines(certs: dict, ver: pd.DataFrame, case: Case) -> list[str]:
+    """Per design: the loop its own certificate speaks about, and the true loop's own numbers beside it
+    (the smallest gamma the true-loop certificate proves with its gains fixed; the H-infinity norm of
+    Eq. (14)). "Certified" here means certified on the true loop, Eq. (14)."""
+    out = ["## Which loop each certificate speaks about", "",
+           "| design | its certificate's loop | its certificate holds | true loop: certified gamma (gains fixed) | "
+           "true loop: H-inf norm (C = I) |", "|---|---|---|---|---|"]
+    for name in ver.design.unique():
+        if name == "lmi_as_printed":
+            continue
+        v = ver[ver.design == name]
+        tl = v[v.check == "true_loop_certified_gamma"]
+        h = v[v.check == "hinf_identity"]
+        c = certs.get(name, {})
+        loop = c.get("certified_loop", "none (printed gains)")
+        holds = "" if not c else ("yes" if c.get("certified") else "no")
+        g = tl.value.item() if len(tl) else float("nan")
+        out.append(f"| {name} | {loop} | {holds} | {'none' if not np.isfinite(g) else f'{g:.4g}'} | "
+                   f"{h.value.item():.4g} |" if len(h) else f"| {name} | {loop} | {holds} | {g:.4g} | |")
+    return out + ["", f"The case gamma is {case.gamma:g}. Only the true-loop column certifies Eq. (14); a per-area or "
+                      "simplified-loop certificate says nothing about the interconnected loop.", ""]
+
+
 def synthesis_text(case: Case, certs: dict, ver: pd.DataFrame, comp: pd.DataFrame, designs: list) -> str:
     """synthesis_findings.md: the design rule, every design's gamma, gain bounds, checks and distances."""
     ci, cs = certs["integrated"], certs["separated"]
-    lines = [f"# Synthesis findings: {case.name}", "", "## Design rule (every design)", "",
+    lines = [f"# Synthesis findings: {case.name}", ""]
+    if ci.get("certified_loop") == "true_loop":
+        st = ci.get("start") or {}
+        ru = ci.get("rule") or {}
+        lines += ["## The integrated design (`keeps_delta_a`, pipeline/sound.py)", "",
+                  f"Certified on the true loop: {ci.get('certified_loop_doc')}. {ci['formulation']['objective_doc']}. "
+                  f"Start: per-area LQR with state weights {st.get('qx')} and observer weights {st.get('qo', [None])[0]} "
+                  f"(the first rung of the start ladder inside the strips), cond(P_i) <= {st.get('kappa', float('nan')):g}; "
+                  f"multipliers c = {ci['multipliers']['c']:.4g} (network storage), beta = {ci['multipliers']['beta']:.4g} "
+                  f"(neighbour weight); {ru.get('rule_steps')} rule steps, observer decay {ru.get('observer_decay')} 1/s, "
+                  f"observer weight {ru.get('observer_weight')}; margin {ci.get('margin')} 1/s in the certificate's own "
+                  f"coordinates. eps1, eps2 enter no LMI of this certificate.", ""]
+    lines += ["## Design rule of the separated baseline and of the paper's LMI variants", "",
              f"`{rule.NAME}`: {rule.DOC}; kappa = {rule.KAPPA:g}, solve margin {rule.SOLVE_MARGIN:g}, certificate "
              f"margin {DELTA / 2:g} (scaled coordinates). No radius bound: the design does not depend on one "
              "(tests/test_rule.py). Units w of each bound: its value at the formulation's feasibility point.", "",
@@ -135,11 +170,15 @@ def synthesis_text(case: Case, certs: dict, ver: pd.DataFrame, comp: pd.DataFram
         if "parameters" not in c:
             continue
         p, fm = c["parameters"], c["formulation"]
-        rk = ", ".join(f"{v:.3g}" for v in (c.get("rule") or {}).get("rho_K") or [])
+        rks = c.get("rho_K") if c.get("certified_loop") == "true_loop" else (c.get("rule") or {}).get("rho_K")
+        rk = ", ".join(f"{v:.3g}" for v in rks or [])
         lines.append(f"| {name} | {p['gamma']:.4g} | {p['eps1']:g} | {p['eps2']:g} | {fm['Cx']} | {fm['Ce']} | "
                      f"{fm['objective']} | {rk} |")
-    lines += ["", "eps1, eps2 enter no LMI of the separated baseline: the couplings they weight in Theorems 1-2 "
-              "are absent by separation (pipeline/separated.py, (S1)-(S5)).", ""]
+    lines += ["", "rho_K,i: the integrated design's is the energy-to-peak bound of u_i in its true-loop certificate's "
+              "Lyapunov metric, the others' K_i Z_i K_i^T in their own (pipeline/rule.py): different metrics, not "
+              "comparable across designs. eps1, eps2 enter no LMI of the separated baseline: the couplings they "
+              "weight in Theorems 1-2 are absent by separation (pipeline/separated.py, (S1)-(S5)).", ""]
+    lines += certified_loops_lines(certs, ver, case)
     g = cs.get("gamma_search")
     lines += ["## The separated baseline's gamma", ""]
     if g is None:

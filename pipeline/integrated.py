@@ -33,19 +33,28 @@ from .outputs import case_choices, choice_label
 from .recheck import gains
 from .scaling import Scaling, default_scaling
 from .spec import Spec, make_spec
-from .variants import VARIANTS
+from .variants import CERTIFIED_LOOPS, VARIANTS
 
 #: Relative step above the smallest certifiable gamma at which a design is made (and below which
 #: the test checks that none exists).
 GAMMA_TOL = 0.01
 
 
+#: The simplified variant a keeps_delta_a case's studies of the paper's LMIs use when the case file
+#: names none: the variant the old designs were certified with (Theorem 2: interactions_as_uncertainty,
+#: Theorem 3: decoupled; with the strips no other variant is certified at any gamma tried).
+SIMPLIFIED = {2: "interactions_as_uncertainty", 3: "decoupled"}
+
+
 def formulation(case: Case) -> dict:
-    """The case file's synthesis choices, with the defaults written out."""
+    """The case file's synthesis choices, with the defaults written out: ``design`` the integrated
+    design's formulation (``keeps_delta_a`` or a variant of the paper's LMIs), ``variant`` the variant of
+    the paper's LMIs that the LMI studies use (the design's own, or ``simplified`` for keeps_delta_a)."""
     s = case.synthesis
     Cx, Ce = case_choices(s)
-    return {"variant": s.get("formulation", "as_printed"), "Cx": Cx, "Ce": Ce,
-            "objective": s.get("objective", rule.NAME)}
+    design = s.get("formulation", "as_printed")
+    variant = s.get("simplified", SIMPLIFIED.get(case.theorem, "as_printed")) if design == "keeps_delta_a" else design
+    return {"variant": variant, "design": design, "Cx": Cx, "Ce": Ce, "objective": s.get("objective", rule.NAME)}
 
 
 def case_spec(plant: Plant, case: Case, Cx=None, Ce=None, gamma: float | None = None) -> Spec:
@@ -151,8 +160,10 @@ def certificate(name: str, case: Case, spec: Spec, out: RuleOutcome, Cx, Ce, obs
                 extra: dict | None = None) -> dict:
     """The certificate of an integrated design: the same fields as the separated one's."""
     pt = out.point
+    loop, loop_doc = CERTIFIED_LOOPS[out.variant]
     cert = {
         "design": name, "case": case.name, "theorem": case.theorem,
+        "certified_loop": loop, "certified_loop_doc": loop_doc,
         "formulation": {"variant": out.variant, "doc": VARIANTS[out.variant].doc,
                         "Cx": choice_label(Cx), "Ce": choice_label(Ce), "objective": rule.NAME,
                         "objective_doc": rule.DOC},

@@ -52,6 +52,7 @@ from .conic import CLARABEL_SETTINGS, DELTA, OPTIMAL, RADIUS
 from .design import Design, from_K_L1
 from .errors import SynthesisError
 from .integrated import GAMMA_TOL, case_spec, formulation
+from .variants import CERTIFIED_LOOPS
 from .model import N_STATES, Plant, block_diagonal
 from .omega import _sym_bmat
 from .outputs import choice_label
@@ -421,6 +422,7 @@ def separated(plant: Plant, case: Case, gamma: float | None = None, caps: dict |
     spec = case_spec(plant, case, gamma=g_design)
     import clarabel
     cert = {"design": name, "case": case.name, "theorem": case.theorem,
+            "certified_loop": CERTIFIED_LOOPS["separated"][0], "certified_loop_doc": CERTIFIED_LOOPS["separated"][1],
             "formulation": {"variant": "separated", "doc": "pipeline.separated docstring, (S1)-(S5)",
                             "Cx": choice_label(f["Cx"]), "Ce": choice_label(f["Ce"]), "objective": rule.NAME,
                             "objective_doc": rule.DOC},

@@ -126,12 +126,17 @@ def _checks_json(checks: dict) -> dict:
 
 
 def design(plant: Plant, case: Case, gamma: float | None = None, name: str = "integrated", caps=None,
-           objective: str = "rule", steps: int | None = None, start_point: ica.Point | None = None,
-           **overrides) -> tuple[Design | None, dict, ica.Point | None]:
+           objective: str = "rule", steps: int | None = None, start_point: tuple | None = None, map_fn=None,
+           **overrides) -> tuple[Design | None, dict, tuple | None]:
     """The sound integrated design at ``gamma`` (default the case's; None with objective "min_gamma").
 
-    Returns (design or None, certificate, final ica point). SynthesisError is not raised here: an
-    uncertified result is a result (``certified`` false, with the reason); the caller decides."""
+    ``start_point``: (ica.Point, kappa) of an earlier design of the same case to start from instead of
+    the LQR ladder (a point certified at a smaller gamma is certified at a larger one, so phase 1 is
+    then empty). ``map_fn``: how the per-area iterations run (``studies.runner.map_tasks`` by default).
+    Returns (design or None, certificate, (final ica point, kappa)). SynthesisError is not raised for an
+    uncertified result: it is a result (``certified`` false, with the reason); the caller decides."""
+    from .studies import runner
+
     g = case.gamma if gamma is None and objective == "rule" else gamma
     pb = problem(plant, case, g, caps=caps, **overrides)
     rp = rule_parameters(case)
@@ -139,9 +144,11 @@ def design(plant: Plant, case: Case, gamma: float | None = None, name: str = "in
     if start_point is None:
         pt0, an, st = start(pb)
     else:
-        st = {"from": "a given point"}
-        pt0, an = start_point, {"gamma": None, "passes": []}
-    res = ica.iterate(pb, pt0, rp["feasibility_steps"], n_rule, objective)
+        pt0, pb.kappa = start_point
+        st = {"from": "an earlier design of this case", "kappa": pb.kappa}
+        an = {"gamma": None, "passes": []}
+    res = ica.iterate(pb, pt0, rp["feasibility_steps"], n_rule, objective,
+                      map_fn=map_fn or (lambda fn, tasks: runner.map_tasks(fn, tasks, desc=f"{name}: areas")))
     pt = res["point"]
     cert = {
         "design": name, "case": case.name, "theorem": case.theorem,
@@ -156,7 +163,8 @@ def design(plant: Plant, case: Case, gamma: float | None = None, name: str = "in
         "multipliers": {"c": pt.c, "beta": pt.beta,
                         "c_doc": "network storage (c / 4 pi) y^T L_T^+ y", "beta_doc": "weight of v_i^2"},
         "neighbour_bound_gap": network.bound_gap(case.system.T),
-        "start": dict(st, analysis_gamma=an.get("gamma"), analysis_passes=an.get("passes")),
+        "start": dict(st, analysis_gamma=an.get("gamma"), analysis_passes=an.get("passes"),
+                      kappa=pb.kappa),
         "solver": "CLARABEL", "solver_settings": ica.SETTINGS, "margin": ica.DELTA, "kappa": ica.KAPPA,
         "certified": bool(res["certified"]), "reason": res["reason"],
         "checks": _checks_json(res["checks"]),
@@ -167,4 +175,18 @@ def design(plant: Plant, case: Case, gamma: float | None = None, name: str = "in
         "total_wall_time_s": float(sum(s["wall_time"] for s in res["steps"])),
     }
     d = from_K_L1(name, pt.K, pt.L1, plant) if res["certified"] else None
-    return d, cert, pt
+    return d, cert, (pt, pb.kappa)
+
+
+def true_loop_gamma(plant: Plant, case: Case, design: Design) -> dict:
+    """The smallest gamma the certificate proves for a design's gains, fixed (``ica.analyse``: one SDP):
+    a certificate of the true loop for any design, the printed gains and the separated baseline
+    included. {"gamma" (None: not certified at any gamma), "c", "beta", "status"}."""
+    N = plant.n_areas
+    Cx, Ce = output_matrices(case, N)
+    try:
+        areas = dissipative.area_data(plant, Cx, Ce, case.system.T)
+    except ValueError as err:
+        return {"gamma": None, "status": f"not applicable: {err}"}
+    an = ica.analyse(areas, [a["K"] for a in design.areas], [a["L1"] for a in design.areas])
+    return {"gamma": an["gamma"], "c": an.get("c"), "beta": an.get("beta"), "status": an.get("status")}

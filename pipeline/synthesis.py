@@ -1,20 +1,25 @@
 """Synthesis stage: the designs of one case, their checks and comparisons (files in, files out).
 
 Designs written to synthesis_gains.csv (gains.csv format):
-* ``integrated``: the case file's formulation by the design rule (``pipeline.integrated``,
-  ``pipeline.rule``) at the case gamma;
-* ``separated``: Section 4's baseline by the same rule (``pipeline.separated``), at the case gamma
-  when every area problem is certified there, else at gamma_sep (its certificate's gamma_search);
-* ``integrated_at_separated_gamma``: only when gamma_sep != case gamma: the integrated design
-  re-made at gamma_sep, so the two strategies can also be compared at equal gamma;
-* ``separated_matched``: only when ||K_i|| of integrated and separated differ by more than
-  MATCH_RATIO in some area: the baseline re-designed with its controller gain bounds capped at the
-  integrated design's rho_K,i (matched effort); its record is in certificate_separated_matched.json
-  (certified false, with the reason, when no such design exists);
-* ``integrated_coupled``: only for a ``decoupled`` case file: the interactions kept
-  (``integrated.coupled_at_smallest_gamma``); record in certificate_integrated_coupled.json.
+* ``integrated``: the case file's formulation at the case gamma. ``keeps_delta_a`` (both paper
+  cases): certified on the true loop, Eq. (14) with Delta A in both equations (``pipeline.sound``);
+  a variant of the paper's LMIs: by the design rule (``pipeline.integrated``, ``pipeline.rule``),
+  certified on that variant's simplified loop (``variants.CERTIFIED_LOOPS``);
+* ``separated``: Section 4's baseline by the rule (``pipeline.separated``), each area's controller
+  and observer alone, at the case gamma when every area problem is certified there, else at gamma_sep
+  (its certificate's gamma_search); its certificate is per area (``per_area_disturbance``);
+* ``integrated_at_separated_gamma``: only when gamma_sep != case gamma: the integrated design re-made
+  at gamma_sep (from the integrated design's point), so the two strategies are also compared at
+  equal gamma;
+* ``separated_matched``: for a case whose integrated design is a variant of the paper's LMIs only,
+  when ||K_i|| of integrated and separated differ by more than MATCH_RATIO: the baseline re-designed
+  with its gain bounds capped at the integrated design's (matched effort). With keeps_delta_a the two
+  designs' gain bounds are measured in different Lyapunov metrics, so a cap of one by the other
+  compares nothing; equal effort is read off the trade-off fronts instead (``studies.fronts``).
 
-The formulation sweep is its own stage (``run_sweep`` -> ``studies.formulations.run``).
+Every design, the printed gains included, gets verification.csv's true-loop rows: its H-infinity
+norm on Eq. (14) (``checks.verification``) and the smallest gamma the true-loop certificate proves
+with its gains fixed (``true_loop_rows``). The formulation sweep is its own stage (``run_sweep``).
 """
 from __future__ import annotations
 
@@ -23,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import checks, findings, gaindiff, integrated, separated
+from . import checks, findings, gaindiff, integrated, separated, sound
 from .artifacts import provenance, write_csv, write_json, write_text
 from .cases import Case
 from .design import from_published, to_frame
@@ -46,6 +51,22 @@ def gamma_rows(case: Case, cert_sep: dict) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=checks.VERIFICATION_COLUMNS)
 
 
+def true_loop_rows(plant, case: Case, designs, certs: dict) -> pd.DataFrame:
+    """Per design, the smallest gamma the true-loop certificate (pipeline.dissipative) proves with its
+    gains fixed (``sound.true_loop_gamma``; inf when none), against the case gamma; written into each
+    synthesised design's certificate too (``true_loop_analysis``), beside the loop its own certificate
+    speaks about."""
+    rows = []
+    for d in designs:
+        r = sound.true_loop_gamma(plant, case, d)
+        g = r["gamma"] if r["gamma"] is not None else float("inf")
+        rows.append(checks.row(d.name, "true_loop_certified_gamma", g, "value < limit", case.gamma))
+        if d.name in certs:
+            certs[d.name]["true_loop_analysis"] = dict(r, doc="pipeline.sound.true_loop_gamma: the true-loop "
+                                                       "certificate's analysis with the gains fixed")
+    return pd.DataFrame(rows, columns=checks.VERIFICATION_COLUMNS)
+
+
 def effort_ratio(a, b) -> float:
     """Largest over areas of max(||K_a,i|| / ||K_b,i||, its inverse)."""
     r = [np.linalg.norm(x["K"]) / np.linalg.norm(y["K"]) for x, y in zip(a.areas, b.areas)]
@@ -64,30 +85,40 @@ def run(case: Case, outdir: Path) -> list[Path]:
     plant = build_plant(case.system)
     if case.published is None:
         raise SynthesisError(f"{case.path}: published: the synthesis comparison needs the published gains file")
-    d_int, c_int = integrated.integrated(plant, case)
+    f = integrated.formulation(case)
+    sound_design = f["design"] == sound.NAME
+    if sound_design:
+        d_int, c_int, start = sound.design(plant, case)
+        if d_int is None:
+            raise SynthesisError(f"{case.path}: synthesis: integrated design ({sound.NAME}, gamma = {case.gamma:g}) "
+                                 f"not certified on the true loop: {c_int['reason']}")
+    else:
+        d_int, c_int = integrated.integrated(plant, case)
     d_sep, c_sep = separated.separated(plant, case)
     designs, certs = [d_int, d_sep], {"integrated": c_int, "separated": c_sep}
     g_sep = c_sep["parameters"]["gamma"]
     if g_sep != case.gamma:
-        sc = c_int["scaling"]
-        d, c = integrated.integrated(plant, case, gamma=g_sep, name="integrated_at_separated_gamma",
-                                     hints=(Scaling(tuple(sc["z"]), tuple(sc["q"])),))
+        if sound_design:
+            d, c, _ = sound.design(plant, case, gamma=g_sep, name="integrated_at_separated_gamma", start_point=start)
+            if d is None:
+                raise SynthesisError(f"{case.path}: synthesis: integrated_at_separated_gamma not certified: {c['reason']}")
+        else:
+            sc = c_int["scaling"]
+            d, c = integrated.integrated(plant, case, gamma=g_sep, name="integrated_at_separated_gamma",
+                                         hints=(Scaling(tuple(sc["z"]), tuple(sc["q"])),))
         designs.append(d)
         certs[d.name] = c
-    ratio = effort_ratio(d_sep, d_int)
-    if ratio > MATCH_RATIO:
-        d, c = separated.matched(plant, case, c_int, gamma=g_sep, own=c_sep)
-        c["effort_ratio_before"] = ratio
-        certs["separated_matched"] = c
-        if d is not None:
-            designs.append(d)
-    if integrated.formulation(case)["variant"] == "decoupled":
-        d, c = integrated.coupled_at_smallest_gamma(plant, case)
-        certs["integrated_coupled"] = c
-        if d is not None:
-            designs.append(d)
+    if not sound_design:
+        ratio = effort_ratio(d_sep, d_int)
+        if ratio > MATCH_RATIO:
+            d, c = separated.matched(plant, case, c_int, gamma=g_sep, own=c_sep)
+            c["effort_ratio_before"] = ratio
+            certs["separated_matched"] = c
+            if d is not None:
+                designs.append(d)
     pub = from_published(case.published, plant)
-    ver = pd.concat([checks.verification(plant, case, [pub] + designs), gamma_rows(case, c_sep)], ignore_index=True)
+    ver = pd.concat([checks.verification(plant, case, [pub] + designs), gamma_rows(case, c_sep),
+                     true_loop_rows(plant, case, [pub] + designs, certs)], ignore_index=True)
     comp = pd.concat([gaindiff.gain_comparison(pub, designs), gaindiff.normwise(pub, designs)], ignore_index=True)
     prov = provenance()
     written = []

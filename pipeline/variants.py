@@ -46,3 +46,20 @@ VARIANTS = {
         "Omega_11 without Delta A Z; Delta A enters only through the eps1 bound (Omega_15)"),
     "decoupled": Variant("decoupled", False, False, "Delta A left out of the LMI entirely"),
 }
+
+
+#: The loop each certificate speaks about (``certified_loop`` of every certificate): the variant's name
+#: for the simplified loops, ``true_loop`` only for Eq. (14) itself (pipeline.sound; ``as_printed``
+#: would certify it but is infeasible).
+CERTIFIED_LOOPS = {
+    "as_printed": ("true_loop", "Eq. (14) with Delta A in both equations (the LMI as printed: infeasible)"),
+    "interactions_as_uncertainty": (
+        "no_state_interactions",
+        "x' = (A - BK) x + BK e + F d, e' = Phi e + Psi Delta A x: Eq. (14) without Delta A x in the state "
+        "equation (each tie line as if the neighbours' frequencies were zero)"),
+    "decoupled": ("decoupled_areas", "x' = (A - BK) x + BK e + F d, e' = Phi e: Eq. (14) without Delta A"),
+    "separated": ("per_area_disturbance",
+                  "each area alone, its controller and its observer separately, the neighbours' states an "
+                  "exogenous disturbance weighted by gamma (pipeline.separated (S1)-(S5)): no statement about "
+                  "the interconnected loop"),
+}

@@ -12,11 +12,13 @@ def _certs(out, case):
 def test_polish_table_shows_the_first_solve_and_the_accepted_point(pipeline_run):
     """Case 1's separated observers: the first "Solved" is far above the rule's minimum and the polish
     brings it down by more than 10x (the defect of rule.POLISH_MAX's docstring); no row is worse
-    after the polish, and every design of both cases has a row."""
+    after the polish, and every design made by the rule (pipeline.rule) has a row; the integrated design
+    of keeps_delta_a is made by pipeline.ica, which has no polish, and has none."""
     for case in ("case1", "case2"):
         certs = _certs(pipeline_run.out, case)
         rows = findings.polish_rows(certs)
-        assert {r["design"] for r in rows} >= {"integrated", "separated"}
+        by_rule = {n for n, c in certs.items() if c.get("certified_loop") != "true_loop" and "parameters" in c}
+        assert {r["design"] for r in rows} == by_rule and "separated" in by_rule
         for r in rows:
             assert r["polished"] <= r["first"] * (1 + 1e-9), r
             assert 1 <= r["resolves"] <= 2 * rule.POLISH_MAX

@@ -49,7 +49,7 @@ def test_run_case2_files_and_designs(case2, tmp_path):
     written = synthesis.run(case2, tmp_path)
     names = sorted(p.name for p in written)
     assert {"certificate_integrated.json", "certificate_separated.json", "synthesis_gains.csv", "verification.csv",
-            "gain_comparison.csv", "synthesis_findings.md", "certificate_integrated_coupled.json"} <= set(names)
+            "gain_comparison.csv", "synthesis_findings.md"} <= set(names)
     assert not (tmp_path / "formulations.csv").exists()
     g = pd.read_csv(tmp_path / "synthesis_gains.csv")
     assert {"integrated", "separated"} <= set(g.design)
@@ -61,5 +61,15 @@ def test_run_case2_files_and_designs(case2, tmp_path):
     cs = json.loads((tmp_path / "certificate_separated.json").read_text())
     for k in ("gamma", "eps1", "eps2"):
         assert ci["parameters"][k] == cs["parameters"][k]
-    for k in ("Cx", "Ce", "objective"):
+    for k in ("Cx", "Ce"):
         assert ci["formulation"][k] == cs["formulation"][k]
+    # each certificate says which loop it certifies; only the integrated design's is the true loop
+    assert ci["certified_loop"] == "true_loop" and ci["certified"]
+    assert cs["certified_loop"] == "per_area_disturbance"
+    # every design, the printed gains included, has the true loop's own numbers in verification.csv
+    ver = pd.read_csv(tmp_path / "verification.csv")
+    tl = ver[ver.check == "true_loop_certified_gamma"]
+    assert {"published", "integrated", "separated"} <= set(tl.design)
+    hinf = ver[ver.check == "hinf_frequency_frequency"].set_index("design").value
+    for d, g in tl.set_index("design").value.items():
+        assert g >= hinf[d] * (1 - 1e-6)        # a sound certificate never proves less than the norm
