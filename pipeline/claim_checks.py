@@ -111,6 +111,27 @@ def _ratio(a: float, b: float) -> float:
     return a / b
 
 
+def _yes(v) -> bool:
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, float, np.integer, np.floating)):
+        return bool(v == v and v != 0)                    # NaN (an empty cell) is no
+    text = str(v).strip().lower()
+    if text in ("true", "yes"):
+        return True
+    try:
+        x = float(text)
+    except ValueError:
+        return False
+    return x == x and x != 0
+
+
+def truthy(s: pd.Series) -> pd.Series:
+    """Each cell read as yes/no, whatever the table's encoding: bool, 0/1 ints, 1.0/0.0 floats (tidy
+    tables pivoted wide carry flags as floats), "True"/"False" or "1"/"0" strings; empty is no."""
+    return s.map(_yes).astype(bool)
+
+
 # --------------------------------------------------------------------------- Section 3.1: printed algebra
 
 def consistency(t, case, rd, d):
@@ -153,7 +174,7 @@ def feasible_as_printed(t, case, rd, d):
     if rows.empty:
         return f"{case}: no as_printed row in formulations.csv", NOT_CHECKABLE
     best = rows.loc[rows["t_star"].idxmin()]
-    feas = bool(rows["certified"].astype(str).eq("True").any())
+    feas = bool(truthy(rows["certified"]).any())
     v = table(t, case, "verification")
     ob = v[v["design"] == "lmi_as_printed"].set_index("check")["value"] if v is not None else {}
     why = (f"; at random Z_i > 0, M_1i: max |w^T Omega_11 w| / (||Omega_11|| |w|^2) = "
@@ -177,7 +198,7 @@ def kept_interactions(t, case, rd, d):
         rows = rows[(rows["Cx"] == "identity") & (rows["Ce"] == "identity")]
     if rows.empty:
         return f"{case}: no formulation that keeps the interactions in formulations.csv", NOT_CHECKABLE
-    ok = rows["certified"].astype(str).eq("True")
+    ok = truthy(rows["certified"])
     best = rows.loc[rows["t_star"].idxmin()]
     msg = (f"{case}: {int(ok.sum())}/{len(rows)} certified at the case's gamma "
            f"({', '.join(sorted(set(rows['variant'])))}); best t* = {best['t_star']:.3g} "
@@ -605,8 +626,6 @@ def gains_match(t, case, rd, d):
     return f"{case}, {d}: " + "; ".join(parts), verdict(ok)
 
 
-def _truthy(s: pd.Series) -> pd.Series:
-    return s.astype(str).str.lower().isin(("true", "1", "1.0", "yes"))
 
 
 def _feasible_set(t, case):
@@ -623,12 +642,12 @@ def _feasible_set(t, case):
         if is_k is not None and is_k.any():
             k = f[is_k]
             break
-    inside = _truthy(k[col])
+    inside = truthy(k[col])
     n_obj = f["n_objectives"].max() if "n_objectives" in f else None
     msg = (f"{case}: {int(inside.sum())}/{len(k)} printed K entries inside the sampled range"
            + (f" ({int(n_obj)} objectives)" if n_obj is not None and pd.notna(n_obj) else ""))
     if len(k) < len(f):
-        msg += f"; all rows: {int(_truthy(f[col]).sum())}/{len(f)} inside"
+        msg += f"; all rows: {int(truthy(f[col]).sum())}/{len(f)} inside"
     return msg, verdict(bool(len(k)) and bool(inside.all()))
 
 
@@ -689,7 +708,7 @@ def robustness(t, case, rd, d):
     if "fraction_stable" in s:
         frac = float(pd.to_numeric(s["fraction_stable"], errors="coerce").mean())
     elif "stable" in s:
-        frac = float(_truthy(s["stable"]).mean())
+        frac = float(truthy(s["stable"]).mean())
     else:
         return f"{case}: robustness.csv has neither fraction_stable nor stable (columns {list(r.columns)})", \
             NOT_CHECKABLE
@@ -710,7 +729,7 @@ def robustness(t, case, rd, d):
 def _cell_wins(s: pd.DataFrame) -> pd.Series | None:
     for c in ("integrated_better", "integrated_wins", "integrated_beats_separated"):
         if c in s:
-            return _truthy(s[c])
+            return truthy(s[c])
     if "verdict" in s:
         v = s["verdict"].astype(str)
         return v.eq(REPRODUCED) | v.str.lower().str.startswith("integrated")

@@ -294,3 +294,21 @@ def test_wide_metrics_are_pivoted_once_per_table_and_follow_a_new_table(t):
     t2[case]["metrics"].loc[t2[case]["metrics"].index[0], "value"] += 1.0
     c = claim_checks._metrics(t2, case)
     assert c is not a and not c.equals(a) and c.equals(wide(t2[case]["metrics"]))
+
+
+@pytest.mark.parametrize("encode", [bool, int, float, str, lambda b: f"{float(b)}"],
+                         ids=["bool", "0/1 int", "1.0/0.0 float", "True/False string", "'1.0' string"])
+def test_certified_flags_read_alike_in_every_encoding(t, encode):
+    """formulations.csv is tidy, and pivoted wide its certified flags are 1.0/0.0 floats: C22 and C03 must
+    read them as the booleans they are (a string comparison with "True" made C22a false whatever the
+    table said)."""
+    f = t["alpha"]["formulations"]
+    t["alpha"]["formulations"] = f.assign(certified=[encode(b) for b in (False, True, True, True)])
+    L = claims.ledger(t)
+    v, m = verdict(L, "C22a", "", "kept, C = I")
+    assert v == REPRODUCED and "1/1 certified" in m
+    t["alpha"]["formulations"] = f.assign(certified=[encode(b) for b in (True, False, False, False)])
+    L = claims.ledger(t)
+    assert verdict(L, "C22a", "", "kept, any")[0] == NOT_REPRODUCED
+    v, m = verdict(L, "C03", "", "as printed")
+    assert v == REPRODUCED and "certified: True" in m
