@@ -579,12 +579,19 @@ def case2_vs_case1(t, case, rd, d):
 GAIN_READINGS = (
     Reading("entrywise", f"every entry of our integrated K_i and L_i1 within {GAIN_TOLERANCE:.0%} of the printed one",
             "gain_comparison.csv: largest |relative difference| over the entries of K and L1; not a meaningful "
-            "target where the certified set is large (see the feasible-set reading)", ""),
+            "target where the certified set is large (see the feasible-set reading); not implied: the paper states "
+            "no objective that would single out its gains", "no"),
     Reading("normwise", f"||K_i - K_i,pub||_F / ||K_i,pub||_F and the same for L_i1 within {GAIN_TOLERANCE:.0%} in "
-            "every area", "gain_comparison.csv: per-area Frobenius-norm relative difference of K and L1", ""),
-    Reading("feasible set", "every printed K_i entry lies inside the range our certified LMI set spans when sampled "
-            "with many objectives", "feasible_set.csv (synthesis stage): per printed entry, whether it lies inside "
-            "the sampled [min, max]", ""),
+            "every area", "gain_comparison.csv: per-area Frobenius-norm relative difference of K and L1; not "
+            "implied: the paper states no objective that would single out its gains", "no"),
+    Reading("feasible set", "the printed K_i, L_i1 lie in the case's certified LMI set: with them fixed (Z_i, Q_i "
+            "free) the case file's LMI formulation is certified", "formulations.csv, the case file's row "
+            "(in_case_file): published_certified and the feasp-like t* with the printed gains fixed; where it is "
+            "missing, feasible_set.csv's printed_in_set row (the same LMIs at the design rule's margin and "
+            "conditioning bound). Beside it, not judged: the range a sample of the set spans (feasible_set.csv), "
+            "which the conditioning bound cond(Z_i), cond(Q_i) <= kappa and feasp's radius keep finite, so a "
+            "printed gain outside that range is no evidence against it; implied: the paper obtains its gains by "
+            "solving the LMI, which has a set of solutions and no stated objective", "yes"),
 )
 
 
@@ -628,27 +635,96 @@ def gains_match(t, case, rd, d):
 
 
 
-def _feasible_set(t, case):
+def _printed_lmi_test(t, case) -> tuple[str | None, bool | None]:
+    """The LMI test of the printed gains: (text, True / False / None = undecided or not run).
+
+    First the case file's row of formulations.csv (the printed K, L1 fixed, Z, Q free); then the
+    feasible-set study's printed_in_set row (the same LMIs at the rule's margin and cond bound),
+    which can only add a certificate: a point certified there passes the looser test too."""
+    parts, decided = [], None
+    fm = table(t, case, "formulations")
+    if fm is not None and {"in_case_file", "published_certified"} <= set(fm.columns):
+        row = fm[truthy(fm["in_case_file"])]
+        if len(row):
+            r = row.iloc[0]
+            ok = _yes(r["published_certified"])
+            status = str(r.get("published_t_status", "") or "")
+            ts = r.get("published_t_star", np.nan)
+            where = f"{r['variant']}, C_x = {r['Cx']}, C_e = {r['Ce']}"
+            tstar = f", t* = {float(ts):.3g}" if pd.notna(ts) else ""
+            if ok:
+                parts.append(f"the printed gains pass the case's LMI ({where}: certified{tstar}; formulations.csv)")
+                decided = True
+            elif status in ("optimal", "infeasible"):
+                parts.append(f"the printed gains fail the case's LMI ({where}: not certified{tstar}; "
+                             "formulations.csv)")
+                decided = False
+            else:
+                parts.append(f"the case's LMI test of the printed gains is undecided ({where}: solve status "
+                             f"{status or 'unknown'})")
+    f = table(t, case, "feasible_set")
+    if f is not None and "quantity" in f:
+        pin = f[f["quantity"].astype(str) == "printed_in_set"]
+        if len(pin):
+            r = pin.iloc[0]
+            status = str(r.get("system", "") or "")
+            ok = _yes(r.get("inside", False))
+            said = ("certified" if ok else "not certified" if status in ("optimal", "infeasible")
+                    else f"undecided ({status or 'no status'})")
+            parts.append(f"the feasible-set study's own test (rule's margin and cond bound): {said}")
+            if ok:
+                decided = True
+            elif decided is None and status in ("optimal", "infeasible"):
+                decided = False
+    return ("; ".join(parts) or None), decided
+
+
+def _kappa(t, case) -> float | None:
+    cert = ((t.get(case) or {}).get("certificates") or {}).get(INTEGRATED)
+    k = ((cert or {}).get("rule") or {}).get("kappa") if isinstance(cert, dict) else None
+    return float(k) if isinstance(k, (int, float)) else None
+
+
+def _sample_text(t, case) -> str | None:
+    """What a bounded sample of the set spans, and what bounds it (reported, not judged)."""
     f = table(t, case, "feasible_set")
     if f is None:
-        return f"{case}: feasible_set.csv not written (synthesis stage)", NOT_CHECKABLE
+        return None
     col = next((c for c in ("inside", "printed_inside", "published_inside", "in_range") if c in f), None)
     if col is None:
-        return f"{case}: feasible_set.csv has no inside column (columns {list(f.columns)})", NOT_CHECKABLE
-    k = f
+        return f"feasible_set.csv has no inside column (columns {list(f.columns)})"
+    k = f.iloc[0:0]
     for c in ("matrix", "quantity", "kind"):
-        # "K", "K_1(1,3)", "K[2,1]": a gain entry of K; eigenvalue and L rows are reported apart
-        is_k = f[c].astype(str).str.match(r"^K(?![A-Za-z])") if c in f else None
+        # "K", "K_1(1,3)", "K[2,1]": a gain entry of K; norms, eigenvalue and L rows are reported apart
+        is_k = f[c].astype(str).str.match(r"^K(?![A-Za-z])(?!_norm)") if c in f else None
         if is_k is not None and is_k.any():
             k = f[is_k]
             break
-    inside = truthy(k[col])
-    n_obj = f["n_objectives"].max() if "n_objectives" in f else None
-    msg = (f"{case}: {int(inside.sum())}/{len(k)} printed K entries inside the sampled range"
-           + (f" ({int(n_obj)} objectives)" if n_obj is not None and pd.notna(n_obj) else ""))
-    if len(k) < len(f):
-        msg += f"; all rows: {int(truthy(f[col]).sum())}/{len(f)} inside"
-    return msg, verdict(bool(len(k)) and bool(inside.all()))
+    n = f["n_samples"].max() if "n_samples" in f else f["n_objectives"].max() if "n_objectives" in f else None
+    kappa = _kappa(t, case)
+    msg = ("sample" + (f" of {int(n)} certified points" if n is not None and pd.notna(n) else "")
+           + ", bounded by cond(Z_i), cond(Q_i) <= " + (f"kappa = {kappa:.3g}" if kappa else "kappa")
+           + " and feasp's radius")
+    if "quantity" in f and {"printed", "sampled_max"} <= set(f.columns):
+        nr = f[f["quantity"].astype(str) == "K_norm"].sort_values("area") if "area" in f else f.iloc[0:0]
+        if len(nr):
+            msg += (": sampled ||K_i|| <= " + ", ".join(f"{x:.4g}" for x in nr["sampled_max"])
+                    + " vs printed " + ", ".join(f"{x:.4g}" for x in nr["printed"]) + " (areas "
+                    + ", ".join(str(int(a)) for a in nr["area"]) + ")")
+    if len(k):
+        msg += f"; {int(truthy(k[col]).sum())}/{len(k)} printed K entries inside the sampled range"
+    return msg
+
+
+def _feasible_set(t, case):
+    lmi_text, decided = _printed_lmi_test(t, case)
+    sample = _sample_text(t, case)
+    msg = f"{case}: " + "; ".join(x for x in (lmi_text or "no LMI test of the printed gains (formulations.csv, "
+                                             "feasible_set.csv)", sample) if x)
+    if decided is None:
+        # a bounded sample cannot show membership either way: only an LMI test decides
+        return msg, NOT_CHECKABLE
+    return msg, verdict(decided)
 
 
 # --------------------------------------------------------------------------- same indices (C21)

@@ -190,12 +190,43 @@ def test_printed_gains_entrywise_normwise_and_feasible_set(t):
     assert verdict(L, "C13", "integrated", "entrywise")[0] == REPRODUCED          # 5 %
     assert verdict(L, "C14", "integrated", "normwise")[0] == NOT_REPRODUCED       # 50 %
     assert verdict(L, "C13", "published", "feasible set")[0] == NOT_CHECKABLE
-    fs = pd.DataFrame({"matrix": ["K"] * 3 + ["eig"], "area": [1, 2, 3, 1], "inside": [True, True, True, False],
-                       "n_objectives": [32] * 4})
-    t["alpha"]["feasible_set"] = fs
-    assert verdict(claims.ledger(t), "C13", "published", "feasible set")[0] == REPRODUCED
-    t["alpha"]["feasible_set"] = fs.assign(inside=[True, False, True, True])
-    assert verdict(claims.ledger(t), "C13", "published", "feasible set")[0] == NOT_REPRODUCED
+
+
+def _case_file_row(formulations: pd.DataFrame, certified, status="optimal", t_star=-0.87) -> pd.DataFrame:
+    """formulations.csv with the decoupled row as the case file's, and its test of the printed gains."""
+    f = formulations.assign(in_case_file=formulations["variant"].eq("decoupled"))
+    f["published_certified"] = [certified if v else 0.0 for v in f["in_case_file"]]
+    f["published_t_status"], f["published_t_star"] = status, t_star
+    return f
+
+
+def test_feasible_set_follows_the_lmi_test_of_the_printed_gains_not_the_bounded_sample(t):
+    """A printed design that passes the case's LMI is inside the feasible set, whatever range a sample
+    kept finite by kappa and the radius spans (Case 2: 0/18 inside the sample, yet t* = -0.871)."""
+    sample = pd.DataFrame({"quantity": ["K"] * 3 + ["K_norm"] * 3, "system": "", "area": [1, 2, 3] * 2,
+                           "printed": [2351.8, 4455.7, 5029.5, 3522.0, 6591.0, 7438.0],
+                           "sampled_min": [26.0] * 6, "sampled_max": [475.0, 600.0, 700.0, 651.6, 883.3, 1121.0],
+                           "inside": [False] * 6, "n_samples": [22] * 6})
+    t["beta"]["feasible_set"] = sample
+    t["beta"]["certificates"]["integrated"]["rule"] = {"kappa": 1e5}
+    t["beta"]["formulations"] = _case_file_row(t["beta"]["formulations"], 1.0)
+    v, m = verdict(claims.ledger(t), "C14", "published", "feasible set")
+    assert v == REPRODUCED and "pass the case's LMI" in m and "t* = -0.87" in m
+    # the row says what bounds the sample, and how far it reached
+    assert "kappa = 1e+05" in m and "radius" in m and "sampled ||K_i|| <= 651.6, 883.3, 1121 vs printed 3522" in m
+    # the reverse: a sample that contains every printed entry does not make a failed LMI test pass
+    t["beta"]["feasible_set"] = sample.assign(inside=True)
+    t["beta"]["formulations"] = _case_file_row(t["beta"]["formulations"], 0.0, t_star=0.1)
+    v, m = verdict(claims.ledger(t), "C14", "published", "feasible set")
+    assert v == NOT_REPRODUCED and "fail the case's LMI" in m
+    # an undecided solve of the case's LMI falls back on the study's own test, else stays undecided
+    t["beta"]["formulations"] = _case_file_row(t["beta"]["formulations"], 0.0, status="solver_error")
+    assert verdict(claims.ledger(t), "C14", "published", "feasible set")[0] == NOT_CHECKABLE
+    pin = pd.DataFrame([{"quantity": "printed_in_set", "system": "optimal", "area": 0, "printed": 1.0,
+                         "inside": True, "n_samples": 1}])
+    t["beta"]["feasible_set"] = pd.concat([sample, pin], ignore_index=True)
+    v, m = verdict(claims.ledger(t), "C14", "published", "feasible set")
+    assert v == REPRODUCED and "study's own test" in m and "certified" in m
 
 
 def test_same_indices(t):
@@ -274,7 +305,8 @@ def test_study_tables_in_the_shapes_the_data_dictionary_announces(t):
     assert v == REPRODUCED and "4 draws" in m
     assert verdict(L, "B01a", "separated", "parametric")[0] == NOT_REPRODUCED     # 0.5
     v, m = verdict(L, "C13", "published", "feasible set")
-    assert v == REPRODUCED and "2/2 printed K" in m and "2/3 inside" in m       # the eigenvalue row is apart
+    assert "2/2 printed K" in m                                  # the eigenvalue row is apart
+    assert v == NOT_CHECKABLE and "no LMI test" in m            # a sample alone decides nothing
 
 
 def test_wide_metrics_are_pivoted_once_per_table_and_follow_a_new_table(t):
