@@ -518,9 +518,11 @@ def superiority_designs(t, case, rd):
 
 C12_CHECK = ("metrics.csv of the Theorem 2 and Theorem 3 cases: first verifies that their first load step is the same "
              "(every area's increment, non-zero), else not checkable; then, for the area with the largest increment, "
-             "peak |df| and 2 % settling of df after that step, Case 2 over Case 1 (not settled = infinitely slow; "
-             "each case's band is 2 % of its own printed gains' peak, so a smaller printed peak in Case 2 makes its "
-             "band tighter and the settling ratio conservative); peak |u| of both cases beside (peak |du/dt| is not "
+             "peak |df| and 2 % settling of df after that step, Case 2 over Case 1 (a response not settled within "
+             "its window settles later than the window's length, no more is known: the settling ratio is then "
+             "bounded on one side and decides only where the bound does, else not checkable, unless the peak "
+             "ratio already fails; each case's band is 2 % of its own printed gains' peak, so a smaller printed "
+             "peak in Case 2 makes its band tighter and the settling ratio conservative); peak |u| of both cases beside (peak |du/dt| is not "
              "compared across cases: it is grid-limited and the cases' grids differ)")
 
 
@@ -561,17 +563,55 @@ def case2_vs_case1(t, case, rd, d):
     if a["peak"] == 0:
         return f"{c1}: peak |df_{area}| of {d} is 0", NOT_CHECKABLE
     pk = _ratio(float(b["peak"]), float(a["peak"]))
+    greatly = rd.label.startswith("greatly")
+
+    def passes(r: float) -> bool:
+        return r <= 0.5 if greatly else r < 1.0
+    settle, st_text = _settling_ratio(a, b, passes)
+    eff_1, eff_2 = effort(m1, d), effort(m2, d)
+    # peak |du/dt| is left out here: it is grid-limited and the two cases are archived on different grids
+    eff = (f"; effort {c1} -> {c2}: peak |u| {eff_1['peak']:.3g} -> {eff_2['peak']:.3g} pu" if eff_1 and eff_2
+           else "; effort: no u metrics")
+    text = (f"{d}: first step {s1[area]:+g} pu in area {area} in both cases; Case 2 over Case 1: peak "
+            f"|df_{area}| x{pk:.3g}, 2 % settling {st_text}" + eff)
+    if not passes(pk):
+        return text + f" (the peak ratio fails {'<= 1/2' if greatly else '< 1'}, which decides: both must pass)", \
+            NOT_REPRODUCED
+    if settle is None:
+        return text, NOT_CHECKABLE
+    return text, verdict(settle)
+
+
+def _settling_ratio(a, b, passes) -> tuple[bool | None, str]:
+    """Whether the settling ratio Case 2 / Case 1 passes, and its text; None when it cannot be told.
+
+    A response that never enters the band within its window settles later than the window's length
+    after the step, no more is known: the ratio is then bounded on one side only, and decides only
+    when that bound does (Case 1 settled at 67 s, Case 2 not within its 10 s window: not comparable)."""
+    def window(r) -> float:
+        try:
+            w = float(r["window_end"]) - float(r["step_time"])
+        except (KeyError, TypeError, ValueError):
+            return math.nan
+        return w if math.isfinite(w) else math.nan
+
     ts1 = float(a["settling_time"]) if pd.notna(a["settling_time"]) else math.inf
     ts2 = float(b["settling_time"]) if pd.notna(b["settling_time"]) else math.inf
-    st = _ratio(ts2, ts1)
-    limit = 0.5 if rd.label.startswith("greatly") else 1.0
-    ok = (pk <= limit and st <= limit) if limit < 1 else (pk < 1 and st < 1)
-    e1, e2 = effort(m1, d), effort(m2, d)
-    # peak |du/dt| is left out here: it is grid-limited and the two cases are archived on different grids
-    eff = (f"; effort {c1} -> {c2}: peak |u| {e1['peak']:.3g} -> {e2['peak']:.3g} pu" if e1 and e2
-           else "; effort: no u metrics")
-    return (f"{d}: first step {s1[area]:+g} pu in area {area} in both cases; peak |df_{area}| x{pk:.3g}, 2 % "
-            f"settling {ts1:.3g} s -> {ts2:.3g} s (x{st:.3g}), Case 2 over Case 1" + eff), verdict(ok)
+    w1, w2 = window(a), window(b)
+    if math.isfinite(ts1) and math.isfinite(ts2):
+        st = _ratio(ts2, ts1)
+        return passes(st), f"{ts1:.3g} s -> {ts2:.3g} s (x{st:.3g})"
+    if not math.isfinite(ts1) and not math.isfinite(ts2):
+        return None, (f"not settled in either case (Case 1 > {w1:.3g} s, Case 2 > {w2:.3g} s): not comparable")
+    if math.isfinite(ts1):          # Case 2 unsettled: ratio > w2 / ts1
+        lo = w2 / ts1 if ts1 > 0 else math.inf
+        if math.isfinite(lo) and not passes(lo):
+            return False, f"{ts1:.3g} s -> not settled within {w2:.3g} s (x > {lo:.3g})"
+        return None, f"{ts1:.3g} s -> not settled within {w2:.3g} s (x > {lo:.3g}: not decided)"
+    hi = ts2 / w1 if w1 > 0 else math.nan      # Case 1 unsettled: ratio < ts2 / w1
+    if math.isfinite(hi) and passes(hi):
+        return True, f"not settled within {w1:.3g} s -> {ts2:.3g} s (x < {hi:.3g})"
+    return None, f"not settled within {w1:.3g} s -> {ts2:.3g} s (x < {hi:.3g}: not decided)"
 
 
 # --------------------------------------------------------------------------- printed gains (C13, C14)

@@ -344,3 +344,36 @@ def test_certified_flags_read_alike_in_every_encoding(t, encode):
     assert verdict(L, "C22a", "", "kept, any")[0] == NOT_REPRODUCED
     v, m = verdict(L, "C03", "", "as printed")
     assert v == REPRODUCED and "certified: True" in m
+
+
+def _settling(m: pd.DataFrame, design: str, seconds: float) -> pd.DataFrame:
+    """The long metrics table with ``design``'s df settling time set (NaN = not settled in its window)."""
+    m = m.copy()
+    sel = (m["design"] == design) & (m["signal"] == "df") & (m["metric"] == "settling_time")
+    m.loc[sel, "value"] = seconds
+    return m
+
+
+def test_case2_over_case1_an_unsettled_response_bounds_the_ratio_on_one_side_only(t):
+    """Not settled within a window means slower than the window's length, nothing more: 'inf s -> inf s'
+    is not a ratio of 1 (not improved) but not comparable, and a settled Case 1 against an unsettled
+    Case 2 decides only when Case 2's window outlasts Case 1's settling time (windows here are 5 s)."""
+    nan = float("nan")
+    t["alpha"]["metrics"] = _settling(t["alpha"]["metrics"], "integrated", nan)
+    t["beta"]["metrics"] = _settling(t["beta"]["metrics"], "integrated", nan)
+    v, m = verdict(claims.ledger(t), "C12", "integrated", "improved")        # peak x0.4 passes
+    assert v == NOT_CHECKABLE and "not settled in either case" in m
+    t["alpha"]["metrics"] = _settling(t["alpha"]["metrics"], "integrated", 20.0)
+    v, m = verdict(claims.ledger(t), "C12", "integrated", "improved")
+    assert v == NOT_CHECKABLE and "not decided" in m                          # > 5 s says nothing against 20 s
+    t["alpha"]["metrics"] = _settling(t["alpha"]["metrics"], "integrated", 4.0)
+    assert verdict(claims.ledger(t), "C12", "integrated", "improved")[0] == NOT_REPRODUCED   # > 5 s > 4 s
+    t["alpha"]["metrics"] = _settling(t["alpha"]["metrics"], "integrated", nan)
+    t["beta"]["metrics"] = _settling(t["beta"]["metrics"], "integrated", 1.0)
+    assert verdict(claims.ledger(t), "C12", "integrated", "improved")[0] == REPRODUCED       # 1 s vs > 5 s
+    assert verdict(claims.ledger(t), "C12", "integrated", "greatly")[0] == REPRODUCED        # x < 0.2
+    # a failing peak ratio decides alone, whatever the settling
+    t["beta"]["metrics"] = _settling(metrics(scale={"published": 0.2, "integrated": 0.6, "separated": 0.4}),
+                                     "integrated", nan)
+    v, m = verdict(claims.ledger(t), "C12", "integrated", "greatly")
+    assert v == NOT_REPRODUCED and "peak ratio fails" in m
