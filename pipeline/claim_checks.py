@@ -418,12 +418,18 @@ def _performance(t, case, rd, d, compare) -> tuple[str, str]:
     if rd.label == "matched effort":
         eq_text, ratio = _effort_text(effort(m, d), effort(m, SEPARATED), d, SEPARATED) \
             if SEPARATED in have else ("no separated metrics", math.nan)
-        if MATCHED not in have:
-            need = ("efforts differ by more than 2x" if ratio > EFFORT_RATIO else
-                    "efforts within 2x, so the equal-gamma row is already like-for-like" if ratio <= EFFORT_RATIO
-                    else "effort unknown")
+        if MATCHED in have:
+            base = MATCHED
+        elif ratio <= EFFORT_RATIO:
+            # efforts already within the factor: the equal-gamma baseline is a matched-effort one, so its
+            # comparison is this reading's answer, not a missing design
+            text, ok = compare(m, d, SEPARATED)
+            return (f"{case}: efforts within {EFFORT_RATIO:g}x, so the equal-gamma baseline '{SEPARATED}' is "
+                    f"already at matched effort and its comparison stands: {text}; {eq_text}; "
+                    f"{gamma_text(t, case, d, SEPARATED)}"), (NOT_CHECKABLE if ok is None else verdict(ok))
+        else:
+            need = "efforts differ by more than 2x" if ratio > EFFORT_RATIO else "effort unknown"
             return f"{case}: no design named {MATCHED} ({need}; {eq_text})", NOT_CHECKABLE
-        base = MATCHED
     else:
         base = SEPARATED
         if base not in have:

@@ -127,7 +127,8 @@ _EQUAL_GAMMA = R("equal gamma", "against the design named 'separated', the basel
                  "case's cannot be certified (both gammas are printed; Section 4: 'the same performance indices')",
                  "", "yes")
 _MATCHED = R("matched effort", "against the design named 'separated_matched', the baseline re-designed to the "
-             "integrated design's control effort; needed where peak |u| or peak |du/dt| differ by more than 2x",
+             "integrated design's control effort; needed where peak |u| or peak |du/dt| differ by more than 2x (within "
+             "2x the equal-gamma baseline already is at matched effort, and its comparison is this reading's)",
              "", "no")
 
 

@@ -139,8 +139,12 @@ def test_performance_with_effort_and_matched_effort(t):
     L = claims.ledger(t)
     v, m = verdict(L, "C10", "integrated", "equal gamma")
     assert v == REPRODUCED and "peak |u| 0.1 vs 0.15" in m and "gamma: integrated 7.5, separated 7.5" in m
+    # 1.5x: the equal-gamma baseline already is at matched effort, so its comparison is this row's verdict
     v, m = verdict(L, "C10", "integrated", "matched effort")
-    assert v == NOT_CHECKABLE and "within 2x" in m                 # 1.5x: the equal-gamma row is like-for-like
+    assert v == verdict(L, "C10", "integrated", "equal gamma")[0] == REPRODUCED and "within 2x" in m
+    slow = metrics(scale={"published": 0.5, "integrated": 1.5, "separated": 1.0})     # efforts still 1.5x apart
+    L = claims.ledger({**t, "alpha": {**t["alpha"], "metrics": slow}})
+    assert verdict(L, "C10", "integrated", "matched effort")[0] == NOT_REPRODUCED
     t["alpha"]["metrics"] = metrics(scale={"published": 0.5, "integrated": 1.5, "separated": 1.0},
                                     effort={"published": 1.0, "integrated": 1.0, "separated": 5.0})
     L = claims.ledger(t)
