@@ -650,6 +650,14 @@ def gain_designs(t, case, rd):
     return [d for d in dict.fromkeys(g["design"].astype(str)) if not d.startswith(SEPARATED)]
 
 
+def _times(x: float) -> str:
+    """A relative difference as a plain number: a tiny printed entry makes it huge, and "83680.1%" reads as
+    a measurement where "837 times the printed entry's size" says what it is."""
+    if not math.isfinite(x):
+        return f"{x}"
+    return f"{x:.3g}" if x < 10 else f"{x:.0f} (a difference {x:.0f} times the printed entry's size)"
+
+
 def gains_match(t, case, rd, d):
     if rd.label == "feasible set":
         return _feasible_set(t, case)
@@ -664,7 +672,7 @@ def gains_match(t, case, rd, d):
             continue
         if rd.label == "entrywise":
             rel = s["rel_diff"].abs()
-            parts.append(f"{mat}: max relative difference {rel.max():.1%}, median {rel.median():.1%}")
+            parts.append(f"{mat}: largest |relative difference| {_times(rel.max())}, median {_times(rel.median())}")
             ok &= bool(rel.max() <= GAIN_TOLERANCE)
         else:
             per = []
@@ -672,7 +680,7 @@ def gains_match(t, case, rd, d):
                 den = float(np.sqrt((sa["published"] ** 2).sum()))
                 num = float(np.sqrt(((sa["reproduced"] - sa["published"]) ** 2).sum()))
                 per.append(_ratio(num, den))
-            parts.append(f"{mat}: per-area ||diff||/||printed|| = " + ", ".join(f"{x:.1%}" for x in per))
+            parts.append(f"{mat}: per-area ||diff||/||printed|| = " + ", ".join(_times(x) for x in per))
             ok &= bool(max(per) <= GAIN_TOLERANCE)
     if not parts:
         return f"{case}: no K or L1 rows for {d}", NOT_CHECKABLE

@@ -381,3 +381,16 @@ def test_case2_over_case1_an_unsettled_response_bounds_the_ratio_on_one_side_onl
                                      "integrated", nan)
     v, m = verdict(claims.ledger(t), "C12", "integrated", "greatly")
     assert v == NOT_REPRODUCED and "peak ratio fails" in m
+
+
+def test_gain_differences_are_plain_numbers_never_huge_percentages(t):
+    """A printed entry of 0.0001 turns a modest difference into 84,558 %: the ledger says how many
+    times the printed entry's size the difference is, and prints no percentage at all."""
+    from claimtables import gain_comparison
+    t["alpha"]["gain_comparison"] = gain_comparison(836.8)
+    L = claims.ledger(t)
+    for reading in ("entrywise", "normwise"):
+        v, m = verdict(L, "C13", "integrated", reading)
+        assert v == NOT_REPRODUCED and "%" not in m and "837" in m, m
+    assert "837 times the printed entry" in verdict(L, "C13", "integrated", "entrywise")[1]
+    assert "0.5" in verdict(L, "C14", "integrated", "normwise")[1]              # small ones stay plain: 0.5
