@@ -358,16 +358,16 @@ def not_better_placed(t, case, rd, d):
 # --------------------------------------------------------------------------- performance with effort (C10, C11, C20)
 
 C10_CHECK = ("metrics.csv, per area and load step, df and dPtie: 2 % settling time with the band shared by every "
-             "design (2 % of the printed gains' peak), peak |y|, zero crossings; reproduced when the design settles "
+             "design (2 % of the printed gains' peak), peak |y|, zero crossings; passes when the design settles "
              "no later, peaks no higher and crosses zero no more often than the baseline in every cell; effort "
              f"(largest peak |u|, largest peak |du/dt|, total int u^2 dt) beside; the matched-effort row is needed "
              f"where peak |u| or peak |du/dt| differ by more than {EFFORT_RATIO:g}x")
-C11_CHECK = ("metrics.csv: total ITAE (over areas and steps) and largest peak of df, dPtie and ACE; reproduced when "
+C11_CHECK = ("metrics.csv: total ITAE (over areas and steps) and largest peak of df, dPtie and ACE; passes when "
              "the design's ITAE is smaller and its largest peak no larger than the baseline's for every signal; "
              "effort (largest peak |u|, largest peak |du/dt|, total int u^2 dt) beside; the matched-effort row is "
              f"needed where peak |u| or peak |du/dt| differ by more than {EFFORT_RATIO:g}x")
 C20_CHECK = ("the same design in both paper cases: C10's check in the Theorem 2 case and C11's in the Theorem 3 case "
-             "under this reading; reproduced when both are")
+             "under this reading; passes when both pass")
 
 
 #: wide(metrics) per long table object: one ledger reads the same metrics.csv ~30 times (measured:
@@ -507,7 +507,8 @@ def superiority(t, case, rd, d):
         return "needs a Theorem 2 and a Theorem 3 case", NOT_CHECKABLE
     v1 = damped_faster(t, c1, rd, d)[1]
     v2 = better_itae(t, c2, rd, d)[1]
-    msg = f"{c1} (C10's check): {v1}; {c2} (C11's check): {v2}"
+    said = {REPRODUCED: "passes", NOT_REPRODUCED: "fails"}     # neutral words: the row may be scope paper or ours
+    msg = f"{c1} (C10's check): {said.get(v1, v1)}; {c2} (C11's check): {said.get(v2, v2)}"
     if NOT_CHECKABLE in (v1, v2):
         return msg, NOT_CHECKABLE
     return msg, verdict(v1 == v2 == REPRODUCED)

@@ -45,8 +45,8 @@ from typing import Callable
 import pandas as pd
 
 from . import claim_checks as ck
-from .protocol import (COLUMNS, NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, Reading, counts,  # noqa: F401
-                       counts_by_scope, problems)
+from .protocol import (COLUMNS, FAILS, HOLDS, NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, Reading,  # noqa: F401
+                       counts, counts_by_scope, problems, worded)
 
 #: CSV tables of a case folder that the checks read (a missing one is None).
 TABLES = ("gains", "consistency", "eigenvalues", "verification", "formulations", "metrics", "gain_comparison",
@@ -172,13 +172,13 @@ CLAIMS: list[Claim] = [
     Claim("C07", "4.1, Fig. 3", "compared with those of the separated design strategy, the eigenvalues of the "
           "control systems and observers of the integrated strategy are almost on the real axis",
           (R("per area", "A_i - B_i K_i and Phi_i of every area",
-             f"eigenvalues.csv: smallest damping ratio zeta = -Re/|lambda|; reproduced when the design's is >= "
+             f"eigenvalues.csv: smallest damping ratio zeta = -Re/|lambda|; passes when the design's is >= "
              f"{ck.ZETA_ALMOST_REAL:.3f} (|Im| <= |Re|, our threshold: the paper gives none) and no smaller than "
              "the separated baseline's; not implied: the paper designs and simulates the interconnected loop",
              "no"),
            R("interconnected", "A - BK + Delta A and the composite matrix of Eq. (14) (the loop the paper "
              "simulates), the conserved tie-line mode excluded",
-             f"eigenvalues.csv (global controller, composite): smallest damping ratio; reproduced when the "
+             f"eigenvalues.csv (global controller, composite): smallest damping ratio; passes when the "
              f"design's is >= {ck.ZETA_ALMOST_REAL:.3f} and no smaller than the separated baseline's; implied: "
              "Delta A is in Omega_11 and the paper simulates this loop", "yes")),
           INTEGRATED_STRATEGY, ck.almost_real, theorems=(2,)),
@@ -244,12 +244,12 @@ CLAIMS: list[Claim] = [
           "that of the separated one",
           (R("per area, slowest mode", "the slowest per-area eigenvalue (largest Re of A_i - B_iK_i and Phi_i) "
              "of the design is not to the left of the separated baseline's",
-             "eigenvalues.csv: max Re over the per-area matrices, design vs separated; reproduced when the "
+             "eigenvalues.csv: max Re over the per-area matrices, design vs separated; passes when the "
              "design's >= the baseline's", "no"),
            R("global, slowest mode", "the slowest eigenvalue of A - BK + Delta A (conserved mode excluded) and "
              "diag(Phi_i) of the design is not to the left of the separated baseline's",
              "eigenvalues.csv (global controller and observer, conserved mode excluded): max Re, design vs "
-             "separated; reproduced when the design's >= the baseline's", "yes")),
+             "separated; passes when the design's >= the baseline's", "yes")),
           INTEGRATED_STRATEGY, ck.not_better_placed, theorems=(3,)),
     Claim("C20", "Abstract, 5", "A three-area power system has been simulated and validated the superiority of "
           "the proposed integrated design over the conventional decentralized designs under the same simulation "
@@ -320,6 +320,7 @@ def ledger(tables: dict) -> pd.DataFrame:
                                              f"{sorted(tables)}", NOT_CHECKABLE)
                     else:
                         measured, verdict = claim.measure(tables, case, rd, d)  # a crash is a bug, not a verdict
-                    rows.append((cid, _scope(claim, d), claim.section, claim.quote, rd.text, rd.implied, d,
-                                 rd.check, measured, verdict))
+                    scope = _scope(claim, d)
+                    rows.append((cid, scope, claim.section, claim.quote, rd.text, rd.implied, d,
+                                 rd.check, measured, worded(verdict, scope)))
     return pd.DataFrame(rows, columns=COLUMNS)

@@ -19,13 +19,15 @@ of the paper, under one *reading*, checked on one *design*:
   the row is about no design (an LMI as printed, the figures);
 * ``check``: how the reading is measured; ``measured``: the numbers;
   ``verdict``: ``reproduced`` / ``not reproduced`` / ``not checkable`` (the
-  reason in ``measured``).
+  reason in ``measured``) for scope ``paper``; ``holds`` / ``fails`` /
+  ``not checkable`` for ``ours`` and ``beyond``, which check our designs and
+  studies, not a result the paper printed, so nothing there is "reproduced".
 
 Rules (:func:`problems` returns every violation; a test runs it on the real
 ledger): the key (id, reading, design) is unique; one (id, reading) has the
 same claim, section, check and implied_by_paper text for every design, so
 that no design is judged by a different yardstick; scopes and verdicts take
-only the values above.
+only the values above, each verdict a word of its row's scope.
 """
 from __future__ import annotations
 
@@ -34,8 +36,14 @@ from dataclasses import dataclass
 import pandas as pd
 
 REPRODUCED, NOT_REPRODUCED, NOT_CHECKABLE = "reproduced", "not reproduced", "not checkable"
-VERDICTS = (REPRODUCED, NOT_REPRODUCED, NOT_CHECKABLE)
+HOLDS, FAILS = "holds", "fails"
 SCOPES = ("paper", "ours", "beyond")
+#: The verdict words of each scope: a check of our own design or study is no replication of the paper.
+VERDICTS_BY_SCOPE = {"paper": (REPRODUCED, NOT_REPRODUCED, NOT_CHECKABLE), "ours": (HOLDS, FAILS, NOT_CHECKABLE),
+                     "beyond": (HOLDS, FAILS, NOT_CHECKABLE)}
+VERDICTS = (REPRODUCED, NOT_REPRODUCED, HOLDS, FAILS, NOT_CHECKABLE)
+_WORDED = {REPRODUCED: HOLDS, NOT_REPRODUCED: FAILS}
+_PASSED = {REPRODUCED: True, HOLDS: True, NOT_REPRODUCED: False, FAILS: False}
 IMPLIED = ("yes", "no", "")
 COLUMNS = ["id", "scope", "section", "claim", "reading", "implied_by_paper", "design", "check", "measured",
            "verdict"]
@@ -59,14 +67,25 @@ class Reading:
 
 
 def verdict(ok: bool) -> str:
+    """A check's verdict, in the words of scope ``paper`` (:func:`worded` gives a row's own)."""
     return REPRODUCED if ok else NOT_REPRODUCED
 
 
+def worded(v: str, scope: str) -> str:
+    """A check's verdict in the words of the row's scope: ``holds`` / ``fails`` outside ``paper``."""
+    return v if scope == "paper" else _WORDED.get(v, v)
+
+
+def passed(v: str) -> bool | None:
+    """True for reproduced / holds, False for not reproduced / fails, None for not checkable."""
+    return _PASSED.get(v)
+
+
 def counts(ledger: pd.DataFrame, scope: str | None = "paper") -> dict[str, int]:
-    """Verdict counts over the rows of one scope (``None``: every row); every verdict is a key."""
+    """Verdict counts over the rows of one scope (``None``: every row); every verdict of that scope is a key."""
     rows = ledger if scope is None else ledger[ledger["scope"] == scope]
     vc = rows["verdict"].value_counts()
-    return {v: int(vc.get(v, 0)) for v in VERDICTS}
+    return {v: int(vc.get(v, 0)) for v in (VERDICTS if scope is None else VERDICTS_BY_SCOPE[scope])}
 
 
 def counts_by_scope(ledger: pd.DataFrame) -> dict[str, dict[str, int]]:
@@ -86,6 +105,11 @@ def problems(ledger: pd.DataFrame) -> list[str]:
         bad = ledger[~ledger[col].isin(allowed)]
         for _, r in bad.iterrows():
             out.append(f"{r['id']} / {r['design']!r}: {col} = {r[col]!r} not in {allowed}")
+    for scope, allowed in VERDICTS_BY_SCOPE.items():
+        bad = ledger[(ledger["scope"] == scope) & ledger["verdict"].isin(VERDICTS) & ~ledger["verdict"].isin(allowed)]
+        for _, r in bad.iterrows():
+            out.append(f"{r['id']} / {r['design']!r}: verdict {r['verdict']!r} is not a word of scope {scope} "
+                       f"{allowed}")
     for (cid, reading), g in ledger.groupby(["id", "reading"], sort=False):
         for col in SAME_FOR_EVERY_DESIGN:
             if g[col].nunique() > 1:

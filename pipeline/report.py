@@ -831,8 +831,9 @@ GLOSSARY = [
      "theorems speak of the second."),
     ("C_x, C_e", "the performance output z_c = C_x x + C_e e of the H-infinity bound: `identity` (the whole "
      "state and error), `frequency` (Delta f_i only) or `zero`."),
-    ("scope", "`paper`: a claim about the paper's printed results (the headline counts only these); `ours`: "
-     "a check of our designs against the paper's method; `beyond`: a study the paper does not make."),
+    ("scope", "`paper`: a claim about the paper's printed results (the headline counts only these), judged "
+     "reproduced or not; `ours`: a check of our designs against the paper's method; `beyond`: a study the paper "
+     "does not make. Rows of `ours` and `beyond` hold or fail: they replicate nothing the paper printed."),
     ("ITAE, settling time", "int (t - t_step) |y| dt over a step's window; 2 % settling time after the step "
      "(units in DATA.md)."),
     ("index base", "every index (area, state, row, column, step) is 1-based, as in the paper; state order per "

@@ -29,7 +29,7 @@ h1{font-size:1.6rem}h2{border-bottom:1px solid #ccc;padding-bottom:.2rem;margin-
 table{border-collapse:collapse;margin:.6rem 0;font-size:.82rem;display:block;overflow-x:auto;max-width:100%}
 th,td{border:1px solid #ccc;padding:.2rem .45rem;vertical-align:top}th{background:#f2f2f2;cursor:pointer;
 white-space:nowrap}th.sorted-asc::after{content:" \\25B2"}th.sorted-desc::after{content:" \\25BC"}
-td.verdict-reproduced{background:#e3f4e1}td.verdict-not-reproduced{background:#fbe3e1}
+td.verdict-reproduced,td.verdict-holds{background:#e3f4e1}td.verdict-not-reproduced,td.verdict-fails{background:#fbe3e1}
 td.verdict-not-checkable{background:#eee}tr:target{outline:2px solid #d99a00}
 img{max-width:100%;height:auto;display:block;margin:.8rem auto;border:1px solid #eee}
 nav.toc{background:#fafafa;border:1px solid #ddd;padding:.4rem 1rem;font-size:.9rem}

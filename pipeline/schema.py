@@ -461,7 +461,9 @@ TABLES: dict[str, Table] = {t.name: t for t in [
         _s("design", "design the row judges (empty: not about one design)"),
         _s("check", "what is computed, and from which artifact"),
         _s("measured", "the numbers"),
-        _s("verdict", "`reproduced`, `not reproduced` or `not checkable`")),
+        _s("verdict", "scope `paper`: `reproduced`, `not reproduced` or `not checkable`; scopes `ours` and "
+           "`beyond` (checks of our designs and studies, no replication of the paper): `holds`, `fails` or "
+           "`not checkable`", values=("reproduced", "not reproduced", "holds", "fails", "not checkable"))),
         key=("id", "reading", "design")),
 ]}
 

@@ -6,7 +6,7 @@ import pytest
 
 from claimtables import eigenvalues, metrics, tables
 from pipeline import claims
-from pipeline.protocol import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, counts, problems
+from pipeline.protocol import FAILS, HOLDS, NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, counts, problems
 
 
 def verdict(L, cid, design, reading):
@@ -90,7 +90,7 @@ def test_hinf_follows_the_norm_under_each_reading(t):
     L = claims.ledger(t)
     assert verdict(L, "C05b", "published", "C = I")[0] == NOT_REPRODUCED           # 4.4 > 1
     assert verdict(L, "C05b", "published", "frequency")[0] == REPRODUCED          # 0.44 < 1
-    assert verdict(L, "C05b", "integrated", "C = I")[0] == REPRODUCED             # 0.5 < 1
+    assert verdict(L, "C05b", "integrated", "C = I")[0] == HOLDS             # 0.5 < 1
 
 
 def test_strips_global_reading_excludes_only_the_conserved_mode(t):
@@ -110,7 +110,7 @@ def test_almost_real_against_the_baseline(t):
     t["alpha"]["eigenvalues"] = eigenvalues(False, imag={"published": 2.0, "integrated": 0.1, "separated": 1.0})
     L = claims.ledger(t)
     assert verdict(L, "C07", "published", "interconnected")[0] == NOT_REPRODUCED   # zeta 0.6 < 0.707
-    assert verdict(L, "C07", "integrated", "interconnected")[0] == REPRODUCED
+    assert verdict(L, "C07", "integrated", "interconnected")[0] == HOLDS
 
 
 def test_not_better_placed(t):
@@ -122,49 +122,49 @@ def test_not_better_placed(t):
 
 def test_robust_stability_of_the_global_loop(t):
     L = claims.ledger(t)
-    assert verdict(L, "C18a", "separated", "global")[0] == REPRODUCED
+    assert verdict(L, "C18a", "separated", "global")[0] == HOLDS
     assert verdict(L, "C18a", "separated", "interactions")[0] == NOT_CHECKABLE    # no readings.csv
     t["alpha"]["eigenvalues"] = eigenvalues(False, slow={"published": -1.5, "integrated": -1.5, "separated": 0.1})
-    assert verdict(claims.ledger(t), "C18a", "separated", "global")[0] == NOT_REPRODUCED
+    assert verdict(claims.ledger(t), "C18a", "separated", "global")[0] == FAILS
     t["alpha"]["readings"] = pd.DataFrame([
         dict(design="separated", quantity="stable_interactions_0_to_1", value=1.0, unit="1"),
         dict(design="separated", quantity="interaction_margin", value=1.7, unit="1"),
         dict(design="published", quantity="stable_interactions_0_to_1", value=0.0, unit="1")])
     L = claims.ledger(t)
-    assert verdict(L, "C18a", "separated", "interactions")[0] == REPRODUCED
+    assert verdict(L, "C18a", "separated", "interactions")[0] == HOLDS
     assert verdict(L, "C18a", "published", "interactions")[0] == NOT_REPRODUCED
 
 
 def test_performance_with_effort_and_matched_effort(t):
     L = claims.ledger(t)
     v, m = verdict(L, "C10", "integrated", "equal gamma")
-    assert v == REPRODUCED and "peak |u| 0.1 vs 0.15" in m and "gamma: integrated 7.5, separated 7.5" in m
+    assert v == HOLDS and "peak |u| 0.1 vs 0.15" in m and "gamma: integrated 7.5, separated 7.5" in m
     # 1.5x: the equal-gamma baseline already is at matched effort, so its comparison is this row's verdict
     v, m = verdict(L, "C10", "integrated", "matched effort")
-    assert v == verdict(L, "C10", "integrated", "equal gamma")[0] == REPRODUCED and "within 2x" in m
+    assert v == verdict(L, "C10", "integrated", "equal gamma")[0] == HOLDS and "within 2x" in m
     slow = metrics(scale={"published": 0.5, "integrated": 1.5, "separated": 1.0})     # efforts still 1.5x apart
     L = claims.ledger({**t, "alpha": {**t["alpha"], "metrics": slow}})
-    assert verdict(L, "C10", "integrated", "matched effort")[0] == NOT_REPRODUCED
+    assert verdict(L, "C10", "integrated", "matched effort")[0] == FAILS
     t["alpha"]["metrics"] = metrics(scale={"published": 0.5, "integrated": 1.5, "separated": 1.0},
                                     effort={"published": 1.0, "integrated": 1.0, "separated": 5.0})
     L = claims.ledger(t)
-    assert verdict(L, "C10", "integrated", "equal gamma")[0] == NOT_REPRODUCED
+    assert verdict(L, "C10", "integrated", "equal gamma")[0] == FAILS
     assert "more than 2x" in verdict(L, "C10", "integrated", "matched effort")[1]
     # a matched baseline, when synthesis provides one, is compared like the other
     m = t["alpha"]["metrics"]
     matched = m[m["design"] == "published"].assign(design="separated_matched")
     matched.loc[matched["metric"].isin(["peak", "settling_time", "itae", "zero_crossings"]) & (matched["signal"] != "u"), "value"] *= 4
     t["alpha"]["metrics"] = pd.concat([m, matched], ignore_index=True)
-    assert verdict(claims.ledger(t), "C10", "integrated", "matched effort")[0] == REPRODUCED
+    assert verdict(claims.ledger(t), "C10", "integrated", "matched effort")[0] == HOLDS
 
 
 def test_better_lfc_performance(t):
     L = claims.ledger(t)
-    assert verdict(L, "C11", "integrated", "equal gamma")[0] == REPRODUCED
+    assert verdict(L, "C11", "integrated", "equal gamma")[0] == HOLDS
     t["beta"]["metrics"] = metrics(scale={"published": 0.2, "integrated": 0.5, "separated": 0.4})
     L = claims.ledger(t)
-    assert verdict(L, "C11", "integrated", "equal gamma")[0] == NOT_REPRODUCED
-    assert verdict(L, "C20", "integrated", "equal gamma")[0] == NOT_REPRODUCED
+    assert verdict(L, "C11", "integrated", "equal gamma")[0] == FAILS
+    assert verdict(L, "C20", "integrated", "equal gamma")[0] == FAILS
     assert verdict(L, "C20", "published", "equal gamma")[0] == REPRODUCED
 
 
@@ -235,9 +235,9 @@ def test_feasible_set_follows_the_lmi_test_of_the_printed_gains_not_the_bounded_
 
 def test_same_indices(t):
     L = claims.ledger(t)
-    assert verdict(L, "C21a", "separated", "same indices")[0] == REPRODUCED
+    assert verdict(L, "C21a", "separated", "same indices")[0] == HOLDS
     t["alpha"]["certificates"]["separated"]["parameters"]["gamma"] = 7.92
-    assert verdict(claims.ledger(t), "C21a", "separated", "same indices")[0] == NOT_REPRODUCED
+    assert verdict(claims.ledger(t), "C21a", "separated", "same indices")[0] == FAILS
 
 
 def test_beyond_rows_read_the_study_tables(t):
@@ -248,11 +248,11 @@ def test_beyond_rows_read_the_study_tables(t):
     t["beta"]["sensitivity"] = pd.DataFrame({"gamma": [1.0, 2.0], "eps1": [1e-4] * 2, "eps2": [1e-3] * 2,
                                              "verdict": [REPRODUCED, REPRODUCED]})
     L = claims.ledger(t)
-    assert verdict(L, "B01a", "integrated", "parametric")[0] == REPRODUCED
-    assert verdict(L, "B01a", "separated", "parametric")[0] == NOT_REPRODUCED
+    assert verdict(L, "B01a", "integrated", "parametric")[0] == HOLDS
+    assert verdict(L, "B01a", "separated", "parametric")[0] == FAILS
     v, m = verdict(L, "B02a", "", "grid")
-    assert v == NOT_REPRODUCED and "fragile" in m and "gamma = 9" in m
-    assert verdict(L, "B02b", "", "grid")[0] == REPRODUCED
+    assert v == FAILS and "fragile" in m and "gamma = 9" in m
+    assert verdict(L, "B02b", "", "grid")[0] == HOLDS
     t["alpha"]["robustness"] = pd.DataFrame({"design": ["published"], "odd": [1]})
     assert verdict(claims.ledger(t), "B01a", "published", "parametric")[0] == NOT_CHECKABLE
 
@@ -289,11 +289,11 @@ def test_every_claim_quotes_the_paper_and_states_its_readings():
 
 def test_interactions_kept_reads_only_the_variants_that_keep_them(t):
     L = claims.ledger(t)
-    assert verdict(L, "C22a", "", "kept, C = I")[0] == NOT_REPRODUCED       # only the frequency row is certified
-    assert verdict(L, "C22a", "", "kept, any")[0] == REPRODUCED             # decoupled's certificate does not count
+    assert verdict(L, "C22a", "", "kept, C = I")[0] == FAILS                # only the frequency row is certified
+    assert verdict(L, "C22a", "", "kept, any")[0] == HOLDS                  # decoupled's certificate does not count
     f = t["alpha"]["formulations"]
     t["alpha"]["formulations"] = f.assign(certified=[False, True, True, True])
-    assert verdict(claims.ledger(t), "C22a", "", "kept, C = I")[0] == REPRODUCED
+    assert verdict(claims.ledger(t), "C22a", "", "kept, C = I")[0] == HOLDS
 
 
 def test_study_tables_in_the_shapes_the_data_dictionary_announces(t):
@@ -306,8 +306,8 @@ def test_study_tables_in_the_shapes_the_data_dictionary_announces(t):
                                                "printed": [0.5, 0.5, -3], "inside": [True, True, False]})
     L = claims.ledger(t)
     v, m = verdict(L, "B01a", "published", "parametric")
-    assert v == REPRODUCED and "4 draws" in m
-    assert verdict(L, "B01a", "separated", "parametric")[0] == NOT_REPRODUCED     # 0.5
+    assert v == HOLDS and "4 draws" in m
+    assert verdict(L, "B01a", "separated", "parametric")[0] == FAILS     # 0.5
     v, m = verdict(L, "C13", "published", "feasible set")
     assert "2/2 printed K" in m                                  # the eigenvalue row is apart
     assert v == NOT_CHECKABLE and "no LMI test" in m            # a sample alone decides nothing
@@ -342,10 +342,10 @@ def test_certified_flags_read_alike_in_every_encoding(t, encode):
     t["alpha"]["formulations"] = f.assign(certified=[encode(b) for b in (False, True, True, True)])
     L = claims.ledger(t)
     v, m = verdict(L, "C22a", "", "kept, C = I")
-    assert v == REPRODUCED and "1/1 certified" in m
+    assert v == HOLDS and "1/1 certified" in m
     t["alpha"]["formulations"] = f.assign(certified=[encode(b) for b in (True, False, False, False)])
     L = claims.ledger(t)
-    assert verdict(L, "C22a", "", "kept, any")[0] == NOT_REPRODUCED
+    assert verdict(L, "C22a", "", "kept, any")[0] == FAILS
     v, m = verdict(L, "C03", "", "as printed")
     assert v == REPRODUCED and "certified: True" in m
 
@@ -371,16 +371,16 @@ def test_case2_over_case1_an_unsettled_response_bounds_the_ratio_on_one_side_onl
     v, m = verdict(claims.ledger(t), "C12", "integrated", "improved")
     assert v == NOT_CHECKABLE and "not decided" in m                          # > 5 s says nothing against 20 s
     t["alpha"]["metrics"] = _settling(t["alpha"]["metrics"], "integrated", 4.0)
-    assert verdict(claims.ledger(t), "C12", "integrated", "improved")[0] == NOT_REPRODUCED   # > 5 s > 4 s
+    assert verdict(claims.ledger(t), "C12", "integrated", "improved")[0] == FAILS   # > 5 s > 4 s
     t["alpha"]["metrics"] = _settling(t["alpha"]["metrics"], "integrated", nan)
     t["beta"]["metrics"] = _settling(t["beta"]["metrics"], "integrated", 1.0)
-    assert verdict(claims.ledger(t), "C12", "integrated", "improved")[0] == REPRODUCED       # 1 s vs > 5 s
-    assert verdict(claims.ledger(t), "C12", "integrated", "greatly")[0] == REPRODUCED        # x < 0.2
+    assert verdict(claims.ledger(t), "C12", "integrated", "improved")[0] == HOLDS       # 1 s vs > 5 s
+    assert verdict(claims.ledger(t), "C12", "integrated", "greatly")[0] == HOLDS        # x < 0.2
     # a failing peak ratio decides alone, whatever the settling
     t["beta"]["metrics"] = _settling(metrics(scale={"published": 0.2, "integrated": 0.6, "separated": 0.4}),
                                      "integrated", nan)
     v, m = verdict(claims.ledger(t), "C12", "integrated", "greatly")
-    assert v == NOT_REPRODUCED and "peak ratio fails" in m
+    assert v == FAILS and "peak ratio fails" in m
 
 
 def test_gain_differences_are_plain_numbers_never_huge_percentages(t):
@@ -394,3 +394,30 @@ def test_gain_differences_are_plain_numbers_never_huge_percentages(t):
         assert v == NOT_REPRODUCED and "%" not in m and "837" in m, m
     assert "837 times the printed entry" in verdict(L, "C13", "integrated", "entrywise")[1]
     assert "0.5" in verdict(L, "C14", "integrated", "normwise")[1]              # small ones stay plain: 0.5
+
+
+def test_our_designs_and_studies_hold_or_fail_only_the_printed_results_are_reproduced(t):
+    """Scope ours and beyond are not replications of the paper: their verdicts read holds / fails."""
+    from pipeline import schema
+    from pipeline.protocol import VERDICTS, VERDICTS_BY_SCOPE
+    t["alpha"]["robustness"] = pd.DataFrame({"design": ["published", "integrated"], "fraction_stable": [1.0, 0.5]})
+    L = claims.ledger(t)
+    for scope, words in VERDICTS_BY_SCOPE.items():
+        assert set(L[L["scope"] == scope]["verdict"]) <= set(words), scope
+    assert verdict(L, "C05b", "published", "frequency")[0] == REPRODUCED        # paper: the printed gains
+    assert verdict(L, "C05b", "integrated", "C = I")[0] == HOLDS                  # ours: 0.5 < 1
+    assert verdict(L, "C05b", "separated", "C = I")[0] == HOLDS
+    assert verdict(L, "B01a", "published", "parametric")[0] == HOLDS              # beyond, even for printed gains
+    assert verdict(L, "B01a", "integrated", "parametric")[0] == FAILS
+    assert {"holds", "fails"} <= set(L["verdict"]) and problems(L) == []
+    # C20's text names C10's and C11's outcome in words that fit both of its scopes
+    assert "reproduced" not in verdict(L, "C20", "integrated", "equal gamma")[1]
+    for cols in ("check", "reading"):
+        assert not L[cols].str.contains("reproduced when").any(), cols
+    # the protocol refuses a paper word on a row of ours, and the data dictionary lists every word
+    bad = L.copy()
+    k = bad.index[(bad["id"] == "C05b") & (bad["design"] == "integrated")][0]
+    bad.loc[k, "verdict"] = REPRODUCED
+    assert any("not a word of scope ours" in p for p in problems(bad))
+    col = next(c for c in schema.TABLES["claims.csv"].columns if c.name == "verdict")
+    assert set(col.values) == set(VERDICTS)

@@ -7,7 +7,7 @@ import pandas as pd
 from conftest import CASES
 from pipeline import cli
 from pipeline.claims import CLAIMS
-from pipeline.protocol import problems
+from pipeline.protocol import VERDICTS, problems
 from pipeline.stages import CASE_STAGES, run_all
 
 CASE_ARTIFACTS = {"certificate_integrated.json", "certificate_separated.json", "synthesis_gains.csv",
@@ -53,7 +53,7 @@ def test_claims_ledger_covers_every_claim(pipeline_run):
     ids = set(c["id"])
     assert all(x.id in ids or {x.id + "a", x.id + "b"} <= ids for x in CLAIMS)
     assert problems(c) == []          # the protocol, on the real ledger: one reading, one check, every design
-    assert set(c["verdict"]) <= {"reproduced", "not reproduced", "not checkable"}
+    assert set(c["verdict"]) <= set(VERDICTS)
     report = (out / "report.md").read_text()
     assert "## Summary" in report and "Fig. 6" in report and "C03" in report
 
