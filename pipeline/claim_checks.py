@@ -659,6 +659,16 @@ def _times(x: float) -> str:
     return f"{x:.3g}" if x < 10 else f"{x:.0f} (a difference {x:.0f} times the printed entry's size)"
 
 
+def normwise(g: pd.DataFrame) -> list[float]:
+    """Per area, ||ours - printed||_F / ||printed||_F over gain_comparison.csv rows of one design and matrix."""
+    out = []
+    for _, sa in g.groupby("area"):
+        den = float(np.sqrt((sa["published"] ** 2).sum()))
+        num = float(np.sqrt(((sa["reproduced"] - sa["published"]) ** 2).sum()))
+        out.append(_ratio(num, den))
+    return out
+
+
 def gains_match(t, case, rd, d):
     if rd.label == "feasible set":
         return _feasible_set(t, case)
@@ -676,11 +686,7 @@ def gains_match(t, case, rd, d):
             parts.append(f"{mat}: largest |relative difference| {_times(rel.max())}, median {_times(rel.median())}")
             ok &= bool(rel.max() <= GAIN_TOLERANCE)
         else:
-            per = []
-            for a, sa in s.groupby("area"):
-                den = float(np.sqrt((sa["published"] ** 2).sum()))
-                num = float(np.sqrt(((sa["reproduced"] - sa["published"]) ** 2).sum()))
-                per.append(_ratio(num, den))
+            per = normwise(s)
             parts.append(f"{mat}: per-area ||diff||/||printed|| = " + ", ".join(_times(x) for x in per))
             ok &= bool(max(per) <= GAIN_TOLERANCE)
     if not parts:
@@ -690,33 +696,41 @@ def gains_match(t, case, rd, d):
 
 
 
+def case_lmi_of_printed(t, case) -> dict | None:
+    """The case's LMI tested on the printed gains (formulations.csv, the case file's row: the printed K,
+    L1 fixed, Z, Q free): {"where", "passed" (True / False / None = undecided), "t_star", "status"}."""
+    fm = table(t, case, "formulations")
+    if fm is None or not {"in_case_file", "published_certified"} <= set(fm.columns):
+        return None
+    row = fm[truthy(fm["in_case_file"])]
+    if row.empty:
+        return None
+    r = row.iloc[0]
+    status = str(r.get("published_t_status", "") or "")
+    ts = r.get("published_t_star", np.nan)
+    ok = _yes(r["published_certified"])
+    return {"where": f"{r['variant']}, C_x = {r['Cx']}, C_e = {r['Ce']}",
+            "passed": True if ok else False if status in ("optimal", "infeasible") else None,
+            "t_star": float(ts) if pd.notna(ts) else None, "status": status}
+
+
 def _printed_lmi_test(t, case) -> tuple[str | None, bool | None]:
     """The LMI test of the printed gains: (text, True / False / None = undecided or not run).
 
-    First the case file's row of formulations.csv (the printed K, L1 fixed, Z, Q free); then the
-    feasible-set study's printed_in_set row (the same LMIs at the rule's margin and cond bound),
-    which can only add a certificate: a point certified there passes the looser test too."""
+    First the case file's row of formulations.csv; then the feasible-set study's printed_in_set row
+    (the same LMIs at the rule's margin and cond bound), which can only add a certificate: a point
+    certified there passes the looser test too."""
     parts, decided = [], None
-    fm = table(t, case, "formulations")
-    if fm is not None and {"in_case_file", "published_certified"} <= set(fm.columns):
-        row = fm[truthy(fm["in_case_file"])]
-        if len(row):
-            r = row.iloc[0]
-            ok = _yes(r["published_certified"])
-            status = str(r.get("published_t_status", "") or "")
-            ts = r.get("published_t_star", np.nan)
-            where = f"{r['variant']}, C_x = {r['Cx']}, C_e = {r['Ce']}"
-            tstar = f", t* = {float(ts):.3g}" if pd.notna(ts) else ""
-            if ok:
-                parts.append(f"the printed gains pass the case's LMI ({where}: certified{tstar}; formulations.csv)")
-                decided = True
-            elif status in ("optimal", "infeasible"):
-                parts.append(f"the printed gains fail the case's LMI ({where}: not certified{tstar}; "
-                             "formulations.csv)")
-                decided = False
-            else:
-                parts.append(f"the case's LMI test of the printed gains is undecided ({where}: solve status "
-                             f"{status or 'unknown'})")
+    c = case_lmi_of_printed(t, case)
+    if c is not None:
+        tstar = f", t* = {c['t_star']:.3g}" if c["t_star"] is not None else ""
+        decided = c["passed"]
+        parts.append(f"the printed gains pass the case's LMI ({c['where']}: certified{tstar}; formulations.csv)"
+                     if decided else
+                     f"the printed gains fail the case's LMI ({c['where']}: not certified{tstar}; formulations.csv)"
+                     if decided is False else
+                     f"the case's LMI test of the printed gains is undecided ({c['where']}: solve status "
+                     f"{c['status'] or 'unknown'})")
     f = table(t, case, "feasible_set")
     if f is not None and "quantity" in f:
         pin = f[f["quantity"].astype(str) == "printed_in_set"]

@@ -8,7 +8,8 @@ of the paper, under one *reading*, checked on one *design*:
 * ``scope``: ``paper`` (about the paper's printed results: its theorems as
   printed, its printed gains, its figures' text), ``ours`` (a check of our
   own designs against the paper's method), ``beyond`` (a study the paper
-  does not make). The headline counts only ``paper`` (:func:`counts`);
+  does not make). The headline counts only ``paper``, one verdict per claim
+  id (:func:`claim_verdicts`), its rows counted apart (:func:`counts`);
 * ``reading``: how the claim's words are read, fixed before any number is
   measured: a short label and its definition (``label: definition``). Where
   the text admits two readings, each has its own rows;
@@ -90,6 +91,65 @@ def counts(ledger: pd.DataFrame, scope: str | None = "paper") -> dict[str, int]:
 
 def counts_by_scope(ledger: pd.DataFrame) -> dict[str, dict[str, int]]:
     return {s: counts(ledger, s) for s in SCOPES}
+
+
+#: The id-level verdict of a claim whose candidate readings disagree while the paper implies none of them.
+MIXED = "mixed"
+#: Designs whose rows speak for the printed results: the printed gains, and rows about no design.
+PRINTED = ("published", "")
+_PREFERENCE = ("yes", "", "no")
+
+
+def _label(reading) -> str:
+    return str(reading).split(":", 1)[0].strip()
+
+
+def claim_verdicts(ledger: pd.DataFrame, scope: str = "paper") -> pd.DataFrame:
+    """One verdict per claim id of ``scope``: the printed gains' rows under the reading the paper implies.
+
+    An id's candidate rows are its rows of the scope for the printed gains (design ``published`` or
+    none), or all its rows of the scope where it has none of those; among them the readings marked
+    implied (``yes``), else the undecided ones, else the rest. Their common verdict is the id's; when
+    they disagree (the paper implies none of several readings, and they differ) the id is ``mixed``.
+    Columns: ``id``, ``verdict``, ``reading`` (the labels the verdict rests on), ``rows`` (the id's
+    rows in the scope) and ``differ`` (the id's other decided rows whose verdict differs, as text:
+    readings and designs, grouped by verdict; empty when none does)."""
+    cols = ["id", "verdict", "reading", "rows", "differ"]
+    rows = ledger[ledger["scope"] == scope] if "scope" in ledger.columns else ledger
+    if rows.empty:
+        return pd.DataFrame(columns=cols)
+    blank = pd.Series("", index=rows.index)
+    rows = rows.assign(
+        _design=rows["design"].fillna("").astype(str) if "design" in rows else blank,
+        _implied=(rows["implied_by_paper"].fillna("").astype(str).str.strip().str.lower()
+                  if "implied_by_paper" in rows else blank),
+        _label=rows["reading"].map(_label) if "reading" in rows else blank)
+    out = []
+    for cid, g in rows.groupby("id", sort=False):
+        cand = g[g["_design"].isin(PRINTED)]
+        cand = cand if len(cand) else g
+        pick = cand
+        for mark in _PREFERENCE:
+            if (cand["_implied"] == mark).any():
+                pick = cand[cand["_implied"] == mark]
+                break
+        verdicts = list(dict.fromkeys(pick["verdict"]))
+        v = verdicts[0] if len(verdicts) == 1 else MIXED
+        # a row left undecided disagrees with nothing: only decided verdicts other than the id's are listed
+        other = g[~g["verdict"].eq(v) & g["verdict"].map(passed).notna()]
+        differ = []
+        for ov, og in other.groupby("verdict", sort=False):
+            designs = [d for d in dict.fromkeys(og["_design"]) if d not in PRINTED]
+            differ.append(", ".join(dict.fromkeys(og["_label"])) + (f" ({', '.join(designs)})" if designs else "")
+                          + f": {ov}")
+        out.append((cid, v, ", ".join(dict.fromkeys(pick["_label"])), len(g), "; ".join(differ)))
+    return pd.DataFrame(out, columns=cols)
+
+
+def counts_by_id(ledger: pd.DataFrame, scope: str = "paper") -> dict[str, int]:
+    """Claim ids per id-level verdict of :func:`claim_verdicts` (every verdict of the scope, and mixed)."""
+    vc = claim_verdicts(ledger, scope)["verdict"].value_counts()
+    return {v: int(vc.get(v, 0)) for v in (*VERDICTS_BY_SCOPE.get(scope, VERDICTS), MIXED)}
 
 
 def problems(ledger: pd.DataFrame) -> list[str]:

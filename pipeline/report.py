@@ -27,7 +27,9 @@ import pandas as pd
 from . import paper, schema
 from .artifacts import provenance, write_csv, write_text
 from .cases import Case
-from .claims import NOT_CHECKABLE, REPRODUCED, ledger, load_tables
+from . import claim_checks
+from .claims import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, ledger, load_tables
+from .protocol import MIXED, claim_verdicts, counts_by_id
 from .metrics import wide as metrics_wide
 
 VOLATILE_OPEN, VOLATILE_CLOSE = "<!-- volatile -->", "<!-- /volatile -->"
@@ -108,18 +110,17 @@ def _short(text: str, n: int = 90) -> str:
 
 # --------------------------------------------------------------------------- the ledger
 
-def paper_rows(claims: pd.DataFrame) -> pd.DataFrame:
-    """The rows the headline counts: scope ``paper`` (all rows of a ledger without scopes)."""
-    return claims[claims["scope"] == "paper"] if "scope" in claims.columns else claims
-
-
 def headline(claims: pd.DataFrame) -> str:
-    rows = paper_rows(claims)
-    counts = rows["verdict"].value_counts()
-    parts = [f"{int(n)} {v}" for v, n in counts.items()]
-    what = "claims about the paper's printed results (scope `paper`)" if "scope" in claims.columns \
-        else "ledger rows (the ledger has no scope column yet, so every row is counted)"
-    return f"{len(rows)} {what}: " + ", ".join(parts) + "."
+    """The count of claims, one per claim id (the rows are counted apart, by :func:`_scope_counts`)."""
+    if "scope" not in claims.columns:
+        counts = claims["verdict"].value_counts()
+        return (f"{len(claims)} ledger rows (the ledger has no scope column yet, so every row is counted): "
+                + ", ".join(f"{int(n)} {v}" for v, n in counts.items()) + ".")
+    n = counts_by_id(claims)
+    parts = [f"{k} {v}" for v, k in n.items() if k]
+    k = sum(n.values())
+    return (f"{k} claim{'' if k == 1 else 's'} about the paper's printed results (scope `paper`), one verdict per "
+            "claim id: the printed gains under the reading the paper implies: " + ", ".join(parts) + ".")
 
 
 #: Widths (characters) of the ledger's shortened cells; the full texts are in claims.csv.
@@ -193,7 +194,8 @@ def ledger_section(claims: pd.DataFrame) -> list[str]:
         if rows.empty:
             continue
         counts = ", ".join(f"{int(n)} {v}" for v, n in rows["verdict"].value_counts().items())
-        lines += [f"### {title} (scope `{scope}`)", "", f"{len(rows)} rows: {counts}.", "",
+        lines += [f"### {title} (scope `{scope}`)", "",
+                  f"{len(rows)} rows over {rows['id'].nunique()} claim ids; rows: {counts}.", "",
                   md_table(ledger_table(rows.drop(columns="scope"))), ""]
     other = claims[~claims["scope"].isin([s for s, _ in SCOPES])]
     if not other.empty:
@@ -605,23 +607,29 @@ def _robustness_line(case: Case, out: Path) -> str | None:
     return f"{_case_title(case.name)}" + (f" ({n} draws)" if n else "") + f": {parts}"
 
 
-def _feasible_line(case: Case, out: Path) -> str | None:
-    f = _csv(out / case.name / "feasible_set.csv")
-    if f is None or not {"quantity", "inside"} <= set(f.columns):
-        return None
-    inside = f["inside"].astype(str).str.lower() == "true"
+def _span(xs: list[float]) -> str:
+    lo, hi = f"{min(xs):.3g}", f"{max(xs):.3g}"
+    return lo if lo == hi else f"{lo}-{hi}"
 
-    def frac(q: str, system: str | None = None) -> str | None:
-        sel = f["quantity"] == q
-        if system is not None and "system" in f:
-            sel &= f["system"].astype(str) == system
-        return f"{int(inside[sel].sum())}/{int(sel.sum())}" if sel.any() else None
-    parts = [f"{x} {what}" for x, what in ((frac("K"), "entries of K_i"), (frac("K_norm"), "areas' ||K_i||"),
-                                           (frac("eig_real", "controller"), "controller eigenvalues' Re"))
-             if x is not None]
-    n = int(f["n_samples"].max()) if "n_samples" in f else None
-    return (f"{_case_title(case.name)}: " + ", ".join(parts) + " inside the range sampled"
-            + (f" ({n} certified points)" if n else ""))
+
+def _printed_gains_line(case: Case, tables: dict) -> str | None:
+    """Whether the printed gains pass the case's LMI, and how far our integrated design is from them,
+    norm-wise (an entrywise percentage on a tiny printed entry says nothing, so none is shown here)."""
+    lmi = claim_checks.case_lmi_of_printed(tables, case.name)
+    g = tables[case.name].get("gain_comparison")
+    parts = []
+    if lmi is not None:
+        said = {True: "pass", False: "fail", None: "are undecided in"}[lmi["passed"]]
+        parts.append(f"the printed gains {said} the case's LMI ({lmi['where']}"
+                     + (f", t* = {lmi['t_star']:.3g}" if lmi["t_star"] is not None else "") + ")")
+    if g is not None and "design" in g and (g["design"].astype(str) == "integrated").any():
+        g = g[g["design"].astype(str) == "integrated"]
+        dist = {m: claim_checks.normwise(g[g["matrix"] == m]) for m in ("K", "L1") if (g["matrix"] == m).any()}
+        if dist:
+            name = {"K": "K_i", "L1": "L_i1"}
+            parts.append("our integrated design is " + " and ".join(f"{name[m]} {_span(v)}" for m, v in dist.items())
+                         + " away from them (||ours - printed||_F / ||printed||_F, per area)")
+    return f"{_case_title(case.name)}: " + "; ".join(parts) if parts else None
 
 
 def _sensitivity_line(case: Case, out: Path) -> str | None:
@@ -646,7 +654,31 @@ def _scope_counts(claims: pd.DataFrame) -> str:
         if len(rows):
             counts = ", ".join(f"{int(n)} {v}" for v, n in rows["verdict"].value_counts().items())
             parts.append(f"`{scope}` {len(rows)} rows ({counts})")
-    return "Ledger rows by scope: " + "; ".join(parts) + "."
+    return "Ledger rows (every reading and design), by scope: " + "; ".join(parts) + "."
+
+
+def _verdict_lines(claims: pd.DataFrame) -> list[str]:
+    """What holds / what does not, one verdict per claim id, and the ids whose other rows differ."""
+    if "scope" not in claims.columns:
+        ok = claims[claims["verdict"] == REPRODUCED]
+        bad = claims[claims["verdict"] == NOT_REPRODUCED]
+        return [f"**What holds:** {', '.join(dict.fromkeys(ok['id'])) or 'none'}. **What does not:** "
+                f"{', '.join(dict.fromkeys(bad['id'])) or 'none'}.", ""]
+    cv = claim_verdicts(claims)
+
+    def ids(v: str) -> str:
+        return ", ".join(cv.loc[cv["verdict"] == v, "id"]) or "none"
+    text = (f"**What holds** (scope `paper`, one verdict per claim id: the printed gains under the reading the "
+            f"paper implies): {ids(REPRODUCED)}. **What does not:** {ids(NOT_REPRODUCED)}.")
+    if (cv["verdict"] == NOT_CHECKABLE).any():
+        text += f" **Not checkable:** {ids(NOT_CHECKABLE)}."
+    if (cv["verdict"] == MIXED).any():
+        text += f" **Mixed** (the paper implies none of its readings, and they disagree): {ids(MIXED)}."
+    differ = cv[cv["differ"] != ""]
+    if len(differ):
+        text += (" **Other rows of the same id differ** (another reading or our design; Ledger): "
+                 + "; ".join(f"{r.id} ({r.differ})" for r in differ.itertuples()) + ".")
+    return [text, ""]
 
 
 def summary(claims: pd.DataFrame, tables: dict, cases: list[Case], out: Path | None = None) -> list[str]:
@@ -656,12 +688,6 @@ def summary(claims: pd.DataFrame, tables: dict, cases: list[Case], out: Path | N
         x = _ver_value(tables[c.name].get("verification"), "lmi_as_printed", "max_rel_wT_Omega11_w")
         if x is not None:
             resid.append(f"{_case_title(c.name)} {x:.1e}")
-    rows = paper_rows(claims)
-
-    def ids(r: pd.DataFrame) -> str:
-        return ", ".join(dict.fromkeys(r["id"])) or "none"
-    ok = rows[rows["verdict"] == REPRODUCED]
-    bad = rows[~rows["verdict"].isin([REPRODUCED, NOT_CHECKABLE])]
     e14, e22 = paper.eq("closed-sys2"), paper.eq("theorem2 eq1")
     t3 = f"Eqs. ({paper.number('theorem3 eq1')})-({paper.number('theorem3 eq3')})"
     lines = [
@@ -682,19 +708,22 @@ def summary(claims: pd.DataFrame, tables: dict, cases: list[Case], out: Path | N
                if (v := _verdict_of(claims, "C20", d)) is not None]
         lines += ["**Integrated vs separated, equal gamma, effort beside** (`metrics.csv`). " + " ".join(comp)
                   + (f" C20 (superiority in both cases): {', '.join(c20)}." if c20 else ""), ""]
+    gains = [x for c in cases if (x := _printed_gains_line(c, tables)) is not None]
+    if gains:
+        lines += ["**The printed gains** (C13, C14; `formulations.csv`, `gain_comparison.csv`). The LMI has a set "
+                  "of solutions and the paper states no objective, so passing the LMI is the test; the distance "
+                  "says how far apart two points of the set are. " + "; ".join(gains) + ".", ""]
     if out is not None:
         for title, fn, tail in (
                 ("Robustness (scope `beyond`): fraction of perturbed plants left stable", _robustness_line,
                  "`robustness.csv`"),
-                ("Printed K in the certified set", _feasible_line, "`feasible_set.csv`"),
                 ("Sensitivity of 'integrated beats separated' over gamma, eps1, eps2", _sensitivity_line,
                  "`sensitivity_summary.csv`")):
             got = [x for c in cases if (x := fn(c, Path(out))) is not None]
             if got:
                 lines += [f"**{title}** ({tail}). " + "; ".join(got) + ".", ""]
-    lines += [f"**What holds** (scope `paper`): {ids(ok)}. **What does not:** {ids(bad)}. An id in both has "
-              "readings or designs that differ (Ledger).", "",
-              f"**Headline.** {headline(claims)} {_scope_counts(claims)}", ""]
+    lines += _verdict_lines(claims)
+    lines += [f"**Headline.** {headline(claims)} {_scope_counts(claims)}", ""]
     return lines
 
 

@@ -421,3 +421,46 @@ def test_our_designs_and_studies_hold_or_fail_only_the_printed_results_are_repro
     assert any("not a word of scope ours" in p for p in problems(bad))
     col = next(c for c in schema.TABLES["claims.csv"].columns if c.name == "verdict")
     assert set(col.values) == set(VERDICTS)
+
+
+def _row(cid, reading, implied, design, v, scope="paper"):
+    return dict(id=cid, scope=scope, section="4", claim="q", reading=f"{reading}: its definition",
+                implied_by_paper=implied, design=design, check="c", measured="m", verdict=v)
+
+
+def test_one_verdict_per_claim_id_under_the_implied_reading_for_the_printed_gains():
+    """37 rows over 20 ids are 20 claims: each id's verdict is that of the printed gains under the reading
+    the paper implies (else the undecided readings, else the rest); rows are counted apart."""
+    from pipeline.protocol import MIXED, claim_verdicts, counts_by_id
+    L = pd.DataFrame([
+        _row("C05", "C = I", "yes", "published", NOT_REPRODUCED),
+        _row("C05", "frequency outputs", "no", "published", REPRODUCED),
+        _row("C05", "C = I", "yes", "integrated", HOLDS, scope="ours"),
+        _row("C13", "entrywise", "no", "integrated", NOT_REPRODUCED),           # scope paper, not the printed gains
+        _row("C13", "feasible set", "yes", "published", REPRODUCED),
+        _row("C12", "improved", "", "published", REPRODUCED),
+        _row("C12", "greatly improved", "", "published", NOT_REPRODUCED),       # no reading implied, and they differ
+        _row("C17", "composite", "no", "published", NOT_REPRODUCED),            # the only reading, though not implied
+        _row("C10", "equal gamma", "yes", "published", REPRODUCED),
+        _row("C10", "matched effort", "no", "published", NOT_CHECKABLE),        # undecided disagrees with nothing
+        _row("C15", "undefined", "", "", NOT_CHECKABLE),
+        _row("C22", "kept", "", "", FAILS, scope="ours")])
+    v = claim_verdicts(L).set_index("id")
+    assert list(v.index) == ["C05", "C13", "C12", "C17", "C10", "C15"]       # scope paper only, ledger order
+    assert v.loc["C05", "verdict"] == NOT_REPRODUCED and v.loc["C05", "differ"] == "frequency outputs: reproduced"
+    assert v.loc["C13", "verdict"] == REPRODUCED and v.loc["C13", "differ"] == "entrywise (integrated): not reproduced"
+    assert v.loc["C12", "verdict"] == MIXED and v.loc["C17", "verdict"] == NOT_REPRODUCED
+    assert v.loc["C10", "verdict"] == REPRODUCED and v.loc["C10", "differ"] == ""
+    assert v.loc["C05", "rows"] == 2 and v.loc["C13", "rows"] == 2
+    assert counts_by_id(L) == {REPRODUCED: 2, NOT_REPRODUCED: 2, NOT_CHECKABLE: 1, MIXED: 1}
+    assert sum(counts_by_id(L).values()) == 6 < sum(counts(L).values()) == 10
+    assert counts_by_id(L, "ours") == {HOLDS: 1, FAILS: 1, NOT_CHECKABLE: 0, MIXED: 0}
+
+
+def test_every_id_of_the_real_shaped_ledger_gets_one_verdict(t):
+    from pipeline.protocol import VERDICTS_BY_SCOPE, claim_verdicts
+    L = claims.ledger(t)
+    v = claim_verdicts(L)
+    assert list(v["id"]) == list(dict.fromkeys(L[L["scope"] == "paper"]["id"]))
+    assert set(v["verdict"]) <= set(VERDICTS_BY_SCOPE["paper"]) | {"mixed"}
+    assert v["rows"].sum() == int((L["scope"] == "paper").sum())

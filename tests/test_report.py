@@ -20,11 +20,11 @@ NEW_LEDGER = pd.DataFrame([
     ("C05", "paper", "3.2, 4.2", "the composite closed-loop system (14) is stable", "frequency outputs", "no",
      "published", "H-inf norm", "4.44 > 1", "not reproduced"),
     ("C06", "ours", "3.2", "the composite closed-loop system (14) is stable", "C_x = C_e = I", "yes",
-     "integrated", "H-inf norm", "2.03 < 7.5", "reproduced"),
+     "integrated", "H-inf norm", "2.03 < 7.5", "holds"),
     ("C07", "ours", "4.1", "eigenvalues almost on the real axis", "interconnected loop", "yes", "integrated",
-     "damping", "0.9", "reproduced"),
+     "damping", "0.9", "holds"),
     ("C20", "beyond", "4.2", "robust against Table 1 changes", "Monte Carlo +-30 %", "no", "separated",
-     "fraction stable", "0.97", "reproduced"),
+     "fraction stable", "0.97", "holds"),
 ], columns=["id", "scope", "section", "claim", "reading", "implied_by_paper", "design", "check", "measured",
             "verdict"])
 
@@ -72,7 +72,10 @@ def test_structure_in_paper_order(site):
 def test_headline_counts_only_scope_paper(site):
     case, out = site
     text = report.build_report([case], out, NEW_LEDGER)
-    assert "2 claims about the paper's printed results (scope `paper`): 1 reproduced, 1 not reproduced." in text
+    # two rows of one claim id are one claim, judged under the reading the paper implies (C_x = C_e = I)
+    assert ("1 claim about the paper's printed results (scope `paper`), one verdict per claim id: the printed "
+            "gains under the reading the paper implies: 1 reproduced.") in text
+    assert "`paper` 2 rows (1 reproduced, 1 not reproduced)" in text and "`ours` 2 rows (2 holds)" in text
     ledger = text.split("## Ledger")[1].split("\n## ")[0]
     heads = re.findall(r"^### (.+)$", ledger, flags=re.M)
     assert heads == [f"{t} (scope `{s}`)" for s, t in report.SCOPES]
@@ -219,3 +222,34 @@ def test_eigen_summary_counts_strips_only_where_there_are_strips(tmp_path):
     s = report._eig_summary(pd.read_csv(stage_inputs(tmp_path / "p", case2) / "eigenvalues.csv"))
     row = s[(s.design == "published") & (s.scope == "global") & (s.system == "controller")].iloc[0]
     assert row["inside strip"] == "13/14" and row["conserved mode"] == 1     # -0.921 is outside b = -1
+
+
+def test_summary_names_each_claim_id_once_and_the_rows_that_differ(site):
+    """An id was listed under both 'What holds' and 'What does not' when its readings differed: each id is
+    listed once, with the implied reading's verdict, and its differing rows are named apart."""
+    case, out = site
+    summ = report.build_report([case], out, NEW_LEDGER).split("## Summary")[1].split("## Ledger")[0]
+    holds = summ.split("**What holds**")[1].split("**What does not:**")
+    assert "C05" in holds[0] and holds[1].split(".")[0].strip() == "none"
+    assert "C05 (frequency outputs: not reproduced)" in summ.split("**Other rows of the same id differ**")[1]
+    assert "C06" not in holds[0]                                     # scope ours: no claim of the paper
+
+
+def test_summary_judges_the_printed_gains_by_the_lmi_and_the_normwise_distance(site):
+    """The summary printed entrywise errors of 84,558 %: it now says whether the printed gains pass the
+    case's LMI and how far our design is norm-wise, in plain numbers."""
+    from claimtables import gain_comparison
+    case, out = site
+    f = pd.DataFrame({"variant": ["decoupled", "as_printed"], "Cx": ["frequency"] * 2, "Ce": ["frequency"] * 2,
+                      "in_case_file": [True, False], "certified": [1.0, 0.0], "t_star": [-0.08, 0.002],
+                      "published_certified": [1.0, 0.0], "published_t_star": [-0.871, 0.105],
+                      "published_t_status": ["optimal"] * 2})
+    g = gain_comparison(836.8)
+    tables = {"case2": {"formulations": f, "gain_comparison": g}}
+    line = report._printed_gains_line(case, tables)
+    assert "pass the case's LMI (decoupled, C_x = frequency, C_e = frequency, t* = -0.871)" in line
+    assert "K_i 837 away" in line and "%" not in line
+    text = report.summary(NEW_LEDGER, {"case2": {**tables["case2"], "verification": None}}, [case])
+    assert "**The printed gains**" in "\n".join(text) and "%" not in "\n".join(text)
+    tables["case2"]["formulations"] = f.assign(published_certified=0.0)
+    assert "fail the case's LMI" in report._printed_gains_line(case, tables)
