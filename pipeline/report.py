@@ -452,8 +452,9 @@ STUDY_CAPTIONS = [
                     "flips, and a verdict that flips inside the grid is fragile (`sensitivity.csv`)."),
     ("robust", "Compare the spread of each design's distribution under the perturbed plants, not only its median "
                "(fraction stable and norms in `robustness.csv`)."),
-    ("feasible", "Look at where each printed value sits in the range sampled from the certified set: inside means "
-                 "the printed gains are one point of that set (`feasible_set.csv`)."),
+    ("feasible", "Look at how far the sample reaches: its range is kept finite by the conditioning bound and "
+                 "feasp's radius, so a printed value outside it is not outside the set; whether the printed gains "
+                 "are in the set is the LMI test of the ledger's C13 and C14 (`feasible_set.csv`)."),
     ("effort", "Look at how much control each design spends for its performance (`metrics.csv`)."),
 ]
 

@@ -253,3 +253,9 @@ def test_summary_judges_the_printed_gains_by_the_lmi_and_the_normwise_distance(s
     assert "**The printed gains**" in "\n".join(text) and "%" not in "\n".join(text)
     tables["case2"]["formulations"] = f.assign(published_certified=0.0)
     assert "fail the case's LMI" in report._printed_gains_line(case, tables)
+
+
+def test_feasible_set_caption_does_not_read_the_bounded_sample_as_the_set(site):
+    case, out = site
+    text = report.caption(case, "feasible_set", {})
+    assert "not outside the set" in text and "LMI test" in text and "inside means" not in text
