@@ -448,8 +448,9 @@ def _legend_name(design: str) -> str:
 
 #: Captions of the studies' figures (pipeline/studies/plots.py), by a word of their file name.
 STUDY_CAPTIONS = [
-    ("sensitivity", "Look for the cells where the colour changes: there the verdict 'integrated beats separated' "
-                    "flips, and a verdict that flips inside the grid is fragile (`sensitivity.csv`)."),
+    ("sensitivity", "Look where the ITAE ratio (integrated / separated) crosses 1: there the verdict 'integrated "
+                    "beats separated' can flip, and a verdict that flips inside the grid is fragile "
+                    "(`sensitivity.csv`)."),
     ("robust", "Compare the spread of each design's distribution under the perturbed plants, not only its median "
                "(fraction stable and norms in `robustness.csv`)."),
     ("feasible", "Look at how far the sample reaches: its range is kept finite by the conditioning bound and "
@@ -497,11 +498,11 @@ def caption(case: Case, kind: str, t: dict) -> str:
     ss = t.get("sensitivity_summary")
     if "sensitivity" in kind and ss is not None and "fragile" in ss and len(ss):
         x = ss.iloc[0]
-        return ("Look for a change of colour between comparable cells: there the verdict 'integrated beats "
-                f"separated' would flip; here integrated is better in {int(x['n_integrated'])} of "
-                f"{int(x['n_comparable'])} comparable cells, so the verdict is "
-                + ("fragile" if str(x["fragile"]).lower() == "true" else "not fragile")
-                + " (white cells: a design not certified there; `sensitivity.csv`).")
+        return ("Look where the ITAE ratio (integrated / separated) crosses 1: below it the integrated design has "
+                "the lower ITAE, and 'integrated beats separated' needs that and a peak ratio of at most 1; here "
+                f"integrated is better in {int(x['n_integrated'])} of {int(x['n_comparable'])} comparable cells, so "
+                "the verdict is " + ("fragile" if str(x["fragile"]).lower() == "true" else "not fragile")
+                + " (crosses on the lower edge: a design not certified there; `sensitivity.csv`).")
     for word, text in STUDY_CAPTIONS:
         if word in kind:
             return text

@@ -163,3 +163,34 @@ def test_deterministic_bytes(staged, written):
     assert first == second
     svgs = [v for k, v in first.items() if k.endswith(".svg")]
     assert svgs and not any(b"<dc:date>" in v for v in svgs)
+
+
+def test_sensitivity_figure_plots_the_itae_ratio_against_gamma(staged, tmp_path, monkeypatch):
+    """The study's figure is a line of integrated / separated ITAE against gamma (log axes, 1 marked), its
+    points the table's comparable cells; uncertified cells are crosses, since they have no ratio."""
+    from pipeline.studies import plots
+    case, _ = staged
+    drawn = []
+    monkeypatch.setattr(plots, "save", lambda fig, stem: drawn.append(fig) or [])
+    grid = pd.DataFrame({
+        "axis": ["gamma", "gamma", "both", "gamma", "eps", "eps", "eps"],
+        "gamma": [0.5, 0.7, 1.0, 2.0, 1.0, 1.0, 1.0],
+        "eps1": [1e-4, 1e-4, 1e-4, 1e-4, 1e-5, 1e-3, 1e-3], "eps2": [1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-2],
+        "itae_ratio": [np.nan, 0.8, 4.3, 1.2, 4.1, 3.9, np.nan], "peak_ratio": [np.nan, 0.9, 1.6, 1.1, 1.5, 1.4, np.nan],
+        "verdict": ["not_comparable", "integrated", "separated", "separated", "separated", "separated",
+                    "not_comparable"],
+        "reason": ["separated_uncertified", "", "", "", "", "", "integrated_uncertified"]})
+    plots.sensitivity_figure(case, grid, tmp_path / "sensitivity")
+    (fig,) = drawn
+    ax = fig.axes[0]
+    lines = {ln.get_gid(): ln for ln in ax.get_lines() if ln.get_gid()}
+    comp = grid[grid["axis"].isin(["gamma", "both"]) & (grid["verdict"] != "not_comparable")].sort_values("gamma")
+    np.testing.assert_array_equal(lines["itae_ratio/gamma"].get_xdata(), comp["gamma"].to_numpy())
+    np.testing.assert_array_equal(lines["itae_ratio/gamma"].get_ydata(), comp["itae_ratio"].to_numpy())
+    np.testing.assert_array_equal(lines["itae_ratio/gamma/not_comparable"].get_xdata(), [0.5])
+    assert ax.get_xscale() == ax.get_yscale() == "log" and not ax.images       # a line plot, not a heat map
+    assert any(np.allclose(ln.get_ydata(), 1.0) for ln in ax.get_lines() if not ln.get_gid())
+    right = {ln.get_gid(): ln for ln in fig.axes[1].get_lines() if ln.get_gid()}
+    np.testing.assert_array_equal(right["itae_ratio/eps2=0.001"].get_xdata(), [1e-5, 1e-4, 1e-3])
+    np.testing.assert_array_equal(right["itae_ratio/eps2=0.01/not_comparable"].get_xdata(), [1e-3])
+    figures.plt.close(fig)

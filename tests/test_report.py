@@ -162,7 +162,7 @@ def test_optional_tables_render_and_absent_ones_do_not_crash(site, tmp_path):
         for n in ("robustness.csv", "sensitivity.csv", "new_study.csv"):
             (d / n).unlink()
         study_png.unlink()
-    assert "(case2/figures/sensitivity_heatmap.png)" in text and "the verdict 'integrated beats separated' flips" in text
+    assert "(case2/figures/sensitivity_heatmap.png)" in text and "the ITAE ratio (integrated / separated) crosses 1" in text
     section = text.split("## 4.2")[1].split("\n## ")[0]
     # an unknown layout of a known study table is summarised generically: 1200 rows -> one per design
     assert "(`robustness.csv`)" in section and "| published | 600 |" in section

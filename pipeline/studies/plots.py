@@ -14,7 +14,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
-from matplotlib.colors import ListedColormap  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.ticker import FuncFormatter, NullLocator  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
 
 from ..cases import Case  # noqa: E402
 from ..figures import RC, STYLE, save  # noqa: E402
@@ -95,64 +97,102 @@ def robustness_figure(case: Case, mc: pd.DataFrame, table: pd.DataFrame, stem: P
     return out
 
 
-#: Verdict -> (colour index, label) of the sensitivity heat map.
-VERDICTS = {"integrated": (0, "integrated better"), "separated": (1, "separated better"),
-            "mixed": (2, "mixed"), "not_comparable": (3, "not comparable (uncertified)")}
-_CMAP = ListedColormap(["#4c9be8", "#e8704c", "#d9d9d9", "#ffffff"])
+#: Verdict -> (colour, label) of the sensitivity figure's markers.
+VERDICTS = {"integrated": ("#4c9be8", "integrated better"), "separated": ("#e8704c", "separated better"),
+            "mixed": ("#8c8c8c", "mixed"), "not_comparable": ("#ffffff", "not comparable (uncertified)")}
 
 
 def _finish_below(fig, handles, labels, title: str, stem) -> list[Path]:
     """Legend in four columns under the axes, the title, the layout, PNG + SVG; the figure closed."""
     fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=7, frameon=False)
     fig.suptitle(title, fontsize=9)
-    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fig.tight_layout(rect=(0, 0.09, 1, 1))
     out = save(fig, Path(stem))
     plt.close(fig)
     return out
 
 
-def _cell_text(r) -> str:
-    if r.verdict == "not_comparable":
-        return r.reason.replace("_", " ").replace(" uncertified", "\nuncertified")
-    return f"int/sep:\nITAE {r.itae_ratio:.3g}\npeak {r.peak_ratio:.3g}"
+def _ratio_axes(ax, xs: list[float], ratios: list[float]) -> None:
+    """Log axes around the drawn ratios and 1, the line of equal ITAE, the side where integrated wins shaded."""
+    vals = [r for r in ratios if np.isfinite(r) and r > 0] + [1.0]
+    lo, hi = min(vals) / 1.6, max(vals) * 1.6
+    ax.set_yscale("log")
+    ax.set_ylim(lo, hi)
+    ax.set_xscale("log")
+    ax.axhspan(lo, 1.0, color=VERDICTS["integrated"][0], alpha=0.08, lw=0, zorder=0)
+    ax.axhline(1.0, color="k", lw=0.6)
+    ax.grid(True, which="both", lw=0.3, alpha=0.5)
+    plain = FuncFormatter(lambda v, _: f"{v:g}")
+    ax.yaxis.set_major_formatter(plain)
+    ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:g}" if f"{v:.1g}"[0] in "235" else ""))
+    ax.tick_params(axis="y", which="minor", labelsize=7)
+    if xs:
+        span = max(xs) / min(xs)
+        pad = span ** 0.06 if span > 1 else 1.3
+        ax.set_xlim(min(xs) / pad, max(xs) * pad)
+
+
+def _ratio_line(ax, rows: pd.DataFrame, x: str, gid: str, **style) -> None:
+    """ITAE ratio (integrated / separated) at the comparable cells, a marker per cell in its verdict's
+    colour; the uncertified cells as crosses on the lower edge, where no ratio exists."""
+    comp = rows[rows["verdict"] != "not_comparable"].sort_values(x)
+    ax.plot(comp[x].to_numpy(float), comp["itae_ratio"].to_numpy(float), gid=gid, **style)
+    for r in comp.itertuples():
+        ax.plot([getattr(r, x)], [r.itae_ratio], ls="none", marker="o", ms=6, mec="k", mew=0.5,
+                mfc=VERDICTS[r.verdict][0], zorder=4)
+    nc = rows[rows["verdict"] == "not_comparable"]
+    if len(nc):
+        ax.plot(nc[x].to_numpy(float), np.full(len(nc), 0.03), ls="none", marker="x", ms=6, color="0.35",
+                transform=ax.get_xaxis_transform(), clip_on=False, gid=f"{gid}/not_comparable")
 
 
 def sensitivity_figure(case: Case, grid: pd.DataFrame, stem: Path) -> list[Path]:
-    """Heat maps of the verdict: the gamma line (at the paper's eps) and the eps1 x eps2 grid
-    (at the grid's gamma); each cell shows the integrated/separated ratios of total ITAE and of the
-    largest peak |df|."""
+    """The ITAE ratio integrated / separated (sum over areas and steps of |df|) against gamma, at the
+    paper's eps (left, with the ratio of the largest peaks beside it), and against eps1 for each eps2
+    at the eps grid's gamma (right). Below 1 the integrated design has the lower ITAE; the verdict
+    'integrated better' needs that and a peak ratio <= 1 (marker colour = the cell's verdict)."""
     line = grid[grid["axis"].isin(["gamma", "both"])].sort_values("gamma")
     eps = grid[grid["axis"].isin(["eps", "both"])]
     g_eps = float(eps["gamma"].iloc[0]) if len(eps) else float("nan")
     eps_line = eps[np.isclose(eps["gamma"], g_eps)]
-    e1 = sorted(eps_line["eps1"].unique())
-    e2 = sorted(eps_line["eps2"].unique())
     with plt.rc_context(RC):
-        fig, axes = plt.subplots(1, 2, figsize=(11.0, 3.6), gridspec_kw={"width_ratios": [5, 3.4]})
+        fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.0), gridspec_kw={"width_ratios": [5, 3.4]})
         ax = axes[0]
-        codes = np.array([[VERDICTS[v][0] for v in line["verdict"]]])
-        ax.imshow(codes, cmap=_CMAP, vmin=-0.5, vmax=3.5, aspect="auto")
-        for k, r in enumerate(line.itertuples()):
-            ax.text(k, 0, _cell_text(r), ha="center", va="center", fontsize=6.5, gid=f"gamma={r.gamma:g}")
-        ax.set_xticks(range(len(line)), [f"{g:.3g}" for g in line["gamma"]])
-        ax.set_yticks([])
-        ax.set_xlabel(r"$\gamma$ (paper: %g), $\varepsilon_1$ = %g, $\varepsilon_2$ = %g"
-                      % (case.gamma, case.eps1, case.eps2))
-        ax.set_title(r"Verdict along $\gamma$", fontsize=8)
+        comp = line[line["verdict"] != "not_comparable"]
+        _ratio_axes(ax, list(line["gamma"]), list(comp["itae_ratio"]) + list(comp["peak_ratio"]))
+        ax.plot(comp["gamma"].to_numpy(float), comp["peak_ratio"].to_numpy(float), color="0.45", ls="--", lw=1.0,
+                marker="^", ms=4, mfc="none", gid="peak_ratio/gamma")
+        _ratio_line(ax, line, "gamma", "itae_ratio/gamma", color="C0", lw=1.4)
+        gammas = sorted(line["gamma"].astype(float))
+        ax.set_xticks(gammas, [f"{g:.3g}" for g in gammas])
+        ax.xaxis.set_minor_locator(NullLocator())
+        ax.axvline(case.gamma, color="0.3", lw=0.8, ls=":")
+        ax.annotate(f"paper: γ = {case.gamma:g}", (case.gamma, 0.97), xycoords=("data", "axes fraction"),
+                    ha="center", va="top", fontsize=7, color="0.3")
+        ax.set_xlabel(r"$\gamma$ (log), $\varepsilon_1$ = %g, $\varepsilon_2$ = %g" % (case.eps1, case.eps2))
+        ax.set_ylabel("integrated / separated (log)")
+        ax.set_title(r"Ratio against $\gamma$: ITAE of $|\Delta f|$ (solid), largest peak $|\Delta f|$ (dashed)",
+                     fontsize=8)
         ax = axes[1]
-        M = np.full((len(e2), len(e1)), 3)
-        for r in eps_line.itertuples():
-            i, j = e2.index(r.eps2), e1.index(r.eps1)
-            M[i, j] = VERDICTS[r.verdict][0]
-            ax.text(j, i, _cell_text(r), ha="center", va="center", fontsize=6.5, gid=f"eps1={r.eps1:g},eps2={r.eps2:g}")
-        ax.imshow(M, cmap=_CMAP, vmin=-0.5, vmax=3.5, origin="lower", aspect="auto")
-        ax.set_xticks(range(len(e1)), [f"{x:.0e}" for x in e1])
-        ax.set_yticks(range(len(e2)), [f"{x:.0e}" for x in e2])
-        ax.set_xlabel(r"$\varepsilon_1$ (paper: %g)" % case.eps1)
-        ax.set_ylabel(r"$\varepsilon_2$ (paper: %g)" % case.eps2)
-        ax.set_title(r"Verdict over $\varepsilon_1 \times \varepsilon_2$ at $\gamma$ = %.3g" % g_eps, fontsize=8)
-        handles = [plt.Rectangle((0, 0), 1, 1, fc=_CMAP(k), ec="0.5") for k in range(4)]
-        return _finish_below(fig, handles, [VERDICTS[v][1] for v in VERDICTS],
+        e2s = sorted(eps_line["eps2"].unique())
+        _ratio_axes(ax, list(eps_line["eps1"]),
+                    list(eps_line.loc[eps_line["verdict"] != "not_comparable", "itae_ratio"]))
+        styles = ["-", "--", "-.", ":"]
+        for k, e2 in enumerate(e2s):
+            _ratio_line(ax, eps_line[np.isclose(eps_line["eps2"], e2)], "eps1", f"itae_ratio/eps2={e2:g}",
+                        color=f"C{k + 2}", ls=styles[k % len(styles)], lw=1.2, label=f"ε2 = {e2:.0e}")
+        ax.axvline(case.eps1, color="0.3", lw=0.8, ls=":")
+        ax.set_xlabel(r"$\varepsilon_1$ (log; paper: %g)" % case.eps1)
+        ax.set_title(r"ITAE ratio against $\varepsilon_1$ at $\gamma$ = %.3g" % g_eps, fontsize=8)
+        if e2s:
+            ax.legend(fontsize=6.5, loc="upper right", frameon=False)
+        handles = [Line2D([], [], ls="none", marker="o", ms=6, mec="k", mew=0.5, mfc=VERDICTS[v][0])
+                   for v in ("integrated", "separated", "mixed")]
+        handles += [Line2D([], [], ls="none", marker="x", ms=6, color="0.35"),
+                    Patch(color=VERDICTS["integrated"][0], alpha=0.15)]
+        labels = [VERDICTS[v][1] for v in ("integrated", "separated", "mixed")] + [
+            "not comparable (a design uncertified)", "ITAE ratio < 1: integrated lower"]
+        return _finish_below(fig, handles, labels,
                              f"Sensitivity of 'integrated beats separated' (lower total ITAE of Δf and no larger "
                              f"peak): {case.name}", stem)
 
