@@ -470,8 +470,10 @@ def caption(case: Case, kind: str, t: dict) -> str:
             if x is not None:
                 parts.append(f"{_legend_name(d)} {x:.3g}")
         strip = (f" against the control strip b = {case.control_strip.b:g}" if case.control_strip else "")
-        return ("Compare the left column (each area alone, as the paper draws it) with the right (the interconnected "
-                "loop): the rightmost global control eigenvalue, conserved mode excluded, is "
+        return ("Compare the left column (each area alone, as the paper draws it) with the right: the interconnected "
+                "control system A - BK + Delta A (top) and the composite loop of "
+                f"{paper.eq('closed-sys2')}, controllers and observers together (bottom). The rightmost global control "
+                "eigenvalue, conserved mode excluded, is "
                 + ("; ".join(parts) if parts else "in eigenvalues.csv") + f" 1/s{strip}; the circled eigenvalue "
                 "at 0 is the conserved tie-line sum, fixed for every gain.")
     if kind in ("frequency_deviation", "tie_line_deviation"):
@@ -480,15 +482,19 @@ def caption(case: Case, kind: str, t: dict) -> str:
         if m is not None and "signal" in m:
             pk = m[m["signal"] == sig].groupby("design", sort=False)["peak"].max()
             nums = "; ".join(f"{_legend_name(d)} {x:.3g} {unit}" for d, x in pk.items())
-            return (f"Look at the peak after each load step and how fast it dies out: largest peak per design "
-                    f"{nums}; the printed gains are simulated here, the paper's own image is not in its source.")
-        return "Look at the peak after each load step and how fast it dies out."
+            return (f"Look at the peak after each load step and how fast it dies out (the panels on the right: "
+                    f"the 20 s around each step): largest peak per design {nums}; the printed gains are simulated "
+                    "here, the paper's own image is not in its source.")
+        return "Look at the peak after each load step and how fast it dies out (right: the 20 s around each step)."
     if kind == "control_effort":
-        return ("Look at the first seconds after each step, where the designs' effort differs most (the paper "
-                "does not draw u_i); every u_i settles at its area's load, as integral action requires.")
+        return ("Look at how long u_i - d_i takes to return to 0 after each step: u_i settles at its area's load d_i, "
+                "as integral action requires, so u_i itself is mostly the load every design must supply and "
+                "u_i - d_i is the effort the designs differ in (the paper does not draw u_i).")
     if kind == "estimation_error":
-        return ("Look at the scale of each design's error: the load steps are decoupled from e (cond4, Eq. (9)), "
-                "so what remains is driven by the area interactions through the error dynamics, Eq. (10).")
+        return ("Look at the scale of each design's error in the states its observer must estimate, dPm_i and "
+                "dPv_i (df_i, dPtie_i and int ACE_i are measured): the load steps are decoupled from e (cond4, "
+                f"{paper.eq('cond4')}), so what remains is driven by the area interactions through the error "
+                f"dynamics, {paper.eq('error dynamic1')}.")
     r = t.get("robustness")
     if "robust" in kind and r is not None and {"design", "fraction_stable"} <= set(r.columns):
         fr = ", ".join(f"{SHORT_NAME.get(d, d)} {x:.3f}" for d, x in zip(r["design"], r["fraction_stable"]))

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import archive, figures, simulate
+from pipeline import archive, figures, paper, simulate
 from pipeline.cases import load_case
 
 from simcase import stage_inputs, write_short_case
@@ -82,34 +82,81 @@ def test_legends_say_what_the_curves_are(built):
 
 
 def test_effort_and_error_lines_equal_archive(staged, built):
+    """The effort figure draws u - d (u tends to the load d after every step, so u itself is mostly the
+    load), the error figure the errors of the unmeasured states dPm and dPv (y = [df, dPtie, int ACE])."""
     case, out = staged
     frames = archive.read_topics(out / archive.ARCHIVE_NAME)   # an independent read of the file
     figs = built
-    for key, fields in (("u", ["u"]), ("err", ["df_err", "dPtie_err"])):
+    for key, fields in (("u", ["u_minus_d"]), ("err", ["dPm_err", "dPv_err"])):
         lines = _lines(figs[key])
         assert set(lines) == {f"{t}:{f}" for t in frames for f in fields}
         for gid, ln in lines.items():
             name, field = gid.split(":")
-            np.testing.assert_array_equal(ln.get_ydata(), frames[name][field].to_numpy())
+            want = (frames[name]["u"] - frames[name]["d"]) if field == "u_minus_d" else frames[name][field]
+            np.testing.assert_array_equal(ln.get_ydata(), want.to_numpy())
+    assert not any("df_err" in g or "dPtie_err" in g for g in _lines(figs["err"]))
+
+
+def _load_steps(frames) -> list[float]:
+    """Where any area's load changes, found here from the archive, apart from the figure code."""
+    first = sorted(frames)[0].split("/")[1]
+    out = set()
+    for name, f in frames.items():
+        if name.split("/")[1] == first:
+            d = f["d"].to_numpy()
+            out |= {float(f["t"].iloc[k]) for k in range(1, len(d)) if d[k] != d[k - 1]}
+    return sorted(out)
 
 
 def test_deviation_lines_equal_archive(staged, built):
     case, out = staged
     path = out / archive.ARCHIVE_NAME
     figs = built
+    steps = _load_steps(archive.read_topics(path))
+    assert steps
+    n_cols = 1 + len(steps)
     for key in ("df", "dPtie"):
         lines = _lines(figs[key])
-        assert set(lines) == {f"{t}:{key}" for t in archive.list_topics(path)}
-        for gid, ln in lines.items():
+        full = {g: ln for g, ln in lines.items() if "@" not in g}
+        assert set(full) == {f"{t}:{key}" for t in archive.list_topics(path)}
+        for gid, ln in full.items():
             topic_name = gid.split(":")[0]
             ref = archive.read_topic(path, topic_name)       # independent read of the file
             np.testing.assert_array_equal(ln.get_xdata(), ref["t"].to_numpy())
             np.testing.assert_array_equal(ln.get_ydata(), ref[key].to_numpy())
             area = int(topic_name.rsplit("area", 1)[1])
-            assert ln.axes is figs[key].axes[area - 1]     # each area in its own panel
-        for ax in figs[key].axes:
+            assert ln.axes is figs[key].axes[(area - 1) * n_cols]     # each area in its own row
+        for ax in figs[key].axes[::n_cols]:
             assert "(Hz)" in ax.get_ylabel() or "(pu)" in ax.get_ylabel()
         assert figs[key].axes[-1].get_xlabel() == "time (s)"
+
+
+def test_deviation_figures_zoom_on_every_load_step(staged, built):
+    """Figs. 4/5 and 7/8: per load step a panel of ZOOM s around it, drawing the archive's samples there."""
+    case, out = staged
+    frames = archive.read_topics(out / archive.ARCHIVE_NAME)
+    steps = _load_steps(frames)
+    n_cols = 1 + len(steps)
+    t_end = max(float(f["t"].iloc[-1]) for f in frames.values())
+    for key in ("df", "dPtie"):
+        fig = built[key]
+        zoom = {g: ln for g, ln in _lines(fig).items() if "@" in g}
+        assert set(zoom) == {f"{t}:{key}@{k}" for t in frames for k in range(1, len(steps) + 1)}
+        for gid, ln in zoom.items():
+            name, k = gid.split(":")[0], int(gid.split("@")[1])
+            lo = steps[k - 1] - figures.ZOOM_BEFORE
+            hi = min(lo + figures.ZOOM, t_end)
+            t = frames[name]["t"].to_numpy()
+            w = (t >= lo) & (t <= hi)
+            np.testing.assert_array_equal(ln.get_xdata(), t[w])
+            np.testing.assert_array_equal(ln.get_ydata(), frames[name][key].to_numpy()[w])
+            area = int(name.rsplit("area", 1)[1])
+            ax = fig.axes[(area - 1) * n_cols + k]
+            assert ln.axes is ax and ax.get_xlim() == (lo, hi)
+            assert hi - lo <= figures.ZOOM
+        titles = [fig.axes[k].get_title() for k in range(1, n_cols)]
+        assert titles == [f"step {k}: t = {ts:g} s" for k, ts in enumerate(steps, start=1)]
+    assert not any("@" in g for g in _lines(built["u"]))          # the effort figure has no zoom
 
 
 def test_eigen_markers_equal_table(staged, built):
@@ -117,32 +164,40 @@ def test_eigen_markers_equal_table(staged, built):
     eig = pd.read_csv(out / "eigenvalues.csv")
     fig = built["eig"]
     lines = _lines(fig)
-    expect = eig[(eig.scope.str.startswith("area") | (eig.scope == "global"))
-                 & eig.system.isin(["controller", "observer"])]
+    # Axes: [area controller, global controller, area observer, composite Eq. (14)]: diag(Phi_i) is block
+    # diagonal, its eigenvalues are the per-area ones, so the lower right panel draws the composite matrix
+    panel = {("area", "controller"): 0, ("global", "controller"): 1, ("area", "observer"): 2,
+             ("composite", "closed_loop"): 3}
+    scope = eig["scope"].where(~eig["scope"].str.startswith("area"), "area")
+    expect = eig[[(s, y) in panel for s, y in zip(scope, eig["system"])]]
     assert set(lines) == {f"{d}/{s}/{y}" for d, s, y in expect[["design", "scope", "system"]].drop_duplicates()
                           .itertuples(index=False)}
+    assert any(g.endswith("/composite/closed_loop") for g in lines) and not any("global/observer" in g for g in lines)
     for gid, ln in lines.items():
         d, s, y = gid.split("/")
         rows = expect[(expect.design == d) & (expect.scope == s) & (expect.system == y)]
         np.testing.assert_array_equal(ln.get_xdata(), rows["real"].to_numpy())
         np.testing.assert_array_equal(ln.get_ydata(), rows["imag"].to_numpy())
-    # Axes: [area controller, global controller, area observer, global observer]; each line on its own panel
-    panel = {("controller", True): 0, ("controller", False): 1, ("observer", True): 2, ("observer", False): 3}
-    for gid, ln in lines.items():
-        d, s, y = gid.split("/")
-        assert ln.axes is fig.axes[panel[(y, s.startswith("area"))]], gid
-    # Case 2 strips shaded: controller -30..-1, observer -40..-2 (from the table's strip columns).
+        assert ln.axes is fig.axes[panel[("area" if s.startswith("area") else s, y)]], gid
+    # the panel titled Eq. (14) is the one that shows it
+    e14 = f"Eq. ({paper.number('closed-sys2')})"
+    assert [e14 in ax.get_title() for ax in fig.axes] == [False, False, False, True]
+    # Case 2 strips shaded: controller -30..-1, observer -40..-2 (from the table's strip columns), their union
+    # on the composite panel
     spans = []
     for ax in fig.axes:
         xs = [p.get_x() for p in ax.patches] + [p.get_x() + p.get_width() for p in ax.patches]
         spans.append((min(xs), max(xs)))
     cs, os_ = (case.control_strip.a, case.control_strip.b), (case.observer_strip.a, case.observer_strip.b)
-    assert spans == [cs, cs, os_, os_]
+    assert spans == [cs, cs, os_, (min(cs[0], os_[0]), max(cs[1], os_[1]))]
     assert all(ax.get_xscale() == "symlog" for ax in fig.axes)
-    # The conserved mode is circled on the global controller panel only, once per design
+    # The conserved mode is circled where the interconnected loop is drawn, once per design and panel
     cons = eig[eig["mode"].astype(str) == "conserved_tie_sum"]
     rings = [ln for ax in fig.axes for ln in ax.get_lines() if not ln.get_gid() and ln.get_marker() == "o"]
-    assert len(rings) == cons["design"].nunique() > 0 and all(r.axes is fig.axes[1] for r in rings)
+    assert cons["design"].nunique() > 0
+    for k in (1, 3):
+        assert sum(r.axes is fig.axes[k] for r in rings) == cons["design"].nunique()
+    assert all(r.axes in (fig.axes[1], fig.axes[3]) for r in rings)
     assert fig.axes[0].get_xlabel().startswith("Re") and "(1/s" in fig.axes[0].get_xlabel()
 
 

@@ -259,3 +259,12 @@ def test_feasible_set_caption_does_not_read_the_bounded_sample_as_the_set(site):
     case, out = site
     text = report.caption(case, "feasible_set", {})
     assert "not outside the set" in text and "LMI test" in text and "inside means" not in text
+
+
+def test_captions_name_what_the_redrawn_figures_now_show(site):
+    """Each caption says what its figure draws: u - d, the unmeasured errors, the zooms, Eq. (14)."""
+    case, out = site
+    assert "u_i - d_i" in report.caption(case, "control_effort", {})
+    assert "dPm_i and dPv_i" in report.caption(case, "estimation_error", {})
+    assert "20 s around each step" in report.caption(case, "frequency_deviation", {})
+    assert f"composite loop of {paper.eq('closed-sys2')}" in report.caption(case, "eigenvalues", {})
