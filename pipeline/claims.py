@@ -29,6 +29,12 @@ Which reading the paper implies (``implied_by_paper``), and why:
   constant matrices" (Eq. (14)), so C_x, C_e are n x n; the frequency-only
   outputs (our Case 2 design's choice) contradict z_c in R^n. The paper never
   gives C_x, C_e; of our two readings, C = I is the one its equations admit;
+* printed gains entrywise, norm-wise or in the feasible set (C13, C14): the
+  paper obtains its gains by solving an LMI, which has a set of solutions,
+  and states no objective that would single one out; what its sentence
+  implies is that the printed gains are a solution, i.e. that they pass the
+  case's LMI. The bounded sample of that set is reported beside it, never
+  judged (its range ends where cond <= kappa and feasp's radius end it);
 * performance at equal gamma or at matched effort (C10, C11, C20): Section 4
   says "the two design strategies are solved by H-infinity optimization
   using the same performance indices", i.e. equal gamma, epsilons and
