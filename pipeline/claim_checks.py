@@ -111,6 +111,27 @@ def _ratio(a: float, b: float) -> float:
     return a / b
 
 
+def _yes(v) -> bool:
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, float, np.integer, np.floating)):
+        return bool(v == v and v != 0)                    # NaN (an empty cell) is no
+    text = str(v).strip().lower()
+    if text in ("true", "yes"):
+        return True
+    try:
+        x = float(text)
+    except ValueError:
+        return False
+    return x == x and x != 0
+
+
+def truthy(s: pd.Series) -> pd.Series:
+    """Each cell read as yes/no, whatever the table's encoding: bool, 0/1 ints, 1.0/0.0 floats (tidy
+    tables pivoted wide carry flags as floats), "True"/"False" or "1"/"0" strings; empty is no."""
+    return s.map(_yes).astype(bool)
+
+
 # --------------------------------------------------------------------------- Section 3.1: printed algebra
 
 def consistency(t, case, rd, d):
@@ -153,7 +174,7 @@ def feasible_as_printed(t, case, rd, d):
     if rows.empty:
         return f"{case}: no as_printed row in formulations.csv", NOT_CHECKABLE
     best = rows.loc[rows["t_star"].idxmin()]
-    feas = bool(rows["certified"].astype(str).eq("True").any())
+    feas = bool(truthy(rows["certified"]).any())
     v = table(t, case, "verification")
     ob = v[v["design"] == "lmi_as_printed"].set_index("check")["value"] if v is not None else {}
     why = (f"; at random Z_i > 0, M_1i: max |w^T Omega_11 w| / (||Omega_11|| |w|^2) = "
@@ -177,7 +198,7 @@ def kept_interactions(t, case, rd, d):
         rows = rows[(rows["Cx"] == "identity") & (rows["Ce"] == "identity")]
     if rows.empty:
         return f"{case}: no formulation that keeps the interactions in formulations.csv", NOT_CHECKABLE
-    ok = rows["certified"].astype(str).eq("True")
+    ok = truthy(rows["certified"])
     best = rows.loc[rows["t_star"].idxmin()]
     msg = (f"{case}: {int(ok.sum())}/{len(rows)} certified at the case's gamma "
            f"({', '.join(sorted(set(rows['variant'])))}); best t* = {best['t_star']:.3g} "
@@ -337,16 +358,16 @@ def not_better_placed(t, case, rd, d):
 # --------------------------------------------------------------------------- performance with effort (C10, C11, C20)
 
 C10_CHECK = ("metrics.csv, per area and load step, df and dPtie: 2 % settling time with the band shared by every "
-             "design (2 % of the printed gains' peak), peak |y|, zero crossings; reproduced when the design settles "
+             "design (2 % of the printed gains' peak), peak |y|, zero crossings; passes when the design settles "
              "no later, peaks no higher and crosses zero no more often than the baseline in every cell; effort "
              f"(largest peak |u|, largest peak |du/dt|, total int u^2 dt) beside; the matched-effort row is needed "
              f"where peak |u| or peak |du/dt| differ by more than {EFFORT_RATIO:g}x")
-C11_CHECK = ("metrics.csv: total ITAE (over areas and steps) and largest peak of df, dPtie and ACE; reproduced when "
+C11_CHECK = ("metrics.csv: total ITAE (over areas and steps) and largest peak of df, dPtie and ACE; passes when "
              "the design's ITAE is smaller and its largest peak no larger than the baseline's for every signal; "
              "effort (largest peak |u|, largest peak |du/dt|, total int u^2 dt) beside; the matched-effort row is "
              f"needed where peak |u| or peak |du/dt| differ by more than {EFFORT_RATIO:g}x")
 C20_CHECK = ("the same design in both paper cases: C10's check in the Theorem 2 case and C11's in the Theorem 3 case "
-             "under this reading; reproduced when both are")
+             "under this reading; passes when both pass")
 
 
 #: wide(metrics) per long table object: one ledger reads the same metrics.csv ~30 times (measured:
@@ -397,12 +418,18 @@ def _performance(t, case, rd, d, compare) -> tuple[str, str]:
     if rd.label == "matched effort":
         eq_text, ratio = _effort_text(effort(m, d), effort(m, SEPARATED), d, SEPARATED) \
             if SEPARATED in have else ("no separated metrics", math.nan)
-        if MATCHED not in have:
-            need = ("efforts differ by more than 2x" if ratio > EFFORT_RATIO else
-                    "efforts within 2x, so the equal-gamma row is already like-for-like" if ratio <= EFFORT_RATIO
-                    else "effort unknown")
+        if MATCHED in have:
+            base = MATCHED
+        elif ratio <= EFFORT_RATIO:
+            # efforts already within the factor: the equal-gamma baseline is a matched-effort one, so its
+            # comparison is this reading's answer, not a missing design
+            text, ok = compare(m, d, SEPARATED)
+            return (f"{case}: efforts within {EFFORT_RATIO:g}x, so the equal-gamma baseline '{SEPARATED}' is "
+                    f"already at matched effort and its comparison stands: {text}; {eq_text}; "
+                    f"{gamma_text(t, case, d, SEPARATED)}"), (NOT_CHECKABLE if ok is None else verdict(ok))
+        else:
+            need = "efforts differ by more than 2x" if ratio > EFFORT_RATIO else "effort unknown"
             return f"{case}: no design named {MATCHED} ({need}; {eq_text})", NOT_CHECKABLE
-        base = MATCHED
     else:
         base = SEPARATED
         if base not in have:
@@ -480,7 +507,8 @@ def superiority(t, case, rd, d):
         return "needs a Theorem 2 and a Theorem 3 case", NOT_CHECKABLE
     v1 = damped_faster(t, c1, rd, d)[1]
     v2 = better_itae(t, c2, rd, d)[1]
-    msg = f"{c1} (C10's check): {v1}; {c2} (C11's check): {v2}"
+    said = {REPRODUCED: "passes", NOT_REPRODUCED: "fails"}     # neutral words: the row may be scope paper or ours
+    msg = f"{c1} (C10's check): {said.get(v1, v1)}; {c2} (C11's check): {said.get(v2, v2)}"
     if NOT_CHECKABLE in (v1, v2):
         return msg, NOT_CHECKABLE
     return msg, verdict(v1 == v2 == REPRODUCED)
@@ -497,9 +525,11 @@ def superiority_designs(t, case, rd):
 
 C12_CHECK = ("metrics.csv of the Theorem 2 and Theorem 3 cases: first verifies that their first load step is the same "
              "(every area's increment, non-zero), else not checkable; then, for the area with the largest increment, "
-             "peak |df| and 2 % settling of df after that step, Case 2 over Case 1 (not settled = infinitely slow; "
-             "each case's band is 2 % of its own printed gains' peak, so a smaller printed peak in Case 2 makes its "
-             "band tighter and the settling ratio conservative); peak |u| of both cases beside (peak |du/dt| is not "
+             "peak |df| and 2 % settling of df after that step, Case 2 over Case 1 (a response not settled within "
+             "its window settles later than the window's length, no more is known: the settling ratio is then "
+             "bounded on one side and decides only where the bound does, else not checkable, unless the peak "
+             "ratio already fails; each case's band is 2 % of its own printed gains' peak, so a smaller printed "
+             "peak in Case 2 makes its band tighter and the settling ratio conservative); peak |u| of both cases beside (peak |du/dt| is not "
              "compared across cases: it is grid-limited and the cases' grids differ)")
 
 
@@ -540,17 +570,55 @@ def case2_vs_case1(t, case, rd, d):
     if a["peak"] == 0:
         return f"{c1}: peak |df_{area}| of {d} is 0", NOT_CHECKABLE
     pk = _ratio(float(b["peak"]), float(a["peak"]))
+    greatly = rd.label.startswith("greatly")
+
+    def passes(r: float) -> bool:
+        return r <= 0.5 if greatly else r < 1.0
+    settle, st_text = _settling_ratio(a, b, passes)
+    eff_1, eff_2 = effort(m1, d), effort(m2, d)
+    # peak |du/dt| is left out here: it is grid-limited and the two cases are archived on different grids
+    eff = (f"; effort {c1} -> {c2}: peak |u| {eff_1['peak']:.3g} -> {eff_2['peak']:.3g} pu" if eff_1 and eff_2
+           else "; effort: no u metrics")
+    text = (f"{d}: first step {s1[area]:+g} pu in area {area} in both cases; Case 2 over Case 1: peak "
+            f"|df_{area}| x{pk:.3g}, 2 % settling {st_text}" + eff)
+    if not passes(pk):
+        return text + f" (the peak ratio fails {'<= 1/2' if greatly else '< 1'}, which decides: both must pass)", \
+            NOT_REPRODUCED
+    if settle is None:
+        return text, NOT_CHECKABLE
+    return text, verdict(settle)
+
+
+def _settling_ratio(a, b, passes) -> tuple[bool | None, str]:
+    """Whether the settling ratio Case 2 / Case 1 passes, and its text; None when it cannot be told.
+
+    A response that never enters the band within its window settles later than the window's length
+    after the step, no more is known: the ratio is then bounded on one side only, and decides only
+    when that bound does (Case 1 settled at 67 s, Case 2 not within its 10 s window: not comparable)."""
+    def window(r) -> float:
+        try:
+            w = float(r["window_end"]) - float(r["step_time"])
+        except (KeyError, TypeError, ValueError):
+            return math.nan
+        return w if math.isfinite(w) else math.nan
+
     ts1 = float(a["settling_time"]) if pd.notna(a["settling_time"]) else math.inf
     ts2 = float(b["settling_time"]) if pd.notna(b["settling_time"]) else math.inf
-    st = _ratio(ts2, ts1)
-    limit = 0.5 if rd.label.startswith("greatly") else 1.0
-    ok = (pk <= limit and st <= limit) if limit < 1 else (pk < 1 and st < 1)
-    e1, e2 = effort(m1, d), effort(m2, d)
-    # peak |du/dt| is left out here: it is grid-limited and the two cases are archived on different grids
-    eff = (f"; effort {c1} -> {c2}: peak |u| {e1['peak']:.3g} -> {e2['peak']:.3g} pu" if e1 and e2
-           else "; effort: no u metrics")
-    return (f"{d}: first step {s1[area]:+g} pu in area {area} in both cases; peak |df_{area}| x{pk:.3g}, 2 % "
-            f"settling {ts1:.3g} s -> {ts2:.3g} s (x{st:.3g}), Case 2 over Case 1" + eff), verdict(ok)
+    w1, w2 = window(a), window(b)
+    if math.isfinite(ts1) and math.isfinite(ts2):
+        st = _ratio(ts2, ts1)
+        return passes(st), f"{ts1:.3g} s -> {ts2:.3g} s (x{st:.3g})"
+    if not math.isfinite(ts1) and not math.isfinite(ts2):
+        return None, (f"not settled in either case (Case 1 > {w1:.3g} s, Case 2 > {w2:.3g} s): not comparable")
+    if math.isfinite(ts1):          # Case 2 unsettled: ratio > w2 / ts1
+        lo = w2 / ts1 if ts1 > 0 else math.inf
+        if math.isfinite(lo) and not passes(lo):
+            return False, f"{ts1:.3g} s -> not settled within {w2:.3g} s (x > {lo:.3g})"
+        return None, f"{ts1:.3g} s -> not settled within {w2:.3g} s (x > {lo:.3g}: not decided)"
+    hi = ts2 / w1 if w1 > 0 else math.nan      # Case 1 unsettled: ratio < ts2 / w1
+    if math.isfinite(hi) and passes(hi):
+        return True, f"not settled within {w1:.3g} s -> {ts2:.3g} s (x < {hi:.3g})"
+    return None, f"not settled within {w1:.3g} s -> {ts2:.3g} s (x < {hi:.3g}: not decided)"
 
 
 # --------------------------------------------------------------------------- printed gains (C13, C14)
@@ -558,12 +626,19 @@ def case2_vs_case1(t, case, rd, d):
 GAIN_READINGS = (
     Reading("entrywise", f"every entry of our integrated K_i and L_i1 within {GAIN_TOLERANCE:.0%} of the printed one",
             "gain_comparison.csv: largest |relative difference| over the entries of K and L1; not a meaningful "
-            "target where the certified set is large (see the feasible-set reading)", ""),
+            "target where the certified set is large (see the feasible-set reading); not implied: the paper states "
+            "no objective that would single out its gains", "no"),
     Reading("normwise", f"||K_i - K_i,pub||_F / ||K_i,pub||_F and the same for L_i1 within {GAIN_TOLERANCE:.0%} in "
-            "every area", "gain_comparison.csv: per-area Frobenius-norm relative difference of K and L1", ""),
-    Reading("feasible set", "every printed K_i entry lies inside the range our certified LMI set spans when sampled "
-            "with many objectives", "feasible_set.csv (synthesis stage): per printed entry, whether it lies inside "
-            "the sampled [min, max]", ""),
+            "every area", "gain_comparison.csv: per-area Frobenius-norm relative difference of K and L1; not "
+            "implied: the paper states no objective that would single out its gains", "no"),
+    Reading("feasible set", "the printed K_i, L_i1 lie in the case's certified LMI set: with them fixed (Z_i, Q_i "
+            "free) the case file's LMI formulation is certified", "formulations.csv, the case file's row "
+            "(in_case_file): published_certified and the feasp-like t* with the printed gains fixed; where it is "
+            "missing, feasible_set.csv's printed_in_set row (the same LMIs at the design rule's margin and "
+            "conditioning bound). Beside it, not judged: the range a sample of the set spans (feasible_set.csv), "
+            "which the conditioning bound cond(Z_i), cond(Q_i) <= kappa and feasp's radius keep finite, so a "
+            "printed gain outside that range is no evidence against it; implied: the paper obtains its gains by "
+            "solving the LMI, which has a set of solutions and no stated objective", "yes"),
 )
 
 
@@ -574,6 +649,24 @@ def gain_designs(t, case, rd):
     if g is None or "design" not in g:
         return [INTEGRATED]
     return [d for d in dict.fromkeys(g["design"].astype(str)) if not d.startswith(SEPARATED)]
+
+
+def _times(x: float) -> str:
+    """A relative difference as a plain number: a tiny printed entry makes it huge, and "83680.1%" reads as
+    a measurement where "837 times the printed entry's size" says what it is."""
+    if not math.isfinite(x):
+        return f"{x}"
+    return f"{x:.3g}" if x < 10 else f"{x:.0f} (a difference {x:.0f} times the printed entry's size)"
+
+
+def normwise(g: pd.DataFrame) -> list[float]:
+    """Per area, ||ours - printed||_F / ||printed||_F over gain_comparison.csv rows of one design and matrix."""
+    out = []
+    for _, sa in g.groupby("area"):
+        den = float(np.sqrt((sa["published"] ** 2).sum()))
+        num = float(np.sqrt(((sa["reproduced"] - sa["published"]) ** 2).sum()))
+        out.append(_ratio(num, den))
+    return out
 
 
 def gains_match(t, case, rd, d):
@@ -590,46 +683,117 @@ def gains_match(t, case, rd, d):
             continue
         if rd.label == "entrywise":
             rel = s["rel_diff"].abs()
-            parts.append(f"{mat}: max relative difference {rel.max():.1%}, median {rel.median():.1%}")
+            parts.append(f"{mat}: largest |relative difference| {_times(rel.max())}, median {_times(rel.median())}")
             ok &= bool(rel.max() <= GAIN_TOLERANCE)
         else:
-            per = []
-            for a, sa in s.groupby("area"):
-                den = float(np.sqrt((sa["published"] ** 2).sum()))
-                num = float(np.sqrt(((sa["reproduced"] - sa["published"]) ** 2).sum()))
-                per.append(_ratio(num, den))
-            parts.append(f"{mat}: per-area ||diff||/||printed|| = " + ", ".join(f"{x:.1%}" for x in per))
+            per = normwise(s)
+            parts.append(f"{mat}: per-area ||diff||/||printed|| = " + ", ".join(_times(x) for x in per))
             ok &= bool(max(per) <= GAIN_TOLERANCE)
     if not parts:
         return f"{case}: no K or L1 rows for {d}", NOT_CHECKABLE
     return f"{case}, {d}: " + "; ".join(parts), verdict(ok)
 
 
-def _truthy(s: pd.Series) -> pd.Series:
-    return s.astype(str).str.lower().isin(("true", "1", "1.0", "yes"))
 
 
-def _feasible_set(t, case):
+def case_lmi_of_printed(t, case) -> dict | None:
+    """The case's LMI tested on the printed gains (formulations.csv, the case file's row: the printed K,
+    L1 fixed, Z, Q free): {"where", "passed" (True / False / None = undecided), "t_star", "status"}."""
+    fm = table(t, case, "formulations")
+    if fm is None or not {"in_case_file", "published_certified"} <= set(fm.columns):
+        return None
+    row = fm[truthy(fm["in_case_file"])]
+    if row.empty:
+        return None
+    r = row.iloc[0]
+    status = str(r.get("published_t_status", "") or "")
+    ts = r.get("published_t_star", np.nan)
+    ok = _yes(r["published_certified"])
+    return {"where": f"{r['variant']}, C_x = {r['Cx']}, C_e = {r['Ce']}",
+            "passed": True if ok else False if status in ("optimal", "infeasible") else None,
+            "t_star": float(ts) if pd.notna(ts) else None, "status": status}
+
+
+def _printed_lmi_test(t, case) -> tuple[str | None, bool | None]:
+    """The LMI test of the printed gains: (text, True / False / None = undecided or not run).
+
+    First the case file's row of formulations.csv; then the feasible-set study's printed_in_set row
+    (the same LMIs at the rule's margin and cond bound), which can only add a certificate: a point
+    certified there passes the looser test too."""
+    parts, decided = [], None
+    c = case_lmi_of_printed(t, case)
+    if c is not None:
+        tstar = f", t* = {c['t_star']:.3g}" if c["t_star"] is not None else ""
+        decided = c["passed"]
+        parts.append(f"the printed gains pass the case's LMI ({c['where']}: certified{tstar}; formulations.csv)"
+                     if decided else
+                     f"the printed gains fail the case's LMI ({c['where']}: not certified{tstar}; formulations.csv)"
+                     if decided is False else
+                     f"the case's LMI test of the printed gains is undecided ({c['where']}: solve status "
+                     f"{c['status'] or 'unknown'})")
+    f = table(t, case, "feasible_set")
+    if f is not None and "quantity" in f:
+        pin = f[f["quantity"].astype(str) == "printed_in_set"]
+        if len(pin):
+            r = pin.iloc[0]
+            status = str(r.get("system", "") or "")
+            ok = _yes(r.get("inside", False))
+            said = ("certified" if ok else "not certified" if status in ("optimal", "infeasible")
+                    else f"undecided ({status or 'no status'})")
+            parts.append(f"the feasible-set study's own test (rule's margin and cond bound): {said}")
+            if ok:
+                decided = True
+            elif decided is None and status in ("optimal", "infeasible"):
+                decided = False
+    return ("; ".join(parts) or None), decided
+
+
+def _kappa(t, case) -> float | None:
+    cert = ((t.get(case) or {}).get("certificates") or {}).get(INTEGRATED)
+    k = ((cert or {}).get("rule") or {}).get("kappa") if isinstance(cert, dict) else None
+    return float(k) if isinstance(k, (int, float)) else None
+
+
+def _sample_text(t, case) -> str | None:
+    """What a bounded sample of the set spans, and what bounds it (reported, not judged)."""
     f = table(t, case, "feasible_set")
     if f is None:
-        return f"{case}: feasible_set.csv not written (synthesis stage)", NOT_CHECKABLE
+        return None
     col = next((c for c in ("inside", "printed_inside", "published_inside", "in_range") if c in f), None)
     if col is None:
-        return f"{case}: feasible_set.csv has no inside column (columns {list(f.columns)})", NOT_CHECKABLE
-    k = f
+        return f"feasible_set.csv has no inside column (columns {list(f.columns)})"
+    k = f.iloc[0:0]
     for c in ("matrix", "quantity", "kind"):
-        # "K", "K_1(1,3)", "K[2,1]": a gain entry of K; eigenvalue and L rows are reported apart
-        is_k = f[c].astype(str).str.match(r"^K(?![A-Za-z])") if c in f else None
+        # "K", "K_1(1,3)", "K[2,1]": a gain entry of K; norms, eigenvalue and L rows are reported apart
+        is_k = f[c].astype(str).str.match(r"^K(?![A-Za-z])(?!_norm)") if c in f else None
         if is_k is not None and is_k.any():
             k = f[is_k]
             break
-    inside = _truthy(k[col])
-    n_obj = f["n_objectives"].max() if "n_objectives" in f else None
-    msg = (f"{case}: {int(inside.sum())}/{len(k)} printed K entries inside the sampled range"
-           + (f" ({int(n_obj)} objectives)" if n_obj is not None and pd.notna(n_obj) else ""))
-    if len(k) < len(f):
-        msg += f"; all rows: {int(_truthy(f[col]).sum())}/{len(f)} inside"
-    return msg, verdict(bool(len(k)) and bool(inside.all()))
+    n = f["n_samples"].max() if "n_samples" in f else f["n_objectives"].max() if "n_objectives" in f else None
+    kappa = _kappa(t, case)
+    msg = ("sample" + (f" of {int(n)} certified points" if n is not None and pd.notna(n) else "")
+           + ", bounded by cond(Z_i), cond(Q_i) <= " + (f"kappa = {kappa:.3g}" if kappa else "kappa")
+           + " and feasp's radius")
+    if "quantity" in f and {"printed", "sampled_max"} <= set(f.columns):
+        nr = f[f["quantity"].astype(str) == "K_norm"].sort_values("area") if "area" in f else f.iloc[0:0]
+        if len(nr):
+            msg += (": sampled ||K_i|| <= " + ", ".join(f"{x:.4g}" for x in nr["sampled_max"])
+                    + " vs printed " + ", ".join(f"{x:.4g}" for x in nr["printed"]) + " (areas "
+                    + ", ".join(str(int(a)) for a in nr["area"]) + ")")
+    if len(k):
+        msg += f"; {int(truthy(k[col]).sum())}/{len(k)} printed K entries inside the sampled range"
+    return msg
+
+
+def _feasible_set(t, case):
+    lmi_text, decided = _printed_lmi_test(t, case)
+    sample = _sample_text(t, case)
+    msg = f"{case}: " + "; ".join(x for x in (lmi_text or "no LMI test of the printed gains (formulations.csv, "
+                                             "feasible_set.csv)", sample) if x)
+    if decided is None:
+        # a bounded sample cannot show membership either way: only an LMI test decides
+        return msg, NOT_CHECKABLE
+    return msg, verdict(decided)
 
 
 # --------------------------------------------------------------------------- same indices (C21)
@@ -689,7 +853,7 @@ def robustness(t, case, rd, d):
     if "fraction_stable" in s:
         frac = float(pd.to_numeric(s["fraction_stable"], errors="coerce").mean())
     elif "stable" in s:
-        frac = float(_truthy(s["stable"]).mean())
+        frac = float(truthy(s["stable"]).mean())
     else:
         return f"{case}: robustness.csv has neither fraction_stable nor stable (columns {list(r.columns)})", \
             NOT_CHECKABLE
@@ -710,7 +874,7 @@ def robustness(t, case, rd, d):
 def _cell_wins(s: pd.DataFrame) -> pd.Series | None:
     for c in ("integrated_better", "integrated_wins", "integrated_beats_separated"):
         if c in s:
-            return _truthy(s[c])
+            return truthy(s[c])
     if "verdict" in s:
         v = s["verdict"].astype(str)
         return v.eq(REPRODUCED) | v.str.lower().str.startswith("integrated")
