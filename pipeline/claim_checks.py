@@ -70,8 +70,15 @@ def all_designs(t, case, rd) -> list[str]:
 
 
 def integrated_strategy(t, case, rd) -> list[str]:
-    """The printed gains and our integrated designs: every design but the separated baselines."""
-    return [d for d in designs_of(t, case) if not d.startswith(SEPARATED)]
+    """The printed gains and our integrated designs: every design but the separated baselines. For the
+    readings that compare the methods on their fronts, the integrated method (and the printed gains, which
+    front dominance places against the separated front)."""
+    have = designs_of(t, case)
+    if rd.label == "front dominance":
+        return [d for d in (PUBLISHED, INTEGRATED) if d in have]
+    if rd.label in ("equal decay", "equal effort on the fronts", "smallest gamma"):
+        return [d for d in (INTEGRATED,) if d in have]
+    return [d for d in have if not d.startswith(SEPARATED)]
 
 
 def baselines(t, case, rd) -> list[str]:
@@ -494,11 +501,13 @@ def _compare_itae(m, d, base):
 
 
 def damped_faster(t, case, rd, d):
-    return _performance(t, case, rd, d, _compare_damping)
+    return _FRONT_READINGS[rd.label](t, case, rd, d) if rd.label in _FRONT_READINGS else \
+        _performance(t, case, rd, d, _compare_damping)
 
 
 def better_itae(t, case, rd, d):
-    return _performance(t, case, rd, d, _compare_itae)
+    return _FRONT_READINGS[rd.label](t, case, rd, d) if rd.label in _FRONT_READINGS else \
+        _performance(t, case, rd, d, _compare_itae)
 
 
 def superiority(t, case, rd, d):
@@ -900,3 +909,187 @@ def sensitivity(t, case, rd, d):
         first = s[wins != wins.iloc[0]].iloc[0]
         msg += " (fragile: flips at " + ", ".join(f"{c} = {first[c]:g}" for c in coords) + ")"
     return msg, verdict(k == n)
+
+
+# --------------------------------------------------------------------------- the methods compared on their fronts (C10, C11, C20)
+
+#: Effort measures a front reading can be read at (fronts.csv metric, in words); the first is the
+#: reading's, the others say how the verdict moves when the measure moves. Peak |du/dt| first: the
+#: governor's rate is what limits an LFC loop (generation rate constraints are on dP/dt), and it grows
+#: with the controller's strength. Not int (u - d)^2 dt, which the first version of this study put first:
+#: measured, on the separated front it falls as the caps rise (0.059 -> 0.039 pu^2 s, Case 1: a stronger
+#: controller brings u to d sooner), so it orders designs by speed, not by effort, and every front
+#: collapses to one point in it; its verdict is printed beside, with max ||K_i||.
+FRONT_EFFORTS = (("peak_du_dt", "peak |du/dt|"), ("int_u_minus_d_sq", "transient effort sum_i int (u_i - d_i)^2 dt"),
+                 ("max_norm_K", "max ||K_i||"))
+#: Points of the shared effort range at which two fronts are compared (log-spaced).
+FRONT_SAMPLES = 25
+FRONT_CHECK = ("fronts.csv (pipeline/studies/fronts.py): each method's family of min-gamma designs under caps on its "
+               "controllers' gain bounds; the front = the lower envelope of total ITAE of df against the effort "
+               "measure (a point counts at every effort at or above its own), log-linear between points")
+DECAY_CHECK = ("fronts.csv family decay: each method's design of smallest gamma with every controller and observer "
+               "eigenvalue left of -alpha; passes when, at every alpha both methods certify, the integrated design's "
+               "total ITAE of df is lower and its largest peak no larger")
+GAMMA_MIN_CHECK = ("fronts.csv and the certificates: the smallest gamma each method certified on any of its designs "
+                   "(integrated: on the true loop, Eq. (14); separated: on its area problems, per area)")
+
+
+def _fronts(t, case) -> pd.DataFrame | None:
+    f = table(t, case, "fronts")
+    if f is None or "family" not in f:
+        return None
+    keys = ["method", "family", "point"]
+    w = f.pivot_table(index=keys, columns="metric", values="value", aggfunc="first").reset_index()
+    return w
+
+
+def _envelope(pts: pd.DataFrame, x: str) -> tuple[np.ndarray, np.ndarray]:
+    """(efforts, ITAE) of the front's lower envelope: points sorted by effort, each kept only if its ITAE
+    is below every point of smaller effort (a stronger design that is no better is dominated)."""
+    p = pts[np.isfinite(pts[x]) & np.isfinite(pts["itae_df"]) & (pts[x] > 0) & (pts["itae_df"] > 0)]
+    p = p.sort_values(x)
+    xs, ys, best = [], [], math.inf
+    for xv, yv in zip(p[x], p["itae_df"]):
+        if yv < best:
+            xs.append(float(xv))
+            ys.append(float(yv))
+            best = yv
+    return np.asarray(xs), np.asarray(ys)
+
+
+def _front_at(xs: np.ndarray, ys: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The envelope at efforts x: log-linear between its points; NaN outside [xs[0], xs[-1]]."""
+    if len(xs) == 0:
+        return np.full(np.shape(x), np.nan)
+    if len(xs) == 1:
+        return np.where(np.isclose(x, xs[0], rtol=1e-9), ys[0], np.nan)
+    out = np.exp(np.interp(np.log(x), np.log(xs), np.log(ys), left=np.nan, right=np.nan))
+    return out
+
+
+def _front_points(w: pd.DataFrame, method: str) -> pd.DataFrame:
+    """A method's front: its min-gamma designs under caps (the integrated method's also those seeded from
+    the separated front, which span the baseline's effort range)."""
+    fam = ("gamma_cap", "seeded") if method == INTEGRATED else ("gamma_cap",)
+    return w[(w["method"] == method) & (w["family"].isin(fam)) & (w["certified"] > 0)]
+
+
+def front_dominance_text(w: pd.DataFrame, subject: pd.DataFrame, x: str) -> tuple[str, bool | None]:
+    """The subject (a front, or one design) against the separated front at equal effort ``x``."""
+    sx, sy = _envelope(_front_points(w, SEPARATED), x)
+    if len(subject) == 1:
+        xv, yv = float(subject[x].iloc[0]), float(subject["itae_df"].iloc[0])
+        yb = float(_front_at(sx, sy, np.array([xv]))[0])
+        if not np.isfinite(yb):
+            rng = f"[{sx.min():.3g}, {sx.max():.3g}]" if len(sx) else "empty"
+            return f"effort {xv:.3g} outside the separated front's range {rng}", None
+        return f"ITAE {yv:.3g} vs the separated front's {yb:.3g} at effort {xv:.3g}", bool(yv < yb)
+    ix, iy = _envelope(subject, x)
+    if not len(ix) or not len(sx):
+        return "a front with no certified point", None
+    lo, hi = max(ix.min(), sx.min()), min(ix.max(), sx.max())
+    if not lo < hi:
+        return (f"no shared effort range (integrated [{ix.min():.3g}, {ix.max():.3g}], separated "
+                f"[{sx.min():.3g}, {sx.max():.3g}])"), None
+    xg = np.exp(np.linspace(np.log(lo), np.log(hi), FRONT_SAMPLES))
+    a, b = _front_at(ix, iy, xg), _front_at(sx, sy, xg)
+    below = int(np.count_nonzero(a < b))
+    text = (f"shared effort range [{lo:.3g}, {hi:.3g}]: integrated front below the separated one at {below}/{len(xg)} "
+            f"sampled efforts (ITAE ratio integrated/separated {np.nanmin(a / b):.3g} to {np.nanmax(a / b):.3g})")
+    return text, (True if below == len(xg) else False if below == 0 else False)
+
+
+def front_dominance(t, case, rd, d):
+    """Reading (a): the integrated method's front (design ``integrated``) or a single design (the printed
+    gains, the rule design) against the separated front at equal effort, in the reading's effort measure
+    first and the others beside it."""
+    w = _fronts(t, case)
+    if w is None:
+        return _missing("fronts.csv", case)
+    if d == INTEGRATED:
+        subject, what = _front_points(w, INTEGRATED), "the integrated method's front"
+    elif d == PUBLISHED:
+        subject, what = w[(w["method"] == PUBLISHED) & (w["family"] == "rule")], "the printed gains"
+    else:
+        return f"{case}: {d} is not on the fronts (only the methods and the printed gains are)", NOT_CHECKABLE
+    parts, verdicts = [], []
+    for x, words in FRONT_EFFORTS:
+        text, ok = front_dominance_text(w, subject, x)
+        parts.append(f"{words}: {text}")
+        verdicts.append(ok)
+    msg = f"{case}, {what} vs the separated front: " + "; ".join(parts)
+    ok = verdicts[0]
+    return msg, (NOT_CHECKABLE if ok is None else verdict(ok))
+
+
+def equal_decay(t, case, rd, d):
+    """Reading (b): at each decay rate alpha both methods certify, integrated lower ITAE and no larger peak."""
+    w = _fronts(t, case)
+    if w is None:
+        return _missing("fronts.csv", case)
+    if d != INTEGRATED:
+        return f"{case}: the decay family compares the methods (design integrated), not {d}", NOT_CHECKABLE
+    f = w[w["family"] == "decay"]
+    knob = table(t, case, "fronts")
+    alphas = knob[knob["family"] == "decay"].groupby("point")["knob"].first()
+    parts, oks = [], []
+    for p, alpha in alphas.items():
+        a = f[(f["method"] == INTEGRATED) & (f["point"] == p)]
+        b = f[(f["method"] == SEPARATED) & (f["point"] == p)]
+        if a.empty or b.empty or not (a["certified"].iloc[0] > 0 and b["certified"].iloc[0] > 0):
+            parts.append(f"alpha {alpha:g}: not both certified")
+            continue
+        ia, ib = float(a["itae_df"].iloc[0]), float(b["itae_df"].iloc[0])
+        pa, pb = float(a["peak_df"].iloc[0]), float(b["peak_df"].iloc[0])
+        oks.append(ia < ib and pa <= pb)
+        parts.append(f"alpha {alpha:g}: ITAE {ia:.3g} vs {ib:.3g}, peak {pa:.3g} vs {pb:.3g} "
+                     f"(gamma {float(a['gamma'].iloc[0]):.4g} vs {float(b['gamma'].iloc[0]):.4g})")
+    msg = f"{case}: " + "; ".join(parts)
+    return msg, (NOT_CHECKABLE if not oks else verdict(all(oks)))
+
+
+def equal_effort(t, case, rd, d):
+    """Reading (c): the integrated rule design against the separated front at the rule design's own effort
+    (and the separated rule design against the integrated front, where it is in range)."""
+    w = _fronts(t, case)
+    if w is None:
+        return _missing("fronts.csv", case)
+    if d != INTEGRATED:
+        return f"{case}: the equal-effort reading compares the rule designs on the fronts, not {d}", NOT_CHECKABLE
+    x, words = FRONT_EFFORTS[0]
+    ri = w[(w["method"] == INTEGRATED) & (w["family"] == "rule")]
+    rs = w[(w["method"] == SEPARATED) & (w["family"] == "rule")]
+    t1, ok = front_dominance_text(w, ri, x)
+    ix, iy = _envelope(_front_points(w, INTEGRATED), x)
+    if len(rs):
+        xv = float(rs[x].iloc[0])
+        yi = float(_front_at(ix, iy, np.array([xv]))[0])
+        t2 = (f"the separated rule design: ITAE {float(rs['itae_df'].iloc[0]):.3g} vs the integrated front's "
+              f"{yi:.3g} at effort {xv:.3g}" if np.isfinite(yi) else
+              f"the separated rule design's effort {xv:.3g} is outside the integrated front's range")
+    else:
+        t2 = "no separated rule design"
+    return f"{case}, {words}: the integrated rule design: {t1}; {t2}", (NOT_CHECKABLE if ok is None else verdict(ok))
+
+
+def smallest_gamma(t, case, rd, d):
+    """Reading (d), the paper's own index: each method's smallest certified gamma over its designs."""
+    w = _fronts(t, case)
+    if w is None:
+        return _missing("fronts.csv", case)
+    if d != INTEGRATED:
+        return f"{case}: the smallest-gamma reading compares the methods, not {d}", NOT_CHECKABLE
+    g = {}
+    for m in (INTEGRATED, SEPARATED):
+        s = w[(w["method"] == m) & (w["certified"] > 0)]["gamma"]
+        s = s[np.isfinite(s)]
+        g[m] = float(s.min()) if len(s) else math.nan
+    if not all(np.isfinite(v) for v in g.values()):
+        return f"{case}: a method with no certified design", NOT_CHECKABLE
+    return (f"{case}: smallest certified gamma integrated {g[INTEGRATED]:.4g} (true loop) vs separated "
+            f"{g[SEPARATED]:.4g} (per area)"), verdict(g[INTEGRATED] < g[SEPARATED])
+
+
+#: The readings of C10, C11 and C20 read off the fronts, by label (``claims``).
+_FRONT_READINGS = {"front dominance": front_dominance, "equal decay": equal_decay, "equal effort on the fronts":
+                   equal_effort, "smallest gamma": smallest_gamma}

@@ -55,7 +55,7 @@ from .protocol import (COLUMNS, FAILS, HOLDS, NOT_CHECKABLE, NOT_REPRODUCED, REP
                        counts, counts_by_scope, problems, worded)
 
 #: CSV tables of a case folder that the checks read (a missing one is None).
-TABLES = ("gains", "consistency", "eigenvalues", "verification", "formulations", "metrics", "gain_comparison",
+TABLES = ("gains", "consistency", "eigenvalues", "verification", "formulations", "metrics", "gain_comparison", "fronts",
           "robustness", "sensitivity", "feasible_set", "readings")
 
 
@@ -138,6 +138,21 @@ _MATCHED = R("matched effort", "against the design named 'separated_matched', th
              "", "no")
 
 
+_FRONT = R("front dominance", "the methods compared, not one design rule's pick: the integrated method's trade-off "
+           "front (min gamma under caps on the controllers' gain bounds, pipeline/studies/fronts.py) lies below the "
+           "separated method's front in total ITAE of df at equal peak |du/dt|, over the effort range both span "
+           "(for the printed gains: their point against the separated front); the verdicts at int (u - d)^2 dt and "
+           "max ||K_i|| are printed beside", ck.FRONT_CHECK, "no")
+_DECAY = R("equal decay", "both methods with the same strips Re < -alpha on every controller and observer "
+           "eigenvalue, alpha in 0.1, 0.3, 1 1/s, each at its smallest certifiable gamma", ck.DECAY_CHECK, "no")
+_EFFORT = R("equal effort on the fronts", "the integrated rule design against the separated front at the rule "
+            "design's own peak |du/dt| (the reverse beside, where in range)", ck.FRONT_CHECK, "no")
+_GAMMA_MIN = R("smallest gamma", "the paper's own index: the method that certifies a smaller gamma (integrated on "
+               "the true loop, separated per area: each method's own certificate)", ck.GAMMA_MIN_CHECK, "no")
+#: The method readings: rows for the integrated method (and the printed gains where a point can be placed).
+METHOD_READINGS = (_FRONT, _DECAY, _EFFORT, _GAMMA_MIN)
+
+
 def _perf(rd: Reading, check: str) -> Reading:
     return Reading(rd.label, rd.definition, check, rd.implied)
 
@@ -201,10 +216,10 @@ CLAIMS: list[Claim] = [
           ALL, ck.strips, theorems=(3,)),
     Claim("C10", "4.1, Figs. 4-5", "the Delta f_i and Delta P_tie_i are damped to zero with less time, less and "
           "smaller oscillations by the integrated design strategy",
-          (_perf(_EQUAL_GAMMA, ck.C10_CHECK), _perf(_MATCHED, ck.C10_CHECK)),
+          (_perf(_EQUAL_GAMMA, ck.C10_CHECK), _perf(_MATCHED, ck.C10_CHECK)) + METHOD_READINGS,
           INTEGRATED_STRATEGY, ck.damped_faster, theorems=(2,)),
     Claim("C11", "4.2, Figs. 7-8", "the integrated strategy has better LFC performance than the separated one",
-          (_perf(_EQUAL_GAMMA, ck.C11_CHECK), _perf(_MATCHED, ck.C11_CHECK)),
+          (_perf(_EQUAL_GAMMA, ck.C11_CHECK), _perf(_MATCHED, ck.C11_CHECK)) + METHOD_READINGS,
           INTEGRATED_STRATEGY, ck.better_itae, theorems=(3,)),
     Claim("C12", "4.2, 3.3, 5", "compared with Case 1, the results show that with eigenvalue assignment, the "
           "performances of both the strategies are greatly improved (also 3.3: 'to improve the transient "
@@ -260,7 +275,7 @@ CLAIMS: list[Claim] = [
     Claim("C20", "Abstract, 5", "A three-area power system has been simulated and validated the superiority of "
           "the proposed integrated design over the conventional decentralized designs under the same simulation "
           "conditions",
-          (_perf(_EQUAL_GAMMA, ck.C20_CHECK), _perf(_MATCHED, ck.C20_CHECK)),
+          (_perf(_EQUAL_GAMMA, ck.C20_CHECK), _perf(_MATCHED, ck.C20_CHECK)) + METHOD_READINGS,
           ck.superiority_designs, ck.superiority),
     Claim("C21", "4, 4.2", "the two design strategies are solved by H-infinity optimization using the same "
           "performance indices ... use the same vertical strip regions",

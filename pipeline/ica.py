@@ -72,7 +72,7 @@ DELTA = 1e-4
 #: on. Measured (Case 1, the same run under OPENBLAS_CORETYPE=Sandybridge, 15 rule steps): cond <= 1e10
 #: gave gains 23 % (K) and 37 % (L1) apart, 1e5 gave 0.27 % and 2.3 %, 1e4 2.4e-5 and 2.8e-4. Case 2's
 #: start (LQR gains ~1200, needed to put A - BK + Delta A in the strip) has no certificate with cond <= 1e4.
-KAPPA_LADDER = (1e4, 1e5, 1e6)
+KAPPA_LADDER = (1e4, 1e5, 1e6, 1e8, 1e10)
 KAPPA = KAPPA_LADDER[0]
 #: Proximal weight (scaled coordinates) and its factor on a rejected step. 1e-2, not 1e-3: measured
 #: with cond <= 1e4, the gains' spread across floating-point paths 1.1e-3 -> 2.4e-5 (K).
@@ -133,17 +133,19 @@ def start_gains(areas: list[AreaData], qx, qo) -> tuple[list, list]:
 
 
 def _lyap(M: np.ndarray, right: bool, bound: float) -> np.ndarray:
-    """A Lyapunov matrix for one half of a strip at the matrix M, positive definite: the solution of
-    (M - sI)^T X + X (M - sI) = -I with s right of M's spectrum (right half), or of the mirror
-    problem (left half). A linearisation point for phase 1, not a certificate."""
+    """A Lyapunov matrix for one half of a strip at the matrix M, positive definite: X solving
+    (M - sI)^T X + X (M - sI) = -I with s between M's rightmost eigenvalue and the bound b (right half;
+    then He(X M) - 2 b X = -I - 2 (b - s) X <= -(b - hi) X: a margin of half the distance to the bound,
+    whatever M's non-normality), or the mirror problem for the left half. When M's spectrum is not
+    inside the bound, s lies just beyond it: a linearisation point for phase 1, not a certificate."""
     ev = np.linalg.eigvals(M).real
     n = len(M)
     if right:
         hi = float(ev.max())
-        s = bound if hi < bound else (0.5 * hi if hi < 0 else hi + 1.0)
+        s = 0.5 * (hi + bound) if hi < bound else (0.5 * hi if hi < 0 else hi + 1.0)
         return _symm(sla.solve_continuous_lyapunov((M - s * np.eye(n)).T, -np.eye(n)))
     lo = float(ev.min())
-    s = bound if lo > bound else lo - 0.5 * abs(lo) - 1.0
+    s = 0.5 * (lo + bound) if lo > bound else lo - 0.5 * abs(lo) - 1.0
     return _symm(sla.solve_continuous_lyapunov(-(M - s * np.eye(n)).T, -np.eye(n)))
 
 
@@ -414,14 +416,15 @@ def step(pb: Problem, lin: Point, phase: int, mu: float = MU, objective: str = "
 
 def lin_gamma2(pb: Problem, lin: Point) -> float:
     """The smallest gamma^2 the H-inf LMIs prove at ``lin`` with everything but gamma fixed (bisection
-    on the generalized eigenvalue), the scale of the min-gamma objective."""
+    on the generalized eigenvalue, at the re-check's margin delta / 2), the scale of the min-gamma
+    objective and the gamma a min-gamma iteration starts certified at."""
     best = 0.0
     for i, ad in enumerate(pb.areas):
         lo, hi = 1e-12, 1e12
         while hi / lo > 1 + 1e-9:
             mid = np.sqrt(lo * hi)
             L, N = hinf_pencil(ad, lin.P[i], lin.K[i], lin.L1[i], lin.c, lin.beta, mid)
-            if margin(L, N) <= -pb.delta:
+            if margin(L, N) <= -pb.delta / 2:       # the re-check's criterion (``dissipative.certified``)
                 hi = mid
             else:
                 lo = mid
@@ -441,8 +444,8 @@ def cert_of(pt: Point, gamma: float) -> Certificate:
 def left_halves(pb: Problem, pt: Point) -> None:
     """The left halves of the strips (Re > a) for the point's own gains, by Lyapunov equations: with
     M = A - a I anti-stable, S solving M^T S + S M = I is positive definite and -He(S A) + 2 a S = -I,
-    an exact certificate of that half (``dissipative.strip_pencils`` re-checks it); S is indefinite
-    (margin +inf) when an eigenvalue lies left of a. Why not in the synthesis step: the rule lowers
+    an exact certificate of that half (``dissipative.strip_pencils`` re-checks it), with the shift of
+    ``_left_lyap``; when an eigenvalue lies left of a the re-check fails. Why not in the synthesis step: the rule lowers
     the gains, which moves eigenvalues right, and the two left halves (Case 2: a = -30, -40, the
     eigenvalues at -14 to -17) cost a third of a step's solve (measured: 1.76 -> 1.21 s)."""
     if pb.control is not None and pb.control[0] is not None:
@@ -453,8 +456,9 @@ def left_halves(pb: Problem, pt: Point) -> None:
 
 
 def _left_lyap(A: np.ndarray, a: float) -> np.ndarray:
-    M = A - a * np.eye(len(A))
-    return _symm(sla.solve_continuous_lyapunov(M.T, np.eye(len(A))))
+    """``_lyap``'s left half: with lo = min Re lambda(A) > a and s = (lo + a) / 2, S solving
+    (A - sI)^T S + S (A - sI) = I gives -He(S A) + 2 a S = -I - 2 (s - a) S <= -(lo - a) S."""
+    return _lyap(A, False, a)
 
 
 def check(pb: Problem, pt: Point, gamma: float) -> tuple[bool, str, dict]:
@@ -808,6 +812,8 @@ def multiplier_step(pb: Problem, pt: Point, gamma: float, mode: str, mu: float =
         G0 = np.block([[rho0[j] * np.eye(1), KK0], [KK0.T, pt.P[j]]])
         sg = 1.0 / np.sqrt(np.maximum(np.abs(np.diag(G0)), 1e-300))
         prog.psd(G * np.outer(sg, sg))
+        if pb.caps is not None and pb.caps[j] is not None:     # the caps bind P too (rho depends on it)
+            prog.nonneg(float(pb.caps[j]) - x[f"rho{j}"] * rho0[j])
         prog.prox(f"P{j}", _centre(T[j], pt.P[j]), mu)
     prog.nonneg(x["c"])
     prog.nonneg(x["beta"])

@@ -297,6 +297,33 @@ def _sensitivity_columns():
     return tuple(cols)
 
 
+def _front_entries():
+    return (
+        Entry("certified", "1 when the point's design is certified (integrated: on the true loop, Eq. (14); "
+              "separated: every area problem on its own loop)", "1"),
+        Entry("gamma", "the point's gamma: integrated, the smallest its true-loop certificate reached; separated, "
+              "the largest of its area problems' smallest gammas; the rule designs, their design gamma", "pu/pu"),
+        Entry("itae_df", "total ITAE of Delta f_i (sum over areas and load steps, each window from its step)", "Hz s^2"),
+        Entry("itae_dptie", "total ITAE of Delta P_tie,i", "pu s^2"),
+        Entry("itae_ace", "total ITAE of ACE_i", "pu s^2"),
+        Entry("peak_df", "largest |Delta f_i| over areas and windows", "Hz"),
+        Entry("peak_dptie", "largest |Delta P_tie,i|", "pu"),
+        Entry("peak_ace", "largest |ACE_i|", "pu"),
+        Entry("settling_df", "largest 2 % settling time of Delta f_i (band: 2 % of the window's own peak); inf "
+              "when a window ends outside its band", "s"),
+        Entry("peak_du_dt", "largest |du_i/dt| (forward differences on the case grid)", "pu/s"),
+        Entry("peak_u_minus_d", "largest |u_i - d_i|: the transient input beyond the load it must balance", "pu"),
+        Entry("int_u_minus_d_sq", "sum over areas of int (u_i - d_i)^2 dt over the horizon: the transient effort",
+              "pu^2 s"),
+        Entry("total_variation_u", "sum over areas of sum_k |u_i(t_k+1) - u_i(t_k)|", "pu"),
+        Entry("max_norm_K", "largest ||K_i||_2 (Eq. (11))", "pu/state"),
+        Entry("hinf_identity", "true-loop ||G_zcd||_inf of Eq. (14), C_x = C_e = I, conserved mode removed", "pu/pu"),
+        Entry("hinf_frequency", "the same with z_c = (df_i, e_df,i)", "pu/pu"),
+        Entry("slowest_observer_pole", "largest real part over the Phi_i", "1/s"),
+        Entry("slowest_composite_pole", "largest real part of Eq. (14)'s matrix, conserved mode excluded", "1/s"),
+    )
+
+
 def _sensitivity_summary_columns():
     return (CASE, _s("rule", "the one rule applied to every cell, stated before measuring"),
             _c("n_cells", "cells of the grid", kind="int"), _c("n_comparable", "cells with both designs certified",
@@ -433,6 +460,21 @@ TABLES: dict[str, Table] = {t.name: t for t in [
           "sensitivity study's cells (gains.csv layout, with the cell)",
           (_idx("cell", "synthesis point of the grid (1-based; sensitivity_designs.csv)"), *_GAIN_COLS),
           key=("cell", "design", "area", "matrix", "row", "col")),
+    Table("fronts.csv", "<case>/", "studies/fronts", "trade-off fronts of the two methods, tidy: one row per "
+          "method, point and metric (pipeline/studies/fronts.py: min gamma under a cap on each area's controller "
+          "gain bound, caps = cap_factor x the method's rule design's)", (
+              _s("method", "`integrated` (keeps_delta_a), `separated`, or `published` (the printed gains, point 0)",
+                 values=("integrated", "separated", "published")),
+              _s("family", "`gamma_cap`: min gamma under caps on rho_K,i; `seeded`: the integrated method from "
+                 "separated front point k, min gamma with its gain bounds capped at the seed's; `decay`: min gamma "
+                 "with every controller and observer eigenvalue left of -alpha; `rule`: the method's rule design at "
+                 "the case gamma (and the printed gains)", values=("gamma_cap", "seeded", "decay", "rule")),
+              _idx("point", "point of the family (1-based, knob increasing)", zero="the rule design (family `rule`)"),
+              _c("knob", "gamma_cap and seeded: the cap on rho_K,i over the rule design's rho_K,i (seeded: the "
+                 "seed's); decay: alpha (1/s); empty for family `rule`"),
+              _s("metric", "what the row holds (table below)"),
+              _c("value", "the metric's number", "see metric")),
+          key=("method", "family", "point", "metric"), entry_column="metric", entries=_front_entries()),
     Table("sensitivity_summary.csv", "<case>/", "studies/sensitivity", "the sensitivity study in one row",
           _sensitivity_summary_columns(), key=("case",)),
     Table("robustness.csv", "<case>/", "studies/robustness", "parametric Monte Carlo on Table 1 (gains fixed) "

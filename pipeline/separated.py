@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from dataclasses import replace
 
 import numpy as np
 
@@ -158,6 +159,10 @@ def _area_problem(spec, i, part, objective, d, X, Mh, t, g2, R, floor, margin, k
                 cons.append(("nonneg", (cap / w) - rho))
         else:
             cons += [("psd", G) for G in bl[1:]]      # (R3) only
+            if cap is not None:                      # min gamma under a cap on the gain bound (the fronts)
+                cons.append(("psd", bl[0]))
+                rho = trace(R)
+                cons.append(("nonneg", (cap / w) - rho))
             cons.append(("nonneg", g2))
             cost = g2
     return cons, cost, rho
@@ -178,7 +183,7 @@ def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=RA
         names["g2"] = ((), False)
     if objective in ("min_gain", "min_gamma"):
         names["floor"] = ((), False)
-    if objective == "min_gain":
+    if objective == "min_gain" or (objective == "min_gamma" and cap is not None):
         names["R"] = ((k, k), True)
     opts = dict(CLARABEL_SETTINGS, **(settings or {}))
     if (backend or BACKEND) == "clarabel":
@@ -366,6 +371,30 @@ def smallest_gamma(spec: Spec, i: int, part: str, kappa: float = rule.KAPPA, pil
         if rec["gamma"] is not None:
             return {"gamma_min": rec["gamma"], "attempts": attempts}
     return {"gamma_min": None, "attempts": attempts}
+
+
+def min_gamma_area(spec: Spec, i: int, part: str, cap: float | None = None, w: float = 1.0,
+                   kappa: float = rule.KAPPA) -> dict:
+    """One area problem at its smallest gamma with the rule's margin and (R3), and, for a controller, its
+    gain bound capped (``cap``, absolute; ``w`` the bound's unit for conditioning): the separated
+    method's point of a trade-off front (``studies.fronts``). Solved at the pilot's scaling, else the
+    ladder's. Returns {"gamma", "gain", "X", "M", "certified", "reason", "attempts"}."""
+    attempts, best = _pilot(spec, i, part)
+    scales = ([np.sqrt(np.diag(best[0]))] if best is not None and np.linalg.eigvalsh(best[0]).min() > 0 else [])
+    scales += [np.full(N_STATES, s ** 0.5) for s in SEPARATED_LADDER]
+    for d in scales:
+        rec, Xv, Mv = _solve_once(spec, i, part, "min_gamma", d, kappa=kappa, w=w,
+                                  cap=cap if part == "controller" else None)
+        attempts.append(rec)
+        if Xv is None:
+            continue
+        g = rec["gamma"] * (1 + 1e-6)
+        sp = replace(spec, gamma=g)
+        ok, why, checks = recheck(sp, i, part, Xv, Mv, d)
+        gain = np.linalg.solve(Xv, Mv.T).T if part == "controller" else np.linalg.solve(Xv, Mv)
+        return {"gamma": g, "gain": gain, "X": Xv, "M": Mv, "certified": ok, "reason": why, "attempts": attempts}
+    return {"gamma": None, "gain": None, "certified": False, "reason": f"{part} area {i + 1}: no min-gamma point",
+            "attempts": attempts}
 
 
 def problems(plant: Plant, case: Case, gamma: float, which=None, caps: dict | None = None) -> dict:

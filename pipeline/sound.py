@@ -173,9 +173,29 @@ def design(plant: Plant, case: Case, gamma: float | None = None, name: str = "in
         "cond_P": [float(np.linalg.cond(p)) for p in pt.P],
         "attempts": res["steps"],
         "total_wall_time_s": float(sum(s["wall_time"] for s in res["steps"])),
+        "point": point_record(pt, pb.kappa),
     }
     d = from_K_L1(name, pt.K, pt.L1, plant) if res["certified"] else None
     return d, cert, (pt, pb.kappa)
+
+
+def point_record(pt: ica.Point, kappa: float) -> dict:
+    """The certificate's matrices, so that anyone can re-check it (``dissipative.recheck``) and a later
+    study can start from it (``point_from_record``): gains, per-area P_i (10 x 10, states (x_i, e_i)),
+    observer O_i, the control strip's R (on w-perp, ``network.reduced_basis``), c, beta, kappa."""
+    arr = (lambda xs: None if xs is None else [np.asarray(x).tolist() for x in xs])   # noqa: E731
+    return {"K": arr(pt.K), "L1": arr(pt.L1), "P": arr(pt.P), "O": arr(pt.O), "U": arr(pt.U),
+            "R": None if pt.R is None else np.asarray(pt.R).tolist(),
+            "S": None if pt.S is None else np.asarray(pt.S).tolist(), "c": pt.c, "beta": pt.beta, "kappa": kappa}
+
+
+def point_from_record(rec: dict) -> tuple[ica.Point, float]:
+    arr = (lambda xs: None if xs is None else [np.asarray(x, dtype=float) for x in xs])   # noqa: E731
+    pt = ica.Point(K=arr(rec["K"]), L1=arr(rec["L1"]), P=arr(rec["P"]), c=float(rec["c"]), beta=float(rec["beta"]),
+                   O=arr(rec.get("O")), U=arr(rec.get("U")),
+                   R=None if rec.get("R") is None else np.asarray(rec["R"], dtype=float),
+                   S=None if rec.get("S") is None else np.asarray(rec["S"], dtype=float))
+    return pt, float(rec["kappa"])
 
 
 def true_loop_gamma(plant: Plant, case: Case, design: Design) -> dict:

@@ -108,7 +108,8 @@ DERIVED: dict[str, Callable[[Case], object]] = {"first_step_window": first_step_
 
 
 CASE_STAGES: tuple[StageSpec, ...] = (
-    StageSpec("synthesize", "synthesis", "run", DESIGN_FIELDS, writes=("synthesis_gains.csv",)),
+    StageSpec("synthesize", "synthesis", "run", DESIGN_FIELDS,
+              writes=("synthesis_gains.csv", "certificate_integrated.json", "certificate_separated.json")),
     StageSpec("sweep", "synthesis", "run_sweep", DESIGN_FIELDS),
     StageSpec("audit", "audit", "run_with_synthesis", DESIGN_FIELDS, ("synthesis_gains.csv",),
               writes=("gains.csv", "eigenvalues.csv")),
@@ -122,6 +123,8 @@ CASE_STAGES: tuple[StageSpec, ...] = (
               writes=("timeseries.mcap",)),
     StageSpec("tabulate", "metrics", "run", RESPONSE_FIELDS, ("timeseries.mcap",)),
     StageSpec("figures", "figures", "run", RESPONSE_FIELDS, ("timeseries.mcap", "eigenvalues.csv")),
+    StageSpec("fronts", "studies.fronts", "run", RESPONSE_FIELDS,
+              ("synthesis_gains.csv", "certificate_integrated.json", "certificate_separated.json")),
 )
 
 

@@ -239,3 +239,44 @@ def feasible_set_figure(case: Case, tab: pd.DataFrame, stem: Path) -> list[Path]
         return _finish_below(fig, handles, labels,
                              f"The printed gains against {n} certified points of the LMI set (case file's "
                              f"formulation, design rule's margin): {case.name}", stem)
+
+
+FRONT_X = (("int_u_minus_d_sq", "transient effort  Σᵢ ∫(uᵢ − dᵢ)² dt (pu² s)"),
+           ("peak_du_dt", "peak |du/dt| (pu/s)"))
+
+
+def fronts_figure(case: Case, w: pd.DataFrame, outdir: Path) -> list[Path]:
+    """fronts.{png,svg}: total ITAE of df against transient effort, one curve per method (its front, caps
+    increasing), each method's rule design (hollow) and the printed gains (x) marked; log-log axes.
+    ``w``: fronts.csv pivoted wide (``studies.fronts.wide``)."""
+    with plt.rc_context(RC):
+        fig, axes = plt.subplots(1, len(FRONT_X), figsize=(8.6, 3.6))
+        handles, labels = [], []
+        for ax, (xk, xlabel) in zip(axes, FRONT_X):
+            for m in ("integrated", "separated"):
+                st = STYLE.get(m, {})
+                f = w[(w["method"] == m) & (w["family"] == "gamma_cap") & (w["certified"] > 0)].sort_values("point")
+                h, = ax.plot(f[xk], f["itae_df"], color=st.get("color", "C0"), ls="-", marker="o", ms=3.5, lw=1.2)
+                g = w[(w["method"] == m) & (w["family"] == "decay") & (w["certified"] > 0)].sort_values("point")
+                hd, = ax.plot(g[xk], g["itae_df"], color=st.get("color", "C0"), ls=":", marker="s", ms=4, lw=1.0)
+                r = w[(w["method"] == m) & (w["family"] == "rule")]
+                ax.plot(r[xk], r["itae_df"], color=st.get("color", "C0"), marker="o", ms=8, mfc="none", ls="none")
+                if ax is axes[0]:
+                    handles += [h, hd]
+                    labels += [f"{LEGEND.get(m, m)}: min gamma, caps x1..x1000",
+                               f"{LEGEND.get(m, m)}: decay >= 0.1, 0.3, 1 1/s"]
+            p = w[w["method"] == "published"]
+            hp, = ax.plot(p[xk], p["itae_df"], color="0.25", marker="x", ms=7, ls="none")
+            if ax is axes[0]:
+                handles.append(hp)
+                labels.append(LEGEND.get("published", "printed gains"))
+                hr, = ax.plot([], [], color="0.4", marker="o", ms=8, mfc="none", ls="none")
+                handles.append(hr)
+                labels.append("each method's rule design (case gamma)")
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xlabel(xlabel)
+            ax.set_ylabel("total ITAE of Δf (Hz s²)")
+            ax.grid(True, which="both", lw=0.3, alpha=0.5)
+        title = f"Trade-off fronts, {case.name}: lower-left is better"
+        return _finish_below(fig, handles, labels, title, Path(outdir) / "figures" / "fronts")
