@@ -689,6 +689,131 @@ def _verdict_lines(claims: pd.DataFrame) -> list[str]:
     return [text, ""]
 
 
+def _row(claims: pd.DataFrame, cid: str, design: str, reading: str) -> pd.Series | None:
+    if not {"id", "design", "reading"} <= set(claims.columns):
+        return None
+    r = claims[(claims["id"].astype(str) == cid) & (claims["design"].astype(str) == design)
+               & claims["reading"].astype(str).str.startswith(reading)]
+    return r.iloc[0] if len(r) else None
+
+
+def _case_of(cases: list[Case], theorem: int) -> Case | None:
+    return next((c for c in cases if c.theorem == theorem), None)
+
+
+def _ratio_span(text: str) -> str:
+    """'ITAE ratio integrated/separated a to b' out of a front-dominance row's first measure."""
+    import re
+
+    m = re.search(r"ITAE ratio integrated/separated ([0-9.e+-]+) to ([0-9.e+-]+)", text.split(";")[0])
+    return f"ITAE ratio {m.group(1)}-{m.group(2)} at equal peak |du/dt|" if m else text.split(";")[0][:120]
+
+
+def _c12_number(text: str) -> str:
+    """The printed gains' Case 2 / Case 1 ratios out of C12's measured text."""
+    m = re.search(r"peak \|df_1\| x[0-9.e+-]+, 2 % settling [^;]*", text)
+    return m.group(0) if m else text[:160]
+
+
+def summary_table(claims: pd.DataFrame, tables: dict, cases: list[Case], out: Path | None) -> list[str]:
+    """The paper in six verdicts, one number each, then the choices that decide them and the fronts figure."""
+    c1, c2 = _case_of(cases, 2), _case_of(cases, 3)
+    rows = []
+
+    def add(question, verdict, number, where):
+        rows.append({"question": question, "verdict": verdict, "the number": number, "where": where})
+
+    ob = [(c, _ver_value(tables[c.name].get("verification"), "lmi_as_printed", "max_rel_wT_Omega11_w")) for c in cases]
+    ob = [f"{_case_title(c.name)} {x:.1e}" for c, x in ob if x is not None]
+    v3 = [(cid, r) for cid in ("C03", "C04") if (r := _row(claims, cid, "", "as printed")) is not None]
+    add(f"Theorems 2 and 3 feasible as printed ({paper.eq('theorem2 eq1')}, Eqs. ({paper.number('theorem3 eq1')})"
+        f"-({paper.number('theorem3 eq3')}))", "no" if all(str(r.verdict) != REPRODUCED for _, r in v3) else "yes",
+        "w^T Omega_11 w = 0 for every Z, M_1 (relative " + ", ".join(ob) + "): the conserved tie-line sum",
+        "C03, C04; Appendix B")
+    r1 = _row(claims, "C01", "published", "printed digits")
+    add(f"The printed gains consistent (cond1-cond4, Eqs. ({paper.number('cond1')})-({paper.number('cond4')}))",
+        "yes" if r1 is not None and str(r1.verdict) == REPRODUCED else "no",
+        (str(r1.measured)[:150] if r1 is not None else ""), "C01; consistency.csv")
+    parts, ok = [], []
+    for c in (c1, c2):
+        if c is None:
+            continue
+        v = tables[c.name].get("verification")
+        ci = (tables[c.name].get("certificates") or {}).get("integrated") or {}
+        hp = _ver_value(v, "published", "hinf_identity")
+        hpc = next((_ver_value(v, "published", k) for k in v["check"].unique() if k.startswith("hinf_")
+                    and k not in ("hinf_identity",) and "_vs_" not in k), None) if v is not None else None
+        hi = next((_ver_value(v, "integrated", k) for k in v["check"].unique() if k.startswith("hinf_")
+                   and "_vs_" not in k and (k != "hinf_identity" or c.synthesis.get("Cx", "identity") == "identity")),
+                  None) if v is not None else None
+        parts.append(f"{_case_title(c.name)} (gamma {c.gamma:g}): printed gains {hp:.3g} with C = I"
+                     + (f", {hpc:.3g} with the case's outputs" if hpc is not None else "")
+                     + (f"; ours certified on the true loop ({hi:.3g})" if ci.get("certified_loop") == "true_loop"
+                        and claim_checks._yes(ci.get("certified")) and hi is not None else "; ours not certified"))
+        ok.append(hp is not None and hp < c.gamma)
+    add(f"gamma met on the true loop, {paper.eq('closed-sys2')}", "printed gains: " + (
+        "yes" if all(ok) else "Case 1 yes, Case 2 only with frequency outputs" if ok and ok[0] else "no")
+        + "; ours: certified", "; ".join(parts), "C05, C18; verification.csv")
+    if c2 is not None:
+        e = tables[c2.name].get("eigenvalues")
+        glob = []
+        for d in ("published", "integrated"):
+            if e is None:
+                break
+            s = e[(e["design"] == d) & (e["scope"] == "global") & (e["system"] == "controller")]
+            s = s[s["mode"].astype(str) != claim_checks.CONSERVED] if "mode" in s else s
+            if len(s):
+                glob.append(f"{SHORT_NAME.get(d, d)} slowest {s['real'].max():.4g}")
+        rows8 = _row(claims, "C08", "published", "global")
+        add(f"Theorem 3's strips on A - BK + Delta A and Phi_i ({paper.eq('theorem3 eq2')}, {paper.eq('theorem3 eq3')}; "
+            "conserved mode excluded)", "printed gains: " + ("yes" if rows8 is not None and str(rows8.verdict)
+                                                               == REPRODUCED else "no") + "; ours: certified",
+            f"control strip Re < {c2.control_strip.b:g}: " + ", ".join(glob), "C08; eigenvalues.csv")
+    fr = []
+    for c, cid in ((c1, "C10"), (c2, "C11")):
+        if c is None:
+            continue
+        r = _row(claims, cid, "integrated", "front dominance")
+        q = _row(claims, cid, "integrated", "equal gamma")
+        if r is not None:
+            fr.append(f"{_case_title(c.name)}: fronts {r.verdict} ({_ratio_span(str(r.measured))}); at equal gamma "
+                      f"{q.verdict if q is not None else 'n/a'}")
+    if fr:
+        add("Integrated better than separated, compared as methods (trade-off fronts)", "; ".join(
+            f"{_case_title(c.name)} {v}" for c, v in zip([x for x in (c1, c2) if x is not None],
+                                                          [str(_row(claims, cid, 'integrated', 'front dominance').verdict)
+                                                           for cid in ('C10', 'C11')])),
+            "; ".join(fr), "C10, C11, C20; fronts.csv")
+    r12 = _row(claims, "C12", "published", "improved")
+    add("With eigenvalue assignment (Case 2) better than without (Case 1)",
+        "yes" if r12 is not None and str(r12.verdict) == REPRODUCED else "no",
+        _c12_number(str(r12.measured)) if r12 is not None else "", "C12; metrics.csv")
+    out_lines = ["**The paper in six verdicts** (the detail follows; every number from the tables named):", "",
+                 md_table(pd.DataFrame(rows)), "",
+                 "**The choices that decide verdicts** (each stated before measuring; the Ledger shows how a verdict "
+                 "moves when the choice moves):", "",
+                 "- *Formulation*: our integrated design keeps Delta A in both equations and is certified on the true "
+                 f"loop, {paper.eq('closed-sys2')} (`keeps_delta_a`, Appendix B); the paper's own LMIs cannot hold, "
+                 "and their feasible variants certify simplified loops only.",
+                 "- *Design rule*: one rule picks each method's weakest certified controller at the case's gamma "
+                 "(the paper's 'same performance indices', reading `equal gamma`); the methods are also compared "
+                 "as families: trade-off fronts, equal decay rate, the smallest certifiable gamma.",
+                 "- *Effort measure*: fronts are compared at equal peak |du/dt| (the governor's rate); at int (u - d)^2 "
+                 "dt every front collapses to a point (a stronger controller brings u to d sooner), at max ||K_i|| "
+                 "the verdicts are printed beside.",
+                 "- *Outputs*: C_x, C_e are never given; Case 2's gamma = 1 is met on the true loop only with the "
+                 "frequency outputs (C = I: 4.44 for the printed gains).", ""]
+    if out is not None:
+        for c in cases:
+            if (Path(out) / c.name / "figures" / "fronts.png").exists():
+                out_lines += [f"![Trade-off fronts, {_case_title(c.name)}]({c.name}/figures/fronts.png)", "",
+                              f"*Trade-off fronts, {_case_title(c.name)}* (`fronts.csv`): total ITAE of Delta f against "
+                              "peak |du/dt| and int (u - d)^2 dt, each method's min-gamma designs under caps (solid; "
+                              "the integrated method also from each separated point), equal-decay designs (dotted), "
+                              "the rule designs (hollow) and the printed gains (x). Lower-left is better.", ""]
+    return out_lines
+
+
 def summary(claims: pd.DataFrame, tables: dict, cases: list[Case], out: Path | None = None) -> list[str]:
     """Half a page: the obstruction with its proof, then the headline results, every number read from the tables."""
     resid = []
@@ -698,8 +823,9 @@ def summary(claims: pd.DataFrame, tables: dict, cases: list[Case], out: Path | N
             resid.append(f"{_case_title(c.name)} {x:.1e}")
     e14, e22 = paper.eq("closed-sys2"), paper.eq("theorem2 eq1")
     t3 = f"Eqs. ({paper.number('theorem3 eq1')})-({paper.number('theorem3 eq3')})"
-    lines = [
-        "## Summary", "",
+    lines = ["## Summary", ""]
+    lines += summary_table(claims, tables, cases, out)
+    lines += [
         "**What the paper claims.** Decentralized unknown-input observers and state-feedback controllers for a "
         f"three-area system, from one LMI (Theorem 2, {e22}; Theorem 3, {t3}, adds eigenvalue strips) that "
         f"certifies the composite loop {e14} robustly stable with H-infinity level gamma, and better than designing "
@@ -760,8 +886,11 @@ def section_3_2(claims, tables, cases) -> list[str]:
     if frames:
         df = pd.concat(frames, ignore_index=True)
         lines += [md_table(df[["case", *[x for x in df.columns if x != "case"]]]), ""]
-    lines += ["Which formulations are certified at the case's gamma, with the feasp-like margin t* (t* < 0 "
-              "needed; the full sweep is in Appendix C, the variants in Appendix B):", ""]
+    lines += certificate_loops(tables, cases)
+    lines += ["Which variants of the paper's own LMIs (Theorems 2/3 and their simplified variants) hold on their own "
+              "loops at the case's gamma, with the feasp-like margin t* (t* < 0 needed; none of them is a certificate "
+              "of the true loop, Eq. (14): `as_printed` would be but cannot hold, the others drop Delta A from the "
+              "state equation or altogether; the full sweep is in Appendix C, the variants in Appendix B):", ""]
     for c in cases:
         f = tables[c.name].get("formulations")
         if f is None:
@@ -782,6 +911,40 @@ def section_3_2(claims, tables, cases) -> list[str]:
         else:
             lines += [f"{_case_title(c.name)}:", "", md_table(_generic(f)), ""]
     return lines
+
+
+def certificate_loops(tables: dict, cases: list[Case]) -> list[str]:
+    """Per design: the loop its own certificate speaks about, and the true loop's own numbers beside it."""
+    rows = []
+    for c in cases:
+        t = tables[c.name]
+        v = t.get("verification")
+        certs = t.get("certificates") or {}
+        if v is None:
+            continue
+        for d in dict.fromkeys(v["design"]):
+            if d == "lmi_as_printed":
+                continue
+            cert = certs.get(d) or {}
+            tl = _ver_value(v, d, "true_loop_certified_gamma")
+            h = _ver_value(v, d, "hinf_identity")
+            hc = None
+            for chk in v.loc[v["design"] == d, "check"]:
+                if chk.startswith("hinf_") and chk != "hinf_identity" and "_vs_" not in chk:
+                    hc = (chk, _ver_value(v, d, chk))
+            rows.append({"case": c.name, "design": d,
+                         "its certificate's loop": cert.get("certified_loop", "none (printed gains)"),
+                         "holds": ("" if not cert else "yes" if claim_checks._yes(cert.get("certified")) else "no"),
+                         "gamma (design)": (cert.get("parameters") or {}).get("gamma", float("nan")),
+                         "true loop: gamma the certificate proves, gains fixed": tl if tl is not None else float("nan"),
+                         "true loop: H-inf, C = I": h if h is not None else float("nan"),
+                         "true loop: H-inf, case's C": hc[1] if hc else h if h is not None else float("nan")})
+    if not rows:
+        return []
+    return ["Which loop each design's certificate speaks about, and the true loop's own numbers beside it "
+            "(`verification.csv`: the smallest gamma the true-loop certificate proves with the design's gains "
+            "fixed, and the H-infinity norm of Eq. (14); only the integrated design's own certificate is of the "
+            "true loop):", "", md_table(pd.DataFrame(rows)), ""]
 
 
 def section_3_3(claims, tables, cases) -> list[str]:
@@ -854,8 +1017,16 @@ GLOSSARY = [
     ("feasp-like t*", "the optimum of MATLAB feasp's auxiliary problem: minimise t subject to every LMI "
      "matrix <= t I. The LMIs are feasible iff t* < 0. feasp stops at the first t < 0; we solve to the "
      "optimum, so t* also measures how infeasible a formulation is."),
-    ("certified", "the solver returned `optimal` and every LMI, recomputed with numpy at the solution, is "
-     "negative definite; nothing else counts as a certificate."),
+    ("certified", "certified on the true loop: Eq. (14) with Delta A in both equations, on the invariant "
+     "subspace w^T x = 0, by the certificate of pipeline/dissipative.py, every LMI recomputed with numpy at the "
+     "solution with its margin (whatever the solver's status word). A certificate of a simplified loop (a variant "
+     "of the paper's LMIs, or the separated baseline's per-area problems) is called that, with the loop named "
+     "(`certified_loop` in every certificate), never 'certified' alone."),
+    ("true loop", "Eq. (14) itself: x' = (A - BK + Delta A) x + BK e + F d, e' = Phi e + Psi Delta A x, z_c = "
+     "C_x x + C_e e, the conserved tie-line mode excluded (it is uncontrollable from d and trajectories from rest "
+     "never leave w^T x = 0)."),
+    ("trade-off front", "a family of one method's designs from weak to strong (pipeline/studies/fronts.py): "
+     "min gamma under caps on the controllers' gain bounds; methods are compared at equal measured effort."),
     ("scaled coordinates", "the decision variables are substituted Z = s_z Zh, Q = s_q Qh and every LMI L is "
      "imposed as S L S < 0 with a fixed diagonal S that makes it O(1); congruence keeps the sign, so "
      "only the size of a margin such as t* depends on the scaling (both are recorded)."),

@@ -246,37 +246,51 @@ FRONT_X = (("int_u_minus_d_sq", "transient effort  Σᵢ ∫(uᵢ − dᵢ)² dt
 
 
 def fronts_figure(case: Case, w: pd.DataFrame, outdir: Path) -> list[Path]:
-    """fronts.{png,svg}: total ITAE of df against transient effort, one curve per method (its front, caps
-    increasing), each method's rule design (hollow) and the printed gains (x) marked; log-log axes.
-    ``w``: fronts.csv pivoted wide (``studies.fronts.wide``)."""
+    """fronts.{png,svg}: total ITAE of df against two effort measures, per method its min-gamma designs under
+    caps (solid, circles), the integrated method's designs seeded from the separated front (solid, diamonds),
+    the equal-decay designs (dotted, squares), each method's rule design (hollow circle) and the printed gains
+    (x); log-log axes. ``w``: fronts.csv pivoted wide (``studies.fronts.wide``)."""
+    from matplotlib.ticker import NullFormatter
+
+    fams = (("gamma_cap", "-", "o", 3.5, "min gamma, caps x1..x1000 of its rule design"),
+            ("seeded", "-", "D", 3.5, "min gamma from each separated point, its effort capped"),
+            ("decay", ":", "s", 4.0, "min gamma with every eigenvalue left of -0.1, -0.3, -1"))
     with plt.rc_context(RC):
-        fig, axes = plt.subplots(1, len(FRONT_X), figsize=(8.6, 3.6))
+        fig, axes = plt.subplots(1, len(FRONT_X), figsize=(9.0, 4.3))
         handles, labels = [], []
         for ax, (xk, xlabel) in zip(axes, FRONT_X):
             for m in ("integrated", "separated"):
-                st = STYLE.get(m, {})
-                f = w[(w["method"] == m) & (w["family"] == "gamma_cap") & (w["certified"] > 0)].sort_values("point")
-                h, = ax.plot(f[xk], f["itae_df"], color=st.get("color", "C0"), ls="-", marker="o", ms=3.5, lw=1.2)
-                g = w[(w["method"] == m) & (w["family"] == "decay") & (w["certified"] > 0)].sort_values("point")
-                hd, = ax.plot(g[xk], g["itae_df"], color=st.get("color", "C0"), ls=":", marker="s", ms=4, lw=1.0)
+                color = STYLE.get(m, {}).get("color", "C0")
+                for fam, ls, mk, ms, text in fams:
+                    f = w[(w["method"] == m) & (w["family"] == fam) & (w["certified"] > 0)].sort_values("point")
+                    if f.empty:
+                        continue
+                    h, = ax.plot(f[xk], f["itae_df"], color=color, ls=ls, marker=mk, ms=ms, lw=1.1,
+                                 alpha=0.9 if fam != "seeded" else 0.7)
+                    if ax is axes[0]:
+                        handles.append(h)
+                        labels.append(f"{LEGEND.get(m, m)}: {text}")
                 r = w[(w["method"] == m) & (w["family"] == "rule")]
-                ax.plot(r[xk], r["itae_df"], color=st.get("color", "C0"), marker="o", ms=8, mfc="none", ls="none")
-                if ax is axes[0]:
-                    handles += [h, hd]
-                    labels += [f"{LEGEND.get(m, m)}: min gamma, caps x1..x1000",
-                               f"{LEGEND.get(m, m)}: decay >= 0.1, 0.3, 1 1/s"]
+                ax.plot(r[xk], r["itae_df"], color=color, marker="o", ms=9, mfc="none", ls="none")
             p = w[w["method"] == "published"]
             hp, = ax.plot(p[xk], p["itae_df"], color="0.25", marker="x", ms=7, ls="none")
             if ax is axes[0]:
                 handles.append(hp)
                 labels.append(LEGEND.get("published", "printed gains"))
-                hr, = ax.plot([], [], color="0.4", marker="o", ms=8, mfc="none", ls="none")
+                hr, = ax.plot([], [], color="0.4", marker="o", ms=9, mfc="none", ls="none")
                 handles.append(hr)
                 labels.append("each method's rule design (case gamma)")
             ax.set_xscale("log")
             ax.set_yscale("log")
+            ax.xaxis.set_minor_formatter(NullFormatter())
+            ax.yaxis.set_minor_formatter(NullFormatter())
             ax.set_xlabel(xlabel)
             ax.set_ylabel("total ITAE of Δf (Hz s²)")
             ax.grid(True, which="both", lw=0.3, alpha=0.5)
-        title = f"Trade-off fronts, {case.name}: lower-left is better"
-        return _finish_below(fig, handles, labels, title, Path(outdir) / "figures" / "fronts")
+        fig.legend(handles, labels, loc="lower center", ncol=2, fontsize=6.5, frameon=False)
+        fig.suptitle(f"Trade-off fronts, {case.name}: lower-left is better (fronts.csv)", fontsize=9)
+        fig.tight_layout(rect=(0, 0.2, 1, 1))
+        stem = Path(outdir) / "figures" / "fronts"
+        out = save(fig, stem)
+        plt.close(fig)
+        return out
