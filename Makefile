@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test test-slow reproduce compare bench clean check
+.PHONY: venv test test-slow reproduce compare bench spread clean check
 
 venv: $(STAMP)
 
@@ -39,6 +39,10 @@ check: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m pipeline bench
+
+# How much every artifact moves with the floating-point path alone (bench/spread.py): several cold runs.
+spread: $(STAMP)
+	$(PY) bench/spread.py
 
 clean:
 	rm -rf artifacts/case1 artifacts/case2 artifacts/manifest.json artifacts/report.md artifacts/report.html \

@@ -1,7 +1,6 @@
 """A sound certificate of the true loop, Eq. (14) with Delta A in both equations, one LMI per area.
 
-Why a new certificate. Theorems 2 and 3 as printed (Eq. (22), Eqs. (27)-(29)) are infeasible for
-this plant: the sum of the tie-line deviations is conserved (``model.conserved_tie_mode``), so no
+Why. As printed, Theorem 2's LMI (22) and Theorem 3's LMIs (27)-(29) are infeasible for this plant: the sum of the tie-line deviations is conserved (``model.conserved_tie_mode``), so no
 Lyapunov function on the whole state can decrease. The variants of ``pipeline.variants`` that are
 feasible certify simplified loops (Delta A dropped from the state equation, or altogether). This
 module certifies Eq. (14) itself, on the invariant subspace S = {(x, e) : w^T x = 0} on which every

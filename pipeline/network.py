@@ -1,4 +1,4 @@
-"""The tie-line network of Eq. (1) as a graph: what the sound certificate of Eq. (14) needs of it.
+"""The tie-line network of the plant, Eq. (1), as a graph: what ``pipeline.dissipative`` needs of it.
 
 With y = (dPtie_1, ..., dPtie_N) (pu) and df = (df_1, ..., df_N) (Hz), the tie-line rows of
 Eq. (1) read

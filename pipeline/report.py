@@ -726,14 +726,15 @@ def summary_table(claims: pd.DataFrame, tables: dict, cases: list[Case], out: Pa
     ob = [(c, _ver_value(tables[c.name].get("verification"), "lmi_as_printed", "max_rel_wT_Omega11_w")) for c in cases]
     ob = [f"{_case_title(c.name)} {x:.1e}" for c, x in ob if x is not None]
     v3 = [(cid, r) for cid in ("C03", "C04") if (r := _row(claims, cid, "", "as printed")) is not None]
-    add(f"Theorems 2 and 3 feasible as printed ({paper.eq('theorem2 eq1')}, Eqs. ({paper.number('theorem3 eq1')})"
-        f"-({paper.number('theorem3 eq3')}))", "no" if all(str(r.verdict) != REPRODUCED for _, r in v3) else "yes",
-        "w^T Omega_11 w = 0 for every Z, M_1 (relative " + ", ".join(ob) + "): the conserved tie-line sum",
-        "C03, C04; Appendix B")
+    if v3 or ob:
+        add(f"Theorems 2 and 3 feasible as printed ({paper.eq('theorem2 eq1')}, Eqs. ({paper.number('theorem3 eq1')})"
+            f"-({paper.number('theorem3 eq3')}))", "no" if all(str(r.verdict) != REPRODUCED for _, r in v3) else "yes",
+            "w^T Omega_11 w = 0 for every Z, M_1 (relative " + ", ".join(ob) + "): the conserved tie-line sum",
+            "C03, C04; Appendix B")
     r1 = _row(claims, "C01", "published", "printed digits")
-    add(f"The printed gains consistent (cond1-cond4, Eqs. ({paper.number('cond1')})-({paper.number('cond4')}))",
-        "yes" if r1 is not None and str(r1.verdict) == REPRODUCED else "no",
-        (str(r1.measured)[:150] if r1 is not None else ""), "C01; consistency.csv")
+    if r1 is not None:
+        add(f"The printed gains consistent (cond1-cond4, Eqs. ({paper.number('cond1')})-({paper.number('cond4')}))",
+            "yes" if str(r1.verdict) == REPRODUCED else "no", str(r1.measured)[:150], "C01; consistency.csv")
     parts, ok = [], []
     for c in (c1, c2):
         if c is None:
@@ -741,6 +742,8 @@ def summary_table(claims: pd.DataFrame, tables: dict, cases: list[Case], out: Pa
         v = tables[c.name].get("verification")
         ci = (tables[c.name].get("certificates") or {}).get("integrated") or {}
         hp = _ver_value(v, "published", "hinf_identity")
+        if v is None or hp is None:
+            continue
         hpc = next((_ver_value(v, "published", k) for k in v["check"].unique() if k.startswith("hinf_")
                     and k not in ("hinf_identity",) and "_vs_" not in k), None) if v is not None else None
         hi = next((_ver_value(v, "integrated", k) for k in v["check"].unique() if k.startswith("hinf_")
@@ -751,10 +754,11 @@ def summary_table(claims: pd.DataFrame, tables: dict, cases: list[Case], out: Pa
                      + (f"; ours certified on the true loop ({hi:.3g})" if ci.get("certified_loop") == "true_loop"
                         and claim_checks._yes(ci.get("certified")) and hi is not None else "; ours not certified"))
         ok.append(hp is not None and hp < c.gamma)
-    add(f"gamma met on the true loop, {paper.eq('closed-sys2')}", "printed gains: " + (
-        "yes" if all(ok) else "Case 1 yes, Case 2 only with frequency outputs" if ok and ok[0] else "no")
-        + "; ours: certified", "; ".join(parts), "C05, C18; verification.csv")
-    if c2 is not None:
+    if parts:
+        add(f"gamma met on the true loop, {paper.eq('closed-sys2')}", "printed gains: " + (
+            "yes" if all(ok) else "Case 1 yes, Case 2 only with frequency outputs" if ok and ok[0] else "no")
+            + "; ours: certified", "; ".join(parts), "C05, C18; verification.csv")
+    if c2 is not None and c2.control_strip is not None and tables[c2.name].get("eigenvalues") is not None:
         e = tables[c2.name].get("eigenvalues")
         glob = []
         for d in ("published", "integrated"):
@@ -778,16 +782,17 @@ def summary_table(claims: pd.DataFrame, tables: dict, cases: list[Case], out: Pa
         if r is not None:
             fr.append(f"{_case_title(c.name)}: fronts {r.verdict} ({_ratio_span(str(r.measured))}); at equal gamma "
                       f"{q.verdict if q is not None else 'n/a'}")
+    fv = [f"{_case_title(c.name)} {r.verdict}" for c, cid in ((c1, "C10"), (c2, "C11")) if c is not None
+          and (r := _row(claims, cid, "integrated", "front dominance")) is not None]
     if fr:
-        add("Integrated better than separated, compared as methods (trade-off fronts)", "; ".join(
-            f"{_case_title(c.name)} {v}" for c, v in zip([x for x in (c1, c2) if x is not None],
-                                                          [str(_row(claims, cid, 'integrated', 'front dominance').verdict)
-                                                           for cid in ('C10', 'C11')])),
+        add("Integrated better than separated, compared as methods (trade-off fronts)", "; ".join(fv),
             "; ".join(fr), "C10, C11, C20; fronts.csv")
     r12 = _row(claims, "C12", "published", "improved")
-    add("With eigenvalue assignment (Case 2) better than without (Case 1)",
-        "yes" if r12 is not None and str(r12.verdict) == REPRODUCED else "no",
-        _c12_number(str(r12.measured)) if r12 is not None else "", "C12; metrics.csv")
+    if r12 is not None:
+        add("With eigenvalue assignment (Case 2) better than without (Case 1)",
+            "yes" if str(r12.verdict) == REPRODUCED else "no", _c12_number(str(r12.measured)), "C12; metrics.csv")
+    if not rows:
+        return []
     out_lines = ["**The paper in six verdicts** (the detail follows; every number from the tables named):", "",
                  md_table(pd.DataFrame(rows)), "",
                  "**The choices that decide verdicts** (each stated before measuring; the Ledger shows how a verdict "

@@ -832,9 +832,18 @@ def _shared_put(key: str, res: ConicResult) -> None:
     os.replace(tmp, os.path.join(folder, key + ".npz"))
 
 
+#: Clarabel's linear solver for every solve of the process (``faer`` by default, ``qdldl`` the other
+#: direct one): a numerical path of its own, like another BLAS core type, for the spread study
+#: (bench/spread.py) and the cross-path test. In the memo key, so paths never share answers.
+DIRECT_SOLVE_ENV = "LFC_DIRECT_SOLVE_METHOD"
+
+
 def solve_conic(P, q, A, b, cones, opts: dict) -> ConicResult:
     """Clarabel on (P, q, A, b, cones), panics caught and retried (``run_with_fallback``); a repeat
     of an earlier problem of this process (or of the run, ``shared_memo``) is answered from the memo."""
+    method = os.environ.get(DIRECT_SOLVE_ENV, "").strip()
+    if method:
+        opts = dict(opts, direct_solve_method=method)
     memo = os.environ.get("LFC_SOLVE_MEMO", "1") != "0"
     if memo:
         key = _memo_key(P, q, A, b, cones, opts)

@@ -23,9 +23,11 @@ Choices, each recorded in the certificate:
 * The observer criterion (Case 1, no strips): Re lambda(Phi_i) < -``observer_decay``. Without it the
   rule makes the observers as slow as the certificate allows (measured with the old rule: slowest
   observer pole -0.011, a time constant of 89 s against the 300 s simulation).
-* eps1, eps2 of the case enter nothing: they weight the Young bounds of Theorem 1-2's proof
-  (Eq. (18), (25)); this certificate bounds Psi Delta A x through the neighbour weight beta and the
-  network storage c, both decision variables, and needs no bound on B K e (it is kept exactly).
+* eps1, eps2 of the case enter nothing: in the paper's proofs they weight two Young bounds (the
+  Uncertainty bound, Eq. (18), and the BK bound, Eq. (25)).
+
+  Here Psi Delta A x is bounded through the neighbour weight beta and the network storage c, both
+  decision variables, and B K e needs no bound (it is kept exactly).
 """
 from __future__ import annotations
 

@@ -123,11 +123,35 @@ def test_infeasible_gamma_is_one_line_and_exit_3(tmp_path, capsys):
     assert len(lines) == 1 and "case2.toml: synthesis" in lines[0] and "Traceback" not in err
 
 
-def test_certificate_records_the_decoupled_pilots_solves(pipeline_run):
-    """Case 1's integrated design starts from the decoupled variant's scaling: the solves that made
-    that hint are in its certificate with the design's own attempts (status, time, iterations)."""
-    cert = json.loads((pipeline_run.out / "case1" / "certificate_integrated.json").read_text())
-    hint = cert["pilot_hint"]
-    assert hint["used"] and hint["decoupled_certified"] and hint["attempts"]
-    assert all(a["status"] and a["wall_time"] > 0 and a["iterations"] for a in hint["attempts"])
-    assert any(a["status"] == "optimal" for a in hint["attempts"])
+def test_integrated_certificates_recheck_from_their_own_json(pipeline_run):
+    """A reviewer re-checks the integrated design's certificate from certificate_integrated.json alone:
+    its matrices (``point``), rebuilt into the true-loop LMIs of pipeline.dissipative, pass the numpy
+    re-check at the certificate's gamma and margin, and the gains are synthesis_gains.csv's; every
+    attempt records its status, time and whether the re-check accepted it."""
+    import numpy as np
+    import pandas as pd
+
+    from pipeline import dissipative, ica, sound
+    from pipeline.cases import load_case
+    from pipeline.design import from_frame
+    from pipeline.model import build_plant
+
+    for name in ("case1", "case2"):
+        cert = json.loads((pipeline_run.out / name / "certificate_integrated.json").read_text())
+        assert cert["certified_loop"] == "true_loop" and cert["certified"]
+        case = load_case(pipeline_run.cases / f"{name}.toml")
+        plant = build_plant(case.system)
+        pt, kappa = sound.point_from_record(cert["point"])
+        pb = sound.problem(plant, case, cert["parameters"]["gamma"])
+        pb.kappa = kappa
+        ok, why, checks = ica.check(pb, pt, cert["parameters"]["gamma"])
+        assert ok, why
+        assert all(c["margin"] <= -ica.DELTA / 2 for c in checks.values())
+        d = from_frame(pd.read_csv(pipeline_run.out / name / "synthesis_gains.csv"), "integrated")
+        for i, a in enumerate(d.areas):
+            np.testing.assert_allclose(a["K"], pt.K[i], rtol=1e-12)
+            np.testing.assert_allclose(a["L1"], pt.L1[i], rtol=1e-12)
+        att = cert["attempts"]
+        assert att and all(a["status"] and a["wall_time"] > 0 for a in att)
+        assert any(a.get("accepted") for a in att)
+        assert dissipative.certified(checks, ica.DELTA)[0]
