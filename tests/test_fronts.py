@@ -67,7 +67,7 @@ def test_fronts_of_the_session_run(pipeline_run):
             assert len(w[(w["method"] == m) & (w["family"] == "gamma_cap")]) == len(fronts.CAP_FACTORS)
             assert len(w[(w["method"] == m) & (w["family"] == "decay")]) == len(fronts.DECAY_RATES)
             assert len(w[(w["method"] == m) & (w["family"] == "rule")]) == 1
-        assert len(w[w["family"] == "seeded"]) == len(fronts.CAP_FACTORS)
+        assert len(w[w["family"] == "seeded"]) == len(fronts.SEEDED_POINTS)
         assert len(w[w["method"] == "published"]) == 1
         cert = w[w["certified"] > 0]
         assert len(cert) >= 2 * len(fronts.CAP_FACTORS)

@@ -6,18 +6,27 @@ so its weakest member is weaker, and "integrated vs separated at equal gamma" co
 set lets a controller be, not which method designs better loops. A front spans each method's
 designs from weak to strong and lets the comparison be made at equal effort.
 
-The family (stated before measuring, the same for both methods): for each cap factor c in
-``CAP_FACTORS`` (10 values, 1 to 1000, log-spaced), the design of smallest certifiable gamma with
-every area's controller gain bound rho_K,i <= c x rho_K,i of that method's own rule design at the case
-gamma (``certificate_<design>.json``):
-* integrated (``keeps_delta_a``): min gamma^2 over the true-loop certificate (``pipeline.ica``,
-  ``FRONT_STEPS`` steps from the rule design's certified point, which meets every cap c >= 1), with
-  the case's strips; rho_K,i = [K_i, -K_i] P_i^-1 [K_i, -K_i]^T (the energy-to-peak bound of u_i);
-* separated: every area's controller at its smallest gamma under the cap, every observer at its
-  smallest gamma (``separated.min_gamma_area``), the design's gamma the largest of those; rho_K,i =
-  K_i Z_i K_i^T, its certificate per area.
-The caps are each method's knob, in its own Lyapunov metric; the comparison is made on measured
-quantities of the implemented loop (``evaluate``), never on the caps.
+The families (stated before measuring, the same for both methods where both can have them):
+* ``gamma_cap``: for each cap factor c in ``CAP_FACTORS`` (10 values, 1 to 1000, log-spaced), the design
+  of smallest certifiable gamma with every area's controller gain bound rho_K,i <= c x rho_K,i of that
+  method's own rule design at the case gamma (``certificate_<design>.json``):
+  - integrated (``keeps_delta_a``): min gamma^2 over the true-loop certificate (``pipeline.ica``,
+    ``FRONT_STEPS`` steps from the rule design's certified point, which meets every cap c >= 1), with
+    the case's strips; rho_K,i = [K_i, -K_i] P_i^-1 [K_i, -K_i]^T (the energy-to-peak bound of u_i);
+  - separated: every area's controller at its smallest gamma under the cap, every observer at its
+    smallest gamma (``separated.min_gamma_area``), the design's gamma the largest of those; rho_K,i =
+    K_i Z_i K_i^T, its certificate per area.
+  The caps are each method's knob, in its own Lyapunov metric; the comparison is made on measured
+  quantities of the implemented loop (``evaluate``), never on the caps. Measured: min gamma does not
+  ask the integrated method for a stronger controller (Case 1: max ||K_i|| 0.65-0.85 for every cap;
+  gamma certified on the true loop falls 6.6 -> 5.8), so its cap family stays where its rule design is.
+* ``seeded`` (integrated only): from separated front points ``SEEDED_POINTS``, min gamma with every
+  area's gain bound capped at the seed's own (true-loop metric): the integrated method at no more
+  effort than the baseline's design, which spans the baseline's effort range.
+* ``decay``: each method's design of smallest gamma with every controller and observer eigenvalue left
+  of -alpha, alpha in ``DECAY_RATES`` (``decay_case``: the integrated design's control strip on
+  A - BK + Delta A, the separated baseline's per area, what each method can impose).
+* ``rule`` (point 0): each method's rule design at the case gamma, and the printed gains.
 
 Per design (``evaluate``, the case's load steps, the exact simulation of ``pipeline.simulate``):
 ITAE and peak of df, dPtie and ACE (totals over areas and load steps, each window from its step to the
@@ -53,6 +62,9 @@ DECAY_LEFT = -100.0
 METHODS = ("integrated", "separated")
 FAMILIES = ("gamma_cap", "seeded", "decay")
 FRONT_STEPS = 3
+#: Separated front points the seeded family starts from (1-based): every other cap and the last, the
+#: span of the separated front at half the cost (measured: 2.4 s of CPU a seeded point, Case 1).
+SEEDED_POINTS = (1, 3, 5, 7, 10)
 FRONTS_NAME = "fronts.csv"
 COLUMNS = ["method", "family", "point", "knob", "metric", "value"]
 #: The metrics of fronts.csv, in order, with their units (schema.py documents them).
@@ -264,7 +276,8 @@ def fronts(case: Case, outdir: Path) -> pd.DataFrame:
     ref = _rho_refs(Path(outdir))
     tasks = [(case, m, k, c, ref[m]) for m in METHODS for k, c in enumerate(CAP_FACTORS)]
     recs = _marked(case, outdir) + map_tasks(front_task, tasks, desc=f"{case.name}: fronts")
-    seeds = [r for r in recs if r["method"] == "separated" and r["family"] == "gamma_cap"]
+    seeds = [r for r in recs if r["method"] == "separated" and r["family"] == "gamma_cap"
+             and r["point"] in SEEDED_POINTS]
     recs += map_tasks(seeded_task, [(case, r["point"] - 1, r["knob"], r["design"]) for r in seeds],
                       desc=f"{case.name}: integrated at the separated front's effort")
     recs += map_tasks(decay_task, [(case, m, k, a) for m in METHODS for k, a in enumerate(DECAY_RATES)],
