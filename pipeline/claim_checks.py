@@ -196,29 +196,44 @@ KEEPS_INTERACTIONS = "any variant but decoupled and as_printed"
 
 
 def kept_interactions(t, case, rd, d):
-    """C22: a formulation that keeps Delta A (not ``decoupled``), corrected for the conserved mode, certified."""
-    fm = table(t, case, "formulations")
-    if fm is None:
-        return _missing("formulations.csv", case)
-    rows = fm[~fm["variant"].isin(["decoupled", "as_printed"])]
-    if rd.label.endswith("C = I"):
-        rows = rows[(rows["Cx"] == "identity") & (rows["Ce"] == "identity")]
-    if rows.empty:
-        return f"{case}: no formulation that keeps the interactions in formulations.csv", NOT_CHECKABLE
-    ok = truthy(rows["certified"])
-    best = rows.loc[rows["t_star"].idxmin()]
-    msg = (f"{case}: {int(ok.sum())}/{len(rows)} certified at the case's gamma "
-           f"({', '.join(sorted(set(rows['variant'])))}); best t* = {best['t_star']:.3g} "
-           f"({best['variant']}, C_x = {best['Cx']}, C_e = {best['Ce']})")
+    """C22: an integrated design certified on the true loop (Delta A in both equations of Eq. (14)) at the
+    case's gamma, with C_x = C_e = I (reading "kept, C = I") or the case file's outputs; the paper-LMI
+    variants of formulations.csv are quoted beside it, never judged: none of them keeps Delta A x in the
+    state equation (issue 18)."""
     certs = (t.get(case) or {}).get("certificates") or {}
-    kept = [f"{n}: {c['formulation'].get('variant')} at gamma = {c['parameters'].get('gamma'):g}"
-            for n, c in certs.items() if isinstance(c.get("formulation"), dict) and isinstance(c.get("parameters"), dict)
-            and not n.startswith(SEPARATED)
-            and c["formulation"].get("variant") not in (None, "decoupled", "as_printed", "separated")
-            and isinstance(c["parameters"].get("gamma"), (int, float))]
-    if kept:
-        msg += "; designs keeping them: " + "; ".join(kept)
-    return msg, verdict(bool(ok.any()))
+    case_gamma = None
+    kept = []
+    for n, c in certs.items():
+        f, p = c.get("formulation"), c.get("parameters")
+        if n.startswith(SEPARATED) or not isinstance(f, dict) or not isinstance(p, dict):
+            continue
+        if isinstance(p.get("case_gamma"), (int, float)):
+            case_gamma = float(p["case_gamma"])
+        if c.get("certified_loop") != "true_loop":
+            continue
+        kept.append((n, c, f, p))
+    if rd.label.endswith("C = I"):
+        sel = [k for k in kept if k[2].get("Cx") == "identity" and k[2].get("Ce") == "identity"]
+        what = "C_x = C_e = I"
+    else:
+        sel, what = kept, "the case file's outputs"
+    msg_fm = ""
+    fm = table(t, case, "formulations")
+    if fm is not None and {"variant", "certified"} <= set(fm.columns):
+        rows = fm[~fm["variant"].isin(["as_printed"])]
+        ok = truthy(rows["certified"])
+        msg_fm = (f"; formulations.csv (paper-LMI variants, none keeps Delta A x in the state equation): "
+                  f"{int(ok.sum())}/{len(rows)} certified for their own simplified loops")
+    if not sel:
+        return (f"{case}: no integrated design certified for the true loop with {what} was made"
+                + msg_fm), NOT_CHECKABLE
+    at = [(n, c, p) for n, c, _, p in sel if case_gamma is None or
+          (isinstance(p.get("gamma"), (int, float)) and p["gamma"] <= case_gamma * (1 + 1e-12))]
+    good = [(n, p) for n, c, p in at if c.get("certified")]
+    msg = (f"{case}: " + "; ".join(f"{n}: certified_loop true_loop, certified {bool(c.get('certified'))} at gamma = "
+                                   f"{p.get('gamma'):g} (C_x = {f.get('Cx')}, C_e = {f.get('Ce')})"
+                                   for n, c, f, p in sel) + msg_fm)
+    return msg, verdict(bool(good))
 
 
 # --------------------------------------------------------------------------- H-infinity (C05)
@@ -808,11 +823,23 @@ def _feasible_set(t, case):
 # --------------------------------------------------------------------------- same indices (C21)
 
 def _indices(cert: dict) -> dict:
+    """The performance indices a certificate records, in one form for every design: the strips as the
+    set of distinct (a, b) pairs (a per-area list, or one global pair, mean the same strip when the
+    pairs agree)."""
     p, f = cert.get("parameters") or {}, cert.get("formulation") or {}
     out = {}
-    for k in ("gamma", "eps1", "eps2", "control_strips", "observer_strips"):
+    for k in ("gamma", "eps1", "eps2"):
         if k in p:
             out[k] = p[k]
+    for many, one, key in (("control_strips", "control_strip", "control strip"),
+                           ("observer_strips", "observer_strip", "observer strip")):
+        if many in p:
+            v = p[many]
+        elif one in p:
+            v = None if p[one] is None else [p[one]]
+        else:
+            continue
+        out[key] = None if v is None else sorted({tuple(pair) for pair in v}, key=repr)
     for k in ("Cx", "Ce", "objective"):
         if k in f:
             out[k] = f[k]

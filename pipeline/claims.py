@@ -286,15 +286,14 @@ CLAIMS: list[Claim] = [
           ck.baselines, ck.same_indices, scope="ours", theorems=(2, 3)),
     Claim("C22", "3.2, 3.3", "Solving the LMI (22) / the LMIs (27)-(29) gives the controller and observer gains "
           "(with Delta A Z in Omega_11: the area interactions kept, the point of the integrated design)",
-          (R("kept, C = I", "a formulation that keeps Delta A in the LMI, corrected only for the conserved tie-line "
-             "mode (interactions_as_uncertainty), is certified at the case's gamma with C_x = C_e = I",
-             "formulations.csv: certified rows among the variants other than decoupled and as_printed, with their "
-             "best feasp-like margin t*; designs that keep the interactions, with their gamma, from the "
-             "certificates", ""),
-           R("kept, any outputs", "the same for any C_x, C_e choice of the sweep",
-             "formulations.csv: certified rows among the variants other than decoupled and as_printed, with their "
-             "best feasp-like margin t*; designs that keep the interactions, with their gamma, from the "
-             "certificates", "")),
+          (R("kept, C = I", "an integrated design that keeps Delta A in both equations of Eq. (14) (variant "
+             "keeps_delta_a, the conserved tie-line mode handled exactly) is certified on the true loop at the "
+             "case's gamma with C_x = C_e = I",
+             "certificate_<design>.json of the integrated designs: certified_loop = true_loop, certified, gamma, "
+             "C_x, C_e; beside it (not judged), formulations.csv's variants of the paper's own LMI, which drop "
+             "Delta A from the state equation (interactions_as_uncertainty) or altogether (decoupled)", ""),
+           R("kept, the case's outputs", "the same with the case file's C_x, C_e",
+             "certificate_<design>.json of the integrated designs, as above, with the case file's outputs", "")),
           NONE, ck.kept_interactions, scope="ours", theorems=(2, 3)),
     Claim("B01", "beyond", "(the title's 'robust') the gains tolerate Table 1 other than printed: M, D, T_ch, T_g "
           "+-30 %, R +-20 %, T_ij +-50 %, uniform draws",

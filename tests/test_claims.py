@@ -287,13 +287,49 @@ def test_every_claim_quotes_the_paper_and_states_its_readings():
         assert all(r.definition and r.check and r.implied in ("yes", "no", "") for r in c.readings), c.id
 
 
-def test_interactions_kept_reads_only_the_variants_that_keep_them(t):
+def _true_loop(cert: dict, certified: bool = True, **formulation) -> dict:
+    return {**cert, "certified_loop": "true_loop", "certified": certified,
+            "formulation": {**cert["formulation"], **formulation},
+            "parameters": {**cert["parameters"], "case_gamma": cert["parameters"]["gamma"]}}
+
+
+def test_interactions_kept_means_a_design_certified_on_the_true_loop(t):
+    """C22 holds only for an integrated design whose certificate speaks about the true loop (Delta A
+    in both equations) and says certified; the paper-LMI variants of formulations.csv, certified for
+    their own simplified loops, never make it hold (issue 18: none keeps Delta A x in the state
+    equation)."""
+    t["alpha"]["formulations"] = t["alpha"]["formulations"].assign(certified=True)
     L = claims.ledger(t)
-    assert verdict(L, "C22a", "", "kept, C = I")[0] == FAILS                # only the frequency row is certified
-    assert verdict(L, "C22a", "", "kept, any")[0] == HOLDS                  # decoupled's certificate does not count
-    f = t["alpha"]["formulations"]
-    t["alpha"]["formulations"] = f.assign(certified=[False, True, True, True])
-    assert verdict(claims.ledger(t), "C22a", "", "kept, C = I")[0] == HOLDS
+    v, m = verdict(L, "C22a", "", "kept, C = I")
+    assert v == NOT_CHECKABLE and "3/3 certified for their own simplified loops" in m
+    c = t["alpha"]["certificates"]
+    c["integrated"] = _true_loop(c["integrated"])
+    L = claims.ledger(t)
+    assert verdict(L, "C22a", "", "kept, C = I")[0] == HOLDS
+    assert verdict(L, "C22a", "", "kept, the case's")[0] == HOLDS
+    c["integrated"] = _true_loop(c["integrated"], certified=False)
+    assert verdict(claims.ledger(t), "C22a", "", "kept, C = I")[0] == FAILS
+    c["integrated"] = _true_loop(c["integrated"], Cx="frequency", Ce="frequency")
+    L = claims.ledger(t)
+    assert verdict(L, "C22a", "", "kept, C = I")[0] == NOT_CHECKABLE        # no C = I design was made
+    assert verdict(L, "C22a", "", "kept, the case's")[0] == HOLDS
+    # a true-loop certificate at a gamma above the case's does not count
+    c["integrated"]["parameters"]["gamma"] = 9.0
+    assert verdict(claims.ledger(t), "C22a", "", "kept, the case's")[0] == FAILS
+
+
+def test_same_indices_reads_global_and_per_area_strips_alike(t):
+    """C21: a global strip (the sound design's one pair) and a per-area list of the same pair are the
+    same index; a different pair, or a decay bound only one design imposes, is a difference."""
+    c = t["alpha"]["certificates"]
+    c["integrated"]["parameters"]["control_strip"] = [-4.0, -1.0]
+    c["separated"]["parameters"]["control_strips"] = [[-4.0, -1.0]] * 3
+    c["separated"]["parameters"].update(eps1=0.01, eps2=0.01, gamma=7.5)
+    v, m = verdict(claims.ledger(t), "C21a", "separated", "same indices")
+    assert v == HOLDS and "control strip" in m, m
+    c["separated"]["parameters"]["control_strips"] = [[-4.0, -1.0], [-4.0, -1.5], [-4.0, -1.0]]
+    v, m = verdict(claims.ledger(t), "C21a", "separated", "same indices")
+    assert v == FAILS and "control strip" in m
 
 
 def test_study_tables_in_the_shapes_the_data_dictionary_announces(t):
@@ -342,10 +378,10 @@ def test_certified_flags_read_alike_in_every_encoding(t, encode):
     t["alpha"]["formulations"] = f.assign(certified=[encode(b) for b in (False, True, True, True)])
     L = claims.ledger(t)
     v, m = verdict(L, "C22a", "", "kept, C = I")
-    assert v == HOLDS and "1/1 certified" in m
+    assert "3/3 certified for their own simplified loops" in m
     t["alpha"]["formulations"] = f.assign(certified=[encode(b) for b in (True, False, False, False)])
     L = claims.ledger(t)
-    assert verdict(L, "C22a", "", "kept, any")[0] == FAILS
+    assert "0/3 certified" in verdict(L, "C22a", "", "kept, C = I")[1]
     v, m = verdict(L, "C03", "", "as printed")
     assert v == REPRODUCED and "certified: True" in m
 
