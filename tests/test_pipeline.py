@@ -123,6 +123,88 @@ def test_infeasible_gamma_is_one_line_and_exit_3(tmp_path, capsys):
     assert len(lines) == 1 and "case2.toml: synthesis" in lines[0] and "Traceback" not in err
 
 
+def test_every_design_certified_for_eq14_meets_gamma_on_the_true_loop(pipeline_run):
+    """Issue 18 item 1 at N = 3, both cases: every design whose certificate says certified_loop =
+    true_loop and certified, rebuilt from synthesis_gains.csv, has on the true loop Eq. (14) (Delta A
+    in both equations, conserved mode removed) an H-inf norm below its certificate's gamma, every
+    other eigenvalue in the open left half-plane and, for a Theorem 3 case, the controller of
+    Eq. (13) (A - BK + Delta A, conserved mode removed) in the control strip and every Phi_i in the
+    observer strip. (N = 10, 20, chain and ring: tests/test_sound.py.)"""
+    import numpy as np
+    import pandas as pd
+
+    from pipeline import checks, sound
+    from pipeline.cases import load_case
+    from pipeline.closedloop import composite
+    from pipeline.design import from_frame
+    from pipeline.dissipative import global_controller_reduced
+    from pipeline.eigen import conserved_mask
+    from pipeline.model import build_plant, conserved_tie_mode
+    from pipeline.network import reduced_basis
+
+    seen = 0
+    for name in ("case1", "case2"):
+        case = load_case(pipeline_run.cases / f"{name}.toml")
+        plant = build_plant(case.system)
+        gains = pd.read_csv(pipeline_run.out / name / "synthesis_gains.csv")
+        Cx, Ce = sound.output_matrices(case, plant.n_areas)
+        W = conserved_tie_mode(plant)
+        for path in sorted((pipeline_run.out / name).glob("certificate_*.json")):
+            cert = json.loads(path.read_text())
+            if not (cert.get("certified_loop") == "true_loop" and cert.get("certified")):
+                continue
+            seen += 1
+            d = from_frame(gains, cert["design"])
+            g = cert["parameters"]["gamma"]
+            h = checks.hinf_of(plant, d, Cx, Ce, crosscheck=False)
+            assert h["stable"] and h["norm"] < g, (path.name, h["norm"], g)
+            eig, flag = conserved_mask(composite(plant, d)[0], np.vstack([W, np.zeros_like(W)]))
+            assert flag.sum() == 1 and eig[~flag].real.max() < 0, path.name
+            if case.theorem == 3:
+                K = [a["K"] for a in d.areas]
+                ev = np.linalg.eigvals(global_controller_reduced(plant, K, reduced_basis(W))).real
+                a, b = case.control_strip.a, case.control_strip.b
+                assert np.all((ev > a) & (ev < b)), (path.name, ev.min(), ev.max())
+                for area in d.areas:
+                    ph = np.linalg.eigvals(area["Phi"]).real
+                    assert np.all((ph > case.observer_strip.a) & (ph < case.observer_strip.b)), path.name
+    # Case 1: integrated and integrated_at_separated_gamma; Case 2: integrated
+    assert seen >= 3
+
+
+def test_case2_integrated_design_does_not_depend_on_the_linear_solver(pipeline_run, monkeypatch):
+    """Issue 20 item 2, the in-process half of the cross-path check (the other half: .ci/run compares
+    a fresh run under OPENBLAS_CORETYPE=Sandybridge with the reference written on the default path).
+    Case 2's integrated design re-made with Clarabel's other direct solver (qdldl): the same steps,
+    the same acceptance decision at every step (status words may differ: they are advice, recorded,
+    and no branch reads them), every gain within the tolerance make compare applies to synthesis_gains.csv, of the session
+    run's synthesis_gains.csv."""
+    import numpy as np
+    import pandas as pd
+
+    from pipeline import compare, sdp, sound
+    from pipeline.cases import load_case
+    from pipeline.design import from_frame
+    from pipeline.model import build_plant
+
+    ref = json.loads((pipeline_run.out / "case2" / "certificate_integrated.json").read_text())
+    monkeypatch.setenv(sdp.DIRECT_SOLVE_ENV, "qdldl")
+    case = load_case(pipeline_run.cases / "case2.toml")
+    plant = build_plant(case.system)
+    with sdp.shared_memo(None):
+        d, cert, _ = sound.design(plant, case, map_fn=lambda f, ts: list(map(f, ts)))
+    assert cert["certified"], cert["reason"]
+    assert [a["purpose"] for a in cert["attempts"]] == [a["purpose"] for a in ref["attempts"]]
+    assert [bool(a.get("accepted")) for a in cert["attempts"]] == [bool(a.get("accepted")) for a in ref["attempts"]]
+    # the tolerance make compare applies to this very file
+    tol = compare.section(compare.load_tolerances(compare.ROOT_TOLERANCES), "synthesis_gains.csv")
+    atol, rtol = tol["default"]["atol"], tol["default"]["rtol"]
+    r = from_frame(pd.read_csv(pipeline_run.out / "case2" / "synthesis_gains.csv"), "integrated")
+    for a, b in zip(d.areas, r.areas):
+        for m in ("K", "L1"):
+            assert np.all(np.abs(a[m] - b[m]) <= atol + rtol * np.abs(b[m])), (m, np.abs(a[m] - b[m]).max())
+
+
 def test_integrated_certificates_recheck_from_their_own_json(pipeline_run):
     """A reviewer re-checks the integrated design's certificate from certificate_integrated.json alone:
     its matrices (``point``), rebuilt into the true-loop LMIs of pipeline.dissipative, pass the numpy

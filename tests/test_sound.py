@@ -1,0 +1,67 @@
+"""pipeline.sound: a design the pipeline calls certified for Eq. (14) IS, on the true loop, at N > 3.
+
+Issue 18 item 1: for every design the pipeline calls certified (certified_loop = true_loop), on the
+chain and the ring of 10 and 20 areas (Table 1's areas repeated, bench/bench_scaling.py's systems),
+the true loop Eq. (14) (Delta A in both equations, conserved mode removed) has its H-inf norm below
+gamma and every other eigenvalue in the open left half-plane. (N = 3, both cases, with the strips of
+Theorem 3: tests/test_pipeline.py, on the end-to-end run's own designs.)
+
+The designs here stop after phase 1 (``steps=0``: the first point the certificate accepts, no rule
+steps): what is tested is the certificate's soundness, which the rule's steps do not change (every
+accepted step is re-certified by the same check), at a fraction of the time.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _bench():
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        import bench_scaling
+    finally:
+        sys.path.pop(0)
+    return bench_scaling
+
+
+@pytest.mark.parametrize("topology,n", [("chain", 10), ("ring", 10), ("chain", 20), ("ring", 20)])
+def test_certified_means_the_true_loop_meets_gamma_at_n_areas(case1, topology, n):
+    from pipeline import checks, sound
+    from pipeline.closedloop import composite
+    from pipeline.eigen import conserved_mask
+    from pipeline.model import build_plant, conserved_tie_mode
+
+    case = _bench().n_area_case(case1, n, topology)
+    plant = build_plant(case.system)
+    d, cert, _ = sound.design(plant, case, steps=0, map_fn=lambda f, ts: list(map(f, ts)))
+    assert cert["certified_loop"] == "true_loop"
+    assert cert["certified"], cert["reason"]
+    Cx, Ce = sound.output_matrices(case, n)
+    h = checks.hinf_of(plant, d, Cx, Ce, crosscheck=False)
+    assert h["stable"] and h["norm"] < cert["parameters"]["gamma"] <= case.gamma
+    W = conserved_tie_mode(plant)
+    eig, flag = conserved_mask(composite(plant, d)[0], np.vstack([W, np.zeros_like(W)]))
+    assert flag.sum() == 1
+    assert eig[~flag].real.max() < 0
+    # the certificate's own numbers are what a reviewer re-checks: every LMI at the margin
+    assert all(c["margin"] <= -cert["margin"] / 2 for c in cert["checks"].values())
+
+
+def test_an_uncertified_result_is_reported_not_raised(case1, monkeypatch):
+    """gamma far below what the certificate can prove: phase 1 ends without a certified point, and the
+    design says so (certified false, a reason) instead of returning gains (one feasibility step: the
+    outcome, not the search, is tested)."""
+    from pipeline import sound
+    from pipeline.model import build_plant
+
+    monkeypatch.setattr(sound, "FEASIBILITY_STEPS", 1)
+    plant = build_plant(case1.system)
+    d, cert, _ = sound.design(plant, case1, gamma=0.05, steps=0, map_fn=lambda f, ts: list(map(f, ts)))
+    assert d is None and not cert["certified"]
+    assert "after 1 feasibility steps" in cert["reason"]
