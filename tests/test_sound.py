@@ -65,3 +65,34 @@ def test_an_uncertified_result_is_reported_not_raised(case1, monkeypatch):
     d, cert, _ = sound.design(plant, case1, gamma=0.05, steps=0, map_fn=lambda f, ts: list(map(f, ts)))
     assert d is None and not cert["certified"]
     assert "after 1 feasibility steps" in cert["reason"]
+
+
+def test_per_area_steps_on_a_dask_cluster_give_the_in_process_gains(case1):
+    """Issue 18 item 5: the per-area path through ``studies.runner`` (here a distributed.LocalCluster
+    as the executor, loopback only) gives the same design, bit for bit, as the areas solved in-process:
+    the areas are independent problems, whatever runs them. One rule step (the path, not the rule,
+    is under test)."""
+    distributed = pytest.importorskip("distributed")
+    from pipeline import sound
+    from pipeline.model import build_plant
+    from pipeline.studies import runner
+
+    plant = build_plant(case1.system)
+    ref, cref, _ = sound.design(plant, case1, steps=1, map_fn=lambda f, ts: list(map(f, ts)))
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, host="127.0.0.1",
+                                  protocol="tcp", dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        ex = client.get_executor()
+        ran = []
+
+        def on_cluster(fn, tasks):
+            tasks = list(tasks)
+            ran.append(len(tasks))
+            return runner.map_tasks(fn, tasks, executor=ex)
+
+        d, cert, _ = sound.design(plant, case1, steps=1, map_fn=on_cluster)
+    assert ran and sum(ran) >= 3                      # the area steps did run on the cluster
+    assert cert["certified"] == cref["certified"] is True
+    for a, b in zip(d.areas, ref.areas):
+        for m in ("K", "L1"):
+            np.testing.assert_array_equal(a[m], b[m])
