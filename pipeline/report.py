@@ -937,19 +937,24 @@ def certificate_loops(tables: dict, cases: list[Case]) -> list[str]:
             for chk in v.loc[v["design"] == d, "check"]:
                 if chk.startswith("hinf_") and chk != "hinf_identity" and "_vs_" not in chk:
                     hc = (chk, _ver_value(v, d, chk))
+            e = t.get("eigenvalues")
+            obs = (e[(e["design"].astype(str) == d) & (e["system"] == "observer")
+                     & e["scope"].astype(str).str.startswith("area")]["real"] if e is not None else pd.Series([], dtype=float))
             rows.append({"case": c.name, "design": d,
                          "its certificate's loop": cert.get("certified_loop", "none (printed gains)"),
                          "holds": ("" if not cert else "yes" if claim_checks._yes(cert.get("certified")) else "no"),
                          "gamma (design)": (cert.get("parameters") or {}).get("gamma", float("nan")),
                          "true loop: gamma the certificate proves, gains fixed": tl if tl is not None else float("nan"),
                          "true loop: H-inf, C = I": h if h is not None else float("nan"),
-                         "true loop: H-inf, case's C": hc[1] if hc else h if h is not None else float("nan")})
+                         "true loop: H-inf, case's C": hc[1] if hc else h if h is not None else float("nan"),
+                         "slowest observer pole, max Re Phi_i (1/s)": float(obs.max()) if len(obs) else float("nan")})
     if not rows:
         return []
     return ["Which loop each design's certificate speaks about, and the true loop's own numbers beside it "
             "(`verification.csv`: the smallest gamma the true-loop certificate proves with the design's gains "
             "fixed, and the H-infinity norm of Eq. (14); only the integrated design's own certificate is of the "
-            "true loop):", "", md_table(pd.DataFrame(rows)), ""]
+            "true loop), and the slowest observer pole of every design (`eigenvalues.csv`: a slow observer "
+            "tail dominates ITAE, whatever the controller does):", "", md_table(pd.DataFrame(rows)), ""]
 
 
 def section_3_3(claims, tables, cases) -> list[str]:

@@ -18,11 +18,14 @@ The case file selects one by name (``VARIANTS``); ``omega.lmis`` reads the two s
   rows/columns 5 and 6 of the eps1 bound dropped). Omega is then block-diagonal
   per area after a permutation: N independent integrated designs.
 
-No variant can certify Eq. (14) itself: its matrix has an eigenvalue at 0 for
-every decentralised (or centralised) K (the conserved mode), and a strict
-Lyapunov inequality is impossible for a matrix with an eigenvalue on the
-imaginary axis. Every feasible variant certifies a modified system; the true
-loop is checked a posteriori (``pipeline.checks.verification``).
+No variant of the paper's LMI can certify Eq. (14) itself: its matrix has an eigenvalue at 0 for
+every decentralised (or centralised) K (the conserved mode), and a strict Lyapunov inequality in the
+full state is impossible for a matrix with an eigenvalue on the imaginary axis. Every feasible
+variant here certifies a modified loop (``CERTIFIED_LOOPS``); the true loop is checked a posteriori
+(``pipeline.checks.verification``). The design that does certify Eq. (14) (on the invariant subspace
+w^T x = 0, trajectories from rest stay there) is not a variant of this LMI but a certificate of its
+own: ``pipeline.dissipative`` (the LMIs) and ``pipeline.sound`` (the design, formulation
+``keeps_delta_a``), used for the integrated design of both cases.
 """
 from __future__ import annotations
 

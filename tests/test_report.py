@@ -268,3 +268,25 @@ def test_captions_name_what_the_redrawn_figures_now_show(site):
     assert "dPm_i and dPv_i" in report.caption(case, "estimation_error", {})
     assert "20 s around each step" in report.caption(case, "frequency_deviation", {})
     assert f"composite loop of {paper.eq('closed-sys2')}" in report.caption(case, "eigenvalues", {})
+
+
+def test_certificate_loops_table_gives_every_designs_slowest_observer_pole():
+    """Issue 19 item 3: the report states the slowest observer pole of every design (max Re of Phi_i
+    over the areas, from eigenvalues.csv), beside the loop its certificate speaks about."""
+    from types import SimpleNamespace
+
+    v = pd.DataFrame({"design": ["integrated", "separated"], "check": ["hinf_identity"] * 2,
+                      "value": [3.0, 2.0], "comparison": ["value < limit"] * 2, "limit": [7.5] * 2,
+                      "passed": [True] * 2})
+    e = pd.DataFrame({"design": ["integrated"] * 3 + ["separated"] * 2,
+                      "scope": ["area1", "area2", "global", "area1", "area3"],
+                      "system": ["observer", "observer", "observer", "observer", "controller"],
+                      "real": [-2.0, -0.6, -0.01, -0.0025, -0.001], "imag": [0.0] * 5})
+    t = {"c": {"verification": v, "eigenvalues": e,
+               "certificates": {"integrated": {"certified_loop": "true_loop", "certified": True,
+                                               "parameters": {"gamma": 7.5}}}}}
+    text = "\n".join(report.certificate_loops(t, [SimpleNamespace(name="c")]))
+    assert "slowest observer pole" in text
+    rows = [r for r in text.splitlines() if r.startswith("| c ")]
+    assert "-0.6" in rows[0] and "-0.01" not in rows[0]          # per-area Phi_i only, not the global block
+    assert "-0.0025" in rows[1] and "-0.001" not in rows[1]       # observers only
