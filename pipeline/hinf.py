@@ -53,8 +53,15 @@ def _prepare(A, B, C, D):
     return A, B, C, D, eig
 
 
+#: Above this many states ``hinf_norm`` uses ``hinf_two_step`` instead of AB13DD. Measured on the
+#: true loop of the N-area chain (bench/bench_scaling.py, 2 shared cores under load): at 500 states
+#: AB13DD 28 s, the two-step algorithm 12 s; at 1000 states AB13DD 103 s.
+LARGE_N = 400
+
+
 def hinf_norm(A, B, C, D=None) -> tuple[float, float]:
-    """||C (sI - A)^{-1} B + D||_inf and the frequency (rad/s) where it peaks (SLICOT AB13DD).
+    """||C (sI - A)^{-1} B + D||_inf and the frequency (rad/s) where it peaks (SLICOT AB13DD; above
+    ``LARGE_N`` states with D = 0, ``hinf_two_step``).
 
     Requires A Hurwitz (raises ValueError otherwise: an unstable or marginal
     system has no finite norm; remove uncontrollable modes first); then the
@@ -71,6 +78,8 @@ def hinf_norm(A, B, C, D=None) -> tuple[float, float]:
     except ImportError:
         return hinf_bisection(A, B, C, D)
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    if n > LARGE_N and not np.any(D):
+        return hinf_two_step(A, B, C)
     try:
         g, w = ab13dd("C", "I", "N", "D" if np.any(D) else "Z", n, m, p, A, np.eye(n), B, C, D, tol=SLICOT_TOL)
     except SlycotError:
@@ -126,6 +135,75 @@ def hinf_bisection(A, B, C, D=None, rtol: float = 1e-9, max_iter: int = 200) -> 
     return float(hi), w_peak
 
 
+#: Relative gap of ``hinf_two_step``: the Hamiltonian test at g (1 + TWO_STEP_RTOL) proves the norm
+#: below it, and g itself is a value of sigma_max(G(jw)), so the norm is known to this relative accuracy.
+TWO_STEP_RTOL = 1e-7
+
+
+def hinf_two_step(A, B, C, rtol: float = TWO_STEP_RTOL, max_rounds: int = 20) -> tuple[float, float]:
+    """||C (sI - A)^{-1} B||_inf for a large Hurwitz A (D = 0), with numpy's dense eigensolver.
+
+    The two-step algorithm (Boyd & Balakrishnan 1990; Bruinsma & Steinbuch 1990) with a good start:
+    (1) a lower bound g = max sigma_max(G(jw)) over candidate frequencies (0, the imaginary parts
+    of the poles, a log sweep), evaluated in the poles' coordinates (one eigen-decomposition), then
+    refined by a bounded scalar search on the exact sigma_max (a direct solve per frequency);
+    (2) the Hamiltonian H(g (1 + rtol)) of the module docstring: no eigenvalue on the imaginary axis
+    proves ||G||_inf < g (1 + rtol), done; otherwise its imaginary eigenvalues are the frequencies
+    where sigma_max crosses that level, and the midpoints between neighbouring ones (Bruinsma &
+    Steinbuch) give a larger g: refine and repeat. The candidate grid only decides the speed, never
+    the answer: the Hamiltonian test decides. Returns (g, peak frequency in rad/s): g is attained
+    (sigma_max(G(j w_peak)) = g) and the norm is below g (1 + rtol).
+    """
+    from scipy.optimize import minimize_scalar
+
+    A, B, C, D, eig = _prepare(A, B, C, None)
+    if not np.any(B) or not np.any(C):
+        return 0.0, 0.0
+    n = A.shape[0]
+    lam, V = np.linalg.eig(A)
+    Bm, Cm = np.linalg.solve(V, B), C @ V
+
+    def modal(w):
+        return float(np.linalg.norm((Cm / (1j * w - lam)) @ Bm, 2))
+
+    def exact(w):
+        return _sigma_max(A, B, C, D, w)
+
+    def refine(ws: np.ndarray, vals: np.ndarray) -> tuple[float, float]:
+        order = np.argsort(ws)
+        ws, vals = ws[order], vals[order]
+        k = int(np.argmax(vals))
+        lo, hi = ws[max(k - 1, 0)], ws[min(k + 1, len(ws) - 1)]
+        best = (exact(ws[k]), float(ws[k]))
+        if hi > lo:
+            r = minimize_scalar(lambda w: -exact(w), bounds=(lo, hi), method="bounded",
+                                options={"xatol": 1e-10 * max(1.0, hi)})
+            if -r.fun > best[0]:
+                best = (float(-r.fun), float(r.x))
+        return best
+
+    mags = np.abs(lam.imag)
+    slow = np.abs(lam).min()
+    ws = np.unique(np.concatenate([[0.0], mags[mags > 0],
+                                   np.logspace(np.log10(max(slow, 1e-6)) - 2, np.log10(np.abs(lam).max()) + 1, 120)]))
+    g, w_peak = refine(ws, np.array([modal(w) for w in ws]))
+    BBt, CtC = B @ B.T, C.T @ C
+    for _ in range(max_rounds):
+        level = g * (1 + rtol)
+        ev = np.linalg.eigvals(np.block([[A, BBt / level ** 2], [-CtC, -A.T]]))
+        tol = 1e-8 * max(1.0, float(np.abs(ev).max()))
+        im = np.sort(np.abs(ev[np.abs(ev.real) < tol].imag))
+        if im.size == 0:
+            return float(g), w_peak
+        cand = np.unique(np.concatenate([im, 0.5 * (im[1:] + im[:-1])]))
+        g2, w2 = refine(cand, np.array([exact(w) for w in cand]))
+        if g2 <= g * (1 + 0.5 * rtol):
+            # sigma_max reaches no higher than g where H says it crosses: round-off at the tolerance
+            return float(g), w_peak
+        g, w_peak = g2, w2
+    raise RuntimeError(f"hinf_two_step: no certified upper bound after {max_rounds} rounds (n = {n})")
+
+
 def control_norm(A, B, C) -> float:
     """python-control's H-inf norm (independent cross-check of ``hinf_norm``).
 
@@ -174,8 +252,10 @@ def remove_conserved(A, B, C, W, tol: float = 1e-9) -> Reduced:
     full = np.sort_complex(np.linalg.eigvals(A))
     red = np.linalg.eigvals(Ar)
     # removed eigenvalues: match each reduced one to its nearest full one and take the leftovers
-    left = list(full)
+    # (vectorised: the Python loop over a list cost 3 s at 1000 states)
+    used = np.zeros(full.shape, dtype=bool)
     for lam in red:
-        j = int(np.argmin([abs(lam - x) for x in left]))
-        left.pop(j)
-    return Reduced(A=Ar, B=V.T @ B, C=C @ V, removed_eigs=np.array(left), residual_WA=rA, residual_WB=rB)
+        d = np.abs(full - lam)
+        d[used] = np.inf
+        used[int(np.argmin(d))] = True
+    return Reduced(A=Ar, B=V.T @ B, C=C @ V, removed_eigs=full[~used], residual_WA=rA, residual_WB=rB)

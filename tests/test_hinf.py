@@ -7,7 +7,7 @@ from pipeline.design import from_published
 from pipeline.model import conserved_tie_mode
 
 
-METHODS = {"slicot": hinf.hinf_norm, "bisection": hinf.hinf_bisection}
+METHODS = {"slicot": hinf.hinf_norm, "bisection": hinf.hinf_bisection, "two_step": hinf.hinf_two_step}
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -68,8 +68,8 @@ def test_conserved_mode_removed_exactly_and_only_it(case1, plant):
 
 @pytest.mark.parametrize("which", ["case1", "case2"])
 def test_slicot_agrees_with_the_bisection_on_the_reduced_paper_loops(which, request, plant):
-    """Eq. (14) with the printed gains, conserved mode removed, C_x = C_e = I: AB13DD and our
-    bisection (rtol 1e-9) agree to 1e-7 relative (issue 9 measured 1.990118 on Case 1), and so
+    """Eq. (14) with the printed gains, conserved mode removed, C_x = C_e = I: AB13DD, our
+    bisection (rtol 1e-9) and the two-step algorithm agree to 1e-7 relative (issue 9 measured 1.990118 on Case 1), and so
     do their peak frequencies (to 1e-3: the norm is flat at its peak)."""
     case = request.getfixturevalue(which)
     d = from_published(case.published, plant)
@@ -80,3 +80,25 @@ def test_slicot_agrees_with_the_bisection_on_the_reduced_paper_loops(which, requ
     gb, wb = hinf.hinf_bisection(red.A, red.B, red.C)
     assert g == pytest.approx(gb, rel=1e-7)
     assert w == pytest.approx(wb, rel=1e-3, abs=1e-6)
+    gt, wt = hinf.hinf_two_step(red.A, red.B, red.C)       # the large-system path, on the paper's loops
+    assert gt == pytest.approx(g, rel=1e-7)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_two_step_agrees_with_slicot_on_random_lightly_damped_mimo_systems(seed):
+    """The large-system path (``hinf_two_step``, used above ``hinf.LARGE_N`` states) against AB13DD on
+    random stable systems with lightly damped modes, the kind that hide a peak between grid points."""
+    rng = np.random.default_rng(seed)
+    n, m, p = 40, 3, 4
+    blocks = []
+    for _ in range(n // 2):
+        w, z = rng.uniform(0.05, 20.0), rng.uniform(0.002, 0.3)
+        blocks.append(np.array([[-z * w, w], [-w, -z * w]]))
+    T = rng.normal(size=(n, n))
+    import scipy.linalg as sla
+    A = T @ sla.block_diag(*blocks) @ np.linalg.inv(T)
+    B, C = rng.normal(size=(n, m)), rng.normal(size=(p, n))
+    g2, w2 = hinf.hinf_two_step(A, B, C)
+    g1, _ = hinf.hinf_norm(A, B, C)
+    assert g2 == pytest.approx(g1, rel=1e-6)
+    assert hinf._sigma_max(A, B, C, np.zeros((p, m)), w2) == pytest.approx(g2, rel=1e-12)
