@@ -31,10 +31,12 @@ each part and topology over N >= 3, printed too, for CPU and wall time; the plot
 verification growing no faster than N^3.
 
 Clarabel 0.11.1 panics (clique_graph.rs, index out of bounds) with its default clique merge
-on rings of 4 or more areas; ``conic.solve`` catches that and retries with
-``chordal_decomposition_merge_method = "parent_child"``, so this benchmark runs the pipeline's
-own settings. (Forcing ``parent_child`` for every system, as an earlier version did, made the
-design rule's solve end ``optimal_inaccurate`` on the 3-, 5- and 10-area systems: measured.)
+on the chain of 4 and the rings of 4, 6, 7, 8, 9, 10, 15, 20 areas; ``conic.merge_method`` decides the merge
+from the problem (no merging for an LMI that couples the areas, Clarabel's default for the
+decoupled one), so no solve of this benchmark panics, and the panic retry of
+``sdp.run_with_fallback`` stays as a safety net. (Forcing ``parent_child`` for every system, as an
+earlier version did, made the design rule's solve end ``optimal_inaccurate`` on the 3-, 5- and
+10-area systems: measured; see ``conic.MERGE_COUPLED``.)
 """
 from __future__ import annotations
 
@@ -68,7 +70,7 @@ from pipeline.outputs import output_matrix  # noqa: E402
 SIZES = (2, 3, 5, 10, 20, 50)
 QUICK_SIZES = (2, 3, 5, 10)
 TABLE1_T = (0.1986, 0.2148, 0.1830)
-MERGE = "default (parent_child retried after a panic)"
+MERGE = "conic.merge_method (none for the coupled LMI, clique_graph for the decoupled one)"
 RESULTS = ROOT / "bench" / "results"
 PARTS = ("synthesis", "verification", "hinf_ab13dd", "simulation")
 

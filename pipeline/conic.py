@@ -50,6 +50,30 @@ CLARABEL_SETTINGS = dict(tol_gap_abs=1e-9, tol_gap_rel=1e-9, tol_feas=1e-9, tol_
                          max_iter=200, chordal_decomposition_enable=True, presolve_enable=True,
                          equilibrate_enable=True)
 
+#: Clarabel's clique merge, decided from the problem (``merge_method``). Measured with clarabel 0.11.1
+#: (the design rule of Case 1's interactions_as_uncertainty on bench/bench_scaling.py's systems):
+#: its default, ``clique_graph``, panics (clique_graph.rs, index out of bounds) on every coupled
+#: solve of the chain of 4 and of the rings of 4, 6, 7, 8, 9, 10, 15, 20 areas (not the chains of 3, 5,
+#: 6, 7, 8, 10, 15, 20, nor the rings of 3, 5); ``parent_child`` never panics but leaves the rule's first solve
+#: ``optimal_inaccurate`` on the ring of 3, the ring of 5 and the chains of 5, 10, 20 (the reason
+#: an earlier version that forced it everywhere was dropped, bench/bench_scaling.py); without
+#: merging (``none``) no system panics and the rule's first solve ends ``optimal`` on all eleven
+#: systems measured (chains and rings of 3, 4, 5, 10, 20, the ring of 6). The panic fallback of
+#: ``sdp.run_with_fallback`` stays as a safety net only.
+MERGE_DEFAULT, MERGE_COUPLED = "clique_graph", "none"
+
+
+def merge_method(spec: Spec, variant: Variant) -> str:
+    """``MERGE_COUPLED`` when the LMI couples the areas (a variant that keeps any of Delta A), else
+    Clarabel's default (the decoupled LMI is block-diagonal after a permutation: nothing to merge
+    across areas, and it never panicked). Why not decide by topology: the chain of 4, a tree, panics
+    like the rings do (measured), so no graph property tried separates the panicking systems; the
+    variant does, and it is the same on every machine and for every solve of one formulation."""
+    if variant.delta_a_in_omega11 or variant.interaction_bound:
+        return MERGE_COUPLED
+    return MERGE_DEFAULT
+
+
 #: Strictness margin in the scaled coordinates: S L S << -DELTA I.
 DELTA = 1e-6
 #: Feasibility radius of the min-t problem on the scaled decision vector (feasp's options(3)).
@@ -81,6 +105,8 @@ class Built:
     obj: Objective | None = None
     scalars: dict | None = None    # cvxpy backend: {name: cp.Variable}
     conic: dict | None = None      # clarabel backend: P, q, A, b, cones and the variable layout
+    #: Clarabel's clique merge for this problem (``merge_method``)
+    merge: str = MERGE_DEFAULT
 
 
 def _layout(spec: Spec, fixed_gains) -> tuple[list, list]:
@@ -218,10 +244,13 @@ def build(spec: Spec, variant: Variant | str, objective="min_t", scaling: Scalin
     scaling = scaling or default_scaling(spec)
     backend = backend or BACKEND
     if backend == "cvxpy":
-        return _build_cvxpy(spec, variant, obj, scaling, margin, radius, fixed_gains)
-    if backend == "clarabel":
-        return _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains)
-    raise ValueError(f"unknown backend {backend!r}")
+        b = _build_cvxpy(spec, variant, obj, scaling, margin, radius, fixed_gains)
+    elif backend == "clarabel":
+        b = _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains)
+    else:
+        raise ValueError(f"unknown backend {backend!r}")
+    b.merge = merge_method(spec, variant)
+    return b
 
 
 def _build_cvxpy(spec, variant, obj, scaling, margin, radius, fixed_gains) -> Built:
@@ -398,20 +427,24 @@ class Solution:
     #: wall time of Clarabel's own setup + solve (direct backend; NaN through cvxpy)
     clarabel_time: float = float("nan")
     backend: str = "cvxpy"
+    #: Clarabel's clique merge asked for (``merge_method``; a panic retry is in ``message``)
+    merge: str = MERGE_DEFAULT
 
 
 def solve(built: Built, settings: dict | None = None) -> Solution:
     """Solve with Clarabel; anything but status ``optimal`` returns no point.
 
-    A Rust panic inside Clarabel (``pyo3_runtime.PanicException``, a BaseException; clarabel
-    0.11.1's clique merge on rings of 4, 6, 7, 8, 10, 15, 20 areas) is caught and the solve is
-    retried with ``chordal_decomposition_merge_method="parent_child"``; a solve that still fails
-    has status ``solver_error`` and a one-line ``message``.
+    The clique merge is the problem's own (``built.merge``, ``merge_method``); ``settings`` may
+    override it. A Rust panic inside Clarabel (``pyo3_runtime.PanicException``) is still caught and
+    the solve retried with ``parent_child`` (``sdp.run_with_fallback``), as a safety net: with the
+    merge decided from the problem no measured system reaches it. A solve that still fails has
+    status ``solver_error`` and a one-line ``message``.
     """
-    opts = dict(CLARABEL_SETTINGS, **(settings or {}))
-    if built.backend == "clarabel":
-        return _solve_direct(built, opts)
-    return _solve_cvxpy(built, opts)
+    opts = dict(CLARABEL_SETTINGS, chordal_decomposition_merge_method=built.merge)
+    opts.update(settings or {})
+    sol = _solve_direct(built, opts) if built.backend == "clarabel" else _solve_cvxpy(built, opts)
+    sol.merge = opts["chordal_decomposition_merge_method"]
+    return sol
 
 
 def _solve_direct(built: Built, opts: dict) -> Solution:

@@ -69,7 +69,8 @@ class Outcome:
 
 def _attempt(purpose: str, built: Built, sol: Solution) -> dict:
     return {"purpose": purpose, "objective": built.objective, "status": sol.status, "iterations": sol.iterations,
-            "solve_time": sol.solve_time, "wall_time": sol.wall_time + built.build_time, "t": sol.t}
+            "solve_time": sol.solve_time, "wall_time": sol.wall_time + built.build_time, "t": sol.t,
+            "merge": sol.merge}
 
 
 def _structural(spec: Spec, variant: Variant) -> dict | None:

@@ -119,3 +119,15 @@ def test_sparse_assembly_gives_the_dense_assembly_clarabel_data(which, request, 
         for x, y in zip(a[:5], b[:5]):
             assert x.dtype == y.dtype and np.array_equal(x, y) and np.array_equal(np.signbit(x), np.signbit(y)), label
         assert a[5] == b[5] == 0
+
+
+def test_merge_method_is_decided_by_the_variant(case1, plant):
+    """No clique merge for an LMI that couples the areas (every variant keeping any of Delta A),
+    Clarabel's default for the decoupled one, whatever the topology (conic.merge_method)."""
+    from pipeline import conic
+    from pipeline.spec import make_spec
+    spec = make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
+    assert conic.merge_method(spec, VARIANTS["interactions_as_uncertainty"]) == "none"
+    assert conic.merge_method(spec, VARIANTS["as_printed"]) == "none"
+    assert conic.merge_method(spec, VARIANTS["decoupled"]) == "clique_graph"
+    assert build(spec, "interactions_as_uncertainty", "feasibility").merge == "none"

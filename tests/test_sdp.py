@@ -1,4 +1,4 @@
-"""Direct conic backend: affine arithmetic, Clarabel's svec convention, panic fallback (ring of 4)."""
+"""Direct conic backend: affine arithmetic, Clarabel's svec convention, the ring's clique merge and the panic fallback."""
 import dataclasses
 
 import numpy as np
@@ -95,18 +95,43 @@ def _ring(case, N):
     return dataclasses.replace(case.system, name=f"ring{N}", areas=tuple(areas[i % len(areas)] for i in range(N)), T=T)
 
 
+def _chain(case, N):
+    T = np.zeros((N, N))
+    for i in range(N - 1):
+        T[i, i + 1] = T[i + 1, i] = case.system.T[0, 1]
+    areas = case.system.areas
+    return dataclasses.replace(case.system, name=f"chain{N}", areas=tuple(areas[i % len(areas)] for i in range(N)), T=T)
+
+
 @pytest.mark.parametrize("backend", ["clarabel", "cvxpy"])
-def test_ring_of_four_areas_panics_by_default_and_solves_after_the_retry(case1, backend):
-    """Table 1 areas repeated on a ring of 4: clarabel 0.11.1's default clique merge panics
-    (clique_graph.rs); the solve must retry with parent_child and certify, with no traceback."""
-    plant = build_plant(_ring(case1, 4))
+@pytest.mark.parametrize("topology", ["ring", "chain"])
+def test_four_areas_solve_with_the_problems_merge_without_a_panic(case1, backend, topology):
+    """Table 1 areas repeated on a ring and on a chain of 4 (both panic with clarabel 0.11.1's
+    default clique merge): the merge is decided from the problem (``conic.merge_method``: none for
+    a coupled LMI), the solve never panics and its point re-checks."""
+    plant = build_plant((_ring if topology == "ring" else _chain)(case1, 4))
     spec = make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
     b = build(spec, "interactions_as_uncertainty", "feasibility", backend=backend)
+    assert b.merge == "none"
     sol = solve(b)
-    assert sol.status == "optimal", sol.message
-    assert "panicked" in sol.message and "\n" not in sol.message
+    assert sol.merge == "none" and "panicked" not in sol.message, sol.message
     checks = recheck(spec, VARIANTS["interactions_as_uncertainty"], b.scaling, sol.Z, sol.Q, sol.M1, sol.M2)
     assert certified(checks, DELTA)[0]
+
+
+def test_default_merge_still_panics_on_the_ring_and_the_safety_net_retries(case1):
+    """Why the merge is decided, and that the fallback is still there: forced to clarabel 0.11.1's
+    default clique merge, the ring of 4 panics (clique_graph.rs) and the retry with parent_child
+    solves it, with a one-line message."""
+    plant = build_plant(_ring(case1, 4))
+    spec = make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
+    b = build(spec, "interactions_as_uncertainty", "feasibility")
+    with sdp.shared_memo(None):
+        sdp._MEMO.clear()
+        sol = solve(b, {"chordal_decomposition_merge_method": "clique_graph"})
+    assert "panicked" in sol.message and "\n" not in sol.message
+    assert sol.Z is not None and certified(recheck(spec, VARIANTS["interactions_as_uncertainty"], b.scaling,
+                                                   sol.Z, sol.Q, sol.M1, sol.M2), DELTA)[0]
 
 
 def test_direct_solve_is_deterministic_with_and_without_the_cache(case1, plant):
