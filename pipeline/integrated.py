@@ -38,6 +38,24 @@ from .variants import CERTIFIED_LOOPS, VARIANTS
 #: Relative step above the smallest certifiable gamma at which a design is made (and below which
 #: the test checks that none exists).
 GAMMA_TOL = 0.01
+#: Significant digits of a design gamma found by search (``gamma_above``).
+GAMMA_DIGITS = 4
+
+
+def gamma_above(gamma_min: float, tol: float = GAMMA_TOL, digits: int = GAMMA_DIGITS) -> float:
+    """(1 + tol) x gamma_min rounded up to ``digits`` significant digits.
+
+    Why rounded: gamma_min is a solver's optimum and carries its floating-point path (the separated
+    baseline's gamma_sep differed by 5e-10 between two machines, issue 20), and every gain of a design
+    made at it moves with it; rounded up, it is the same number wherever the optimum differs by less
+    than its distance to the next 4-digit boundary, and never below (1 + tol) x gamma_min."""
+    import math
+    x = (1.0 + tol) * float(gamma_min)
+    e = math.floor(math.log10(x)) - (digits - 1)
+    k = math.ceil(round(x / 10.0 ** e, 6))
+    return float(f"{k}e{e}")
+
+
 
 
 #: The simplified variant a keeps_delta_a case's studies of the paper's LMIs use when the case file
@@ -243,7 +261,7 @@ def coupled_at_smallest_gamma(plant: Plant, case: Case, variant: str = "interact
 
     The feasp-like t* at the decoupled variant's scaling, one solve per gamma in COUPLED_GAMMAS x
     the case gamma, and the smallest certifiable gamma (``smallest_gamma``, one solve). A design
-    (named ``name``) is made at (1 + GAMMA_TOL) x that gamma when one exists. Measured (Case 2,
+    (named ``name``) is made at (1 + GAMMA_TOL) x that gamma, rounded up (``gamma_above``), when one exists. Measured (Case 2,
     frequency outputs, strips): t* = 2.0e-3, 6.3e-3, 6.4e-3 > 0 at gamma = 1, 10, 1000, also with
     eps1 = 1e-2 (2.6e-2, 8.6e-2, 8.6e-2) and eps1 = 1 (4.3e-3, 1.8e-2, 1.8e-2): no gamma certifies
     it, so raising gamma cannot keep the interactions. Returns (design or None, record)."""
@@ -264,7 +282,7 @@ def coupled_at_smallest_gamma(plant: Plant, case: Case, variant: str = "interact
         rec["reason"] = (f"{variant} with the strips: feasp-like t* ({tried}); "
                          f"min-gamma solve status {g['status']}: no certifiable gamma")
         return None, rec
-    gd = max(case.gamma, g["gamma_min"] * (1 + GAMMA_TOL))
+    gd = max(case.gamma, gamma_above(g["gamma_min"]))
     rec["gamma_design"] = gd
     try:
         d, cert = integrated(plant, case, gamma=gd, variant=variant, name=name)

@@ -36,8 +36,8 @@ point (the feasp-like min-t problem over ``SEPARATED_LADDER``).
 
 gamma: if any area problem has no certified point at the case gamma, ``smallest_gamma`` finds,
 per failing problem, min gamma with the same constraints (gamma^2 a variable: one solve), and
-the baseline is designed at gamma_sep = (1 + GAMMA_TOL) x their largest, recorded beside the
-case gamma.
+the baseline is designed at gamma_sep = (1 + GAMMA_TOL) x their largest, rounded up to 4 significant
+digits (``integrated.gamma_above``), recorded beside the case gamma.
 """
 from __future__ import annotations
 
@@ -51,7 +51,7 @@ from .cases import Case
 from .conic import CLARABEL_SETTINGS, DELTA, OPTIMAL, RADIUS
 from .design import Design, from_K_L1
 from .errors import SynthesisError
-from .integrated import GAMMA_TOL, case_spec, formulation
+from .integrated import GAMMA_TOL, case_spec, formulation, gamma_above
 from .variants import CERTIFIED_LOOPS
 from .model import N_STATES, Plant, block_diagonal
 from .omega import _sym_bmat
@@ -405,7 +405,7 @@ def separated(plant: Plant, case: Case, gamma: float | None = None, caps: dict |
             if any(g is None for g in gmins):
                 raise SynthesisError(f"{case.path}: synthesis: {name}: no certifiable gamma for "
                                      + ", ".join(k for k, v in search["gamma_min"].items() if v is None))
-            g_design = max(case.gamma, (1 + GAMMA_TOL) * max(gmins))
+            g_design = max(case.gamma, gamma_above(max(gmins)))
             search["gamma_sep"] = g_design
             res.update(problems(plant, case, g_design, failing, caps=caps))
     K, L1, areas = [], [], []

@@ -31,3 +31,13 @@ def test_case2_interactions_kept_has_no_certifiable_gamma(case2, plant):
     d, rec = integrated.coupled_at_smallest_gamma(plant, case2)
     assert d is None and not rec["certified"]
     assert all(v["status"] == "optimal" and v["t_star"] > 0 for v in rec["t_star"].values())
+
+
+def test_gamma_above_rounds_up_to_four_significant_digits():
+    """(1 + GAMMA_TOL) x gamma_min rounded up to 4 significant digits: never below it, less than one
+    unit of the 4th digit above, and the same number for optima that differ in their last digits."""
+    for g in (7.674123, 7.6, 1.0, 0.0642, 123456.7, 7.67326732673267):
+        lo = g * (1 + integrated.GAMMA_TOL)
+        x = integrated.gamma_above(g)
+        assert lo * (1 - 1e-12) <= x < lo * (1 + 1e-3) and float(f"{x:.4g}") == x, (g, x)
+    assert integrated.gamma_above(7.674123) == integrated.gamma_above(7.674123 * (1 + 5e-10)) == 7.751

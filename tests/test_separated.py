@@ -12,13 +12,16 @@ def case1_sep(case1, plant):
 
 def test_case1_baseline_uses_the_rule_and_the_smallest_certifiable_gamma(case1, plant, case1_sep):
     """With C = I the controllers of areas 2 and 3 have no point with the margin and cond <= kappa at
-    gamma = 7.5 (measured min gamma 7.63 and 7.67): gamma_sep = 1.01 x the largest; just below the
+    gamma = 7.5 (measured min gamma 7.63 and 7.67): gamma_sep = 1.01 x the largest, rounded up to 4
+    significant digits (so that it is the same number on every floating-point path); just below the
     smallest (gamma_min / 1.01) the binding problem has no certified design, at gamma_sep it has."""
     d, cert = case1_sep
     g = cert["gamma_search"]
     assert set(g["failing_at_case_gamma"]) >= {"controller area 3"}
     gmax = max(g["gamma_min"].values())
-    assert case1.gamma < gmax < g["gamma_sep"] == pytest.approx(gmax * (1 + integrated.GAMMA_TOL))
+    lo = gmax * (1 + integrated.GAMMA_TOL)
+    assert case1.gamma < gmax < lo <= g["gamma_sep"] < lo * (1 + 1e-3)
+    assert float(f"{g['gamma_sep']:.4g}") == g["gamma_sep"]
     assert cert["parameters"]["gamma"] == g["gamma_sep"]
     assert cert["formulation"]["objective"] == rule.NAME and cert["rule"]["kappa"] == rule.KAPPA
     binding = max(g["gamma_min"], key=g["gamma_min"].get)
