@@ -1,8 +1,14 @@
 """The LMIs of one formulation as a conic problem, and its solve with Clarabel.
 
 ``build`` poses every LMI of ``omega.lmis`` in the scaled coordinates of ``scaling.Scaling``
-with an ``objectives.Objective``; ``solve`` returns the point unscaled, and none unless the
-status is ``optimal``.
+with an ``objectives.Objective``; ``solve`` returns the point unscaled whenever Clarabel returns
+one (status ``optimal`` or ``optimal_inaccurate``). The status is advice: a point is a design or a
+certificate only when the numpy re-check (``recheck``) passes, whatever the status word says.
+
+Margin coordinates. ``build(..., margin_scaling=)`` holds the margin (and t) in fixed
+coordinates while the solver works in ``scaling``: S_m L S_m << -margin I is, in the solver's
+congruence S, S L S << -margin diag(S / S_m)^2 (both diagonal). So a re-centred solve of the same
+problem in other coordinates solves the same problem, not one whose margin moved with them.
 
 Backends (``build(..., backend=)``, default ``BACKEND = "clarabel"``): Clarabel's
 conic data assembled directly from the LMIs' affine coefficients (``pipeline.sdp``;
@@ -105,6 +111,8 @@ class Built:
     obj: Objective | None = None
     scalars: dict | None = None    # cvxpy backend: {name: cp.Variable}
     conic: dict | None = None      # clarabel backend: P, q, A, b, cones and the variable layout
+    #: the coordinates of the margin and of t (``build``'s margin_scaling; ``scaling`` when not given)
+    margin_scaling: Scaling | None = None
     #: Clarabel's clique merge for this problem (``merge_method``)
     merge: str = MERGE_DEFAULT
 
@@ -223,7 +231,7 @@ def _unit_lmis(spec: Spec, variant: Variant, fixed_gains, g2: bool) -> dict:
 
 def build(spec: Spec, variant: Variant | str, objective="min_t", scaling: Scaling | None = None,
           margin: float = DELTA, radius: float = RADIUS, fixed_gains: tuple | None = None,
-          backend: str | None = None) -> Built:
+          backend: str | None = None, margin_scaling: Scaling | None = None) -> Built:
     """One formulation as a conic problem (``backend`` "clarabel", the default, or "cvxpy").
 
     objective (a name of ``OBJECTIVES`` or an ``Objective``):
@@ -237,23 +245,49 @@ def build(spec: Spec, variant: Variant | str, objective="min_t", scaling: Scalin
     * ``min_t_original``, ``min_gamma``, ``min_gain``, ``Objective.linear``: see ``Objective``.
     Both backends pose the same problem: same variables (a symmetric block by its upper
     triangle), same cones, same radius vector (vec of the full blocks).
+    ``margin_scaling``: the coordinates in which the margin, t, the radius and a linear cost on the
+    scaled blocks are meant (the module docstring); ``scaling`` (the solver's) when None, as before.
     """
     if isinstance(variant, str):
         variant = VARIANTS[variant]
     obj = as_objective(objective)
     scaling = scaling or default_scaling(spec)
+    ms = margin_scaling or scaling
     backend = backend or BACKEND
     if backend == "cvxpy":
-        b = _build_cvxpy(spec, variant, obj, scaling, margin, radius, fixed_gains)
+        b = _build_cvxpy(spec, variant, obj, scaling, margin, radius, fixed_gains, ms)
     elif backend == "clarabel":
-        b = _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains)
+        b = _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains, ms)
     else:
         raise ValueError(f"unknown backend {backend!r}")
-    b.merge = merge_method(spec, variant)
+    b.margin_scaling, b.merge = ms, merge_method(spec, variant)
     return b
 
 
-def _build_cvxpy(spec, variant, obj, scaling, margin, radius, fixed_gains) -> Built:
+def _margin_ratio(spec: Spec, variant: Variant, scaling: Scaling, ms: Scaling, name: str) -> np.ndarray:
+    """(S / S_m)^2 on the diagonal of LMI ``name``: the margin of S_m L S_m << -margin I seen in S."""
+    return (scaling.congruence(spec, variant, name) / ms.congruence(spec, variant, name)) ** 2
+
+
+def _radius_ratio(spec: Spec, scaling: Scaling, ms: Scaling, fixed_gains) -> np.ndarray:
+    """Scaled scalar in margin coordinates per scaled scalar in the solver's (``_colscale`` ratio)."""
+    return _colscale(spec, scaling, fixed_gains) / _colscale(spec, ms, fixed_gains)
+
+
+def _to_margin_blocks(spec: Spec, scaling: Scaling, ms: Scaling, Zh, Qh, M1h, M2h, fixed_gains):
+    """The solver's scaled blocks expressed in margin coordinates (Zh_m = D_m^-1 D Zh D D_m^-1, ...)."""
+    if ms is scaling or ms == scaling:
+        return Zh, Qh, M1h, M2h
+    rz = [np.diag(scaling.zi(i) / ms.zi(i)) for i in range(spec.N)]
+    rq = [np.diag(scaling.qi(i) / ms.qi(i)) for i in range(spec.N)]
+    Z = [rz[i] @ Zh[i] @ rz[i] for i in range(spec.N)]
+    Q = [rq[i] @ Qh[i] @ rq[i] for i in range(spec.N)]
+    if fixed_gains is not None or M1h is None:
+        return Z, Q, None, None
+    return Z, Q, [M1h[i] @ rz[i] for i in range(spec.N)], [rq[i] @ M2h[i] for i in range(spec.N)]
+
+
+def _build_cvxpy(spec, variant, obj, scaling, margin, radius, fixed_gains, ms) -> Built:
     import cvxpy as cp   # the cross-check backend only: importing cvxpy costs ~1.4 s a process
     t0 = time.perf_counter()
     N = spec.N
@@ -281,10 +315,11 @@ def _build_cvxpy(spec, variant, obj, scaling, margin, radius, fixed_gains) -> Bu
         X = cp.multiply(np.outer(sv, sv), expr)
         X = (X + X.T) / 2         # symmetric by construction; cvxpy wants it explicit
         k = X.shape[0]
+        mr = _margin_ratio(spec, variant, scaling, ms, name)
         if obj.main == "margin":
-            cons.append(X << -margin * np.eye(k))
+            cons.append(X << -margin * np.diag(mr))
         elif obj.main == "t":
-            cons.append(X << t * np.eye(k))
+            cons.append(X << t * np.diag(mr))
         else:
             # L << t I in the paper's own coordinates (feasp's t), imposed as S L S << t S^2
             cons.append(X << t * np.diag(sv ** 2))
@@ -293,28 +328,31 @@ def _build_cvxpy(spec, variant, obj, scaling, margin, radius, fixed_gains) -> Bu
         X = expr if sv is None else cp.multiply(np.outer(sv, sv), expr)
         X = (X + X.T) / 2
         cons.append(X << 0)
+    mZh, mQh, mM1h, mM2h = _to_margin_blocks(spec, scaling, ms, Zh, Qh, M1h if fixed_gains is None else None,
+                                             M2h if fixed_gains is None else None, fixed_gains)
     if obj.radius:
-        free = Zh + Qh + (M1h + M2h if fixed_gains is None else [])
+        free = mZh + mQh + (mM1h + mM2h if fixed_gains is None else [])
         vec = cp.hstack([cp.vec(v, order="F") for v in free])
         cons.append(cp.norm(vec, 2) <= radius)
     cost = 0
     if obj.cost is not None:
-        args = (Zh, Qh, M1h if fixed_gains is None else None, M2h if fixed_gains is None else None) \
-            if obj.cost_scaled else (Z, Q, M1, M2)
+        args = (mZh, mQh, mM1h, mM2h) if obj.cost_scaled else (Z, Q, M1, M2)
         cost = cp.sum(obj.cost(*args, s))
     prob = cp.Problem(cp.Minimize(cost), cons)
     return Built(spec, variant, obj.name, scaling, margin, radius, prob, Zh, Qh, M1h, M2h, t,
                  time.perf_counter() - t0, fixed_gains, backend="cvxpy", obj=obj, scalars=s)
 
 
-def _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains) -> Built:
+def _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains, ms) -> Built:
     """Clarabel's data from ``main_coefficients`` (cached) and the objective's own terms.
 
     Decision vector: the scaled matrix scalars (``_layout``), then ``obj.scalars``, then t.
     Main LMI: S L S <= -margin I is -margin I - S L S in PSD, so with the unscaled svec data
     (c0, G) and r = s_i s_j per svec entry, c = column scale (``_colscale``):
     b = -margin svec(I) - r c0, A = diag(r) G diag(c); with t the margin goes and
-    A[:, t] = -svec(I) (``t_original``: -r svec(I), i.e. t S^2).
+    A[:, t] = -svec(I) (``t_original``: -r svec(I), i.e. t S^2). With margin coordinates S_m other
+    than S, svec(I) becomes svec(diag(S / S_m)^2) (``_margin_ratio``) and the radius weights and a
+    cost on the scaled blocks are taken in S_m's scaled scalars (``_radius_ratio``).
     """
     t0 = time.perf_counter()
     N = spec.N
@@ -337,10 +375,11 @@ def _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains) -> B
         col = ccol if g2_col is None else np.where(ccol == nm, g2_col, ccol)
         rows_, cols_, vals = [crow], [col], [cval * r[crow] * cs[col]]
         b = -r * blk.const
+        mdiag = diag * _margin_ratio(spec, variant, scaling, ms, name)[blk.rows]
         if obj.main == "margin":
-            b = b - margin * diag
+            b = b - margin * mdiag
         else:
-            tv = -diag * (r if obj.main == "t_original" else 1.0)
+            tv = -(diag * r if obj.main == "t_original" else mdiag)
             nz = np.flatnonzero(tv)
             rows_.append(nz)
             cols_.append(np.full(nz.size, t_col))
@@ -368,14 +407,15 @@ def _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains) -> B
             psd_names.append(name)
         q = np.zeros(nx)
         if obj.cost is not None:
-            args = (Zh, Qh, M1h, M2h) if obj.cost_scaled else (Z, Q, M1, M2)
+            args = _to_margin_blocks(spec, scaling, ms, Zh, Qh, M1h, M2h, fixed_gains) if obj.cost_scaled \
+                else (Z, Q, M1, M2)
             cost = obj.cost(*args, s)
             if isinstance(cost, (sdp.Affine, sdp.SparseAffine)):
                 q = sdp.linear_part(cost)
     else:
         q = np.zeros(nx)
     if obj.radius:
-        w = _radius_weights(shapes, sym)
+        w = _radius_weights(shapes, sym) * _radius_ratio(spec, scaling, ms, fixed_gains)
         A_blocks.insert(0, (np.arange(1, nm + 1), np.arange(nm), -w, nm + 1))
         b_blocks.insert(0, np.concatenate([[radius], np.zeros(nm)]))
         cones.insert(0, ("soc", nm + 1))
@@ -405,7 +445,12 @@ def _radius_weights(shapes, sym) -> np.ndarray:
 
 @dataclass
 class Solution:
-    """What a solve returned, unscaled, plus the solver's own account."""
+    """What a solve returned, unscaled, plus the solver's own account.
+
+    Z, Q, M1, M2 (and ``extra``, t) are the returned point whenever Clarabel returned one: status
+    ``optimal`` or ``optimal_inaccurate``. The status is advice, never the certificate: every
+    caller re-checks the point with numpy (``recheck``) and accepts it only then, and records both.
+    """
 
     status: str
     solver: str
@@ -419,10 +464,7 @@ class Solution:
     M1: list | None
     M2: list | None
     message: str = ""
-    #: status ``optimal_inaccurate`` only: the returned point (Z, Q, M1, M2), kept aside so that its
-    #: margin can be recomputed and reported; it is never a design point (Z etc. stay None).
-    inaccurate: tuple | None = None
-    #: values of the objective's extra scalars (and t), status ``optimal`` only
+    #: values of the objective's extra scalars (and t), whenever there is a point
     extra: dict | None = None
     #: wall time of Clarabel's own setup + solve (direct backend; NaN through cvxpy)
     clarabel_time: float = float("nan")
@@ -432,7 +474,8 @@ class Solution:
 
 
 def solve(built: Built, settings: dict | None = None) -> Solution:
-    """Solve with Clarabel; anything but status ``optimal`` returns no point.
+    """Solve with Clarabel; the point is returned for ``optimal`` and ``optimal_inaccurate`` alike
+    (``Solution``: the caller's numpy re-check decides).
 
     The clique merge is the problem's own (``built.merge``, ``merge_method``); ``settings`` may
     override it. A Rust panic inside Clarabel (``pyo3_runtime.PanicException``) is still caught and
@@ -456,23 +499,18 @@ def _solve_direct(built: Built, opts: dict) -> Solution:
     res = sdp.solve_conic(c["P"], c["q"], c["A"], c["b"], cones, opts)
     status = res.status
     spec, N = built.spec, built.spec.N
-    point = inaccurate = None
-    extra = None
-    if res.x is not None:
+    point = extra = None
+    if res.x is not None:       # sdp: a point for optimal and optimal_inaccurate
         mats, k = sdp.unpack(res.x, c["shapes"], c["sym"], 0)
         Zh, Qh = mats[:N], mats[N:2 * N]
         M1h, M2h = (mats[2 * N:3 * N], mats[3 * N:]) if built.fixed is None else (None, None)
-        pt = _unscale(spec, built.scaling, Zh, Qh, M1h, M2h, built.fixed)
-        if status == OPTIMAL:
-            point = pt
-            extra = {name: float(res.x[c["nm"] + j] * c["scalar_factor"][j]) for j, name in enumerate(c["names"])}
-        elif status == OPTIMAL_INACCURATE:
-            inaccurate = pt
+        point = _unscale(spec, built.scaling, Zh, Qh, M1h, M2h, built.fixed)
+        extra = {name: float(res.x[c["nm"] + j] * c["scalar_factor"][j]) for j, name in enumerate(c["names"])}
     Z, Q, M1, M2 = point if point is not None else (None, None, None, None)
     return Solution(status=status, solver="CLARABEL", solver_version=clarabel.__version__,
                     iterations=res.iterations, solve_time=res.solve_time, wall_time=time.perf_counter() - t0,
                     t=extra.get("t") if extra else None, Z=Z, Q=Q, M1=M1, M2=M2, message=res.message,
-                    inaccurate=inaccurate, extra=extra, clarabel_time=res.solver_time, backend="clarabel")
+                    extra=extra, clarabel_time=res.solver_time, backend="clarabel")
 
 
 def _solve_cvxpy(built: Built, opts: dict) -> Solution:
@@ -484,7 +522,7 @@ def _solve_cvxpy(built: Built, opts: dict) -> Solution:
 
     def call(o):
         with warnings.catch_warnings():
-            # cvxpy warns on optimal_inaccurate; the status is recorded and such a point never accepted
+            # cvxpy warns on optimal_inaccurate; the status is recorded and the caller's re-check decides
             warnings.simplefilter("ignore", UserWarning)
             built.problem.solve(solver=cp.CLARABEL, **o)
         return built.problem.status
@@ -500,7 +538,7 @@ def _solve_cvxpy(built: Built, opts: dict) -> Solution:
     st = built.problem.solver_stats
     iters = getattr(st, "num_iters", None) if st is not None else None
     stime = getattr(st, "solve_time", None) if st is not None else None
-    ok = status == OPTIMAL
+    ok = status in (OPTIMAL, OPTIMAL_INACCURATE) and all(v.value is not None for v in built.Z + built.Q)
     sc, N = built.scaling, built.spec.N
     Dz = [np.diag(sc.zi(i)) for i in range(N)]
     Dq = [np.diag(sc.qi(i)) for i in range(N)]
@@ -511,9 +549,6 @@ def _solve_cvxpy(built: Built, opts: dict) -> Solution:
                 [_val(built.M1[i]) @ Dz[i] if built.fixed is None else _val(built.M1[i]) for i in range(N)],
                 [Dq[i] @ _val(built.M2[i]) if built.fixed is None else _val(built.M2[i]) for i in range(N)])
 
-    inaccurate = None
-    if status == OPTIMAL_INACCURATE and all(v.value is not None for v in built.Z + built.Q):
-        inaccurate = point()
     Z, Q, M1, M2 = point() if ok else (None, None, None, None)
     extra = ({name: float(np.asarray(v.value).reshape(-1)[0]) for name, v in built.scalars.items()}
              if ok and built.scalars is not None else None)
@@ -521,7 +556,7 @@ def _solve_cvxpy(built: Built, opts: dict) -> Solution:
                     iterations=None if iters is None else int(iters),
                     solve_time=float(stime) if stime is not None else float("nan"), wall_time=wall,
                     t=float(built.t.value) if ok and built.t is not None else None,
-                    Z=Z, Q=Q, M1=M1, M2=M2, message=msg, inaccurate=inaccurate, extra=extra, backend="cvxpy")
+                    Z=Z, Q=Q, M1=M1, M2=M2, message=msg, extra=extra, backend="cvxpy")
 
 
 def _val(x):

@@ -114,9 +114,10 @@ def polish_lines(certs: dict) -> list[str]:
     if not rows:
         return []
     out = ["## Polish of the rule's solve (every design)", "",
-           "Clarabel's \"Solved\" depends on the coordinates of the solve; the rule is re-solved in the "
-           "coordinates of its own optimum while the objective falls by more than "
-           f"{rule.POLISH_RTOL:g} (at most {rule.POLISH_MAX}, `pipeline/rule.py`). Objective at the first "
+           "Clarabel's \"Solved\" depends on the coordinates of the solve; the rule is re-solved "
+           f"{rule.POLISH_MAX} times, each pass in the coordinates of the previous pass's point, the margin "
+           "held where it was (the same problem each time), and a pass replaces the design when its "
+           f"objective is lower by more than {rule.POLISH_RTOL:g} (`pipeline/rule.py`). Objective at the first "
            "solve and after:", "", "| design | problem | first solve | after polish | polish solves |", "|---|---|---|---|---|"]
     for r in rows:
         out.append(f"| {r['design']} | {r['problem']} | {r['first']:.4g} | {r['polished']:.4g} | {r['resolves']} |")
@@ -164,7 +165,7 @@ def synthesis_text(case: Case, certs: dict, ver: pd.DataFrame, comp: pd.DataFram
     lines += ["## Design rule of the separated baseline and of the paper's LMI variants", "",
              f"`{rule.NAME}`: {rule.DOC}; kappa = {rule.KAPPA:g}, solve margin {rule.SOLVE_MARGIN:g}, certificate "
              f"margin {DELTA / 2:g} (scaled coordinates). No radius bound: the design does not depend on one "
-             "(tests/test_rule.py). Units w of each bound: its value at the formulation's feasibility point.", "",
+             "(tests/test_rule.py). Units w of each bound: its value at the formulation's feasibility point, rounded to a power of two.", "",
              "## Designs", "", "| design | gamma | eps1 | eps2 | C_x | C_e | objective | rho_K per area |", "|---|---|---|---|---|---|---|---|"]
     for name, c in certs.items():
         if "parameters" not in c:

@@ -9,9 +9,12 @@ bound at a fixed margin, cond(Z_i), cond(Q_i) <= kappa). Procedure (``rule_desig
    feasibility point and the feasp-like margin t* (the verdict's evidence, also when not
    certified). For a variant other than ``decoupled``, the decoupled variant's scaling is the
    first pilot scaling (``hints``; measured, it gives Z, Q of the right size state by state).
-2. At that point's scaling and with its gain bounds as units (``rule.weights_at``), the rule's
-   problem (``rule.solve_rule``, an ``objectives.Objective`` on the solver's direct backend); its point is certified only when every LMI and (R3) re-check
-   with numpy (``rule.recheck``).
+2. With the margin in that point's coordinates (its diagonal rounded to powers of two,
+   ``lmi.design_scaling``) and its gain bounds as units (``rule.weights_at``, powers of two), the
+   rule's problem (``rule.solve_rule``, an ``objectives.Objective`` on the solver's direct backend),
+   solved ``rule.POLISH_MAX`` + 1 times, each pass in the coordinates of the previous pass's point
+   (``rule.polish``) with the margin where it was; a point is accepted only when every LMI, (R1)-(R3)
+   re-check with numpy (``rule.recheck``), whatever the status word (both are recorded).
 
 Where the case gamma admits no design, ``smallest_gamma`` finds the smallest certifiable gamma in
 one solve (gamma^2 a decision variable, the same constraints), checked on both sides.
@@ -30,7 +33,7 @@ from .errors import SynthesisError
 from .model import Plant
 from .obstruction import structural_obstruction
 from .outputs import case_choices, choice_label
-from .recheck import gains
+from .recheck import gains, recheck
 from .scaling import Scaling, default_scaling
 from .spec import Spec, make_spec
 from .variants import CERTIFIED_LOOPS, VARIANTS
@@ -54,8 +57,6 @@ def gamma_above(gamma_min: float, tol: float = GAMMA_TOL, digits: int = GAMMA_DI
     e = math.floor(math.log10(x)) - (digits - 1)
     k = math.ceil(round(x / 10.0 ** e, 6))
     return float(f"{k}e{e}")
-
-
 
 
 #: The simplified variant a keeps_delta_a case's studies of the paper's LMIs use when the case file
@@ -99,8 +100,10 @@ class RuleOutcome:
     cond_Z: list | None = None
     cond_Q: list | None = None
     attempts: list = field(default_factory=list)
-    #: the coordinates of the design point's solve (the pilot's, or a polish step's: rule.POLISH_MAX)
+    #: the coordinates of the design point's solve (the pilot's, or a pass's: rule.POLISH_MAX)
     rule_scaling: Scaling | None = None
+    #: the coordinates of the rule's margin (fixed for every pass: the pilot's ``scaling``)
+    margin_scaling: Scaling | None = None
 
     @property
     def t_star(self):
@@ -112,7 +115,8 @@ class RuleOutcome:
 
     @property
     def scaling(self):
-        return self.rule_scaling if self.rule_scaling is not None else self.pilot.scaling
+        """The coordinates of the design's margin (its certificate's): the pilot's, for every pass."""
+        return self.margin_scaling if self.margin_scaling is not None else self.pilot.scaling
 
 
 def rule_design(spec: Spec, variant: str, hints: tuple = (), kappa: float = rule.KAPPA,
@@ -126,34 +130,35 @@ def rule_design(spec: Spec, variant: str, hints: tuple = (), kappa: float = rule
         return out
     sol = pilot.solution
     w = rule.weights_at(sol.Z, sol.Q, sol.M1, sol.M2)
-    def attempt(purpose, p, b):
-        """Record one rule solve; returns its objective (None without a point)."""
+    ms = pilot.scaling
+    out.weights, out.margin_scaling = w, ms
+
+    def run(purpose, sc):
+        """One rule solve in coordinates ``sc``, the margin in ``ms``; recorded
+        with its status and its re-check: ((point, sc, re-check), objective) if accepted, else None."""
+        p, b = rule.solve_rule(spec, variant, sc, w, kappa=kappa, radius=radius, margin_scaling=ms)
         v = rule.objective_value(p.rho_K, p.rho_L, w) if p.Z is not None else None
+        r = rule.recheck(spec, variant, ms, p, kappa) if p.Z is not None else None
         out.attempts.append({"purpose": purpose, "objective": rule.NAME, "status": p.status,
                              "iterations": p.iterations, "solve_time": p.solve_time,
-                             "wall_time": p.wall_time + b.build_time, "t": None, "value": v})
-        return v
+                             "wall_time": p.wall_time + b.build_time, "t": None, "value": v,
+                             "accepted": bool(r and r[0]), "reason": (r[1] if r else "no point"), "merge": b.merge})
+        out.point = out.point or p
+        return ((p, sc, r), v) if r is not None and r[0] else None
 
-    pt, b = rule.solve_rule(spec, variant, pilot.scaling, w, kappa=kappa, radius=radius)
-    value = attempt(f"design: rule {rule.NAME}", pt, b)
-    out.weights, out.point = w, pt
-    if pt.Z is None:
-        out.reason = f"rule {rule.NAME}: solver status {pt.status} (feasibility point certified, t* = {lmi._fmt(pilot.t_star)})"
+    first = run(f"design: rule {rule.NAME}", ms)
+    if first is None:
+        last = out.attempts[-1]
+        out.reason = (f"rule {rule.NAME}: solver status {last['status']}, re-check: {last['reason']} "
+                      f"(feasibility point certified, t* = {lmi._fmt(pilot.t_star)})")
         return out
-    ok, why, ch, bounds = rule.recheck(spec, variant, pilot.scaling, pt, kappa)
-    sc = pilot.scaling
-    if ok:
-        def resolve(cur):
-            sc2 = Scaling.from_point(cur[0].Z, cur[0].Q)       # Zh, Qh unit-diagonal at the optimum
-            p2, b2 = rule.solve_rule(spec, variant, sc2, w, kappa=kappa, radius=radius)
-            v2 = attempt(f"design: rule {rule.NAME} (polish)", p2, b2)
-            if v2 is None:
-                return None
-            r2 = rule.recheck(spec, variant, sc2, p2, kappa)
-            return ((p2, sc2, r2), v2) if r2[0] else None
 
-        (pt, sc, (ok, why, ch, bounds)), _, _ = rule.polish((pt, sc, (ok, why, ch, bounds)), value, resolve)
-        out.point, out.rule_scaling = pt, sc
+    def resolve(cur):
+        sc2 = Scaling.from_point(cur[0].Z, cur[0].Q)       # Zh, Qh unit-diagonal at the previous point
+        return run(f"design: rule {rule.NAME} (polish)", sc2)
+
+    (pt, sc, (ok, why, ch, bounds)), _, _ = rule.polish(first[0], first[1], resolve)
+    out.point, out.rule_scaling = pt, sc
     out.certified, out.reason, out.checks, out.bounds = ok, why, ch, bounds
     out.K, out.L1, out.cond_Z, out.cond_Q = gains(pt.Z, pt.Q, pt.M1, pt.M2)
     return out
@@ -196,12 +201,16 @@ def certificate(name: str, case: Case, spec: Spec, out: RuleOutcome, Cx, Ce, obs
         "solve_time_s": pt.solve_time if pt else None,
         "total_wall_time_s": float(sum(a["wall_time"] for a in out.attempts)),
         "t_star": out.t_star, "t_status": out.t_status, "t_recomputed": out.pilot.t_recomputed,
+        "t_source": out.pilot.t_source,
         "t_coordinates": "scaled (S L S << t I, S in 'scaling'); feasp-like margin of the pilot, radius lmi.RADIUS",
         "certified": out.certified, "reason": out.reason,
         "lmi_lambda_max": _checks_json(out.checks),
         "min_eig_Z": [float(np.linalg.eigvalsh(z).min()) for z in pt.Z] if pt and pt.Z else None,
         "min_eig_Q": [float(np.linalg.eigvalsh(q).min()) for q in pt.Q] if pt and pt.Q else None,
         "cond_Z": out.cond_Z, "cond_Q": out.cond_Q, "scaling": out.scaling.as_dict(),
+        "scaling_doc": "margin coordinates (S L S << -margin I; the pilot point's diagonal rounded to powers of two), "
+                       "fixed for every pass of the rule; 'solve_scaling': the coordinates of the accepted pass's solve",
+        "solve_scaling": out.rule_scaling.as_dict() if out.rule_scaling is not None else None,
         "attempts": out.attempts, "structural_obstruction": obstruction,
     }
     if extra:
@@ -272,7 +281,13 @@ def coupled_at_smallest_gamma(plant: Plant, case: Case, variant: str = "interact
     for k in COUPLED_GAMMAS:
         spec = case_spec(plant, case, gamma=k * case.gamma)
         sol = solve(build(spec, variant, "min_t", sc))
-        rec["t_star"][f"{k * case.gamma:g}"] = {"t_star": sol.t, "status": sol.status}
+        t_rec = None
+        if sol.Z is not None:       # t* from the re-checked point, as lmi._t_star
+            t_rec = max(c["lmax_scaled"] for c in recheck(spec, VARIANTS[variant], sc, sol.Z, sol.Q,
+                                                         sol.M1, sol.M2).values())
+        agree = t_rec is not None and sol.t is not None and abs(t_rec - sol.t) <= lmi.T_AGREE
+        rec["t_star"][f"{k * case.gamma:g}"] = {"t_star": t_rec if agree else None, "status": sol.status,
+                                                "t_solver": sol.t, "t_recomputed": t_rec}
     g = smallest_gamma(spec0, variant, sc)
     rec["smallest_gamma"] = g
     if g["gamma_min"] is None:

@@ -42,10 +42,16 @@ holds fixed ("the same performance indices"). ``min_gamma`` is used for one thin
 smallest certifiable gamma (``integrated.smallest_gamma``, ``separated.smallest_gamma``: one
 solve each, the same margin and (R3)), where a design does not exist at the paper's gamma.
 
-Polish. The solve is repeated in the coordinates of its own optimum while the objective falls
-(``POLISH_MAX``, ``polish``): Clarabel's "Solved" can be far from the minimum in poorly centred
-coordinates (measured: 19.3 against 1.03, Case 1's separated observers), and the same loop is
-applied to every design.
+Passes. The solve is repeated ``POLISH_MAX`` times, each in the coordinates of the previous point
+(``polish``), with the margin held in the fixed coordinates of the formulation's pilot point
+(``conic.build``'s margin_scaling), so every pass solves the same problem: Clarabel's "Solved" can
+be far from the minimum in poorly centred coordinates (measured: 19.3 against 1.03, Case 1's
+separated observers), and the same passes are made for every design. The status word decides
+nothing: a pass's point is accepted when ``recheck`` passes, ``optimal`` or ``optimal_inaccurate``.
+
+Units. The weights w are powers of two (``weights_at``): the gain bounds at the pilot point,
+rounded in log2, so that the objective is a function of the problem, not of the last digits of
+whichever interior point the pilot's solve returned; they are recorded in every certificate.
 
 Everything is imposed in the scaled coordinates of ``scaling.Scaling`` (Z = D_z Zh D_z,
 M_1 = M1h D_z, ...): (R1) is congruent to [[rho I, M1h], [M1h^T, Zh]] >= 0 by diag(I, D_z),
@@ -78,8 +84,10 @@ SOLVE_MARGIN = 10 * DELTA
 NAME = "min_gain"
 DOC = ("minimise sum_i (rho_K,i / w_K,i + rho_L,i / w_L,i), rho_K,i >= tr K_i Z_i K_i^T, rho_L,i >= "
        "tr L_i1^T Q_i L_i1 (Schur LMIs), s.t. the LMIs at the margin and z_i I <= Z_i <= kappa z_i I, "
-       "q_i I <= Q_i <= kappa q_i I; w = the bounds at the formulation's feasibility point; polished: re-solved "
-       "in the coordinates of its own optimum while the objective falls by more than 1e-3 (at most 3 times)")
+       "q_i I <= Q_i <= kappa q_i I; w = the bounds at the formulation's feasibility point rounded to powers of "
+       "two; the margin in that point's coordinates (rounded to powers of two) for every solve; re-solved 3 times, "
+       "each in the coordinates of the previous pass's point, a pass replacing the design when lower by more than "
+       "1e-3; a point is accepted when the numpy re-check passes, whatever the solver's status")
 
 
 def bound_lmis(Xh, Mh, R, floor, d: np.ndarray, kappa: float, part: str, w: float = 1.0, bmat=np.block):
@@ -100,10 +108,12 @@ def bound_lmis(Xh, Mh, R, floor, d: np.ndarray, kappa: float, part: str, w: floa
     return [G, Xh - floor * Di, kappa * floor * Di - Xh]
 
 
-#: Polish (every design alike): after the rule's solve, re-solve it in the coordinates of its own
-#: optimum (the scaling that makes the optimum's Z_i, Q_i, or the area's X, the identity or
-#: unit-diagonal) while the objective falls by more than POLISH_RTOL, at most POLISH_MAX times;
-#: the certified point of lowest objective is the design. Why: Clarabel reports "Solved" at points
+#: Passes (every design alike): after the rule's solve, re-solve it POLISH_MAX times, each in the
+#: coordinates of the previous pass's point (the scaling that makes its Z_i, Q_i, or the area's X,
+#: the identity or unit-diagonal), the margin fixed (the module docstring), so each pass is the same
+#: problem better centred; the accepted point of lowest objective is the design. A fixed number of
+#: passes, not "while the objective falls by POLISH_RTOL": a stopping test on the objective's last
+#: digits takes a different branch on another floating-point path (issue 20). Why: Clarabel reports "Solved" at points
 #: far from the rule's minimum when the solve's coordinates are poorly centred. Measured (Case 1,
 #: separated baseline, observer of area 3 at gamma = 7.5, clarabel 0.11.1): "Solved" with
 #: tr L^T Q L = 19.285 in the coordinates of the feasibility point, while a point of the same
@@ -114,9 +124,15 @@ def bound_lmis(Xh, Mh, R, floor, d: np.ndarray, kappa: float, part: str, w: floa
 #: designs move by less than 1e-3 (Case 2: objective 0.131244 at the pilot's scaling, 0.131291
 #: re-centred, so the first point is kept; Case 1: the re-centred solve ends optimal_inaccurate,
 #: and solves at the pilot's scaling x 0.3, 3, 10 give 0.06456, 0.06418, 0.06552 against the
-#: design's 0.06415: none lower, a spread of 2 %, tests/test_rule.py).
+#: design's 0.06415: none lower, a spread of 2 %, tests/test_rule.py). (Those integrated numbers
+#: are from before the margin was fixed, when each re-centred solve was a problem of its own.)
 POLISH_MAX = 3
+#: A pass replaces the design only when lower by more than this (``polish``).
 POLISH_RTOL = 1e-3
+#: How far above rho a recomputed gain bound may be at an accepted point: (R1)/(R2) are tight at
+#: the optimum, met by the solver to its tolerance (1e-9); an ``optimal_inaccurate`` point whose
+#: bound exceeds its rho by more would report a gain bound it does not have.
+RHO_RTOL = 1e-4
 
 
 def objective_value(rho_K, rho_L, weights: dict) -> float:
@@ -125,38 +141,51 @@ def objective_value(rho_K, rho_L, weights: dict) -> float:
 
 
 def polish(first, value: float, resolve, max_steps: int = POLISH_MAX, rtol: float = POLISH_RTOL):
-    """The polish loop (``POLISH_MAX``), shared by every design.
+    """The re-centred passes (``POLISH_MAX``), shared by every design.
 
-    ``first``: the certified design point and ``value`` its objective; ``resolve(point)`` re-solves
-    the rule in that point's own coordinates and returns (point, objective) of a certified point,
-    or None. Returns (best point, its objective, number of re-solves made)."""
-    best, best_v, steps = first, value, 0
+    ``first``: the accepted design point and ``value`` its objective; ``resolve(point)`` re-solves
+    the same problem in that point's own coordinates and returns (point, objective) of an accepted
+    point, or None. Each pass starts from the previous pass's point; a failed pass ends them (the
+    next would repeat it). A pass replaces the design only when its objective is lower by more than
+    ``rtol``: on a flat optimum the passes' objectives differ in their last digits (Case 1's
+    separated controllers: 2.2243707749 to 2.2243708335 over four passes, measured), and a choice
+    made on those digits is a choice made by the floating-point path. Returns (the design, its
+    objective, number of re-solves made)."""
+    best, best_v, cur, steps = first, value, first, 0
     while steps < max_steps:
         steps += 1
-        out = resolve(best)
+        out = resolve(cur)
         if out is None:
             break
-        pt, v = out
-        if v < best_v:
-            falling = v < best_v * (1 - rtol)
-            best, best_v = pt, v
-            if falling:
-                continue
-        break
+        cur, v = out
+        if v < best_v * (1 - rtol):
+            best, best_v = cur, v
     return best, best_v, steps
 
 
+def unit(x: float) -> float:
+    """x rounded to the nearest power of two (in log2): a unit, not a measurement.
+
+    Why a power of two: a unit taken from a solver's point carries that point's last digits
+    (the Case 2 weights differed by 1.9e-3 between two machines, issue 20), and the design moves
+    with its units; rounded in log2 the unit is the same number wherever the point differs by less
+    than the distance to a rounding boundary (the pilot's gain bounds agree to 2.4e-5 across
+    floating-point paths, measured, so a boundary is crossed with probability ~3.5e-5 per unit)."""
+    return float(2.0 ** np.round(np.log2(x)))
+
+
 def weights_at(Z, Q, M1, M2) -> dict:
-    """The units of the gain bounds: K_i Z_i K_i^T and L_i1^T Q_i L_i1 (traces) at a point.
+    """The units of the gain bounds: K_i Z_i K_i^T and L_i1^T Q_i L_i1 (traces) at a point, each
+    rounded to a power of two (``unit``).
 
     The two bounds differ by up to ten orders of magnitude (Case 2: L_i1^T Q_i L_i1 ~ 1e10,
     K_i Z_i K_i^T ~ 1e1), so their plain sum is the observer's alone and is too badly scaled for
     the solver (measured: Clarabel stops with InsufficientProgress). The rule sums each bound in
     the unit of its value at the formulation's own feasibility point (``lmi.synthesize``, objective
-    feasibility: deterministic, no radius): every area's controller and observer count equally,
-    and each term is dimensionless."""
-    wK = [float(bound_check(z, m, 1.0, 1.0, "controller")["gain_bound"]) for z, m in zip(Z, M1)]
-    wL = [float(bound_check(q, m, 1.0, 1.0, "observer")["gain_bound"]) for q, m in zip(Q, M2)]
+    feasibility, no radius), to a factor of sqrt 2: every area's controller and observer count
+    equally, and each term is dimensionless."""
+    wK = [unit(bound_check(z, m, 1.0, 1.0, "controller")["gain_bound"]) for z, m in zip(Z, M1)]
+    wL = [unit(bound_check(q, m, 1.0, 1.0, "observer")["gain_bound"]) for q, m in zip(Q, M2)]
     return {"K": wK, "L": wL}
 
 
@@ -191,10 +220,11 @@ def recheck(spec: Spec, variant, scaling: Scaling, pt: Point, kappa: float = KAP
             margin: float = DELTA) -> tuple[bool, str, dict, list]:
     """Every LMI and (R1)-(R3) recomputed with numpy: (certified, reason, lmi checks, bound checks).
 
-    (R1)/(R2) are tight at the optimum up to the solver's tolerance, so the recomputed gain
-    bound may exceed rho by that much; it is reported, and (R3) must hold to 1 % (the
-    conditioning bound is a design choice, not a certificate; cond a little above kappa
-    would certify the same LMIs)."""
+    ``scaling``: the coordinates of the margin (the solve's margin_scaling). (R1)/(R2) are tight at
+    the optimum up to the solver's tolerance, so the recomputed gain bound may exceed rho by that
+    much, and no more (``RHO_RTOL``); (R3) must hold to 1 % (the conditioning bound is a design
+    choice, not a certificate; cond a little above kappa would certify the same LMIs). This, not
+    the solver's status, is what accepts a point."""
     variant = VARIANTS[variant] if isinstance(variant, str) else variant
     ch = recheck_lmis(spec, variant, scaling, pt.Z, pt.Q, pt.M1, pt.M2)
     ok, why = certified(ch, margin)
@@ -207,6 +237,9 @@ def recheck(spec: Spec, variant, scaling: Scaling, pt: Point, kappa: float = KAP
             bounds.append(b)
             if ok and b["cond"] > 1.01 * kappa:
                 ok, why = False, f"{part} area {i + 1}: cond = {b['cond']:.3g} > kappa = {kappa:g}"
+            if ok and b["gain_bound"] > rho * (1 + RHO_RTOL) + 1e-12:
+                ok, why = False, (f"{part} area {i + 1}: recomputed gain bound {b['gain_bound']:.6g} > rho "
+                                  f"{rho:.6g} (1 + {RHO_RTOL:g})")
     return ok, why, ch, bounds
 
 
@@ -308,13 +341,15 @@ def gamma_objective(spec: Spec, kappa: float = KAPPA) -> "Objective":
 
 
 def solve_rule(spec: Spec, variant, scaling: Scaling, weights: dict, kappa: float = KAPPA,
-               radius: float | None = None):
-    """The rule's solve through conic.build/solve: (Point, built). ``radius``: tests only."""
+               radius: float | None = None, margin_scaling: Scaling | None = None):
+    """The rule's solve through conic.build/solve: (Point, built), the point whatever the status
+    (``recheck`` accepts it). ``scaling``: the solver's coordinates; ``margin_scaling``: the
+    margin's (default ``scaling``). ``radius``: tests only."""
     obj = objective(spec, weights, kappa)
     if radius is not None:
         from dataclasses import replace
         obj = replace(obj, radius=True)
-    b = build(spec, variant, obj, scaling, margin=SOLVE_MARGIN, radius=radius or RADIUS)
+    b = build(spec, variant, obj, scaling, margin=SOLVE_MARGIN, radius=radius or RADIUS, margin_scaling=margin_scaling)
     sol = solve(b)
     N = spec.N
     p = [spec.Ci[i].shape[0] for i in range(N)]
@@ -327,8 +362,18 @@ def solve_rule(spec: Spec, variant, scaling: Scaling, weights: dict, kappa: floa
 
 
 def solve_gamma(spec: Spec, variant, scaling: Scaling, kappa: float = KAPPA) -> dict:
+    """min gamma^2 with the rule's margin and (R3), one solve; gamma_min is the point's own gamma
+    when the point re-checks at that gamma (every LMI at the margin, cond <= kappa to 1 %),
+    whatever the status (recorded, with the re-check), else None."""
     b = build(spec, variant, gamma_objective(spec, kappa), scaling, margin=SOLVE_MARGIN)
     sol = solve(b)
-    g2 = (sol.extra or {}).get("gamma2") if sol.status == "optimal" else None
-    return {"gamma_min": None if g2 is None else float(np.sqrt(g2)), "status": sol.status,
-            "iterations": sol.iterations, "wall_time_s": sol.wall_time + b.build_time}
+    g2 = (sol.extra or {}).get("gamma2")
+    ok, why = False, f"solver status {sol.status}: no point"
+    if sol.Z is not None and g2 is not None and g2 > 0:
+        v = VARIANTS[variant] if isinstance(variant, str) else variant
+        ok, why = certified(recheck_lmis(spec, v, scaling, sol.Z, sol.Q, sol.M1, sol.M2, g2=g2), DELTA)
+        conds = [bound_check(X, np.zeros((1, X.shape[0])), 0.0, kappa, "controller")["cond"] for X in sol.Z + sol.Q]
+        if ok and max(conds) > 1.01 * kappa:
+            ok, why = False, f"cond = {max(conds):.3g} > kappa = {kappa:g}"
+    return {"gamma_min": float(np.sqrt(g2)) if ok else None, "status": sol.status, "recheck": ok,
+            "reason": why, "iterations": sol.iterations, "wall_time_s": sol.wall_time + b.build_time}

@@ -48,6 +48,18 @@ class Scaling:
         q = np.concatenate([np.sqrt(np.diag(x)) for x in Q])
         return cls(tuple(float(v) for v in z), tuple(float(v) for v in q))
 
+    def rounded(self) -> "Scaling":
+        """Every z_k, q_k rounded to the nearest power of two (in log2): coordinates that are a
+        function of the problem, not of the last digits of the point they were read from.
+
+        Why: the margin of every LMI is imposed in the coordinates of a pilot point (``lmi``,
+        ``rule``); read off an interior point as it is, they carry that point's floating-point
+        path (the pilot's diagonal agrees to ~2e-5 across paths, measured), rounded they are the
+        same numbers wherever the point differs by less than the distance to a rounding boundary.
+        Within a factor sqrt 2 of the point's own diagonal, so the scaled LMIs stay O(1) there."""
+        r = lambda v: tuple(float(2.0 ** np.round(np.log2(x))) for x in v)
+        return Scaling(r(self.z), r(self.q))
+
     def zi(self, i: int) -> np.ndarray:
         return np.asarray(self.z[N_STATES * i:N_STATES * (i + 1)])
 

@@ -31,8 +31,12 @@ exogenous disturbance weighted by gamma, B K e is left out by the separation its
 
 Design point, per problem: the rule of ``pipeline.rule`` on the one block: minimise
 tr R / w s.t. the LMIs above (scaled) << -SOLVE_MARGIN I, [[R, M],[M^T, X]] >= 0 (controller)
-or [[R, M^T],[M, X]] >= 0 (observer), z I <= X <= kappa z I; w = the gain bound at the pilot
-point (the feasp-like min-t problem over ``SEPARATED_LADDER``).
+or [[R, M^T],[M, X]] >= 0 (observer), z I <= X <= kappa z I; w = the gain bound at the feasibility
+point that follows the pilot (the feasp-like min-t problem over ``SEPARATED_LADDER``), rounded to a
+power of two (``rule.unit``). The margin is held in that point's diagonal coordinates, rounded to
+powers of two (``margin_coordinates``), for every solve of the rule and its re-centred passes; a
+point is accepted when the numpy re-check passes (``recheck``, (R1)-(R3) included), whatever the
+solver's status word (both recorded).
 
 gamma: if any area problem has no certified point at the case gamma, ``smallest_gamma`` finds,
 per failing problem, min gamma with the same constraints (gamma^2 a variable: one solve), and
@@ -43,12 +47,13 @@ from __future__ import annotations
 
 import time
 import warnings
+from dataclasses import replace
 
 import numpy as np
 
 from . import lmi, rule, sdp
 from .cases import Case
-from .conic import CLARABEL_SETTINGS, DELTA, OPTIMAL, RADIUS
+from .conic import CLARABEL_SETTINGS, DELTA, OPTIMAL, OPTIMAL_INACCURATE, RADIUS
 from .design import Design, from_K_L1
 from .errors import SynthesisError
 from .integrated import GAMMA_TOL, case_spec, formulation, gamma_above
@@ -124,12 +129,22 @@ SEPARATED_LADDER = (1e-2, 1e0, 1e-4, 1e2, 1e4)
 BACKEND = "clarabel"
 
 
-def _area_problem(spec, i, part, objective, d, X, Mh, t, g2, R, floor, margin, kappa, w, cap, bmat, trace, eye):
+def margin_coordinates(X: np.ndarray) -> np.ndarray:
+    """The diagonal coordinates of an area problem's margin from a point X: sqrt(diag X), each
+    rounded to a power of two (as ``scaling.Scaling.rounded``, and for the same reason)."""
+    return 2.0 ** np.round(np.log2(np.sqrt(np.diag(X))))
+
+
+def _area_problem(spec, i, part, objective, d, X, Mh, t, g2, R, floor, margin, kappa, w, cap, bmat, trace, eye,
+                  dm=None):
     """The constraints and cost of one area problem, in the arithmetic of either backend.
 
     Returns (constraints, cost, rho): constraints are ("nsd", Y, margin) for sym Y <= -margin I,
-    ("psd", G) for sym G >= 0, ("nonneg", e) for e >= 0; cost None for a feasibility problem."""
+    ("psd", G) for sym G >= 0, ("nonneg", e) for e >= 0; cost None for a feasibility problem.
+    ``dm``: the margin's coordinates (default ``d``, the solver's): S_m L S_m^T <= -margin I is
+    imposed in the solver's congruence S as S L S^T + margin G G^T <= 0, G = S S_m^-1."""
     D = d if d.ndim == 2 else np.diag(d)
+    Dm = None if dm is None else (dm if np.ndim(dm) == 2 else np.diag(dm))
     Xs = D @ X @ D.T
     Ms = Mh @ D.T if part == "controller" else D @ Mh
     cons = []
@@ -142,7 +157,13 @@ def _area_problem(spec, i, part, objective, d, X, Mh, t, g2, R, floor, margin, k
             nd = k - 2 * N_STATES
             E[N_STATES:N_STATES + nd, N_STATES:N_STATES + nd] = np.eye(nd)
             Y = Y + E - g2 * (E / spec.gamma ** 2)
-        cons.append(("nsd", Y - t * eye(k), 0.0) if t is not None else ("nsd", Y, margin))
+        if t is not None:
+            cons.append(("nsd", Y - t * eye(k), 0.0))
+        elif Dm is None:
+            cons.append(("nsd", Y, margin))
+        else:
+            G = S @ np.linalg.inv(_congruence(spec, i, part, name, Dm))
+            cons.append(("nsd", Y + margin * (G @ G.T), 0.0))
     rho = None
     if objective == "feasibility":
         cost = None
@@ -164,9 +185,11 @@ def _area_problem(spec, i, part, objective, d, X, Mh, t, g2, R, floor, margin, k
 
 
 def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=RADIUS, kappa=rule.KAPPA,
-                w=1.0, cap=None, settings=None, backend=None):
+                w=1.0, cap=None, settings=None, backend=None, dm=None):
     """One solve of area i's ``part``: objective "min_t" (pilot), "min_gain" (the rule), "min_gamma",
-    "feasibility". ``backend``: ``BACKEND`` by default."""
+    "feasibility". ``backend``: ``BACKEND`` by default. ``d``: the solver's coordinates; ``dm``: the
+    margin's (default ``d``). Returns (record, X, M): the point whenever the solver returned one
+    (``optimal`` or ``optimal_inaccurate``; the caller's ``recheck`` accepts it), else (record, None, None)."""
     t0 = time.perf_counter()
     n = N_STATES
     mshape = (spec.Bi[i].shape[1], n) if part == "controller" else (n, spec.Ci[i].shape[0])
@@ -186,7 +209,7 @@ def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=RA
         v = prog.x
         cons, cost, rho = _area_problem(spec, i, part, objective, d, v["X"], v["M"], v.get("t"), v.get("g2"),
                                         v.get("R"), v.get("floor"), margin, kappa, w, cap,
-                                        bmat=sdp.bmat, trace=sdp.trace, eye=np.eye)
+                                        bmat=sdp.bmat, trace=sdp.trace, eye=np.eye, dm=dm)
         for c in cons:
             if c[0] == "nsd":
                 prog.nsd(c[1], c[2])
@@ -207,7 +230,7 @@ def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=RA
         vv = {nm: (cp.Variable() if len(shp) == 0 else cp.Variable(shp, symmetric=sym)) for nm, (shp, sym) in names.items()}
         cons, cost, rho = _area_problem(spec, i, part, objective, d, vv["X"], vv["M"], vv.get("t"), vv.get("g2"),
                                         vv.get("R"), vv.get("floor"), margin, kappa, w, cap,
-                                        bmat=cp.bmat, trace=cp.trace, eye=np.eye)
+                                        bmat=cp.bmat, trace=cp.trace, eye=np.eye, dm=dm)
         cc = []
         for c in cons:
             if c[0] == "nsd":
@@ -232,8 +255,8 @@ def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=RA
         wall = time.perf_counter() - t0
         clarabel_time = float("nan")        # inside cvxpy's solve, not separable here
         get = (lambda name: (float(vv[name].value) if vv[name].ndim == 0 else vv[name].value)) \
-            if status == OPTIMAL else None
-    ok = status == OPTIMAL
+            if status in (OPTIMAL, OPTIMAL_INACCURATE) and vv["X"].value is not None else None
+    ok = get is not None
     rec = {"purpose": f"{part} area {i + 1}: {objective}", "objective": objective, "status": status,
            "iterations": iters, "solve_time": stime, "wall_time": wall, "clarabel_time": clarabel_time,
            "t": float(get("t")) if objective == "min_t" and ok else None,
@@ -250,15 +273,20 @@ def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=RA
 def _pilot(spec, i, part):
     """The feasp-like min-t problem over SEPARATED_LADDER: (attempts, best (X, M, d, t) or None).
 
-    Stops at the first scale whose t* is below -SOLVE_MARGIN (a point with the rule's margin)."""
+    t is the margin numpy recomputes at the returned point (the largest eigenvalue of the scaled
+    LMIs, recorded beside the solver's t and status), not the solver's word. Stops at the first
+    scale whose t is below -SOLVE_MARGIN (a point with the rule's margin)."""
     attempts, best = [], None
     for s_ in SEPARATED_LADDER:
         d = np.full(N_STATES, s_ ** 0.5)
         rec, Xv, Mv = _solve_once(spec, i, part, "min_t", d)
         attempts.append(rec)
-        if Xv is not None and (best is None or rec["t"] < best[3]):
-            best = (Xv, Mv, d, rec["t"])
-        if best is not None and best[3] < -rule.SOLVE_MARGIN and np.linalg.eigvalsh(best[0]).min() > 0:
+        if Xv is not None:
+            t_rec = max(c["lmax_scaled"] for c in recheck(spec, i, part, Xv, Mv, d)[2].values())
+            rec["t_recomputed"] = t_rec
+            if best is None or t_rec < best[3]:
+                best = (Xv, Mv, d, t_rec)
+        if best is not None and best[3] < -rule.SOLVE_MARGIN:
             break
     return attempts, best
 
@@ -282,27 +310,44 @@ KAPPA_FALLBACKS = (1e4, 1e3)
 
 
 def separated_area(spec: Spec, i: int, part: str, kappa: float = rule.KAPPA, cap: float | None = None) -> dict:
-    """One area problem: pilot, then the rule at the pilot's diagonal scaling, re-checked with numpy.
+    """One area problem: pilot, feasibility point, then the rule with the margin in that point's
+    coordinates (``margin_coordinates``), re-checked with numpy, in re-centred passes (``rule.polish``).
 
     ``cap``: an upper bound on the gain bound rho (matched effort). Returns {"certified", "reason",
-    "gain", "X", "M", "checks", "bound", "t_star", "attempts", "cond", "min_eig", "scale"}.
+    "gain", "X", "M", "checks", "bound", "t_star", "attempts", "cond", "min_eig", "scale", "margin_scale"}.
     """
     attempts, best = _pilot(spec, i, part)
     pilot = (list(attempts), best)
     t_star = best[3] if best is not None else None
     fail = {"certified": False, "attempts": attempts, "t_star": t_star, "gain": None, "pilot": pilot}
-    if best is None or best[3] >= -rule.SOLVE_MARGIN or np.linalg.eigvalsh(best[0]).min() <= 0:
+    if best is None or best[3] >= -rule.SOLVE_MARGIN:
         return dict(fail, reason=f"{part} area {i + 1}: no point with the margin (feasp-like t* = {lmi._fmt(t_star)})")
     Xp, Mp = best[0], best[1]
     # the min-t point lies on the radius; a feasibility point (well centred, no radius) gives the
-    # scaling and the bound's unit, as lmi.synthesize does for the integrated design
-    rec, Xf, Mf = _solve_once(spec, i, part, "feasibility", np.sqrt(np.diag(Xp)))
+    # coordinates of the margin and the bound's unit, as lmi.synthesize does for the integrated design
+    df = np.sqrt(np.diag(Xp))
+    rec, Xf, Mf = _solve_once(spec, i, part, "feasibility", df)
     attempts.append(rec)
-    if Xf is not None and np.linalg.eigvalsh(Xf).min() > 0:
-        Xp, Mp = Xf, Mf
-    d = np.linalg.cholesky(Xp)      # full change of coordinates: Xh = I at the feasibility point
-    w = rule.bound_check(Xp, Mp, 1.0, 1.0, part)["gain_bound"]
-    Xv = None
+    if Xf is not None:
+        rec["accepted"] = recheck(spec, i, part, Xf, Mf, df)[0]
+        if rec["accepted"]:
+            Xp, Mp = Xf, Mf
+    dm = margin_coordinates(Xp)
+    d = np.linalg.cholesky(Xp)      # the solver's coordinates: Xh = I at the feasibility point
+    w = rule.unit(rule.bound_check(Xp, Mp, 1.0, 1.0, part)["gain_bound"])
+
+    def acceptable(X, M, rho, k2):
+        """The point re-checks in the margin's coordinates, its gain bound is what rho says
+        (``rule.RHO_RTOL``) and (R3) holds (to 1 %, or strictly inside a tighter fallback bound)."""
+        ok_, why_, _ = recheck(spec, i, part, X, M, dm)
+        b_ = rule.bound_check(X, M, rho, k2, part)
+        c = b_["cond"]
+        if ok_ and not (c <= 1.01 * kappa if k2 == kappa else c < k2 / 1.01):
+            ok_, why_ = False, f"cond = {c:.3g} > kappa = {k2:g}"
+        if ok_ and b_["gain_bound"] > rho * (1 + rule.RHO_RTOL) + 1e-12:
+            ok_, why_ = False, f"recomputed gain bound {b_['gain_bound']:.6g} > rho {rho:.6g}"
+        return ok_, why_
+
     plan = [(d, kappa, st) for st in RULE_RETRIES]
     # Clarabel fails on some of these problems at kappa = 1e5 and solves them at a tighter bound or
     # another scaling (measured: Case 1 controllers near gamma_sep); an optimum of the tighter
@@ -312,59 +357,69 @@ def separated_area(spec: Spec, i: int, part: str, kappa: float = rule.KAPPA, cap
     plan += [(dd, k2, st) for dd in [np.diag(np.sqrt(np.diag(Xp))), np.linalg.cholesky(best[0])]
              for k2 in (kappa,) for st in RULE_RETRIES]
     plan += [(dd, k2, {}) for dd in [d, np.diag(np.sqrt(np.diag(Xp)))] for k2 in KAPPA_FALLBACKS]
+    Xv = None
     for dd, k2, st in plan:
-        rec, Xv, Mv = _solve_once(spec, i, part, "min_gain", dd, kappa=k2, w=w, cap=cap, settings=st)
+        rec, Xv, Mv = _solve_once(spec, i, part, "min_gain", dd, kappa=k2, w=w, cap=cap, settings=st, dm=dm)
         if k2 != kappa:
             rec["purpose"] += f" (fallback: kappa {k2:g})"
         attempts.append(rec)
-        if Xv is not None and (k2 == kappa or np.linalg.cond(Xv) < k2 / 1.01):
-            d = dd
-            break
+        if Xv is not None:
+            rec["accepted"], rec["reason"] = acceptable(Xv, Mv, rec["rho"], k2)
+            if rec["accepted"]:
+                d = dd
+                break
         Xv = None
     if Xv is None:
-        return dict(fail, reason=f"{part} area {i + 1}: rule {rule.NAME}: status {rec['status']}")
-
-    def acceptable(X, M, dd):
-        ok_, _, _ = recheck(spec, i, part, X, M, dd)
-        c = np.linalg.cond(X)
-        return ok_ and (c <= 1.01 * kappa if k2 == kappa else c < k2 / 1.01)
+        return dict(fail, reason=f"{part} area {i + 1}: rule {rule.NAME}: no accepted point (last status "
+                                 f"{rec['status']}: {rec.get('reason', 'no point')})")
 
     def resolve(pt):
-        # Xh = I at the current optimum, else unit diagonal (measured: the first alone stalls with
+        # Xh = I at the current point, else unit diagonal (measured: the first alone stalls with
         # optimal_inaccurate from 2 of 3 starts, the pair reaches the same minimum to 0.13 %)
         for dd in (np.linalg.cholesky(pt[1]), np.diag(np.sqrt(np.diag(pt[1])))):
-            r2, X2, M2 = _solve_once(spec, i, part, "min_gain", dd, kappa=k2, w=w, cap=cap, settings=st)
+            r2, X2, M2 = _solve_once(spec, i, part, "min_gain", dd, kappa=k2, w=w, cap=cap, settings=st, dm=dm)
             r2["purpose"] += " (polish)"
             attempts.append(r2)
-            if X2 is not None and acceptable(X2, M2, dd):
-                return (r2, X2, M2, dd), r2["rho"]
+            if X2 is not None:
+                r2["accepted"], r2["reason"] = acceptable(X2, M2, r2["rho"], k2)
+                if r2["accepted"]:
+                    return (r2, X2, M2, dd), r2["rho"]
         return None
 
-    if acceptable(Xv, Mv, d):
-        (rec, Xv, Mv, d), _, _ = rule.polish((rec, Xv, Mv, d), rec["rho"], resolve)
-    ok, why, checks = recheck(spec, i, part, Xv, Mv, d)
+    (rec, Xv, Mv, d), _, _ = rule.polish((rec, Xv, Mv, d), rec["rho"], resolve)
+    ok, why, checks = recheck(spec, i, part, Xv, Mv, dm)
     b = rule.bound_check(Xv, Mv, rec["rho"], kappa, part)
     if ok and b["cond"] > 1.01 * kappa:
         ok, why = False, f"cond = {b['cond']:.3g} > kappa"
     gain = np.linalg.solve(Xv, Mv.T).T if part == "controller" else np.linalg.solve(Xv, Mv)
     return {"certified": ok, "reason": "" if ok else f"{part} area {i + 1}: {why}", "attempts": attempts,
             "t_star": t_star, "gain": gain, "X": Xv, "M": Mv, "checks": checks, "bound": b, "weight": w,
-            "cond": b["cond"], "min_eig": float(np.linalg.eigvalsh(Xv).min()), "scale": d}
+            "cond": b["cond"], "min_eig": float(np.linalg.eigvalsh(Xv).min()), "scale": d,
+            "margin_scale": [float(x) for x in dm]}
 
 
 def smallest_gamma(spec: Spec, i: int, part: str, kappa: float = rule.KAPPA, pilot=None) -> dict:
     """min gamma of one area problem with the rule's margin and (R3) (gamma^2 a variable: one
     solve, at the pilot's scaling, or the ladder's when the pilot has no point). ``pilot``:
-    (attempts, best) of ``_pilot`` at the same spec, reused."""
+    (attempts, best) of ``_pilot`` at the same spec, reused. A solve's gamma is accepted when its
+    point re-checks at that gamma (every LMI at the margin, cond <= kappa to 1 %), whatever the
+    status (both recorded): gamma_min is then a gamma with a certified point, an upper bound of
+    the optimum equal to it to the solve's gap."""
     attempts, best = pilot if pilot is not None else _pilot(spec, i, part)
     attempts = list(attempts)
     scales = ([np.sqrt(np.diag(best[0]))] if best is not None and np.linalg.eigvalsh(best[0]).min() > 0 else [])
     scales += [np.full(N_STATES, s ** 0.5) for s in SEPARATED_LADDER]
     for d in scales:
-        rec, Xv, _ = _solve_once(spec, i, part, "min_gamma", d, kappa=kappa)
+        rec, Xv, Mv = _solve_once(spec, i, part, "min_gamma", d, kappa=kappa)
         attempts.append(rec)
-        if rec["gamma"] is not None:
-            return {"gamma_min": rec["gamma"], "attempts": attempts}
+        if Xv is not None and rec["gamma"] is not None and rec["gamma"] > 0:
+            at = replace(spec, gamma=rec["gamma"])
+            ok, why, _ = recheck(at, i, part, Xv, Mv, d)
+            if ok and np.linalg.cond(Xv) > 1.01 * kappa:
+                ok, why = False, f"cond = {np.linalg.cond(Xv):.3g} > kappa"
+            rec["accepted"], rec["reason"] = ok, why
+            if ok:
+                return {"gamma_min": rec["gamma"], "attempts": attempts}
     return {"gamma_min": None, "attempts": attempts}
 
 
@@ -379,7 +434,7 @@ def _record(r: dict) -> dict:
     return {"certified": r["certified"], "reason": r["reason"], "t_star": r["t_star"],
             "lmi_lambda_max": {k: {kk: float(vv) for kk, vv in v.items()} for k, v in (r.get("checks") or {}).items()},
             "min_eig": r.get("min_eig"), "cond": r.get("cond"), "bound": r.get("bound"), "weight": r.get("weight"),
-            "attempts": r["attempts"]}
+            "margin_coordinates": r.get("margin_scale"), "attempts": r["attempts"]}
 
 
 def separated(plant: Plant, case: Case, gamma: float | None = None, caps: dict | None = None,

@@ -131,3 +131,32 @@ def test_merge_method_is_decided_by_the_variant(case1, plant):
     assert conic.merge_method(spec, VARIANTS["as_printed"]) == "none"
     assert conic.merge_method(spec, VARIANTS["decoupled"]) == "clique_graph"
     assert build(spec, "interactions_as_uncertainty", "feasibility").merge == "none"
+
+
+def test_margin_is_held_in_its_own_coordinates_whatever_the_solver_works_in(case2, plant):
+    """Case 2's rule problem solved in coordinates 3x and 1/3x those of its margin
+    (``margin_scaling``): the point re-checked in the margin's coordinates meets the margin there
+    (its largest scaled eigenvalue is -SOLVE_MARGIN, the optimum lies on it: measured within 1.7e-7), and the
+    optimal values agree to 1e-3 (measured: 6e-7 at 3x, 1.7e-4 at 1/3x, where the solve stops on the
+    slope of a flat optimum). With the margin left in the solver's coordinates (no margin_scaling)
+    the same re-check is not at -SOLVE_MARGIN (measured -8.6e-5 at 3x): the margin moved with them."""
+    from pipeline import integrated, rule
+    spec = integrated.case_spec(plant, case2)
+    v = integrated.formulation(case2)["variant"]
+    pilot = lmi.synthesize(spec, v, "feasibility", t_star=False)
+    ms, sol = pilot.scaling, pilot.solution
+    w = rule.weights_at(sol.Z, sol.Q, sol.M1, sol.M2)
+    vals, tops = [], []
+    for f in (1.0, 3.0, 1 / 3):
+        sc = Scaling(tuple(np.asarray(ms.z) * f), tuple(np.asarray(ms.q) * f))
+        pt, _ = rule.solve_rule(spec, v, sc, w, margin_scaling=ms)
+        ok, why, ch, _ = rule.recheck(spec, v, ms, pt)
+        assert ok, why
+        vals.append(rule.objective_value(pt.rho_K, pt.rho_L, w))
+        tops.append(ch["Omega"]["lmax_scaled"])
+    assert max(vals) / min(vals) - 1 < 1e-3, vals
+    assert all(abs(t + rule.SOLVE_MARGIN) < 5e-7 for t in tops), tops
+    sc = Scaling(tuple(np.asarray(ms.z) * 3.0), tuple(np.asarray(ms.q) * 3.0))
+    moved, _ = rule.solve_rule(spec, v, sc, w)
+    top = recheck(spec, VARIANTS[v], ms, moved.Z, moved.Q, moved.M1, moved.M2)["Omega"]["lmax_scaled"]
+    assert abs(top + rule.SOLVE_MARGIN) > 2e-6, top

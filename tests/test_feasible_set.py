@@ -44,3 +44,29 @@ def test_feasible_set_figure_written_from_the_table(case2, tmp_path):
                                       "sampled_median", "sampled_max", "inside", "n_samples"])
     out = plots.feasible_set_figure(case2, tab, tmp_path / "feasible_set")
     assert [p.suffix for p in out] == [".png", ".svg"] and all(p.stat().st_size > 10_000 for p in out)
+
+
+def test_a_sample_is_counted_when_its_point_rechecks_whatever_the_status(case2, plant, monkeypatch):
+    """A sample whose solve says optimal_inaccurate but whose point re-checks counts (the status word
+    is advice); the same point tampered with (Z negated) does not."""
+    import dataclasses
+
+    real = fs.solve
+
+    def relabel(tamper):
+        def solve(built, settings=None):
+            sol = real(built, settings)
+            if sol.Z is None:
+                return sol
+            return dataclasses.replace(sol, status="optimal_inaccurate", Z=[-z for z in sol.Z] if tamper else sol.Z)
+        return solve
+
+    f = integrated.formulation(case2)
+    spec = integrated.case_spec(plant, case2)
+    design = integrated.rule_design(spec, f["variant"], t_star=False)
+    task = (spec, f["variant"], design.scaling, "min_trace_Z", None)
+    monkeypatch.setattr(fs, "solve", relabel(False))
+    out = fs._sample(task)
+    assert out["certified"] and out["status"] == "optimal_inaccurate"
+    monkeypatch.setattr(fs, "solve", relabel(True))
+    assert not fs._sample(task)["certified"]

@@ -41,3 +41,26 @@ def test_gamma_above_rounds_up_to_four_significant_digits():
         x = integrated.gamma_above(g)
         assert lo * (1 - 1e-12) <= x < lo * (1 + 1e-3) and float(f"{x:.4g}") == x, (g, x)
     assert integrated.gamma_above(7.674123) == integrated.gamma_above(7.674123 * (1 + 5e-10)) == 7.751
+
+
+def test_ring_of_ten_areas_synthesises_with_the_simplified_variant(case1, monkeypatch):
+    """Issue 18 item 4: ring N = 10 (bench/bench_scaling.py's system), interactions_as_uncertainty,
+    by the design rule: certified, every coupled solve with the problem's clique merge (none,
+    conic.merge_method) and no Clarabel panic on the way."""
+    import dataclasses
+
+    from pipeline import sdp
+    from pipeline.model import build_plant
+    N, T = 10, np.zeros((10, 10))
+    for e in range(N):             # bench_scaling.n_area_system: Table 1's areas and T_ij cycled
+        T[e, (e + 1) % N] = T[(e + 1) % N, e] = (0.1986, 0.2148, 0.1830)[e % 3]
+    areas = tuple(dataclasses.replace(case1.system.areas[k % 3], name=f"area{k + 1}") for k in range(N))
+    system = dataclasses.replace(case1.system, name="ring10", areas=areas, T=T)
+    spec = integrated.case_spec(build_plant(system), case1)
+    panics, real = [], sdp.is_panic
+    monkeypatch.setattr(sdp, "is_panic", lambda err: panics.append(err) or real(err))
+    hints, _ = integrated.decoupled_hint(spec, "interactions_as_uncertainty", t_star=False)
+    out = integrated.rule_design(spec, "interactions_as_uncertainty", hints, t_star=False)
+    assert out.certified, out.reason
+    assert not panics
+    assert {a["merge"] for a in out.attempts} == {"none"}

@@ -37,6 +37,55 @@ def test_variant_is_certified_and_recheck_reproduces_it(spec1):
     assert not ok and why
 
 
+def _relabelled(real, tamper=False):
+    """A solve whose status word says optimal_inaccurate (its point kept; ``tamper``: Z negated, so
+    that the point fails every re-check)."""
+    import dataclasses
+
+    def solve(built, settings=None):
+        sol = real(built, settings)
+        if sol.Z is None:
+            return sol
+        Z = [-z for z in sol.Z] if tamper else sol.Z
+        return dataclasses.replace(sol, status="optimal_inaccurate", Z=Z)
+    return solve
+
+
+def test_an_inaccurate_status_with_a_point_that_rechecks_is_accepted_and_recorded(spec1, monkeypatch):
+    """Issue 18 item 4: the status word is advice, the numpy re-check the certificate. Every solve
+    relabelled optimal_inaccurate: the pilot, the design and t* are still accepted, because their
+    points re-check; each attempt records both the status and the re-check."""
+    from pipeline.conic import solve
+    monkeypatch.setattr(lmi, "solve", _relabelled(solve))
+    out = lmi.synthesize(spec1, "decoupled", "feasibility")
+    assert out.certified, out.reason
+    assert all(a["status"] == "optimal_inaccurate" for a in out.attempts)
+    assert out.attempts[0]["accepted"] and out.attempts[0]["recheck_max"] <= -DELTA / 2
+    assert out.t_status == "optimal_inaccurate" and out.t_star is not None and out.t_source.startswith("t*")
+
+
+def test_an_inaccurate_point_that_fails_the_recheck_is_never_certified(spec1, monkeypatch):
+    """The same relabelled solves, their points tampered with (Z negated): nothing is certified, t* is
+    empty (no point re-checks with its own t), the status and the recomputed margin are recorded."""
+    from pipeline.conic import solve
+    monkeypatch.setattr(lmi, "solve", _relabelled(solve, tamper=True))
+    out = lmi.synthesize(spec1, "decoupled", "min_t")
+    assert not out.certified and out.K is None
+    assert out.t_star is None and out.t_source is None and out.t_status == "optimal_inaccurate"
+    assert out.t_recomputed is not None and np.isfinite(out.t_recomputed)
+    assert not any(a.get("accepted") for a in out.attempts)
+    assert sum(a["purpose"].startswith("t*") for a in out.attempts) == 1 + lmi.T_RETRIES
+
+
+def test_t_star_is_the_margin_recomputed_at_a_named_solve(spec1):
+    """t* is reported from a re-checked point: the largest scaled eigenvalue numpy recomputes at the
+    point of the solve ``t_source`` names, which agrees with the solver's own t to T_AGREE."""
+    out = lmi.synthesize(spec1, "interactions_as_uncertainty", "feasibility")
+    src = [a for a in out.attempts if a["purpose"] == out.t_source]
+    assert len(src) == 1 and src[0]["accepted"]
+    assert src[0]["t_recomputed"] == out.t_star and abs(src[0]["t"] - out.t_star) <= lmi.T_AGREE
+
+
 def test_published_case1_gains_satisfy_the_variant_not_the_printed_lmi(case1, plant):
     """With K, L1 fixed to the printed Case 1 gains, the interactions-as-uncertainty LMI
     (C_x = C_e = I) has a certified (Z, Q); as printed it cannot (structural)."""

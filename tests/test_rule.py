@@ -58,10 +58,9 @@ def test_bound_check_by_hand():
 
 
 def test_integrated_case1_design_is_the_lowest_of_solves_in_other_coordinates(case1, plant):
-    """The polish cannot re-solve Case 1's integrated rule (its re-centred solve ends
-    optimal_inaccurate), so the first "Solved" is checked another way: the same problem solved at
-    the pilot's scaling times 0.3, 3 and 10 finds no certified point lower than the design by more
-    than POLISH_RTOL (measured: 0.06456, 0.06418, 0.06552 against 0.06415)."""
+    """The design after its re-centred passes is checked another way: the same problem (the margin
+    held in the design's coordinates) solved at the margin's scaling times 0.3, 3 and 10 finds no
+    accepted point lower than the design by more than POLISH_RTOL."""
     import numpy as np
     from pipeline import integrated, rule
     spec = integrated.case_spec(plant, case1)
@@ -70,11 +69,80 @@ def test_integrated_case1_design_is_the_lowest_of_solves_in_other_coordinates(ca
     out = integrated.rule_design(spec, variant, hints)
     assert out.certified
     v0 = rule.objective_value(out.point.rho_K, out.point.rho_L, out.weights)
-    base, found = out.pilot.scaling, []
+    base, found = out.scaling, []
     for f in (0.3, 3.0, 10.0):
         sc = Scaling(tuple(np.asarray(base.z) * f), tuple(np.asarray(base.q) * f))
-        pt, _ = rule.solve_rule(spec, variant, sc, out.weights)
-        if pt.Z is not None and rule.recheck(spec, variant, sc, pt)[0]:
+        pt, _ = rule.solve_rule(spec, variant, sc, out.weights, margin_scaling=base)
+        if pt.Z is not None and rule.recheck(spec, variant, base, pt)[0]:
             found.append(rule.objective_value(pt.rho_K, pt.rho_L, out.weights))
     assert len(found) >= 2
     assert min(found) >= v0 * (1 - rule.POLISH_RTOL)
+
+
+def test_passes_continue_from_the_previous_pass_and_replace_the_design_only_beyond_rtol():
+    """rule.polish: each pass starts from the previous pass's point; a pass replaces the design only
+    when lower by more than POLISH_RTOL (a lower value in the last digits is the floating-point
+    path's choice, not the rule's); a failed pass ends the passes."""
+    seen = []
+    values = iter([1.0 * (1 - rule.POLISH_RTOL / 10), 0.5, 0.6])
+
+    def resolve(pt):
+        seen.append(pt)
+        v = next(values)
+        return (f"p{len(seen)}", v), v
+
+    best, v, steps = rule.polish(("p0", 1.0), 1.0, resolve)
+    assert best == ("p2", 0.5) and v == 0.5 and steps == rule.POLISH_MAX
+    assert seen == [("p0", 1.0), ("p1", 1.0 * (1 - rule.POLISH_RTOL / 10)), ("p2", 0.5)]
+    best, v, steps = rule.polish("p0", 1.0, lambda pt: None)
+    assert best == "p0" and steps == 1
+
+
+def test_units_and_margin_coordinates_are_powers_of_two(case1, plant):
+    """The rule's weights (rule.weights_at) and the margin's coordinates (Scaling.rounded) are powers
+    of two within a factor sqrt 2 of the point's own numbers, and a perturbation of the point in its
+    last digits (1e-9 relative) leaves them bit-identical."""
+    from pipeline import lmi
+    spec = integrated.case_spec(plant, case1)
+    sol = lmi.synthesize(spec, "decoupled", "feasibility", t_star=False).solution
+    raw = [rule.bound_check(z, m, 1.0, 1.0, "controller")["gain_bound"] for z, m in zip(sol.Z, sol.M1)]
+    w = rule.weights_at(sol.Z, sol.Q, sol.M1, sol.M2)
+    for x, r in zip(w["K"] + w["L"], raw + [rule.bound_check(q, m, 1.0, 1.0, "observer")["gain_bound"]
+                                            for q, m in zip(sol.Q, sol.M2)]):
+        assert np.log2(x) == np.round(np.log2(x)) and 2 ** -0.5 <= x / r <= 2 ** 0.5
+    sc = Scaling.from_point(sol.Z, sol.Q)
+    rd = sc.rounded()
+    for a, b in zip(rd.z + rd.q, sc.z + sc.q):
+        assert np.log2(a) == np.round(np.log2(a)) and 2 ** -0.5 <= a / b <= 2 ** 0.5
+    f = 1 + 1e-9
+    assert rule.weights_at([z * f for z in sol.Z], [q * f for q in sol.Q], sol.M1, sol.M2) == w
+    assert Scaling.from_point([z * f for z in sol.Z], [q * f for q in sol.Q]).rounded() == rd
+
+
+def test_rule_design_accepts_an_inaccurate_point_that_rechecks(case2, plant, monkeypatch):
+    """Every rule solve relabelled optimal_inaccurate (its point kept): the design is still made,
+    because its points re-check (every LMI, (R1)-(R3)); the attempts record the status and the
+    re-check. A tampered point (Z negated) is never accepted."""
+    import dataclasses
+
+    from pipeline.conic import solve as real
+    spec = integrated.case_spec(plant, case2)
+    variant = integrated.formulation(case2)["variant"]
+
+    def relabel(tamper):
+        def solve(built, settings=None):
+            sol = real(built, settings)
+            if sol.Z is None:
+                return sol
+            return dataclasses.replace(sol, status="optimal_inaccurate",
+                                       Z=[-z for z in sol.Z] if tamper else sol.Z)
+        return solve
+
+    monkeypatch.setattr(rule, "solve", relabel(False))
+    out = integrated.rule_design(spec, variant, t_star=False)
+    runs = [a for a in out.attempts if a["objective"] == rule.NAME]
+    assert out.certified, out.reason
+    assert runs and all(a["status"] == "optimal_inaccurate" and a["accepted"] for a in runs)
+    monkeypatch.setattr(rule, "solve", relabel(True))
+    bad = integrated.rule_design(spec, variant, t_star=False)
+    assert not bad.certified and "re-check" in bad.reason

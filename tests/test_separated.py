@@ -86,8 +86,8 @@ def test_direct_and_cvxpy_backends_build_the_same_area_problem(case1, plant):
 def test_polish_reaches_the_same_minimum_from_different_coordinates(case1, plant):
     """Case 1's observer of area 3: Clarabel's first "Solved" depends on the coordinates by a factor
     of up to 20 (rule.POLISH_MAX's docstring: 19.3, 5.09, 2.18 from these three starts); after the
-    polish they agree to half a percent (measured 0.13 %: the loop stops when a re-solve gains less
-    than POLISH_RTOL, so it is no sharper than that), and the polish is never worse than the first."""
+    passes they agree to half a percent (a pass replaces the design only when it gains more than
+    POLISH_RTOL, so they are no sharper than that), and the passes are never worse than the first."""
     spec = integrated.case_spec(plant, case1)
     i, part = 2, "observer"
     _, best = separated._pilot(spec, i, part)
@@ -112,3 +112,33 @@ def test_polish_reaches_the_same_minimum_from_different_coordinates(case1, plant
     assert max(finals) / min(finals) - 1 < 5e-3
     full = separated.separated_area(spec, i, part)
     assert full["certified"] and full["bound"]["gain_bound"] == pytest.approx(min(finals), rel=5e-3)
+
+
+def test_area_problem_accepts_an_inaccurate_point_that_rechecks(case2, plant, monkeypatch):
+    """Every per-area solve relabelled optimal_inaccurate (its point kept): the area's design is
+    still made, from points that re-check (the LMIs in the margin's coordinates, (R1)-(R3)), and
+    every rule attempt records the status beside its acceptance. A tampered point (X negated) never
+    is accepted."""
+    import dataclasses
+
+    from pipeline import sdp
+    real = sdp.Program.solve
+
+    def relabel(tamper):
+        def solve(self, opts=None, t0=None):
+            r = real(self, opts, t0)
+            if r.values is None:
+                return r
+            vals = dict(r.values, X=-r.values["X"]) if tamper else r.values
+            return dataclasses.replace(r, status="optimal_inaccurate", values=vals)
+        return solve
+
+    spec = integrated.case_spec(plant, case2)
+    monkeypatch.setattr(sdp.Program, "solve", relabel(False))
+    out = separated.separated_area(spec, 0, "controller")
+    rule_runs = [a for a in out["attempts"] if a["objective"] == "min_gain"]
+    assert out["certified"], out["reason"]
+    assert rule_runs and all(a["status"] == "optimal_inaccurate" for a in rule_runs) and rule_runs[0]["accepted"]
+    monkeypatch.setattr(sdp.Program, "solve", relabel(True))
+    bad = separated.separated_area(spec, 0, "controller")
+    assert not bad["certified"]

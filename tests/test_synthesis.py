@@ -1,34 +1,10 @@
 """The synthesis stage (pipeline.synthesis.run): its files and designs."""
-import dataclasses
-
 import numpy as np
 import pandas as pd
 import pytest
 
 from pipeline import integrated, lmi, synthesis
-from pipeline.conic import solve
 from pipeline.design import from_published
-
-
-def test_inaccurate_point_is_never_certified(case1, plant, monkeypatch):
-    """Every solve is made to end 'optimal_inaccurate' (point kept aside): the driver must not
-    certify, must leave t* empty, and must still report the status and a recomputed margin."""
-    real = solve
-
-    def inaccurate(built, settings=None):
-        sol = real(built, settings)
-        if sol.Z is None:
-            return sol
-        return dataclasses.replace(sol, status="optimal_inaccurate", t=None, Z=None, Q=None, M1=None, M2=None,
-                                   inaccurate=(sol.Z, sol.Q, sol.M1, sol.M2))
-
-    monkeypatch.setattr(lmi, "solve", inaccurate)     # the name the driver calls (imported from conic)
-    spec = integrated.case_spec(plant, case1, Cx="frequency", Ce="frequency")
-    out = lmi.synthesize(spec, "decoupled", "min_t")
-    assert not out.certified and out.K is None
-    assert out.t_star is None and out.t_status == "optimal_inaccurate"
-    assert out.t_recomputed is not None and np.isfinite(out.t_recomputed)
-    assert sum(a["purpose"].startswith("t*") for a in out.attempts) == 1 + lmi.T_RETRIES
 
 
 def test_published_gains_analysis_retries_instead_of_nan(case2, plant):

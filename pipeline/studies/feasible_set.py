@@ -78,16 +78,20 @@ def _sample(task) -> dict:
     """One task: (spec, variant, scaling, kind, seed) -> {"kind", "status", "certified", "K", "L1"}."""
     spec, variant, scaling, kind, seed = task
     b = build(spec, variant, sample_objective(spec, kind, seed), scaling, margin=rule.SOLVE_MARGIN)
-    sol = solve(b)
-    if sol.status != "optimal":     # the retry of every other solve: equilibration off, same tolerances
-        sol = solve(b, lmi.RETRY_SETTINGS)
-    out = {"kind": kind, "seed": seed, "status": sol.status, "certified": False, "K": None, "L1": None}
-    if sol.Z is None:
-        return out
-    ch = recheck(spec, VARIANTS[variant], scaling, sol.Z, sol.Q, sol.M1, sol.M2)
-    ok, _ = certified(ch, DELTA)
-    K, L1, cz, cq = gains(sol.Z, sol.Q, sol.M1, sol.M2)
-    out.update(certified=bool(ok and max(cz + cq) <= 1.01 * rule.KAPPA), K=K, L1=L1)
+    out = {"kind": kind, "seed": seed, "certified": False, "K": None, "L1": None}
+    # a point counts when the numpy re-check passes, whatever the status; a solve whose point does
+    # not is retried as every other solve is (equilibration off, same tolerances)
+    for settings in ({}, lmi.RETRY_SETTINGS):
+        sol = solve(b, settings)
+        out["status"] = sol.status
+        if sol.Z is None:
+            continue
+        ch = recheck(spec, VARIANTS[variant], scaling, sol.Z, sol.Q, sol.M1, sol.M2)
+        ok, _ = certified(ch, DELTA)
+        K, L1, cz, cq = gains(sol.Z, sol.Q, sol.M1, sol.M2)
+        out.update(certified=bool(ok and max(cz + cq) <= 1.01 * rule.KAPPA), K=K, L1=L1)
+        if out["certified"]:
+            break
     return out
 
 
@@ -138,14 +142,15 @@ def printed_in_set(spec: Spec, variant: str, scaling, published) -> dict:
                   gamma2=None, cost=None)
     fixed = ([a["K"] for a in published.areas], [a["L1"] for a in published.areas])
     b = build(spec, variant, obj, scaling, margin=rule.SOLVE_MARGIN, fixed_gains=fixed)
-    sol = solve(b)
-    if sol.status != "optimal":
-        sol = solve(b, lmi.RETRY_SETTINGS)
     ok = False
-    if sol.Z is not None:
-        M1 = [k @ z for k, z in zip(fixed[0], sol.Z)]
-        M2 = [q @ l for q, l in zip(sol.Q, fixed[1])]
-        ok = certified(recheck(spec, VARIANTS[variant], scaling, sol.Z, sol.Q, M1, M2), DELTA)[0]
+    for settings in ({}, lmi.RETRY_SETTINGS):      # retried unless the re-check passes, as _sample
+        sol = solve(b, settings)
+        if sol.Z is not None:
+            M1 = [k @ z for k, z in zip(fixed[0], sol.Z)]
+            M2 = [q @ l for q, l in zip(sol.Q, fixed[1])]
+            ok = certified(recheck(spec, VARIANTS[variant], scaling, sol.Z, sol.Q, M1, M2), DELTA)[0]
+        if ok:
+            break
     return {"status": sol.status, "certified": bool(ok)}
 
 
