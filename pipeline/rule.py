@@ -286,7 +286,15 @@ def _congruence(spec, scaling, name, weights):
     return 1 / (scaling.zi(i) if name.startswith("cond_Z") else scaling.qi(i))
 
 
-def _scalar_scale(spec, scaling, weights):
+def _scalar_scale(spec, scaling, weights, kappa: float = KAPPA):
+    """Each scalar solved for as factor x an O(1) unknown. The floors z_i, q_i of (R3): factor
+    max_k z_k^2 / kappa, the floor's value when the conditioning bound binds and Z_i's largest
+    eigenvalue is its largest diagonal entry in these coordinates. Why: with the old factor, the
+    geometric mean of z_k^2, the columns of z_i in the rows Z_i - kappa z_i I carried
+    kappa z_i D^-2 and spread Clarabel's data over eight decades (column maxima 2.2e-2 to 3.7e6 in
+    Case 1, 1.4e-3 to 1.6e6 in Case 2, measured); with this one their largest entry is
+    max z^2 / min z^2, no larger than the spread of the scaling itself (column maxima 2.2e-2 to
+    2.6e2 and 1.4e-3 to 1.0e3, those of Omega's own variables)."""
     N = spec.N
     p = [spec.Ci[i].shape[0] for i in range(N)]
     rk, rl, zn, qn = _names(N, p)
@@ -295,8 +303,8 @@ def _scalar_scale(spec, scaling, weights):
         out[rk[i]] = weights["K"][i] if weights else 1.0
         for k in range(p[i]):
             out[rl[i][k]] = weights["L"][i] / p[i] if weights else 1.0
-        out[zn[i]] = float(np.exp(np.mean(2 * np.log(scaling.zi(i)))))
-        out[qn[i]] = float(np.exp(np.mean(2 * np.log(scaling.qi(i)))))
+        out[zn[i]] = float(np.max(scaling.zi(i)) ** 2 / kappa)
+        out[qn[i]] = float(np.max(scaling.qi(i)) ** 2 / kappa)
     return out
 
 
@@ -322,7 +330,7 @@ def objective(spec: Spec, weights: dict, kappa: float = KAPPA) -> "Objective":
         extra=partial(_extra, kappa=float(kappa), bounds=True),
         congruence=lambda sp, sc, name: _congruence(sp, sc, name, w),
         cost=partial(_cost_rule, weights=w, N=N, p=p), params=(("kappa", float(kappa)),),
-        scalar_scale=lambda sp, sc: _scalar_scale(sp, sc, w), doc=DOC)
+        scalar_scale=lambda sp, sc: _scalar_scale(sp, sc, w, kappa), doc=DOC)
 
 
 def gamma_objective(spec: Spec, kappa: float = KAPPA) -> "Objective":
@@ -336,7 +344,7 @@ def gamma_objective(spec: Spec, kappa: float = KAPPA) -> "Objective":
         "min_gamma_rule", scalars=("gamma2",) + tuple(zn + qn), gamma2="gamma2",
         extra=partial(_extra, kappa=float(kappa), bounds=False),
         congruence=lambda sp, sc, name: _congruence(sp, sc, name, one), cost=_cost_g2,
-        scalar_scale=lambda sp, sc: {k: v for k, v in _scalar_scale(sp, sc, None).items() if k in zn + qn},
+        scalar_scale=lambda sp, sc: {k: v for k, v in _scalar_scale(sp, sc, None, kappa).items() if k in zn + qn},
         params=(("kappa", float(kappa)),), doc="min gamma^2 at the rule's margin with cond(Z_i), cond(Q_i) <= kappa")
 
 

@@ -170,6 +170,9 @@ def _area_problem(spec, i, part, objective, d, X, Mh, t, g2, R, floor, margin, k
     elif t is not None:
         cost = t
     else:
+        # the floor of (R3) in units of its value where the bound binds at the scaling's largest
+        # entry (as rule._scalar_scale, for the same reason: kappa z D^-2 otherwise spreads the data)
+        floor = floor * (np.linalg.norm(D, 2) ** 2 / kappa)
         bl = rule.bound_lmis(X, Mh, R, floor, d, kappa, part, w, bmat=bmat)
         if objective == "min_gain":
             cons += [("psd", G) for G in bl]

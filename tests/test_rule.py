@@ -119,6 +119,23 @@ def test_units_and_margin_coordinates_are_powers_of_two(case1, plant):
     assert Scaling.from_point([z * f for z in sol.Z], [q * f for q in sol.Q]).rounded() == rd
 
 
+def test_conditioning_rows_do_not_spread_the_conic_data(case1, plant):
+    """Issue 18 item 4: the (R3) rows z_i I <= Z_i <= kappa z_i I carried kappa z_i D^-2 in scaled
+    coordinates and spread the columns' largest entries over eight decades (2.2e-2 to 3.7e6,
+    Case 1, measured); with the floors in units of their binding value (rule._scalar_scale) the
+    columns' largest entries span 2.2e-2 to 2.6e2, the spread of Omega's own columns."""
+    from pipeline import conic, lmi
+    spec = integrated.case_spec(plant, case1)
+    hints, _ = integrated.decoupled_hint(spec, "interactions_as_uncertainty", t_star=False)
+    pilot = lmi.synthesize(spec, "interactions_as_uncertainty", "feasibility", hints=hints, t_star=False)
+    sol = pilot.solution
+    w = rule.weights_at(sol.Z, sol.Q, sol.M1, sol.M2)
+    A = conic.build(spec, "interactions_as_uncertainty", rule.objective(spec, w), pilot.scaling,
+                    margin=rule.SOLVE_MARGIN).conic["A"].tocsc()
+    cmax = np.array([np.abs(A[:, j].data).max() for j in range(A.shape[1]) if A[:, j].nnz])
+    assert cmax.max() / cmax.min() < 1e5, (cmax.min(), cmax.max())
+
+
 def test_rule_design_accepts_an_inaccurate_point_that_rechecks(case2, plant, monkeypatch):
     """Every rule solve relabelled optimal_inaccurate (its point kept): the design is still made,
     because its points re-check (every LMI, (R1)-(R3)); the attempts record the status and the
