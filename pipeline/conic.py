@@ -425,11 +425,33 @@ def _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains, ms) 
                         np.concatenate([blk[1] for blk in A_blocks]))), shape=(int(offsets[-1]), nx))
     b = np.concatenate(b_blocks)
     P = sp.csc_matrix((nx, nx))
+    if obj.prox:
+        # mu sum ||Xh_m - T||_F^2 over the matrix blocks in margin coordinates (T = I for Z_i, Q_i,
+        # 0 for M_1i, M_2i): Xh_m = ratio Xh, so P_kk = 2 mu w_k^2 ratio_k^2, q_k = -2 mu w_k^2 ratio_k T_k
+        w = _radius_weights(shapes, sym)
+        ratio = _radius_ratio(spec, scaling, ms, fixed_gains)
+        target = _identity_target(shapes, sym, 2 * N)
+        pd = np.zeros(nx)
+        pd[:nm] = 2 * obj.prox * w ** 2 * ratio ** 2
+        q = q.copy()
+        q[:nm] += -2 * obj.prox * w ** 2 * ratio * target
+        P = sp.diags(pd, format="csc")
     conic = {"P": P, "q": q, "A": A, "b": b, "cones": cones, "nm": nm, "names": names, "scalar_factor": cs[nm:],
              "shapes": shapes,
              "sym": sym, "psd_names": psd_names}
     return Built(spec, variant, obj.name, scaling, margin, radius, None, None, None, None, None, None,
                  time.perf_counter() - t0, fixed_gains, backend="clarabel", obj=obj, conic=conic)
+
+
+def _identity_target(shapes, sym, n_identity: int) -> np.ndarray:
+    """1 on the diagonal of the first ``n_identity`` (symmetric) blocks, 0 elsewhere, per scalar."""
+    t = []
+    for k, (shp, y) in enumerate(zip(shapes, sym)):
+        if y:
+            t += [1.0 if (i == j and k < n_identity) else 0.0 for j in range(shp[0]) for i in range(j + 1)]
+        else:
+            t += [0.0] * (shp[0] * shp[1])
+    return np.asarray(t)
 
 
 def _radius_weights(shapes, sym) -> np.ndarray:

@@ -134,7 +134,7 @@ def rule_design(spec: Spec, variant: str, hints: tuple = (), kappa: float = rule
     out.weights, out.margin_scaling = w, ms
 
     def run(purpose, sc):
-        """One rule solve in coordinates ``sc``, the margin in ``ms``; recorded
+        """One rule solve in coordinates ``sc``, the margin and the proximal term in ``ms``; recorded
         with its status and its re-check: ((point, sc, re-check), objective) if accepted, else None."""
         p, b = rule.solve_rule(spec, variant, sc, w, kappa=kappa, radius=radius, margin_scaling=ms)
         v = rule.objective_value(p.rho_K, p.rho_L, w) if p.Z is not None else None

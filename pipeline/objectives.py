@@ -55,6 +55,10 @@ class Objective:
     params: tuple = ()
     doc: str = ""
     scalar_scale: Callable | None = None
+    #: weight mu of a proximal term mu sum ||Xh - T||_F^2 over the scaled matrix blocks in the
+    #: margin's coordinates (T = I for Z_i, Q_i, 0 for M_1i, M_2i), which makes the problem strictly
+    #: convex in them; 0: none. Direct backend only (``conic._build_direct``).
+    prox: float = 0.0
 
     def __post_init__(self):
         if self.main not in ("margin", "t", "t_original"):

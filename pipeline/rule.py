@@ -133,6 +133,17 @@ POLISH_RTOL = 1e-3
 #: the optimum, met by the solver to its tolerance (1e-9); an ``optimal_inaccurate`` point whose
 #: bound exceeds its rho by more would report a gain bound it does not have.
 RHO_RTOL = 1e-4
+#: Weight of the rule's optional proximal tie-breaker (``objectives.Objective.prox``: mu sum
+#: ||Xh - T||_F^2 in the margin's coordinates, T = I for Z_i, Q_i and 0 for M_1i, M_2i), which makes
+#: the rule's problem strictly convex. Off (0): it changes the designs, not only their last digits.
+#: Measured (bench/bench_paths.py, the sweep's rule designs on three floating-point paths): without
+#: it the largest cross-path spread is 0.95 (K_i) and 1.1 (L_i1), on the designs whose K_i is near
+#: 0 (C_x = 0 or frequency outputs in Case 1: ||K_i|| 1e-5 to 4e-3), else up to 6e-4 (K_i) and 8.5e-2
+#: (L_i1); with mu = 1e-7 at most 2.0e-3 (K_i) and 2.1e-3 (L_i1), but the rule's objective rises by
+#: 17 % (Case 1, interactions_as_uncertainty, C = I: 0.0768 against 0.0656) and the gains move from
+#: the design without it by 0.05 to 3e3 relative (L_i1 by 0.47 to 1.2e2); with mu = 1e-9 at most
+#: 1.3e-3 (K_i) and 1.5e-2 (L_i1), objective +1.1 %.
+PROX = 0.0
 
 
 def objective_value(rho_K, rho_L, weights: dict) -> float:
@@ -318,7 +329,7 @@ def _cost_g2(Z, Q, M1, M2, s):
     return s["gamma2"]
 
 
-def objective(spec: Spec, weights: dict, kappa: float = KAPPA) -> "Objective":
+def objective(spec: Spec, weights: dict, kappa: float = KAPPA, prox: float | None = None) -> "Objective":
     """The rule as an ``objectives.Objective`` (solved by the direct Clarabel backend)."""
     from functools import partial
     N = spec.N
@@ -330,7 +341,8 @@ def objective(spec: Spec, weights: dict, kappa: float = KAPPA) -> "Objective":
         extra=partial(_extra, kappa=float(kappa), bounds=True),
         congruence=lambda sp, sc, name: _congruence(sp, sc, name, w),
         cost=partial(_cost_rule, weights=w, N=N, p=p), params=(("kappa", float(kappa)),),
-        scalar_scale=lambda sp, sc: _scalar_scale(sp, sc, w, kappa), doc=DOC)
+        scalar_scale=lambda sp, sc: _scalar_scale(sp, sc, w, kappa), doc=DOC,
+        prox=PROX if prox is None else prox)
 
 
 def gamma_objective(spec: Spec, kappa: float = KAPPA) -> "Objective":
@@ -349,11 +361,11 @@ def gamma_objective(spec: Spec, kappa: float = KAPPA) -> "Objective":
 
 
 def solve_rule(spec: Spec, variant, scaling: Scaling, weights: dict, kappa: float = KAPPA,
-               radius: float | None = None, margin_scaling: Scaling | None = None):
+               radius: float | None = None, margin_scaling: Scaling | None = None, prox: float | None = None):
     """The rule's solve through conic.build/solve: (Point, built), the point whatever the status
     (``recheck`` accepts it). ``scaling``: the solver's coordinates; ``margin_scaling``: the
-    margin's (default ``scaling``). ``radius``: tests only."""
-    obj = objective(spec, weights, kappa)
+    margin's (default ``scaling``). ``prox``: ``PROX`` by default. ``radius``: tests only."""
+    obj = objective(spec, weights, kappa, prox)
     if radius is not None:
         from dataclasses import replace
         obj = replace(obj, radius=True)

@@ -160,3 +160,46 @@ def test_margin_is_held_in_its_own_coordinates_whatever_the_solver_works_in(case
     moved, _ = rule.solve_rule(spec, v, sc, w)
     top = recheck(spec, VARIANTS[v], ms, moved.Z, moved.Q, moved.M1, moved.M2)["Omega"]["lmax_scaled"]
     assert abs(top + rule.SOLVE_MARGIN) > 2e-6, top
+
+
+def test_proximal_term_is_mu_times_the_distance_in_margin_coordinates(case1, plant):
+    """``Objective.prox``: Clarabel's x^T P x / 2 + q^T x equals mu sum ||Xh_m - T||_F^2 minus its
+    constant (T = I for Z_i, Q_i, 0 for M_1i, M_2i), Xh_m the blocks in the margin's coordinates, at
+    random points, whatever coordinates the solver works in."""
+    from dataclasses import replace
+
+    from pipeline import integrated, rule
+    spec = integrated.case_spec(plant, case1)
+    ms = Scaling(tuple(np.linspace(0.1, 0.3, spec.n)), tuple(np.linspace(5.0, 50.0, spec.n)))
+    sc = Scaling(tuple(np.asarray(ms.z) * 2.0), tuple(np.asarray(ms.q) / 4.0))
+    w = {"K": [1.0] * spec.N, "L": [1.0] * spec.N}
+    mu = 1e-3
+    obj = rule.objective(spec, w)
+    c0 = build(spec, "decoupled", obj, sc, margin_scaling=ms).conic
+    c = build(spec, "decoupled", replace(obj, prox=mu), sc, margin_scaling=ms).conic
+    rng = np.random.default_rng(11)
+    N, nm = spec.N, c["nm"]
+
+    def dist(x):
+        mats, _ = sdp.unpack(x, c["shapes"], c["sym"], 0)
+        out = 0.0
+        for k, M in enumerate(mats):
+            i = k % N
+            if k < N:
+                r = sc.zi(i) / ms.zi(i)
+                Mm, T = r[:, None] * M * r[None, :], np.eye(5)
+            elif k < 2 * N:
+                r = sc.qi(i) / ms.qi(i)
+                Mm, T = r[:, None] * M * r[None, :], np.eye(5)
+            elif k < 3 * N:
+                Mm, T = M * (sc.zi(i) / ms.zi(i))[None, :], 0.0
+            else:
+                Mm, T = M * (sc.qi(i) / ms.qi(i))[:, None], 0.0
+            out += float(np.sum((Mm - T) ** 2))
+        return mu * out
+
+    x0 = np.zeros(len(c["q"]))
+    for _ in range(3):
+        x = rng.standard_normal(len(c["q"]))
+        quad = 0.5 * x @ (c["P"] @ x) + (c["q"] - c0["q"]) @ x
+        assert quad == pytest.approx(dist(x) - dist(x0), rel=1e-10)
