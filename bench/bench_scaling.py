@@ -18,8 +18,8 @@ Parts timed for each system, one system at a time (so the parts are not timed ag
   detail). ``ok`` = certified on the true loop.
 * ``verification``: after the fact, on the true loop Eq. (14) (Delta A in both equations) less the
   conserved mode (removed exactly, ``hinf.remove_conserved``): every remaining eigenvalue and the
-  H-inf norm d -> z_c (``hinf.hinf_norm``: SLICOT's AB13DD, cross-checked against the bisection in
-  tests/test_hinf.py). ``ok`` = norm < gamma and every non-conserved eigenvalue in the open left
+  H-inf norm d -> z_c (``hinf.hinf_norm``: SLICOT's AB13DD up to ``hinf.LARGE_N`` states, the two-step
+  algorithm above; both cross-checked against the bisection in tests/test_hinf.py). ``ok`` = norm < gamma and every non-conserved eigenvalue in the open left
   half-plane.
 * ``simulation``: ``pipeline.simulate.simulate`` over the case's horizon.
 * ``joint_solve``: the old design, ``integrated.integrated`` with the case file's simplified variant
@@ -40,6 +40,14 @@ log N over N >= 3).
 
 Targets (issue 18, this 2-core machine): N = 50 designed and verified in <= 30 s wall, N = 100 in
 <= 120 s.
+
+The joint solve's Clarabel merge: clarabel 0.11.1 panics (clique_graph.rs, index out of bounds) with its default clique merge
+on the chain of 4 and the rings of 4, 6, 7, 8, 9, 10, 15, 20 areas; ``conic.merge_method`` decides the merge
+from the problem (no merging for an LMI that couples the areas, Clarabel's default for the
+decoupled one), so no solve of this benchmark panics, and the panic retry of
+``sdp.run_with_fallback`` stays as a safety net. (Forcing ``parent_child`` for every system, as an
+earlier version did, made the design rule's solve end ``optimal_inaccurate`` on the 3-, 5- and
+10-area systems: measured; see ``conic.MERGE_COUPLED``.)
 """
 from __future__ import annotations
 
@@ -68,7 +76,6 @@ from pipeline.cases import Case, Disturbance, System, load_case  # noqa: E402
 from pipeline.closedloop import composite  # noqa: E402
 from pipeline.errors import SynthesisError  # noqa: E402
 from pipeline.model import build_plant, conserved_tie_mode  # noqa: E402
-from pipeline.outputs import output_matrix  # noqa: E402
 
 SIZES = (3, 5, 10, 20, 50, 100)
 QUICK_SIZES = (3, 5, 10)

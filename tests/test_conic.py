@@ -119,3 +119,87 @@ def test_sparse_assembly_gives_the_dense_assembly_clarabel_data(which, request, 
         for x, y in zip(a[:5], b[:5]):
             assert x.dtype == y.dtype and np.array_equal(x, y) and np.array_equal(np.signbit(x), np.signbit(y)), label
         assert a[5] == b[5] == 0
+
+
+def test_merge_method_is_decided_by_the_variant(case1, plant):
+    """No clique merge for an LMI that couples the areas (every variant keeping any of Delta A),
+    Clarabel's default for the decoupled one, whatever the topology (conic.merge_method)."""
+    from pipeline import conic
+    from pipeline.spec import make_spec
+    spec = make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
+    assert conic.merge_method(spec, VARIANTS["interactions_as_uncertainty"]) == "none"
+    assert conic.merge_method(spec, VARIANTS["as_printed"]) == "none"
+    assert conic.merge_method(spec, VARIANTS["decoupled"]) == "clique_graph"
+    assert build(spec, "interactions_as_uncertainty", "feasibility").merge == "none"
+
+
+def test_margin_is_held_in_its_own_coordinates_whatever_the_solver_works_in(case2, plant):
+    """Case 2's rule problem solved in coordinates 3x and 1/3x those of its margin
+    (``margin_scaling``): the point re-checked in the margin's coordinates meets the margin there
+    (its largest scaled eigenvalue is -SOLVE_MARGIN, the optimum lies on it: measured within 1.7e-7), and the
+    optimal values agree to 1e-3 (measured: 6e-7 at 3x, 1.7e-4 at 1/3x, where the solve stops on the
+    slope of a flat optimum). With the margin left in the solver's coordinates (no margin_scaling)
+    the same re-check is not at -SOLVE_MARGIN (measured -8.6e-5 at 3x): the margin moved with them."""
+    from pipeline import integrated, rule
+    spec = integrated.case_spec(plant, case2)
+    v = integrated.formulation(case2)["variant"]
+    pilot = lmi.synthesize(spec, v, "feasibility", t_star=False)
+    ms, sol = pilot.scaling, pilot.solution
+    w = rule.weights_at(sol.Z, sol.Q, sol.M1, sol.M2)
+    vals, tops = [], []
+    for f in (1.0, 3.0, 1 / 3):
+        sc = Scaling(tuple(np.asarray(ms.z) * f), tuple(np.asarray(ms.q) * f))
+        pt, _ = rule.solve_rule(spec, v, sc, w, margin_scaling=ms)
+        ok, why, ch, _ = rule.recheck(spec, v, ms, pt)
+        assert ok, why
+        vals.append(rule.objective_value(pt.rho_K, pt.rho_L, w))
+        tops.append(ch["Omega"]["lmax_scaled"])
+    assert max(vals) / min(vals) - 1 < 1e-3, vals
+    assert all(abs(t + rule.SOLVE_MARGIN) < 5e-7 for t in tops), tops
+    sc = Scaling(tuple(np.asarray(ms.z) * 3.0), tuple(np.asarray(ms.q) * 3.0))
+    moved, _ = rule.solve_rule(spec, v, sc, w)
+    top = recheck(spec, VARIANTS[v], ms, moved.Z, moved.Q, moved.M1, moved.M2)["Omega"]["lmax_scaled"]
+    assert abs(top + rule.SOLVE_MARGIN) > 2e-6, top
+
+
+def test_proximal_term_is_mu_times_the_distance_in_margin_coordinates(case1, plant):
+    """``Objective.prox``: Clarabel's x^T P x / 2 + q^T x equals mu sum ||Xh_m - T||_F^2 minus its
+    constant (T = I for Z_i, Q_i, 0 for M_1i, M_2i), Xh_m the blocks in the margin's coordinates, at
+    random points, whatever coordinates the solver works in."""
+    from dataclasses import replace
+
+    from pipeline import integrated, rule
+    spec = integrated.case_spec(plant, case1)
+    ms = Scaling(tuple(np.linspace(0.1, 0.3, spec.n)), tuple(np.linspace(5.0, 50.0, spec.n)))
+    sc = Scaling(tuple(np.asarray(ms.z) * 2.0), tuple(np.asarray(ms.q) / 4.0))
+    w = {"K": [1.0] * spec.N, "L": [1.0] * spec.N}
+    mu = 1e-3
+    obj = rule.objective(spec, w)
+    c0 = build(spec, "decoupled", obj, sc, margin_scaling=ms).conic
+    c = build(spec, "decoupled", replace(obj, prox=mu), sc, margin_scaling=ms).conic
+    rng = np.random.default_rng(11)
+    N, nm = spec.N, c["nm"]
+
+    def dist(x):
+        mats, _ = sdp.unpack(x, c["shapes"], c["sym"], 0)
+        out = 0.0
+        for k, M in enumerate(mats):
+            i = k % N
+            if k < N:
+                r = sc.zi(i) / ms.zi(i)
+                Mm, T = r[:, None] * M * r[None, :], np.eye(5)
+            elif k < 2 * N:
+                r = sc.qi(i) / ms.qi(i)
+                Mm, T = r[:, None] * M * r[None, :], np.eye(5)
+            elif k < 3 * N:
+                Mm, T = M * (sc.zi(i) / ms.zi(i))[None, :], 0.0
+            else:
+                Mm, T = M * (sc.qi(i) / ms.qi(i))[:, None], 0.0
+            out += float(np.sum((Mm - T) ** 2))
+        return mu * out
+
+    x0 = np.zeros(len(c["q"]))
+    for _ in range(3):
+        x = rng.standard_normal(len(c["q"]))
+        quad = 0.5 * x @ (c["P"] @ x) + (c["q"] - c0["q"]) @ x
+        assert quad == pytest.approx(dist(x) - dist(x0), rel=1e-10)
