@@ -221,6 +221,23 @@ def lmis(pb: Problem, th: dict, lin: Point, bmat) -> list[tuple[str, object, int
     return out
 
 
+def _kappa_for(X0: np.ndarray, kappa: float) -> float:
+    """The conditioning floor of a strip's Lyapunov matrix in a step: the first rung of ``KAPPA_LADDER``
+    at or above ``kappa`` that the linearisation point's matrix meets with a factor 2 to spare
+    (lambda_min >= 2 tr / (rung n)). Why not ``kappa`` itself: the strip matrices come from Lyapunov
+    equations (``_lyap``) and the physics may force them to be ill-conditioned; measured, Case 2's
+    control-strip R at the start has cond 1.9e7 (A - BK + Delta A's slowest mode 0.008 inside the strip's
+    edge), above kappa n = 1.4e6, so every rule step was infeasible and the design stayed at its start.
+    The Lyapunov matrix of the H-inf part (P) keeps ``kappa``: the analysis that makes it meets it."""
+    X0 = _symm(np.asarray(X0, dtype=float))
+    n = X0.shape[0]
+    lo, tr = float(np.linalg.eigvalsh(X0).min()), float(np.trace(X0))
+    for r in KAPPA_LADDER:
+        if r >= kappa and lo >= 2.0 * tr / (r * n):
+            return r
+    return KAPPA_LADDER[-1]
+
+
 def _floor(X, n: int, kappa: float):
     """X - tr(X) / (kappa n) I >= 0: positive definite with cond(X) <= kappa n (numpy or ``Affine``)."""
     tr = np.trace(X) if isinstance(X, np.ndarray) else sdp.trace(X)
@@ -343,11 +360,13 @@ def step(pb: Problem, lin: Point, phase: int, mu: float = MU, objective: str = "
             shift[:n_lead] = 1.0
             Ms = Ms - x["sigma"] * np.diag(shift)
         prog.nsd(Ms)
+    strip_kappa = {}
     for key, X in [(f"P{i}", th["P"][i]) for i in range(N)] + \
             [(f"{k}{i}", th[k][i]) for k in ("O", "U") if th[k] is not None for i in range(N)] + \
             [(k, th[k]) for k in ("R", "S") if th[k] is not None]:
         Ti = np.linalg.inv(T[key])
-        prog.psd(Ti @ _floor(X, X.shape[0], pb.kappa) @ Ti.T)
+        kap = pb.kappa if key.startswith("P") else strip_kappa.setdefault(key, _kappa_for(_lin_matrix(lin, key), pb.kappa))
+        prog.psd(Ti @ _floor(X, X.shape[0], kap) @ Ti.T)
     rho0 = []
     for i in range(N):
         r0 = max(_rho(lin.K[i], lin.P[i]), 1e-12)

@@ -81,3 +81,18 @@ def test_distinct_groups_identical_areas():
     assert rep == [0, 0, 2]
     _, rep = ica.distinct(same, [np.ones((1, 5)), 2 * np.ones((1, 5)), np.ones((1, 5))], L1)
     assert rep == [0, 1, 2]
+
+
+def test_strip_floor_admits_the_linearisation_points_matrix():
+    """A strip's Lyapunov matrix gets the first conditioning rung at or above kappa that its value at the
+    linearisation point meets with room to spare, so the point itself is inside every step's floor
+    (Case 2: R had cond 1.9e7 > kappa n and every rule step was infeasible)."""
+    from pipeline import ica
+
+    X = np.diag([1.0, 1e-3, 1e-7])
+    k = ica._kappa_for(X, ica.KAPPA_LADDER[0])
+    assert k in ica.KAPPA_LADDER and k >= ica.KAPPA_LADDER[0]
+    assert np.linalg.eigvalsh(ica._floor(X, 3, k)).min() > 0
+    smaller = [r for r in ica.KAPPA_LADDER if ica.KAPPA_LADDER[0] <= r < k]
+    assert all(np.linalg.eigvalsh(X).min() < 2 * np.trace(X) / (r * 3) for r in smaller)
+    assert ica._kappa_for(np.eye(4), ica.KAPPA_LADDER[0]) == ica.KAPPA_LADDER[0]
