@@ -226,7 +226,44 @@ _SENS_METRICS = (("itae", "sum over areas and load steps of int (t - t_j) |df_i|
                  ("u2", "sum_i int u_i^2 dt over the horizon", "pu^2 s"),
                  ("u2_dev", "sum_i int (u_i - d_i)^2 dt (transient effort)", "pu^2 s"),
                  ("K_norm", "max_i ||K_i||_2", "pu per state unit"),
+                 ("slowest_observer_pole", "max over areas of Re eig(Phi_i) (the slowest observer pole)", "1/s"),
                  ("max_re", "max Re of the implemented global loop less the conserved mode", "1/s"))
+
+#: The sensitivity study's axes (pipeline/studies/sensitivity_designs.py AXES) and what each varies.
+_SENS_AXES = ("gamma", "observer_decay", "observer_weight", "outputs", "formulation", "rule_steps")
+_SENS_AXIS_DOC = ("what the cell varies: `gamma` (the gamma line, the case file's choices), `observer_decay`, "
+                  "`observer_weight` (the integrated design rule's [synthesis] keys, x0.5/x2 and x0.1/x10), "
+                  "`outputs` (C_x, C_e flipped identity <-> frequency, both designs), `formulation` (the case "
+                  "file's simplified variant as the integrated design), `rule_steps` (the case file's rule_steps "
+                  "instead of the study's 3)")
+
+
+def _sens_cell_columns():
+    """The columns that say what a cell of the sensitivity study is (both of its CSVs)."""
+    return (_s("axis", _SENS_AXIS_DOC, values=_SENS_AXES),
+            _s("value", "the varied choice's value at the cell (the gamma on the gamma line; a number or a name)"),
+            _c("factor", "value / the case file's value (numeric choices; rule_steps: over the study's 3; empty for "
+               "outputs and formulation)", required=False),
+            _c("gamma", "H-inf level of the cell (both designs)", "pu/pu"),
+            _c("gamma_factor", "gamma / the case file's gamma"),
+            _c("eps1", "eps_1 of the case file (recorded: enters neither design)"),
+            _c("eps2", "eps_2 of the case file (recorded: enters neither design)"),
+            _s("Cx", "C_x choice at the cell (`identity`, `frequency`, ...)"),
+            _s("Ce", "C_e choice at the cell"))
+
+
+def _sens_rule_columns():
+    return (_c("observer_decay", "integrated keeps_delta_a rule: observers' decay bound alpha (Re eig(Phi_i) < "
+               "-alpha; empty for the other designs)", "1/s", required=False),
+            _c("observer_weight", "integrated keeps_delta_a rule: weight of sum_i ||L_i1||_F^2 (empty for the other "
+               "designs)", required=False),
+            _c("steps", "integrated keeps_delta_a rule steps from the main design's point (empty for the other "
+               "designs)", kind="int", required=False),
+            _c("feasibility_steps", "phase-1 steps the keeps_delta_a design took from that point (0: it was "
+               "certified at the cell as it was)", kind="int", required=False),
+            _c("K_change", "max over areas of ||K_i - K_i0||_F / ||K_i0||_F, K_i0 the main design's (synthesis_gains.csv "
+               "`integrated`; empty for the separated baseline and uncertified designs)", required=False),
+            _c("L1_change", "the same for L_i1", required=False))
 
 _QUANT = (("p05", "5 %"), ("p50", "median"), ("p95", "95 %"))
 
@@ -279,11 +316,12 @@ def _draws_columns():
 
 
 def _sensitivity_columns():
-    cols = [CASE, _s("axis", "which part of the grid: `gamma` (the gamma line), `eps` (the eps grid), `both`",
-                     values=("gamma", "eps", "both")),
-            _c("gamma", "H-inf level of the cell"), _c("eps1", "eps_1 of the cell"), _c("eps2", "eps_2 of the cell"),
-            _c("gamma_factor", "gamma / the paper's gamma"), _c("eps1_factor", "eps1 / the paper's eps1"),
-            _c("eps2_factor", "eps2 / the paper's eps2"),
+    cols = [CASE, _idx("cell", "the cell's integrated synthesis (sensitivity_designs.csv `cell`)"),
+            *_sens_cell_columns(),
+            _s("integrated_formulation", "the integrated design's formulation at the cell (`keeps_delta_a`, or the "
+               "simplified variant on the `formulation` axis)"),
+            *_sens_rule_columns(),
+            _idx("separated_cell", "the cell of the separated design it is compared with (the same gamma, C_x, C_e)"),
             _b("{design}_certified", "the design (`integrated` or `separated`) is certified at the cell")]
     cols += [_c(f"{{design}}_{k}", f"{m} (empty when not certified)", u, required=False) for k, m, u in _SENS_METRICS]
     cols += [_c(f"{k}_ratio", f"integrated / separated {k} (empty when not comparable)")
@@ -326,20 +364,34 @@ def _front_entries():
 
 def _sensitivity_summary_columns():
     return (CASE, _s("rule", "the one rule applied to every cell, stated before measuring"),
-            _c("n_cells", "cells of the grid", kind="int"), _c("n_comparable", "cells with both designs certified",
-                                                               kind="int"),
+            _c("n_cells", "cells of the study (gamma line and varied choices)", kind="int"),
+            _c("n_comparable", "cells with both designs certified", kind="int"),
             _c("n_integrated", "cells with verdict `integrated`", kind="int"),
             _c("n_separated", "cells with verdict `separated`", kind="int"),
             _c("n_mixed", "cells with verdict `mixed`", kind="int"),
             _c("n_not_comparable", "cells with verdict `not_comparable`", kind="int"),
-            _c("paper_cell_gamma", "the paper's gamma"), _c("paper_cell_eps1", "the paper's eps1"),
-            _c("paper_cell_eps2", "the paper's eps2"), _s("paper_cell_verdict", "verdict at the paper's cell"),
+            _s("gamma_factors", "the gamma line's factors on the paper's gamma (`; `-separated)"),
+            _c("paper_cell_gamma", "the paper's gamma", "pu/pu"), _c("paper_cell_eps1", "the paper's eps1"),
+            _c("paper_cell_eps2", "the paper's eps2"), _s("paper_cell_verdict", "verdict at the paper's gamma (line)"),
             _s("paper_cell_reason", "why not comparable there (empty if comparable)"),
-            _c("eps_grid_gamma", "the gamma of the eps grid"), _s("eps_grid_gamma_reason", "why that gamma"),
-            _b("fragile", "integrated_beats_separated takes both values over the comparable cells"),
+            _c("compare_gamma", "the comparison gamma: the paper's when both designs are certified there, else the "
+               "smallest gamma of the line above it where they are (empty: none)", "pu/pu", required=False),
+            _s("compare_gamma_reason", "why that gamma"),
+            _s("varied_gammas", "the gammas of the varied-choice cells (`; `-separated)"),
+            _s("axes_varied", "the axes other than gamma that have cells (`; `-separated)"),
+            _s("axes_not_varied", "each choice not varied in this case, with why (`axis: why; ...`)"),
+            _c("integrated_steps", "rule steps of the keeps_delta_a cells (empty: the case's design is a variant)",
+               kind="int", required=False),
+            _s("integrated_start", "where each integrated keeps_delta_a cell starts"),
+            _s("beats_by_axis", "per axis, comparable cells where integrated beats separated over comparable cells "
+               "(`axis: k/n (m not comparable)`, `; `-separated)"),
+            _b("fragile", "integrated_beats_separated takes both values over the comparable cells of any axis"),
+            _s("fragile_axes", "the axes along which a flip is listed (`; `-separated)"),
             _s("verdict_if_not_fragile", "the verdict when it is not fragile (empty otherwise)"),
-            _s("flips", "neighbouring comparable cells where integrated_beats_separated changes (`; `-separated)"),
-            _s("three_way_flips", "neighbouring cells whose three-way verdict differs"))
+            _c("n_flips", "flips listed", kind="int"),
+            _s("flips", "where integrated_beats_separated changes: neighbouring comparable gammas of the line, and "
+               "each varied cell against the line's cell at its gamma (`; `-separated)"),
+            _s("three_way_flips", "the same neighbours whose three-way verdict differs"))
 
 
 TABLES: dict[str, Table] = {t.name: t for t in [
@@ -438,21 +490,21 @@ TABLES: dict[str, Table] = {t.name: t for t in [
               _b("inside", "sampled_min <= printed <= sampled_max (printed_in_set: the printed gains are in the set)"),
               _c("n_samples", "certified sample points", kind="int")),
           key=("quantity", "system", "area", "index"), entry_column="quantity", entries=_feasible_entries()),
-    Table("sensitivity.csv", "<case>/", "studies/sensitivity", "'integrated beats separated' on a cross of gamma, "
-          "eps1, eps2 cells; `{design}` is `integrated` or `separated`", _sensitivity_columns(),
-          key=("axis", "gamma", "eps1", "eps2")),
+    Table("sensitivity.csv", "<case>/", "studies/sensitivity", "'integrated beats separated' on the gamma line "
+          "(0.5 to 8 x the paper's gamma) and on the varied design choices; one row per integrated design with the "
+          "separated design it is compared with; `{design}` is `integrated` or `separated`", _sensitivity_columns(),
+          key=("axis", "value", "gamma")),
     Table("sensitivity_designs.csv", "<case>/", "studies/sensitivity_designs", "the sensitivity study's syntheses: "
-          "one row per grid cell and design, with whether it is certified", (
-              _idx("cell", "synthesis point of the grid (1-based): the gamma line's cells first, in gamma order, "
-                   "then the eps grid's cells off the line"),
+          "one row per cell and design, with whether it is certified (a varied cell of the integrated rule or "
+          "formulation has no separated row: it is compared with the line's at its gamma)", (
+              _idx("cell", "synthesis point of the study (1-based): the gamma line's cells first, in gamma order, "
+                   "then the varied choices"),
               _s("design", "`integrated` (our integrated design) or `separated` (the separated baseline)",
                  values=("integrated", "separated")),
-              _s("grid", "`gamma_line` (gamma varied at the paper's eps) or `eps_grid` (eps1 x eps2 at the eps "
-                 "grid's gamma)", values=("gamma_line", "eps_grid")),
-              _c("gamma", "gamma of the cell (the level in the LMIs of Eqs. (22), (27)-(29))"),
-              _c("eps1", "eps_1 of the cell"), _c("eps2", "eps_2 of the cell"),
-              _c("gamma_factor", "gamma / the case file's gamma"), _c("eps1_factor", "eps1 / the case file's eps1"),
-              _c("eps2_factor", "eps2 / the case file's eps2"),
+              *_sens_cell_columns(),
+              _s("formulation", "what was designed: `keeps_delta_a` (pipeline/sound.py), a simplified variant of "
+                 "the paper's LMIs (pipeline/integrated.py), or `separated`"),
+              *_sens_rule_columns(),
               _b("certified", "the design passed its certificate at the cell"),
               _s("reason", "why it is not certified (empty when certified)", required=False)),
           key=("cell", "design")),

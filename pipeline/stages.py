@@ -116,7 +116,7 @@ CASE_STAGES: tuple[StageSpec, ...] = (
     StageSpec("readings", "readings", "run", DESIGN_FIELDS, ("gains.csv",)),
     StageSpec("robustness", "studies.robustness", "run", DESIGN_FIELDS, ("gains.csv",), derived=("first_step_window",)),
     StageSpec("sensitivity_designs", "studies.sensitivity_designs", "run_designs", DESIGN_FIELDS,
-              writes=("sensitivity_designs.csv", "sensitivity_gains.csv")),
+              ("certificate_integrated.json",), writes=("sensitivity_designs.csv", "sensitivity_gains.csv")),
     StageSpec("sensitivity", "studies.sensitivity", "run", RESPONSE_FIELDS,
               ("sensitivity_designs.csv", "sensitivity_gains.csv")),
     StageSpec("simulate", "simulate", "run", RESPONSE_FIELDS, ("gains.csv",), raw_files=True,
