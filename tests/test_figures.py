@@ -222,30 +222,46 @@ def test_deterministic_bytes(staged, written):
 
 def test_sensitivity_figure_plots_the_itae_ratio_against_gamma(staged, tmp_path, monkeypatch):
     """The study's figure is a line of integrated / separated ITAE against gamma (log axes, 1 marked), its
-    points the table's comparable cells; uncertified cells are crosses, since they have no ratio."""
+    points the table's comparable line cells; uncertified cells are crosses, since they have no ratio; every
+    varied choice has its own marker at its gamma (just right of it), in the legend, hollow on the lower
+    edge where it is not comparable."""
     from pipeline.studies import plots
     case, _ = staged
     drawn = []
     monkeypatch.setattr(plots, "save", lambda fig, stem: drawn.append(fig) or [])
     grid = pd.DataFrame({
-        "axis": ["gamma", "gamma", "both", "gamma", "eps", "eps", "eps"],
-        "gamma": [0.5, 0.7, 1.0, 2.0, 1.0, 1.0, 1.0],
-        "eps1": [1e-4, 1e-4, 1e-4, 1e-4, 1e-5, 1e-3, 1e-3], "eps2": [1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-2],
-        "itae_ratio": [np.nan, 0.8, 4.3, 1.2, 4.1, 3.9, np.nan], "peak_ratio": [np.nan, 0.9, 1.6, 1.1, 1.5, 1.4, np.nan],
-        "verdict": ["not_comparable", "integrated", "separated", "separated", "separated", "separated",
-                    "not_comparable"],
-        "reason": ["separated_uncertified", "", "", "", "", "", "integrated_uncertified"]})
+        "cell": [1, 2, 3, 4, 5, 6, 7, 8],
+        "axis": ["gamma", "gamma", "gamma", "gamma", "observer_weight", "observer_weight", "outputs", "outputs"],
+        "value": ["0.5", "0.7", "1", "2", "0.0001", "0.01", "identity", "identity"],
+        "gamma": [0.5, 0.7, 1.0, 2.0, 1.0, 1.0, 1.0, 2.0],
+        "itae_ratio": [np.nan, 0.8, 4.3, 1.2, 4.1, 0.9, np.nan, 0.5], "peak_ratio": [np.nan, 0.9, 1.6, 1.1, 1.5, 0.9,
+                                                                                   np.nan, 0.8],
+        "verdict": ["not_comparable", "integrated", "separated", "separated", "separated", "integrated",
+                    "not_comparable", "integrated"],
+        "reason": ["separated_uncertified", "", "", "", "", "", "both_uncertified", ""]})
     plots.sensitivity_figure(case, grid, tmp_path / "sensitivity")
     (fig,) = drawn
     ax = fig.axes[0]
-    lines = {ln.get_gid(): ln for ln in ax.get_lines() if ln.get_gid()}
-    comp = grid[grid["axis"].isin(["gamma", "both"]) & (grid["verdict"] != "not_comparable")].sort_values("gamma")
-    np.testing.assert_array_equal(lines["itae_ratio/gamma"].get_xdata(), comp["gamma"].to_numpy())
-    np.testing.assert_array_equal(lines["itae_ratio/gamma"].get_ydata(), comp["itae_ratio"].to_numpy())
-    np.testing.assert_array_equal(lines["itae_ratio/gamma/not_comparable"].get_xdata(), [0.5])
+    lines = {}
+    for ln in ax.get_lines():
+        if ln.get_gid():
+            lines.setdefault(ln.get_gid(), []).append(ln)
+    comp = grid[(grid["axis"] == "gamma") & (grid["verdict"] != "not_comparable")].sort_values("gamma")
+    (itae,) = lines["itae_ratio/gamma"]
+    np.testing.assert_array_equal(itae.get_xdata(), comp["gamma"].to_numpy())
+    np.testing.assert_array_equal(itae.get_ydata(), comp["itae_ratio"].to_numpy())
+    np.testing.assert_array_equal(lines["itae_ratio/gamma/not_comparable"][0].get_xdata(), [0.5])
     assert ax.get_xscale() == ax.get_yscale() == "log" and not ax.images       # a line plot, not a heat map
     assert any(np.allclose(ln.get_ydata(), 1.0) for ln in ax.get_lines() if not ln.get_gid())
-    right = {ln.get_gid(): ln for ln in fig.axes[1].get_lines() if ln.get_gid()}
-    np.testing.assert_array_equal(right["itae_ratio/eps2=0.001"].get_xdata(), [1e-5, 1e-4, 1e-3])
-    np.testing.assert_array_equal(right["itae_ratio/eps2=0.01/not_comparable"].get_xdata(), [1e-3])
+    # the varied cells: one marker per choice, at its ratio, just right of its gamma (the line's points stay put)
+    (lo,) = lines["varied/observer_weight=0.0001"]
+    (hi,) = lines["varied/observer_weight=0.01"]
+    assert lo.get_ydata()[0] == 4.1 and hi.get_ydata()[0] == 0.9 and lo.get_marker() != hi.get_marker()
+    assert 1.0 < lo.get_xdata()[0] < hi.get_xdata()[0] < 2 ** 0.5
+    (out,) = lines["varied/outputs=identity"]
+    assert out.get_xdata()[0] > 2.0 and out.get_ydata()[0] == 0.5
+    (nc,) = lines["varied/outputs=identity/not_comparable"]
+    assert 1.0 < nc.get_xdata()[0] < 2 ** 0.5 and nc.get_mfc() == "none"
+    labels = [t.get_text() for lg in fig.legends for t in lg.get_texts()]
+    assert {"observer_weight = 0.0001", "observer_weight = 0.01", "C_x, C_e = identity"} <= set(labels)
     figures.plt.close(fig)

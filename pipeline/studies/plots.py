@@ -124,7 +124,8 @@ def _ratio_axes(ax, xs: list[float], ratios: list[float]) -> None:
     ax.grid(True, which="both", lw=0.3, alpha=0.5)
     plain = FuncFormatter(lambda v, _: f"{v:g}")
     ax.yaxis.set_major_formatter(plain)
-    ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:g}" if f"{v:.1g}"[0] in "235" else ""))
+    # label the minor ticks 2, 3, 5 of every decade (the leading digit, also below 1: 0.2, 0.3, 0.5)
+    ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:g}" if f"{v:.0e}"[0] in "235" else ""))
     ax.tick_params(axis="y", which="minor", labelsize=7)
     if xs:
         span = max(xs) / min(xs)
@@ -146,55 +147,92 @@ def _ratio_line(ax, rows: pd.DataFrame, x: str, gid: str, **style) -> None:
                 transform=ax.get_xaxis_transform(), clip_on=False, gid=f"{gid}/not_comparable")
 
 
+#: Marker of each varied choice's cells, by axis, in the order of the axis's values in the table.
+VARIED_MARKERS = {"observer_decay": ("<", ">"), "observer_weight": ("v", "^"), "outputs": ("s", "s"),
+                  "formulation": ("D", "D"), "rule_steps": ("P", "P")}
+#: Horizontal step (log2 of gamma) between a gamma's varied cells, drawn just right of it: the line's gammas
+#: are 0.5 apart in log2, so up to 9 varied cells fit before the next.
+VARIED_STEP = 0.05
+
+
+def _varied_keys(varied: pd.DataFrame) -> list[tuple[str, str, str]]:
+    """(axis, value, marker) of every varied choice, in the table's cell order."""
+    keys, seen = [], {}
+    for r in varied.sort_values("cell").itertuples() if "cell" in varied else varied.itertuples():
+        k = (r.axis, str(r.value))
+        if k not in seen:
+            n = sum(1 for a, _ in seen if a == r.axis)
+            ms = VARIED_MARKERS.get(r.axis, ("*",))
+            seen[k] = ms[min(n, len(ms) - 1)]
+            keys.append((*k, seen[k]))
+    return keys
+
+
+def _label(axis: str, value: str) -> str:
+    return {"observer_decay": f"observer_decay = {value} 1/s", "observer_weight": f"observer_weight = {value}",
+            "outputs": f"C_x, C_e = {value}", "formulation": f"formulation: {value}",
+            "rule_steps": f"{value} rule steps"}.get(axis, f"{axis} = {value}")
+
+
 def sensitivity_figure(case: Case, grid: pd.DataFrame, stem: Path) -> list[Path]:
-    """The ITAE ratio integrated / separated (sum over areas and steps of |df|) against gamma, at the
-    paper's eps (left, with the ratio of the largest peaks beside it), and against eps1 for each eps2
-    at the eps grid's gamma (right). Below 1 the integrated design has the lower ITAE; the verdict
-    'integrated better' needs that and a peak ratio <= 1 (marker colour = the cell's verdict)."""
-    line = grid[grid["axis"].isin(["gamma", "both"])].sort_values("gamma")
-    eps = grid[grid["axis"].isin(["eps", "both"])]
-    g_eps = float(eps["gamma"].iloc[0]) if len(eps) else float("nan")
-    eps_line = eps[np.isclose(eps["gamma"], g_eps)]
+    """The ITAE ratio integrated / separated (sum over areas and steps of |df|) against gamma on the gamma
+    line (solid; the ratio of the largest peaks dashed), and every varied-choice cell at its gamma (a marker
+    per choice, drawn just right of its gamma, ``VARIED_STEP``). Below 1 the integrated design has the lower
+    ITAE; the verdict 'integrated better' needs that and a peak ratio <= 1 (fill colour = the cell's
+    verdict); a cell that is not comparable has no ratio and is drawn on the lower edge (x on the line,
+    a hollow grey marker for a varied cell)."""
+    line = grid[grid["axis"] == "gamma"].sort_values("gamma")
+    varied = grid[grid["axis"] != "gamma"]
+    keys = _varied_keys(varied)
     with plt.rc_context(RC):
-        fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.0), gridspec_kw={"width_ratios": [5, 3.4]})
-        ax = axes[0]
+        fig, ax = plt.subplots(figsize=(9.0, 5.2))
         comp = line[line["verdict"] != "not_comparable"]
-        _ratio_axes(ax, list(line["gamma"]), list(comp["itae_ratio"]) + list(comp["peak_ratio"]))
+        vcomp = varied[varied["verdict"] != "not_comparable"]
+        xs = list(line["gamma"]) + [g * 2 ** (VARIED_STEP * (len(keys) + 1)) for g in varied["gamma"]]
+        _ratio_axes(ax, xs, list(comp["itae_ratio"]) + list(comp["peak_ratio"]) + list(vcomp["itae_ratio"]))
         ax.plot(comp["gamma"].to_numpy(float), comp["peak_ratio"].to_numpy(float), color="0.45", ls="--", lw=1.0,
                 marker="^", ms=4, mfc="none", gid="peak_ratio/gamma")
         _ratio_line(ax, line, "gamma", "itae_ratio/gamma", color="C0", lw=1.4)
+        handles = [Line2D([], [], color="C0", lw=1.4, marker="o", ms=5, mfc="w", mec="k", mew=0.5),
+                   Line2D([], [], color="0.45", ls="--", lw=1.0, marker="^", ms=4, mfc="none")]
+        labels = ["gamma line: ITAE ratio", "gamma line: peak ratio"]
+        for j, (axis, value, marker) in enumerate(keys):
+            rows = varied[(varied["axis"] == axis) & (varied["value"].astype(str) == value)]
+            shift = 2 ** (VARIED_STEP * (j + 1))
+            c = rows[rows["verdict"] != "not_comparable"]
+            for r in c.itertuples():
+                ax.plot([r.gamma * shift], [r.itae_ratio], ls="none", marker=marker, ms=6.5, mec="k", mew=0.6,
+                        mfc=VERDICTS[r.verdict][0], zorder=5, gid=f"varied/{axis}={value}")
+            nc = rows[rows["verdict"] == "not_comparable"]
+            if len(nc):
+                ax.plot(nc["gamma"].to_numpy(float) * shift, np.full(len(nc), 0.03), ls="none", marker=marker, ms=6,
+                        mfc="none", mec="0.45", mew=0.8, transform=ax.get_xaxis_transform(), clip_on=False,
+                        gid=f"varied/{axis}={value}/not_comparable")
+            handles.append(Line2D([], [], ls="none", marker=marker, ms=6.5, mec="k", mew=0.6, mfc="none"))
+            labels.append(_label(axis, value))
         gammas = sorted(line["gamma"].astype(float))
         ax.set_xticks(gammas, [f"{g:.3g}" for g in gammas])
         ax.xaxis.set_minor_locator(NullLocator())
         ax.axvline(case.gamma, color="0.3", lw=0.8, ls=":")
         ax.annotate(f"paper: γ = {case.gamma:g}", (case.gamma, 0.97), xycoords=("data", "axes fraction"),
-                    ha="center", va="top", fontsize=7, color="0.3")
-        ax.set_xlabel(r"$\gamma$ (log), $\varepsilon_1$ = %g, $\varepsilon_2$ = %g" % (case.eps1, case.eps2))
+                    xytext=(-3, 0), textcoords="offset points", ha="right", va="top", fontsize=7, color="0.3")
+        ax.set_xlabel(r"$\gamma$ (log; varied choices just right of their $\gamma$); $\varepsilon_1$ = %g, "
+                      r"$\varepsilon_2$ = %g (enter neither design)" % (case.eps1, case.eps2))
         ax.set_ylabel("integrated / separated (log)")
-        ax.set_title(r"Ratio against $\gamma$: ITAE of $|\Delta f|$ (solid), largest peak $|\Delta f|$ (dashed)",
-                     fontsize=8)
-        ax = axes[1]
-        e2s = sorted(eps_line["eps2"].unique())
-        _ratio_axes(ax, list(eps_line["eps1"]),
-                    list(eps_line.loc[eps_line["verdict"] != "not_comparable", "itae_ratio"]))
-        styles = ["-", "--", "-.", ":"]
-        for k, e2 in enumerate(e2s):
-            _ratio_line(ax, eps_line[np.isclose(eps_line["eps2"], e2)], "eps1", f"itae_ratio/eps2={e2:g}",
-                        color=f"C{k + 2}", ls=styles[k % len(styles)], lw=1.2, label=f"ε2 = {e2:.0e}")
-        ax.axvline(case.eps1, color="0.3", lw=0.8, ls=":")
-        ax.set_xlabel(r"$\varepsilon_1$ (log; paper: %g)" % case.eps1)
-        ax.set_title(r"ITAE ratio against $\varepsilon_1$ at $\gamma$ = %.3g" % g_eps, fontsize=8)
-        if e2s:
-            ax.legend(fontsize=6.5, loc="upper right", frameon=False)
-        handles = [Line2D([], [], ls="none", marker="o", ms=6, mec="k", mew=0.5, mfc=VERDICTS[v][0])
-                   for v in ("integrated", "separated", "mixed")]
+        handles += [Line2D([], [], ls="none", marker="o", ms=6, mec="k", mew=0.5, mfc=VERDICTS[v][0])
+                    for v in ("integrated", "separated", "mixed")]
         handles += [Line2D([], [], ls="none", marker="x", ms=6, color="0.35"),
                     Patch(color=VERDICTS["integrated"][0], alpha=0.15)]
-        labels = [VERDICTS[v][1] for v in ("integrated", "separated", "mixed")] + [
-            "not comparable (a design uncertified)", "ITAE ratio < 1: integrated lower"]
-        return _finish_below(fig, handles, labels,
-                             f"Sensitivity of 'integrated beats separated' (lower total ITAE of Δf and no larger "
-                             f"peak): {case.name}", stem)
+        labels += [VERDICTS[v][1] for v in ("integrated", "separated", "mixed")] + [
+            "not comparable (a design uncertified; lower edge)", "ITAE ratio < 1: integrated lower"]
+        rows_ = -(-len(handles) // 4)
+        fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=7, frameon=False)
+        fig.suptitle(f"Sensitivity of 'integrated beats separated' (lower total ITAE of Δf and no larger peak): "
+                     f"{case.name}", fontsize=9)
+        fig.tight_layout(rect=(0, 0.035 * rows_ + 0.02, 1, 1))
+        out = save(fig, Path(stem))
+        plt.close(fig)
+        return out
 
 
 def feasible_set_figure(case: Case, tab: pd.DataFrame, stem: Path) -> list[Path]:
