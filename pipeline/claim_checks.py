@@ -891,23 +891,33 @@ def _cell_wins(s: pd.DataFrame) -> pd.Series | None:
 
 
 def sensitivity(t, case, rd, d):
+    """B02: integrated better in every comparable cell of sensitivity.csv. A cell whose verdict is
+    ``not_comparable`` (a design not certified there) is no cell of the reading: it is counted apart,
+    never as a loss."""
     s = table(t, case, "sensitivity")
     if s is None:
         return f"{case}: sensitivity.csv not written (sensitivity study)", NOT_CHECKABLE
     wins = _cell_wins(s)
     if wins is None or s.empty:
         return f"{case}: sensitivity.csv has no verdict column (columns {list(s.columns)})", NOT_CHECKABLE
+    n_nc = 0
     if "verdict" in s:
-        undecided = s["verdict"].astype(str).eq(NOT_CHECKABLE)
+        undecided = s["verdict"].astype(str).isin([NOT_CHECKABLE, "not_comparable"])
+        n_nc = int(undecided.sum())
         s, wins = s[~undecided], wins[~undecided]
         if s.empty:
-            return f"{case}: every cell of sensitivity.csv is not checkable", NOT_CHECKABLE
-    coords = [c for c in ("gamma", "eps1", "eps2") if c in s]
+            return f"{case}: no cell of sensitivity.csv is comparable ({n_nc} not comparable)", NOT_CHECKABLE
     n, k = len(s), int(wins.sum())
-    msg = f"{case}: integrated better in {k}/{n} cells"
+    msg = f"{case}: integrated better in {k}/{n} comparable cells" + (f" ({n_nc} not comparable)" if n_nc else "")
     if 0 < k < n:
         first = s[wins != wins.iloc[0]].iloc[0]
-        msg += " (fragile: flips at " + ", ".join(f"{c} = {first[c]:g}" for c in coords) + ")"
+        where = []
+        if {"axis", "value"} <= set(s.columns) and first["axis"] != "gamma":
+            where.append(f"{first['axis']} = {first['value']}")
+        # the cell's gamma; a table without axes (an older grid) names its eps too
+        coords = ("gamma",) if "axis" in s else ("gamma", "eps1", "eps2")
+        where += [f"{c} = {first[c]:g}" for c in coords if c in s]
+        msg += " (fragile: differs at " + ", ".join(where) + ")"
     return msg, verdict(k == n)
 
 

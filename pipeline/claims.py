@@ -302,11 +302,13 @@ CLAIMS: list[Claim] = [
              "conserved mode)", "robustness.csv: fraction_stable per design, with the H-infinity norm, peak "
              "|df| and settling beside it", ""),),
           ck.robustness_designs, ck.robustness, scope="beyond", theorems=(2, 3)),
-    Claim("B02", "beyond", "the integrated-vs-separated verdict does not hinge on the design point: gamma and "
-          "eps1, eps2 around the paper's",
-          (R("grid", "the integrated design beats the separated baseline in every cell of the (gamma, eps1, "
-             "eps2) grid", "sensitivity.csv: verdict per cell; a verdict that flips inside the grid is fragile, "
-             "and the first cell where it flips is named", ""),),
+    Claim("B02", "beyond", "the integrated-vs-separated verdict does not hinge on the design point: gamma from "
+          "0.5 to 8 x the paper's, and the choices we made (the integrated rule's observer decay and weight, "
+          "C_x and C_e, the formulation, the rule's step count)",
+          (R("grid", "the integrated design beats the separated baseline in every comparable cell of the gamma "
+             "line and of the varied choices (cells where a design is not certified are counted apart)",
+             "sensitivity.csv: verdict per cell; a verdict that takes both values is fragile, and the first "
+             "cell where it differs is named", ""),),
           NONE, ck.sensitivity, scope="beyond", theorems=(2, 3)),
 ]
 

@@ -398,7 +398,8 @@ def _feasible_summary(f: pd.DataFrame) -> pd.DataFrame:
 
 def _sensitivity_table(s: pd.DataFrame) -> pd.DataFrame:
     cols = [c for c in ("n_cells", "n_comparable", "n_integrated", "n_separated", "n_mixed", "n_not_comparable",
-                        "paper_cell_verdict", "fragile", "verdict_if_not_fragile", "flips") if c in s.columns]
+                        "paper_cell_verdict", "compare_gamma", "beats_by_axis", "fragile", "fragile_axes",
+                        "verdict_if_not_fragile", "flips") if c in s.columns]
     return s[cols]
 
 
@@ -422,10 +423,10 @@ STUDY_SUMMARIES = {
 }
 #: Tables only referenced by name from the body (their content is summarised elsewhere or is per draw).
 REFERENCED_ONLY = {"robustness_draws.csv": "one row per Monte Carlo draw",
-                   "sensitivity.csv": "one row per grid cell (the heat map above)",
+                   "sensitivity.csv": "one row per cell of the gamma line and of the varied choices (the figure above)",
                    "readings.csv": "the second readings' quantities (ledger rows cite them)",
-                   "sensitivity_designs.csv": "each grid cell's syntheses and whether they are certified",
-                   "sensitivity_gains.csv": "the certified designs of the grid cells (gains.csv layout)"}
+                   "sensitivity_designs.csv": "each cell's syntheses and whether they are certified",
+                   "sensitivity_gains.csv": "the certified designs of the cells (gains.csv layout)"}
 
 
 # --------------------------------------------------------------------------- figures
@@ -448,9 +449,9 @@ def _legend_name(design: str) -> str:
 
 #: Captions of the studies' figures (pipeline/studies/plots.py), by a word of their file name.
 STUDY_CAPTIONS = [
-    ("sensitivity", "Look where the ITAE ratio (integrated / separated) crosses 1: there the verdict 'integrated "
-                    "beats separated' can flip, and a verdict that flips inside the grid is fragile "
-                    "(`sensitivity.csv`)."),
+    ("sensitivity", "Look where the ITAE ratio (integrated / separated) crosses 1, on the gamma line and at the "
+                    "varied choices' markers: there the verdict 'integrated beats separated' can flip, and a verdict "
+                    "that takes both values is fragile (`sensitivity.csv`)."),
     ("robust", "Compare the spread of each design's distribution under the perturbed plants, not only its median "
                "(fraction stable and norms in `robustness.csv`)."),
     ("feasible", "Look at how far the sample reaches: its range is kept finite by the conditioning bound and "
@@ -504,11 +505,12 @@ def caption(case: Case, kind: str, t: dict) -> str:
     ss = t.get("sensitivity_summary")
     if "sensitivity" in kind and ss is not None and "fragile" in ss and len(ss):
         x = ss.iloc[0]
-        return ("Look where the ITAE ratio (integrated / separated) crosses 1: below it the integrated design has "
-                "the lower ITAE, and 'integrated beats separated' needs that and a peak ratio of at most 1; here "
-                f"integrated is better in {int(x['n_integrated'])} of {int(x['n_comparable'])} comparable cells, so "
-                "the verdict is " + ("fragile" if str(x["fragile"]).lower() == "true" else "not fragile")
-                + " (crosses on the lower edge: a design not certified there; `sensitivity.csv`).")
+        return ("Look where the ITAE ratio (integrated / separated) crosses 1, on the gamma line and at the varied "
+                "choices' markers (drawn just right of their gamma): below it the integrated design has the lower "
+                "ITAE, and 'integrated beats separated' needs that and a peak ratio of at most 1; here integrated "
+                f"is better in {int(x['n_integrated'])} of {int(x['n_comparable'])} comparable cells, so the verdict "
+                "is " + ("fragile" if str(x["fragile"]).lower() == "true" else "not fragile")
+                + " (markers on the lower edge: a design not certified there; `sensitivity.csv`).")
     for word, text in STUDY_CAPTIONS:
         if word in kind:
             return text
@@ -648,9 +650,14 @@ def _sensitivity_line(case: Case, out: Path) -> str | None:
     fragile = str(r["fragile"]).lower() == "true"
     text = (f"{_case_title(case.name)}: integrated better in {int(r['n_integrated'])} of {int(r['n_comparable'])} "
             f"comparable cells (of {int(r['n_cells'])}), ")
+    def txt(k):
+        v = r.get(k, "")
+        return "" if pd.isna(v) else str(v)
+
+    by = f"; per axis {txt('beats_by_axis')}" if txt("beats_by_axis") else ""
     if fragile:
-        return text + f"fragile (flips: {r.get('flips', '')})"
-    return text + f"not fragile: {r.get('verdict_if_not_fragile', '')}"
+        return text + f"fragile (flips: {txt('flips') or 'none between neighbours'}{by})"
+    return text + f"not fragile: {txt('verdict_if_not_fragile')}{by}"
 
 
 def _scope_counts(claims: pd.DataFrame) -> str:
@@ -856,7 +863,7 @@ def summary(claims: pd.DataFrame, tables: dict, cases: list[Case], out: Path | N
         for title, fn, tail in (
                 ("Robustness (scope `beyond`): fraction of perturbed plants left stable", _robustness_line,
                  "`robustness.csv`"),
-                ("Sensitivity of 'integrated beats separated' over gamma, eps1, eps2", _sensitivity_line,
+                ("Sensitivity of 'integrated beats separated' over gamma and our design choices", _sensitivity_line,
                  "`sensitivity_summary.csv`")):
             got = [x for c in cases if (x := fn(c, Path(out))) is not None]
             if got:

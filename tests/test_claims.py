@@ -253,6 +253,16 @@ def test_beyond_rows_read_the_study_tables(t):
     v, m = verdict(L, "B02a", "", "grid")
     assert v == FAILS and "fragile" in m and "gamma = 9" in m
     assert verdict(L, "B02b", "", "grid")[0] == HOLDS
+    # a cell where a design is not certified is no loss: counted apart; a varied choice is named by its axis
+    t["beta"]["sensitivity"] = pd.DataFrame({
+        "axis": ["gamma", "gamma", "outputs"], "value": ["1", "2", "identity"], "gamma": [1.0, 2.0, 1.0],
+        "verdict": ["integrated", "not_comparable", "integrated"],
+        "integrated_beats_separated": [True, pd.NA, True]})
+    v, m = verdict(claims.ledger(t), "B02b", "", "grid")
+    assert v == HOLDS and "2/2 comparable cells (1 not comparable)" in m
+    t["beta"]["sensitivity"].loc[2, ["verdict", "integrated_beats_separated"]] = ["separated", False]
+    v, m = verdict(claims.ledger(t), "B02b", "", "grid")
+    assert v == FAILS and "differs at outputs = identity, gamma = 1" in m
     t["alpha"]["robustness"] = pd.DataFrame({"design": ["published"], "odd": [1]})
     assert verdict(claims.ledger(t), "B01a", "published", "parametric")[0] == NOT_CHECKABLE
 

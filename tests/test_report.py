@@ -166,7 +166,7 @@ def test_optional_tables_render_and_absent_ones_do_not_crash(site, tmp_path):
     section = text.split("## 4.2")[1].split("\n## ")[0]
     # an unknown layout of a known study table is summarised generically: 1200 rows -> one per design
     assert "(`robustness.csv`)" in section and "| published | 600 |" in section
-    assert "`sensitivity.csv` (one row per grid cell" in section and "### `new_study.csv`" in section
+    assert "`sensitivity.csv` (one row per cell of the gamma line" in section and "### `new_study.csv`" in section
     assert "separated better" not in section                 # per-cell tables only referenced by name
     assert "robustness" not in report.build_report([case], out, NEW_LEDGER)
 
