@@ -423,7 +423,7 @@ STUDY_SUMMARIES = {
 }
 #: Tables only referenced by name from the body (their content is summarised elsewhere or is per draw).
 REFERENCED_ONLY = {"robustness_draws.csv": "one row per Monte Carlo draw",
-                   "sensitivity.csv": "one row per cell of the gamma line and of the varied choices (the figure above)",
+                   "sensitivity.csv": "one row per cell of the gamma line and of the varied choices, drawn in the figure above",
                    "readings.csv": "the second readings' quantities (ledger rows cite them)",
                    "sensitivity_designs.csv": "each cell's syntheses and whether they are certified",
                    "sensitivity_gains.csv": "the certified designs of the cells (gains.csv layout)"}

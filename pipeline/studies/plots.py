@@ -168,10 +168,11 @@ def _varied_keys(varied: pd.DataFrame) -> list[tuple[str, str, str]]:
     return keys
 
 
-def _label(axis: str, value: str) -> str:
+def _label(axis: str, value: str, rows: pd.DataFrame) -> str:
+    if axis == "rule_steps" and "factor" in rows and len(rows):
+        return f"{value} rule steps (the other cells {float(value) / float(rows['factor'].iloc[0]):.0f})"
     return {"observer_decay": f"observer_decay = {value} 1/s", "observer_weight": f"observer_weight = {value}",
-            "outputs": f"C_x, C_e = {value}", "formulation": f"formulation: {value}",
-            "rule_steps": f"{value} rule steps"}.get(axis, f"{axis} = {value}")
+            "outputs": f"C_x, C_e = {value}", "formulation": f"formulation: {value}"}.get(axis, f"{axis} = {value}")
 
 
 def sensitivity_figure(case: Case, grid: pd.DataFrame, stem: Path) -> list[Path]:
@@ -209,7 +210,7 @@ def sensitivity_figure(case: Case, grid: pd.DataFrame, stem: Path) -> list[Path]
                         mfc="none", mec="0.45", mew=0.8, transform=ax.get_xaxis_transform(), clip_on=False,
                         gid=f"varied/{axis}={value}/not_comparable")
             handles.append(Line2D([], [], ls="none", marker=marker, ms=6.5, mec="k", mew=0.6, mfc="none"))
-            labels.append(_label(axis, value))
+            labels.append(_label(axis, value, rows))
         gammas = sorted(line["gamma"].astype(float))
         ax.set_xticks(gammas, [f"{g:.3g}" for g in gammas])
         ax.xaxis.set_minor_locator(NullLocator())
