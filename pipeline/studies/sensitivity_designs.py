@@ -41,11 +41,17 @@ cell is already one task of ``map_tasks``; no pool of pools). A point certified 
 certified at a larger one, so phase 1 is empty above the case gamma; below it phase 1 (at most
 ``sound.FEASIBILITY_STEPS`` steps) may or may not reach a certified point: an uncertified cell is
 a result (certified False, with the reason), never dropped. ``STEPS`` = 3, fewer than the cases'
-rule_steps (15 and 8), for cost (measured on this 2-core machine, Case 1: ~0.5 s of CPU per step;
-the study's ~30 integrated syntheses at 15 steps would take ~2 min); so a cell's integrated design
-is the main design moved ``STEPS`` rule steps at the cell's gamma and choices, not a fresh run of the
-synthesize stage's procedure, and the paper cell's design is the main design plus ``STEPS`` steps,
-not the main design itself. The ``rule_steps`` axis measures what the reduction changes.
+rule_steps (15 and 8), for cost: measured on the 2-core machine (2026-12-17, shared, load ~7),
+this stage takes 61 s of CPU for Case 1 (34 syntheses: ~1.5 s a 3-step cell, ~6 s a 15-step one or a
+10-step phase 1, ~1 s a separated design) and 33 s for Case 2 (24 syntheses; its outputs cell's
+failing phase 1 alone 9 s); at 15 steps Case 1's would be about twice that. So a cell's integrated
+design is the main design moved ``STEPS`` rule steps at the cell's gamma and choices, not a fresh
+run of the synthesize stage's procedure, and the paper cell's design is the main design plus
+``STEPS`` steps, not the main design itself (measured, Case 1 at 7.5: K moves 7 %, L_i1 48 %, ITAE
+of df 16.1 -> 16.8 Hz s^2: the rule has not converged after the main design's 15 steps). The
+``rule_steps`` axis measures what the reduction changes. Case 2's rule steps all end without a
+point (the solver answers infeasible_inaccurate from the main design's point, as in the synthesize
+stage's own 8 steps), so its keeps_delta_a cells are the main design itself (K_change = 0).
 The separated baseline: ``separated.separated(plant, case, gamma=g)`` at exactly the cell's gamma
 (no gamma search; a SynthesisError is an uncertified cell with its reason).
 
