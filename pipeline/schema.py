@@ -512,6 +512,23 @@ TABLES: dict[str, Table] = {t.name: t for t in [
           "sensitivity study's cells (gains.csv layout, with the cell)",
           (_idx("cell", "synthesis point of the grid (1-based; sensitivity_designs.csv)"), *_GAIN_COLS),
           key=("cell", "design", "area", "matrix", "row", "col")),
+    Table("fronts_designs.csv", "<case>/", "studies/fronts_designs", "every design of the trade-off fronts, one "
+          "row per design (the synthesis half of the fronts; fronts.csv holds the measured quantities)", (
+              _s("method", "`integrated` (keeps_delta_a), `separated`, or `published` (the printed gains, point 0)",
+                 values=("integrated", "separated", "published")),
+              _s("family", "as in fronts.csv", values=("gamma_cap", "seeded", "decay", "rule")),
+              _idx("point", "point of the family (1-based, knob increasing)", zero="the rule design (family `rule`)"),
+              _c("knob", "as in fronts.csv; empty for family `rule`"),
+              _b("certified", "the design passed its certificate (true loop for `integrated`, per area for "
+                 "`separated`); the printed gains count as certified only in the sense that they exist"),
+              _c("gamma", "the design's certified H-inf level (empty when not certified, and for the printed gains)",
+                 "pu/pu", required=False),
+              _s("reason", "why it is not certified (empty when certified)", required=False),
+              _s("design", "the name of its rows in fronts_gains.csv: `<method>_<family>_<point>`")),
+          key=("method", "family", "point")),
+    Table("fronts_gains.csv", "<case>/", "studies/fronts_designs", "the certified designs of the fronts "
+          "(gains.csv layout; `design` as in fronts_designs.csv)", _GAIN_COLS,
+          key=("design", "area", "matrix", "row", "col")),
     Table("fronts.csv", "<case>/", "studies/fronts", "trade-off fronts of the two methods, tidy: one row per "
           "method, point and metric (pipeline/studies/fronts.py: min gamma under a cap on each area's controller "
           "gain bound, caps = cap_factor x the method's rule design's)", (

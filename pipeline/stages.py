@@ -123,8 +123,10 @@ CASE_STAGES: tuple[StageSpec, ...] = (
               writes=("timeseries.mcap",)),
     StageSpec("tabulate", "metrics", "run", RESPONSE_FIELDS, ("timeseries.mcap",)),
     StageSpec("figures", "figures", "run", RESPONSE_FIELDS, ("timeseries.mcap", "eigenvalues.csv")),
-    StageSpec("fronts", "studies.fronts", "run", RESPONSE_FIELDS,
-              ("synthesis_gains.csv", "certificate_integrated.json", "certificate_separated.json")),
+    StageSpec("fronts_designs", "studies.fronts_designs", "run_designs", DESIGN_FIELDS,
+              ("synthesis_gains.csv", "certificate_integrated.json", "certificate_separated.json"),
+              writes=("fronts_designs.csv", "fronts_gains.csv")),
+    StageSpec("fronts", "studies.fronts", "run", RESPONSE_FIELDS, ("fronts_designs.csv", "fronts_gains.csv")),
 )
 
 

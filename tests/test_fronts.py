@@ -72,3 +72,30 @@ def test_fronts_of_the_session_run(pipeline_run):
         cert = w[w["certified"] > 0]
         assert len(cert) >= 2 * len(fronts.CAP_FACTORS)
         assert np.isfinite(cert["hinf_identity"]).all() and (cert["slowest_composite_pole"] < 0).all()
+
+
+def test_design_half_round_trips_and_names_a_broken_file(pipeline_run, tmp_path):
+    """fronts_designs.csv + fronts_gains.csv read back give every record, gains bit-identical to what the
+    response half simulated; a certified design without gains, or a non-boolean flag, is one error
+    naming the file and the field."""
+    import shutil
+
+    from pipeline.errors import InputError
+    from pipeline.studies import fronts_designs
+
+    src = pipeline_run.out / "case1"
+    recs = fronts_designs.read_designs(src)
+    d = pd.read_csv(src / fronts_designs.DESIGNS_NAME)
+    assert len(recs) == len(d) and sum(r["design"] is not None for r in recs) == int(d["certified"].sum())
+    f = pd.read_csv(src / "fronts.csv")
+    assert len(f) == len(recs) * len(fronts.METRICS)
+    for name in (fronts_designs.DESIGNS_NAME, fronts_designs.GAINS_NAME):
+        shutil.copy(src / name, tmp_path / name)
+    g = pd.read_csv(tmp_path / fronts_designs.GAINS_NAME)
+    first = d.loc[d["certified"].astype(bool), "design"].iloc[0]
+    g[g["design"] != first].to_csv(tmp_path / fronts_designs.GAINS_NAME, index=False)
+    with pytest.raises(InputError, match="fronts_gains.csv.*design.*no gains for certified design"):
+        fronts_designs.read_designs(tmp_path)
+    d.assign(certified="maybe").to_csv(tmp_path / fronts_designs.DESIGNS_NAME, index=False)
+    with pytest.raises(InputError, match="fronts_designs.csv.*certified.*not a boolean"):
+        fronts_designs.read_designs(tmp_path)

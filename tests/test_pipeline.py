@@ -83,10 +83,12 @@ def test_rerun_skips_and_a_load_step_edit_reruns_only_the_response_stages(pipeli
     assert "step = -0.03" in p.read_text()
     log = []
     run_all(run.cases, run.out, log=log.append)
-    # the response stages: the archive and what is read from it, and the sensitivity study judged over
-    # the whole schedule; not its syntheses (case2/sensitivity_designs read no step) and not the
-    # robustness study, which reads the first step's window only (stages.DERIVED) and this is the last
-    assert _ran(log) == {"case2/simulate", "case2/tabulate", "case2/figures", "case2/sensitivity", "report"}, log
+    # the response stages: the archive and what is read from it, the sensitivity study and the fronts
+    # judged over the whole schedule; not their syntheses (case2/sensitivity_designs and
+    # case2/fronts_designs read no step) and not the robustness study, which reads the first step's
+    # window only (stages.DERIVED) and this is the last
+    assert _ran(log) == {"case2/simulate", "case2/tabulate", "case2/figures", "case2/sensitivity", "case2/fronts",
+                         "report"}, log
     assert _would_run(run) == set()
     # an edit of the first step's size, or of the next event's time (the end of its window), reruns it
     for old, new in (("step = 0.1\n", "step = 0.11\n"), ("time = 15.0", "time = 16.0")):
