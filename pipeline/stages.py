@@ -60,9 +60,11 @@ import fcntl
 import functools
 import hashlib
 import json
+import math
 import os
 import re
 import shutil
+import stat
 import sys
 import threading
 import time
@@ -70,7 +72,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from .artifacts import confined, provenance, remove_stale_temps, sha256, write_json
+from .artifacts import MEMO_PREFIX, confined, provenance, record_temp, remove_stale_temps, sha256, write_json
 from .cases import CASE_KEYS, Case, case_files, first_step_window, load_cases, work_estimate  # noqa: F401 (case_files: CLI)
 from .cases import _canonical      # the canonical JSON of Case.fields, for the derived parts too
 from .errors import InputError, LockBusy
@@ -548,17 +550,30 @@ def _use_graph(todo: list[Stage], stages: list[Stage], manifest: dict) -> bool:
 def _reference_seconds() -> dict[str, float]:
     try:
         stages = json.loads((REFERENCE / "manifest.json").read_text())["stages"]
-        return {n: float(r["seconds"]) for n, r in stages.items() if "seconds" in r}
-    except (OSError, ValueError, KeyError, TypeError):
+        return {n: v for n, r in stages.items() if (v := _as_seconds(r)) is not None}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError):
         return {}
+
+
+def _as_seconds(rec) -> float | None:
+    """A record's ``seconds`` when it is a finite number >= 0, else None: it only orders the graph,
+    so a hand-edited ``"abc"`` or ``null`` is no reason to refuse the manifest."""
+    v = rec.get("seconds") if isinstance(rec, dict) else None
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return None
+    try:
+        v = float(v)
+    except OverflowError:
+        return None
+    return v if math.isfinite(v) and v >= 0 else None
 
 
 def _seconds(name: str, manifest: dict) -> float:
     """A stage's expected seconds: its last run in this folder, else in the committed reference
     set, else ``UNKNOWN_STAGE_S``. Only for scheduling; no output depends on it."""
-    rec = manifest["stages"].get(name) or {}
-    if "seconds" in rec:
-        return float(rec["seconds"])
+    v = _as_seconds(manifest["stages"].get(name) or {})
+    if v is not None:
+        return v
     return _reference_seconds().get(name, UNKNOWN_STAGE_S)
 
 
@@ -602,7 +617,7 @@ def _execute(job: _Job, *upstream) -> tuple[str, dict, bool]:
     key, hashes = _key(job.stage, job.out, {"stages": records})
     if not job.force and _fresh(job.record, key, job.out):
         return job.stage.name, job.record, False
-    with confined(job.out, forbid=job.forbid), sdp.shared_memo(job.memo_dir):
+    with confined(job.out, forbid=job.forbid, journal=True), sdp.shared_memo(job.memo_dir):
         written = job.stage.func()
     return job.stage.name, _record(job.stage, key, hashes, written, job.out, time.perf_counter() - t0), True
 
@@ -625,7 +640,8 @@ def _run_graph(todo, stages, out, manifest, force, log, forbid) -> list[str]:
     memo_dir, owned = os.environ.get(sdp.MEMO_DIR_ENV) or None, False
     if memo_dir is None:
         try:
-            memo_dir, owned = tempfile.mkdtemp(prefix="lfc-solves-"), True
+            memo_dir, owned = tempfile.mkdtemp(prefix=MEMO_PREFIX), True
+            record_temp(f"dir:{Path(memo_dir).resolve()}")      # a killed run's folder goes next run
         except OSError:          # no writable temporary folder: every worker keeps its own memo only
             memo_dir = None
     dsk = {}
@@ -696,10 +712,21 @@ def check_inputs_current(manifest: dict, names) -> None:
 
 @contextlib.contextmanager
 def run_lock(out: Path, wait: float = 0.0, log=print):
-    """Hold an exclusive lock on the output folder; a busy lock waits ``wait`` s, then raises LockBusy."""
+    """Hold an exclusive lock on the output folder; a busy lock waits ``wait`` s, then raises LockBusy.
+
+    The lock file is opened without following a symlink and must be a regular file: a planted
+    ``.lock -> /some/file`` would otherwise be truncated and overwritten with our pid."""
     path = out / LOCK_NAME
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
+    except OSError as err:
+        if err.errno == errno.ELOOP:
+            raise InputError(path, "<lock>", "is a symlink: refused (the run's lock must be a regular file "
+                                             "in the output folder; remove the link)") from None
+        raise
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise InputError(path, "<lock>", "is not a regular file: refused (remove it)")
         deadline = time.monotonic() + wait
         told = False
         while True:
@@ -756,21 +783,50 @@ def run_all(cases_dir: Path, out: Path, force: bool = False, log=None, wait: flo
     cases = prepare(Path(cases_dir))
     out = Path(out)
     _check_out(out)
+    check_memo_dir(out)
+    from .studies import runner
+    runner.check_engine()                           # a bad Dask address: one line now, not mid-run
     out.mkdir(parents=True, exist_ok=True)
-    with run_lock(out, wait, log), confined(out, forbid=[out / "reference", REFERENCE]):
+    with run_lock(out, wait, log), confined(out, forbid=[out / "reference", REFERENCE], journal=not dry_run):
         if not dry_run:
             stale = remove_stale_temps(out, skip=[out / "reference"])
             if stale:
                 log(f"removed {len(stale)} temporary file(s) left by an interrupted run")
-            _check_disk(out, cases)
+        _check_disk(out, cases)
         manifest = load_manifest(out / "manifest.json", log) if not dry_run else _peek_manifest(out)
         hasher = _Hashes()
         verify_artifacts(manifest, out, log, hasher)
         t0 = time.perf_counter()
         run_stages(plan(cases, out), out, manifest, force, log, dry_run=dry_run, hasher=hasher,
                    forbid=(out / "reference", REFERENCE))
+        if not dry_run:
+            remove_stale_temps(out, skip=[out / "reference"])    # none left: this closes the journal
         log(f"{'total':<22}          {time.perf_counter() - t0:6.2f} s")
     return 0
+
+
+def check_memo_dir(out: Path) -> None:
+    """``LFC_SOLVE_MEMO_DIR``, when set, names an existing folder outside the output folder and the
+    reference set (the run writes one .npz per conic problem there): else exit 4, naming the
+    variable, before anything runs."""
+    from . import sdp
+
+    raw = os.environ.get(sdp.MEMO_DIR_ENV)
+    if not raw:
+        return
+    var = f"{sdp.MEMO_DIR_ENV}={raw!r}"
+    try:
+        d = Path(raw).resolve()
+        ok = d.is_dir()
+    except (OSError, ValueError, RuntimeError):
+        ok = False
+    if not ok:
+        raise OSError(errno.ENOENT, f"{var} is not an existing folder (create it, or unset the variable)")
+    for name, base in (("output folder", out), ("reference set", out / "reference"), ("reference set", REFERENCE)):
+        b = Path(base).resolve()
+        if d == b or b in d.parents or d in b.parents:
+            raise OSError(errno.EINVAL, f"{var} overlaps the {name} {b}: the solve memo's files would mix "
+                                        f"with the artifacts; name a folder outside it")
 
 
 def _peek_manifest(out: Path) -> dict:

@@ -2,12 +2,13 @@
 import json
 import os
 import threading
+from pathlib import Path
 
 import pytest
 
 from pipeline import artifacts
 from pipeline.artifacts import confined, remove_stale_temps, write_text
-from pipeline.errors import ConfinementError, LockBusy
+from pipeline.errors import ConfinementError, InputError, LockBusy
 from pipeline.stages import load_manifest, run_lock, verify_artifacts
 
 
@@ -50,13 +51,17 @@ def test_nul_byte_in_path_is_refused(out):
         write_text(str(out / "a\x00b.txt"), "x")
 
 
+def _killed_mid_write(out, dest):
+    """A temporary file as a run killed inside ``atomic_path`` leaves it (journalled, never renamed)."""
+    with confined(out, journal=True):
+        tmp = Path(artifacts._new_temp(artifacts.check_write(dest), ".tmp"))
+    tmp.write_bytes(b"partial")
+    return tmp
+
+
 def test_stale_temp_files_are_removed_and_artifacts_kept(out):
     (out / "case1").mkdir()
-    stale = [out / "case1" / f".timeseries.mcap{artifacts.TEMP_MARK}abcd1234.mcap",
-             out / "case1" / ".timeseries.mcap.k2j3h4g5.mcap",          # the name before TEMP_MARK existed
-             out / f".manifest.json{artifacts.TEMP_MARK}zz.tmp"]
-    for p in stale:
-        p.write_bytes(b"partial")
+    stale = [_killed_mid_write(out, out / "case1" / "timeseries.mcap"), _killed_mid_write(out, out / "manifest.json")]
     keep = [out / "case1" / "gains.csv", out / ".lock", out / "reference" / ".x.12345678.tmp"]
     keep[2].parent.mkdir()
     for p in keep:
@@ -64,6 +69,56 @@ def test_stale_temp_files_are_removed_and_artifacts_kept(out):
     removed = remove_stale_temps(out, skip=[out / "reference"])
     assert sorted(removed) == sorted(stale)
     assert all(p.exists() for p in keep)
+    assert not (out / artifacts.TEMP_JOURNAL).exists()           # a new journal for the next run
+
+
+def test_the_sweep_removes_only_what_the_journal_records(out):
+    """Issue 21: user files that merely look like temporaries stay; so does anything the journal names
+    outside the output folder or under a name this package never gives a temporary file."""
+    (out / "case1").mkdir()
+    (out / "mydata").mkdir()
+    users = [out / "case1" / ".notes.abcdefgh.tmp", out / ".draft.tmp-mine", out / "mydata" / ".cache.12345678.mcap",
+             out / f".report.md{artifacts.TEMP_MARK}deadbeef.tmp"]          # our naming, but not journalled
+    for p in users:
+        p.write_text("mine")
+    outside = out.parent / f".victim{artifacts.TEMP_MARK}x.tmp"
+    outside.write_text("not yours")
+    (out / artifacts.TEMP_JOURNAL).write_text(f"../{outside.name}\n{outside}\ncase1/gains.csv\n")
+    (out / "case1" / "gains.csv").write_text("keep")
+    stale = _killed_mid_write(out, out / "case1" / "metrics.csv")
+    assert remove_stale_temps(out, skip=[out / "reference"]) == [stale]
+    assert all(p.exists() for p in users) and outside.exists() and (out / "case1" / "gains.csv").exists()
+
+
+def test_a_run_journals_its_temporaries_and_closes_the_journal(out):
+    with confined(out, journal=True):
+        write_text(out / "a.txt", "x")
+    journal = (out / artifacts.TEMP_JOURNAL).read_text().splitlines()
+    assert len(journal) == 1 and journal[0].startswith(f".a.txt{artifacts.TEMP_MARK}")
+    assert remove_stale_temps(out) == []                          # renamed into place: nothing to remove
+    assert sorted(p.name for p in out.iterdir()) == ["a.txt"]
+
+
+def test_symlinked_lock_is_refused_and_its_target_untouched(out, tmp_path):
+    """Issue 21: `ln -s /tmp/victim out/.lock` left the victim holding a pid (dry runs too)."""
+    victim = tmp_path / "victim"
+    victim.write_text("precious\n")
+    (out / ".lock").symlink_to(victim)
+    with pytest.raises(InputError, match="symlink"):
+        with run_lock(out, wait=0, log=lambda s: None):
+            pass
+    assert victim.read_text() == "precious\n"
+
+
+def test_memo_folder_left_by_a_killed_run_is_removed_by_the_next(out):
+    import tempfile
+    d = Path(tempfile.mkdtemp(prefix=artifacts.MEMO_PREFIX))
+    (d / "x.npz").write_bytes(b"1")
+    mine = Path(tempfile.mkdtemp(prefix="lfc-someone-else-"))
+    (out / artifacts.TEMP_JOURNAL).write_text(f"dir:{d.resolve()}\ndir:{mine.resolve()}\ndir:/etc\n")
+    assert remove_stale_temps(out) == [d.resolve()]
+    assert not d.exists() and mine.exists() and Path("/etc").exists()
+    mine.rmdir()
 
 
 def test_second_run_gets_a_clear_lock_error(out):
