@@ -57,15 +57,18 @@ def _reproduce(args) -> int:
 def _compare(args) -> int:
     import tempfile
 
-    from .compare import compare_dirs, format_mismatches
+    from .compare import check_reference, compare_dirs, format_report, write_mismatch_list
     from .stages import run_all
 
     reference = Path(args.reference)
+    check_reference(reference)              # a missing or broken reference: exit 2 now, not after the run
+    stats: dict = {}
     with tempfile.TemporaryDirectory(prefix="lfc-compare-") as tmp:
         fresh = Path(tmp) / "artifacts"
         run_all(Path(args.cases), fresh, force=True)
-        rows = compare_dirs(fresh, reference)
-    print(format_mismatches(rows))
+        rows = compare_dirs(fresh, reference, stats)
+    full = write_mismatch_list(Path(args.mismatches), rows)
+    print(format_report(rows, stats, full))
     return 1 if rows else 0
 
 
@@ -114,6 +117,9 @@ def parser() -> argparse.ArgumentParser:
                          parents=[engine])
     cmp.add_argument("--cases", default=str(ROOT / "paper_cases"))
     cmp.add_argument("--reference", default=str(ROOT / "artifacts" / "reference"))
+    cmp.add_argument("--mismatches", default=str(ROOT / "artifacts" / "compare_mismatches.csv"), metavar="CSV",
+                     help="where the full list of quantities out of tolerance is written (the printed "
+                          "detail is capped)")
     cmp.set_defaults(func=_compare)
     ref = sub.add_parser("reference", help="refresh artifacts/reference from artifacts/ (review the diff)")
     ref.add_argument("--cases", default=None, help=argparse.SUPPRESS)   # accepted for old scripts; unused
@@ -129,42 +135,91 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split()) or "(no message)"
 
 
+def _settle() -> None:
+    """Before the last line of a failed run: stop the pool and the Dask client, release the pool's
+    semaphores and stop multiprocessing's resource tracker, so that whatever it still has to say
+    ("leaked semaphore objects") comes before our ``error:`` line, not after it."""
+    try:
+        import gc
+        import multiprocessing.resource_tracker as rt
+
+        from .studies import runner
+
+        runner.abandon_pool()
+        runner.shutdown()
+        gc.collect()
+        tracker = rt._resource_tracker
+        if getattr(tracker, "_fd", None) is not None and hasattr(tracker, "_stop"):
+            tracker._stop()
+    except BaseException:         # the failure being reported matters more than this tidy-up
+        pass
+
+
+def _fail(status: int, message: str) -> int:
+    _settle()
+    sys.stderr.flush()
+    print(f"error: {_one_line(message)}", file=sys.stderr, flush=True)
+    return status
+
+
+def _out_of_memory(err: BaseException) -> bool:
+    import errno
+
+    text = str(err).lower()
+    return isinstance(err, MemoryError) or getattr(err, "errno", None) == errno.ENOMEM \
+        or "cannot allocate memory" in text or "out of memory" in text or "failed to allocate" in text \
+        or "memoryerror" in text
+
+
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv`` and run one command; the one top-level handler maps every failure to a status."""
     args = parser().parse_args(argv)       # argparse's own usage errors exit 2 with its message
-    from .studies import runner
+    from concurrent.futures.process import BrokenProcessPool
 
     try:
-        # before the stages import numpy's heavy users: pins BLAS to one thread here and in every worker
-        runner.configure(dask_address=getattr(args, "dask", None), workers=getattr(args, "workers", None))
-    except ValueError as err:  # e.g. --workers 0, LFC_WORKERS=x
-        print(f"error: {_one_line(err)}", file=sys.stderr)
-        return EXIT_INPUT
-    try:
+        from .studies import runner
+
+        try:
+            # before the stages import numpy's heavy users: pins BLAS to one thread here and in every worker
+            runner.configure(dask_address=getattr(args, "dask", None), workers=getattr(args, "workers", None))
+        except ValueError as err:  # e.g. --workers 0, LFC_WORKERS=x
+            return _fail(EXIT_INPUT, str(err))
         return args.func(args)
     except InputError as err:
-        print(f"error: {_one_line(err)}", file=sys.stderr)
-        return EXIT_INPUT
+        return _fail(EXIT_INPUT, str(err))
     except SynthesisError as err:
-        print(f"error: {_one_line(err)}", file=sys.stderr)
-        return EXIT_INFEASIBLE
+        return _fail(EXIT_INFEASIBLE, str(err))
+    except BrokenProcessPool:
+        # a worker that dies at once (a memory limit: spawn or import fails) leaves no error of its own
+        return _fail(EXIT_ENVIRONMENT, "environment: a worker process of the run's pool died (out of memory, "
+                                       "or killed); rerun with more memory or LFC_WORKERS=1")
     except OSError as err:
+        if _out_of_memory(err):
+            return _fail(EXIT_ENVIRONMENT, "environment: out of memory")
         where = f": {err.filename}" if err.filename and str(err.filename) not in str(err.strerror) else ""
         cause = err.strerror or str(err)
-        print(f"error: environment: {_one_line(cause)}{_one_line(where) if where else ''}", file=sys.stderr)
-        return EXIT_ENVIRONMENT
+        return _fail(EXIT_ENVIRONMENT, f"environment: {_one_line(cause)}{_one_line(where) if where else ''}")
     except MemoryError:
-        print("error: environment: out of memory", file=sys.stderr)
-        return EXIT_ENVIRONMENT
+        return _fail(EXIT_ENVIRONMENT, "environment: out of memory")
+    except ImportError as err:
+        # a memory limit makes numpy's or OpenBLAS's import fail; a missing package is the environment
+        # too; an import of this package's own modules that fails is a bug and keeps its traceback
+        if _out_of_memory(err):
+            return _fail(EXIT_ENVIRONMENT, "environment: out of memory (while importing "
+                                           f"{err.name or 'a module'})")
+        if err.name and not err.name.split(".")[0] == "pipeline":
+            return _fail(EXIT_ENVIRONMENT, f"environment: cannot import {err.name}: {err}")
+        traceback.print_exc()
+        return EXIT_BUG
     except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
+        return _fail(130, "interrupted")
     except BaseException as err:
         # Clarabel's Rust panics arrive as pyo3's PanicException, a BaseException: a solver failure
         if type(err).__name__ == "PanicException":
-            print(f"error: solver panic (infeasible or uncertifiable): {_one_line(err)}", file=sys.stderr)
-            return EXIT_INFEASIBLE
+            return _fail(EXIT_INFEASIBLE, f"solver panic (infeasible or uncertifiable): {_one_line(err)}")
         if isinstance(err, SystemExit):
             raise
+        if _out_of_memory(err) and not isinstance(err, (AssertionError, NameError, TypeError)):
+            return _fail(EXIT_ENVIRONMENT, "environment: out of memory")
         traceback.print_exc()
         return EXIT_BUG

@@ -66,6 +66,9 @@ ENV_DASK = "DASK_SCHEDULER_ADDRESS"
 ENV_WORKERS = "LFC_WORKERS"
 ENV_PROGRESS = "LFC_PROGRESS"
 _ENV_IN_WORKER = "LFC_RUNNER_WORKER"
+#: The parent's pid in a worker (``artifacts.PARENT_ENV`` reads it; not imported from there, so
+#: that this module, which every study imports, depends on no other module of the package).
+ENV_PARENT = "LFC_RUNNER_PARENT"
 BLAS_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
             "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
 
@@ -88,11 +91,82 @@ def configure(dask_address: str | None = None, workers: int | None = None,
     if workers is not None and workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     _config.update(dask_address=dask_address, workers=workers, progress=progress)
+    if workers is not None:
+        _check_workers(workers, "--workers")
     n_workers()  # a bad LFC_WORKERS is reported here, once, not from inside a study
     pin_blas()
 
 
+def max_workers() -> int:
+    """The largest pool allowed: twice the CPUs this process may run on, at least 4. Why a bound:
+    each worker is a process of ~60 MB that imports numpy, scipy and clarabel; measured, 30
+    workers on 2 cores took 1.8 GB more and made a stage 3.5 times slower."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    return max(4, 2 * cpus)
+
+
+def _check_workers(value: int, what: str) -> int:
+    if value < 1:
+        raise ValueError(f"{what}: {value}: expected an integer >= 1")
+    if value > max_workers():
+        raise ValueError(f"{what}: {value} workers is over the limit of {max_workers()} workers (twice the CPUs "
+                         f"available to this process); more only adds processes that compete for the same cores")
+    return value
+
+
+#: URL schemes of a Dask scheduler address (``distributed.comm``): tcp and tls; inproc:// names a
+#: scheduler inside this very process, which a command line run never has.
+DASK_SCHEMES = ("tcp", "tls")
+#: Seconds to reach the scheduler before the run gives up (exit 4): not distributed's 30 s timeout
+#: plus the ~60 s a half-made Client spends in __del__.
+DASK_CONNECT_S = 3.0
+
+
+def parse_dask_address(address: str) -> tuple[str, str, int]:
+    """(scheme, host, port) of ``[tcp://|tls://]HOST:PORT``, or ValueError saying what is wrong."""
+    raw = address
+    a = address.strip()
+    if not a:
+        raise ValueError(f"{raw!r} is blank: expected HOST:PORT or tcp://HOST:PORT")
+    scheme, sep, rest = a.partition("://")
+    if not sep:
+        scheme, rest = "tcp", a
+    if scheme not in DASK_SCHEMES:
+        raise ValueError(f"{raw!r}: scheme {scheme}:// is not a Dask scheduler's (expected "
+                         f"{' or '.join(s + '://' for s in DASK_SCHEMES)}HOST:PORT)")
+    host, sep, port = rest.rpartition(":")
+    host = host.strip("[]")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536 or "/" in rest:
+        raise ValueError(f"{raw!r}: expected HOST:PORT or {scheme}://HOST:PORT with a port 1-65535")
+    return scheme, host, int(port)
+
+
+def check_engine() -> None:
+    """Before a run: a Dask address, when one is set, parses and its scheduler answers within
+    ``DASK_CONNECT_S``; else ConnectionError (an OSError: exit 4) naming where it came from."""
+    address = dask_address()
+    if address is None:
+        return
+    where = "--dask" if _config["dask_address"] else ENV_DASK
+    try:
+        _, host, port = parse_dask_address(address)
+    except ValueError as err:
+        raise ConnectionError(f"{where}: {err}") from None
+    import socket
+
+    try:
+        socket.create_connection((host, port), timeout=DASK_CONNECT_S).close()
+    except OSError as err:
+        raise ConnectionError(f"{where}={address!r}: no Dask scheduler answers at {host}:{port} "
+                              f"({err.strerror or err})") from None
+
+
 def dask_address() -> str | None:
+    """The scheduler address asked for, or None. An empty variable is unset; a blank one is kept,
+    so ``check_engine`` refuses it instead of running locally unasked."""
     return _config["dask_address"] or os.environ.get(ENV_DASK) or None
 
 
@@ -108,7 +182,7 @@ def n_workers() -> int:
             value = 0
         if value < 1:
             raise ValueError(f"{ENV_WORKERS}={env!r}: expected an integer >= 1")
-        return value
+        return _check_workers(value, f"{ENV_WORKERS}={env!r}")
     return os.cpu_count() or 1
 
 
@@ -129,8 +203,41 @@ def pin_blas() -> None:
 # --------------------------------------------------------------------------- executors
 
 
-def _worker_init() -> None:
+PR_SET_PDEATHSIG = 1
+#: How often a worker's watchdog looks for its parent (s).
+WATCHDOG_S = 0.5
+
+
+def _worker_init(parent: int, pdeathsig: bool = True) -> None:
+    """A worker dies with the run that started it: a killed run (kill -9) must not leave workers
+    that go on writing into its output folder without the lock (measured before: 3 of them,
+    > 90 s, 12 files). Linux: the kernel's parent-death signal (prctl), asked for only when the
+    pool was started by the main thread (the signal follows the thread that spawned us); and on
+    every system a watchdog thread on the parent's pid. ``artifacts.atomic_path`` also puts no
+    file in place once the parent is gone (``artifacts.PARENT_ENV``)."""
+    import signal
+    import threading
+
     os.environ[_ENV_IN_WORKER] = "1"
+    os.environ[ENV_PARENT] = str(parent)
+    if pdeathsig and sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):
+            pass                                   # the watchdog below still ends us
+    if os.getppid() != parent:                     # the parent died before prctl took effect
+        os._exit(1)
+
+    def watch():
+        while True:
+            time.sleep(WATCHDOG_S)
+            if os.getppid() != parent:
+                os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="lfc-parent-watchdog", daemon=True).start()
     pin_blas()
 
 
@@ -146,9 +253,12 @@ def local_pool(workers: int | None = None) -> Executor:
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
+    import threading
+
     pin_blas()  # sets the env vars the spawned workers inherit before they import numpy
+    main = threading.current_thread() is threading.main_thread()
     _state["pool"] = ProcessPoolExecutor(max_workers=w, mp_context=mp.get_context("spawn"),
-                                         initializer=_worker_init)
+                                         initializer=_worker_init, initargs=(os.getpid(), main))
     _state["pool_workers"] = w
     return _state["pool"]
 
