@@ -75,6 +75,14 @@ SYNTHESIS_RANGES = {"gamma": (1e-6, 1e6), "eps1": (1e-12, 1e6), "eps2": (1e-12, 
 STRIP_MAX = 1e6                                     # |a|, |b| in 1/s
 GAIN_MAX = 1e12                                     # |printed gain entry x scale|
 MATRIX_MAX = 1e6                                    # |entry| of an explicit C_x / C_e
+#: Largest integer literal that has a float (TOML integers are unbounded; Python's float() overflows).
+FLOAT_INT_MAX = int(1.7976931348623157e308)
+#: Deepest nesting of arrays and tables in an input file (the deepest valid one, a matrix, has 3).
+MAX_DEPTH = 16
+#: Samples a load step's response needs after it for its metrics (peak, 2 % settling, ITAE, ISE).
+MIN_WINDOW_SAMPLES = 10
+#: A printed number: digits, one optional point, an optional exponent (no "_", no "inf"/"nan", no hex).
+PRINTED_RE = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 #: Work bounds: samples x states x designs of one case's simulation, and its archive.
 MAX_SIM_VALUES = 10 ** 8                            # 0.8 GB of float64
 MAX_ARCHIVE_BYTES = 1_000_000_000
@@ -187,9 +195,27 @@ def _read_toml(path: Path) -> dict:
     except UnicodeDecodeError as err:
         raise InputError(path, "<file>", f"not UTF-8 text (byte {err.start}: {raw[err.start:err.start + 1]!r})") from None
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise InputError(path, "<toml>", f"not valid TOML ({err})") from None
+    except RecursionError:
+        raise InputError(path, "<toml>", f"arrays or tables nested too deeply (at most {MAX_DEPTH} levels)") from None
+    _check_depth(path, data)
+    return data
+
+
+def _check_depth(path: Path, data) -> None:
+    """No value nested deeper than ``MAX_DEPTH`` (iterative: a deep value must not exhaust the stack
+    of a later recursive reader, such as the canonical JSON of the stage keys)."""
+    todo = [(data, 0, "")]
+    while todo:
+        v, depth, where = todo.pop()
+        if depth > MAX_DEPTH:
+            raise InputError(path, where or "<toml>", f"nested {depth} levels deep, over the limit of {MAX_DEPTH}")
+        if isinstance(v, dict):
+            todo.extend((x, depth + 1, f"{where}.{k}" if where else str(k)) for k, x in v.items())
+        elif isinstance(v, list):
+            todo.extend((x, depth + 1, where) for x in v)
 
 
 def _inside(path: Path, rel: str, fld: str) -> Path:
@@ -251,10 +277,23 @@ def _require(path, table: dict, key: str, where: str):
 
 def _number(path, value, fld: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(path, fld, f"must be a number, got {type(value).__name__} {value!r}")
+        raise InputError(path, fld, f"must be a number, got {type(value).__name__} {_short(value)}")
+    if isinstance(value, int) and not -FLOAT_INT_MAX <= value <= FLOAT_INT_MAX:
+        # TOML integers have no size limit; over ~1.8e308 there is no float for them at all
+        raise InputError(path, fld, f"integer of {len(str(abs(value)))} digits is too large for a number "
+                                    f"(largest {FLOAT_INT_MAX:.3g})")
     if not math.isfinite(value):
         raise InputError(path, fld, f"must be finite, got {value!r}")
     return float(value)
+
+
+def _short(value, limit: int = 60) -> str:
+    """``repr`` of a value cut to ``limit`` characters (a huge or deep value stays one short line)."""
+    try:
+        text = repr(value)
+    except (RecursionError, ValueError):
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[:limit] + "..."
 
 
 def _positive(path, value, fld: str) -> float:
@@ -361,6 +400,8 @@ def _matrix(path, value, fld: str) -> np.ndarray:
     widths = {len(r) for r in value}
     if len(widths) != 1:
         raise InputError(path, fld, f"rows have different lengths {sorted(widths)}")
+    if 0 in widths:
+        raise InputError(path, fld, "rows must not be empty")
     if len(value) * widths.pop() > 10 ** 6:
         raise InputError(path, fld, "more than 10^6 entries")
     return np.array([[_number(path, x, f"{fld}[{i + 1}][{j + 1}]") for j, x in enumerate(r)]
@@ -372,17 +413,19 @@ def _matrix(path, value, fld: str) -> np.ndarray:
 def _printed(path, s, fld: str) -> tuple[float, float]:
     """A printed number string -> (value, half a unit in its last digit)."""
     if not isinstance(s, str):
-        raise InputError(path, fld, f"must be the printed number as a string, got {s!r}")
-    try:
-        v = float(s)
-    except ValueError:
-        raise InputError(path, fld, f"not a number: {s!r}") from None
-    if not math.isfinite(v):
-        raise InputError(path, fld, f"must be finite, got {s!r}")
+        raise InputError(path, fld, f"must be the printed number as a string, got {_short(s)}")
     if len(s) > 40:
         raise InputError(path, fld, f"{len(s)} characters: not a printed number")
-    decimals = len(s.split(".")[1]) if "." in s else 0
-    return v, 0.5 * 10.0 ** (-decimals)
+    # float() alone would take "13_9.45_04" (Python's digit separators), " 1", "inf" and "nan"
+    if not PRINTED_RE.fullmatch(s):
+        raise InputError(path, fld, f"not a number: {s!r} (a printed number is digits, an optional point and an optional exponent)")
+    v = float(s)
+    if not math.isfinite(v):
+        raise InputError(path, fld, f"must be finite, got {s!r}")
+    mant, _, exp = s.lower().partition("e")
+    decimals = len(mant.split(".")[1]) if "." in mant else 0
+    # half a unit in the last printed digit, exponent included: "-2.004e2" is known to +-0.0005e2
+    return v, 0.5 * 10.0 ** (int(exp or 0) - decimals)
 
 
 def load_published(path: str | Path, n_areas: int, n_states: int = 5, n_inputs: int = 1,
@@ -459,8 +502,11 @@ def _output_choice(path, value, fld: str, n: int):
     m = _matrix(path, value, fld)
     if np.abs(m).max() > MATRIX_MAX:
         raise InputError(path, fld, f"entries must satisfy |x| <= {MATRIX_MAX:g}")
-    if m.shape[1] != n:
-        raise InputError(path, fld, f"must have {n} columns (one per state), got {m.shape[1]}")
+    if m.shape != (n, n):
+        # z_c = C_x x + C_e e has one row per state in the paper (n x n, "given constant matrices"), and
+        # the separated baseline's per-area congruences assume it (pipeline.separated)
+        raise InputError(path, fld, f"must be {n}x{n} (one row and one column per state), "
+                                    f"got {m.shape[0]}x{m.shape[1]}")
     return m
 
 
@@ -477,7 +523,7 @@ def load_case(path: str | Path) -> Case:
     sys_rel = _string(path, _require(path, data, "system", ""), "system")
     system, sys_data = _load_system(_inside(path, sys_rel, "system"))
     theorem = _require(path, data, "theorem", "")
-    if theorem not in (2, 3) or isinstance(theorem, bool):
+    if type(theorem) is not int or theorem not in (2, 3):   # 3.0 == 3, but would print "Theorem 3.0"
         raise InputError(path, "theorem", f"must be 2 (Case 1) or 3 (Case 2), got {theorem!r}")
 
     syn = _require(path, data, "synthesis", "")
@@ -563,6 +609,19 @@ def load_case(path: str | Path) -> Case:
     times = [d.time for d in dists]
     if times != sorted(times):
         raise InputError(path, "disturbance", "events must be listed in time order")
+    net: dict[tuple[float, int], float] = {}
+    for d in dists:
+        net[(d.time, d.area)] = net.get((d.time, d.area), 0.0) + d.step
+    for (t, a), v in net.items():
+        if abs(v) < MIN_STEP:
+            raise InputError(path, "disturbance", f"the steps of area {a + 1} at t = {t:g} s add up to {v:g} pu: "
+                                                  f"a net-zero load event is no event")
+    need = MIN_WINDOW_SAMPLES * dt
+    if horizon - times[-1] < need * (1 - 1e-9):
+        raise InputError(path, "simulation.horizon",
+                         f"{horizon:g} s leaves {horizon - times[-1]:g} s after the last load step at {times[-1]:g} s; "
+                         f"its metrics need at least {MIN_WINDOW_SAMPLES} samples ({need:g} s at dt = {dt:g} s): "
+                         f"horizon >= {times[-1] + need:g} s")
 
     files = [path, system.path]
     published = None
@@ -598,9 +657,19 @@ def _check_work(path, est: dict) -> None:
         raise InputError(path, "simulation", f"needs {est['sim_values']:.3g} values (samples x states x designs = "
                                              f"{est['samples']:.3g} x ...), over the limit of {MAX_SIM_VALUES:.3g}")
     if not est["archive_bytes"] <= MAX_ARCHIVE_BYTES:
-        raise InputError(path, "simulation", f"archive estimated at {est['archive_bytes'] / 1e6:.4g} MB "
-                                             f"({est['samples']:.3g} samples), over the limit of "
-                                             f"{MAX_ARCHIVE_BYTES / 1e6:.4g} MB")
+        size, limit = _distinct_mb(est["archive_bytes"], MAX_ARCHIVE_BYTES)
+        raise InputError(path, "simulation", f"archive estimated at {size} ({est['samples']:.6g} samples), "
+                                             f"over the limit of {limit}")
+
+
+def _distinct_mb(value: float, limit: float) -> tuple[str, str]:
+    """``value`` and ``limit`` in MB with as many digits as it takes for them to read differently
+    (an estimate 4 bytes over the limit is not "1000 MB over the limit of 1000 MB")."""
+    for digits in range(4, 16):
+        a, b = f"{value / 1e6:.{digits}g} MB", f"{limit / 1e6:.{digits}g} MB"
+        if a != b:
+            return a, b
+    return f"{value:.0f} bytes", f"{limit:.0f} bytes"
 
 
 def case_files(cases_dir: str | Path) -> list[Path]:
@@ -610,7 +679,11 @@ def case_files(cases_dir: str | Path) -> list[Path]:
 def load_cases(cases_dir: str | Path) -> list[Case]:
     """Every ``case*.toml`` of a folder, validated, with names unique across the folder."""
     cases, seen = [], {}
+    folder = Path(cases_dir).resolve()
     for p in case_files(cases_dir):
+        if p.resolve().parent != folder:
+            # a case file is read with the files beside it: a link to another folder reads that one's
+            raise InputError(p, "<file>", f"resolves to {p.resolve()}, outside the cases folder {folder}")
         c = load_case(p)
         if c.name in seen:
             raise InputError(p, "name", f"{c.name!r} is already the name of {seen[c.name].name}: each case needs "
@@ -638,7 +711,7 @@ def load_any(path: str | Path):
     """Validate a case, system or published-gains file, telling which it is by its keys."""
     path = Path(path)
     data = _read_toml(path)
-    if "area" in data and "tie_lines" in data:
+    if "area" in data or "tie_lines" in data:       # a published-gains file has area1, area2, ... instead
         return load_system(path)
     if "theorem" in data or "simulation" in data:
         case = load_case(path)
