@@ -56,7 +56,7 @@ def verification(plant: Plant, case: Case, designs: list[Design]) -> pd.DataFram
     f = formulation(case)
     N = plant.n_areas
     choices = [("identity", lmi.output_matrix("identity", N), lmi.output_matrix("identity", N))]
-    if not (f["Cx"] == "identity" and f["Ce"] == "identity"):
+    if not all(isinstance(c, str) and c == "identity" for c in (f["Cx"], f["Ce"])):   # a matrix: not "identity"
         choices.append((f"{lmi.choice_label(f['Cx'])}_{lmi.choice_label(f['Ce'])}",
                         lmi.output_matrix(f["Cx"], N), lmi.output_matrix(f["Ce"], N)))
     rows = []

@@ -228,8 +228,26 @@ def simulate(plant: Plant, design: Design, case: Case) -> Trajectory:
     M, Bd, _ = implemented(plant, design)
     schedule = load_schedule(case.disturbances, plant.n_areas)
     t = grid(case)
-    s = exact_response(M, Bd, case.dt, len(t) - 1, schedule)
-    return outputs(plant, design, design.name, t, s, schedule)
+    with np.errstate(over="ignore", invalid="ignore"):     # an unstable loop may leave the float range
+        s = exact_response(M, Bd, case.dt, len(t) - 1, schedule)
+        n = diverged_at(s, np.abs(design.blk("K")).max() + np.abs(design.blk("H")).max() + 1.0)
+        return outputs(plant, design, design.name, t[:n], s[:n], schedule)
+
+
+#: A state beyond this (pu, Hz) is a diverged response, not a physical one; the recorded trajectory
+#: ends before it. Why: an unstable design's exact response grows until it overflows to inf, which
+#: the archive refuses; below this bound its squares (ISE) and its products with the gains stay finite.
+DIVERGED = 1e100
+
+
+def diverged_at(s: np.ndarray, gain: float = 1.0) -> int:
+    """The number of leading samples of ``s`` whose states (and those times ``gain``, the largest
+    gain entry: u and the estimates) stay finite and within ``DIVERGED``; ``len(s)`` for a bounded
+    response. The trajectory of an unstable design is cut there (its eigenvalues say "unstable";
+    the metrics of the steps it no longer reaches are left out)."""
+    bound = DIVERGED / max(1.0, float(gain))
+    bad = ~np.all(np.abs(s) <= bound, axis=1)        # NaN compares False: bad too
+    return int(np.argmax(bad)) if bad.any() else len(s)
 
 
 def simulate_ivp(plant: Plant, design: Design, case: Case, method: str = "RK45", rtol: float = 1e-12,

@@ -79,7 +79,7 @@ def _sweep_group(plant: Plant, case: Case, Cx, Ce, variants: tuple, analyse_publ
                "reason": out.reason, "t_star": out.t_star, "t_status": out.t_status,
                "t_recomputed": out.pilot.t_recomputed,
                "n_solves": len(out.attempts), "pilot_hint": "decoupled" if hint is not None else "",
-               "in_case_file": (vname == f["variant"] and Cx == f["Cx"] and Ce == f["Ce"])}
+               "in_case_file": vname == f["variant"] and _same(Cx, f["Cx"]) and _same(Ce, f["Ce"])}
         if pub is not None and analyse_published:
             sc = out.scaling if out.certified else (dec.scaling if dec is not None and dec.certified else None)
             po = lmi.analyse_gains(spec, vname, (pubK, pubL1), scaling=sc)
@@ -98,6 +98,12 @@ def _sweep_group(plant: Plant, case: Case, Cx, Ce, variants: tuple, analyse_publ
                 row.update(relative_errors(pub, out.K, out.L1))
         rows.append(row)
     return rows
+
+
+def _same(choice, case_choice) -> bool:
+    """A sweep choice (a name) is the case file's when that is the same name; an explicit matrix
+    of the case file is no named choice of the sweep (``==`` on it would compare entry-wise)."""
+    return isinstance(choice, str) and isinstance(case_choice, str) and choice == case_choice
 
 
 def tidy(sweep: pd.DataFrame) -> pd.DataFrame:
