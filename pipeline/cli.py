@@ -135,6 +135,28 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split()) or "(no message)"
 
 
+#: Address space (bytes) one process of a run reaches: measured VmPeak of a cold ``reproduce``, main
+#: process 0.40 GB, pool workers 0.76 and 0.90 GB; with some margin. Why checked first: under
+#: ``ulimit -v`` below it, OpenBLAS's start-up in a worker retries a failed malloc forever (the run
+#: hung, its heartbeat repeating), where no Python handler can see it.
+RUN_ADDRESS_SPACE = 1_200_000_000
+
+
+def _check_address_space(cmd: str) -> None:
+    """A command that runs stages refuses at once (exit 4) a soft ``RLIMIT_AS`` below what it needs."""
+    if cmd not in ("reproduce", "compare"):
+        return
+    try:
+        import resource
+
+        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    except (ImportError, OSError, ValueError):
+        return
+    if soft != resource.RLIM_INFINITY and soft < RUN_ADDRESS_SPACE:
+        raise MemoryError(f"the address-space limit (ulimit -v) is {soft / 1e6:.0f} MB; `{cmd}` needs about "
+                          f"{RUN_ADDRESS_SPACE / 1e6:.0f} MB in each of its processes")
+
+
 def _settle() -> None:
     """Before the last line of a failed run: stop the pool and the Dask client, release the pool's
     semaphores and stop multiprocessing's resource tracker, so that whatever it still has to say
@@ -162,13 +184,25 @@ def _fail(status: int, message: str) -> int:
     return status
 
 
+#: What a failed allocation says where it is not a MemoryError: mmap of a shared library under a
+#: memory limit (``ulimit -v``), OpenBLAS's buffers, errno ENOMEM.
+_OOM_TEXT = ("cannot allocate memory", "out of memory", "failed to map segment", "failed to allocate",
+             "memoryerror", "unable to allocate", "mmap failed", "not enough memory")
+
+
 def _out_of_memory(err: BaseException) -> bool:
+    """``err``, or an error it was raised from, is a failed allocation."""
     import errno
 
-    text = str(err).lower()
-    return isinstance(err, MemoryError) or getattr(err, "errno", None) == errno.ENOMEM \
-        or "cannot allocate memory" in text or "out of memory" in text or "failed to allocate" in text \
-        or "memoryerror" in text
+    seen = set()
+    while err is not None and id(err) not in seen:
+        seen.add(id(err))
+        text = str(err).lower()
+        if isinstance(err, MemoryError) or getattr(err, "errno", None) == errno.ENOMEM \
+                or any(t in text for t in _OOM_TEXT):
+            return True
+        err = err.__cause__ or err.__context__
+    return False
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -177,6 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     from concurrent.futures.process import BrokenProcessPool
 
     try:
+        _check_address_space(args.cmd)
         from .studies import runner
 
         try:
@@ -199,16 +234,17 @@ def main(argv: list[str] | None = None) -> int:
         where = f": {err.filename}" if err.filename and str(err.filename) not in str(err.strerror) else ""
         cause = err.strerror or str(err)
         return _fail(EXIT_ENVIRONMENT, f"environment: {_one_line(cause)}{_one_line(where) if where else ''}")
-    except MemoryError:
-        return _fail(EXIT_ENVIRONMENT, "environment: out of memory")
+    except MemoryError as err:
+        return _fail(EXIT_ENVIRONMENT, f"environment: out of memory{': ' + str(err) if str(err) else ''}")
     except ImportError as err:
         # a memory limit makes numpy's or OpenBLAS's import fail; a missing package is the environment
         # too; an import of this package's own modules that fails is a bug and keeps its traceback
         if _out_of_memory(err):
             return _fail(EXIT_ENVIRONMENT, "environment: out of memory (while importing "
                                            f"{err.name or 'a module'})")
-        if err.name and not err.name.split(".")[0] == "pipeline":
-            return _fail(EXIT_ENVIRONMENT, f"environment: cannot import {err.name}: {err}")
+        if not (err.name or "").startswith("pipeline"):
+            return _fail(EXIT_ENVIRONMENT, f"environment: cannot import {err.name or 'a dependency'}: "
+                                           f"{_one_line(err)[:200]}")
         traceback.print_exc()
         return EXIT_BUG
     except KeyboardInterrupt:

@@ -46,6 +46,7 @@ import numpy as np
 import pandas as pd
 
 from .artifacts import confined, write_bytes, write_text
+from .errors import InputError
 
 ARCHIVE = "timeseries.mcap"
 DIGEST = "timeseries_digest.json"
@@ -60,6 +61,11 @@ NUMBER = re.compile(r"(?<![\w.])[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d{1,3})?
 SVG_HASH_ID = re.compile(r"\b[pm][0-9a-f]{10}\b")
 TEXT_SUFFIXES = {".md", ".html", ".svg", ".txt"}
 MAX_ROWS_PER_FILE = 20
+#: Detail rows printed by ``make compare`` after the summary (the full list goes to a file).
+MAX_ROWS_PRINTED = 200
+#: Mean |channel difference| (0-255) of a PNG beyond which it changed as a whole (``[png]`` may set
+#: ``max_mean_difference``): solver round-off moves a few edge pixels, ~0.01 on average.
+MAX_MEAN_DIFFERENCE = 1.0
 
 
 @dataclass(frozen=True)
@@ -72,9 +78,43 @@ class Mismatch:
     limit: str
 
 
+#: Keys of a tolerance section that hold numbers, with their least allowed value.
+_NUMERIC_KEYS = {"atol": 0.0, "rtol": 0.0, "channel_threshold": 0.0, "max_fraction": 0.0,
+                 "max_mean_difference": 0.0, "window": 1}
+
+
 def load_tolerances(path: Path) -> dict:
-    with open(path, "rb") as fh:
-        return tomllib.load(fh)
+    """The tolerance file, validated: a file that does not parse, or a tolerance that is not a finite
+    number >= its least value (``window`` an integer >= 1), is an InputError naming the key (exit 2)."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            tol = tomllib.load(fh)
+    except FileNotFoundError:
+        raise InputError(path, "<file>", "no such file: a reference set needs its tolerances.toml") from None
+    except IsADirectoryError:
+        raise InputError(path, "<file>", "is a folder, not the tolerance file") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise InputError(path, "<toml>", f"not valid TOML ({err})") from None
+    _check_tolerances(path, tol, "")
+    return tol
+
+
+def _check_tolerances(path: Path, table: dict, where: str) -> None:
+    for key, v in table.items():
+        fld = f"{where}.{key}" if where else key
+        if key == "ignore":
+            if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+                raise InputError(path, fld, "must be an array of strings (column names or globs)")
+        elif isinstance(v, dict):
+            _check_tolerances(path, v, fld)
+        elif key in _NUMERIC_KEYS:
+            least = _NUMERIC_KEYS[key]
+            ok = (not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) and v >= least
+                  and (key != "window" or isinstance(v, int)))
+            if not ok:
+                kind = "an integer >= 1" if key == "window" else f"a finite number >= {least:g}"
+                raise InputError(path, fld, f"must be {kind}, got {str(v)[:40]!r}")
 
 
 def section(tol: dict, name: str) -> dict:
@@ -87,10 +127,47 @@ def section(tol: dict, name: str) -> dict:
     return tol.get("default", {})
 
 
-def _within(fv: float, rv: float, atol: float, rtol: float) -> bool:
+def _within(fv: float, rv: float, atol: float, rtol: float, where: str = "") -> bool:
+    note(1, rel_diff(fv, rv), where)
     if fv == rv or (math.isnan(fv) and math.isnan(rv)):
         return True
     return math.isfinite(fv) and math.isfinite(rv) and abs(fv - rv) <= atol + rtol * abs(rv)
+
+
+def rel_diff(fv: float, rv: float) -> float:
+    """|fresh - reference| / max(|fresh|, |reference|): 0 for equal values, at most 2, inf when one
+    side is missing or not finite (symmetric, so an exact zero on one side gives 1, not inf)."""
+    if fv == rv or (math.isnan(fv) and math.isnan(rv)):
+        return 0.0
+    if not (math.isfinite(fv) and math.isfinite(rv)):
+        return math.inf
+    return abs(fv - rv) / max(abs(fv), abs(rv))
+
+
+# --------------------------------------------------------------------------- per-file statistics
+
+@dataclass
+class FileStats:
+    """What one file's comparison covered: quantities compared, and the largest relative difference."""
+
+    compared: int = 0
+    worst: float = 0.0
+    where: str = ""
+
+
+#: The statistics of the comparison running now (``collect_stats``), per file; None when not collecting.
+_STATS: dict | None = None
+_CURRENT: list[str] = [""]
+
+
+def note(n: int, rel: float = 0.0, where: str = "") -> None:
+    """Count ``n`` quantities of the current file, and a relative difference at ``where``."""
+    if _STATS is None:
+        return
+    st = _STATS.setdefault(_CURRENT[0], FileStats())
+    st.compared += n
+    if rel > st.worst:
+        st.worst, st.where = rel, where
 
 
 # --------------------------------------------------------------------------- archive digest
@@ -155,8 +232,8 @@ def compare_digest(fresh: dict, ref: dict, name: str, tol: dict) -> list[Mismatc
                 fvals = fs.get(stat, [])
                 for k, rv in enumerate(rvals):
                     fv = fvals[k] if k < len(fvals) else math.nan
-                    if not _within(fv, rv, atol, rtol):
-                        w = rd["window"]
+                    w = rd["window"]
+                    if not _within(fv, rv, atol, rtol, f"{topic} {sig} {stat} samples {k * w}-{k * w + w - 1}"):
                         out.append(Mismatch(name, topic, f"{sig} {stat} samples {k * w}-{k * w + w - 1}",
                                             f"{fv:.10g}", f"{rv:.10g}", f"{atol + rtol * abs(rv):.3g}"))
         for sig in fd["signals"].keys() - rd["signals"].keys():
@@ -195,13 +272,19 @@ def compare_table(fresh: pd.DataFrame, ref: pd.DataFrame, name: str, tol: dict) 
             # equal (incl. the same infinity, e.g. an unstable loop's H-inf norm) or both missing
             same = (av == bv) | (np.isnan(av) & np.isnan(bv))
             lim = ct["atol"] + ct["rtol"] * np.abs(bv)
-            with np.errstate(invalid="ignore"):
+            with np.errstate(invalid="ignore", divide="ignore"):
                 bad = ~same & ~(np.isfinite(av) & np.isfinite(bv) & (np.abs(av - bv) <= lim))
+                rel = np.where(same, 0.0, np.where(np.isfinite(av) & np.isfinite(bv),
+                                                   np.abs(av - bv) / np.maximum(np.abs(av), np.abs(bv)), np.inf))
+            if len(rel):
+                k = int(np.argmax(rel))
+                note(len(rel), float(rel[k]), f"row {k + 2} {col}")
             for i in np.flatnonzero(bad):
                 out.append(Mismatch(name, f"row {i + 2}", col, f"{av[i]:.10g}", f"{bv[i]:.10g}",
                                     f"{lim[i]:.3g}"))
         else:
             bad = _text(a) != _text(b)
+            note(len(bad), float(bad.any()), f"row {int(np.argmax(bad)) + 2} {col}" if bad.any() else "")
             for i in np.flatnonzero(bad):
                 out.append(Mismatch(name, f"row {i + 2}", col, str(a.iloc[i]), str(b.iloc[i]), "equal"))
     return out
@@ -225,6 +308,13 @@ def _ignored(path: str, patterns) -> bool:
     return any(fnmatch.fnmatch(p, pat) for pat in patterns for p in parts if p)
 
 
+def _float(v) -> float:
+    try:
+        return float(v)
+    except OverflowError:                   # a JSON integer beyond the float range
+        return math.inf if v > 0 else -math.inf
+
+
 def compare_json(fresh, ref, name: str, tol: dict) -> list[Mismatch]:
     """Every leaf of ``ref`` by its path: numbers within tolerance, the rest exactly."""
     atol, rtol, ignore = tol.get("atol", 0.0), tol.get("rtol", 0.0), tol.get("ignore", [])
@@ -236,10 +326,13 @@ def compare_json(fresh, ref, name: str, tol: dict) -> list[Mismatch]:
         fv, rv = fl[p], rl[p]
         num = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)  # noqa: E731
         if num(fv) and num(rv):
-            if not _within(float(fv), float(rv), atol, rtol):
+            if not _within(_float(fv), _float(rv), atol, rtol, p):
                 out.append(Mismatch(name, p, "value", f"{fv:.10g}", f"{rv:.10g}", f"{atol + rtol * abs(rv):.3g}"))
-        elif fv != rv or type(fv) is not type(rv):
-            out.append(Mismatch(name, p, "value", str(fv)[:60], str(rv)[:60], "equal"))
+        else:
+            differ = fv != rv or type(fv) is not type(rv)
+            note(1, float(differ), p)
+            if differ:
+                out.append(Mismatch(name, p, "value", str(fv)[:60], str(rv)[:60], "equal"))
     return out
 
 
@@ -285,6 +378,7 @@ def split_numbers(text: str) -> tuple[list[str], list[tuple[int, float, float]]]
 
 def compare_text(fresh: str, ref: str, name: str, tol: dict) -> list[Mismatch]:
     if fresh == ref:
+        note(fresh.count("\n") + 1)
         # the same text has the same skeleton and the same numbers (NUMBER matches finite
         # decimals only): nothing to report, without splitting ~1 MB of SVG twice
         return []
@@ -297,8 +391,9 @@ def compare_text(fresh: str, ref: str, name: str, tol: dict) -> list[Mismatch]:
         rl = rs[k] if k < len(rs) else "<end of file>"
         return [Mismatch(name, f"line {k + 1}", "text", fl[:70], rl[:70], "equal")]
     out = []
+    note(len(fs))                             # the text lines, compared exactly
     for (line, fv, _), (_, rv, unit) in zip(fn, rn):
-        if not _within(fv, rv, atol + unit, rtol):
+        if not _within(fv, rv, atol + unit, rtol, f"line {line}"):
             out.append(Mismatch(name, f"line {line}", "number", f"{fv:.10g}", f"{rv:.10g}",
                                 f"{atol + unit + rtol * abs(rv):.3g}"))
     return out
@@ -306,28 +401,74 @@ def compare_text(fresh: str, ref: str, name: str, tol: dict) -> list[Mismatch]:
 
 # --------------------------------------------------------------------------- images
 
-def compare_png(fresh: Path, ref: Path, name: str, tol: dict) -> list[Mismatch]:
+def _decode_png(data: bytes) -> np.ndarray:
     from PIL import Image
 
+    img = Image.open(io.BytesIO(data))
+    img.load()
+    return np.asarray(img.convert("RGBA"), dtype=np.int16)
+
+
+def _unexplained(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Per pixel of ``a``, its smallest difference (largest channel) from a pixel of ``b`` in its
+    3 x 3 neighbourhood: a curve moved by a sub-pixel round-off shifts its anti-aliased edge by at
+    most one pixel, so it is explained (small); a line drawn or removed, a curve moved further, or a
+    colour changed everywhere is not."""
+    h, w = a.shape[:2]
+    pad = np.pad(b, ((1, 1), (1, 1), (0, 0)), mode="edge")
+    best = None
+    for dy in range(3):
+        for dx in range(3):
+            d = np.abs(a - pad[dy:dy + h, dx:dx + w]).max(axis=2)
+            best = d if best is None else np.minimum(best, d)
+    return best
+
+
+def compare_png(fresh: Path, ref: Path, name: str, tol: dict) -> list[Mismatch]:
+    """Same size; pixels off by more than ``channel_threshold`` after a one-pixel shift
+    (``_unexplained``, both ways) at most ``max_fraction`` of the image; the mean of that difference
+    at most ``max_mean_difference`` (a figure darkened or recoloured everywhere by less than the
+    threshold). An unreadable PNG on either side is a mismatch."""
+    from PIL import Image
+
+    note(1)
+    try:
+        rdata = ref.read_bytes()
+        b = _decode_png(rdata)
+    except Exception as err:                     # a corrupt reference is a mismatch too, not an exit 4
+        return [Mismatch(name, "reference file", "readable", "", f"{type(err).__name__}", "readable")]
     try:
         data = fresh.read_bytes()
-        if data == ref.read_bytes():
-            # the same bytes are the same pixels: only readability is left to check (verify()
-            # walks the chunks and their CRCs without decoding the image)
+        if data == rdata:
+            # the same bytes are the same pixels: only readability is left to check (done above:
+            # the reference decoded)
             Image.open(io.BytesIO(data)).verify()
             return []
-        a = np.asarray(Image.open(io.BytesIO(data)).convert("RGBA"), dtype=np.int16)
+        a = _decode_png(data)
     except Exception as err:                     # an unreadable PNG is a mismatch, not a crash
         return [Mismatch(name, "file", "readable", f"{type(err).__name__}", "readable", "readable")]
-    b = np.asarray(Image.open(ref).convert("RGBA"), dtype=np.int16)
     if a.shape != b.shape:
         return [Mismatch(name, "image", "size", "x".join(map(str, a.shape[:2])), "x".join(map(str, b.shape[:2])),
                          "equal")]
     thr, frac = tol.get("channel_threshold", 0), tol.get("max_fraction", 0.0)
-    differ = float((np.abs(a - b).max(axis=2) > thr).mean())
+    mean_lim = tol.get("max_mean_difference", MAX_MEAN_DIFFERENCE)
+    out = []
+    diff = np.maximum(_unexplained(a, b), _unexplained(b, a))
+    bad = diff > thr
+    differ = float(bad.mean())
+    mean = float(diff.mean())
+    if _STATS is not None:
+        st = _STATS.setdefault(_CURRENT[0], FileStats())
+        if differ > st.worst:
+            st.worst, st.where = differ, "share of pixels changed"
     if differ > frac:
-        return [Mismatch(name, "image", f"pixels off by > {thr}", f"{differ:.3%}", "0", f"{frac:.3%}")]
-    return []
+        ys, xs = np.nonzero(bad)
+        out.append(Mismatch(name, f"image, pixels x {xs.min()}-{xs.max()}, y {ys.min()}-{ys.max()}",
+                            f"pixels off by > {thr}", f"{differ:.3%}", "0", f"{frac:.3%}"))
+    if mean > mean_lim:
+        out.append(Mismatch(name, "image", "mean channel difference (after a 1-pixel shift)", f"{mean:.3g}", "0",
+                            f"{mean_lim:g}"))
+    return out
 
 
 # --------------------------------------------------------------------------- folders
@@ -339,136 +480,351 @@ def _skip_in_reference(rel: Path) -> bool:
 def compare_file(fpath: Path, rpath: Path, rel: str, tol: dict) -> list[Mismatch]:
     sec = section(tol, rpath.name)
     suffix = rpath.suffix.lower()
-    try:
-        if suffix == ".csv":
-            return compare_table(pd.read_csv(fpath), pd.read_csv(rpath), rel, sec)
-        if suffix == ".json":
-            return compare_json(json.loads(fpath.read_text()), json.loads(rpath.read_text()), rel, sec)
-        if suffix in TEXT_SUFFIXES:
-            return compare_text(fpath.read_text(), rpath.read_text(), rel, sec)
-    except (ValueError, UnicodeDecodeError, pd.errors.ParserError) as err:
-        return [Mismatch(rel, "file", "readable", f"{type(err).__name__}", "readable", "readable")]
     if suffix == ".png":
         return compare_png(fpath, rpath, rel, sec)
+    if suffix in (".csv", ".json") or suffix in TEXT_SUFFIXES:
+        try:
+            ref = _parse(rpath, suffix)
+        except (ValueError, UnicodeDecodeError, RecursionError, pd.errors.ParserError,
+                pd.errors.EmptyDataError) as err:
+            note(1, math.inf, "reference file")
+            return [Mismatch(rel, "reference file", "readable", "", f"{type(err).__name__}", "readable")]
+        try:
+            fresh = _parse(fpath, suffix)
+        except (ValueError, UnicodeDecodeError, RecursionError, pd.errors.ParserError,
+                pd.errors.EmptyDataError) as err:
+            note(1, math.inf, "file")
+            return [Mismatch(rel, "file", "readable", f"{type(err).__name__}", "readable", "readable")]
+        if suffix == ".csv":
+            return compare_table(fresh, ref, rel, sec)
+        if suffix == ".json":
+            return compare_json(fresh, ref, rel, sec)
+        return compare_text(fresh, ref, rel, sec)
     same = fpath.read_bytes() == rpath.read_bytes()
+    note(1, 0.0 if same else math.inf, "bytes")
     return [] if same else [Mismatch(rel, "file", "bytes", "differ", "reference", "equal")]
 
 
-def compare_dirs(fresh: Path, reference: Path) -> list[Mismatch]:
-    """Every reference file (tables, certificates, text, figures, archive digests) against the fresh artifacts."""
+def _parse(path: Path, suffix: str):
+    if suffix == ".csv":
+        return pd.read_csv(path)
+    if suffix == ".json":
+        return json.loads(path.read_bytes().decode("utf-8"))
+    return path.read_bytes().decode("utf-8")
+
+
+def _manifest_artifacts(path: Path) -> dict | None:
+    """``artifacts`` of a manifest: {relative path: record}; None when it is missing or unreadable."""
+    try:
+        m = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return None
+    a = m.get("artifacts") if isinstance(m, dict) else None
+    if not isinstance(a, dict):
+        return None
+    return {rel: rec for rel, rec in a.items() if isinstance(rel, str) and isinstance(rec, dict)
+            and not Path(rel).is_absolute() and ".." not in Path(rel).parts}
+
+
+def required_files(*manifests: dict | None) -> set[str]:
+    """The reference files that the artifacts listed in these manifests stand for: every listed
+    file except archives, a digest beside every archive, and the manifest itself."""
+    need = {"manifest.json"}
+    for arts in manifests:
+        for rel in arts or {}:
+            p = Path(rel)
+            if p.suffix == ".mcap":
+                need.add(str(p.parent / DIGEST))
+            elif not any(part.startswith(".") for part in p.parts) and ".corrupt-" not in p.name:
+                need.add(rel)
+    return need
+
+
+class _Collect:
+    """The per-file statistics of one ``compare_dirs`` (``note``)."""
+
+    def __init__(self, stats: dict | None):
+        self.stats = stats
+
+    def __enter__(self):
+        global _STATS
+        self.saved = _STATS
+        _STATS = self.stats
+        return self
+
+    def file(self, rel: str):
+        _CURRENT[0] = rel
+        if self.stats is not None:
+            self.stats.setdefault(rel, FileStats())
+
+    def __exit__(self, *exc):
+        global _STATS
+        _STATS = self.saved
+        _CURRENT[0] = ""
+
+
+def compare_dirs(fresh: Path, reference: Path, stats: dict | None = None) -> list[Mismatch]:
+    """Every reference file (tables, certificates, text, figures, archive digests) against the fresh
+    artifacts, and every file the reference's or the fresh run's manifest lists: a listed file the
+    reference lacks is a mismatch, so a deleted reference file cannot pass. Every mismatch is
+    returned (``format_report`` caps what is printed). ``stats``: filled with a ``FileStats`` per file."""
+    fresh, reference = Path(fresh), Path(reference)
     tol = load_tolerances(reference / TOLERANCES)
-    out = []
-    for rpath in sorted(p for p in reference.rglob("*") if p.is_file()):
-        rel = rpath.relative_to(reference)
-        if _skip_in_reference(rel):
-            continue
-        fpath = fresh / rel
-        if not fpath.is_file():
-            out.append(Mismatch(str(rel), "file", "file", "missing", "present", "present"))
-            continue
-        rows = compare_file(fpath, rpath, str(rel), tol)
-        if len(rows) > MAX_ROWS_PER_FILE:
-            rows = rows[:MAX_ROWS_PER_FILE] + [Mismatch(str(rel), "...", f"{len(rows) - MAX_ROWS_PER_FILE} more",
-                                                        "", "", "")]
-        out += rows
-    arch_tol = tol.get("archive", {})
-    for rpath in sorted(reference.rglob(DIGEST)):
-        rel = rpath.relative_to(reference)
-        apath = fresh / rel.parent / ARCHIVE
-        if not apath.exists():
-            out.append(Mismatch(str(rel.parent / ARCHIVE), "file", "file", "missing", "present", "present"))
-            continue
-        try:
-            fd = digest_archive(apath, arch_tol.get("window", 100))
-        except Exception as err:  # a truncated or corrupt archive is a mismatch, not a crash
-            out.append(Mismatch(str(rel.parent / ARCHIVE), "file", "readable", f"{type(err).__name__}: {err}",
-                                "readable", "readable"))
-            continue
-        rows = compare_digest(fd, json.loads(rpath.read_text()), str(rel.parent / ARCHIVE), arch_tol)
-        out += rows[:MAX_ROWS_PER_FILE] + ([Mismatch(str(rel.parent / ARCHIVE), "...",
-                                                     f"{len(rows) - MAX_ROWS_PER_FILE} more", "", "", "")]
-                                           if len(rows) > MAX_ROWS_PER_FILE else [])
-    out += compare_manifests(fresh / "manifest.json", reference / "manifest.json")
+    ref_arts = _manifest_artifacts(reference / "manifest.json")
+    fresh_arts = _manifest_artifacts(fresh / "manifest.json")
+    present = {str(p.relative_to(reference)) for p in reference.rglob("*") if p.is_file()}
+    names = sorted(present | required_files(ref_arts, fresh_arts))
+    out: list[Mismatch] = []
+    with _Collect(stats) as col:
+        for rel in names:
+            r = Path(rel)
+            if r.name == TOLERANCES or r.suffix == ".mcap" or r.name == DIGEST or rel == "manifest.json":
+                continue
+            col.file(rel)
+            rpath, fpath = reference / r, fresh / r
+            if not rpath.is_file():
+                note(1, math.inf, "file")
+                out.append(Mismatch(rel, "file", "file", "present" if fpath.is_file() else "missing", "missing",
+                                    "present"))
+                continue
+            if not fpath.is_file():
+                note(1, math.inf, "file")
+                out.append(Mismatch(rel, "file", "file", "missing", "present", "present"))
+                continue
+            out += compare_file(fpath, rpath, rel, tol)
+        arch_tol = tol.get("archive", {})
+        for rel in (n for n in names if Path(n).name == DIGEST):
+            arch = str(Path(rel).parent / ARCHIVE)
+            col.file(arch)
+            out += _compare_archive(fresh / arch, reference / rel, arch, arch_tol)
+        col.file("manifest.json")
+        out += compare_manifests(fresh / "manifest.json", reference / "manifest.json")
     return out
+
+
+def _compare_archive(apath: Path, dpath: Path, name: str, arch_tol: dict) -> list[Mismatch]:
+    if not dpath.is_file():
+        note(1, math.inf, "digest")
+        return [Mismatch(name, "reference digest", DIGEST, "", "missing", "present")]
+    try:
+        ref = json.loads(dpath.read_bytes().decode("utf-8"))
+        if not isinstance(ref, dict) or not all(isinstance(v, dict) and isinstance(v.get("signals", {}), dict)
+                                                for v in ref.values()):
+            raise ValueError("not a digest (topic -> {count, window, signals})")
+    except (OSError, ValueError, RecursionError) as err:
+        note(1, math.inf, "digest")
+        return [Mismatch(name, "reference digest", "readable", "", f"{type(err).__name__}", "readable")]
+    if not apath.exists():
+        note(1, math.inf, "file")
+        return [Mismatch(name, "file", "file", "missing", "present", "present")]
+    try:
+        fd = digest_archive(apath, arch_tol.get("window", 100))
+    except Exception as err:  # a truncated or corrupt archive is a mismatch, not a crash
+        note(1, math.inf, "file")
+        return [Mismatch(name, "file", "readable", f"{type(err).__name__}: {err}", "readable", "readable")]
+    try:
+        return compare_digest(fd, ref, name, arch_tol)
+    except (KeyError, TypeError, ValueError, AttributeError) as err:   # a digest of the wrong shape
+        note(1, math.inf, "digest")
+        return [Mismatch(name, "reference digest", "shape", "", f"{type(err).__name__}: {str(err)[:40]}",
+                         "a digest")]
 
 
 def compare_manifests(fresh: Path, reference: Path) -> list[Mismatch]:
-    """The same artifacts exist, written by the same stages (hashes may differ)."""
+    """The same artifacts exist, written by the same stages (hashes may differ). A missing or
+    unreadable manifest on either side is a mismatch."""
+    note(1)
     if not reference.exists():
-        return []
+        return [Mismatch("manifest.json", "reference file", "file", "", "missing", "present")]
+    ra = _manifest_artifacts(reference)
+    if ra is None:
+        return [Mismatch("manifest.json", "reference file", "readable", "", "unreadable", "readable")]
     if not fresh.exists():
         return [Mismatch("manifest.json", "file", "file", "missing", "present", "present")]
-    fa = json.loads(fresh.read_text()).get("artifacts", {})
-    ra = json.loads(reference.read_text()).get("artifacts", {})
-    out = [Mismatch("manifest.json", rel, "artifact", "missing", ra[rel]["stage"], "present")
+    fa = _manifest_artifacts(fresh)
+    if fa is None:
+        return [Mismatch("manifest.json", "file", "readable", "unreadable", "readable", "readable")]
+    stage = lambda rec: str(rec.get("stage"))  # noqa: E731
+    note(len(ra.keys() | fa.keys()))
+    out = [Mismatch("manifest.json", rel, "artifact", "missing", stage(ra[rel]), "present")
            for rel in sorted(ra.keys() - fa.keys())]
-    out += [Mismatch("manifest.json", rel, "artifact", fa[rel]["stage"], "missing", "absent")
+    out += [Mismatch("manifest.json", rel, "artifact", stage(fa[rel]), "missing", "absent")
             for rel in sorted(fa.keys() - ra.keys())]
-    out += [Mismatch("manifest.json", rel, "stage", fa[rel]["stage"], ra[rel]["stage"], "equal")
-            for rel in sorted(fa.keys() & ra.keys()) if fa[rel]["stage"] != ra[rel]["stage"]]
+    out += [Mismatch("manifest.json", rel, "stage", stage(fa[rel]), stage(ra[rel]), "equal")
+            for rel in sorted(fa.keys() & ra.keys()) if stage(fa[rel]) != stage(ra[rel])]
     return out
 
 
-def format_mismatches(rows: list[Mismatch]) -> str:
+def _table(rows: list[tuple]) -> list[str]:
+    w = [max(len(r[k]) for r in rows) for k in range(len(rows[0]))]
+    return ["  ".join(c.ljust(w[k]) for k, c in enumerate(r)).rstrip() for r in rows]
+
+
+def format_mismatches(rows: list[Mismatch], limit: int | None = None) -> str:
+    """The mismatch table (at most ``limit`` rows, the rest counted), and the total."""
     if not rows:
         return "every reference quantity is within tolerance"
     head = ("file", "where", "quantity", "fresh", "reference", "limit")
-    table = [head] + [(m.file, m.where, m.quantity, m.fresh, m.reference, m.limit) for m in rows]
-    w = [max(len(r[k]) for r in table) for k in range(len(head))]
-    lines = ["  ".join(c.ljust(w[k]) for k, c in enumerate(r)) for r in table]
-    total = sum(int(m.quantity.split()[0]) if m.where == "..." else 1 for m in rows)
-    return "\n".join(lines + [f"{total} quantities out of tolerance"])
+    shown = rows if limit is None else rows[:limit]
+    lines = _table([head] + [(m.file, m.where, m.quantity, m.fresh, m.reference, m.limit) for m in shown])
+    if len(shown) < len(rows):
+        lines.append(f"... {len(rows) - len(shown)} more (the full list is in the file named below)")
+    return "\n".join(lines + [f"{len(rows)} quantities out of tolerance"])
+
+
+def format_summary(rows: list[Mismatch], stats: dict) -> str:
+    """Per file: quantities compared, out of tolerance, the largest relative difference and where."""
+    bad: dict[str, int] = {}
+    for m in rows:
+        bad[m.file] = bad.get(m.file, 0) + 1
+    table = [("file", "compared", "out of tolerance", "worst rel. diff", "where")]
+    for f in sorted(set(stats) | set(bad), key=lambda f: (-bad.get(f, 0), f)):
+        st = stats.get(f, FileStats())
+        worst = "-" if st.compared == 0 else ("inf" if math.isinf(st.worst) else f"{st.worst:.3g}")
+        table.append((f, str(st.compared), str(bad.get(f, 0)), worst, st.where[:60] if st.worst else ""))
+    n_bad = sum(1 for f in table[1:] if f[2] != "0")
+    total = sum(s.compared for s in stats.values())
+    return "\n".join(_table(table) + [f"{len(table) - 1} files, {total} quantities compared; {n_bad} files and "
+                                      f"{len(rows)} quantities out of tolerance"])
+
+
+def format_report(rows: list[Mismatch], stats: dict, full_list: Path | None = None,
+                  limit: int = MAX_ROWS_PRINTED) -> str:
+    """What ``make compare`` prints: the summary, then the detail, capped at ``limit`` rows in all
+    and ``MAX_ROWS_PER_FILE`` per file (the full list is in ``full_list``)."""
+    parts = ["== summary", format_summary(rows, stats)]
+    if rows:
+        per: dict[str, int] = {}
+        shown = []
+        for m in rows:
+            per[m.file] = per.get(m.file, 0) + 1
+            if per[m.file] <= MAX_ROWS_PER_FILE:
+                shown.append(m)
+        parts += ["", f"== detail (at most {MAX_ROWS_PER_FILE} per file, {limit} in all)"]
+        text = format_mismatches(shown, limit)
+        lines = text.splitlines()[:-1]
+        if len(shown) < len(rows) and not lines[-1].startswith("..."):
+            lines.append(f"... {len(rows) - min(len(shown), limit)} more (the full list is in the file named below)")
+        parts += lines
+    if full_list is not None:
+        parts += ["", f"full list ({len(rows)} rows): {full_list}"]
+    parts.append("every reference quantity is within tolerance" if not rows
+                 else f"{len(rows)} quantities out of tolerance")
+    return "\n".join(parts)
+
+
+def write_mismatch_list(path: Path, rows: list[Mismatch]) -> Path:
+    """Every mismatch as a CSV (file, where, quantity, fresh, reference, limit), written atomically."""
+    frame = pd.DataFrame([(m.file, m.where, m.quantity, m.fresh, m.reference, m.limit) for m in rows],
+                         columns=["file", "where", "quantity", "fresh", "reference", "limit"])
+    return write_text(path, frame.to_csv(index=False, lineterminator="\n"))
+
+
+def check_reference(reference: Path) -> dict:
+    """A reference folder that ``compare`` can use, checked before anything is regenerated: an
+    existing folder with a valid tolerance file (InputError, exit 2, otherwise). Returns the
+    tolerances."""
+    reference = Path(reference)
+    if not reference.is_dir():
+        raise InputError(reference, "--reference", "no such folder (the committed set is artifacts/reference)")
+    return load_tolerances(reference / TOLERANCES)
 
 
 def _reference_files(artifacts: Path) -> list[Path]:
     """What a run's output folder contributes to the reference set (relative paths): the files its
     manifest lists as written by a stage, and the manifest (not files that merely sit in the
     folder, such as the committed Foxglove layout, which no stage writes)."""
+    written = set(_manifest_artifacts(artifacts / "manifest.json") or {}) | {"manifest.json"}
     out = []
-    written = None
-    mpath = artifacts / "manifest.json"
-    if mpath.exists():
-        try:
-            written = set(json.loads(mpath.read_text()).get("artifacts", {})) | {"manifest.json"}
-        except (ValueError, AttributeError):
-            written = None
-    for p in sorted(artifacts.rglob("*")):
-        rel = p.relative_to(artifacts)
-        if not p.is_file() or rel.parts[0] == "reference" or any(s.startswith(".") for s in rel.parts):
-            continue
-        if written is not None and str(rel) not in written:
+    for rel in sorted(written):
+        p = artifacts / rel
+        if not p.is_file() or rel.split("/")[0] == "reference" or any(s.startswith(".") for s in Path(rel).parts):
             continue
         if ".corrupt-" in p.name or (p.suffix == ".mcap" and p.stat().st_size >= ARCHIVE_COPY_LIMIT):
             continue
-        out.append(rel)
+        out.append(Path(rel))
     return out
+
+
+def _overlap(a: Path, b: Path) -> bool:
+    a, b = a.resolve(), b.resolve()
+    return a == b or a in b.parents or b in a.parents
+
+
+def verify_source(artifacts: Path) -> dict:
+    """The source of ``reference``: a complete run whose manifest parses, has the report's record
+    (the last stage, so every stage ran) and whose every listed artifact is on disk with its
+    recorded sha256. InputError (exit 2) naming what is wrong otherwise."""
+    from .artifacts import sha256
+    from .stages import _shape_problem
+
+    mpath = artifacts / "manifest.json"
+    try:
+        m = json.loads(mpath.read_bytes().decode("utf-8"))
+    except FileNotFoundError:
+        raise InputError(mpath, "<file>", "missing: `reference` copies a complete run (run `make reproduce` "
+                                          "first)") from None
+    except (ValueError, RecursionError) as err:
+        raise InputError(mpath, "<json>", f"does not parse ({type(err).__name__}): not a complete run") from None
+    problem = _shape_problem(m)
+    if problem is not None:
+        raise InputError(mpath, "<manifest>", f"{problem}: not a complete run")
+    if "report" not in m["stages"] or not m.get("artifacts"):
+        raise InputError(mpath, "stages", "no record of the report stage: the run did not finish")
+    for rel, meta in m["artifacts"].items():
+        p = artifacts / rel
+        if not p.is_file():
+            raise InputError(mpath, f"artifacts.{rel}", "listed but missing on disk")
+        if p.stat().st_size != meta.get("size", p.stat().st_size) or sha256(p) != meta["sha256"]:
+            raise InputError(mpath, f"artifacts.{rel}", "differs from its sha256 in the manifest")
+    return m
 
 
 def write_reference(artifacts: Path, reference: Path, cases=None) -> list[Path]:
     """Refresh the reference set from a run's artifacts (reviewed like code).
 
-    Copies every file of the run (``_reference_files``), writes a digest
-    beside every archive, and removes reference files the run no longer
-    writes (the tolerance file stays). ``cases`` is accepted for the old
-    call signature and ignored: the set is whatever the run wrote.
+    The source must be a complete, verified run (``verify_source``), and the two folders must not
+    overlap (the reference may be the source's own ``reference/`` sub-folder, which no stage
+    writes). Holding the source's run lock, copies every file of the run (``_reference_files``),
+    writes a digest beside every archive, and removes only reference files that an earlier
+    ``reference`` wrote (listed in the reference's previous manifest, or a digest beside an archive
+    listed there) and this run no longer writes. Nothing else in the folder is touched, and the
+    tolerance file stays. ``cases`` is accepted for the old call signature and ignored.
     """
+    from .stages import run_lock
+
     artifacts, reference = Path(artifacts), Path(reference)
+    if not artifacts.is_dir():
+        raise InputError(artifacts, "--out", "no such folder: `reference` copies a complete run")
+    if _overlap(artifacts, reference) and reference.resolve() != (artifacts / "reference").resolve():
+        raise InputError(reference, "--reference", f"overlaps the run's folder {artifacts}: refused (the "
+                                                   f"reference set may only be its reference/ sub-folder)")
     tol = load_tolerances(reference / TOLERANCES)
     window = tol.get("archive", {}).get("window", 100)
-    written = []
-    with confined(reference):
-        for rel in _reference_files(artifacts):
-            written.append(write_bytes(reference / rel, (artifacts / rel).read_bytes()))
-        for arch in sorted(p for p in artifacts.rglob(ARCHIVE) if "reference" not in p.relative_to(artifacts).parts):
-            dig = json.dumps(digest_archive(arch, window), sort_keys=True, separators=(",", ":"), allow_nan=False)
-            written.append(write_text(reference / arch.relative_to(artifacts).parent / DIGEST, dig + "\n"))
-    keep = {p.resolve() for p in written} | {(reference / TOLERANCES).resolve()}
-    for p in sorted(reference.rglob("*")):
-        if p.is_file() and p.resolve() not in keep:
-            p.unlink()
-    for d in sorted((p for p in reference.rglob("*") if p.is_dir()), reverse=True):
-        if not any(d.iterdir()):
-            d.rmdir()
+    with run_lock(artifacts, 0.0, lambda s: None):
+        verify_source(artifacts)
+        previous = _manifest_artifacts(reference / "manifest.json") or {}
+        ours = {(reference / rel).resolve() for rel in required_files(previous)}
+        ours |= {(reference / rel).resolve() for rel in previous}
+        written = []
+        with confined(reference):
+            for rel in _reference_files(artifacts):
+                written.append(write_bytes(reference / rel, (artifacts / rel).read_bytes()))
+            for arch in sorted(artifacts / rel for rel in (_manifest_artifacts(artifacts / "manifest.json") or {})
+                               if Path(rel).name == ARCHIVE and Path(rel).parts[0] != "reference"):
+                dig = json.dumps(digest_archive(arch, window), sort_keys=True, separators=(",", ":"),
+                                 allow_nan=False)
+                written.append(write_text(reference / arch.relative_to(artifacts).parent / DIGEST, dig + "\n"))
+        keep = {p.resolve() for p in written} | {(reference / TOLERANCES).resolve()}
+        root = reference.resolve()
+        emptied = set()
+        for p in sorted(ours - keep):
+            if p.is_file() and not p.is_symlink() and root in p.parents:
+                p.unlink()
+                emptied |= {d for d in p.parents if root in d.parents}
+        for d in sorted(emptied, key=lambda d: len(d.parts), reverse=True):   # only folders we emptied
+            if d.is_dir() and not d.is_symlink() and not any(d.iterdir()):
+                d.rmdir()
     return written
 
 

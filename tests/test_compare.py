@@ -10,7 +10,7 @@ from pipeline import archive, compare, simulate
 from pipeline.cases import load_case
 from pipeline.design import Design, from_published
 from pipeline.model import build_plant
-from simcase import stage_inputs, write_short_case
+from simcase import stage_inputs, write_manifest, write_short_case
 
 TOL = """
 [archive]
@@ -34,6 +34,7 @@ def fresh(tmp_path_factory):
     ref = root / "reference"
     ref.mkdir()
     (ref / "tolerances.toml").write_text(TOL)
+    write_manifest(root / "fresh")
     compare.write_reference(root / "fresh", ref)
     return root / "fresh", ref
 
@@ -158,6 +159,7 @@ def test_new_table_is_picked_up_and_compared_with_the_default_tolerance(fresh, t
     r2.mkdir()
     (r2 / "tolerances.toml").write_text(TOL + "\n[default]\ndefault = { atol = 0.0, rtol = 1e-6 }\n")
     pd.DataFrame({"gamma": [1.0, 2.0], "value": [0.5, 0.25]}).to_csv(src / "short" / "sensitivity.csv", index=False)
+    write_manifest(src)                       # as the stage that writes it records it
     written = compare.write_reference(src, r2)
     assert r2 / "short" / "sensitivity.csv" in written
     assert compare.compare_dirs(src, r2) == []
@@ -173,12 +175,14 @@ def test_reference_drops_large_archives_keeps_digests_and_removes_files_no_longe
     r2.mkdir()
     (r2 / "tolerances.toml").write_text(TOL)
     (r2 / "short").mkdir()
-    (r2 / "short" / "old_table.csv").write_text("a\n1\n")
+    (r2 / "short" / "old_table.csv").write_text("a\n1\n")      # written by an earlier `reference` ...
+    write_manifest(r2)                                           # ... so its manifest lists it
+    (r2 / "short" / "my_notes.txt").write_text("mine")           # put there by hand: never removed
     compare.write_reference(src, r2)
     size = (src / "short" / archive.ARCHIVE_NAME).stat().st_size
     assert (r2 / "short" / archive.ARCHIVE_NAME).exists() == (size < compare.ARCHIVE_COPY_LIMIT)
     assert (r2 / "short" / compare.DIGEST).exists() and not (r2 / "short" / "old_table.csv").exists()
-    assert (r2 / "tolerances.toml").exists()
+    assert (r2 / "tolerances.toml").exists() and (r2 / "short" / "my_notes.txt").read_text() == "mine"
 
 
 REPORT = """# Report
@@ -228,7 +232,7 @@ def test_png_changed_or_deleted_fails(tmp_path):
     moved = img.copy()
     moved[100, :, :3], moved[104, :, :3] = 255, 0         # the curve moved by 4 px
     new.write_bytes(compare.png_bytes_of(moved))
-    assert [r.quantity for r in compare.compare_png(new, ref, "f.png", sec)] == ["pixels off by > 64"]
+    assert "pixels off by > 64" in [r.quantity for r in compare.compare_png(new, ref, "f.png", sec)]
     faint = img.copy()
     faint[100, :150, :3] = 30                             # anti-aliasing-size change: passes
     new.write_bytes(compare.png_bytes_of(faint))
@@ -238,7 +242,8 @@ def test_png_changed_or_deleted_fails(tmp_path):
     (freshdir / "c").mkdir(parents=True)
     (refdir / "tolerances.toml").write_text("[png]\nchannel_threshold = 64\nmax_fraction = 2e-4\n")
     (refdir / "c" / "figures" / "fig3.png").write_bytes(ref.read_bytes())
-    assert [(r.file, r.fresh) for r in compare.compare_dirs(freshdir, refdir)] == [("c/figures/fig3.png", "missing")]
+    assert [(r.file, r.fresh) for r in compare.compare_dirs(freshdir, refdir)] == [("c/figures/fig3.png", "missing"),
+                                                                                  ("manifest.json", "")]
     # identical bytes skip the decode but not the readability check: the same corrupt PNG
     # (a flipped byte inside its image data, CRC now wrong) on both sides is still a mismatch
     bad = bytearray(ref.read_bytes())
