@@ -42,4 +42,4 @@ bench: $(STAMP)
 
 clean:
 	rm -rf artifacts/case1 artifacts/case2 artifacts/manifest.json artifacts/report.md artifacts/report.html \
-		artifacts/DATA.md artifacts/claims.csv artifacts/.lock
+		artifacts/DATA.md artifacts/claims.csv artifacts/.lock artifacts/.lfc-temps artifacts/compare_mismatches.csv

@@ -18,8 +18,11 @@ first ``_`` token, else the suffix, else ``[default]``):
   their own lines around a block, or inline around a number) is masked; the text with its numbers cut out must match exactly and each
   number within tolerance (SVG element ids, which hash content, are
   renumbered first);
-- ``.png``: same size, and at most ``max_fraction`` of the pixels may differ
-  by more than ``channel_threshold`` (0-255) in any channel;
+- ``.png``: same size; at most ``max_fraction`` of the pixels may differ by
+  more than ``channel_threshold`` (0-255, any channel) from every pixel of
+  the other image within one pixel (a sub-pixel curve move is explained, a
+  drawn line is not), and the mean of that difference is at most
+  ``max_mean_difference`` (a figure darkened everywhere);
 - archives: the digest decoded from the MCAP itself: per topic the sample
   count, per numeric signal and per window of ``window`` samples the min,
   max, mean and ``rough``, the sum of |second difference|. A change of s
@@ -30,6 +33,11 @@ first ``_`` token, else the suffix, else ``[default]``):
   of single-sample 10 % changes caught;
 - ``manifest.json``: the same artifacts, written by the same stages;
 - anything else: the same bytes.
+
+Every file the reference's (or the fresh run's) manifest lists must exist on
+both sides, and an unreadable file on either side is a mismatch, never a pass
+or a crash. ``format_report`` prints a per-file summary first, then the
+detail, capped; ``write_mismatch_list`` writes every row.
 """
 from __future__ import annotations
 

@@ -24,13 +24,18 @@ Before any stage runs, :func:`run_all`:
    published gains, since synthesis, audit and simulate compare with them;
 2. takes an exclusive ``fcntl`` lock on ``<out>/.lock`` (a second run waits
    up to ``wait`` seconds with a message, then exits with :class:`LockBusy`);
-3. removes temporary files a killed run left behind;
+3. removes the temporary files (and solve-memo folder) a killed run left behind, as
+   its journal ``<out>/.lfc-temps`` names them (``artifacts.remove_stale_temps``);
 4. loads the manifest; one that does not parse or has the wrong shape is moved
    aside to ``manifest.json.corrupt-<UTC time>`` and the run rebuilds;
 5. checks every artifact's sha256 in the manifest against the file on disk and
    drops the record of the stage that wrote any missing or changed file, so
    that stage (and, through the changed file, its dependents) re-runs;
-6. checks free disk space against the archives' estimated size.
+6. checks free disk space against the archives' estimated size (a dry run too).
+
+Before the lock: ``LFC_SOLVE_MEMO_DIR``, when set, must name an existing folder outside
+the output folder and the reference set (``check_memo_dir``), and a Dask address must
+parse and answer (``studies.runner.check_engine``); both are exit 4.
 
 Every write of the run happens inside ``pipeline.artifacts.confined(out)``.
 

@@ -33,7 +33,9 @@ from conftest import CASES, ROOT
 from pipeline import cli
 
 FUZZ_EXAMPLES = 250
-FUZZ_EXAMPLES_LONG = 2000
+#: The long run must reach 2,000 examples (issue 21); hypothesis stops at max_examples, a few above.
+FUZZ_EXAMPLES_LONG = 2100
+FUZZ_EXAMPLES_LONG_MIN = 2000
 DOCUMENTED = {0, 2, 3, 4}
 FILES = ("case1.toml", "case2.toml", "three_area.toml", "published_case2.toml")
 COUNTS: Counter = Counter()
@@ -81,7 +83,30 @@ NASTY = [(math.nan, True), (math.inf, True), (-math.inf, True), (1e308, False), 
          (0, False), (-1, False), (10 ** 30, False), (True, False), ("", False), ("é$\\x\u2603", False),
          ("../../escaped", False), ("/etc/passwd", False), (".", False), ("reference", False), ([], False),
          ([[1.0]], False), ({}, False), ({"a": 1}, False), ("a\u0000b", False), ("$x^2$", False),
-         (0.1, False), (3, False), ("case1", False)]
+         (0.1, False), (3, False), ("case1", False),
+         # issue 21: integers past the float range, deep nesting, explicit matrices of every shape
+         (10 ** 400, False), (-(10 ** 309), False), (int(1.7976931348623157e308), False),
+         ([[[[[[[[[[[[[[[[[[[[1.0]]]]]]]]]]]]]]]]]]]], False), ([[]], False), ([[], []], False),
+         ([[1.0] * 15] * 15, False), ([[0.0] * 15] * 3, False), ([[1e7] * 15] * 15, False),
+         ([[1.0] * 14] * 15, False), ([[10 ** 400]], False), ("-2004e-1", False), ("13_9.45_04", False),
+         ("1e400", False), (3.0, False), (2.0, False)]
+#: Environment values a run reads (issue 21): (variable, value, must the dry run fail?).
+ENV_VALUES = [("LFC_WORKERS", "0", True), ("LFC_WORKERS", "10000", True), ("LFC_WORKERS", "x", True),
+              ("LFC_WORKERS", "2", False), ("LFC_WORKERS", " 1 ", False), ("LFC_WORKERS", "-1", True),
+              ("LFC_WORKERS", "1" * 400, True),
+              ("DASK_SCHEDULER_ADDRESS", "abc", True), ("DASK_SCHEDULER_ADDRESS", " ", True),
+              ("DASK_SCHEDULER_ADDRESS", "http://127.0.0.1:1", True),
+              ("DASK_SCHEDULER_ADDRESS", "inproc://nothing", True),
+              ("DASK_SCHEDULER_ADDRESS", "tcp://127.0.0.1:1", True), ("DASK_SCHEDULER_ADDRESS", "127.0.0.1:0", True),
+              ("DASK_SCHEDULER_ADDRESS", "[::1]:1", True), ("DASK_SCHEDULER_ADDRESS", "\u00e9:1", True), ("DASK_SCHEDULER_ADDRESS", "a..b:1", True),
+              ("LFC_SOLVE_MEMO_DIR", "/nonexistent/memo", True), ("LFC_SOLVE_MEMO_DIR", "<out>", True),
+              ("LFC_SOLVE_MEMO_DIR", "<out>/case1", True), ("LFC_SOLVE_MEMO_DIR", "<reference>", True),
+              ("LFC_SOLVE_MEMO_DIR", "<tmp>", False), ("LFC_SOLVE_MEMO_DIR", "<cases>/case1.toml", True),
+              ("LFC_PROGRESS", "\u2603", False), ("LFC_SOLVE_MEMO", "maybe", False)]
+#: Symlinks planted before a run: (where, pointing to) with names resolved in ``_plant``.
+SYMLINKS = [("<out>/.lock", "<victim>"), ("<cases>/case9.toml", "<outside>/case1.toml"),
+            ("<cases>/three_area.toml", "<outside>/three_area.toml"), ("<cases>/three_area.toml", "/etc/hostname"),
+            ("<out>/case1", "<outside>"), ("<out>/.lfc-temps", "<victim>"), ("<out>/manifest.json", "<victim>")]
 PATH_VALUES = ["../three_area.toml", "/etc/hostname", ".", "sub/../../x.toml", "..", "three_area.toml/",
                "\u0000", "nonexistent.toml", "case1.toml"]
 
@@ -121,8 +146,13 @@ def mutation(draw):
     data = tomllib.loads(text)
     paths = [p for p, _ in _paths(data)]
     kind = draw(st.sampled_from(["value", "value", "value", "delete", "extra", "duplicate", "binary", "unicode",
-                                 "path", "truncate"]))
+                                 "path", "truncate", "env", "symlink"]))
     must_fail = False
+    if kind == "env":
+        var, value, must_fail = draw(st.sampled_from(ENV_VALUES))
+        return name, text.encode(), must_fail, kind, ("env", var, value)
+    if kind == "symlink":
+        return name, text.encode(), False, kind, ("symlink",) + draw(st.sampled_from(SYMLINKS))
     if kind == "value":
         path = draw(st.sampled_from(paths))
         value, must_fail = draw(st.sampled_from(NASTY))
@@ -167,7 +197,7 @@ def mutation(draw):
     else:
         raw = text.encode()
         out = raw[: draw(st.integers(0, len(raw)))]
-    return name, out, must_fail, kind
+    return name, out, must_fail, kind, None
 
 
 # --------------------------------------------------------------------------- the property
@@ -198,8 +228,44 @@ def _judge(rc, err, must_fail, what):
         assert rc != 0, "silent exit 0 on an input that must be rejected"
 
 
+def _resolve(spec: str, tmp: Path) -> str:
+    return (spec.replace("<out>", str(tmp / "out")).replace("<cases>", str(tmp / "cases"))
+            .replace("<outside>", str(tmp / "outside")).replace("<victim>", str(tmp / "victim"))
+            .replace("<tmp>", str(tmp / "memo")).replace("<reference>", str(ROOT / "artifacts" / "reference")))
+
+
+@contextlib.contextmanager
+def _environ(var: str, value: str):
+    from pipeline.studies import runner
+
+    saved, config = os.environ.get(var), dict(runner._config)
+    os.environ[var] = value
+    try:
+        yield
+    finally:
+        if saved is None:
+            os.environ.pop(var, None)
+        else:
+            os.environ[var] = saved
+        runner._config.update(config)
+
+
+def _plant(extra, tmp: Path) -> None:
+    """Before the run: the symlink of a ``symlink`` example (its target folders made first)."""
+    (tmp / "outside").mkdir()
+    for f in ("case1.toml", "three_area.toml", "published_case1.toml"):
+        shutil.copy(CASES / f, tmp / "outside" / f)
+    (tmp / "outside" / "case1.toml").write_text((CASES / "case1.toml").read_text().replace('"case1"', '"case9"'))
+    (tmp / "victim").write_text("precious\n")
+    link, target = Path(_resolve(extra[1], tmp)), _resolve(extra[2], tmp)
+    link.parent.mkdir(parents=True, exist_ok=True)
+    if link.exists() or link.is_symlink():
+        link.unlink()
+    link.symlink_to(target)
+
+
 def _example(mut, base: Path):
-    name, data, must_fail, kind = mut
+    name, data, must_fail, kind, extra = mut
     COUNTS["examples"] += 1
     COUNTS[f"kind {kind}"] += 1
     with tempfile.TemporaryDirectory(dir=base) as tmp:
@@ -208,17 +274,31 @@ def _example(mut, base: Path):
         shutil.copytree(CASES, cases)
         (cases / name).write_bytes(data)
         out = tmp / "out"
+        (tmp / "memo").mkdir()
+        if kind == "symlink":
+            _plant(extra, tmp)
         before = _snapshot(tmp, out)
-        rc, _, err = _call(["check", str(cases / name)])
-        _judge(rc, err, must_fail, "check")
-        if name.startswith("case") and rc == 0 or name not in ("case1.toml", "case2.toml"):
-            rc, _, err = _call(["reproduce", "--cases", str(cases), "--out", str(out), "--dry-run"])
-            _judge(rc, err, False, "dry-run")
+        reference = _reference_state()
+        env = _environ(extra[1], _resolve(extra[2], tmp)) if kind == "env" else contextlib.nullcontext()
+        with env:
+            rc, _, err = _call(["check", str(cases / name)])
+            _judge(rc, err, must_fail and kind != "env", "check")
+            if kind in ("env", "symlink") or name.startswith("case") and rc == 0 \
+                    or name not in ("case1.toml", "case2.toml"):
+                rc, _, err = _call(["reproduce", "--cases", str(cases), "--out", str(out), "--dry-run"])
+                _judge(rc, err, False, "dry-run")
+                if kind == "env" and must_fail:
+                    assert rc != 0, f"silent exit 0 with {extra[1]}={extra[2]!r}"
+                    COUNTS["env refused"] += 1
         after = _snapshot(tmp, out)
         assert after == before, "a write outside the output folder"
-        if out.exists():
-            assert {p.name for p in out.rglob("*")} <= {".lock"}
+        if kind == "symlink":
+            assert (tmp / "victim").read_text() == "precious\n", "a symlink's target was written"
+        if out.exists():                     # os.walk: a planted symlinked folder is not entered
+            assert {n for d, _, files in os.walk(out) for n in files
+                    if not (Path(d) / n).is_symlink()} <= {".lock"}
         assert not (tmp.parent / "escaped").exists()
+        assert _reference_state() == reference
 
 
 def _reference_state():
@@ -260,6 +340,9 @@ def test_fuzz_long(tmp_path):
     prop()
     print("\nfuzz counts (long):", json.dumps(dict(sorted(COUNTS.items()))))
     assert _reference_state() == ref
+    assert COUNTS["examples"] >= FUZZ_EXAMPLES_LONG_MIN, COUNTS["examples"]
+    for kind in ("env", "symlink", "value"):
+        assert COUNTS[f"kind {kind}"] > 50, kind
 
 
 @pytest.mark.fuzz

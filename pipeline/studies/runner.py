@@ -159,9 +159,9 @@ def check_engine() -> None:
 
     try:
         socket.create_connection((host, port), timeout=DASK_CONNECT_S).close()
-    except OSError as err:
+    except (OSError, UnicodeError, ValueError) as err:    # UnicodeError: a host name IDNA cannot encode
         raise ConnectionError(f"{where}={address!r}: no Dask scheduler answers at {host}:{port} "
-                              f"({err.strerror or err})") from None
+                              f"({getattr(err, 'strerror', None) or err})") from None
 
 
 def dask_address() -> str | None:
