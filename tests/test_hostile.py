@@ -383,15 +383,19 @@ def test_interrupt_prints_the_error_line_last_exit_130(tmp_path):
     cases.mkdir()
     for f in ("three_area.toml", "case2.toml", "published_case2.toml"):
         shutil.copy(CASES / f, cases / f)
-    proc = subprocess.Popen([sys.executable, "-m", "pipeline", "reproduce", "--cases", str(cases), "--out",
-                             str(tmp_path / "out")], cwd=ROOT, env=_env(LFC_WORKERS="2"),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and len(_children(proc.pid)) < 2:
-        time.sleep(0.2)
-    time.sleep(2.0)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    # its own process group, interrupted as a terminal's Ctrl-C does: the workers get SIGINT too, and
+    # the resource tracker's 'leaked semaphore' warning came after the error line
+    log = tmp_path / "stderr.log"
+    with open(log, "wb") as fh:
+        proc = subprocess.Popen([sys.executable, "-m", "pipeline", "reproduce", "--cases", str(cases), "--out",
+                                 str(tmp_path / "out")], cwd=ROOT, env=_env(LFC_WORKERS="2"),
+                                stdout=subprocess.DEVNULL, stderr=fh, start_new_session=True)
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and proc.poll() is None and " running " not in log.read_text():
+            time.sleep(0.2)                      # a stage's heartbeat: the stage graph runs on the pool
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(timeout=60)
+    err = log.read_text()
     assert proc.returncode == 130, err[-2000:]
     assert _one_error_line(err) == "error: interrupted"
 
