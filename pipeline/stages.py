@@ -829,7 +829,7 @@ def check_memo_dir(out: Path) -> None:
         raise OSError(errno.ENOENT, f"{var} is not an existing folder (create it, or unset the variable)")
     for name, base in (("output folder", out), ("reference set", out / "reference"), ("reference set", REFERENCE)):
         b = Path(base).resolve()
-        if d == b or b in d.parents or d in b.parents:
+        if d == b or b in d.parents:      # a folder above is fine: the memo writes only into itself
             raise OSError(errno.EINVAL, f"{var} overlaps the {name} {b}: the solve memo's files would mix "
                                         f"with the artifacts; name a folder outside it")
 

@@ -227,6 +227,13 @@ def test_memo_folder_inside_the_output_or_reference_is_refused(capsys, monkeypat
     assert sorted(p.name for p in stages.REFERENCE.rglob("*")) == before
 
 
+def test_memo_folder_above_the_output_folder_is_accepted(capsys, monkeypatch, cases, tmp_path):
+    """The memo writes its .npz files into the folder itself, never below it."""
+    monkeypatch.setenv(sdp.MEMO_DIR_ENV, str(tmp_path))
+    rc, _, err = _run(capsys, "reproduce", "--cases", cases, "--out", tmp_path / "out", "--dry-run")
+    assert rc == 0, err
+
+
 def test_dry_run_checks_disk_space(capsys, monkeypatch, cases, tmp_path):
     import collections
 
