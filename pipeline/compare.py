@@ -228,6 +228,7 @@ def compare_digest(fresh: dict, ref: dict, name: str, tol: dict) -> list[Mismatc
             return [Mismatch(name, topic, "digest format", "windowed", "old (fixed times)",
                              "regenerate with `python -m pipeline reference`")]
         if fd.get("count") != rd.get("count") or fd.get("window") != rd.get("window"):
+            note(1, math.inf, f"{topic} sample count")
             out.append(Mismatch(name, topic, "sample count / window", f"{fd.get('count')}/{fd.get('window')}",
                                 f"{rd.get('count')}/{rd.get('window')}", "equal"))
             continue
@@ -265,8 +266,10 @@ def _text(s: pd.Series) -> np.ndarray:
 def compare_table(fresh: pd.DataFrame, ref: pd.DataFrame, name: str, tol: dict) -> list[Mismatch]:
     out = []
     if list(fresh.columns) != list(ref.columns):
+        note(1, math.inf, "header")
         return [Mismatch(name, "header", "columns", ",".join(fresh.columns), ",".join(ref.columns), "equal")]
     if len(fresh) != len(ref):
+        note(1, math.inf, "row count")
         return [Mismatch(name, "rows", "row count", str(len(fresh)), str(len(ref)), "equal")]
     ignore = set(tol.get("ignore", []))
     default = tol.get("default", {"atol": 0.0, "rtol": 0.0})
@@ -397,6 +400,7 @@ def compare_text(fresh: str, ref: str, name: str, tol: dict) -> list[Mismatch]:
         k = next((i for i, (a, b) in enumerate(zip(fs, rs)) if a != b), min(len(fs), len(rs)))
         fl = fs[k] if k < len(fs) else "<end of file>"
         rl = rs[k] if k < len(rs) else "<end of file>"
+        note(1, math.inf, f"line {k + 1}")
         return [Mismatch(name, f"line {k + 1}", "text", fl[:70], rl[:70], "equal")]
     out = []
     note(len(fs))                             # the text lines, compared exactly

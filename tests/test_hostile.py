@@ -664,3 +664,24 @@ def test_reference_takes_the_source_lock_and_keeps_files_it_did_not_write(capsys
     assert rc == 0, err
     assert (ref / "case1" / "my_notes.md").read_text() == "mine" and (ref / "README.txt").read_text() == "mine too"
     assert (ref / "case1" / "gains.csv").exists() and (ref / "manifest.json").exists()
+
+
+def test_summary_counts_files_whose_structure_changed():
+    """A changed text line or table header returns early; the summary must still show the file as compared."""
+    import math
+
+    import pandas as pd
+
+    from pipeline import compare
+
+    stats: dict = {}
+    with compare._Collect(stats) as col:
+        col.file("a.md")
+        rows = compare.compare_text("x 1\nb\n", "x 1\nc\n", "a.md", {})
+        col.file("t.csv")
+        rows += compare.compare_table(pd.DataFrame({"a": [1.0]}), pd.DataFrame({"b": [1.0]}), "t.csv", {})
+    assert len(rows) == 2
+    for f in ("a.md", "t.csv"):
+        assert stats[f].compared >= 1 and math.isinf(stats[f].worst)
+    text = compare.format_summary(rows, stats)
+    assert text.splitlines()[1].split()[:4] == ["a.md", "1", "1", "inf"]
