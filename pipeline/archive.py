@@ -271,11 +271,14 @@ def write_archive(dest: str | Path, case: Case, trajectories, gains_path: str | 
     if len(areas) != 1:
         raise ValueError(f"trajectories have different area counts {sorted(areas)}")
     n_areas = areas.pop()
-    t = trajectories[0].area_frame(0)["t"].to_numpy()
     values = [design_values(tr) for tr in trajectories]
-    grids = {len(v) for v in values}
-    if len(grids) != 1:
-        raise ValueError(f"trajectories have different sample counts {sorted(grids)}")
+    # every trajectory samples the same grid; one may end early (a diverged design, simulate.DIVERGED)
+    longest = max(range(len(values)), key=lambda j: len(values[j]))
+    t = trajectories[longest].area_frame(0)["t"].to_numpy()
+    for tr in trajectories:
+        tj = tr.area_frame(0)["t"].to_numpy()
+        if len(tj) == 0 or not np.array_equal(tj, t[:len(tj)]):
+            raise ValueError(f"trajectory {tr.design!r} is not sampled on the grid of the others")
     ns = time_ns(t)
     ns_list = ns.tolist()
     if ns_list and (ns_list[0] < 0 or ns_list[-1] // 1_000_000_000 > np.iinfo(np.int32).max):
@@ -311,7 +314,7 @@ def write_archive(dest: str | Path, case: Case, trajectories, gains_path: str | 
                         "gains_source": (f"{Path(gains_path).name} design={tr.design}"
                                          if gains_path is not None else "in-memory design")}
                 _check_finite(name, vals, ns)
-                raw, size = encode_all(vals, ns, n_areas).tobytes(), payload_dtype(n_areas).itemsize
+                raw, size = encode_all(vals, ns[:len(vals)], n_areas).tobytes(), payload_dtype(n_areas).itemsize
                 channels.append((writer.register_channel(name, MESSAGE_ENCODING, sid, meta),
                                  [raw[i:i + size] for i in range(0, len(raw), size)]))
             # Time order across channels: a reader streaming the file sees every
@@ -319,7 +322,8 @@ def write_archive(dest: str | Path, case: Case, trajectories, gains_path: str | 
             add = writer.add_message
             for k, n in enumerate(ns_list):
                 for cid, msgs in channels:
-                    add(cid, log_time=n, data=msgs[k], publish_time=n, sequence=k)
+                    if k < len(msgs):
+                        add(cid, log_time=n, data=msgs[k], publish_time=n, sequence=k)
             writer.add_metadata("provenance", _flat("", prov))
             writer.add_metadata("simulation", sim_meta)
             files = [(Path(p), "application/toml") for p in case.input_files]

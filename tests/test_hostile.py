@@ -411,6 +411,8 @@ def test_interrupt_prints_the_error_line_last_exit_130(tmp_path):
 
 def test_destabilising_published_gains_are_simulated_not_a_crash(tmp_path):
     """K_1 of Case 2 with the wrong sign and 10x: the response leaves the float range within 60 s."""
+    import dataclasses
+
     from pipeline import archive
     from pipeline.cases import load_case
     from pipeline.design import from_published
@@ -426,8 +428,18 @@ def test_destabilising_published_gains_are_simulated_not_a_crash(tmp_path):
     tr = simulate(plant, design, case)
     assert np.all(np.isfinite(tr.x)) and np.all(np.isfinite(tr.u)) and np.abs(tr.x).max() <= DIVERGED
     assert len(tr.t) < round(case.horizon / case.dt) + 1          # cut where it diverged
-    path = archive.write_archive(tmp_path / "a.mcap", case, [tr], None)   # the archive takes it
-    assert path.exists()
+    stable = simulate(plant, from_published(load_case(CASES / "case2.toml").published, plant), case)
+    stable = dataclasses.replace(stable, design="integrated")
+    # the archive takes a design that ends early beside one on the whole grid (archive.py refused
+    # "different sample counts"), and the metrics read both
+    path = archive.write_archive(tmp_path / "a.mcap", case, [tr, stable], None)
+    frames = archive.read_topics(path)
+    counts = {name.split("/")[1]: len(f) for name, f in frames.items()}
+    assert counts == {"published": len(tr.t), "integrated": len(stable.t)}
+    from pipeline.metrics import archive_metrics
+    m = archive_metrics(case, path)
+    # settling times of a diverging response are NaN (never settles), as documented; nothing overflows
+    assert not np.isinf(m["value"].to_numpy(dtype=float)).any() and set(m["design"]) == {"published", "integrated"}
 
 
 # --------------------------------------------------------------------------- compare and reference
