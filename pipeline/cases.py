@@ -547,12 +547,7 @@ def load_case(path: str | Path) -> Case:
     for key in ("Cx", "Ce"):
         if key in syn:
             synthesis[key] = _output_choice(path, syn[key], f"synthesis.{key}", n)
-    # a missing C_x / C_e is the identity (n rows), as in pipeline.lmi
-    rows = {k: (synthesis[k].shape[0] if k in synthesis and not isinstance(synthesis[k], str) else n)
-            for k in ("Cx", "Ce")}
-    if len(set(rows.values())) > 1:
-        raise InputError(path, "synthesis.Ce", f"C_x and C_e must have the same number of rows (z_c = C_x x + C_e e), "
-                                               f"got {rows['Cx']} and {rows['Ce']}")
+    # C_x and C_e share their row count (z_c = C_x x + C_e e): every choice, named or explicit, is n x n
 
     regions = data.get("regions")
     control = observer = None

@@ -24,9 +24,13 @@ def _run(capsys, *argv):
 
 
 def _one_error_line(err):
+    """The failure's one line, last on stderr; before it only the run's own progress lines (a stage's
+    heartbeat shows when the pool is slow to start, as on a loaded machine)."""
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in err, err
-    return lines[0]
+    errors = [ln for ln in lines if ln.startswith("error: ")]
+    assert errors == lines[-1:] and "Traceback" not in err, err
+    assert all(ln.split()[-1] in ("...", "s") for ln in lines[:-1]), err      # "<stage> running 3.7 s ..."
+    return lines[-1]
 
 
 def test_bad_input_is_exit_2(capsys, cases, tmp_path):

@@ -97,7 +97,8 @@ def test_case_file_rejects_cx_ce_row_mismatch(tmp_path):
     p = _case_with(tmp_path, f'objective = "min_gain"\n').read_text()
     p2 = tmp_path / "case1.toml"
     p2.write_text(p.replace('Cx = "identity"', f"Cx = {rows}"))
-    with pytest.raises(InputError, match="same number of rows"):
+    # every C choice is n x n since issue 21 (the separated baseline assumes it), so rows cannot differ
+    with pytest.raises(InputError, match="must be 15x15"):
         load_case(p2)
 
 
