@@ -32,7 +32,8 @@ from hypothesis import strategies as st
 from conftest import CASES, ROOT
 from pipeline import cli
 
-FUZZ_EXAMPLES = 250
+#: Default run: modest (the env and symlink kinds add a dry run each; ~15 s). The long run is below.
+FUZZ_EXAMPLES = 150
 #: The long run must reach 2,000 examples (issue 21); hypothesis stops at max_examples, a few above.
 FUZZ_EXAMPLES_LONG = 2100
 FUZZ_EXAMPLES_LONG_MIN = 2000
