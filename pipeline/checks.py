@@ -57,7 +57,7 @@ def verification(plant: Plant, case: Case, designs: list[Design]) -> pd.DataFram
     Cx, Ce = case_choices(case.synthesis)
     N = plant.n_areas
     choices = [("identity", output_matrix("identity", N), output_matrix("identity", N))]
-    if not (Cx == "identity" and Ce == "identity"):
+    if not all(isinstance(c, str) and c == "identity" for c in (Cx, Ce)):   # a matrix: not "identity"
         choices.append((f"{choice_label(Cx)}_{choice_label(Ce)}", output_matrix(Cx, N), output_matrix(Ce, N)))
     rows = []
     for d in designs:
