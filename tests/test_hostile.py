@@ -91,9 +91,9 @@ def _matrix_case(case2):
     """Case 2 with C_x = C_e = the 'frequency' choice written out as an explicit 15 x 15 matrix."""
     import dataclasses
 
-    from pipeline import lmi
+    from pipeline.outputs import output_matrix
 
-    m = lmi.output_matrix("frequency", 3)
+    m = output_matrix("frequency", 3)
     return dataclasses.replace(case2, synthesis=dict(case2.synthesis, Cx=m, Ce=m.copy()))
 
 
