@@ -772,6 +772,40 @@ def _assemble(pts: list, c: float, beta: float) -> Point:
                  U=None if pts[0].U is None else [p.U[0] for p in pts])
 
 
+#: Fractions of a rejected step tried, in order, before a retry with a stronger proximal weight.
+BACKTRACK = (0.5, 0.25, 0.125)
+
+
+def _combine(a: Point, b: Point, t: float) -> Point:
+    """(1 - t) a + t b, every matrix of the point (a convex combination of two points of one step's convex
+    set is in it)."""
+    mix = (lambda x, y: None if x is None or y is None else [(1 - t) * np.asarray(u) + t * np.asarray(v)  # noqa: E731
+                                                            for u, v in zip(x, y)])
+    one = (lambda x, y: None if x is None or y is None else (1 - t) * np.asarray(x) + t * np.asarray(y))  # noqa: E731
+    return Point(K=mix(a.K, b.K), L1=mix(a.L1, b.L1), P=mix(a.P, b.P), c=(1 - t) * a.c + t * b.c,
+                 beta=(1 - t) * a.beta + t * b.beta, O=mix(a.O, b.O), U=None, R=one(a.R, b.R), S=None)
+
+
+def backtrack(pb: Problem, lin: Point, new: Point, g_lin: float, g_new: float) -> tuple:
+    """A rejected step's point pulled back towards the certified point it was taken from: the first
+    fraction t of ``BACKTRACK`` whose point (1 - t) lin + t new the re-check certifies, at gamma^2 the same
+    combination of the two (min-gamma objective) or the problem's gamma. Why it is sound: lin meets
+    every convex LMI of the step at the re-check's margin delta/2 (it is certified, and the inner
+    approximation is exact at lin) and new meets them at delta, so every combination meets them at
+    delta/2 (the set is convex); what a step does not constrain, the strips' left halves (Re > a,
+    certified per point by a Lyapunov equation, ``left_halves``), holds at lin and, by continuity, near
+    it. Measured (Case 2, min gamma under the rule design's own cap): every full step put an observer
+    pole left of the strip's a (observer_left_3 margin +23.7) and the front point stayed at its start.
+    Returns (point, gamma, checks, record) of the first certified fraction, else None."""
+    for t in BACKTRACK:
+        pt = _combine(lin, new, t)
+        g = pb.gamma if pb.gamma is not None else float(np.sqrt((1 - t) * g_lin ** 2 + t * g_new ** 2)) * (1 + 1e-7)
+        ok, why, ch = check(pb, pt, g)
+        if ok:
+            return pt, g, ch, {"fraction": t}
+    return None
+
+
 def _area_step_task(args) -> dict:
     """One area's ICA step (c, beta fixed) with the acceptance rule of ``_iterate``: the area's own
     re-check, a retry with MU_RETRY x the proximal weight, else no point."""
@@ -789,6 +823,12 @@ def _area_step_task(args) -> dict:
             if ok or phase == 1:
                 rec["accepted"] = True
                 return {"point": r["point"], "record": rec}
+            g0 = sub.gamma if sub.gamma is not None else float(np.sqrt(lin_gamma2(sub, pt)))
+            bt = backtrack(sub, pt, r["point"], g0, r["gamma"] if r["gamma"] is not None else g0)
+            if bt is not None:
+                rec.update(certified=True, reason="", worst_margin=_worst(bt[2]), accepted=True,
+                           backtracked=bt[3]["fraction"], gamma=bt[1])
+                return {"point": bt[0], "record": rec}
         mu *= MU_RETRY
     return {"point": None, "record": rec}
 
@@ -916,6 +956,12 @@ def _iterate(pb: Problem, start: Point, n_feasibility: int, n_rule: int, objecti
                 rec.update(certified=ok2, reason=why2, worst_margin=_worst(ch2))
                 if ok2:
                     pt, checks, gamma, rec["accepted"] = r["point"], ch2, g, True
+                else:
+                    bt = backtrack(pb, pt, r["point"], gamma, r["gamma"] if pb.gamma is None else gamma)
+                    if bt is not None:
+                        pt, gamma, checks = bt[0], bt[1], bt[2]
+                        rec.update(certified=True, reason="", worst_margin=_worst(checks), accepted=True,
+                                   backtracked=bt[3]["fraction"], gamma=gamma)
             steps.append(rec)
             if rec["accepted"]:
                 break

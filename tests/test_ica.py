@@ -96,3 +96,40 @@ def test_strip_floor_admits_the_linearisation_points_matrix():
     smaller = [r for r in ica.KAPPA_LADDER if ica.KAPPA_LADDER[0] <= r < k]
     assert all(np.linalg.eigvalsh(X).min() < 2 * np.trace(X) / (r * 3) for r in smaller)
     assert ica._kappa_for(np.eye(4), ica.KAPPA_LADDER[0]) == ica.KAPPA_LADDER[0]
+
+
+def test_combine_is_the_convex_combination_of_every_matrix():
+    rng = np.random.default_rng(3)
+    a, b = _rand_point(rng), _rand_point(rng)
+    m = ica._combine(a, b, 0.25)
+    for x, y, z in zip(a.K + a.L1 + a.P, b.K + b.L1 + b.P, m.K + m.L1 + m.P):
+        np.testing.assert_allclose(z, 0.75 * x + 0.25 * y, rtol=1e-15)
+    assert m.c == pytest.approx(0.75 * a.c + 0.25 * b.c) and m.beta == pytest.approx(0.75 * a.beta + 0.25 * b.beta)
+
+
+def test_backtrack_returns_the_first_fraction_the_recheck_certifies():
+    """Case 1, area 1: a rule step's certified point r, pushed past itself to far = lin + f (r - lin), is
+    rejected; pulled back, the fraction 1/f of BACKTRACK gives r again, so the answer is certified at the
+    problem's gamma with the first fraction whose point passes (every larger one fails), and f = 20 (no
+    fraction reaches r) is None, the step then retried as before."""
+    case, plant, areas = _areas()
+    K, L1 = ica.start_gains(areas, [1.0] * 5, [1.0] * 5)
+    pb = ica.Problem(areas=areas, gamma=None)
+    pt, an = ica.initial_point(pb, K, L1)
+    g = an["gamma"] * 1.05
+    sub = ica._sub_problem(ica.Problem(areas=areas, gamma=g), 0)
+    lin = ica._sub_point(pt, 0)
+    r = ica.step(sub, lin, 2)["point"]
+    assert ica.check(sub, r, g)[0]
+    for f, reaches in ((4.0, True), (8.0, True), (20.0, False)):
+        far = ica._combine(lin, r, f)
+        assert not ica.check(sub, far, g)[0]
+        out = ica.backtrack(sub, lin, far, g, g)
+        verdicts = [ica.check(sub, ica._combine(lin, far, t), g)[0] for t in ica.BACKTRACK]
+        assert (out is not None) == reaches == any(verdicts)
+        if out is None:
+            continue
+        point, gamma, _, rec = out
+        assert gamma == g and ica.check(sub, point, gamma)[0]
+        first = ica.BACKTRACK.index(rec["fraction"])
+        assert rec["fraction"] <= 1 / f and verdicts[first] and not any(verdicts[:first])
