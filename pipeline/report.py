@@ -414,19 +414,49 @@ def _promise_summary(p: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+#: fronts.csv metrics shown per front design in the body, with their column titles (units as in the schema).
+FRONT_COLUMNS = {"gamma": "gamma", "hinf_identity": "true-loop H-inf (C = I)", "hinf_frequency": "true-loop H-inf (freq.)",
+                 "itae_df": "ITAE df", "peak_df": "peak |df| (Hz)", "peak_du_dt": "peak |du/dt| (pu/s)",
+                 "int_u_minus_d_sq": "int (u - d)^2", "max_norm_K": "max ||K_i||",
+                 "slowest_observer_pole": "slowest observer pole (1/s)",
+                 "slowest_composite_pole": "slowest composite pole (1/s)"}
+
+
+def _fronts_summary(f: pd.DataFrame, designs: pd.DataFrame | None = None) -> pd.DataFrame:
+    """fronts.csv (tidy: one metric per row) as one row per front design, the columns of ``FRONT_COLUMNS``;
+    a design the synthesis did not certify has no metrics, and ``designs`` (fronts_designs.csv) gives
+    the reason, shortened to its first clause."""
+    if not {"method", "family", "point", "metric", "value"} <= set(f.columns):
+        return _generic(f)
+    keys = ["method", "family", "point", "knob"]
+    f = f.assign(knob=f["knob"].astype(object).where(f["knob"].notna(), ""))
+    w = f.groupby(keys + ["metric"], sort=False)["value"].first().unstack("metric").reset_index()
+    w = f[keys].drop_duplicates().merge(w, on=keys, how="left")   # the file's order (unstack sorts)
+    w = w[[c for c in keys + list(FRONT_COLUMNS) if c in w.columns]].rename(columns=FRONT_COLUMNS)
+    if designs is not None and {"method", "family", "point", "reason"} <= set(designs.columns):
+        why = designs.assign(reason=designs["reason"].fillna("").astype(str).str.split(": recomputed").str[0])
+        w = w.merge(why[["method", "family", "point", "reason"]], on=["method", "family", "point"], how="left")
+        w["reason"] = w["reason"].fillna("")
+        w = w.rename(columns={"reason": "not certified because"})
+    return w.rename(columns={"knob": "knob (cap c or alpha)"})
+
+
 #: Study tables of a case folder, each with its summary for the body (the CSV holds every row).
 STUDY_SUMMARIES = {
     "robustness.csv": ("Parametric robustness (scope `beyond`), per design", _robustness_summary),
     "robustness_promise.csv": ("The theorems' promise, checked on the global loop", _promise_summary),
     "feasible_set.csv": ("The printed gains in the sampled certified set", _feasible_summary),
     "sensitivity_summary.csv": ("Sensitivity of the main verdict", _sensitivity_table),
+    "fronts.csv": ("Trade-off fronts, one row per design (scope `beyond`)", _fronts_summary),
 }
 #: Tables only referenced by name from the body (their content is summarised elsewhere or is per draw).
 REFERENCED_ONLY = {"robustness_draws.csv": "one row per Monte Carlo draw",
                    "sensitivity.csv": "one row per cell of the gamma line and of the varied choices, drawn in the figure above",
                    "readings.csv": "the second readings' quantities (ledger rows cite them)",
                    "sensitivity_designs.csv": "each cell's syntheses and whether they are certified",
-                   "sensitivity_gains.csv": "the certified designs of the cells (gains.csv layout)"}
+                   "sensitivity_gains.csv": "the certified designs of the cells (gains.csv layout)",
+                   "fronts_designs.csv": "each front design's synthesis: certified, gamma, the reason when not",
+                   "fronts_gains.csv": "the front designs' gains (gains.csv layout)"}
 
 
 # --------------------------------------------------------------------------- figures
@@ -457,6 +487,8 @@ STUDY_CAPTIONS = [
     ("feasible", "Look at how far the sample reaches: its range is kept finite by the conditioning bound and "
                  "feasp's radius, so a printed value outside it is not outside the set; whether the printed gains "
                  "are in the set is the LMI test of the ledger's C13 and C14 (`feasible_set.csv`)."),
+    ("fronts", "Lower-left is better: compare the methods' curves at the same effort, not one rule design against "
+               "another; the numbers of every point are in the table below (`fronts.csv`)."),
     ("effort", "Look at how much control each design spends for its performance (`metrics.csv`)."),
 ]
 
@@ -1007,7 +1039,8 @@ def case_section(case: Case, claims: pd.DataFrame, t: dict, out: Path, section: 
     for name, (title, fn) in STUDY_SUMMARIES.items():
         df = _csv(d / name)
         if df is not None and not df.empty:
-            lines += [f"### {title} (`{name}`)", "", md_table(fn(df), "{:.3g}"), ""]
+            body = fn(df) if name != "fronts.csv" else fn(df, _csv(d / "fronts_designs.csv"))
+            lines += [f"### {title} (`{name}`)", "", md_table(body, "{:.3g}"), ""]
     refs = [f"`{n}` ({what})" for n, what in REFERENCED_ONLY.items() if (d / n).exists()]
     for p in sorted(d.glob("*.csv")):
         if p.name not in KNOWN_TABLES and p.name not in STUDY_SUMMARIES and p.name not in REFERENCED_ONLY:

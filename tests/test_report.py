@@ -290,3 +290,28 @@ def test_certificate_loops_table_gives_every_designs_slowest_observer_pole():
     rows = [r for r in text.splitlines() if r.startswith("| c ")]
     assert "-0.6" in rows[0] and "-0.01" not in rows[0]          # per-area Phi_i only, not the global block
     assert "-0.0025" in rows[1] and "-0.001" not in rows[1]       # observers only
+
+
+def test_fronts_summary_is_one_row_per_design_with_the_reason_of_an_uncertified_one():
+    """fronts.csv is tidy (one metric per row); the body shows one row per design, a design without
+    metrics (not certified) keeps its row and gets the first clause of its fronts_designs.csv reason."""
+    rows = []
+    for method, family, point, knob in (("integrated", "gamma_cap", 1, 1.0), ("separated", "rule", 0, np.nan)):
+        for metric, value in (("gamma", 2.0 + point), ("itae_df", 0.5), ("peak_du_dt", 3.0)):
+            rows.append({"method": method, "family": family, "point": point, "knob": knob, "metric": metric,
+                         "value": value})
+    f = pd.DataFrame(rows)
+    designs = pd.DataFrame([
+        {"method": "integrated", "family": "gamma_cap", "point": 1, "certified": True, "reason": ""},
+        {"method": "separated", "family": "rule", "point": 0, "certified": True, "reason": ""},
+        {"method": "integrated", "family": "seeded", "point": 3, "certified": False,
+         "reason": "no certified point: control_right: recomputed margin 1.3e+00 > -5.0e-05"}])
+    f = pd.concat([f, pd.DataFrame([{"method": "integrated", "family": "seeded", "point": 3, "knob": 4.6,
+                                     "metric": "certified", "value": 0.0}])])
+    out = report._fronts_summary(f, designs)
+    assert len(out) == 3
+    assert list(out["gamma"].iloc[:2]) == [3.0, 2.0]
+    assert out["ITAE df"].iloc[0] == 0.5 and out["peak |du/dt| (pu/s)"].iloc[1] == 3.0
+    seeded = out[out["family"] == "seeded"].iloc[0]
+    assert seeded["not certified because"] == "no certified point: control_right" and pd.isna(seeded["gamma"])
+    assert "gamma" in report._fronts_summary(f).columns
