@@ -272,7 +272,9 @@ def analyse_gains(spec: Spec, variant: Variant | str, fixed_gains: tuple, scalin
     of the same magnitudes). A solve whose point does not re-check with its own t
     (``T_AGREE``) is retried (``_retry_plan``: equilibration off, then the first step of
     ``SCALING_LADDER``), whatever its status word says. An accepted point is certified iff the
-    numpy re-check passes (``certified``), exactly the test any design point meets. Its verdict
+    numpy re-check passes (``certified``), exactly the test any design point meets; a point that
+    passes it certifies the gains even when its solve's t disagrees, and no later solve's t >= 0
+    overrides it (the re-check is the certificate; t >= 0 is only the absence of one). Its verdict
     is final when it certifies, when t* >= 0 (no point with margin inside the radius, to the
     solve's gap: the same evidence every "not certified" design row carries), or when the LMI is
     structurally infeasible. Anything else (t* in (-margin, 0) with a point that fails
@@ -289,6 +291,14 @@ def analyse_gains(spec: Spec, variant: Variant | str, fixed_gains: tuple, scalin
     ladder = [Scaling.uniform(sz, sq, spec.n) for sz, sq in SCALING_LADDER]
     st = None
     t_rec = None
+    best = None          # the certified point of smallest recomputed margin, agreeing with its t or not
+
+    def outcome(ok, reason, st, ch, sc, t_rec, purpose, M1, M2):
+        out = Outcome(variant.name, "min_t", ok, reason, st, ch, sc, t_rec, st.status, sc, attempts,
+                      t_recomputed=t_rec, structural=structural, solve_scaling=sc, t_source=purpose)
+        out.K, out.L1, out.cond_Z, out.cond_Q = gains(st.Z, st.Q, M1, M2)
+        return out
+
     for sc, settings, label in _retry_plan([sc] + ladder):
         bt = build(spec, variant, "min_t", sc, margin, radius, fixed_gains)
         st = solve(bt, settings)
@@ -303,16 +313,23 @@ def analyse_gains(spec: Spec, variant: Variant | str, fixed_gains: tuple, scalin
         t_rec = _max_scaled(ch)
         agree = st.t is not None and abs(t_rec - st.t) <= T_AGREE
         rec.update(t_recomputed=t_rec, accepted=bool(agree), recheck_max=t_rec)
+        if ok and (best is None or t_rec < best[5]):
+            best = (True, "", st, ch, sc, t_rec, purpose, M1, M2)
         if not agree:
             continue
         if ok or t_rec >= 0 or structural is not None:
+            if not ok and best is not None:
+                # a later solve in other coordinates stopped higher (measured: Case 2's printed gains,
+                # decoupled, C = 0, under OPENBLAS_CORETYPE=Sandybridge: t -0.483 re-checked to 3e-6,
+                # just over T_AGREE, then t = +1.53 at the next scaling), but an earlier point passed
+                # the numpy re-check: that point is a certificate, whatever its solve said
+                return outcome(*best)
             reason = "" if ok else ("structurally infeasible (w^T Omega_11 w = 0)" if structural is not None
                                     else f"feasp-like t* = {_fmt(t_rec)} >= 0" if t_rec >= 0 else why)
-            out = Outcome(variant.name, "min_t", ok, reason, st, ch, sc, t_rec, st.status, sc, attempts,
-                          t_recomputed=t_rec, structural=structural, solve_scaling=sc, t_source=purpose)
-            out.K, out.L1, out.cond_Z, out.cond_Q = gains(st.Z, st.Q, M1, M2)
-            return out
+            return outcome(ok, reason, st, ch, sc, t_rec, purpose, M1, M2)
         break
+    if best is not None:
+        return outcome(*best)
     if structural is not None:
         return Outcome(variant.name, "min_t", False, "structurally infeasible (w^T Omega_11 w = 0)", None, None, sc,
                        None, st.status, sc, attempts, t_recomputed=t_rec, structural=structural, solve_scaling=sc)

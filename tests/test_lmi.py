@@ -123,3 +123,42 @@ def test_case_file_rejects_cx_ce_row_mismatch(tmp_path):
     # every C choice is n x n since issue 21 (the separated baseline assumes it), so rows cannot differ
     with pytest.raises(InputError, match="must be 15x15"):
         load_case(p2)
+
+
+def test_analyse_gains_keeps_a_certificate_a_later_solve_disagrees_with(monkeypatch):
+    """The printed Case 2 gains, decoupled, C = 0, under OPENBLAS_CORETYPE=Sandybridge: the second solve's
+    point re-checked at t = -0.483 (3e-6 from its own t, over T_AGREE), the third, in other coordinates,
+    stopped at t = +1.53 and agreed, and the gains were reported not certified. The re-check is the
+    certificate: the earlier point is kept. Scripted solves, so the path does not matter."""
+    from types import SimpleNamespace
+
+    from pipeline import lmi
+
+    script = iter([(-0.2956, -0.2956 + 2e-5), (-0.48300, -0.48300 + 3e-6), (1.534, 1.534)])
+    monkeypatch.setattr(lmi, "_structural", lambda spec, v: None)
+    monkeypatch.setattr(lmi, "build", lambda *a, **k: None)
+
+    def fake_solve(bt, settings):
+        t, t_rec = next(script)
+        return SimpleNamespace(Z=[np.eye(1)], Q=[np.eye(1)], t=t, status="optimal_inaccurate", t_rec=t_rec)
+
+    last = {}
+
+    def fake_solve_tracking(bt, settings):
+        last["st"] = fake_solve(bt, settings)
+        return last["st"]
+
+    monkeypatch.setattr(lmi, "solve", fake_solve_tracking)
+    monkeypatch.setattr(lmi, "_attempt", lambda purpose, bt, st: {"purpose": purpose, "status": st.status})
+    monkeypatch.setattr(lmi, "_moments", lambda st, fixed: (None, None))
+    monkeypatch.setattr(lmi, "recheck", lambda *a, **k: {"lmi": {"margin": last["st"].t_rec}})
+    monkeypatch.setattr(lmi, "_max_scaled", lambda ch: ch["lmi"]["margin"])
+    monkeypatch.setattr(lmi, "certified", lambda ch, margin: (ch["lmi"]["margin"] <= -margin, "lmi"))
+    monkeypatch.setattr(lmi, "gains", lambda Z, Q, M1, M2: ([1.0], [1.0], [1.0], [1.0]))
+    out = lmi.analyse_gains(SimpleNamespace(n=3), lmi.VARIANTS["decoupled"], ([None], [None]), scaling="given")
+    assert out.certified and out.t_star == pytest.approx(-0.48300 + 3e-6) and len(out.attempts) == 3
+
+    # and without an earlier certificate, an agreeing t >= 0 still means not certified
+    script = iter([(0.3, 0.3 + 2e-5), (1.534, 1.534)])
+    out = lmi.analyse_gains(SimpleNamespace(n=3), lmi.VARIANTS["decoupled"], ([None], [None]), scaling="given")
+    assert not out.certified and out.t_star == pytest.approx(1.534)
