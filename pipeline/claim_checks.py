@@ -961,6 +961,14 @@ FRONT_EFFORTS = (("peak_du_dt", "peak |du/dt|"), ("int_u_minus_d_sq", "transient
                  ("max_norm_K", "max ||K_i||"))
 #: Points of the shared effort range at which two fronts are compared (log-spaced).
 FRONT_SAMPLES = 25
+#: Relative ITAE difference two fronts (or a design and a front) must exceed to be told apart: the
+#: fronts' designs are boundary optima of min-gamma problems, and they move with the floating-point
+#: path. Measured (bench/results/spread.csv, Case 1, default vs OPENBLAS_CORETYPE=Sandybridge): the
+#: integrated front's ITAE ratio to the separated one went from 0.963-0.993 to 0.970-1.01 (the seeded
+#: designs' ITAE moved 1.1 %, their peak |du/dt| 5.6 %), and "holds" became "fails". 0.05 is 3x the
+#: largest movement of the ratio (0.017), the factor every tolerance of the reference takes. Within it
+#: the comparison is "not checkable" (not resolved), on every path alike.
+FRONT_RESOLUTION = 0.05
 FRONT_CHECK = ("fronts.csv (pipeline/studies/fronts.py): each method's family of min-gamma designs under caps on its "
                "controllers' gain bounds; the front = the lower envelope of total ITAE of df against the effort "
                "measure (a point counts at every effort at or above its own), log-linear between points")
@@ -1020,7 +1028,9 @@ def front_dominance_text(w: pd.DataFrame, subject: pd.DataFrame, x: str) -> tupl
         if not np.isfinite(yb):
             rng = f"[{sx.min():.3g}, {sx.max():.3g}]" if len(sx) else "empty"
             return f"effort {xv:.3g} outside the separated front's range {rng}", None
-        return f"ITAE {yv:.3g} vs the separated front's {yb:.3g} at effort {xv:.3g}", bool(yv < yb)
+        ok = _resolved(np.array([yv / yb]))
+        return (f"ITAE {yv:.3g} vs the separated front's {yb:.3g} at effort {xv:.3g}"
+                + ("" if ok is not None else f" (within the resolution {FRONT_RESOLUTION:g})")), ok
     ix, iy = _envelope(subject, x)
     if not len(ix) or not len(sx):
         return "a front with no certified point", None
@@ -1030,10 +1040,25 @@ def front_dominance_text(w: pd.DataFrame, subject: pd.DataFrame, x: str) -> tupl
                 f"[{sx.min():.3g}, {sx.max():.3g}])"), None
     xg = np.exp(np.linspace(np.log(lo), np.log(hi), FRONT_SAMPLES))
     a, b = _front_at(ix, iy, xg), _front_at(sx, sy, xg)
-    below = int(np.count_nonzero(a < b))
-    text = (f"shared effort range [{lo:.3g}, {hi:.3g}]: integrated front below the separated one at {below}/{len(xg)} "
-            f"sampled efforts (ITAE ratio integrated/separated {np.nanmin(a / b):.3g} to {np.nanmax(a / b):.3g})")
-    return text, (True if below == len(xg) else False if below == 0 else False)
+    r = a / b
+    below = int(np.count_nonzero(r < 1 - FRONT_RESOLUTION))
+    above = int(np.count_nonzero(r > 1 + FRONT_RESOLUTION))
+    ok = _resolved(r)
+    text = (f"shared effort range [{lo:.3g}, {hi:.3g}]: integrated front below the separated one by more than "
+            f"{FRONT_RESOLUTION:g} at {below}/{len(xg)} sampled efforts, above it by more than that at {above} "
+            f"(ITAE ratio integrated/separated {np.nanmin(r):.3g} to {np.nanmax(r):.3g})"
+            + ("" if ok is not None else ": not resolved"))
+    return text, ok
+
+
+def _resolved(ratio: np.ndarray) -> bool | None:
+    """True when every ITAE ratio (subject / separated) is below 1 - ``FRONT_RESOLUTION``, False when any
+    is above 1 + it (worse somewhere, beyond the resolution), else None (not resolved)."""
+    if np.all(ratio < 1 - FRONT_RESOLUTION):
+        return True
+    if np.any(ratio > 1 + FRONT_RESOLUTION):
+        return False
+    return None
 
 
 def front_dominance(t, case, rd, d):

@@ -43,6 +43,21 @@ def test_front_dominance_follows_the_fronts(factor, expected):
     assert "shared effort range [1.5, 6]" in text
 
 
+@pytest.mark.parametrize("shift, expected", [(-0.6, NOT_CHECKABLE), (0.6, NOT_CHECKABLE),
+                                            (-1.2, verdict(True)), (1.2, verdict(False))])
+def test_fronts_closer_than_the_resolution_are_not_told_apart(shift, expected):
+    """Case 1's fronts under two BLAS core types: ratio 0.963-0.993 (holds) and 0.970-1.01 (fails). Within
+    FRONT_RESOLUTION of 1 the verdict is not checkable on both sides; beyond it, it is decided."""
+    factor = 1 + shift * ck.FRONT_RESOLUTION     # shift in units of the resolution
+    xs = [1.0, 2.0, 4.0, 8.0]
+    sep = [8.0, 4.0, 2.0, 1.0]
+    t = _tables(_front("separated", "gamma_cap", xs, sep) +
+                _front("integrated", "gamma_cap", xs, [factor * y for y in sep]))
+    text, v = ck.front_dominance(t, "c", None, "integrated")
+    assert v == expected, text
+    assert ("not resolved" in text) == (expected == NOT_CHECKABLE)
+
+
 def test_front_dominance_without_a_shared_range_is_not_checkable():
     t = _tables(_front("separated", "gamma_cap", [10.0, 20.0], [2.0, 1.0]) +
                 _front("integrated", "gamma_cap", [0.1, 0.2], [0.5, 0.4]))
