@@ -531,6 +531,17 @@ def analyse(areas: list[AreaData], K, L1, delta: float = DELTA, passes: int = AN
                "c": r["c"] if multipliers is not None else max(r["c"], 1e-9),
                "beta": r["beta"] if multipliers is not None else max(r["beta"], 1e-9), "g2": max(r["g2"], 1e-12)}
         last = r
+    if best is None and multipliers is None and "last" in locals() and last.get("c") is not None:
+        # No pass's point re-checked. With the multipliers fixed at the last pass's values the areas are
+        # independent problems, each solved in its own coordinates, and the certificate is the same
+        # kind (any c, beta >= 0 will do). Measured: Case 1's printed gains under
+        # OPENBLAS_CORETYPE=Sandybridge, all three joint passes left area 2 at margin +0.60 (the default
+        # path: 2.6254898); with (c, beta) fixed, 2.6255020. Without this, true_loop_certified_gamma
+        # was 2.63 on one path and inf on another for the same gains.
+        fb = analyse(areas, K, L1, delta, passes, multipliers=(last["c"], last["beta"]), kappa=kappa)
+        log += [dict(r, fallback="multipliers fixed at the last pass's") for r in fb["passes"]]
+        if fb["gamma"] is not None:
+            best = {k: v for k, v in fb.items() if k != "passes"}
     out = best if best is not None else (last if log and log[-1]["status"] != "solver_error" and "last" in locals()
                                          else {"gamma": None, "P": None, "c": None, "beta": None, "margins": None,
                                                "status": log[-1]["status"] if log else "not run"})

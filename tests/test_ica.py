@@ -133,3 +133,32 @@ def test_backtrack_returns_the_first_fraction_the_recheck_certifies():
         assert gamma == g and ica.check(sub, point, gamma)[0]
         first = ica.BACKTRACK.index(rec["fraction"])
         assert rec["fraction"] <= 1 / f and verdicts[first] and not any(verdicts[:first])
+
+
+def test_analysis_falls_back_to_fixed_multipliers_when_no_joint_pass_rechecks(monkeypatch):
+    """Case 1's printed gains under OPENBLAS_CORETYPE=Sandybridge: every joint pass left one area's
+    margin at +0.6 and the true-loop gamma was inf (2.63 on the default path). Scripted here: the joint
+    passes are made to fail; the answer is the fixed-multiplier analysis at the last pass's (c, beta),
+    a certificate the re-check passes at the gamma it reports."""
+    from pipeline.design import from_published
+
+    case, plant, areas = _areas()
+    pub = from_published(case.published, plant)
+    K, L1 = [a["K"] for a in pub.areas], [a["L1"] for a in pub.areas]
+    real = ica._analyse_once
+
+    def joint_fails(areas, K, L1, uniq, rep, cur, delta, fixed, kappa):
+        out = real(areas, K, L1, uniq, rep, cur, delta, fixed, kappa)
+        if not fixed:
+            out["gamma"] = None
+        return out
+
+    monkeypatch.setattr(ica, "_analyse_once", joint_fails)
+    an = ica.analyse(areas, K, L1)
+    assert an["gamma"] is not None
+    assert any(p.get("fallback") for p in an["passes"]) and not any(
+        p["gamma"] for p in an["passes"] if not p.get("fallback"))
+    P = [an["P"][j] for j in ica.distinct(areas, K, L1)[1]]
+    for i, ad in enumerate(areas):
+        L, N = dissipative.hinf_pencil(ad, P[i], K[i], L1[i], an["c"], an["beta"], an["gamma"] ** 2)
+        assert dissipative.margin(L, N) <= -ica.DELTA / 2
