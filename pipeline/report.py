@@ -103,9 +103,26 @@ def _sections_of(value) -> set[str]:
     return {s.strip() for s in str(value).split(",")}
 
 
+_NUM = re.compile(r"[-+]?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
+
+
 def _short(text: str, n: int = 90) -> str:
+    """The first words of ``text`` up to ``n`` characters, every number counted as one character, then
+    " ...": where a long cell is cut does not depend on how many digits its numbers print with
+    (measured: "max peak ..." on one floating-point path, "max peak 0.00215 ..." on another, and the
+    report's text no longer matched the reference's)."""
     text = str(text)
-    return text if len(text) <= n else text[: n - 1].rsplit(" ", 1)[0] + " ..."
+    width = len(_NUM.sub("0", text))
+    if width <= n:
+        return text
+    out, used = [], 0
+    for word in text.split(" "):
+        w = len(_NUM.sub("0", word)) + (1 if out else 0)
+        if used + w > n - 1:
+            break
+        out.append(word)
+        used += w
+    return " ".join(out) + " ..."
 
 
 # --------------------------------------------------------------------------- the ledger

@@ -315,3 +315,13 @@ def test_fronts_summary_is_one_row_per_design_with_the_reason_of_an_uncertified_
     seeded = out[out["family"] == "seeded"].iloc[0]
     assert seeded["not certified because"] == "no certified point: control_right" and pd.isna(seeded["gamma"])
     assert "gamma" in report._fronts_summary(f).columns
+
+
+def test_a_long_cell_is_cut_at_the_same_word_whatever_its_numbers_print_with():
+    from pipeline import compare
+
+    a = "case2: df: ITAE 0.00797 vs 0.0699, max peak 0.00152 vs 0.00349; dPtie: ITAE 0.00908 vs 0.0661, max peak"
+    b = a.replace("0.0699", "0.0695").replace("0.00349", "3.49e-3")
+    sa, sb = report._short(a, 60), report._short(b, 60)
+    assert sa.endswith(" ...") and compare.split_numbers(sa)[0] == compare.split_numbers(sb)[0]
+    assert report._short("short 1.0", 60) == "short 1.0"
