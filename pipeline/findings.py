@@ -21,6 +21,16 @@ def _t(x, status=None):
     return f"{x:.3g}"
 
 
+def _differs(a, b) -> bool:
+    """Two margins that are both numbers and not the same one (what the text shows must not depend on a
+    status word, which differs between floating-point paths for the same point)."""
+    try:
+        a, b = float(a), float(b)
+    except (TypeError, ValueError):
+        return False
+    return bool(np.isfinite(a) and np.isfinite(b) and abs(a - b) > 1e-9 * max(abs(a), abs(b), 1e-12))
+
+
 def sweep_findings_text(case: Case, f: dict, sweep: pd.DataFrame) -> str:
     """formulations_findings.md: what the formulation sweep shows."""
     lines = [f"# Formulation sweep findings: {case.name}", "",
@@ -61,14 +71,14 @@ def sweep_findings_text(case: Case, f: dict, sweep: pd.DataFrame) -> str:
                        "No formulation reproduces the published K within 10 %."), ""]
     if "published_t_star" in sweep:
         lines += ["## Do the published gains satisfy the LMIs?", "",
-                  "With K, L1 fixed to the printed values (Z, Q free), feasp-like t* per formulation (status "
-                  "shown where the solve was not `optimal`; such a point is never counted as certified): "
+                  "With K, L1 fixed to the printed values (Z, Q free), feasp-like t* per formulation, the "
+                  "margin numpy recomputes at the solve's point (the solver's status word, advice only, is in "
+                  "`formulations.csv`; the last point's margin is shown where it differs from t*): "
                   + "; ".join(f"{r.variant} C_x={r.Cx} C_e={r.Ce}: "
                               f"{'certified' if r.published_certified else 'not certified'} "
                               f"(t* {_t(r.published_t_star, r.published_t_status)}"
-                              + (f", recomputed margin {r.published_t_recomputed:.3g}"
-                                 if r.published_t_status != "optimal" and r.published_t_recomputed is not None
-                                 and np.isfinite(r.published_t_recomputed) else "") + ")"
+                              + (f", last point's margin {r.published_t_recomputed:.3g}"
+                                 if _differs(r.published_t_recomputed, r.published_t_star) else "") + ")"
                               for r in sweep.itertuples()) + ".", ""]
     return "\n".join(lines) + "\n"
 

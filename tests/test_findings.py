@@ -27,3 +27,13 @@ def test_polish_table_shows_the_first_solve_and_the_accepted_point(pipeline_run)
     rows = findings.polish_rows(_certs(pipeline_run.out, "case1"))
     obs = [r for r in rows if r["design"] == "separated" and r["problem"].startswith("observer")]
     assert len(obs) == 3 and all(r["first"] / r["polished"] > 10 for r in obs)
+
+
+def test_the_printed_gains_text_does_not_depend_on_the_status_word():
+    """Measured: one path's solve said optimal_inaccurate and the text added ", recomputed margin x" (equal
+    to t*), another's said optimal and did not: the text now shows the last point's margin only where it
+    is a different number."""
+    from pipeline import findings
+
+    assert not findings._differs(-0.4868, -0.4868) and not findings._differs(None, -0.48)
+    assert findings._differs(-0.29, -0.4868) and not findings._differs(float("nan"), 1.0)
