@@ -10,9 +10,14 @@ reference file by its kind, with tolerances from the one reviewed file
 first ``_`` token, else the suffix, else ``[default]``):
 
 - ``.csv``: key columns (text, integers, booleans) exactly, float columns
-  within ``atol + rtol * |reference|``;
-- ``.json`` (certificates): every leaf by its path; numbers within tolerance,
-  text and booleans exactly, keys matching an ``ignore`` glob skipped;
+  within ``atol + rtol * |reference|`` (a section's ``columns`` per column; in
+  a tidy table, ``by`` names the column that says what a row holds and
+  ``rows`` gives each of its values a tolerance);
+- ``.json`` (certificates): every leaf by its path; numbers within tolerance
+  (``keys``: per top-level key), text and booleans exactly, keys matching an
+  ``ignore`` glob skipped;
+- ``.svg`` with ``via = "png"`` and a PNG twin: readable SVG, its geometry
+  compared through the PNG (``compare_svg_via_png``);
 - ``.md``, ``.html``, ``.svg`` (findings, report, DATA.md, SVG figures):
   everything between ``<!-- volatile -->`` and ``<!-- /volatile -->`` (on
   their own lines around a block, or inline around a number) is masked; the text with its numbers cut out must match exactly and each
@@ -25,7 +30,8 @@ first ``_`` token, else the suffix, else ``[default]``):
   ``max_mean_difference`` (a figure darkened everywhere);
 - archives: the digest decoded from the MCAP itself: per topic the sample
   count, per numeric signal and per window of ``window`` samples the min,
-  max, mean and ``rough``, the sum of |second difference|. A change of s
+  max, mean and ``rough``, the sum of |second difference| (``signals``: per
+  signal tolerances). A change of s
   to one sample adds (s, -2s, s) to the second differences, which on a
   smooth response (v'' dt^2 per sample) moves ``rough`` by about 4s, far past the
   tolerance; a window holding a load step (a jump J in d, or a kink) hides a
@@ -88,7 +94,7 @@ class Mismatch:
 
 #: Keys of a tolerance section that hold numbers, with their least allowed value.
 _NUMERIC_KEYS = {"atol": 0.0, "rtol": 0.0, "channel_threshold": 0.0, "max_fraction": 0.0,
-                 "max_mean_difference": 0.0, "window": 1}
+                 "max_mean_difference": 0.0, "window": 1, "max_rows_off": 0}
 
 
 def load_tolerances(path: Path) -> dict:
@@ -114,6 +120,17 @@ def _check_tolerances(path: Path, table: dict, where: str) -> None:
         if key == "ignore":
             if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
                 raise InputError(path, fld, "must be an array of strings (column names or globs)")
+        elif key == "equivalent":
+            if not isinstance(v, list) or not all(isinstance(c, list) and len(c) >= 2 and
+                                                  all(isinstance(w, str) and w for w in c) for c in v):
+                raise InputError(path, fld, "must be an array of arrays of words (each a class of words "
+                                            "that compare as equal)")
+        elif key == "via":
+            if v != "png":
+                raise InputError(path, fld, f'must be "png" (an SVG compared through its PNG twin), got {str(v)[:40]!r}')
+        elif key == "by":
+            if not isinstance(v, str) or not v:
+                raise InputError(path, fld, "must be a column name (the column whose value picks `rows`)")
         elif isinstance(v, dict):
             _check_tolerances(path, v, fld)
         elif key in _NUMERIC_KEYS:
@@ -126,10 +143,10 @@ def _check_tolerances(path: Path, table: dict, where: str) -> None:
 
 
 def section(tol: dict, name: str) -> dict:
-    """The tolerance section of a file: its stem, else the stem's first ``_`` token, else its suffix
-    (``md``, ``html``, ``svg``, ``png``, ...), else ``default``."""
+    """The tolerance section of a file: its name (``["fronts.csv"]``), else its stem, else the stem's
+    first ``_`` token, else its suffix (``md``, ``html``, ``svg``, ``png``, ...), else ``default``."""
     p = Path(name)
-    for k in (p.stem, p.stem.split("_")[0], p.suffix.lstrip(".").lower()):
+    for k in (p.name, p.stem, p.stem.split("_")[0], p.suffix.lstrip(".").lower()):
         if k in tol and isinstance(tol[k], dict):
             return tol[k]
     return tol.get("default", {})
@@ -218,7 +235,6 @@ def digest_archive(path: Path, window: int = 100) -> dict:
 
 def compare_digest(fresh: dict, ref: dict, name: str, tol: dict) -> list[Mismatch]:
     out = []
-    atol, rtol = tol.get("atol", 0.0), tol.get("rtol", 0.0)
     for topic, rd in ref.items():
         if topic not in fresh:
             out.append(Mismatch(name, topic, "topic", "missing", "present", "present"))
@@ -237,6 +253,8 @@ def compare_digest(fresh: dict, ref: dict, name: str, tol: dict) -> list[Mismatc
             if fs is None:
                 out.append(Mismatch(name, topic, sig, "missing", "present", "present"))
                 continue
+            st = tol.get("signals", {}).get(sig, {})
+            atol, rtol = st.get("atol", tol.get("atol", 0.0)), st.get("rtol", tol.get("rtol", 0.0))
             for stat, rvals in rs.items():
                 fvals = fs.get(stat, [])
                 for k, rv in enumerate(rvals):
@@ -273,6 +291,8 @@ def compare_table(fresh: pd.DataFrame, ref: pd.DataFrame, name: str, tol: dict) 
         return [Mismatch(name, "rows", "row count", str(len(fresh)), str(len(ref)), "equal")]
     ignore = set(tol.get("ignore", []))
     default = tol.get("default", {"atol": 0.0, "rtol": 0.0})
+    by, rows = tol.get("by"), tol.get("rows", {})
+    group = _text(ref[by]) if by in ref.columns and rows else None
     for col in ref.columns:
         if col in ignore:
             continue
@@ -282,7 +302,15 @@ def compare_table(fresh: pd.DataFrame, ref: pd.DataFrame, name: str, tol: dict) 
             av, bv = a.to_numpy(dtype=float), b.to_numpy(dtype=float)
             # equal (incl. the same infinity, e.g. an unstable loop's H-inf norm) or both missing
             same = (av == bv) | (np.isnan(av) & np.isnan(bv))
-            lim = ct["atol"] + ct["rtol"] * np.abs(bv)
+            atol = np.full(len(bv), float(ct["atol"]))
+            rtol = np.full(len(bv), float(ct["rtol"]))
+            if group is not None and col not in tol.get("columns", {}):
+                # a tidy table's rows hold different quantities (``by`` names the column that says
+                # which): each its own tolerance, ``rows`` keyed by that column's value
+                for g, gt in rows.items():
+                    m = group == g
+                    atol[m], rtol[m] = gt["atol"], gt["rtol"]
+            lim = atol + rtol * np.abs(bv)
             with np.errstate(invalid="ignore", divide="ignore"):
                 bad = ~same & ~(np.isfinite(av) & np.isfinite(bv) & (np.abs(av - bv) <= lim))
                 rel = np.where(same, 0.0, np.where(np.isfinite(av) & np.isfinite(bv),
@@ -294,10 +322,22 @@ def compare_table(fresh: pd.DataFrame, ref: pd.DataFrame, name: str, tol: dict) 
                 out.append(Mismatch(name, f"row {i + 2}", col, f"{av[i]:.10g}", f"{bv[i]:.10g}",
                                     f"{lim[i]:.3g}"))
         else:
-            bad = _text(a) != _text(b)
+            ct = tol.get("columns", {}).get(col, default)
+            fa, ra = _text(a), _text(b)
+            bad = fa != ra
+            for i in np.flatnonzero(bad):
+                # words exactly, the numbers in them (a reason quotes a margin) within the column's tolerance
+                bad[i] = not text_within(fa[i], ra[i], ct["atol"], ct["rtol"], tol.get("equivalent"))
             note(len(bad), float(bad.any()), f"row {int(np.argmax(bad)) + 2} {col}" if bad.any() else "")
             for i in np.flatnonzero(bad):
                 out.append(Mismatch(name, f"row {i + 2}", col, str(a.iloc[i]), str(b.iloc[i]), "equal"))
+    off = tol.get("max_rows_off", 0)
+    if out and off and len({m.where for m in out}) <= off:
+        # a sampled study's rows near a threshold (a Monte Carlo draw at the stability boundary, a
+        # response that settles within a sample of the horizon) change class with the floating-point
+        # path; the study is compared at the level it reports (its summary table), and at most
+        # ``max_rows_off`` of its rows may differ here
+        return []
     return out
 
 
@@ -319,6 +359,11 @@ def _ignored(path: str, patterns) -> bool:
     return any(fnmatch.fnmatch(p, pat) for pat in patterns for p in parts if p)
 
 
+def _top_key(path: str) -> str:
+    """The first key of a leaf's path: ``/point/P[0][1]`` -> ``point``."""
+    return path.strip("/").split("/")[0].split("[")[0]
+
+
 def _float(v) -> float:
     try:
         return float(v)
@@ -333,14 +378,20 @@ def compare_json(fresh, ref, name: str, tol: dict) -> list[Mismatch]:
     rl = {p: v for p, v in _leaves(ref) if not _ignored(p, ignore)}
     out = [Mismatch(name, p, "key", "missing", "present", "present") for p in sorted(rl.keys() - fl.keys())]
     out += [Mismatch(name, p, "key", "present", "missing", "absent") for p in sorted(fl.keys() - rl.keys())]
+    keys = tol.get("keys", {})
     for p in sorted(rl.keys() & fl.keys()):
         fv, rv = fl[p], rl[p]
         num = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)  # noqa: E731
         if num(fv) and num(rv):
-            if not _within(_float(fv), _float(rv), atol, rtol, p):
-                out.append(Mismatch(name, p, "value", f"{fv:.10g}", f"{rv:.10g}", f"{atol + rtol * abs(rv):.3g}"))
+            kt = keys.get(_top_key(p), {})       # the top-level key's own tolerance, if it has one
+            ka, kr = kt.get("atol", atol), kt.get("rtol", rtol)
+            if not _within(_float(fv), _float(rv), ka, kr, p):
+                out.append(Mismatch(name, p, "value", f"{fv:.10g}", f"{rv:.10g}", f"{ka + kr * abs(rv):.3g}"))
         else:
             differ = fv != rv or type(fv) is not type(rv)
+            if differ and isinstance(fv, str) and isinstance(rv, str):
+                kt = keys.get(_top_key(p), {})
+                differ = not text_within(fv, rv, kt.get("atol", atol), kt.get("rtol", rtol), tol.get("equivalent"))
             note(1, float(differ), p)
             if differ:
                 out.append(Mismatch(name, p, "value", str(fv)[:60], str(rv)[:60], "equal"))
@@ -387,6 +438,28 @@ def split_numbers(text: str) -> tuple[list[str], list[tuple[int, float, float]]]
     return skeleton, numbers
 
 
+def canon(text: str, equivalent) -> str:
+    """``text`` with every word of a class of ``equivalent`` (tolerances.toml, top level) replaced by the
+    class's first word: words that say the same thing for the comparison (a solver's status words are
+    advice; the numpy re-check decides)."""
+    for words in equivalent or ():
+        for w in words[1:]:
+            text = re.sub(rf"\b{re.escape(w)}\b", words[0], text)
+    return text
+
+
+def text_within(fresh: str, ref: str, atol: float, rtol: float, equivalent=()) -> bool:
+    """A text cell (a reason, a note, a status with a margin) against the reference's: the words
+    exactly (up to ``equivalent``), every number within atol + rtol |ref| plus one unit of its last
+    printed digit."""
+    if fresh == ref:
+        return True
+    fresh, ref = canon(fresh, equivalent), canon(ref, equivalent)
+    fs, fn = split_numbers(fresh)
+    rs, rn = split_numbers(ref)
+    return fs == rs and all(abs(fv - rv) <= atol + unit + rtol * abs(rv) for (_, fv, _), (_, rv, unit) in zip(fn, rn))
+
+
 def compare_text(fresh: str, ref: str, name: str, tol: dict) -> list[Mismatch]:
     if fresh == ref:
         note(fresh.count("\n") + 1)
@@ -394,8 +467,8 @@ def compare_text(fresh: str, ref: str, name: str, tol: dict) -> list[Mismatch]:
         # decimals only): nothing to report, without splitting ~1 MB of SVG twice
         return []
     atol, rtol = tol.get("atol", 0.0), tol.get("rtol", 0.0)
-    fs, fn = split_numbers(fresh)
-    rs, rn = split_numbers(ref)
+    fs, fn = split_numbers(canon(fresh, tol.get("equivalent")))
+    rs, rn = split_numbers(canon(ref, tol.get("equivalent")))
     if fs != rs:
         k = next((i for i, (a, b) in enumerate(zip(fs, rs)) if a != b), min(len(fs), len(rs)))
         fl = fs[k] if k < len(fs) else "<end of file>"
@@ -485,15 +558,37 @@ def compare_png(fresh: Path, ref: Path, name: str, tol: dict) -> list[Mismatch]:
 
 # --------------------------------------------------------------------------- folders
 
+def compare_svg_via_png(fresh: Path, name: str) -> list[Mismatch]:
+    """An SVG whose figure is also written as PNG (the same figure, code and data): its geometry is
+    compared through that PNG (a file of the reference on its own), and the SVG itself must be a
+    readable SVG document. Why not as text: matplotlib simplifies paths, so the number of vertices
+    of a curve changes when the data move by 1e-4 (measured: fig7's SVG, 15532 vs 15572 numbers
+    across two BLAS core types), and text drawn as glyph paths turns a count of 71 into another
+    glyph for 72."""
+    import xml.etree.ElementTree as ET
+
+    note(1)
+    try:
+        root = ET.fromstring(fresh.read_bytes())
+    except (ET.ParseError, OSError) as err:
+        return [Mismatch(name, "file", "readable SVG", type(err).__name__, "readable", "readable")]
+    if not root.tag.endswith("svg"):
+        return [Mismatch(name, "file", "root element", root.tag[:40], "svg", "svg")]
+    return []
+
+
 def _skip_in_reference(rel: Path) -> bool:
     return rel.name in (TOLERANCES, "manifest.json") or rel.name == DIGEST or rel.suffix == ".mcap"
 
 
 def compare_file(fpath: Path, rpath: Path, rel: str, tol: dict) -> list[Mismatch]:
-    sec = section(tol, rpath.name)
+    sec = dict(section(tol, rpath.name))
+    sec.setdefault("equivalent", tol.get("equivalent", []))
     suffix = rpath.suffix.lower()
     if suffix == ".png":
         return compare_png(fpath, rpath, rel, sec)
+    if suffix == ".svg" and sec.get("via") == "png" and rpath.with_suffix(".png").exists():
+        return compare_svg_via_png(fpath, rel)
     if suffix in (".csv", ".json") or suffix in TEXT_SUFFIXES:
         try:
             ref = _parse(rpath, suffix)

@@ -138,6 +138,44 @@ def test_table_rules_for_infinities_and_ignored_columns():
     assert [m.reference for m in compare.compare_table(renamed, ref, "t.csv", tol)] == ["b"]
 
 
+
+def test_tidy_table_rows_get_the_tolerance_of_what_they_hold():
+    """``by`` + ``rows``: in a tidy table (one value column, a column saying what each row is), each kind
+    of row has its own tolerance; a column of ``columns`` keeps its own; unknown kinds the default."""
+    ref = pd.DataFrame({"metric": ["t_star", "hinf", "other"], "value": [-0.48, 7.38, 1.0]})
+    tol = {"default": {"atol": 0.0, "rtol": 1e-6}, "by": "metric",
+           "rows": {"t_star": {"atol": 0.0, "rtol": 0.02}, "hinf": {"atol": 0.0, "rtol": 1e-3}}}
+    ok = ref.assign(value=[-0.483, 7.381, 1.0])
+    assert compare.compare_table(ok, ref, "f.csv", tol) == []
+    bad = ref.assign(value=[-0.483, 7.40, 1.00001])
+    assert [m.where for m in compare.compare_table(bad, ref, "f.csv", tol)] == ["row 3", "row 4"]
+    own = dict(tol, columns={"value": {"atol": 0.0, "rtol": 0.1}})
+    assert compare.compare_table(bad, ref, "f.csv", own) == []
+
+
+def test_json_keys_and_archive_signals_have_their_own_tolerances():
+    sec = {"atol": 0.0, "rtol": 1e-6, "keys": {"point": {"atol": 0.0, "rtol": 0.05}}}
+    ref = {"point": {"P": [[1.0, 2.0]]}, "rho_K": [3.0]}
+    moved = {"point": {"P": [[1.01, 2.0]]}, "rho_K": [3.0]}
+    assert compare.compare_json(moved, ref, "c.json", sec) == []
+    assert [m.where for m in compare.compare_json(moved | {"rho_K": [3.01]}, ref, "c.json", sec)] == ["/rho_K[0]"]
+    dig = {"t": {"count": 2, "window": 1, "signals": {"df": {"max": [1e-3, 2e-3]}, "u": {"max": [0.1, 0.2]}}}}
+    fresh = {"t": {"count": 2, "window": 1, "signals": {"df": {"max": [1.01e-3, 2e-3]}, "u": {"max": [0.1, 0.2]}}}}
+    tol = {"atol": 0.0, "rtol": 1e-6, "signals": {"df": {"atol": 2e-5, "rtol": 0.0}}}
+    assert compare.compare_digest(fresh, dig, "a.mcap", tol) == []
+    fresh["t"]["signals"]["u"]["max"][0] = 0.1001
+    assert [m.quantity for m in compare.compare_digest(fresh, dig, "a.mcap", tol)] == ["u max samples 0-0"]
+
+
+def test_a_by_column_that_is_not_a_name_is_refused(tmp_path):
+    from pipeline.errors import InputError
+
+    f = tmp_path / "tolerances.toml"
+    f.write_text('[formulations]\nby = 3\n')
+    with pytest.raises(InputError, match="formulations.by"):
+        compare.load_tolerances(f)
+
+
 # --------------------------------------------------------------------------- issue 11 item 7: the whole gate
 
 def test_ten_percent_change_to_one_sample_is_caught_between_any_fixed_times(fresh):
@@ -320,3 +358,49 @@ def test_digest_sensitivity_to_one_sample_changed_by_ten_percent(pipeline_run):
     print(f"\n10 % single-sample changes caught by the digest: {caught}/{tried}")
     # a miss is a sample in the window of a load step, whose jump (kinked response) hides it
     assert tried > 500 and caught / tried >= 0.99
+
+
+def test_text_cells_compare_their_words_exactly_and_their_numbers_within_tolerance():
+    """A reason quotes a margin ("recomputed margin 4.576e+01" on one path, "4.620e+01" on another): the
+    words must match, the number is held to the column's tolerance; a changed verdict word never passes."""
+    ref = pd.DataFrame({"k": ["a"], "reason": ["observer_left_3: recomputed margin 4.576e+01 > -5.0e-05"]})
+    tol = {"default": {"atol": 0.0, "rtol": 1e-6}, "columns": {"reason": {"atol": 0.0, "rtol": 0.02}}}
+    near = ref.assign(reason=["observer_left_3: recomputed margin 4.620e+01 > -5.0e-05"])
+    assert compare.compare_table(near, ref, "t.csv", tol) == []
+    far = ref.assign(reason=["observer_left_3: recomputed margin 5.620e+01 > -5.0e-05"])
+    assert [m.quantity for m in compare.compare_table(far, ref, "t.csv", tol)] == ["reason"]
+    word = ref.assign(reason=["observer_right_3: recomputed margin 4.576e+01 > -5.0e-05"])
+    assert [m.quantity for m in compare.compare_table(word, ref, "t.csv", tol)] == ["reason"]
+    sec = {"atol": 0.0, "rtol": 1e-6, "keys": {"why": {"atol": 0.0, "rtol": 0.02}}}
+    assert compare.compare_json({"why": "t* = 2.688e-07"}, {"why": "t* = 2.689e-07"}, "c.json", sec) == []
+    assert compare.compare_json({"why": "holds"}, {"why": "fails"}, "c.json", sec) != []
+
+
+def test_equivalent_words_and_svgs_compared_through_their_png(tmp_path):
+    """tolerances.toml's ``equivalent``: a status word of the same class passes, another word does not;
+    an SVG with a PNG twin and ``via = "png"`` must only be a readable SVG (its PNG is compared)."""
+    eq = [["optimal", "optimal_inaccurate"]]
+    assert compare.text_within("t* -0.4 optimal_inaccurate", "t* -0.4 optimal", 0.0, 0.0, eq)
+    assert not compare.text_within("t* -0.4 solver_error", "t* -0.4 optimal", 0.0, 0.0, eq)
+    assert not compare.text_within("t* -0.4 optimal_inaccurate", "t* -0.4 optimal", 0.0, 0.0)
+    ref, fresh = tmp_path / "ref", tmp_path / "fresh"
+    for d in (ref, fresh):
+        (d / "f").mkdir(parents=True)
+        (d / "f" / "fig.png").write_bytes(b"png")
+    (ref / "f" / "fig.svg").write_text('<svg xmlns="http://www.w3.org/2000/svg"><path d="M 0 0 L 1 1"/></svg>')
+    (fresh / "f" / "fig.svg").write_text('<svg xmlns="http://www.w3.org/2000/svg"><path d="M 0 0 L 1 1 L 2 2"/></svg>')
+    tol = {"svg": {"via": "png", "atol": 0.0, "rtol": 0.0}}
+    assert compare.compare_file(fresh / "f" / "fig.svg", ref / "f" / "fig.svg", "f/fig.svg", tol) == []
+    (fresh / "f" / "fig.svg").write_text("<svg><path d=")
+    assert compare.compare_file(fresh / "f" / "fig.svg", ref / "f" / "fig.svg", "f/fig.svg", tol) != []
+    assert compare.compare_file(fresh / "f" / "fig.svg", ref / "f" / "fig.svg", "f/fig.svg", {"svg": {}}) != []
+
+
+def test_a_sampled_table_may_have_at_most_max_rows_off_rows_that_differ():
+    ref = pd.DataFrame({"draw": [0, 1, 2], "settling": [10.0, 299.5, 12.0]})
+    tol = {"default": {"atol": 0.0, "rtol": 1e-6}, "max_rows_off": 1}
+    one = ref.assign(settling=[10.0, float("inf"), 12.0])
+    assert compare.compare_table(one, ref, "d.csv", tol) == []
+    two = ref.assign(settling=[11.0, float("inf"), 12.0])
+    assert len(compare.compare_table(two, ref, "d.csv", tol)) == 2
+    assert compare.compare_table(one, ref, "d.csv", dict(tol, max_rows_off=0)) != []
