@@ -3,17 +3,22 @@
 Regenerates every artifact under each numerical path of ``PATHS`` (the same code, inputs and lock
 file; only the BLAS core type OpenBLAS dispatches to, which reaches Clarabel through scipy's BLAS,
 or Clarabel's own linear solver, differ), each a cold ``python -m pipeline reproduce`` in a fresh
-folder, in its own process, with no shared solve memo. Then, for every file of the reference set
-and every numeric column (CSV), key (JSON certificate), signal (the archive's digest) or number
-(text), the largest difference between any path and the first, absolute and relative
-(|a - b| / max(|a|, |b|), over entries with max(|a|, |b|) >= ``FLOOR``), and where it is.
+folder, in its own process, with no shared solve memo. Then, for every file of the run, against the
+first path, grouped as ``make compare`` groups its tolerances (a CSV column, per value of a tidy
+table's descriptor column ``BY``; a certificate's top-level key; an archive digest's signal and
+statistic; a text file's numbers, beyond the one unit of their last digit compare allows; a PNG by
+compare's own measure, the share of pixels off after a one-pixel shift): the largest absolute and
+relative difference, the (atol, rtol) that cover every entry (``fit``), and, for text, statuses
+and verdicts, how many entries differ at all (no tolerance covers those).
 
-Writes ``bench/results/spread.csv`` (file, section, column, n, max_abs, max_rel, where, paths) and
-``spread.txt`` (the same, printed). ``artifacts/reference/tolerances.toml`` cites it: every
-tolerance is at least 3x the spread measured here, and no looser than it needs to be.
+Writes ``bench/results/spread.csv`` and ``spread.txt`` (the same, printed) and
+``spread_tolerances.txt``: the tolerances that follow (``FACTOR`` x the fit, at least ``LEAST``),
+in tolerances.toml's syntax. ``artifacts/reference/tolerances.toml`` cites it: every tolerance is
+at least 3x the spread measured here, and no looser than it needs to be.
 
 Run: ``python bench/spread.py [--keep DIR] [--paths default,sandybridge,...]``; about one cold
-reproduce per path (several minutes each on this 2-core machine).
+reproduce per path (several minutes each on this 2-core machine); with ``--keep`` a path whose
+run is complete in DIR is not run again.
 """
 from __future__ import annotations
 
@@ -46,7 +51,7 @@ PATHS = {
 }
 #: Entries smaller than this (in both runs) do not count for the relative spread (round-off zeros).
 FLOOR = 1e-12
-COLUMNS = ["file", "section", "column", "n", "max_abs", "max_rel", "where", "paths"]
+COLUMNS = ["file", "column", "group", "n", "max_abs", "max_rel", "atol_fit", "rtol_fit", "text_differ", "where"]
 
 
 def reproduce(path: str, out: Path) -> float:
@@ -78,132 +83,270 @@ def _spread(a: np.ndarray, b: np.ndarray) -> tuple[float, float, int]:
     return float(d.max()), float(rel[k]), k
 
 
-def table_spread(fa: Path, fb: Path, rel: str) -> list[dict]:
+#: Entries below this fraction of their group's largest |reference| get the group's absolute
+#: tolerance; the others its relative one (``fit``).
+SMALL = 1e-3
+#: Every proposed tolerance is this multiple of the fitted spread (tolerances.toml: "at least 3x").
+FACTOR = 3.0
+#: A quantity that did not move on any path still gets this (float round-off on another CPU).
+LEAST = {"atol": 1e-12, "rtol": 1e-9}
+#: Words that compare as equal (tolerances.toml's top-level ``equivalent``, read from the reference's).
+EQUIVALENT = compare.load_tolerances(ROOT / "artifacts" / "reference" / "tolerances.toml").get("equivalent", [])
+#: Descriptor columns of tidy tables: the rows of one value of it hold one quantity (``by`` in
+#: tolerances.toml), so they get a tolerance of their own.
+BY = ("metric", "check", "matrix", "signal", "quantity")
+
+
+def fit(ref: np.ndarray, d: np.ndarray) -> tuple[float, float]:
+    """(atol, rtol) that cover every |d| <= atol + rtol |ref| of a group exactly: entries with |ref|
+    below ``SMALL`` of the group's largest by the absolute part, the others by the relative one."""
+    ref, d = np.abs(np.asarray(ref, float)), np.abs(np.asarray(d, float))
+    ok = np.isfinite(ref) & np.isfinite(d)
+    ref, d = ref[ok], d[ok]
+    if not ref.size:
+        return 0.0, 0.0
+    small = (ref < SMALL * ref.max()) | (ref == 0)
+    atol = float(d[small].max()) if small.any() else 0.0
+    rtol = float((d[~small] / ref[~small]).max()) if (~small).any() else 0.0
+    return atol, rtol
+
+
+def _g(store: dict, key: tuple, ref, d, where: str = "") -> None:
+    e = store.setdefault(key, {"ref": [], "d": [], "where": where, "texts": 0, "n_text": 0})
+    e["ref"].append(np.asarray(ref, float).ravel())
+    e["d"].append(np.asarray(d, float).ravel())
+
+
+def _t(store: dict, key: tuple, differ: int, n: int, where: str = "") -> None:
+    e = store.setdefault(key, {"ref": [], "d": [], "where": "", "texts": 0, "n_text": 0})
+    e["texts"] += int(differ)
+    e["n_text"] += int(n)
+    if differ and not e["where"]:
+        e["where"] = where
+
+
+def table_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
     a, b = pd.read_csv(fa), pd.read_csv(fb)
     tab = schema.TABLES.get(fa.name)
     key = [k for k in (tab.key if tab is not None else ()) if k in a.columns and k in b.columns]
-    if key:
+    name = fa.name
+    if len(a) == len(b):
+        # row by row, as ``compare`` does (a key merge pairs missing keys with each other)
+        m = a.join(b.add_suffix("__b"))
+    elif key:
         m = a.merge(b, on=key, how="inner", suffixes=("", "__b"))
-    elif len(a) == len(b):
-        m = a.join(b, rsuffix="__b")
     else:
-        return [{"file": rel, "section": "", "column": "(rows)", "n": 0, "max_abs": math.nan, "max_rel": math.nan,
-                 "where": f"{len(a)} vs {len(b)} rows, no key to align", "paths": ""}]
-    out = []
+        _t(store, (name, "(rows)", ""), 1, 1, f"{rel}: {len(a)} vs {len(b)} rows, no key to align")
+        return
+    by = next((c for c in BY if c in a.columns), None)
+    rows_off = np.zeros(len(m), dtype=bool)     # rows with a value finite on one path only (max_rows_off)
     for c in a.columns:
-        if c in key or f"{c}__b" not in m or not pd.api.types.is_numeric_dtype(a[c]):
+        if c not in key and f"{c}__b" in m and pd.api.types.is_numeric_dtype(a[c]):
+            x, y = m[c].to_numpy(float), m[f"{c}__b"].to_numpy(float)
+            rows_off |= (np.isfinite(x) != np.isfinite(y)) | (np.isnan(x) != np.isnan(y))
+    _t(store, (name, "(rows finite on one path only)", ""), int(rows_off.sum()), len(m), rel)
+    for c in a.columns:
+        if c in key or f"{c}__b" not in m:
             continue
-        x, y = _numbers(m[c], m[f"{c}__b"])
-        ab, rl, k = _spread(x, y)
-        where = ""
-        if k >= 0 and key:
-            row = m[np.isfinite(m[c].astype(float)) & np.isfinite(m[f"{c}__b"].astype(float))].iloc[k]
-            where = ", ".join(f"{kk}={row[kk]}" for kk in key)
-        out.append({"file": rel, "section": "", "column": c, "n": int(x.size), "max_abs": ab, "max_rel": rl,
-                    "where": where})
-    return out
+        if not pd.api.types.is_numeric_dtype(a[c]):
+            # as compare does: the words exactly (up to EQUIVALENT), the numbers in them to a tolerance
+            ta, tb = compare._text(m[c]), compare._text(m[f"{c}__b"])
+            words, xs, ds, first = 0, [], [], None
+            for i in np.flatnonzero(ta != tb):
+                sa, na = compare.split_numbers(compare.canon(ta[i], EQUIVALENT))
+                sb, nb = compare.split_numbers(compare.canon(tb[i], EQUIVALENT))
+                if sa != sb:
+                    words += 1
+                    first = i if first is None else first
+                    continue
+                for (_, x, _), (_, y, unit) in zip(na, nb):
+                    xs.append(x)
+                    ds.append(max(abs(x - y) - unit, 0.0))
+            where = rel
+            if first is not None and key:
+                where = f"{rel}: " + ", ".join(f"{kk}={m[kk].iloc[first]}" for kk in key)
+            _t(store, (name, c, ""), words, len(m), where)
+            if xs:
+                _g(store, (name, c, "(numbers in text)"), xs, ds, rel)
+            continue
+        groups = m.groupby(by, sort=False) if by is not None and by != c else [("", m)]
+        for g, sub in groups:
+            x, y = sub[c].to_numpy(float), sub[f"{c}__b"].to_numpy(float)
+            same_inf = (x == y)
+            ok = np.isfinite(x) & np.isfinite(y)
+            # an infinity on one side only (an unstable loop on one path): a difference no tolerance covers
+            one_sided = ~ok & ~same_inf & ~(np.isnan(x) & np.isnan(y))
+            _g(store, (name, c, str(g)), x[ok], np.abs(x[ok] - y[ok]), rel)
+            if one_sided.any():
+                _t(store, (name, c, str(g)), int(one_sided.sum()), len(sub), f"{rel}: inf or nan on one side")
 
 
-def json_spread(fa: Path, fb: Path, rel: str) -> list[dict]:
+def json_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
     la = dict(compare._leaves(json.loads(fa.read_text())))
     lb = dict(compare._leaves(json.loads(fb.read_text())))
-    groups: dict[str, list[tuple[str, float, float]]] = {}
+    name = fa.name
     for k, v in la.items():
+        top = compare._top_key(k)
         w = lb.get(k)
-        if isinstance(v, bool) or isinstance(w, bool) or not isinstance(v, (int, float)) or not isinstance(w, (int, float)):
-            continue
-        top = k.strip("/").split("/")[0].split("[")[0]
-        groups.setdefault(top, []).append((k, float(v), float(w)))
-    out = []
-    for top, items in groups.items():
-        x, y = _numbers([v for _, v, _ in items], [w for _, _, w in items])
-        ab, rl, k = _spread(x, y)
-        out.append({"file": rel, "section": "json", "column": top, "n": int(x.size), "max_abs": ab, "max_rel": rl,
-                    "where": items[k][0] if k >= 0 else ""})
-    return out
+        num = lambda z: isinstance(z, (int, float)) and not isinstance(z, bool)  # noqa: E731
+        if num(v) and num(w):
+            if math.isfinite(v) and math.isfinite(w):
+                _g(store, (name, top, ""), [v], [abs(v - w)], rel)
+            elif v != w:
+                _t(store, (name, top, "(numbers)"), 1, 1, f"{rel}: {k}")
+        elif isinstance(v, str) and isinstance(w, str) and v != w:
+            sa, na = compare.split_numbers(compare.canon(v, EQUIVALENT))
+            sb, nb = compare.split_numbers(compare.canon(w, EQUIVALENT))
+            leaf = k.rsplit("/", 1)[-1].split("[")[0]
+            if sa != sb:
+                _t(store, (name, top, f"(text) {leaf}"), 1, 1, f"{rel}: {k}")
+            else:
+                _g(store, (name, top, ""), [x for _, x, _ in na],
+                   [max(abs(x - y) - u, 0.0) for (_, x, _), (_, y, u) in zip(na, nb)], rel)
+        else:
+            leaf = k.rsplit("/", 1)[-1].split("[")[0]
+            _t(store, (name, top, f"(text) {leaf}"), int(v != w or k not in lb), 1, f"{rel}: {k}")
+    for k in lb.keys() - la.keys():
+        _t(store, (name, compare._top_key(k), "(keys)"), 1, 1, f"{rel}: {k} only on one path")
 
 
-def archive_spread(fa: Path, fb: Path, rel: str) -> list[dict]:
+def archive_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
     da, db = compare.digest_archive(fa), compare.digest_archive(fb)
-    out = []
-    sigs: dict[str, tuple[list, list]] = {}
     for topic, dg in da.items():
         if topic not in db:
+            _t(store, ("archive", topic, "(topic)"), 1, 1, rel)
             continue
         for name, vals in dg.get("signals", {}).items():
             other = db[topic].get("signals", {}).get(name)
             if other is None:
                 continue
-            for stat in ("min", "max", "mean"):
-                xa, xb = sigs.setdefault(name, ([], []))
-                n = min(len(vals[stat]), len(other[stat]))
-                xa += vals[stat][:n]
-                xb += other[stat][:n]
-    for name, (xa, xb) in sigs.items():
-        x, y = _numbers(xa, xb)
-        ab, rl, _ = _spread(x, y)
-        out.append({"file": rel, "section": "archive digest", "column": name, "n": int(x.size), "max_abs": ab,
-                    "max_rel": rl, "where": ""})
-    return out
+            for stat, xs in vals.items():
+                ys = other.get(stat, [])
+                n = min(len(xs), len(ys))
+                x, y = np.asarray(xs[:n], float), np.asarray(ys[:n], float)
+                ok = np.isfinite(x) & np.isfinite(y)
+                _g(store, ("archive", name, stat), x[ok], np.abs(x[ok] - y[ok]), rel)
 
 
-def text_spread(fa: Path, fb: Path, rel: str) -> list[dict]:
-    _, na = compare.split_numbers(compare.mask_volatile(fa.read_text()))
-    _, nb = compare.split_numbers(compare.mask_volatile(fb.read_text()))
-    if len(na) != len(nb):
-        return [{"file": rel, "section": "text", "column": "(numbers)", "n": 0, "max_abs": math.nan,
-                 "max_rel": math.nan, "where": f"{len(na)} vs {len(nb)} numbers: the text differs", "paths": ""}]
-    x, y = _numbers([v for _, v, _ in na], [v for _, v, _ in nb])
-    ab, rl, _ = _spread(x, y)
-    return [{"file": rel, "section": "text", "column": "(numbers)", "n": int(x.size), "max_abs": ab, "max_rel": rl,
-             "where": ""}]
+def text_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
+    sa, na = compare.split_numbers(compare.canon(compare.mask_volatile(fa.read_text()), EQUIVALENT))
+    sb, nb = compare.split_numbers(compare.canon(compare.mask_volatile(fb.read_text()), EQUIVALENT))
+    name = fa.name
+    if sa != sb:
+        k = next((i for i, (x, y) in enumerate(zip(sa, sb)) if x != y), min(len(sa), len(sb)))
+        _t(store, (name, "(text)", ""), 1, 1, f"{rel}: line {k + 1} differs")
+        return
+    x = np.asarray([v for _, v, _ in na], float)
+    y = np.asarray([v for _, v, _ in nb], float)
+    unit = np.asarray([u for _, _, u in nb], float)
+    # one unit of the last printed digit is already allowed by compare (a rounding may go either way)
+    _g(store, (name, "(numbers)", ""), x, np.maximum(np.abs(x - y) - unit, 0.0), rel)
 
 
-def png_spread(fa: Path, fb: Path, rel: str) -> list[dict]:
-    from PIL import Image
-
-    a = np.asarray(Image.open(fa).convert("RGB"), dtype=int)
-    b = np.asarray(Image.open(fb).convert("RGB"), dtype=int)
+def png_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
+    a, b = compare._decode_png(fa.read_bytes()), compare._decode_png(fb.read_bytes())
     if a.shape != b.shape:
-        return [{"file": rel, "section": "png", "column": "(pixels)", "n": 0, "max_abs": math.nan, "max_rel": math.nan,
-                 "where": f"shape {a.shape} vs {b.shape}", "paths": ""}]
-    d = np.abs(a - b).max(axis=2)
-    return [{"file": rel, "section": "png", "column": "(pixels)", "n": int(d.size), "max_abs": float(d.max()),
-             "max_rel": float(np.count_nonzero(d > 0) / d.size), "where": "max_rel = fraction of pixels changed"}]
+        _t(store, (fa.name, "(size)", ""), 1, 1, rel)
+        return
+    diff = np.maximum(compare._unexplained(a, b), compare._unexplained(b, a))
+    e = store.setdefault((fa.name, "(pixels)", ""), {"ref": [], "d": [], "where": "", "texts": 0, "n_text": 0,
+                                                     "fraction": [], "mean": [], "files": []})
+    # compare's own measures: the share of pixels off by more than the threshold after a 1-pixel shift,
+    # and the mean of that difference
+    thr = 64
+    e["fraction"].append(float((diff > thr).mean()))
+    e["mean"].append(float(diff.mean()))
+    e["files"].append(rel)
 
 
-def file_spread(fa: Path, fb: Path, rel: str) -> list[dict]:
+def file_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
     suf = fa.suffix
     if suf == ".csv":
-        return table_spread(fa, fb, rel)
-    if suf == ".json" and fa.name != "manifest.json":
-        return json_spread(fa, fb, rel)
-    if suf == ".mcap":
-        return archive_spread(fa, fb, rel)
-    if suf in (".md", ".html", ".svg"):
-        return text_spread(fa, fb, rel)
-    if suf == ".png":
-        return png_spread(fa, fb, rel)
-    return []
+        table_entries(fa, fb, rel, store)
+    elif suf == ".json" and fa.name != "manifest.json":
+        json_entries(fa, fb, rel, store)
+    elif suf == ".mcap":
+        archive_entries(fa, fb, rel, store)
+    elif suf == ".svg" and fa.with_suffix(".png").exists():
+        _t(store, (fa.name, "(via the PNG twin)", ""), 0, 1, rel)
+    elif suf in (".md", ".html", ".svg"):
+        text_entries(fa, fb, rel, store)
+    elif suf == ".png":
+        png_entries(fa, fb, rel, store)
 
 
 def spread(runs: dict[str, Path]) -> pd.DataFrame:
+    """One row per (file name, column or key or signal, group): over every path against the first and
+    both cases, the largest absolute and relative difference, the (atol, rtol) fit that covers every
+    entry (``fit``), and for text the number of entries that differ."""
     names = list(runs)
     base = runs[names[0]]
-    rows: dict[tuple, dict] = {}
+    store: dict[tuple, dict] = {}
     for other in names[1:]:
         for fa in sorted(base.rglob("*")):
             rel = str(fa.relative_to(base))
             fb = runs[other] / rel
-            if not fa.is_file() or not fb.exists() or fa.name.startswith("."):
+            if not fa.is_file() or fa.name.startswith("."):
                 continue
-            for r in file_spread(fa, fb, rel):
-                key = (r["file"], r["section"], r["column"])
-                r["paths"] = f"{names[0]} vs {other}"
-                if key not in rows or (np.isfinite(r["max_rel"]) and r["max_rel"] > rows[key]["max_rel"]) \
-                        or not np.isfinite(r["max_rel"]):
-                    rows[key] = r
-    return pd.DataFrame(list(rows.values()), columns=COLUMNS).sort_values(["file", "section", "column"])
+            if not fb.exists():
+                _t(store, (fa.name, "(file)", ""), 1, 1, f"{rel} missing on {other}")
+                continue
+            file_entries(fa, fb, rel, store)
+    rows = []
+    for (name, col, group), e in store.items():
+        if "fraction" in e:
+            k = int(np.argmax(e["fraction"]))
+            rows.append({"file": name, "column": col, "group": group, "n": len(e["fraction"]),
+                         "max_abs": float(max(e["mean"])), "max_rel": float(max(e["fraction"])),
+                         "atol_fit": math.nan, "rtol_fit": math.nan, "text_differ": 0,
+                         "where": f"{e['files'][k]} (max_rel = share of pixels off after a 1-pixel shift, "
+                                  f"max_abs = largest mean channel difference)"})
+            continue
+        ref = np.concatenate(e["ref"]) if e["ref"] else np.zeros(0)
+        d = np.concatenate(e["d"]) if e["d"] else np.zeros(0)
+        scale = np.maximum(np.abs(ref), FLOOR)
+        at, rt = fit(ref, d)
+        rows.append({"file": name, "column": col, "group": group, "n": int(ref.size + e["n_text"]),
+                     "max_abs": float(d.max()) if d.size else 0.0,
+                     "max_rel": float((d / scale)[np.abs(ref) >= FLOOR].max()) if (np.abs(ref) >= FLOOR).any() else 0.0,
+                     "atol_fit": at, "rtol_fit": rt, "text_differ": e["texts"], "where": e["where"]})
+    out = pd.DataFrame(rows, columns=COLUMNS).sort_values(["file", "column", "group"])
+    out["paths"] = f"{names[0]} vs " + ", ".join(names[1:])
+    return out
+
+
+def _up(x: float) -> float:
+    """x rounded up to one significant digit (a tolerance a reader can read)."""
+    if x <= 0:
+        return 0.0
+    e = math.floor(math.log10(x))
+    return math.ceil(x / 10 ** e) * 10 ** e
+
+
+def proposal(table: pd.DataFrame) -> str:
+    """The tolerances that follow from the table: per file, column (or key, or signal) and group,
+    FACTOR x the fit, at least ``LEAST``, rounded up; in tolerances.toml's syntax (a section per file
+    name). What is text and differs is listed as a comment: no tolerance covers it."""
+    lines = [f"# proposed by bench/spread.py from {table['paths'].iloc[0]}: {FACTOR:g}x the fitted spread,"
+             f" at least atol {LEAST['atol']:g} / rtol {LEAST['rtol']:g}"]
+    for name, t in table.groupby("file", sort=True):
+        lines.append(f'\n["{name}"]')
+        for _, r in t.iterrows():
+            if r["text_differ"]:
+                lines.append(f"# {r['column']} {r['group']}: {int(r['text_differ'])} of {int(r['n'])} differ "
+                             f"({r['where']})")
+            if not np.isfinite(r["atol_fit"]):
+                lines.append(f"# pixels: share off after a 1-pixel shift up to {r['max_rel']:.3g}, mean "
+                             f"difference up to {r['max_abs']:.3g}")
+                continue
+            if r["n"] == r["text_differ"] or r["column"].startswith("("):
+                if r["column"] != "(numbers)":
+                    continue
+            at = max(_up(FACTOR * r["atol_fit"]), LEAST["atol"])
+            rt = max(_up(FACTOR * r["rtol_fit"]), LEAST["rtol"])
+            lines.append(f"# {r['column']} [{r['group']}] = {{ atol = {at:g}, rtol = {rt:g} }}   "
+                         f"(fit {r['atol_fit']:.2g} / {r['rtol_fit']:.2g}, n {int(r['n'])})")
+    return "\n".join(lines) + "\n"
 
 
 def main(argv=None) -> int:
@@ -233,10 +376,13 @@ def main(argv=None) -> int:
     from pipeline.artifacts import write_bytes
 
     write_bytes(RESULTS / "spread.csv", table.to_csv(index=False).encode())
-    with pd.option_context("display.width", 200, "display.max_rows", 10_000, "display.max_colwidth", 60):
-        text = table.to_string(index=False)
+    with pd.option_context("display.width", 250, "display.max_rows", 100_000, "display.max_colwidth", 70):
+        text = table.drop(columns=["paths"]).to_string(index=False)
     write_bytes(RESULTS / "spread.txt", (f"paths: {', '.join(names)}\n" + text + "\n").encode())
-    print(text)
+    write_bytes(RESULTS / "spread_tolerances.txt", proposal(table).encode())
+    moved = table[(table["max_rel"] > 0) | (table["text_differ"] > 0)]
+    print(f"spread: {len(table)} quantities, {len(moved)} moved on some path; "
+          f"{int((table['text_differ'] > 0).sum())} with text that differs; bench/results/spread.csv")
     return 0
 
 
