@@ -492,6 +492,9 @@ def check(pb: Problem, pt: Point, gamma: float) -> tuple[bool, str, dict]:
 
 #: Passes of the analysis, each in the coordinates of the previous pass's point.
 ANALYSIS_PASSES = 3
+#: Relative steps of gamma^2 above the last pass's at which the analysis asks for any certified
+#: point when no pass (and no fixed-multiplier pass) certified one (``analyse``).
+CENTRE_BACKOFF = (1e-3, 1e-2, 5e-2, 2e-1)
 
 
 def analyse(areas: list[AreaData], K, L1, delta: float = DELTA, passes: int = ANALYSIS_PASSES,
@@ -539,10 +542,35 @@ def analyse(areas: list[AreaData], K, L1, delta: float = DELTA, passes: int = AN
         # path: 2.6254898); with (c, beta) fixed, 2.6255020. Without this, true_loop_certified_gamma
         # was 2.63 on one path and inf on another for the same gains.
         fb = analyse(areas, K, L1, delta, passes, multipliers=(last["c"], last["beta"]), kappa=kappa)
-        log += [dict(r, fallback="multipliers fixed at the last pass's") for r in fb["passes"]]
         if fb["gamma"] is not None:
             best = {k: v for k, v in fb.items() if k != "passes"}
-    out = best if best is not None else (last if log and log[-1]["status"] != "solver_error" and "last" in locals()
+        joint = len(log)
+        log += [dict(r, fallback="multipliers fixed at the last pass's" + (f"; {r['fallback']}" if r.get("fallback") else ""))
+                for r in fb["passes"]]
+    else:
+        joint = len(log)
+    if best is None and "last" in locals() and last.get("g2") is not None and last.get("P") is not None:
+        # Still none: the optimum is on the boundary and the solves stop a hair outside it. Back off
+        # from the last joint pass's gamma^2 and ask for any point there (no objective: the solver
+        # returns an interior one), in that pass's coordinates. The gamma then reported is certified
+        # by the re-check and is an upper bound on the smallest one. Measured: the separated Case 1
+        # design under OPENBLAS_CORETYPE=Prescott, margins +3.9e-5 and +6.9e-4 at every pass and a
+        # solver error with the multipliers fixed: inf; at g2 (1 + 0.05), 4.766 (4.682 on the
+        # default path, where a pass certifies).
+        cur = {"P": {j: _floored(last["P"][j]) for j in uniq}, "c": max(last["c"], 1e-9),
+               "beta": max(last["beta"], 1e-9), "g2": last["g2"]}
+        for back in CENTRE_BACKOFF:
+            r = _analyse_once(areas, K, L1, uniq, rep, cur, delta, multipliers is not None, kappa,
+                              centre=last["g2"] * (1 + back))
+            log.append({"pass": len(log) + 1, "status": r["status"], "gamma": r["gamma"], "iterations": r["iterations"],
+                        "wall_time": r["wall_time"], "fallback": f"gamma^2 fixed {back:g} above the last pass's"})
+            if r["gamma"] is not None:
+                best = r
+                break
+    # without a certified pass: the last joint pass's point (its margins say why), unless it ended in
+    # a solver error; the fallback's own failure does not replace it
+    out = best if best is not None else (last if joint and log[joint - 1]["status"] != "solver_error"
+                                         and "last" in locals()
                                          else {"gamma": None, "P": None, "c": None, "beta": None, "margins": None,
                                                "status": log[-1]["status"] if log else "not run"})
     out = dict(out)
@@ -573,14 +601,18 @@ def _floored(P: np.ndarray) -> np.ndarray:
     return (U * w) @ U.T
 
 
-def _analyse_once(areas, K, L1, uniq, rep, cur, delta, fixed: bool, kappa: float) -> dict:
+def _analyse_once(areas, K, L1, uniq, rep, cur, delta, fixed: bool, kappa: float, centre: float | None = None) -> dict:
+    """One analysis SDP in the coordinates ``cur``: min gamma^2, or with ``centre`` (a gamma^2) any
+    point at that gamma^2 (no objective)."""
     t0 = time.perf_counter()
     names = {"g2": ((), False)} if fixed else {"c": ((), False), "beta": ((), False), "g2": ((), False)}
+    if centre is not None:
+        names.pop("g2")
     names.update({f"P{j}": ((10, 10), True) for j in uniq})
     prog = sdp.Program(names)
     x = prog.x
     c, beta = (cur["c"], cur["beta"]) if fixed else (x["c"] * cur["c"], x["beta"] * cur["beta"])
-    g2 = x["g2"] * cur["g2"]
+    g2 = x["g2"] * cur["g2"] if centre is None else centre
     T = {j: _frame(cur["P"][j]) for j in uniq}
     for j in uniq:
         ad = areas[j]
@@ -597,7 +629,7 @@ def _analyse_once(areas, K, L1, uniq, rep, cur, delta, fixed: bool, kappa: float
     if not fixed:
         prog.nonneg(x["c"])
         prog.nonneg(x["beta"])
-    prog.minimize(x["g2"])
+    prog.minimize(x["g2"] if centre is None else None)
     res = prog.solve(SETTINGS, t0)
     out = {"status": res.status, "iterations": res.iterations, "wall_time": res.wall_time, "gamma": None,
            "P": None, "c": None, "beta": None, "g2": None, "margins": None}
@@ -609,8 +641,8 @@ def _analyse_once(areas, K, L1, uniq, rep, cur, delta, fixed: bool, kappa: float
         cv, bv = cur["c"], cur["beta"]
     else:
         cv, bv = max(float(v["c"]) * cur["c"], 0.0), max(float(v["beta"]) * cur["beta"], 0.0)
-    g2v = max(float(v["g2"]) * cur["g2"], 1e-300)
-    g2c = g2v * (1 + 1e-6)
+    g2v = max(float(v["g2"]) * cur["g2"], 1e-300) if centre is None else centre
+    g2c = g2v * (1 + 1e-6) if centre is None else centre
     P = [Pj[rep[i]] for i in range(len(areas))]
     mus = [margin(*hinf_pencil(ad, P[i], K[i], L1[i], cv, bv, g2c)) for i, ad in enumerate(areas)]
     out.update(P=P, c=cv, beta=bv, g2=g2v, margins=mus)
@@ -893,7 +925,7 @@ def multiplier_step(pb: Problem, pt: Point, gamma: float, mode: str, mu: float =
         v0 = sum(count[j] * rho0[j] for j in uniq)
         prog.minimize(sum(x[f"rho{j}"] * (count[j] * rho0[j] / v0) for j in uniq))
     else:
-        prog.minimize(x["g2"])
+        prog.minimize(x["g2"] if centre is None else None)
     res = prog.solve(SETTINGS, t0)
     rec = {"status": res.status, "iterations": res.iterations, "solve_time": res.solve_time,
            "wall_time": res.wall_time, "mu": mu, "sigma": None, "gamma": gamma, "certified": False,

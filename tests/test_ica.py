@@ -162,3 +162,33 @@ def test_analysis_falls_back_to_fixed_multipliers_when_no_joint_pass_rechecks(mo
     for i, ad in enumerate(areas):
         L, N = dissipative.hinf_pencil(ad, P[i], K[i], L1[i], an["c"], an["beta"], an["gamma"] ** 2)
         assert dissipative.margin(L, N) <= -ica.DELTA / 2
+
+
+def test_analysis_backs_off_from_the_boundary_when_no_pass_rechecks(monkeypatch):
+    """The separated Case 1 design under OPENBLAS_CORETYPE=Prescott: every pass stopped a hair outside
+    the boundary (margins +3.9e-5, +6.9e-4) and the fixed-multiplier pass ended in a solver error: inf.
+    Scripted here (every minimising pass made to fail): the answer is a point at gamma^2 a step of
+    CENTRE_BACKOFF above the last pass's, at least the true optimum and certified by the re-check."""
+    from pipeline.design import from_published
+
+    case, plant, areas = _areas()
+    pub = from_published(case.published, plant)
+    K, L1 = [a["K"] for a in pub.areas], [a["L1"] for a in pub.areas]
+    g_true = ica.analyse(areas, K, L1)["gamma"]
+    real = ica._analyse_once
+
+    def minimising_fails(*args, centre=None, **kw):
+        out = real(*args, centre=centre, **kw)
+        if centre is None:
+            out["gamma"] = None
+        return out
+
+    monkeypatch.setattr(ica, "_analyse_once", minimising_fails)
+    an = ica.analyse(areas, K, L1)
+    assert an["gamma"] is not None and an["gamma"] >= g_true * (1 - 1e-6)
+    assert an["gamma"] <= g_true * np.sqrt(1 + max(ica.CENTRE_BACKOFF)) * (1 + 1e-3)
+    assert any("gamma^2 fixed" in str(p.get("fallback", "")) for p in an["passes"])
+    P = [an["P"][j] for j in ica.distinct(areas, K, L1)[1]]
+    for i, ad in enumerate(areas):
+        L, N = dissipative.hinf_pencil(ad, P[i], K[i], L1[i], an["c"], an["beta"], an["gamma"] ** 2)
+        assert dissipative.margin(L, N) <= -ica.DELTA / 2
