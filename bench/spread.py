@@ -12,8 +12,8 @@ relative difference, the (atol, rtol) that cover every entry (``fit``), and, for
 and verdicts, how many entries differ at all (no tolerance covers those).
 
 Writes ``bench/results/spread.csv`` and ``spread.txt`` (the same, printed) and
-``spread_tolerances.txt``: the tolerances that follow (``FACTOR`` x the fit, at least ``LEAST``),
-in tolerances.toml's syntax. ``artifacts/reference/tolerances.toml`` cites it: every tolerance is
+``spread_tolerances.toml``: the tolerances that follow (``FACTOR`` x the fit, at least ``LEAST``),
+one section per file name, in tolerances.toml's syntax (``toml_sections``). ``artifacts/reference/tolerances.toml`` cites it: every tolerance is
 at least 3x the spread measured here, and no looser than it needs to be.
 
 Run: ``python bench/spread.py [--keep DIR] [--paths default,sandybridge,...]``; about one cold
@@ -92,6 +92,10 @@ FACTOR = 3.0
 LEAST = {"atol": 1e-12, "rtol": 1e-9}
 #: Words that compare as equal (tolerances.toml's top-level ``equivalent``, read from the reference's).
 EQUIVALENT = compare.load_tolerances(ROOT / "artifacts" / "reference" / "tolerances.toml").get("equivalent", [])
+#: Certificate leaves compare does not compare (tolerances.toml's ``ignore`` of the certificates):
+#: wall and solve times, provenance, and Clarabel's iteration counts (advice, like its status word:
+#: they move by a few iterations across paths while every acceptance decision stays the same).
+JSON_IGNORE = ["*time*", "provenance", "iterations"]
 #: Descriptor columns of tidy tables: the rows of one value of it hold one quantity (``by`` in
 #: tolerances.toml), so they get a tolerance of their own.
 BY = ("metric", "check", "matrix", "signal", "quantity")
@@ -139,6 +143,8 @@ def table_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
         _t(store, (name, "(rows)", ""), 1, 1, f"{rel}: {len(a)} vs {len(b)} rows, no key to align")
         return
     by = next((c for c in BY if c in a.columns), None)
+    if by is not None:
+        _BY_OF[name] = by
     rows_off = np.zeros(len(m), dtype=bool)     # rows with a value finite on one path only (max_rows_off)
     for c in a.columns:
         if c not in key and f"{c}__b" in m and pd.api.types.is_numeric_dtype(a[c]):
@@ -186,6 +192,8 @@ def json_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
     lb = dict(compare._leaves(json.loads(fb.read_text())))
     name = fa.name
     for k, v in la.items():
+        if compare._ignored(k, JSON_IGNORE):
+            continue
         top = compare._top_key(k)
         w = lb.get(k)
         num = lambda z: isinstance(z, (int, float)) and not isinstance(z, bool)  # noqa: E731
@@ -323,30 +331,82 @@ def _up(x: float) -> float:
     return math.ceil(x / 10 ** e) * 10 ** e
 
 
-def proposal(table: pd.DataFrame) -> str:
-    """The tolerances that follow from the table: per file, column (or key, or signal) and group,
-    FACTOR x the fit, at least ``LEAST``, rounded up; in tolerances.toml's syntax (a section per file
-    name). What is text and differs is listed as a comment: no tolerance covers it."""
-    lines = [f"# proposed by bench/spread.py from {table['paths'].iloc[0]}: {FACTOR:g}x the fitted spread,"
-             f" at least atol {LEAST['atol']:g} / rtol {LEAST['rtol']:g}"]
-    for name, t in table.groupby("file", sort=True):
-        lines.append(f'\n["{name}"]')
-        for _, r in t.iterrows():
-            if r["text_differ"]:
-                lines.append(f"# {r['column']} {r['group']}: {int(r['text_differ'])} of {int(r['n'])} differ "
-                             f"({r['where']})")
-            if not np.isfinite(r["atol_fit"]):
-                lines.append(f"# pixels: share off after a 1-pixel shift up to {r['max_rel']:.3g}, mean "
-                             f"difference up to {r['max_abs']:.3g}")
-                continue
-            if r["n"] == r["text_differ"] or r["column"].startswith("("):
-                if r["column"] != "(numbers)":
-                    continue
-            at = max(_up(FACTOR * r["atol_fit"]), LEAST["atol"])
-            rt = max(_up(FACTOR * r["rtol_fit"]), LEAST["rtol"])
-            lines.append(f"# {r['column']} [{r['group']}] = {{ atol = {at:g}, rtol = {rt:g} }}   "
-                         f"(fit {r['atol_fit']:.2g} / {r['rtol_fit']:.2g}, n {int(r['n'])})")
-    return "\n".join(lines) + "\n"
+def _tol(atol_fit: float, rtol_fit: float) -> dict:
+    return {"atol": max(_up(FACTOR * atol_fit), LEAST["atol"]), "rtol": max(_up(FACTOR * rtol_fit), LEAST["rtol"])}
+
+
+def _fmt(t: dict) -> str:
+    return "{ " + ", ".join(f"{k} = {v:g}" for k, v in t.items()) + " }"
+
+
+def _merge(ts: list[dict]) -> dict:
+    return {"atol": max(t["atol"] for t in ts), "rtol": max(t["rtol"] for t in ts)}
+
+
+def toml_sections(table: pd.DataFrame) -> str:
+    """tolerances.toml sections, one per file name, that follow from the table (FACTOR x the fit, at
+    least LEAST): a table's numeric columns in ``columns``, a tidy table's value column per row kind
+    (``by`` + ``rows``); a certificate's top-level keys in ``keys``; the archive's signals (the
+    largest over their statistics) in ``signals``; a text file's numbers; a PNG's share of pixels
+    off and mean difference (FACTOR x, at least compare's own defaults). Text that differs beyond
+    its numbers gets no tolerance: it is listed in a comment for a reviewer to see."""
+    out = [f"# generated by bench/spread.py from {table['paths'].iloc[0]} (bench/results/spread.csv)"]
+    fit = table[np.isfinite(table["atol_fit"])]
+    for name in sorted(table["file"].unique()):
+        t = table[table["file"] == name]
+        f = fit[fit["file"] == name]
+        lines = [f'\n["{name}"]']
+        for _, r in t[t["text_differ"] > 0].iterrows():
+            lines.append(f"# differs beyond its numbers: {r['column']} {r['group'] if isinstance(r['group'], str) else ''}"
+                         f" {int(r['text_differ'])} of {int(r['n'])} ({r['where']})")
+        if name.endswith(".png"):
+            px = t[t["column"] == "(pixels)"].iloc[0]
+            lines += [f"channel_threshold = 64",
+                      f"max_fraction = {max(_up(FACTOR * px['max_rel']), 2e-5):g}",
+                      f"max_mean_difference = {max(_up(FACTOR * px['max_abs']), 1.0):g}"]
+        elif name.endswith(".svg") and (t["column"] == "(via the PNG twin)").any():
+            lines.append('via = "png"')
+        elif name == "archive":
+            sig = {c: _merge([_tol(a, b) for a, b in zip(g["atol_fit"], g["rtol_fit"])]) for c, g in f.groupby("column")}
+            lines += [f"atol = {LEAST['atol']:g}", f"rtol = {LEAST['rtol']:g}", "window = 100",
+                      "signals = { " + ", ".join(f"{c} = {_fmt(v)}" for c, v in sorted(sig.items())) + " }"]
+            lines[0] = "\n[archive]"
+        elif name.endswith(".json"):
+            keys = {c: _merge([_tol(a, b) for a, b in zip(g["atol_fit"], g["rtol_fit"])]) for c, g in f.groupby("column")}
+            lines += [f"atol = {LEAST['atol']:g}", f"rtol = {LEAST['rtol']:g}",
+                      "ignore = [" + ", ".join(f'"{x}"' for x in JSON_IGNORE) + "]",
+                      "keys = { " + ", ".join(f'"{c}" = {_fmt(v)}' for c, v in sorted(keys.items())) + " }"]
+        elif name.endswith((".md", ".html", ".svg")):
+            tt = _merge([_tol(a, b) for a, b in zip(f["atol_fit"], f["rtol_fit"])]) if len(f) else _tol(0, 0)
+            lines += [f"atol = {tt['atol']:g}", f"rtol = {tt['rtol']:g}"]
+        elif name.endswith(".csv"):
+            cols, rows = {}, {}
+            for (c, g), gr in f.groupby(["column", "group"], dropna=False):
+                tt = _tol(gr["atol_fit"].max(), gr["rtol_fit"].max())
+                g = "" if (isinstance(g, float) and np.isnan(g)) else str(g)
+                if c == "value" and g and g != "(numbers in text)":
+                    rows[g] = tt
+                else:
+                    cols[c] = _merge([cols[c], tt]) if c in cols else tt
+            lines.append(f"default = {_fmt(dict(LEAST))}")     # every measured column is listed
+            if cols:
+                lines.append("columns = { " + ", ".join(f'"{c}" = {_fmt(v)}' for c, v in sorted(cols.items())) + " }")
+            if rows:
+                lines.append(f'by = "{_by_of(name)}"')
+                lines.append("rows = { " + ", ".join(f'"{g}" = {_fmt(v)}' for g, v in sorted(rows.items())) + " }")
+            off = t[t["column"] == "(rows finite on one path only)"]
+            if len(off) and off["text_differ"].iloc[0] > 0:
+                lines.append(f"max_rows_off = {int(math.ceil(FACTOR * off['text_differ'].iloc[0]))}")
+        out += lines
+    return "\n".join(out) + "\n"
+
+
+#: The descriptor column (``BY``) of each tidy table the runs wrote, filled by ``table_entries``.
+_BY_OF: dict[str, str] = {}
+
+
+def _by_of(name: str) -> str:
+    return _BY_OF.get(name, "metric")
 
 
 def main(argv=None) -> int:
@@ -379,7 +439,7 @@ def main(argv=None) -> int:
     with pd.option_context("display.width", 250, "display.max_rows", 100_000, "display.max_colwidth", 70):
         text = table.drop(columns=["paths"]).to_string(index=False)
     write_bytes(RESULTS / "spread.txt", (f"paths: {', '.join(names)}\n" + text + "\n").encode())
-    write_bytes(RESULTS / "spread_tolerances.txt", proposal(table).encode())
+    write_bytes(RESULTS / "spread_tolerances.toml", toml_sections(table).encode())
     moved = table[(table["max_rel"] > 0) | (table["text_differ"] > 0)]
     print(f"spread: {len(table)} quantities, {len(moved)} moved on some path; "
           f"{int((table['text_differ'] > 0).sum())} with text that differs; bench/results/spread.csv")
