@@ -925,7 +925,7 @@ def multiplier_step(pb: Problem, pt: Point, gamma: float, mode: str, mu: float =
         v0 = sum(count[j] * rho0[j] for j in uniq)
         prog.minimize(sum(x[f"rho{j}"] * (count[j] * rho0[j] / v0) for j in uniq))
     else:
-        prog.minimize(x["g2"] if centre is None else None)
+        prog.minimize(x["g2"])
     res = prog.solve(SETTINGS, t0)
     rec = {"status": res.status, "iterations": res.iterations, "solve_time": res.solve_time,
            "wall_time": res.wall_time, "mu": mu, "sigma": None, "gamma": gamma, "certified": False,

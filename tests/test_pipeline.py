@@ -199,12 +199,13 @@ def test_case2_integrated_design_does_not_depend_on_the_linear_solver(pipeline_r
     assert [a["purpose"] for a in cert["attempts"]] == [a["purpose"] for a in ref["attempts"]]
     assert [bool(a.get("accepted")) for a in cert["attempts"]] == [bool(a.get("accepted")) for a in ref["attempts"]]
     # the tolerance make compare applies to this very file
+    # (per matrix when the section gives each its own, from bench/results/spread.csv)
     tol = compare.section(compare.load_tolerances(compare.ROOT_TOLERANCES), "synthesis_gains.csv")
-    atol, rtol = tol["default"]["atol"], tol["default"]["rtol"]
     r = from_frame(pd.read_csv(pipeline_run.out / "case2" / "synthesis_gains.csv"), "integrated")
     for a, b in zip(d.areas, r.areas):
         for m in ("K", "L1"):
-            assert np.all(np.abs(a[m] - b[m]) <= atol + rtol * np.abs(b[m])), (m, np.abs(a[m] - b[m]).max())
+            t = tol.get("rows", {}).get(m, tol["default"])
+            assert np.all(np.abs(a[m] - b[m]) <= t["atol"] + t["rtol"] * np.abs(b[m])), (m, np.abs(a[m] - b[m]).max())
 
 
 def test_integrated_certificates_recheck_from_their_own_json(pipeline_run):
