@@ -400,8 +400,15 @@ def compare_json(fresh, ref, name: str, tol: dict) -> list[Mismatch]:
 
 # --------------------------------------------------------------------------- text (markdown, html, svg)
 
+#: A table the report renders verbatim from a CSV that ``compare`` checks on its own, with that file's
+#: tolerances (report.py ``copy_of``): masked here, its name kept. Measured why: Appendix C renders
+#: formulations.csv, whose boundary-optimum rows move by up to 12x across floating-point paths, and
+#: one tolerance for every number of report.md had to be rtol 40 to cover them.
+COPY = re.compile(r"(<!-- copy of [^>]*-->).*?<!-- /copy -->", re.S)
+
+
 def mask_volatile(text: str) -> str:
-    return VOLATILE.sub("<!-- volatile -->", text)
+    return COPY.sub(r"\1", VOLATILE.sub("<!-- volatile -->", text))
 
 
 def _renumber_ids(text: str) -> str:
@@ -422,10 +429,15 @@ def printed_unit(token: str) -> float:
     return 10.0 ** (int(exp or 0) - decimals)
 
 
+#: An image embedded in the self-contained HTML report: the same bytes as the figure's PNG, which is
+#: compared as an image (a base64 payload compared as text fails on any pixel).
+_DATA_URI = re.compile(r"data:image/[a-z+.-]+;base64,[A-Za-z0-9+/=]+")
+
+
 def split_numbers(text: str) -> tuple[list[str], list[tuple[int, float, float]]]:
     """``text`` (volatile blocks masked, hashed ids renumbered) as lines with numbers cut out, and the
     numbers as (line, value, printed unit)."""
-    text = _renumber_ids(mask_volatile(text))
+    text = _DATA_URI.sub("data:image;base64,(the figure's own file is compared)", _renumber_ids(mask_volatile(text)))
     skeleton, numbers = [], []
     for k, line in enumerate(text.splitlines()):
         def cut(m, k=k):

@@ -72,6 +72,12 @@ def md_table(df: pd.DataFrame | None, floatfmt: str = "{:.4g}") -> str:
     return "\n".join(out) + "\n"
 
 
+def copy_of(name: str, lines: list[str]) -> list[str]:
+    """``lines`` (a table rendered verbatim from the CSV ``name``) between markers: ``compare`` checks
+    the CSV itself with its own tolerances and masks the copy (pipeline.compare.COPY)."""
+    return ["", f"<!-- copy of {name} -->", "", *lines, "", "<!-- /copy -->", ""]
+
+
 def volatile(lines: list[str]) -> list[str]:
     """``lines`` wrapped in the markers the reference comparison skips."""
     return ["", VOLATILE_OPEN, "", *lines, "", VOLATILE_CLOSE, ""]
@@ -1056,8 +1062,12 @@ def case_section(case: Case, claims: pd.DataFrame, t: dict, out: Path, section: 
     for name, (title, fn) in STUDY_SUMMARIES.items():
         df = _csv(d / name)
         if df is not None and not df.empty:
-            body = fn(df) if name != "fronts.csv" else fn(df, _csv(d / "fronts_designs.csv"))
-            lines += [f"### {title} (`{name}`)", "", md_table(body, "{:.3g}"), ""]
+            if name == "fronts.csv":
+                # fronts.csv's own values, one row per design: a copy, compared as the CSV itself
+                body = fn(df, _csv(d / "fronts_designs.csv"))
+                lines += [f"### {title} (`{name}`)", ""] + copy_of(f"{case.name}/{name}", [md_table(body, "{:.3g}")])
+                continue
+            lines += [f"### {title} (`{name}`)", "", md_table(fn(df), "{:.3g}"), ""]
     refs = [f"`{n}` ({what})" for n, what in REFERENCED_ONLY.items() if (d / n).exists()]
     for p in sorted(d.glob("*.csv")):
         if p.name not in KNOWN_TABLES and p.name not in STUDY_SUMMARIES and p.name not in REFERENCED_ONLY:
@@ -1145,7 +1155,7 @@ def appendix(cases: list[Case], tables: dict, out: Path) -> list[str]:
         f = tables[c.name].get("formulations")
         if f is not None:
             f = f[[x for x in f.columns if not TIME_COLUMNS.search(str(x))]]
-            lines += [f"#### {_case_title(c.name)}", "", md_table(f), ""]
+            lines += [f"#### {_case_title(c.name)}", ""] + copy_of(f"{c.name}/formulations.csv", [md_table(f)]) + [""]
             lines += _read_fragment(out / c.name / "formulations_findings.md", demote=3) + [""]
     lines += ["### D. Per-step metrics", "",
               "Every design, area, load step, signal (df, dPtie, ACE, u) and metric, with its unit, is in each "

@@ -55,7 +55,12 @@ document.querySelectorAll("table").forEach(function(t){
 """
 
 
-MARKERS = ("<!-- volatile -->", "<!-- /volatile -->")
+MARKERS = ("<!-- volatile -->", "<!-- /volatile -->", "<!-- /copy -->")
+
+
+def _is_marker(text: str) -> bool:
+    """A volatile marker, or a copy marker (``report.copy_of``: ``<!-- copy of case1/fronts.csv -->``)."""
+    return text in MARKERS or (text.startswith("<!-- copy of ") and text.endswith(" -->") and "--" not in text[4:-4])
 
 
 def _keep_markers(tokens: list[Token]) -> list[Token]:
@@ -65,7 +70,7 @@ def _keep_markers(tokens: list[Token]) -> list[Token]:
     while k < len(tokens):
         t = tokens[k]
         if (t.type == "paragraph_open" and k + 2 < len(tokens) and tokens[k + 1].type == "inline"
-                and tokens[k + 1].content.strip() in MARKERS and tokens[k + 2].type == "paragraph_close"):
+                and _is_marker(tokens[k + 1].content.strip()) and tokens[k + 2].type == "paragraph_close"):
             block = Token("html_block", "", 0)
             block.content = tokens[k + 1].content.strip() + "\n"
             out.append(block)

@@ -325,3 +325,14 @@ def test_a_long_cell_is_cut_at_the_same_word_whatever_its_numbers_print_with():
     sa, sb = report._short(a, 60), report._short(b, 60)
     assert sa.endswith(" ...") and compare.split_numbers(sa)[0] == compare.split_numbers(sb)[0]
     assert report._short("short 1.0", 60) == "short 1.0"
+
+
+def test_a_verbatim_copy_of_a_csv_is_masked_by_compare_and_its_name_kept():
+    from pipeline import compare
+
+    a = "\n".join(["# x", *report.copy_of("case1/formulations.csv", ["| a |", "|---|", "| 3.36e+05 |"]), "end 1.0"])
+    b = a.replace("3.36e+05", "4.52e+06")
+    assert compare.compare_text(b, a, "report.md", {"atol": 0.0, "rtol": 0.0}) == []
+    c = a.replace("case1/formulations.csv", "case2/formulations.csv")
+    assert compare.compare_text(c, a, "report.md", {"atol": 0.0, "rtol": 0.0}) != []
+    assert compare.compare_text(a.replace("end 1.0", "end 2.0"), a, "report.md", {"atol": 0.0, "rtol": 0.0}) != []
