@@ -83,9 +83,9 @@ def _spread(a: np.ndarray, b: np.ndarray) -> tuple[float, float, int]:
     return float(d.max()), float(rel[k]), k
 
 
-#: Entries below this fraction of their group's largest |reference| get the group's absolute
-#: tolerance; the others its relative one (``fit``).
-SMALL = 1e-3
+#: Fractions of a group's largest |reference| below which entries get the group's absolute
+#: tolerance, the others its relative one; ``fit`` takes the one that allows the least.
+SMALL = (1e-3, 1e-2, 3e-2, 1e-1)
 #: Every proposed tolerance is this multiple of the fitted spread (tolerances.toml: "at least 3x").
 FACTOR = 3.0
 #: A quantity that did not move on any path still gets this (float round-off on another CPU).
@@ -96,6 +96,9 @@ EQUIVALENT = compare.load_tolerances(ROOT / "artifacts" / "reference" / "toleran
 #: wall and solve times, provenance, and Clarabel's iteration counts (advice, like its status word:
 #: they move by a few iterations across paths while every acceptance decision stays the same).
 JSON_IGNORE = ["*time*", "provenance", "iterations"]
+#: Tables of a sampled study (one row per random draw) whose rows at a threshold may change class
+#: (``max_rows_off``); their summaries are compared in full. No other table gets that allowance.
+SAMPLED = ("robustness_draws.csv",)
 #: Descriptor columns of tidy tables: the rows of one value of it hold one quantity (``by`` in
 #: tolerances.toml), so they get a tolerance of their own.
 BY = ("metric", "check", "matrix", "signal", "quantity")
@@ -103,16 +106,24 @@ BY = ("metric", "check", "matrix", "signal", "quantity")
 
 def fit(ref: np.ndarray, d: np.ndarray) -> tuple[float, float]:
     """(atol, rtol) that cover every |d| <= atol + rtol |ref| of a group exactly: entries with |ref|
-    below ``SMALL`` of the group's largest by the absolute part, the others by the relative one."""
+    below a fraction s of the group's largest by the absolute part, the others by the relative one,
+    s the one of ``SMALL`` whose pair allows the least in total (sum of atol + rtol |ref|): a gain
+    matrix's mid-size entries that an LMI leaves loose (measured: L1 entries near 1e-3 of the
+    largest change sign across paths) go to the absolute part instead of making rtol ~1."""
     ref, d = np.abs(np.asarray(ref, float)), np.abs(np.asarray(d, float))
     ok = np.isfinite(ref) & np.isfinite(d)
     ref, d = ref[ok], d[ok]
     if not ref.size:
         return 0.0, 0.0
-    small = (ref < SMALL * ref.max()) | (ref == 0)
-    atol = float(d[small].max()) if small.any() else 0.0
-    rtol = float((d[~small] / ref[~small]).max()) if (~small).any() else 0.0
-    return atol, rtol
+    best = None
+    for frac in SMALL:
+        small = (ref < frac * ref.max()) | (ref == 0)
+        atol = float(d[small].max()) if small.any() else 0.0
+        rtol = float((d[~small] / ref[~small]).max()) if (~small).any() else 0.0
+        cost = atol * ref.size + rtol * float(ref.sum())
+        if best is None or cost < best[0]:
+            best = (cost, atol, rtol)
+    return best[1], best[2]
 
 
 def _g(store: dict, key: tuple, ref, d, where: str = "") -> None:
@@ -142,15 +153,12 @@ def table_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
     else:
         _t(store, (name, "(rows)", ""), 1, 1, f"{rel}: {len(a)} vs {len(b)} rows, no key to align")
         return
-    by = next((c for c in BY if c in a.columns), None)
-    if by is not None:
-        _BY_OF[name] = by
+    by = next((c for c in BY if c in (key or a.columns)), None)
     rows_off = np.zeros(len(m), dtype=bool)     # rows with a value finite on one path only (max_rows_off)
     for c in a.columns:
         if c not in key and f"{c}__b" in m and pd.api.types.is_numeric_dtype(a[c]):
             x, y = m[c].to_numpy(float), m[f"{c}__b"].to_numpy(float)
             rows_off |= (np.isfinite(x) != np.isfinite(y)) | (np.isnan(x) != np.isnan(y))
-    _t(store, (name, "(rows finite on one path only)", ""), int(rows_off.sum()), len(m), rel)
     for c in a.columns:
         if c in key or f"{c}__b" not in m:
             continue
@@ -165,7 +173,7 @@ def table_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
                     words += 1
                     first = i if first is None else first
                     continue
-                for (_, x, _), (_, y, unit) in zip(na, nb):
+                for (_, x, unit), (_, y, _) in zip(na, nb):      # the reference's unit, as compare
                     xs.append(x)
                     ds.append(max(abs(x - y) - unit, 0.0))
             where = rel
@@ -174,6 +182,13 @@ def table_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
             _t(store, (name, c, ""), words, len(m), where)
             if xs:
                 _g(store, (name, c, "(numbers in text)"), xs, ds, rel)
+            continue
+        x_all, y_all = m[c].to_numpy(float), m[f"{c}__b"].to_numpy(float)
+        if np.isin(x_all[np.isfinite(x_all)], (0.0, 1.0)).all() and np.isin(y_all[np.isfinite(y_all)], (0.0, 1.0)).all():
+            # a flag (stable, certified, inside): a flip is a row that changed class, not a size
+            flip = np.isfinite(x_all) & np.isfinite(y_all) & (x_all != y_all)
+            rows_off |= flip
+            _t(store, (name, c, ""), int(flip.sum()), len(m), rel)
             continue
         groups = m.groupby(by, sort=False) if by is not None and by != c else [("", m)]
         for g, sub in groups:
@@ -185,6 +200,7 @@ def table_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
             _g(store, (name, c, str(g)), x[ok], np.abs(x[ok] - y[ok]), rel)
             if one_sided.any():
                 _t(store, (name, c, str(g)), int(one_sided.sum()), len(sub), f"{rel}: inf or nan on one side")
+    _t(store, (name, "(rows finite on one path only, or a flag flipped)", ""), int(rows_off.sum()), len(m), rel)
 
 
 def json_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
@@ -210,7 +226,7 @@ def json_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
                 _t(store, (name, top, f"(text) {leaf}"), 1, 1, f"{rel}: {k}")
             else:
                 _g(store, (name, top, ""), [x for _, x, _ in na],
-                   [max(abs(x - y) - u, 0.0) for (_, x, _), (_, y, u) in zip(na, nb)], rel)
+                   [max(abs(x - y) - u, 0.0) for (_, x, u), (_, y, _) in zip(na, nb)], rel)
         else:
             leaf = k.rsplit("/", 1)[-1].split("[")[0]
             _t(store, (name, top, f"(text) {leaf}"), int(v != w or k not in lb), 1, f"{rel}: {k}")
@@ -246,7 +262,7 @@ def text_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
         return
     x = np.asarray([v for _, v, _ in na], float)
     y = np.asarray([v for _, v, _ in nb], float)
-    unit = np.asarray([u for _, _, u in nb], float)
+    unit = np.asarray([u for _, _, u in na], float)       # the reference's (first path's) unit, as compare
     # one unit of the last printed digit is already allowed by compare (a rounding may go either way)
     _g(store, (name, "(numbers)", ""), x, np.maximum(np.abs(x - y) - unit, 0.0), rel)
 
@@ -382,6 +398,8 @@ def toml_sections(table: pd.DataFrame) -> str:
         elif name.endswith(".csv"):
             cols, rows = {}, {}
             for (c, g), gr in f.groupby(["column", "group"], dropna=False):
+                if str(c).startswith("("):          # bookkeeping rows (max_rows_off), not a column
+                    continue
                 tt = _tol(gr["atol_fit"].max(), gr["rtol_fit"].max())
                 g = "" if (isinstance(g, float) and np.isnan(g)) else str(g)
                 if c == "value" and g and g != "(numbers in text)":
@@ -394,19 +412,18 @@ def toml_sections(table: pd.DataFrame) -> str:
             if rows:
                 lines.append(f'by = "{_by_of(name)}"')
                 lines.append("rows = { " + ", ".join(f'"{g}" = {_fmt(v)}' for g, v in sorted(rows.items())) + " }")
-            off = t[t["column"] == "(rows finite on one path only)"]
-            if len(off) and off["text_differ"].iloc[0] > 0:
+            off = t[t["column"] == "(rows finite on one path only, or a flag flipped)"]
+            if len(off) and off["text_differ"].iloc[0] > 0 and name in SAMPLED:
                 lines.append(f"max_rows_off = {int(math.ceil(FACTOR * off['text_differ'].iloc[0]))}")
         out += lines
     return "\n".join(out) + "\n"
 
 
-#: The descriptor column (``BY``) of each tidy table the runs wrote, filled by ``table_entries``.
-_BY_OF: dict[str, str] = {}
-
-
 def _by_of(name: str) -> str:
-    return _BY_OF.get(name, "metric")
+    """A tidy table's descriptor column: the first of ``BY`` among its schema key's columns (the
+    column ``table_entries`` grouped it by)."""
+    tab = schema.TABLES.get(name)
+    return next((b for b in BY if tab is not None and b in tab.key), "metric")
 
 
 def main(argv=None) -> int:
