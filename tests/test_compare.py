@@ -343,19 +343,25 @@ def test_digest_sensitivity_to_one_sample_changed_by_ten_percent(pipeline_run):
     path = pipeline_run.out / "case1" / archive.ARCHIVE_NAME
     tol = compare.load_tolerances(compare.ROOT_TOLERANCES)["archive"]
     rng = np.random.default_rng(0)
-    tried = caught = 0
+    tried = caught = skipped = 0
     for topic in archive.list_topics(path):
         df = archive.read_topic(path, topic)
         ref = {"t": compare.digest_frame(df, tol["window"])}
         for col in ("df", "dPtie", "u", "ACE", "df_err"):
-            for k in rng.integers(0, len(df), 20):
-                if 0.1 * abs(df[col].iloc[k]) <= tol["atol"]:
-                    continue                      # a change below the absolute floor passes by construction
+            # the signal's own tolerance (fitted to the spread across floating-point paths, issue 20)
+            st = tol.get("signals", {}).get(col, {})
+            atol, rtol = st.get("atol", tol["atol"]), st.get("rtol", tol["rtol"])
+            for k in rng.integers(0, len(df), 50):
+                v = abs(df[col].iloc[k])
+                if 0.1 * v <= atol + rtol * v:
+                    skipped += 1                  # within the signal's tolerance: a pointwise compare passes it too
+                    continue
                 bad = df.copy()
                 bad.loc[k, col] *= 1.10
                 tried += 1
                 caught += bool(compare.compare_digest({"t": compare.digest_frame(bad, tol["window"])}, ref, "a", tol))
-    print(f"\n10 % single-sample changes caught by the digest: {caught}/{tried}")
+    print(f"\n10 % single-sample changes caught by the digest: {caught}/{tried} "
+          f"({skipped} within the signal's tolerance, not tried)")
     # a miss is a sample in the window of a load step, whose jump (kinked response) hides it
     assert tried > 500 and caught / tried >= 0.99
 

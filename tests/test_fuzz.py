@@ -366,6 +366,7 @@ def test_fuzz_reproduce_of_the_cheap_stages(pipeline_run, tmp_path_factory, step
     if rc == 0:
         ran = {ln.split()[0] for ln in err.splitlines() if " ran " in ln}
         # the response stages: the archive and what is read from it, and the two studies judged under the steps
+        # (fronts simulates the designs fronts_designs found, under the steps: a response stage too)
         assert ran <= {"case2/simulate", "case2/tabulate", "case2/figures", "case2/robustness",
-                       "case2/sensitivity", "report"}, ran
+                       "case2/sensitivity", "case2/fronts", "report"}, ran
     os.sync()
