@@ -383,6 +383,18 @@ def test_error_line_is_the_last_line_of_stderr_after_the_pool_ran(tmp_path):
     assert "synthesis" in _one_error_line(p.stderr)
 
 
+def _sigint_at_default() -> None:
+    """In the child before exec: SIGINT at its default disposition, as in a terminal's foreground job.
+    A suite started as a background job (``make test &``, a CI runner without job control) has
+    SIGINT ignored, the child inherits SIG_IGN, and Python then installs no KeyboardInterrupt
+    handler: the reproduce runs on to its end, and this test timed out (the intermittent failure
+    of issue 21's round, reproduced every time with ``pytest ... &``). An ignored SIGINT is kept
+    ignored on purpose (POSIX's convention for background jobs); this test is about a Ctrl-C."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_interrupt_prints_the_error_line_last_exit_130(tmp_path):
     import signal
 
@@ -396,7 +408,8 @@ def test_interrupt_prints_the_error_line_last_exit_130(tmp_path):
     with open(log, "wb") as fh:
         proc = subprocess.Popen([sys.executable, "-m", "pipeline", "reproduce", "--cases", str(cases), "--out",
                                  str(tmp_path / "out")], cwd=ROOT, env=_env(LFC_WORKERS="2"),
-                                stdout=subprocess.DEVNULL, stderr=fh, start_new_session=True)
+                                stdout=subprocess.DEVNULL, stderr=fh, start_new_session=True,
+                                preexec_fn=_sigint_at_default)
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline and proc.poll() is None and " running " not in log.read_text():
             time.sleep(0.2)                      # a stage's heartbeat: the stage graph runs on the pool
