@@ -7,6 +7,25 @@ ROOT = Path(__file__).resolve().parents[1]
 CASES = ROOT / "paper_cases"
 
 
+@pytest.fixture
+def cases(tmp_path):
+    """A private copy of paper_cases/, for a test that edits a case file."""
+    import shutil
+
+    d = tmp_path / "cases"
+    shutil.copytree(CASES, d)
+    return d
+
+
+def run_cli(capsys, *argv):
+    """The CLI in this process: ``(exit status, stdout, stderr)`` of ``main(argv)`` (paths as strings)."""
+    from pipeline import cli
+
+    rc = cli.main([str(a) for a in argv])
+    cap = capsys.readouterr()
+    return rc, cap.out, cap.err
+
+
 @pytest.fixture(scope="session")
 def case1():
     from pipeline.cases import load_case

@@ -1,26 +1,13 @@
 """Issue 11 item 3: one top-level handler, distinct exit statuses, one stderr line (the CLI's main(), in-process)."""
 import os
-import shutil
 import subprocess
 
 import pytest
 
 from conftest import CASES, ROOT
-from pipeline import cli, stages
+from conftest import run_cli as _run
+from pipeline import stages
 from pipeline.errors import EXIT_BUG, EXIT_ENVIRONMENT, EXIT_INPUT, EXIT_INFEASIBLE, SynthesisError
-
-
-@pytest.fixture
-def cases(tmp_path):
-    d = tmp_path / "cases"
-    shutil.copytree(CASES, d)
-    return d
-
-
-def _run(capsys, *argv):
-    rc = cli.main(list(argv))
-    cap = capsys.readouterr()
-    return rc, cap.out, cap.err
 
 
 def _one_error_line(err):

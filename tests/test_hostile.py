@@ -18,23 +18,11 @@ import numpy as np
 import pytest
 
 from conftest import CASES, ROOT
+from conftest import run_cli as _run
 from pipeline import cases as cases_mod
-from pipeline import cli, sdp, stages
+from pipeline import sdp, stages
 from pipeline.errors import EXIT_ENVIRONMENT, EXIT_INPUT, InputError
 from pipeline.studies import runner
-
-
-@pytest.fixture
-def cases(tmp_path):
-    d = tmp_path / "cases"
-    shutil.copytree(CASES, d)
-    return d
-
-
-def _run(capsys, *argv):
-    rc = cli.main([str(a) for a in argv])
-    cap = capsys.readouterr()
-    return rc, cap.out, cap.err
 
 
 def _one_error_line(err: str) -> str:
