@@ -727,6 +727,14 @@ def iterate(pb: Problem, start: Point, n_feasibility: int, n_rule: int, objectiv
     return _iterate_decomposed(pb, start, n_feasibility, n_rule, objective, map_fn)
 
 
+def _start_check(pb: Problem, pt: Point) -> tuple[float, bool, str, dict]:
+    """The gamma an iteration works at (``pb.gamma``, or for min-gamma the start's own analysis, a
+    hair above it) and the start's re-check there: ``(gamma, ok, why, checks)``."""
+    gamma = pb.gamma if pb.gamma is not None else float(np.sqrt(lin_gamma2(pb, pt))) * (1 + 1e-9)
+    ok, why, checks = check(pb, pt, gamma)
+    return gamma, ok, why, checks
+
+
 def _iterate_decomposed(pb: Problem, start: Point, n_feasibility: int, n_rule: int, objective: str,
                         map_fn) -> dict:
     """Alternate (a) a multiplier step: the certificate's analysis with the gains fixed, over
@@ -740,11 +748,7 @@ def _iterate_decomposed(pb: Problem, start: Point, n_feasibility: int, n_rule: i
     N = len(pb.areas)
     steps = []
     pt = start
-    if pb.gamma is None:
-        gamma = float(np.sqrt(lin_gamma2(pb, pt))) * (1 + 1e-9)
-    else:
-        gamma = pb.gamma
-    ok, why, checks = check(pb, pt, gamma)
+    gamma, ok, why, checks = _start_check(pb, pt)
 
     def area_steps(phase: int, k: int, g: float):
         nonlocal pt
@@ -969,11 +973,7 @@ def _iterate(pb: Problem, start: Point, n_feasibility: int, n_rule: int, objecti
     """
     steps = []
     pt = start
-    if pb.gamma is None:
-        gamma = float(np.sqrt(lin_gamma2(pb, pt))) * (1 + 1e-9)
-    else:
-        gamma = pb.gamma
-    ok, why, checks = check(pb, pt, gamma)
+    gamma, ok, why, checks = _start_check(pb, pt)
     k = 0
     while not ok and k < n_feasibility and pb.gamma is not None:
         k += 1
