@@ -495,6 +495,9 @@ ANALYSIS_PASSES = 3
 #: Relative steps of gamma^2 above the last pass's at which the analysis asks for any certified
 #: point when no pass (and no fixed-multiplier pass) certified one (``analyse``).
 CENTRE_BACKOFF = (1e-3, 1e-2, 5e-2, 2e-1)
+#: Factors on the first pass's scalar start (c, beta at the size of the Lyapunov P_i) tried when that
+#: pass ends without any point (a solver error), before the analysis gives up (``analyse``).
+FIRST_PASS_RETRY = (0.1, 10.0)
 
 
 def analyse(areas: list[AreaData], K, L1, delta: float = DELTA, passes: int = ANALYSIS_PASSES,
@@ -526,6 +529,20 @@ def analyse(areas: list[AreaData], K, L1, delta: float = DELTA, passes: int = AN
         r = _analyse_once(areas, K, L1, uniq, rep, cur, delta, multipliers is not None, kappa)
         log.append({"pass": k + 1, "status": r["status"], "gamma": r["gamma"], "iterations": r["iterations"],
                     "wall_time": r["wall_time"]})
+        if r["P"] is None and k == 0 and multipliers is None:
+            # No point at all from the first pass: its scalar start is a guess (the size of the P_i), and
+            # the solve is marginal there. Measured: Case 2's integrated design made with Clarabel's
+            # qdldl solver (gains within 2e-7 of the default path's) ends the first pass in a solver
+            # error after 20 iterations, on either linear solver, so every later pass and fallback was
+            # skipped and true_loop_certified_gamma was inf; with c, beta x 0.1 or x 10 the same pass
+            # certifies 0.094225 (0.094225 on the default path). The retry changes only the start.
+            for f in FIRST_PASS_RETRY:
+                r = _analyse_once(areas, K, L1, uniq, rep, dict(cur, c=cur["c"] * f, beta=cur["beta"] * f),
+                                  delta, False, kappa)
+                log.append({"pass": k + 1, "status": r["status"], "gamma": r["gamma"], "iterations": r["iterations"],
+                            "wall_time": r["wall_time"], "fallback": f"first pass's scalar start x {f:g}"})
+                if r["P"] is not None:
+                    break
         if r["P"] is None:
             break
         if r["gamma"] is not None and (best is None or r["gamma"] < best["gamma"]):

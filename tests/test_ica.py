@@ -192,3 +192,54 @@ def test_analysis_backs_off_from_the_boundary_when_no_pass_rechecks(monkeypatch)
     for i, ad in enumerate(areas):
         L, N = dissipative.hinf_pencil(ad, P[i], K[i], L1[i], an["c"], an["beta"], an["gamma"] ** 2)
         assert dissipative.margin(L, N) <= -ica.DELTA / 2
+
+
+def test_analysis_retries_a_first_pass_that_ends_without_a_point(monkeypatch):
+    """Scripted: the first minimising pass returns no point at all (a solver error); the analysis
+    retries that pass from the scalar start scaled by FIRST_PASS_RETRY, and goes on to a certificate
+    the re-check passes at the gamma it reports."""
+    from pipeline.design import from_published
+
+    case, plant, areas = _areas()
+    pub = from_published(case.published, plant)
+    K, L1 = [a["K"] for a in pub.areas], [a["L1"] for a in pub.areas]
+    real = ica._analyse_once
+    calls = []
+
+    def first_fails(*args, **kw):
+        out = real(*args, **kw)
+        calls.append(out["status"])
+        if len(calls) == 1:
+            out = dict(out, status="solver_error", P=None, gamma=None, c=None, beta=None, g2=None)
+        return out
+
+    monkeypatch.setattr(ica, "_analyse_once", first_fails)
+    an = ica.analyse(areas, K, L1)
+    assert an["gamma"] is not None
+    assert an["passes"][0]["status"] == "solver_error"
+    assert "scalar start" in an["passes"][1].get("fallback", "")
+    P = [an["P"][j] for j in ica.distinct(areas, K, L1)[1]]
+    for i, ad in enumerate(areas):
+        L, N = dissipative.hinf_pencil(ad, P[i], K[i], L1[i], an["c"], an["beta"], an["gamma"] ** 2)
+        assert dissipative.margin(L, N) <= -ica.DELTA / 2
+
+
+def test_true_loop_analysis_of_the_qdldl_paths_case2_design_is_certified():
+    """The gains of Case 2's integrated design as Clarabel's qdldl solver made them (make spread,
+    tests/data/case2_integrated_qdldl_gains.csv, within 2e-7 of the default path's): the analysis's
+    first pass ended in a solver error on either linear solver and true_loop_certified_gamma was inf
+    (0.094225 on the default path). It must be certified, below the case gamma, and agree with the
+    analysis of the committed reference's gains (the default path's design) to 1e-3."""
+    import pandas as pd
+
+    from conftest import ROOT
+    from pipeline import sound
+    from pipeline.design import from_frame
+
+    case = load_case(CASES / "case2.toml")
+    plant = build_plant(case.system)
+    d = from_frame(pd.read_csv(ROOT / "tests" / "data" / "case2_integrated_qdldl_gains.csv"), "integrated")
+    ref = from_frame(pd.read_csv(ROOT / "artifacts" / "reference" / "case2" / "synthesis_gains.csv"), "integrated")
+    r, r_ref = sound.true_loop_gamma(plant, case, d), sound.true_loop_gamma(plant, case, ref)
+    assert r["gamma"] is not None and r["gamma"] < case.gamma
+    assert r_ref["gamma"] is not None and abs(r["gamma"] / r_ref["gamma"] - 1) < 1e-3
