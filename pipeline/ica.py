@@ -524,11 +524,10 @@ def analyse(areas: list[AreaData], K, L1, delta: float = DELTA, passes: int = AN
     cur = {"P": P0, "c": size, "beta": size, "g2": 1.0}
     if multipliers is not None:
         cur["c"], cur["beta"] = multipliers
-    best, log = None, []
+    best, last, log = None, None, []
     for k in range(passes):
         r = _analyse_once(areas, K, L1, uniq, rep, cur, delta, multipliers is not None, kappa)
-        log.append({"pass": k + 1, "status": r["status"], "gamma": r["gamma"], "iterations": r["iterations"],
-                    "wall_time": r["wall_time"]})
+        log.append(_pass_record(k + 1, r))
         if r["P"] is None and k == 0 and multipliers is None:
             # No point at all from the first pass: its scalar start is a guess (the size of the P_i), and
             # the solve is marginal there. Measured: Case 2's integrated design made with Clarabel's
@@ -539,8 +538,7 @@ def analyse(areas: list[AreaData], K, L1, delta: float = DELTA, passes: int = AN
             for f in FIRST_PASS_RETRY:
                 r = _analyse_once(areas, K, L1, uniq, rep, dict(cur, c=cur["c"] * f, beta=cur["beta"] * f),
                                   delta, False, kappa)
-                log.append({"pass": k + 1, "status": r["status"], "gamma": r["gamma"], "iterations": r["iterations"],
-                            "wall_time": r["wall_time"], "fallback": f"first pass's scalar start x {f:g}"})
+                log.append(_pass_record(k + 1, r, f"first pass's scalar start x {f:g}"))
                 if r["P"] is not None:
                     break
         if r["P"] is None:
@@ -551,7 +549,8 @@ def analyse(areas: list[AreaData], K, L1, delta: float = DELTA, passes: int = AN
                "c": r["c"] if multipliers is not None else max(r["c"], 1e-9),
                "beta": r["beta"] if multipliers is not None else max(r["beta"], 1e-9), "g2": max(r["g2"], 1e-12)}
         last = r
-    if best is None and multipliers is None and "last" in locals() and last.get("c") is not None:
+    joint = len(log)
+    if best is None and multipliers is None and last is not None and last.get("c") is not None:
         # No pass's point re-checked. With the multipliers fixed at the last pass's values the areas are
         # independent problems, each solved in its own coordinates, and the certificate is the same
         # kind (any c, beta >= 0 will do). Measured: Case 1's printed gains under
@@ -561,12 +560,9 @@ def analyse(areas: list[AreaData], K, L1, delta: float = DELTA, passes: int = AN
         fb = analyse(areas, K, L1, delta, passes, multipliers=(last["c"], last["beta"]), kappa=kappa)
         if fb["gamma"] is not None:
             best = {k: v for k, v in fb.items() if k != "passes"}
-        joint = len(log)
         log += [dict(r, fallback="multipliers fixed at the last pass's" + (f"; {r['fallback']}" if r.get("fallback") else ""))
                 for r in fb["passes"]]
-    else:
-        joint = len(log)
-    if best is None and "last" in locals() and last.get("g2") is not None and last.get("P") is not None:
+    if best is None and last is not None and last.get("g2") is not None and last.get("P") is not None:
         # Still none: the optimum is on the boundary and the solves stop a hair outside it. Back off
         # from the last joint pass's gamma^2 and ask for any point there (no objective: the solver
         # returns an interior one), in that pass's coordinates. The gamma then reported is certified
@@ -579,20 +575,26 @@ def analyse(areas: list[AreaData], K, L1, delta: float = DELTA, passes: int = AN
         for back in CENTRE_BACKOFF:
             r = _analyse_once(areas, K, L1, uniq, rep, cur, delta, multipliers is not None, kappa,
                               centre=last["g2"] * (1 + back))
-            log.append({"pass": len(log) + 1, "status": r["status"], "gamma": r["gamma"], "iterations": r["iterations"],
-                        "wall_time": r["wall_time"], "fallback": f"gamma^2 fixed {back:g} above the last pass's"})
+            log.append(_pass_record(len(log) + 1, r, f"gamma^2 fixed {back:g} above the last pass's"))
             if r["gamma"] is not None:
                 best = r
                 break
     # without a certified pass: the last joint pass's point (its margins say why), unless it ended in
     # a solver error; the fallback's own failure does not replace it
     out = best if best is not None else (last if joint and log[joint - 1]["status"] != "solver_error"
-                                         and "last" in locals()
+                                         and last is not None
                                          else {"gamma": None, "P": None, "c": None, "beta": None, "margins": None,
                                                "status": log[-1]["status"] if log else "not run"})
     out = dict(out)
     out["passes"] = log
     return out
+
+
+def _pass_record(n: int, r: dict, fallback: str | None = None) -> dict:
+    """One line of ``analyse``'s pass log: what the n-th solve ended with (and which fallback it was)."""
+    rec = {"pass": n, "status": r["status"], "gamma": r["gamma"], "iterations": r["iterations"],
+           "wall_time": r["wall_time"]}
+    return rec if fallback is None else dict(rec, fallback=fallback)
 
 
 def _lyap_start(ad: AreaData, K, L1) -> np.ndarray:
