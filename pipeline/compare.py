@@ -297,8 +297,8 @@ def compare_table(fresh: pd.DataFrame, ref: pd.DataFrame, name: str, tol: dict) 
         if col in ignore:
             continue
         a, b = fresh[col], ref[col]
+        ct = tol.get("columns", {}).get(col, default)
         if _is_float(b) or _is_float(a):
-            ct = tol.get("columns", {}).get(col, default)
             av, bv = a.to_numpy(dtype=float), b.to_numpy(dtype=float)
             # equal (incl. the same infinity, e.g. an unstable loop's H-inf norm) or both missing
             same = (av == bv) | (np.isnan(av) & np.isnan(bv))
@@ -322,7 +322,6 @@ def compare_table(fresh: pd.DataFrame, ref: pd.DataFrame, name: str, tol: dict) 
                 out.append(Mismatch(name, f"row {i + 2}", col, f"{av[i]:.10g}", f"{bv[i]:.10g}",
                                     f"{lim[i]:.3g}"))
         else:
-            ct = tol.get("columns", {}).get(col, default)
             fa, ra = _text(a), _text(b)
             bad = fa != ra
             for i in np.flatnonzero(bad):
@@ -379,19 +378,18 @@ def compare_json(fresh, ref, name: str, tol: dict) -> list[Mismatch]:
     out = [Mismatch(name, p, "key", "missing", "present", "present") for p in sorted(rl.keys() - fl.keys())]
     out += [Mismatch(name, p, "key", "present", "missing", "absent") for p in sorted(fl.keys() - rl.keys())]
     keys = tol.get("keys", {})
+    num = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)  # noqa: E731
     for p in sorted(rl.keys() & fl.keys()):
         fv, rv = fl[p], rl[p]
-        num = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)  # noqa: E731
+        kt = keys.get(_top_key(p), {})           # the top-level key's own tolerance, if it has one
+        ka, kr = kt.get("atol", atol), kt.get("rtol", rtol)
         if num(fv) and num(rv):
-            kt = keys.get(_top_key(p), {})       # the top-level key's own tolerance, if it has one
-            ka, kr = kt.get("atol", atol), kt.get("rtol", rtol)
             if not _within(_float(fv), _float(rv), ka, kr, p):
                 out.append(Mismatch(name, p, "value", f"{fv:.10g}", f"{rv:.10g}", f"{ka + kr * abs(rv):.3g}"))
         else:
             differ = fv != rv or type(fv) is not type(rv)
             if differ and isinstance(fv, str) and isinstance(rv, str):
-                kt = keys.get(_top_key(p), {})
-                differ = not text_within(fv, rv, kt.get("atol", atol), kt.get("rtol", rtol), tol.get("equivalent"))
+                differ = not text_within(fv, rv, ka, kr, tol.get("equivalent"))
             note(1, float(differ), p)
             if differ:
                 out.append(Mismatch(name, p, "value", str(fv)[:60], str(rv)[:60], "equal"))
