@@ -42,10 +42,11 @@ import pandas as pd  # noqa: E402
 from mcap.reader import make_reader  # noqa: E402
 from mcap.writer import Writer  # noqa: E402
 
-from pipeline import archive, simulate  # noqa: E402
-from pipeline.cases import load_case  # noqa: E402
-from pipeline.design import from_frame, from_published  # noqa: E402
-from pipeline.model import build_plant  # noqa: E402
+from pipeline.simulation import archive
+from pipeline.simulation import simulate  # noqa: E402
+from pipeline.paper.cases import load_case  # noqa: E402
+from pipeline.model.design import from_frame, from_published  # noqa: E402
+from pipeline.model.plant import build_plant  # noqa: E402
 
 FIXED_PROV = {"python": "bench", "packages": {}, "git_commit": "", "git_dirty": False}
 V1_TEMPLATE = ('{"timestamp":{"sec":%d,"nsec":%d},' + ",".join(f'"{f}":%r' for f in archive.FIELDS) + "}")

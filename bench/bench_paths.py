@@ -35,12 +35,13 @@ def designs() -> dict:
     """{design name: {"certified", "K", "L1", "gamma"}} of every design of this benchmark."""
     import numpy as np
 
-    from pipeline import integrated, separated
-    from pipeline.cases import load_case
-    from pipeline.errors import SynthesisError
-    from pipeline.model import build_plant
+    from pipeline.synthesis import integrated
+    from pipeline.synthesis import separated
+    from pipeline.paper.cases import load_case
+    from pipeline.infra.errors import SynthesisError
+    from pipeline.model.plant import build_plant
     from pipeline.studies.formulations import SWEEP_OUTPUTS
-    from pipeline.variants import VARIANTS
+    from pipeline.lmi.variants import VARIANTS
 
     out = {}
     for cname in ("case1", "case2"):
@@ -74,7 +75,7 @@ def designs() -> dict:
 
 
 def _worker(dest: str) -> None:
-    from pipeline.studies import runner
+    from pipeline.infra import parallel as runner
     runner.configure(workers=1, progress=False)
     Path(dest).write_text(json.dumps(designs()))
 

@@ -64,18 +64,20 @@ sys.path.insert(0, str(ROOT))
 # every timed solve is a real Clarabel call (sdp._MEMO would answer repeats in no time)
 os.environ["LFC_SOLVE_MEMO"] = "0"
 
-from pipeline.studies import runner  # noqa: E402  (pins BLAS before numpy loads)
+from pipeline.infra import parallel as runner  # noqa: E402  (pins BLAS before numpy loads)
 
 runner.configure()
 
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pipeline import integrated, simulate, sound  # noqa: E402
-from pipeline.cases import Case, Disturbance, System, load_case  # noqa: E402
-from pipeline.closedloop import composite  # noqa: E402
-from pipeline.errors import SynthesisError  # noqa: E402
-from pipeline.model import build_plant, conserved_tie_mode  # noqa: E402
+from pipeline.synthesis import integrated
+from pipeline.simulation import simulate
+from pipeline.synthesis import sound  # noqa: E402
+from pipeline.paper.cases import Case, Disturbance, System, load_case  # noqa: E402
+from pipeline.model.closedloop import composite  # noqa: E402
+from pipeline.infra.errors import SynthesisError  # noqa: E402
+from pipeline.model.plant import build_plant, conserved_tie_mode  # noqa: E402
 
 SIZES = (3, 5, 10, 20, 50, 100)
 QUICK_SIZES = (3, 5, 10)
@@ -122,7 +124,7 @@ class Clock:
 def _clarabel_calls():
     """Every Clarabel call made inside the block (``sdp._solve_conic`` results, the decoupled
     pilot's included: the certificate records only the design's own attempts)."""
-    from pipeline import sdp
+    from pipeline.lmi import sdp
 
     calls, real = [], sdp._solve_conic
 
@@ -143,7 +145,7 @@ def true_loop(plant, case: Case, design) -> tuple[dict, int, float]:
     non-conserved Re. One reduction (``hinf.remove_conserved``: the conserved mode removed exactly),
     one eigenvalue solve on what remains, one AB13DD: what ``checks.hinf_of`` does, without repeating
     the eigenvalues (at N = 50 a second eigen-decomposition with left vectors cost ~4 s)."""
-    from pipeline import hinf
+    from pipeline.verify import hinf
 
     Cx, Ce = sound.output_matrices(case, plant.n_areas)
     A, B, C = composite(plant, design, Cx, Ce)

@@ -39,11 +39,11 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 import scipy.linalg as sla  # noqa: E402
 
-from pipeline import simulate  # noqa: E402
-from pipeline.cases import load_case  # noqa: E402
-from pipeline.closedloop import implemented  # noqa: E402
-from pipeline.design import from_published  # noqa: E402
-from pipeline.model import build_plant  # noqa: E402
+from pipeline.simulation import simulate  # noqa: E402
+from pipeline.paper.cases import load_case  # noqa: E402
+from pipeline.model.closedloop import implemented  # noqa: E402
+from pipeline.model.design import from_published  # noqa: E402
+from pipeline.model.plant import build_plant  # noqa: E402
 
 TARGET = 1e-9
 LADDER = (1e-8, 3e-9, 1e-9, 3e-10, 1e-10, 3e-11, 1e-11, 3e-12, 1e-12, 3e-13, 1e-13)

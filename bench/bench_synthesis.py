@@ -43,12 +43,16 @@ import cvxpy as cp  # noqa: E402
 # every timed solve is a real Clarabel call (sdp._MEMO would answer repeats in no time)
 os.environ["LFC_SOLVE_MEMO"] = "0"
 
-from pipeline import closedloop, conic, hinf, lmi, synthesis  # noqa: E402
-from pipeline.cases import load_case  # noqa: E402
-from pipeline.design import from_published  # noqa: E402
-from pipeline.model import build_plant, conserved_tie_mode  # noqa: E402
-from pipeline.scaling import SCALING_LADDER, Scaling  # noqa: E402
-from pipeline.variants import VARIANTS  # noqa: E402
+from pipeline.lmi import solve as lmi
+from pipeline.synthesis import stage as synthesis
+from pipeline.model import closedloop
+from pipeline.lmi import conic
+from pipeline.verify import hinf  # noqa: E402
+from pipeline.paper.cases import load_case  # noqa: E402
+from pipeline.model.design import from_published  # noqa: E402
+from pipeline.model.plant import build_plant, conserved_tie_mode  # noqa: E402
+from pipeline.lmi.scaling import SCALING_LADDER, Scaling  # noqa: E402
+from pipeline.lmi.variants import VARIANTS  # noqa: E402
 
 REPEAT = 3
 #: The separated baseline's area problems take 3-30 ms: best of 3 of those moved the overhead share
@@ -177,7 +181,7 @@ def separated_rows(case, spec) -> list[tuple]:
     path, wall s, clarabel s, status)."""
     import clarabel
 
-    from pipeline import separated
+    from pipeline.synthesis import separated
     rows = []
     d = np.ones(5)
     for i in range(spec.N):
@@ -237,7 +241,7 @@ def main(argv: list[str]) -> int:
           "(in-process sweep, workers=1, so that both arms use the backends set here: the integrated "
           "LMIs' conic.BACKEND and the separated baseline's separated.BACKEND)")
     print(f"{'case':6s} {'stage':10s} {'cvxpy s':>8s} {'direct s':>9s}")
-    from pipeline import separated
+    from pipeline.synthesis import separated
     default = (conic.BACKEND, separated.BACKEND)
     for p in paths:
         case = load_case(p)

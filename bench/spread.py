@@ -39,7 +39,8 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pipeline import compare, schema  # noqa: E402
+from pipeline.run import compare
+from pipeline.infra import schema  # noqa: E402
 
 RESULTS = ROOT / "bench" / "results"
 #: name -> extra environment of that path.
@@ -450,7 +451,7 @@ def main(argv=None) -> int:
         if not args.keep:
             shutil.rmtree(root, ignore_errors=True)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    from pipeline.artifacts import write_bytes
+    from pipeline.infra.artifacts import write_bytes
 
     write_bytes(RESULTS / "spread.csv", table.to_csv(index=False).encode())
     with pd.option_context("display.width", 250, "display.max_rows", 100_000, "display.max_colwidth", 70):

@@ -34,13 +34,14 @@ import sys
 import traceback
 from pathlib import Path
 
-from .errors import EXIT_BUG, EXIT_ENVIRONMENT, EXIT_INFEASIBLE, EXIT_INPUT, InputError, SynthesisError
+from .infra.paths import REPO
+from .infra.errors import EXIT_BUG, EXIT_ENVIRONMENT, EXIT_INFEASIBLE, EXIT_INPUT, InputError, SynthesisError
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = REPO
 
 
 def _check(args) -> int:
-    from .cases import load_any
+    from .paper.cases import load_any
 
     obj = load_any(args.file)
     kind = type(obj).__name__ if not isinstance(obj, tuple) else "published gains"
@@ -49,7 +50,7 @@ def _check(args) -> int:
 
 
 def _reproduce(args) -> int:
-    from .stages import run_all
+    from .run.stages import run_all
 
     return run_all(Path(args.cases), Path(args.out), force=args.force, wait=args.wait, dry_run=args.dry_run)
 
@@ -57,8 +58,8 @@ def _reproduce(args) -> int:
 def _compare(args) -> int:
     import tempfile
 
-    from .compare import check_reference, compare_dirs, format_report, write_mismatch_list
-    from .stages import run_all
+    from .run.compare import check_reference, compare_dirs, format_report, write_mismatch_list
+    from .run.stages import run_all
 
     reference = Path(args.reference)
     check_reference(reference)              # a missing or broken reference: exit 2 now, not after the run
@@ -73,7 +74,7 @@ def _compare(args) -> int:
 
 
 def _reference(args) -> int:
-    from .compare import write_reference
+    from .run.compare import write_reference
 
     for p in write_reference(Path(args.out), Path(args.reference)):
         print(p)
@@ -165,7 +166,7 @@ def _settle() -> None:
         import gc
         import multiprocessing.resource_tracker as rt
 
-        from .studies import runner
+        from .infra import parallel as runner
 
         runner.abandon_pool()
         runner.shutdown()
@@ -212,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         _check_address_space(args.cmd)
-        from .studies import runner
+        from .infra import parallel as runner
 
         try:
             # before the stages import numpy's heavy users: pins BLAS to one thread here and in every worker

@@ -28,26 +28,26 @@ def run_cli(capsys, *argv):
 
 @pytest.fixture(scope="session")
 def case1():
-    from pipeline.cases import load_case
+    from pipeline.paper.cases import load_case
     return load_case(CASES / "case1.toml")
 
 
 @pytest.fixture(scope="session")
 def case2():
-    from pipeline.cases import load_case
+    from pipeline.paper.cases import load_case
     return load_case(CASES / "case2.toml")
 
 
 @pytest.fixture(scope="session")
 def plant(case1):
-    from pipeline.model import build_plant
+    from pipeline.model.plant import build_plant
     return build_plant(case1.system)
 
 
 @pytest.fixture(scope="module")
 def spec1(case1, plant):
     """Case 1's LMI data with frequency outputs (C_x = C_e = the df_i selector)."""
-    from pipeline.spec import make_spec
+    from pipeline.lmi.spec import make_spec
     return make_spec(plant, case1.gamma, case1.eps1, case1.eps2, "frequency", "frequency")
 
 
@@ -101,7 +101,7 @@ _SOLVES: dict = {}
 def _share_solves() -> None:
     import tempfile
 
-    from pipeline import sdp
+    from pipeline.lmi import sdp
 
     if _SOLVES:
         return
@@ -124,7 +124,7 @@ def _start_run() -> None:
     cases, out = root / "cases", root / "artifacts"
     shutil.copytree(CASES, cases)
     err = open(root / "stderr.log", "wb")
-    from pipeline import sdp
+    from pipeline.lmi import sdp
 
     env = os.environ | {"LFC_PROGRESS": "0"} | ({sdp.MEMO_DIR_ENV: _SOLVES["dir"]} if _SOLVES else {})
     proc = subprocess.Popen([sys.executable, "-m", "pipeline", "reproduce", "--cases", str(cases), "--out", str(out)],

@@ -1,12 +1,12 @@
 """The paper cases' LMI formulations and random linear functionals, shared by the LMI tests."""
 import numpy as np
 
-from pipeline.objectives import Objective
+from pipeline.lmi.objectives import Objective
 
 
 def case_formulation(case, plant):
     """(spec, variant name) of the case file's integrated formulation."""
-    from pipeline import synthesis
+    from pipeline.synthesis import stage as synthesis
     return synthesis.case_spec(plant, case), synthesis.formulation(case)["variant"]
 
 

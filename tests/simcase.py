@@ -47,10 +47,10 @@ def write_short_case(folder: Path, base: str = "case2", horizon: float = 4.0, dt
 
 def stage_inputs(outdir: Path, case, extra_names=()) -> Path:
     """gains.csv (published, plus copies of it under ``extra_names``) and eigenvalues.csv in ``outdir``."""
-    from pipeline import audit
-    from pipeline.artifacts import write_csv
-    from pipeline.design import Design, from_published, to_frame
-    from pipeline.model import build_plant
+    from pipeline.verify import audit
+    from pipeline.infra.artifacts import write_csv
+    from pipeline.model.design import Design, from_published, to_frame
+    from pipeline.model.plant import build_plant
 
     plant = build_plant(case.system)
     pub = from_published(case.published, plant)
@@ -63,8 +63,8 @@ def stage_inputs(outdir: Path, case, extra_names=()) -> Path:
 def write_manifest(out: Path) -> Path:
     """A manifest that lists every file under ``out`` as written by one ``report`` stage: a complete
     run as far as ``pipeline reference`` checks (its source must be one, issue 21)."""
-    from pipeline.artifacts import sha256
-    from pipeline.stages import MANIFEST_VERSION, _write_manifest
+    from pipeline.infra.artifacts import sha256
+    from pipeline.run.stages import MANIFEST_VERSION, _write_manifest
 
     outputs = {str(p.relative_to(out)): {"sha256": sha256(p), "size": p.stat().st_size}
                for p in sorted(out.rglob("*")) if p.is_file() and not p.name.startswith(".")

@@ -18,10 +18,11 @@ from mcap.reader import NonSeekingReader, make_reader
 from mcap.writer import Writer
 from mcap_ros2_support_fast.decoder import DecoderFactory
 
-from pipeline import archive, simulate
-from pipeline.cases import load_case
-from pipeline.design import Design, from_published
-from pipeline.model import STATE_NAMES, build_plant
+from pipeline.simulation import archive
+from pipeline.simulation import simulate
+from pipeline.paper.cases import load_case
+from pipeline.model.design import Design, from_published
+from pipeline.model.plant import STATE_NAMES, build_plant
 
 from simcase import write_short_case
 

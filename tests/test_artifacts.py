@@ -4,7 +4,8 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
-from pipeline import artifacts, schema
+from pipeline.infra import artifacts
+from pipeline.infra import schema
 
 
 def _gains():

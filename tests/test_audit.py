@@ -3,8 +3,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import audit
-from pipeline.design import from_published
+from pipeline.verify import audit
+from pipeline.model.design import from_published
 
 
 @pytest.fixture(scope="module")

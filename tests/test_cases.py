@@ -7,8 +7,8 @@ import sys
 import pytest
 
 from conftest import CASES, ROOT
-from pipeline.cases import MAX_LOAD_STEPS, load_any, load_case, load_cases, load_system
-from pipeline.errors import InputError
+from pipeline.paper.cases import MAX_LOAD_STEPS, load_any, load_case, load_cases, load_system
+from pipeline.infra.errors import InputError
 
 
 def _write(tmp_path, name, text):
@@ -168,7 +168,7 @@ def test_duplicate_case_name_is_refused_before_anything_runs(case_dir, tmp_path)
     assert exc.value.file.endswith("case3.toml")
     with pytest.raises(InputError, match="already the name"):
         load_any(case_dir / "case3.toml")                  # `check` sees it too
-    from pipeline.stages import run_all
+    from pipeline.run.stages import run_all
     with pytest.raises(InputError):
         run_all(case_dir, tmp_path / "out")
     assert not (tmp_path / "out").exists()

@@ -4,9 +4,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from pipeline import checks
-from pipeline.design import from_published
-from pipeline.obstruction import structural_obstruction
+from pipeline.verify import verification as checks
+from pipeline.model.design import from_published
+from pipeline.model.obstruction import structural_obstruction
 
 
 def test_verification_of_published_case1(case1, plant):
@@ -39,7 +39,7 @@ def test_verification_detects_a_violated_gamma(case2, plant):
 
 
 def test_obstruction_rows_confirm_the_printed_lmis_cannot_hold(case1, case2, plant):
-    from pipeline.checks import OBSTRUCTION_ZERO, obstruction_rows
+    from pipeline.verify.verification import OBSTRUCTION_ZERO, obstruction_rows
     r1 = obstruction_rows(plant, case1)
     assert [(d, c, ok) for d, c, _, _, _, ok in r1] == [("lmi_as_printed", "max_rel_wT_Omega11_w", True)]
     r2 = {c: (v, ok) for _, c, v, _, _, ok in obstruction_rows(plant, case2)}

@@ -5,8 +5,8 @@ import pandas as pd
 import pytest
 
 from claimtables import eigenvalues, metrics, tables
-from pipeline import claims
-from pipeline.protocol import FAILS, HOLDS, NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, counts, problems
+from pipeline.ledger import claims
+from pipeline.ledger.protocol import FAILS, HOLDS, NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, counts, problems
 
 
 def verdict(L, cid, design, reading):
@@ -363,8 +363,8 @@ def test_wide_metrics_are_pivoted_once_per_table_and_follow_a_new_table(t):
     """claim_checks._metrics caches the pivot by the long table's identity: the same table gives the
     same frame (equal to metrics.wide), an edited copy gives its own pivot, and the ledger leaves the
     long table as it was."""
-    from pipeline import claim_checks
-    from pipeline.metrics import wide
+    from pipeline.ledger import claim_checks
+    from pipeline.simulation.metrics import wide
 
     case = next(iter(t))
     before = t[case]["metrics"].copy()
@@ -444,8 +444,8 @@ def test_gain_differences_are_plain_numbers_never_huge_percentages(t):
 
 def test_our_designs_and_studies_hold_or_fail_only_the_printed_results_are_reproduced(t):
     """Scope ours and beyond are not replications of the paper: their verdicts read holds / fails."""
-    from pipeline import schema
-    from pipeline.protocol import VERDICTS, VERDICTS_BY_SCOPE
+    from pipeline.infra import schema
+    from pipeline.ledger.protocol import VERDICTS, VERDICTS_BY_SCOPE
     t["alpha"]["robustness"] = pd.DataFrame({"design": ["published", "integrated"], "fraction_stable": [1.0, 0.5]})
     L = claims.ledger(t)
     for scope, words in VERDICTS_BY_SCOPE.items():
@@ -477,7 +477,7 @@ def _row(cid, reading, implied, design, v, scope="paper"):
 def test_one_verdict_per_claim_id_under_the_implied_reading_for_the_printed_gains():
     """37 rows over 20 ids are 20 claims: each id's verdict is that of the printed gains under the reading
     the paper implies (else the undecided readings, else the rest); rows are counted apart."""
-    from pipeline.protocol import MIXED, claim_verdicts, counts_by_id
+    from pipeline.ledger.protocol import MIXED, claim_verdicts, counts_by_id
     L = pd.DataFrame([
         _row("C05", "C = I", "yes", "published", NOT_REPRODUCED),
         _row("C05", "frequency outputs", "no", "published", REPRODUCED),
@@ -504,7 +504,7 @@ def test_one_verdict_per_claim_id_under_the_implied_reading_for_the_printed_gain
 
 
 def test_every_id_of_the_real_shaped_ledger_gets_one_verdict(t):
-    from pipeline.protocol import VERDICTS_BY_SCOPE, claim_verdicts
+    from pipeline.ledger.protocol import VERDICTS_BY_SCOPE, claim_verdicts
     L = claims.ledger(t)
     v = claim_verdicts(L)
     assert list(v["id"]) == list(dict.fromkeys(L[L["scope"] == "paper"]["id"]))

@@ -6,8 +6,8 @@ import pytest
 
 from conftest import CASES, ROOT
 from conftest import run_cli as _run
-from pipeline import stages
-from pipeline.errors import EXIT_BUG, EXIT_ENVIRONMENT, EXIT_INPUT, EXIT_INFEASIBLE, SynthesisError
+from pipeline.run import stages
+from pipeline.infra.errors import EXIT_BUG, EXIT_ENVIRONMENT, EXIT_INPUT, EXIT_INFEASIBLE, SynthesisError
 
 
 def _one_error_line(err):

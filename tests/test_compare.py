@@ -6,10 +6,12 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from pipeline import archive, compare, simulate
-from pipeline.cases import load_case
-from pipeline.design import Design, from_published
-from pipeline.model import build_plant
+from pipeline.simulation import archive
+from pipeline.run import compare
+from pipeline.simulation import simulate
+from pipeline.paper.cases import load_case
+from pipeline.model.design import Design, from_published
+from pipeline.model.plant import build_plant
 from simcase import stage_inputs, write_manifest, write_short_case
 
 TOL = """
@@ -168,7 +170,7 @@ def test_json_keys_and_archive_signals_have_their_own_tolerances():
 
 
 def test_a_by_column_that_is_not_a_name_is_refused(tmp_path):
-    from pipeline.errors import InputError
+    from pipeline.infra.errors import InputError
 
     f = tmp_path / "tolerances.toml"
     f.write_text('[formulations]\nby = 3\n')

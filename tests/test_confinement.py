@@ -6,10 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from pipeline import artifacts
-from pipeline.artifacts import confined, remove_stale_temps, write_text
-from pipeline.errors import ConfinementError, InputError, LockBusy
-from pipeline.stages import load_manifest, run_lock, verify_artifacts
+from pipeline.infra import artifacts
+from pipeline.infra.artifacts import confined, remove_stale_temps, write_text
+from pipeline.infra.errors import ConfinementError, InputError, LockBusy
+from pipeline.run.stages import load_manifest, run_lock, verify_artifacts
 
 
 @pytest.fixture

@@ -4,13 +4,14 @@ import numpy as np
 import pytest
 
 from lmicase import case_formulation, objective_for
-from pipeline import lmi, sdp
-from pipeline.conic import DELTA, _COEF_CACHE, _layout, build, main_coefficients, solve
-from pipeline.design import from_published
-from pipeline.omega import lmis
-from pipeline.recheck import certified, recheck
-from pipeline.scaling import Scaling, default_scaling
-from pipeline.variants import VARIANTS
+from pipeline.lmi import solve as lmi
+from pipeline.lmi import sdp
+from pipeline.lmi.conic import DELTA, _COEF_CACHE, _layout, build, main_coefficients, solve
+from pipeline.model.design import from_published
+from pipeline.lmi.omega import lmis
+from pipeline.lmi.recheck import certified, recheck
+from pipeline.lmi.scaling import Scaling, default_scaling
+from pipeline.lmi.variants import VARIANTS
 
 
 @pytest.mark.parametrize("which", ["case1", "case2"])
@@ -86,8 +87,9 @@ def test_sparse_assembly_gives_the_dense_assembly_clarabel_data(which, request, 
     ``sdp.Affine`` unit blocks (the evaluation before the sparse one) are bit-identical (b: the
     sign of its zeros too), for every variant, the rule's objectives, t in both coordinates,
     min_gamma (gamma^2 a variable), a linear cost and fixed gains."""
-    from pipeline import integrated, rule
-    from pipeline.model import build_plant
+    from pipeline.synthesis import integrated
+    from pipeline.lmi import rule
+    from pipeline.model.plant import build_plant
     case = request.getfixturevalue(which)
     plant = build_plant(case.system)
     spec = integrated.case_spec(plant, case)
@@ -124,8 +126,8 @@ def test_sparse_assembly_gives_the_dense_assembly_clarabel_data(which, request, 
 def test_merge_method_is_decided_by_the_variant(case1, plant):
     """No clique merge for an LMI that couples the areas (every variant keeping any of Delta A),
     Clarabel's default for the decoupled one, whatever the topology (conic.merge_method)."""
-    from pipeline import conic
-    from pipeline.spec import make_spec
+    from pipeline.lmi import conic
+    from pipeline.lmi.spec import make_spec
     spec = make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
     assert conic.merge_method(spec, VARIANTS["interactions_as_uncertainty"]) == "none"
     assert conic.merge_method(spec, VARIANTS["as_printed"]) == "none"
@@ -140,7 +142,8 @@ def test_margin_is_held_in_its_own_coordinates_whatever_the_solver_works_in(case
     optimal values agree to 1e-3 (measured: 6e-7 at 3x, 1.7e-4 at 1/3x, where the solve stops on the
     slope of a flat optimum). With the margin left in the solver's coordinates (no margin_scaling)
     the same re-check is not at -SOLVE_MARGIN (measured -8.6e-5 at 3x): the margin moved with them."""
-    from pipeline import integrated, rule
+    from pipeline.synthesis import integrated
+    from pipeline.lmi import rule
     spec = integrated.case_spec(plant, case2)
     v = integrated.formulation(case2)["variant"]
     pilot = lmi.synthesize(spec, v, "feasibility", t_star=False)
@@ -168,7 +171,8 @@ def test_proximal_term_is_mu_times_the_distance_in_margin_coordinates(case1, pla
     random points, whatever coordinates the solver works in."""
     from dataclasses import replace
 
-    from pipeline import integrated, rule
+    from pipeline.synthesis import integrated
+    from pipeline.lmi import rule
     spec = integrated.case_spec(plant, case1)
     ms = Scaling(tuple(np.linspace(0.1, 0.3, spec.n)), tuple(np.linspace(5.0, 50.0, spec.n)))
     sc = Scaling(tuple(np.asarray(ms.z) * 2.0), tuple(np.asarray(ms.q) / 4.0))

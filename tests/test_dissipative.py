@@ -5,15 +5,18 @@ import numpy as np
 import pytest
 
 from conftest import CASES
-from pipeline import checks, dissipative, ica, network
-from pipeline.cases import load_case
-from pipeline.closedloop import composite
-from pipeline.design import from_K_L1, from_published
-from pipeline.model import build_plant, conserved_tie_mode
+from pipeline.verify import verification as checks
+from pipeline.synthesis import dissipative
+from pipeline.synthesis import ica
+from pipeline.model import network
+from pipeline.paper.cases import load_case
+from pipeline.model.closedloop import composite
+from pipeline.model.design import from_K_L1, from_published
+from pipeline.model.plant import build_plant, conserved_tie_mode
 
 
 def _setup(case_file: str, Cx="identity", Ce="identity"):
-    from pipeline.outputs import output_matrix
+    from pipeline.model.outputs import output_matrix
 
     case = load_case(CASES / case_file)
     plant = build_plant(case.system)
@@ -98,7 +101,7 @@ def test_neighbour_bound_majorises_the_interaction_gramian():
 def test_analysis_of_fixed_gains_is_sound_for_the_printed_gains(case_file, outputs):
     """The certificate proves, for the printed gains (data, not a result), a gamma that is never below
     their true-loop H-infinity norm (soundness), computed independently by checks.hinf_of."""
-    from pipeline.outputs import output_matrix
+    from pipeline.model.outputs import output_matrix
 
     case, plant, areas = _setup(case_file, *outputs)
     pub = from_published(case.published, plant)

@@ -1,8 +1,8 @@
 """The feasible-set study (pipeline.studies.feasible_set): its table by hand, and a seeded objective."""
 import numpy as np
 
-from pipeline import integrated
-from pipeline.design import from_published
+from pipeline.synthesis import integrated
+from pipeline.model.design import from_published
 from pipeline.studies import feasible_set as fs
 
 

@@ -7,8 +7,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import archive, figures, paper, simulate
-from pipeline.cases import load_case
+from pipeline.paper import numbering as paper
+from pipeline.simulation import archive
+from pipeline.report import figures
+from pipeline.simulation import simulate
+from pipeline.paper.cases import load_case
 
 from simcase import stage_inputs, write_short_case
 

@@ -1,7 +1,8 @@
 """pipeline.findings: the synthesis findings' polish table, read from the certificates of the session's run."""
 import json
 
-from pipeline import findings, rule
+from pipeline.synthesis import findings
+from pipeline.lmi import rule
 
 
 def _certs(out, case):
@@ -33,7 +34,7 @@ def test_the_printed_gains_text_does_not_depend_on_the_status_word():
     """Measured: one path's solve said optimal_inaccurate and the text added ", recomputed margin x" (equal
     to t*), another's said optimal and did not: the text now shows the last point's margin only where it
     is a different number."""
-    from pipeline import findings
+    from pipeline.synthesis import findings
 
     assert not findings._differs(-0.4868, -0.4868) and not findings._differs(None, -0.48)
     assert findings._differs(-0.29, -0.4868) and not findings._differs(float("nan"), 1.0)

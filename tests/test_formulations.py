@@ -1,7 +1,7 @@
 """The formulation sweep (pipeline.studies.formulations): rows by the rule, tidy output."""
 import pandas as pd
 
-from pipeline.conic import DELTA
+from pipeline.lmi.conic import DELTA
 from pipeline.studies import formulations
 
 

@@ -5,8 +5,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import claim_checks as ck
-from pipeline.protocol import NOT_CHECKABLE, verdict
+from pipeline.ledger import claim_checks as ck
+from pipeline.ledger.protocol import NOT_CHECKABLE, verdict
 from pipeline.studies import fronts
 
 
@@ -95,7 +95,7 @@ def test_design_half_round_trips_and_names_a_broken_file(pipeline_run, tmp_path)
     naming the file and the field."""
     import shutil
 
-    from pipeline.errors import InputError
+    from pipeline.infra.errors import InputError
     from pipeline.studies import fronts_designs
 
     src = pipeline_run.out / "case1"

@@ -237,7 +237,7 @@ def _resolve(spec: str, tmp: Path) -> str:
 
 @contextlib.contextmanager
 def _environ(var: str, value: str):
-    from pipeline.studies import runner
+    from pipeline.infra import parallel as runner
 
     saved, config = os.environ.get(var), dict(runner._config)
     os.environ[var] = value

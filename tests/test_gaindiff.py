@@ -2,8 +2,8 @@ import dataclasses
 
 import numpy as np
 
-from pipeline import gaindiff
-from pipeline.design import from_published
+from pipeline.verify import gaindiff
+from pipeline.model.design import from_published
 
 
 def test_gain_comparison_of_published_with_itself_is_zero(case1, plant):

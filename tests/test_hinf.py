@@ -2,9 +2,10 @@
 import numpy as np
 import pytest
 
-from pipeline import closedloop, hinf
-from pipeline.design import from_published
-from pipeline.model import conserved_tie_mode
+from pipeline.model import closedloop
+from pipeline.verify import hinf
+from pipeline.model.design import from_published
+from pipeline.model.plant import conserved_tie_mode
 
 
 METHODS = {"slicot": hinf.hinf_norm, "bisection": hinf.hinf_bisection, "two_step": hinf.hinf_two_step}

@@ -19,10 +19,11 @@ import pytest
 
 from conftest import CASES, ROOT
 from conftest import run_cli as _run
-from pipeline import cases as cases_mod
-from pipeline import sdp, stages
-from pipeline.errors import EXIT_ENVIRONMENT, EXIT_INPUT, InputError
-from pipeline.studies import runner
+from pipeline.paper import cases as cases_mod
+from pipeline.lmi import sdp
+from pipeline.run import stages
+from pipeline.infra.errors import EXIT_ENVIRONMENT, EXIT_INPUT, InputError
+from pipeline.infra import parallel as runner
 
 
 def _one_error_line(err: str) -> str:
@@ -79,7 +80,7 @@ def _matrix_case(case2):
     """Case 2 with C_x = C_e = the 'frequency' choice written out as an explicit 15 x 15 matrix."""
     import dataclasses
 
-    from pipeline.outputs import output_matrix
+    from pipeline.model.outputs import output_matrix
 
     m = output_matrix("frequency", 3)
     return dataclasses.replace(case2, synthesis=dict(case2.synthesis, Cx=m, Ce=m.copy()))
@@ -87,9 +88,9 @@ def _matrix_case(case2):
 
 def test_explicit_matrices_run_the_sweep_and_the_verification(case2):
     """formulations.py:82 compared a matrix with == (ambiguous truth value), checks.py:59 too."""
-    from pipeline.checks import verification
-    from pipeline.design import from_published
-    from pipeline.model import build_plant
+    from pipeline.verify.verification import verification
+    from pipeline.model.design import from_published
+    from pipeline.model.plant import build_plant
     from pipeline.studies import formulations
 
     case = _matrix_case(case2)
@@ -414,11 +415,11 @@ def test_destabilising_published_gains_are_simulated_not_a_crash(tmp_path):
     """K_1 of Case 2 with the wrong sign and 10x: the response leaves the float range within 60 s."""
     import dataclasses
 
-    from pipeline import archive
-    from pipeline.cases import load_case
-    from pipeline.design import from_published
-    from pipeline.model import build_plant
-    from pipeline.simulate import DIVERGED, simulate
+    from pipeline.simulation import archive
+    from pipeline.paper.cases import load_case
+    from pipeline.model.design import from_published
+    from pipeline.model.plant import build_plant
+    from pipeline.simulation.simulate import DIVERGED, simulate
 
     cases = tmp_path / "cases"
     shutil.copytree(CASES, cases)
@@ -437,7 +438,7 @@ def test_destabilising_published_gains_are_simulated_not_a_crash(tmp_path):
     frames = archive.read_topics(path)
     counts = {name.split("/")[1]: len(f) for name, f in frames.items()}
     assert counts == {"published": len(tr.t), "integrated": len(stable.t)}
-    from pipeline.metrics import archive_metrics
+    from pipeline.simulation.metrics import archive_metrics
     m = archive_metrics(case, path)
     # settling times of a diverging response are NaN (never settles), as documented; nothing overflows
     assert not np.isinf(m["value"].to_numpy(dtype=float)).any() and set(m["design"]) == {"published", "integrated"}
@@ -448,7 +449,7 @@ def test_destabilising_published_gains_are_simulated_not_a_crash(tmp_path):
 @pytest.fixture(scope="module")
 def refset(pipeline_run, tmp_path_factory):
     """The session's run written as a reference set (``write_reference``), to be copied and broken."""
-    from pipeline import compare
+    from pipeline.run import compare
 
     ref = tmp_path_factory.mktemp("refset") / "reference"
     ref.mkdir()
@@ -472,7 +473,7 @@ def _broken(refset, tmp_path, *remove):
                                     ("case1/timeseries_digest.json",)])
 def test_compare_fails_when_a_reference_file_is_missing(refset, tmp_path, remove):
     """compare passed with these reference files deleted (a missing digest: the archive never compared)."""
-    from pipeline import compare
+    from pipeline.run import compare
 
     src, ref = _broken(refset, tmp_path, *remove)
     rows = compare.compare_dirs(src, ref)
@@ -488,7 +489,7 @@ def test_compare_fails_when_a_reference_file_is_missing(refset, tmp_path, remove
 
 
 def test_identical_reference_passes_and_every_listed_file_is_compared(refset):
-    from pipeline import compare
+    from pipeline.run import compare
 
     src, ref = refset
     stats: dict = {}
@@ -502,7 +503,7 @@ def test_identical_reference_passes_and_every_listed_file_is_compared(refset):
 def _png_case(refset):
     from PIL import Image
 
-    from pipeline import compare
+    from pipeline.run import compare
 
     _, ref = refset
     png = ref / "case1" / "figures" / "fig4_frequency_deviation.png"
@@ -511,7 +512,7 @@ def _png_case(refset):
 
 
 def test_png_darkened_by_60_levels_or_with_a_150_px_line_is_caught(refset, tmp_path):
-    from pipeline import compare
+    from pipeline.run import compare
 
     png, tol, a = _png_case(refset)
     dark = a.copy()
@@ -532,7 +533,7 @@ def test_png_darkened_by_60_levels_or_with_a_150_px_line_is_caught(refset, tmp_p
 
 
 def test_corrupt_reference_png_is_a_mismatch_not_exit_4(refset, tmp_path):
-    from pipeline import compare
+    from pipeline.run import compare
 
     src, ref = _broken(refset, tmp_path)
     p = ref / "case1" / "figures" / "fig4_frequency_deviation.png"
@@ -544,7 +545,7 @@ def test_corrupt_reference_png_is_a_mismatch_not_exit_4(refset, tmp_path):
 @pytest.mark.parametrize("rel,text", [("case1/timeseries_digest.json", None), ("manifest.json", "{oops"),
                                       ("case1/gains.csv", "\x00\x01"), ("case1/certificate_integrated.json", "[1,")])
 def test_unreadable_reference_file_is_a_mismatch_not_a_traceback(refset, tmp_path, rel, text):
-    from pipeline import compare
+    from pipeline.run import compare
 
     src, ref = _broken(refset, tmp_path)
     p = ref / rel
@@ -577,7 +578,7 @@ def test_compare_prints_a_summary_first_then_capped_detail_and_writes_the_full_l
     """Issue 20 item 4."""
     import pandas as pd
 
-    from pipeline import compare
+    from pipeline.run import compare
 
     src, ref = _broken(refset, tmp_path)
     g = pd.read_csv(ref / "case1" / "robustness_draws.csv")
@@ -647,7 +648,7 @@ def test_reference_refuses_overlapping_folders(capsys, tmp_path, where):
 def test_reference_takes_the_source_lock_and_keeps_files_it_did_not_write(capsys, pipeline_run, tmp_path):
     import threading
 
-    from pipeline import compare
+    from pipeline.run import compare
 
     src = tmp_path / "src"
     shutil.copytree(pipeline_run.out, src, symlinks=True)
@@ -685,7 +686,7 @@ def test_summary_counts_files_whose_structure_changed():
 
     import pandas as pd
 
-    from pipeline import compare
+    from pipeline.run import compare
 
     stats: dict = {}
     with compare._Collect(stats) as col:

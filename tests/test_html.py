@@ -11,7 +11,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from pipeline import report_html
+from pipeline.report import html as report_html
 
 FIG_SVG = ('<svg xmlns="http://www.w3.org/2000/svg" width="200" height="100" viewBox="0 0 200 100">'
            '<rect width="200" height="100" fill="#ffffff"/><circle cx="100" cy="50" r="40" fill="#1f77b4"/></svg>')

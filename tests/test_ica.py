@@ -5,13 +5,14 @@ import numpy as np
 import pytest
 
 from conftest import CASES
-from pipeline import dissipative, ica
-from pipeline.cases import load_case
-from pipeline.model import build_plant
+from pipeline.synthesis import dissipative
+from pipeline.synthesis import ica
+from pipeline.paper.cases import load_case
+from pipeline.model.plant import build_plant
 
 
 def _areas(case_file="case1.toml"):
-    from pipeline.outputs import output_matrix
+    from pipeline.model.outputs import output_matrix
 
     case = load_case(CASES / case_file)
     plant = build_plant(case.system)
@@ -87,7 +88,7 @@ def test_strip_floor_admits_the_linearisation_points_matrix():
     """A strip's Lyapunov matrix gets the first conditioning rung at or above kappa that its value at the
     linearisation point meets with room to spare, so the point itself is inside every step's floor
     (Case 2: R had cond 1.9e7 > kappa n and every rule step was infeasible)."""
-    from pipeline import ica
+    from pipeline.synthesis import ica
 
     X = np.diag([1.0, 1e-3, 1e-7])
     k = ica._kappa_for(X, ica.KAPPA_LADDER[0])
@@ -140,7 +141,7 @@ def test_analysis_falls_back_to_fixed_multipliers_when_no_joint_pass_rechecks(mo
     margin at +0.6 and the true-loop gamma was inf (2.63 on the default path). Scripted here: the joint
     passes are made to fail; the answer is the fixed-multiplier analysis at the last pass's (c, beta),
     a certificate the re-check passes at the gamma it reports."""
-    from pipeline.design import from_published
+    from pipeline.model.design import from_published
 
     case, plant, areas = _areas()
     pub = from_published(case.published, plant)
@@ -169,7 +170,7 @@ def test_analysis_backs_off_from_the_boundary_when_no_pass_rechecks(monkeypatch)
     the boundary (margins +3.9e-5, +6.9e-4) and the fixed-multiplier pass ended in a solver error: inf.
     Scripted here (every minimising pass made to fail): the answer is a point at gamma^2 a step of
     CENTRE_BACKOFF above the last pass's, at least the true optimum and certified by the re-check."""
-    from pipeline.design import from_published
+    from pipeline.model.design import from_published
 
     case, plant, areas = _areas()
     pub = from_published(case.published, plant)
@@ -198,7 +199,7 @@ def test_analysis_retries_a_first_pass_that_ends_without_a_point(monkeypatch):
     """Scripted: the first minimising pass returns no point at all (a solver error); the analysis
     retries that pass from the scalar start scaled by FIRST_PASS_RETRY, and goes on to a certificate
     the re-check passes at the gamma it reports."""
-    from pipeline.design import from_published
+    from pipeline.model.design import from_published
 
     case, plant, areas = _areas()
     pub = from_published(case.published, plant)
@@ -233,8 +234,8 @@ def test_true_loop_analysis_of_the_qdldl_paths_case2_design_is_certified():
     import pandas as pd
 
     from conftest import ROOT
-    from pipeline import sound
-    from pipeline.design import from_frame
+    from pipeline.synthesis import sound
+    from pipeline.model.design import from_frame
 
     case = load_case(CASES / "case2.toml")
     plant = build_plant(case.system)

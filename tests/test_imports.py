@@ -92,7 +92,7 @@ def _reachable(graph: dict[str, set[str]], start: str) -> set[str]:
 
 def test_pipeline_has_no_import_cycles():
     graph = import_graph(PKG)
-    assert {"model", "cases", "lmi", "conic", "studies.runner"} <= set(graph)      # the walk saw the package
+    assert {"model.plant", "paper.cases", "lmi.solve", "lmi.conic", "infra.parallel"} <= set(graph)      # the walk saw the package
     assert not cycles(graph), f"import cycles among pipeline modules: {cycles(graph)}"
 
 
@@ -115,7 +115,6 @@ def test_a_planted_cycle_is_found(tmp_path):
 def test_verification_and_the_plant_side_do_not_climb_into_the_synthesis():
     """checks (verification), outputs and obstruction read the plant, never the LMI code above it."""
     graph = import_graph(PKG)
-    synthesis_side = {"lmi", "conic", "recheck", "objectives", "scaling", "omega", "spec", "integrated", "rule",
-                      "separated", "sdp", "synthesis"}
-    for mod in ("checks", "outputs", "obstruction"):
+    synthesis_side = {m for m in graph if m.split(".")[0] in ("lmi", "synthesis")}
+    for mod in ("verify.verification", "model.outputs", "model.obstruction"):
         assert not _reachable(graph, mod) & synthesis_side, (mod, sorted(_reachable(graph, mod) & synthesis_side))

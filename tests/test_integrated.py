@@ -2,9 +2,11 @@
 import numpy as np
 import pytest
 
-from pipeline import audit, integrated, rule
-from pipeline.conic import DELTA
-from pipeline.errors import SynthesisError
+from pipeline.verify import audit
+from pipeline.synthesis import integrated
+from pipeline.lmi import rule
+from pipeline.lmi.conic import DELTA
+from pipeline.infra.errors import SynthesisError
 
 
 def test_case2_integrated_is_certified_and_in_its_strips(case2, plant):
@@ -49,8 +51,8 @@ def test_ring_of_ten_areas_synthesises_with_the_simplified_variant(case1, monkey
     conic.merge_method) and no Clarabel panic on the way."""
     import dataclasses
 
-    from pipeline import sdp
-    from pipeline.model import build_plant
+    from pipeline.lmi import sdp
+    from pipeline.model.plant import build_plant
     N, T = 10, np.zeros((10, 10))
     for e in range(N):             # bench_scaling.n_area_system: Table 1's areas and T_ij cycled
         T[e, (e + 1) % N] = T[(e + 1) % N, e] = (0.1986, 0.2148, 0.1830)[e % 3]

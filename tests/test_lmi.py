@@ -2,14 +2,14 @@
 import numpy as np
 import pytest
 
-from pipeline import lmi
-from pipeline.cases import load_case
-from pipeline.conic import DELTA
-from pipeline.design import from_published
-from pipeline.errors import InputError
-from pipeline.recheck import certified, recheck
-from pipeline.spec import make_spec
-from pipeline.variants import VARIANTS
+from pipeline.lmi import solve as lmi
+from pipeline.paper.cases import load_case
+from pipeline.lmi.conic import DELTA
+from pipeline.model.design import from_published
+from pipeline.infra.errors import InputError
+from pipeline.lmi.recheck import certified, recheck
+from pipeline.lmi.spec import make_spec
+from pipeline.lmi.variants import VARIANTS
 
 
 def test_as_printed_is_not_certified_and_its_margin_is_not_negative(spec1):
@@ -55,7 +55,7 @@ def test_an_inaccurate_status_with_a_point_that_rechecks_is_accepted_and_recorde
     """Issue 18 item 4: the status word is advice, the numpy re-check the certificate. Every solve
     relabelled optimal_inaccurate: the pilot, the design and t* are still accepted, because their
     points re-check; each attempt records both the status and the re-check."""
-    from pipeline.conic import solve
+    from pipeline.lmi.conic import solve
     monkeypatch.setattr(lmi, "solve", _relabelled(solve))
     out = lmi.synthesize(spec1, "decoupled", "feasibility")
     assert out.certified, out.reason
@@ -67,7 +67,7 @@ def test_an_inaccurate_status_with_a_point_that_rechecks_is_accepted_and_recorde
 def test_an_inaccurate_point_that_fails_the_recheck_is_never_certified(spec1, monkeypatch):
     """The same relabelled solves, their points tampered with (Z negated): nothing is certified, t* is
     empty (no point re-checks with its own t), the status and the recomputed margin are recorded."""
-    from pipeline.conic import solve
+    from pipeline.lmi.conic import solve
     monkeypatch.setattr(lmi, "solve", _relabelled(solve, tamper=True))
     out = lmi.synthesize(spec1, "decoupled", "min_t")
     assert not out.certified and out.K is None
@@ -132,7 +132,7 @@ def test_analyse_gains_keeps_a_certificate_a_later_solve_disagrees_with(monkeypa
     certificate: the earlier point is kept. Scripted solves, so the path does not matter."""
     from types import SimpleNamespace
 
-    from pipeline import lmi
+    from pipeline.lmi import solve as lmi
 
     script = iter([(-0.2956, -0.2956 + 2e-5), (-0.48300, -0.48300 + 3e-6), (1.534, 1.534)])
     monkeypatch.setattr(lmi, "_structural", lambda spec, v: None)

@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 from scipy.optimize import brentq
 
-from pipeline import metrics
+from pipeline.simulation import metrics
 
 H = 1e-3  # grid step of the closed-form tests (s)
 
@@ -149,8 +149,8 @@ def test_not_settled_is_nan():
 # --------------------------------------------------------------------------- stage
 
 def test_metrics_stage(tmp_path):
-    from pipeline import simulate
-    from pipeline.cases import load_case
+    from pipeline.simulation import simulate
+    from pipeline.paper.cases import load_case
     from simcase import stage_inputs, write_short_case
 
     case = load_case(write_short_case(tmp_path, "case2", horizon=12.0,
@@ -171,7 +171,7 @@ def test_metrics_stage(tmp_path):
     b = m[m.design == "separated"].drop(columns="design").reset_index(drop=True)
     pd.testing.assert_frame_equal(a, b)
     # Cross-check rows against the archive by hand.
-    from pipeline.archive import read_topic
+    from pipeline.simulation.archive import read_topic
     f = read_topic(out / "timeseries.mcap", "/published/area1")
     w = f[(f.t >= 1.0) & (f.t < 6.0)]
     row = metrics.wide(m).set_index(["design", "area", "signal", "step"]).loc[("published", 1, "df", 1)]

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from pipeline.cases import Area, System
-from pipeline.model import build_plant, conserved_tie_mode
+from pipeline.paper.cases import Area, System
+from pipeline.model.plant import build_plant, conserved_tie_mode
 
 
 def test_area1_matrices_by_hand(plant):
@@ -87,7 +87,7 @@ def test_block_diagonal_is_scipys_block_diag():
     import numpy as np
     from scipy.linalg import block_diag
 
-    from pipeline.model import block_diagonal
+    from pipeline.model.plant import block_diagonal
 
     rng = np.random.default_rng(1)
     for shapes in ([(5, 5)] * 3, [(1, 5)] * 2, [(5, 1)] * 3, [(3, 5)], [(0, 0), (2, 2)], [(5, 3), (5, 5)]):

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from pipeline import paper
+from pipeline.paper import numbering as paper
 
 ROOT = Path(__file__).resolve().parents[1]
 #: ../shared/paper from the main checkout; ../../shared/paper from a worktree under /work/wt/<name>
@@ -77,7 +77,7 @@ def test_planted_wrong_numbers_fail(text, expect):
 
 
 def _project_texts() -> list[Path]:
-    files = sorted((ROOT / "pipeline").glob("*.py")) + sorted((ROOT / "pipeline" / "studies").glob("*.py"))
+    files = sorted((ROOT / "pipeline").rglob("*.py"))
     files += [ROOT / "README.md"] + sorted((ROOT / "paper_cases").glob("*.toml"))
     return [p for p in files if p.exists()]
 

@@ -3,11 +3,11 @@ import numpy as np
 import pytest
 
 from lmicase import case_formulation, objective_for, random_C
-from pipeline import lmi
-from pipeline.conic import DELTA, build, solve
-from pipeline.objectives import OBJECTIVES, Objective, as_objective
-from pipeline.recheck import certified, recheck
-from pipeline.variants import VARIANTS
+from pipeline.lmi import solve as lmi
+from pipeline.lmi.conic import DELTA, build, solve
+from pipeline.lmi.objectives import OBJECTIVES, Objective, as_objective
+from pipeline.lmi.recheck import certified, recheck
+from pipeline.lmi.variants import VARIANTS
 
 
 @pytest.mark.parametrize("which,oname", [

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from pipeline.audit import consistency
-from pipeline.design import from_published
-from pipeline.observer import L1_from_Phi, decoupling_H, observer_from_L1, psi
+from pipeline.verify.audit import consistency
+from pipeline.model.design import from_published
+from pipeline.model.observer import L1_from_Phi, decoupling_H, observer_from_L1, psi
 
 
 @pytest.mark.parametrize("case_name", ["case1", "case2"])

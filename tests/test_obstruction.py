@@ -1,11 +1,11 @@
 """The structural obstruction of Theorems 2/3 as printed (pipeline.obstruction), from the plant's arrays."""
 import numpy as np
 
-from pipeline.model import I_DPTIE, N_STATES, block_diagonal
-from pipeline.obstruction import omega11, structural_infeasibility, structural_obstruction
-from pipeline.omega import lmis
-from pipeline.spec import make_spec
-from pipeline.variants import VARIANTS
+from pipeline.model.plant import I_DPTIE, N_STATES, block_diagonal
+from pipeline.model.obstruction import omega11, structural_infeasibility, structural_obstruction
+from pipeline.lmi.omega import lmis
+from pipeline.lmi.spec import make_spec
+from pipeline.lmi.variants import VARIANTS
 
 
 def test_as_printed_quadratic_form_vanishes_on_the_conserved_mode(case2, plant):

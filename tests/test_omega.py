@@ -1,8 +1,8 @@
 """The LMIs of Theorem 2/3 (pipeline.omega): sizes and symmetry for every variant."""
 import numpy as np
 
-from pipeline.omega import lmis
-from pipeline.variants import VARIANTS
+from pipeline.lmi.omega import lmis
+from pipeline.lmi.variants import VARIANTS
 
 
 def test_omega_size_and_symmetry(spec1):

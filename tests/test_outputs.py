@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from pipeline.cases import OUTPUT_CHOICES
-from pipeline.model import N_STATES
-from pipeline.outputs import case_choices, choice_label, output_matrix
+from pipeline.paper.cases import OUTPUT_CHOICES
+from pipeline.model.plant import N_STATES
+from pipeline.model.outputs import case_choices, choice_label, output_matrix
 
 
 def test_every_case_file_choice_has_a_matrix():

@@ -6,9 +6,9 @@ import pandas as pd
 
 from conftest import CASES
 from pipeline import cli
-from pipeline.claims import CLAIMS
-from pipeline.protocol import VERDICTS, problems
-from pipeline.stages import CASE_STAGES, run_all
+from pipeline.ledger.claims import CLAIMS
+from pipeline.ledger.protocol import VERDICTS, problems
+from pipeline.run.stages import CASE_STAGES, run_all
 
 CASE_ARTIFACTS = {"certificate_integrated.json", "certificate_separated.json", "synthesis_gains.csv",
                   "verification.csv", "gain_comparison.csv", "synthesis_findings.md", "formulations.csv",
@@ -135,14 +135,15 @@ def test_every_design_certified_for_eq14_meets_gamma_on_the_true_loop(pipeline_r
     import numpy as np
     import pandas as pd
 
-    from pipeline import checks, sound
-    from pipeline.cases import load_case
-    from pipeline.closedloop import composite
-    from pipeline.design import from_frame
-    from pipeline.dissipative import global_controller_reduced
-    from pipeline.eigen import conserved_mask
-    from pipeline.model import build_plant, conserved_tie_mode
-    from pipeline.network import reduced_basis
+    from pipeline.verify import verification as checks
+    from pipeline.synthesis import sound
+    from pipeline.paper.cases import load_case
+    from pipeline.model.closedloop import composite
+    from pipeline.model.design import from_frame
+    from pipeline.synthesis.dissipative import global_controller_reduced
+    from pipeline.verify.eigen import conserved_mask
+    from pipeline.model.plant import build_plant, conserved_tie_mode
+    from pipeline.model.network import reduced_basis
 
     seen = 0
     for name in ("case1", "case2"):
@@ -184,10 +185,12 @@ def test_case2_integrated_design_does_not_depend_on_the_linear_solver(pipeline_r
     import numpy as np
     import pandas as pd
 
-    from pipeline import compare, sdp, sound
-    from pipeline.cases import load_case
-    from pipeline.design import from_frame
-    from pipeline.model import build_plant
+    from pipeline.run import compare
+    from pipeline.lmi import sdp
+    from pipeline.synthesis import sound
+    from pipeline.paper.cases import load_case
+    from pipeline.model.design import from_frame
+    from pipeline.model.plant import build_plant
 
     ref = json.loads((pipeline_run.out / "case2" / "certificate_integrated.json").read_text())
     monkeypatch.setenv(sdp.DIRECT_SOLVE_ENV, "qdldl")
@@ -216,10 +219,12 @@ def test_integrated_certificates_recheck_from_their_own_json(pipeline_run):
     import numpy as np
     import pandas as pd
 
-    from pipeline import dissipative, ica, sound
-    from pipeline.cases import load_case
-    from pipeline.design import from_frame
-    from pipeline.model import build_plant
+    from pipeline.synthesis import dissipative
+    from pipeline.synthesis import ica
+    from pipeline.synthesis import sound
+    from pipeline.paper.cases import load_case
+    from pipeline.model.design import from_frame
+    from pipeline.model.plant import build_plant
 
     for name in ("case1", "case2"):
         cert = json.loads((pipeline_run.out / name / "certificate_integrated.json").read_text())

@@ -2,9 +2,12 @@
 import numpy as np
 import pytest
 
-from pipeline import closedloop, eigen, hinf, readings
-from pipeline.design import from_K_L1, from_published
-from pipeline.model import build_plant, conserved_tie_mode
+from pipeline.model import closedloop
+from pipeline.verify import eigen
+from pipeline.verify import hinf
+from pipeline.verify import readings
+from pipeline.model.design import from_K_L1, from_published
+from pipeline.model.plant import build_plant, conserved_tie_mode
 
 
 @pytest.fixture(scope="module")

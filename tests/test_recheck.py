@@ -1,5 +1,5 @@
 """The numpy re-check behind every certificate (pipeline.recheck)."""
-from pipeline.recheck import spectral_norm_sym
+from pipeline.lmi.recheck import spectral_norm_sym
 
 
 def test_spectral_norm_of_a_symmetric_matrix_from_its_eigenvalues():

@@ -7,9 +7,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import figures, metrics, paper, report, schema, simulate
-from pipeline.artifacts import write_csv
-from pipeline.cases import load_case
+from pipeline.paper import numbering as paper
+from pipeline.report import document as report
+from pipeline.report import figures
+from pipeline.simulation import metrics
+from pipeline.infra import schema
+from pipeline.simulation import simulate
+from pipeline.infra.artifacts import write_csv
+from pipeline.paper.cases import load_case
 
 from simcase import stage_inputs, write_short_case
 
@@ -197,7 +202,8 @@ def test_stage_writes_html_and_data_dictionary(site, monkeypatch):
 
 
 def test_foxglove_layout_committed_and_current():
-    from pipeline import archive, foxglove
+    from pipeline.simulation import archive
+    from pipeline.simulation import foxglove
 
     committed = foxglove.LAYOUT_PATH.read_text()
     assert committed == foxglove.text(), "artifacts/foxglove_layout.json is stale: run python -m pipeline.foxglove"
@@ -318,7 +324,7 @@ def test_fronts_summary_is_one_row_per_design_with_the_reason_of_an_uncertified_
 
 
 def test_a_long_cell_is_cut_at_the_same_word_whatever_its_numbers_print_with():
-    from pipeline import compare
+    from pipeline.run import compare
 
     a = "case2: df: ITAE 0.00797 vs 0.0699, max peak 0.00152 vs 0.00349; dPtie: ITAE 0.00908 vs 0.0661, max peak"
     b = a.replace("0.0699", "0.0695").replace("0.00349", "3.49e-3")
@@ -328,7 +334,7 @@ def test_a_long_cell_is_cut_at_the_same_word_whatever_its_numbers_print_with():
 
 
 def test_a_verbatim_copy_of_a_csv_is_masked_by_compare_and_its_name_kept():
-    from pipeline import compare
+    from pipeline.run import compare
 
     a = "\n".join(["# x", *report.copy_of("case1/formulations.csv", ["| a |", "|---|", "| 3.36e+05 |"]), "end 1.0"])
     b = a.replace("3.36e+05", "4.52e+06")

@@ -6,11 +6,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import closedloop
-from pipeline.metrics import settling_time
-from pipeline.design import from_published
-from pipeline.model import build_plant
-from pipeline.simulate import simulate
+from pipeline.model import closedloop
+from pipeline.simulation.metrics import settling_time
+from pipeline.model.design import from_published
+from pipeline.model.plant import build_plant
+from pipeline.simulation.simulate import simulate
 from pipeline.studies import robustness as R
 
 

@@ -2,9 +2,10 @@
 import numpy as np
 import pytest
 
-from pipeline import integrated, rule
-from pipeline.model import build_plant
-from pipeline.scaling import Scaling
+from pipeline.synthesis import integrated
+from pipeline.lmi import rule
+from pipeline.model.plant import build_plant
+from pipeline.lmi.scaling import Scaling
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +63,8 @@ def test_integrated_case1_design_is_the_lowest_of_solves_in_other_coordinates(ca
     held in the design's coordinates) solved at the margin's scaling times 0.3, 3 and 10 finds no
     accepted point lower than the design by more than POLISH_RTOL."""
     import numpy as np
-    from pipeline import integrated, rule
+    from pipeline.synthesis import integrated
+    from pipeline.lmi import rule
     spec = integrated.case_spec(plant, case1)
     variant = integrated.formulation(case1)["variant"]
     hints, _ = integrated.decoupled_hint(spec, variant)
@@ -102,7 +104,7 @@ def test_units_and_margin_coordinates_are_powers_of_two(case1, plant):
     """The rule's weights (rule.weights_at) and the margin's coordinates (Scaling.rounded) are powers
     of two within a factor sqrt 2 of the point's own numbers, and a perturbation of the point in its
     last digits (1e-9 relative) leaves them bit-identical."""
-    from pipeline import lmi
+    from pipeline.lmi import solve as lmi
     spec = integrated.case_spec(plant, case1)
     sol = lmi.synthesize(spec, "decoupled", "feasibility", t_star=False).solution
     raw = [rule.bound_check(z, m, 1.0, 1.0, "controller")["gain_bound"] for z, m in zip(sol.Z, sol.M1)]
@@ -124,7 +126,8 @@ def test_conditioning_rows_do_not_spread_the_conic_data(case1, plant):
     coordinates and spread the columns' largest entries over eight decades (2.2e-2 to 3.7e6,
     Case 1, measured); with the floors in units of their binding value (rule._scalar_scale) the
     columns' largest entries span 2.2e-2 to 2.6e2, the spread of Omega's own columns."""
-    from pipeline import conic, lmi
+    from pipeline.lmi import solve as lmi
+    from pipeline.lmi import conic
     spec = integrated.case_spec(plant, case1)
     hints, _ = integrated.decoupled_hint(spec, "interactions_as_uncertainty", t_star=False)
     pilot = lmi.synthesize(spec, "interactions_as_uncertainty", "feasibility", hints=hints, t_star=False)
@@ -142,7 +145,7 @@ def test_rule_design_accepts_an_inaccurate_point_that_rechecks(case2, plant, mon
     re-check. A tampered point (Z negated) is never accepted."""
     import dataclasses
 
-    from pipeline.conic import solve as real
+    from pipeline.lmi.conic import solve as real
     spec = integrated.case_spec(plant, case2)
     variant = integrated.formulation(case2)["variant"]
 

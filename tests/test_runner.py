@@ -9,7 +9,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from pipeline.studies import runner
+from pipeline.infra import parallel as runner
 
 CASE1 = None
 
@@ -27,10 +27,11 @@ def numeric_task(task: tuple[int, int]) -> tuple[int, float, float]:
 def hinf_task(task: tuple[int, float]) -> tuple[int, float]:
     """A small real task: the H-inf norm of Eq. (14)'s loop (published Case 1 gains, conserved
     mode removed) with every area's T_g scaled by ``scale``."""
-    from pipeline import closedloop, hinf
-    from pipeline.cases import load_case
-    from pipeline.design import from_published
-    from pipeline.model import build_plant, conserved_tie_mode
+    from pipeline.model import closedloop
+    from pipeline.verify import hinf
+    from pipeline.paper.cases import load_case
+    from pipeline.model.design import from_published
+    from pipeline.model.plant import build_plant, conserved_tie_mode
     from conftest import CASES
 
     seed, scale = task

@@ -6,8 +6,8 @@ import re
 import pandas as pd
 import pytest
 
-from pipeline import schema
-from pipeline.cases import load_case
+from pipeline.infra import schema
+from pipeline.paper.cases import load_case
 
 from simcase import stage_inputs, write_short_case
 

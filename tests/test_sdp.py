@@ -4,12 +4,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from pipeline import sdp
-from pipeline.conic import DELTA, _COEF_CACHE, build, solve
-from pipeline.model import build_plant
-from pipeline.recheck import certified, recheck
-from pipeline.spec import make_spec
-from pipeline.variants import VARIANTS
+from pipeline.lmi import sdp
+from pipeline.lmi.conic import DELTA, _COEF_CACHE, build, solve
+from pipeline.model.plant import build_plant
+from pipeline.lmi.recheck import certified, recheck
+from pipeline.lmi.spec import make_spec
+from pipeline.lmi.variants import VARIANTS
 
 
 def _affine(rng, shape, K):

@@ -11,11 +11,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import metrics
-from pipeline.design import from_published
-from pipeline.errors import InputError
-from pipeline.model import build_plant
-from pipeline.simulate import simulate
+from pipeline.simulation import metrics
+from pipeline.model.design import from_published
+from pipeline.infra.errors import InputError
+from pipeline.model.plant import build_plant
+from pipeline.simulation.simulate import simulate
 from pipeline.studies import sensitivity as S
 from pipeline.studies import sensitivity_designs as SD
 
@@ -215,7 +215,8 @@ def test_integrated_cells_are_keeps_delta_a_designs_from_the_main_point(case1, m
     """The adapter designs a keeps_delta_a cell with sound.design at the cell's gamma, from the start point,
     STEPS steps, map inside the task; the formulation cell with integrated.integrated (the simplified
     variant); never the other way round."""
-    from pipeline import integrated, sound
+    from pipeline.synthesis import integrated
+    from pipeline.synthesis import sound
 
     plant = build_plant(case1.system)
     pub = from_published(case1.published, plant)
@@ -325,7 +326,7 @@ def test_the_two_stages_through_their_files_give_the_in_memory_study(case2, monk
 
 
 def _csv(path, frame):
-    from pipeline.artifacts import write_csv
+    from pipeline.infra.artifacts import write_csv
     return write_csv(path, frame)
 
 
@@ -360,13 +361,13 @@ def test_an_edit_of_the_response_half_leaves_the_syntheses_key_alone():
     """The stage key hashes the stage module's source and its imports: the design stage's module
     must not import the response half (simulation, verdict rule, figure); it starts from the synthesize
     stage's certificate, so it follows that stage."""
-    from pipeline.stages import CASE_STAGES, PKG, code_deps
+    from pipeline.run.stages import CASE_STAGES, PKG, code_deps
 
     spec = {s.name: s for s in CASE_STAGES}
     design_deps = set(code_deps(spec["sensitivity_designs"].module))
     response_deps = set(code_deps(spec["sensitivity"].module))
     assert PKG / "studies" / "sensitivity.py" not in design_deps
-    assert PKG / "sound.py" in design_deps and PKG / "separated.py" in design_deps
+    assert PKG / "synthesis" / "sound.py" in design_deps and PKG / "synthesis" / "separated.py" in design_deps
     assert PKG / "studies" / "sensitivity_designs.py" in response_deps      # it reads the design files
     assert "disturbance" not in spec["sensitivity_designs"].fields and "disturbance" in spec["sensitivity"].fields
     assert set(spec["sensitivity_designs"].needs) == {SD.START_NAME} <= set(spec["synthesize"].writes)
@@ -379,8 +380,8 @@ def test_sensitivity_of_the_session_run(pipeline_run):
     """Both cases: the gamma line has both designs at 9 gammas spanning 0.5 to 8 x the paper's; every
     integrated cell but the formulation one is a keeps_delta_a design; the summary's fragility is what the
     rows say; one cell re-designed here is the design of the file (the same design, not the old variant)."""
-    from pipeline import sound
-    from pipeline.cases import load_case
+    from pipeline.synthesis import sound
+    from pipeline.paper.cases import load_case
 
     for name in ("case1", "case2"):
         case = load_case(pipeline_run.cases / f"{name}.toml")

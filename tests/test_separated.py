@@ -2,7 +2,9 @@
 import numpy as np
 import pytest
 
-from pipeline import integrated, rule, separated
+from pipeline.synthesis import integrated
+from pipeline.lmi import rule
+from pipeline.synthesis import separated
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +44,7 @@ def test_baseline_records_the_same_indices_as_the_integrated_design(case1, plant
 
 
 def test_case2_baseline_at_the_case_gamma_in_its_strips(case2, plant):
-    from pipeline import audit
+    from pipeline.verify import audit
     d, cert = separated.separated(plant, case2)
     assert cert["gamma_search"] is None and cert["parameters"]["gamma"] == case2.gamma
     checks = audit.eigen_checks(plant, case2, d)
@@ -121,7 +123,7 @@ def test_area_problem_accepts_an_inaccurate_point_that_rechecks(case2, plant, mo
     is accepted."""
     import dataclasses
 
-    from pipeline import sdp
+    from pipeline.lmi import sdp
     real = sdp.Program.solve
 
     def relabel(tamper):

@@ -7,11 +7,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import simulate
-from pipeline.cases import Disturbance, load_case
-from pipeline.closedloop import implemented
-from pipeline.design import Design, from_published
-from pipeline.model import build_plant
+from pipeline.simulation import simulate
+from pipeline.paper.cases import Disturbance, load_case
+from pipeline.model.closedloop import implemented
+from pipeline.model.design import Design, from_published
+from pipeline.model.plant import build_plant
 
 from simcase import stage_inputs, write_short_case
 
@@ -138,7 +138,7 @@ def test_run_simulates_every_design_in_gains(tmp_path):
     case, plant, design = _setup("case2", tmp_path)
     out = stage_inputs(tmp_path / "out", case, extra_names=("integrated",))
     paths = simulate.run(case, out)
-    from pipeline import archive
+    from pipeline.simulation import archive
     assert paths == [out / "timeseries.mcap"]
     assert archive.designs_in(paths[0]) == ["published", "integrated"]
     assert simulate.ordered_designs(["separated", "x", "published", "integrated"]) == \

@@ -32,10 +32,11 @@ def _bench():
 
 @pytest.mark.parametrize("topology,n", [("chain", 10), ("ring", 10), ("chain", 20), ("ring", 20)])
 def test_certified_means_the_true_loop_meets_gamma_at_n_areas(case1, topology, n):
-    from pipeline import checks, sound
-    from pipeline.closedloop import composite
-    from pipeline.eigen import conserved_mask
-    from pipeline.model import build_plant, conserved_tie_mode
+    from pipeline.verify import verification as checks
+    from pipeline.synthesis import sound
+    from pipeline.model.closedloop import composite
+    from pipeline.verify.eigen import conserved_mask
+    from pipeline.model.plant import build_plant, conserved_tie_mode
 
     case = _bench().n_area_case(case1, n, topology)
     plant = build_plant(case.system)
@@ -57,8 +58,8 @@ def test_an_uncertified_result_is_reported_not_raised(case1, monkeypatch):
     """gamma far below what the certificate can prove: phase 1 ends without a certified point, and the
     design says so (certified false, a reason) instead of returning gains (one feasibility step: the
     outcome, not the search, is tested)."""
-    from pipeline import sound
-    from pipeline.model import build_plant
+    from pipeline.synthesis import sound
+    from pipeline.model.plant import build_plant
 
     monkeypatch.setattr(sound, "FEASIBILITY_STEPS", 1)
     plant = build_plant(case1.system)
@@ -73,9 +74,9 @@ def test_per_area_steps_on_a_dask_cluster_give_the_in_process_gains(case1):
     the areas are independent problems, whatever runs them. One rule step (the path, not the rule,
     is under test)."""
     distributed = pytest.importorskip("distributed")
-    from pipeline import sound
-    from pipeline.model import build_plant
-    from pipeline.studies import runner
+    from pipeline.synthesis import sound
+    from pipeline.model.plant import build_plant
+    from pipeline.infra import parallel as runner
 
     plant = build_plant(case1.system)
     ref, cref, _ = sound.design(plant, case1, steps=1, map_fn=lambda f, ts: list(map(f, ts)))

@@ -12,7 +12,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 
 import spread  # noqa: E402
 
-from pipeline import compare  # noqa: E402
+from pipeline.run import compare  # noqa: E402
 
 
 def test_fit_covers_every_entry_and_sends_loose_mid_size_entries_to_the_absolute_part():

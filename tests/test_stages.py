@@ -3,8 +3,8 @@ import json
 
 import pytest
 
-from pipeline.artifacts import write_text
-from pipeline.stages import Stage, code_deps, run_stages
+from pipeline.infra.artifacts import write_text
+from pipeline.run.stages import Stage, code_deps, run_stages
 
 
 def _manifest():
@@ -93,35 +93,36 @@ def test_tampered_output_is_regenerated(tmp_path):
 
 
 def test_code_deps_follow_the_import_graph():
-    names = {p.stem for p in code_deps("audit")}
-    assert {"audit", "model", "cases", "eigen", "closedloop", "design", "observer", "artifacts"} <= names
+    names = {p.stem for p in code_deps("verify.audit")}
+    assert {"audit", "plant", "cases", "eigen", "closedloop", "design", "observer", "artifacts"} <= names
     assert "stages" not in names
 
 
 def test_code_deps_resolve_subpackage_imports(tmp_path):
     """A study stage in pipeline/studies/ (``StageSpec(..., "studies.x", ...)``) keys on what it imports."""
-    from pipeline.stages import _imports_of
+    from pipeline.run.stages import _imports_of
 
     src = tmp_path / "x.py"
-    src.write_text("from ..cases import Case\nfrom .runner import map_tasks\nfrom pipeline.model import build_plant\n"
-                   "from . import runner\nimport numpy\n")
-    assert _imports_of("studies.x", str(src), 0) == {"cases", "studies", "studies.runner", "model"}
-    assert [p.name for p in code_deps("studies.runner")] == ["runner.py"]
+    src.write_text("from ..paper.cases import Case\nfrom ..infra.parallel import map_tasks\nfrom pipeline.model import plant\n"
+                   "from . import robustness\nimport numpy\n")
+    assert _imports_of("studies.x", str(src), 0) == {"paper.cases", "infra.parallel", "model", "model.plant",
+                                                      "studies", "studies.robustness"}
+    assert [p.name for p in code_deps("infra.parallel")] == ["parallel.py"]
 
 
 def test_adding_a_case_stage_is_one_spec_line(monkeypatch, tmp_path):
-    from pipeline import stages
-    from pipeline.cases import load_case
+    from pipeline.run import stages
+    from pipeline.paper.cases import load_case
     from conftest import CASES
 
-    spec = stages.StageSpec("robustness", "studies.runner", "map_tasks", stages.DESIGN_FIELDS, ("gains.csv",))
+    spec = stages.StageSpec("robustness", "infra.parallel", "map_tasks", stages.DESIGN_FIELDS, ("gains.csv",))
     monkeypatch.setattr(stages, "CASE_STAGES", stages.CASE_STAGES + (spec,))
     plan = stages.plan([load_case(CASES / "case1.toml")], tmp_path)
     st = next(s for s in plan if s.name == "case1/robustness")
     assert st.inputs == [tmp_path / "case1" / "gains.csv"] and "case1.synthesis" in st.params
     assert "case1/robustness" in plan[-1].after                   # the report follows every case stage
     key, hashes = stages._key(st, tmp_path, {"stages": {}})
-    assert any(k.endswith("studies/runner.py") for k in hashes)
+    assert any(k.endswith("infra/parallel.py") for k in hashes)
 
 
 def _graph(tmp_path, fail_b=False):
@@ -133,7 +134,7 @@ def _graph(tmp_path, fail_b=False):
 
     def stage_b():
         if fail_b:
-            from pipeline.errors import InputError
+            from pipeline.infra.errors import InputError
             raise InputError("case9.toml", "system.T", "not symmetric")
         return [write_text(out / "b.txt", "b")]
 
@@ -149,7 +150,7 @@ def test_stage_graph_on_the_pool_runs_each_stage_after_its_producers(tmp_path, m
     """The stage graph (``_run_graph``): every stage runs in a pool worker, a stage after the
     stages it depends on, the manifest records each; a rerun skips in this process; an upstream
     change reruns its dependents only."""
-    from pipeline import stages
+    from pipeline.run import stages
 
     monkeypatch.setattr(stages, "_use_graph", lambda *a: True)
     (tmp_path / "in.txt").write_text("x")
@@ -168,8 +169,8 @@ def test_stage_graph_on_the_pool_runs_each_stage_after_its_producers(tmp_path, m
 def test_stage_graph_error_in_a_worker_reaches_the_caller_as_itself(tmp_path, monkeypatch):
     """An InputError raised in a pool worker arrives as an InputError (one line for the CLI, exit 2):
     it survives pickling; the stages that completed are recorded, the failed one and its dependents not."""
-    from pipeline import stages
-    from pipeline.errors import InputError
+    from pipeline.run import stages
+    from pipeline.infra.errors import InputError
 
     monkeypatch.setattr(stages, "_use_graph", lambda *a: True)
     (tmp_path / "in.txt").write_text("x")
@@ -184,7 +185,7 @@ def test_stage_graph_error_in_a_worker_reaches_the_caller_as_itself(tmp_path, mo
 def test_case_stage_edges_match_what_the_stages_write():
     """Every need of a case stage has a producer (``StageSpec.writes``), and in the committed
     reference manifest that producer wrote the file: the graph's edges are the data flow."""
-    from pipeline import stages
+    from pipeline.run import stages
 
     deps = stages._producers(stages.CASE_STAGES)
     ref = json.loads((stages.REFERENCE / "manifest.json").read_text())["stages"]
@@ -201,7 +202,7 @@ def test_case_stage_edges_match_what_the_stages_write():
 
 
 def test_a_stage_that_read_a_stale_upstream_file_is_a_bug():
-    from pipeline.stages import check_inputs_current
+    from pipeline.run.stages import check_inputs_current
 
     h1, h2 = "1" * 64, "2" * 64
     m = {"stages": {"a": {"key": "k", "inputs": {}, "outputs": {"a.txt": {"sha256": h1, "size": 1}}},
@@ -212,7 +213,7 @@ def test_a_stage_that_read_a_stale_upstream_file_is_a_bug():
 
 
 def test_path_lengths_put_the_longest_chain_first():
-    from pipeline.stages import _path_lengths
+    from pipeline.run.stages import _path_lengths
 
     plan = [Stage("a", "model", None, [], deps=()), Stage("b", "model", None, [], deps=()),
             Stage("c", "model", None, [], deps=("a",))]
@@ -225,9 +226,9 @@ def test_a_failed_stage_graph_does_not_wait_for_the_other_running_stage(tmp_path
     the error reaches the user at once instead of after that stage; it leaves no record."""
     import time
 
-    from pipeline import stages
-    from pipeline.errors import SynthesisError
-    from pipeline.studies import runner
+    from pipeline.run import stages
+    from pipeline.infra.errors import SynthesisError
+    from pipeline.infra import parallel as runner
 
     monkeypatch.setattr(stages, "_use_graph", lambda *a: True)
     out = tmp_path / "out"
@@ -259,7 +260,8 @@ def test_stage_graph_solve_memo_folder_is_the_run_s_own_or_the_one_named(tmp_pat
     e.g. the test session, shares it with other processes)."""
     from pathlib import Path
 
-    from pipeline import sdp, stages
+    from pipeline.lmi import sdp
+    from pipeline.run import stages
 
     monkeypatch.setattr(stages, "_use_graph", lambda *a: True)
     out = tmp_path / "out"

@@ -3,8 +3,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import integrated, lmi, synthesis
-from pipeline.design import from_published
+from pipeline.lmi import solve as lmi
+from pipeline.synthesis import stage as synthesis
+from pipeline.synthesis import integrated
+from pipeline.model.design import from_published
 
 
 def test_published_gains_analysis_retries_instead_of_nan(case2, plant):

@@ -27,18 +27,20 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .. import closedloop, lmi, rule
-from ..artifacts import write_csv, write_text
-from ..cases import Case
-from ..conic import DELTA, RADIUS, build, solve
-from ..design import from_K_L1, from_published
-from ..integrated import case_spec, decoupled_hint, formulation, rule_design
-from ..model import Plant, build_plant
-from ..objectives import Objective, _inner
-from ..recheck import certified, gains, recheck
-from ..spec import Spec
-from ..variants import VARIANTS
-from .runner import map_tasks
+from ..lmi import solve as lmi
+from ..model import closedloop
+from ..lmi import rule
+from ..infra.artifacts import write_csv, write_text
+from ..paper.cases import Case
+from ..lmi.conic import DELTA, RADIUS, build, solve
+from ..model.design import from_K_L1, from_published
+from ..synthesis.integrated import case_spec, decoupled_hint, formulation, rule_design
+from ..model.plant import Plant, build_plant
+from ..lmi.objectives import Objective, _inner
+from ..lmi.recheck import certified, gains, recheck
+from ..lmi.spec import Spec
+from ..lmi.variants import VARIANTS
+from ..infra.parallel import map_tasks
 
 N_SAMPLES = 30
 SEED = 20240814

@@ -12,18 +12,19 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .. import lmi, rule
-from ..artifacts import write_csv, write_text
-from ..cases import Case
-from ..checks import hinf_of, strip_summary
-from ..design import from_K_L1, from_published
-from ..findings import sweep_findings_text
-from ..gaindiff import relative_errors
-from ..integrated import case_spec, formulation, rule_design
-from ..model import Plant, build_plant
-from ..outputs import output_matrix
-from ..variants import VARIANTS
-from .runner import map_tasks
+from ..lmi import solve as lmi
+from ..lmi import rule
+from ..infra.artifacts import write_csv, write_text
+from ..paper.cases import Case
+from ..verify.verification import hinf_of, strip_summary
+from ..model.design import from_K_L1, from_published
+from ..synthesis.findings import sweep_findings_text
+from ..verify.gaindiff import relative_errors
+from ..synthesis.integrated import case_spec, formulation, rule_design
+from ..model.plant import Plant, build_plant
+from ..model.outputs import output_matrix
+from ..lmi.variants import VARIANTS
+from ..infra.parallel import map_tasks
 
 #: C_x / C_e pairs of the sweep (the paper never states them).
 SWEEP_OUTPUTS = (("identity", "identity"), ("frequency", "frequency"), ("zero", "zero"),

@@ -52,13 +52,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..cases import Case
-from ..design import Design, from_K_L1
-from ..model import build_plant
+from ..paper.cases import Case
+from ..model.design import Design, from_K_L1
+from ..model.plant import build_plant
 # the families and their designs: the design half, re-exported so that callers see one study
 from .fronts_designs import (CAP_FACTORS, DECAY_RATES, DESIGNS_NAME, FAMILIES, FRONT_STEPS, GAINS_NAME,  # noqa: F401
                              METHODS, SEEDED_POINTS, read_designs)
-from .runner import map_tasks
+from ..infra.parallel import map_tasks
 
 FRONTS_NAME = "fronts.csv"
 COLUMNS = ["method", "family", "point", "knob", "metric", "value"]
@@ -70,10 +70,13 @@ METRICS = ("certified", "gamma", "itae_df", "itae_dptie", "itae_ace", "peak_df",
 
 def evaluate(plant, case: Case, d: Design) -> dict:
     """The measured quantities of the module docstring for one design (``METRICS`` but certified, gamma)."""
-    from .. import checks, closedloop, metrics, simulate
-    from ..eigen import conserved_mask
-    from ..model import conserved_tie_mode
-    from ..outputs import case_choices, output_matrix
+    from ..verify import verification as checks
+    from ..model import closedloop
+    from ..simulation import metrics
+    from ..simulation import simulate
+    from ..verify.eigen import conserved_mask
+    from ..model.plant import conserved_tie_mode
+    from ..model.outputs import case_choices, output_matrix
 
     N = plant.n_areas
     tr = simulate.simulate(plant, d, case)
@@ -144,7 +147,7 @@ def wide(f: pd.DataFrame) -> pd.DataFrame:
 def run(case: Case, outdir: Path) -> list[Path]:
     """Stage ``<case>/fronts``: fronts_designs.csv, fronts_gains.csv (and the case's load steps) ->
     fronts.csv and figures/fronts.{png,svg}."""
-    from ..artifacts import write_csv
+    from ..infra.artifacts import write_csv
     from . import plots
 
     outdir = Path(outdir)

@@ -23,11 +23,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..cases import Case
-from ..design import Design, from_K_L1, from_frame, to_frame
-from ..errors import InputError, SynthesisError
-from ..model import build_plant
-from .runner import map_tasks
+from ..paper.cases import Case
+from ..model.design import Design, from_K_L1, from_frame, to_frame
+from ..infra.errors import InputError, SynthesisError
+from ..model.plant import build_plant
+from ..infra.parallel import map_tasks
 
 CAP_FACTORS = tuple(float(10 ** (3 * k / 9)) for k in range(10))
 #: Decay rates of the equal-decay family (1/s): every controller and observer eigenvalue left of -alpha.
@@ -56,7 +56,7 @@ def decay_case(case: Case, alpha: float) -> Case:
     the case's own strips ask more)."""
     import dataclasses
 
-    from ..cases import Strip
+    from ..paper.cases import Strip
 
     ctrl = case.control_strip
     obs = case.observer_strip
@@ -77,7 +77,7 @@ def decay_task(task: tuple) -> dict:
     name = f"{method}_decay_{k + 1}"
     try:
         if method == "integrated":
-            from .. import sound
+            from ..synthesis import sound
 
             d, cert, _ = sound.design(plant, dc, gamma=None, name=name, objective="min_gamma", steps=FRONT_STEPS,
                                       map_fn=map)
@@ -92,8 +92,8 @@ def decay_task(task: tuple) -> dict:
 def _separated_min_gamma(plant, case: Case, method: str, family: str, k: int, knob: float, ref) -> dict:
     """The separated method's min-gamma design: every area's controller (capped when ``ref``) and observer
     at its smallest gamma (``separated.min_gamma_area``), the design's gamma the largest."""
-    from .. import separated
-    from ..integrated import case_spec
+    from ..synthesis import separated
+    from ..synthesis.integrated import case_spec
 
     spec = case_spec(plant, case)
     K, L1, gam, why = [], [], [], []
@@ -123,7 +123,8 @@ def seeded_task(task: tuple) -> dict:
     method's smallest bound, which the integrated designs' lie far below)."""
     case, k, knob, gains = task
     plant = build_plant(case.system)
-    from .. import ica, sound
+    from ..synthesis import ica
+    from ..synthesis import sound
 
     if gains is None:
         return {"method": "integrated", "family": "seeded", "point": k + 1, "knob": knob, "design": None,
@@ -153,7 +154,7 @@ def front_task(task: tuple) -> dict:
     plant = build_plant(case.system)
     name = f"{method}_front_{k + 1}"
     if method == "integrated":
-        from .. import sound
+        from ..synthesis import sound
 
         caps = tuple(c * r for r in ref["rho"])
         d, cert, _ = sound.design(plant, case, gamma=None, name=name, caps=caps, objective="min_gamma",
@@ -171,7 +172,7 @@ def _gains(d: Design | None):
 def _marked(case: Case, outdir: Path) -> list[dict]:
     """Point 0 of each method, its rule design (synthesis_gains.csv), and of ``published``, the printed
     gains: the designs the report compared before the fronts, marked on them."""
-    from ..design import from_frame, from_published
+    from ..model.design import from_frame, from_published
 
     plant = build_plant(case.system)
     gains = pd.read_csv(Path(outdir) / "synthesis_gains.csv")
@@ -259,7 +260,7 @@ def read_designs(outdir: Path) -> list[dict]:
 
 def run_designs(case: Case, outdir: Path) -> list[Path]:
     """Stage ``<case>/fronts_designs``: the rule designs' certificates -> fronts_designs.csv, fronts_gains.csv."""
-    from ..artifacts import write_csv
+    from ..infra.artifacts import write_csv
 
     outdir = Path(outdir)
     designs, gains = tables(case, records(case, outdir))

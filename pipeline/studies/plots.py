@@ -18,10 +18,10 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.ticker import FuncFormatter, NullLocator  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from ..cases import Case  # noqa: E402
-from ..figures import RC, STYLE, save  # noqa: E402
+from ..paper.cases import Case  # noqa: E402
+from ..report.figures import RC, STYLE, save  # noqa: E402
 
-from ..figures import LEGEND  # noqa: E402,F401  (one legend text for every figure)
+from ..report.figures import LEGEND  # noqa: E402,F401  (one legend text for every figure)
 
 #: Tick labels: short enough for four designs under one small panel.
 TICK = {"published": "printed gains\n(simulated\nhere)", "integrated": "our\nintegrated", "separated": "separated\nbaseline",
@@ -261,7 +261,7 @@ def feasible_set_figure(case: Case, tab: pd.DataFrame, stem: Path) -> list[Path]
         ax.set_ylabel(ylabel)
         ax.grid(True, axis="y", lw=0.3, alpha=0.6)
 
-    from ..model import STATE_NAMES
+    from ..model.plant import STATE_NAMES
     n = int(k["n_samples"].max()) if len(k) else 0
     with plt.rc_context(RC):
         fig, axes = plt.subplots(1, 2, figsize=(11.5, 4.2), gridspec_kw={"width_ratios": [1, 2]})

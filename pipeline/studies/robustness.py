@@ -92,15 +92,17 @@ import numpy as np
 import pandas as pd
 import scipy.linalg as sla
 
-from .. import closedloop, eigen, hinf
-from ..cases import Case, System, first_step_window
-from ..design import Design, from_frame
-from ..metrics import settling_time
-from ..model import I_DF, N_STATES, Plant, build_plant, conserved_tie_mode
-from ..outputs import case_choices, choice_label, output_matrix
-from ..readings import scaled_system
-from .runner import map_tasks
-from ..simulate import Schedule, exact_response, ordered_designs, step_maps
+from ..model import closedloop
+from ..verify import eigen
+from ..verify import hinf
+from ..paper.cases import Case, System, first_step_window
+from ..model.design import Design, from_frame
+from ..simulation.metrics import settling_time
+from ..model.plant import I_DF, N_STATES, Plant, build_plant, conserved_tie_mode
+from ..model.outputs import case_choices, choice_label, output_matrix
+from ..verify.readings import scaled_system
+from ..infra.parallel import map_tasks
+from ..simulation.simulate import Schedule, exact_response, ordered_designs, step_maps
 
 SEED = 20260814
 DIRECTION_STREAM = 1
@@ -281,7 +283,7 @@ class FixedDesign(Design):
 
 
 def fixed(design: Design) -> FixedDesign:
-    from ..design import MATRICES
+    from ..model.design import MATRICES
     return FixedDesign(design.name, design.areas, {m: design.blk(m) for m in MATRICES})
 
 
@@ -576,7 +578,7 @@ def make_setup(case: Case, designs: list[Design], seed: int = SEED, n_hinf: int 
 def run(case: Case, outdir: Path) -> list[Path]:
     """Stage: ``outdir/gains.csv`` -> robustness.csv, robustness_draws.csv, robustness_promise.csv,
     figures/robustness.{png,svg}."""
-    from ..artifacts import write_csv
+    from ..infra.artifacts import write_csv
     from . import plots
 
     outdir = Path(outdir)

@@ -63,16 +63,16 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..cases import Case
-from ..closedloop import implemented
-from ..design import Design
-from ..errors import InputError
-from ..metrics import integral_square, step_windows, window_mask
-from ..metrics import itae as metric_itae
-from ..model import N_STATES, I_DF, build_plant
-from ..simulate import simulate
+from ..paper.cases import Case
+from ..model.closedloop import implemented
+from ..model.design import Design
+from ..infra.errors import InputError
+from ..simulation.metrics import integral_square, step_windows, window_mask
+from ..simulation.metrics import itae as metric_itae
+from ..model.plant import N_STATES, I_DF, build_plant
+from ..simulation.simulate import simulate
 from .robustness import conserved_basis, reduced
-from .runner import map_tasks
+from ..infra.parallel import map_tasks
 # the grid and the design half, re-exported: callers and tests see one study
 from .sensitivity_designs import (AXES, CELLS_COLUMNS, DESIGNS, DESIGNS_NAME, GAINS_COLUMNS,  # noqa: F401
                                   GAINS_NAME, GAMMA_FACTORS, STEPS, compare_gamma, designs_study, is_sound,
@@ -287,7 +287,7 @@ def summarise(case: Case, grid: pd.DataFrame) -> pd.DataFrame:
 def run(case: Case, outdir: Path) -> list[Path]:
     """Stage ``<case>/sensitivity``: sensitivity_designs.csv, sensitivity_gains.csv (and the case
     file's load steps) -> sensitivity.csv, sensitivity_summary.csv, figures/sensitivity.{png,svg}."""
-    from ..artifacts import write_csv
+    from ..infra.artifacts import write_csv
     from . import plots
 
     outdir = Path(outdir)

@@ -94,12 +94,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..cases import Case
-from ..design import GAINS_COLUMNS as DESIGN_GAINS_COLUMNS, Design, from_frame, to_frame
-from ..errors import InputError, SynthesisError
-from ..model import build_plant
-from ..outputs import case_choices, choice_label
-from .runner import map_tasks
+from ..paper.cases import Case
+from ..model.design import GAINS_COLUMNS as DESIGN_GAINS_COLUMNS, Design, from_frame, to_frame
+from ..infra.errors import InputError, SynthesisError
+from ..model.plant import build_plant
+from ..model.outputs import case_choices, choice_label
+from ..infra.parallel import map_tasks
 
 GAMMA_FACTORS = tuple(2.0 ** (k / 2) for k in range(-2, 7))
 DESIGNS = ("integrated", "separated")
@@ -144,12 +144,12 @@ def _fmt(x: float) -> str:
 
 def main_method(case: Case) -> str:
     """The integrated design's formulation, as the synthesize stage makes it."""
-    from ..integrated import formulation
+    from ..synthesis.integrated import formulation
     return formulation(case)["design"]
 
 
 def is_sound(case: Case) -> bool:
-    from .. import sound
+    from ..synthesis import sound
     return main_method(case) == sound.NAME
 
 
@@ -172,8 +172,8 @@ def flipped_outputs(case: Case) -> tuple | None:
 
 def not_varied(case: Case) -> list[tuple[str, str]]:
     """The choices this case does not vary, each with why (sensitivity_summary.csv ``axes_not_varied``)."""
-    from .. import sound
-    from ..integrated import formulation
+    from ..synthesis import sound
+    from ..synthesis.integrated import formulation
 
     out = [("eps1, eps2", "enter neither design (pipeline.sound, pipeline.separated docstrings); recorded")]
     method = main_method(case)
@@ -226,8 +226,8 @@ def varied_gammas(case: Case, both: dict[float, bool]) -> list[float]:
 def varied_cells(case: Case, gammas: list[float], first: int, compare: float | None = None) -> list[Cell]:
     """The varied choices at each gamma of ``gammas``, numbered from ``first`` (module docstring);
     the ``rule_steps`` cell at the comparison gamma ``compare`` only."""
-    from .. import sound
-    from ..integrated import formulation
+    from ..synthesis import sound
+    from ..synthesis.integrated import formulation
 
     m = main_method(case)
     sound_case = m == sound.NAME
@@ -279,7 +279,9 @@ def synthesize(plant, case: Case, cell: Cell, which: str, start: dict | None) ->
 
     ``case`` is the cell's (``cell_case``); ``start`` the main design's certificate point (keeps_delta_a).
     info: {"feasibility_steps", "K_change", "L1_change"} (None where they do not apply)."""
-    from .. import integrated, separated, sound
+    from ..synthesis import integrated
+    from ..synthesis import separated
+    from ..synthesis import sound
 
     info = {"feasibility_steps": None, "K_change": None, "L1_change": None}
     reason = ""
@@ -309,7 +311,7 @@ def design_task(task: tuple) -> tuple[Design | None, str, dict]:
 
 
 def _row(case: Case, cell: Cell, which: str, out: tuple) -> dict:
-    from .. import sound
+    from ..synthesis import sound
 
     d, reason, info = out
     cc = cell_case(case, cell)
@@ -355,7 +357,7 @@ def read_start(outdir: Path, case: Case) -> dict | None:
     """The main integrated design's certified point (``certificate_integrated.json``, synthesize stage),
     checked: written for this case file's formulation and gamma, certified, with a point. None for a case
     whose integrated design is not keeps_delta_a (its cells start from nothing)."""
-    from .. import sound
+    from ..synthesis import sound
 
     if not is_sound(case):
         return None
@@ -439,7 +441,7 @@ def read_designs(outdir: Path) -> tuple[pd.DataFrame, dict[tuple[int, str], Desi
 def run_designs(case: Case, outdir: Path) -> list[Path]:
     """Stage ``<case>/sensitivity_designs``: the case file and certificate_integrated.json ->
     sensitivity_designs.csv, sensitivity_gains.csv."""
-    from ..artifacts import write_csv
+    from ..infra.artifacts import write_csv
 
     outdir = Path(outdir)
     cells, designs = designs_study(case, read_start(outdir, case))

@@ -1,0 +1,276 @@
+"""A sound certificate of the true loop, Eq. (14) with Delta A in both equations, one LMI per area.
+
+Why. As printed, Theorem 2's LMI (22) and Theorem 3's LMIs (27)-(29) are infeasible for this plant: the sum of the tie-line deviations is conserved (``model.conserved_tie_mode``), so no
+Lyapunov function on the whole state can decrease. The variants of ``pipeline.variants`` that are
+feasible certify simplified loops (Delta A dropped from the state equation, or altogether). This
+module certifies Eq. (14) itself, on the invariant subspace S = {(x, e) : w^T x = 0} on which every
+trajectory from rest stays (w^T x' = 0 identically: w^T (A + Delta A) = 0, w^T B = 0, w^T F = 0).
+
+Derivation. Per area i, zeta_i = (x_i, e_i) (10 states) obeys Eq. (14) restricted to the area:
+
+    zeta_i' = A_cl,i zeta_i + G_i v_i + F_cl,i d_i,    z_i = Cx_i x_i + Ce_i e_i,
+    A_cl,i = [[A_i - B_i K_i, B_i K_i], [0, Psi_i A_i - L_i1 C_i]],   G_i = [-e_tie; -Psi_i e_tie],
+    F_cl,i = [F_i; Psi_i F_i],     v_i = 2 pi sum_j T_ij df_j,
+
+since (Delta A x)_i = -v_i e_tie enters x_i' and, through Psi_i, e_i' (Eq. (10)); A_i keeps its own
+2 pi s_i df_i in the tie-line row. (C_x, C_e must be block diagonal: the case file's named
+choices are.) Storage, with y = (dPtie_i)_i and L_T the network Laplacian (``pipeline.network``):
+
+    V = sum_i zeta_i^T P_i zeta_i + (c / 4 pi) y^T L_T^+ y,    P_i > 0, c >= 0.
+
+On S, d/dt (c/4pi) y^T L_T^+ y = c sum_i y_i df_i (network storage: lossless, per-area products),
+and sum_i beta v_i^2 <= sum_i beta ahat_i df_i^2 (Cauchy-Schwarz, ``network.neighbour_bound``).
+So if for every area (rows zeta_i, v_i, d_i)
+
+    Lambda_i = [[He(P_i A_cl,i) + Cc_i^T Cc_i + (c/2) He(E_df E_tie^T) + beta ahat_i E_df E_df^T,
+                 P_i G_i, P_i F_cl,i],
+                [*, -beta, 0],
+                [*, *, -gamma^2 I]]  <=  -delta N_i,    N_i = diag(P_i, beta, gamma^2 I),
+
+(E_df, E_tie the unit vectors of df_i, dPtie_i in zeta_i; Cc_i = [Cx_i, Ce_i]) then summing the
+quadratic forms of Lambda_i over the areas gives, on S,
+
+    V' + |z_c|^2 - gamma^2 |d|^2 <= sum_i (beta v_i^2 - beta ahat_i df_i^2) - delta (V_areas ...) <= -delta V_areas,
+
+so the reduced loop is exponentially stable and ||G_{z_c d}||_inf < gamma: every non-conserved
+eigenvalue of Eq. (14) lies in the open left half-plane (V > 0 on S). The areas are coupled only
+through the two scalars c (network storage) and beta (the neighbour signal's weight); with them
+fixed, the certificate is N independent one-area LMIs. The margin delta is in the certificate's
+own coordinates (a decay margin in 1/s: V' <= -delta V at d = 0), so it means the same whatever
+coordinates a solver uses; ``recheck`` measures it as the largest generalized eigenvalue of
+(Lambda_i, N_i).
+
+Theorem 3's strips (Section 3.3, the implied reading: the control system matrix A - BK + Delta A
+of Eq. (13) without the conserved mode, and the observer matrices Phi_i):
+* control, right half Re < b: R > 0 on S's x-part with He(R A_r) - 2 b R <= -delta R, where
+  A_r = V^T (A + Delta A - B K) V (V an orthonormal basis of w-perp, ``network.reduced_basis``);
+  left half Re > a: -He(S A_r) + 2 a S <= -delta S. One Lyapunov matrix per half (each half alone
+  proves its bound, Lemma 1 of the paper with two matrices instead of one: a relaxation, not a
+  change of the claim). These couple the areas (R is n-1 x n-1), so a case with strips is solved
+  jointly; without strips the certificate is per area.
+* observer, per area (Phi is block diagonal, so per area is global): He(O_i Phi_i) - 2 b_2 O_i
+  <= -delta O_i and -He(U_i Phi_i) + 2 a_2 U_i <= -delta U_i.
+A decay bound on the observers alone (Re lambda(Phi_i) < -alpha) is the right half with b_2 = -alpha.
+
+Everything is written with the arithmetic common to numpy arrays and ``sdp.Affine`` (+, -, scalar
+*, constant @, .T, ``bmat``), so the same functions build a solver's constraints and the numpy
+re-check. The products P_i A_cl,i(K_i, L_i1), R A_r(K), O_i Phi_i(L_i1) are bilinear; ``ica``
+replaces each by an inner convex approximation (Young's inequality), which implies the exact LMI.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+N_AREA = 5
+I_DF, I_TIE = 0, 3
+
+
+@dataclass(frozen=True)
+class AreaData:
+    """One area's matrices of Eq. (1) and (10) and its output blocks; ``ahat`` = ``network.neighbour_bound``."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    F: np.ndarray
+    Psi: np.ndarray
+    Cx: np.ndarray
+    Ce: np.ndarray
+    ahat: float
+
+    @property
+    def A0(self) -> np.ndarray:
+        """A_cl,i with K_i = 0, L_i1 = 0: diag(A_i, Psi_i A_i)."""
+        return _bd(self.A, self.Psi @ self.A)
+
+    @property
+    def W(self) -> np.ndarray:
+        """A_cl,i = A0 + W Theta(K_i, L_i1) (``theta``): W = diag(B_i, I)."""
+        return _bd(self.B, np.eye(N_AREA))
+
+    @property
+    def G(self) -> np.ndarray:
+        e = np.zeros((N_AREA, 1))
+        e[I_TIE] = 1.0
+        return np.vstack([-e, -self.Psi @ e])
+
+    @property
+    def Fcl(self) -> np.ndarray:
+        return np.vstack([self.F, self.Psi @ self.F])
+
+    @property
+    def Cc(self) -> np.ndarray:
+        return np.hstack([self.Cx, self.Ce])
+
+    @property
+    def q(self) -> int:
+        return self.F.shape[1]
+
+
+def _bd(*mats) -> np.ndarray:
+    r = sum(m.shape[0] for m in mats)
+    c = sum(m.shape[1] for m in mats)
+    out = np.zeros((r, c))
+    i = j = 0
+    for m in mats:
+        out[i:i + m.shape[0], j:j + m.shape[1]] = m
+        i, j = i + m.shape[0], j + m.shape[1]
+    return out
+
+
+def unit(n: int, k: int) -> np.ndarray:
+    e = np.zeros((n, 1))
+    e[k] = 1.0
+    return e
+
+
+E_DF, E_TIE = unit(2 * N_AREA, I_DF), unit(2 * N_AREA, I_TIE)
+
+
+def theta(ad: AreaData, K, L1, bmat=np.block):
+    """Theta(K_i, L_i1) = [[-K_i, K_i], [0, -L_i1 C_i]] (6 x 10), affine in the gains: A_cl,i = A0 + W Theta."""
+    m = ad.B.shape[1]
+    return bmat([[-K, K], [np.zeros((N_AREA, N_AREA)), -(L1 @ ad.C)]]) if m else None
+
+
+def a_cl(ad: AreaData, K, L1) -> np.ndarray:
+    """A_cl,i of the module docstring (numpy)."""
+    return ad.A0 + ad.W @ theta(ad, np.asarray(K), np.asarray(L1))
+
+
+def hinf_lambda(ad: AreaData, P, PA, c: float, beta, g2, bmat=np.block):
+    """(Lambda_i, N_i) of the module docstring with He(P_i A_cl,i) = He(PA): PA the exact product
+    (the re-check) or its linearisation (``ica``). Written for numpy and ``sdp.Affine`` alike."""
+    q = ad.q
+    n2 = 2 * N_AREA
+    top = (PA + PA.T + ad.Cc.T @ ad.Cc + (c / 2.0) * (E_DF @ E_TIE.T + E_TIE @ E_DF.T)
+           + (beta * ad.ahat) * (E_DF @ E_DF.T))
+    PG, PF = P @ ad.G, P @ ad.Fcl
+    Lam = bmat([[top, PG, PF], [PG.T, -beta * np.eye(1), np.zeros((1, q))],
+                [PF.T, np.zeros((q, 1)), -(g2 * np.eye(q))]])
+    N = bmat([[P, np.zeros((n2, 1)), np.zeros((n2, q))],
+              [np.zeros((1, n2)), beta * np.eye(1), np.zeros((1, q))],
+              [np.zeros((q, n2)), np.zeros((q, 1)), g2 * np.eye(q)]])
+    return Lam, N
+
+
+def hinf_pencil(ad: AreaData, P, K, L1, c: float, beta: float, g2: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Lambda_i, N_i) at a point, numpy: the certificate holds with margin mu when Lambda_i <= mu N_i."""
+    return hinf_lambda(ad, P, P @ a_cl(ad, K, L1), c, beta, g2)
+
+
+def strip_half(X, XA, bound: float, right: bool):
+    """One half of Lemma 1 with He(X M) = He(XA): right He(XA) - 2 b X (Re < b), left -He(XA) + 2 a X
+    (Re > a); its N is X itself."""
+    return ((XA + XA.T) - 2 * bound * X) if right else (-(XA + XA.T) + 2 * bound * X)
+
+
+def strip_pencils(M: np.ndarray, R, S, a, b) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """Both halves of Lemma 1 for a matrix M, each with its own Lyapunov matrix (None: that half is
+    not imposed): [(name, L, N)]."""
+    out = []
+    if R is not None:
+        out.append(("right", strip_half(R, R @ M, b, True), R))
+    if S is not None:
+        out.append(("left", strip_half(S, S @ M, a, False), S))
+    return out
+
+
+def global_controller_reduced(plant, K: list, V: np.ndarray) -> np.ndarray:
+    """A_r = V^T (A + Delta A - B K) V: the control system matrix of Eq. (13) on w-perp."""
+    from ..model.plant import block_diagonal
+
+    return V.T @ (plant.A + plant.dA - plant.B @ block_diagonal([np.atleast_2d(k) for k in K])) @ V
+
+
+def margin(L: np.ndarray, N: np.ndarray) -> float:
+    """Largest generalized eigenvalue mu of (L, N), N > 0: L <= mu N, the margin in the certificate's
+    own coordinates. +inf when N is not positive definite (no certificate)."""
+    L = (L + L.T) / 2
+    N = (N + N.T) / 2
+    try:
+        R = np.linalg.cholesky(N)
+    except np.linalg.LinAlgError:
+        return float("inf")
+    Ri = np.linalg.solve(R, np.eye(len(R)))
+    return float(np.linalg.eigvalsh(Ri @ L @ Ri.T).max())
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """A point of the certificate: per-area P_i (10 x 10) and observer O_i / U_i, the global R / S,
+    the scalars; gains K_i, L_i1. Every array is numpy."""
+
+    K: tuple
+    L1: tuple
+    P: tuple
+    c: float
+    beta: float
+    gamma: float
+    O: tuple | None = None       # observer right half (decay / strip), per area
+    U: tuple | None = None       # observer left half, per area
+    R: np.ndarray | None = None  # control right half, on w-perp
+    S: np.ndarray | None = None  # control left half, on w-perp
+
+
+def recheck(areas: list[AreaData], cert: Certificate, plant=None, V=None, control=None, observer=None) -> dict:
+    """Every LMI of the certificate recomputed with numpy: {name: {"margin": mu, "size": n}}.
+
+    mu is the largest generalized eigenvalue of (Lambda, N) (``margin``): the certificate proves
+    Eq. (14) on S with ||G_zd|| < gamma when every mu < 0 (``certified``). ``control`` (a, b) and
+    ``observer`` (a, b) are the strips (None: none), ``plant`` and ``V`` for the control strip."""
+    out = {}
+    g2 = cert.gamma ** 2
+    for i, ad in enumerate(areas):
+        L, N = hinf_pencil(ad, cert.P[i], cert.K[i], cert.L1[i], cert.c, cert.beta, g2)
+        out[f"hinf_{i + 1}"] = {"margin": margin(L, N), "size": L.shape[0],
+                                "cond_P": float(np.linalg.cond(cert.P[i]))}
+        if observer is not None:
+            Phi = ad.Psi @ ad.A - np.asarray(cert.L1[i]) @ ad.C
+            for name, Lh, Nh in strip_pencils(Phi, None if cert.O is None else cert.O[i],
+                                              None if cert.U is None else cert.U[i], *observer):
+                out[f"observer_{name}_{i + 1}"] = {"margin": margin(Lh, Nh), "size": Lh.shape[0]}
+    if control is not None:
+        A_r = global_controller_reduced(plant, list(cert.K), V)
+        for name, Lh, Nh in strip_pencils(A_r, cert.R, cert.S, *control):
+            out[f"control_{name}"] = {"margin": margin(Lh, Nh), "size": Lh.shape[0]}
+    out["scalars"] = {"margin": -min(cert.c, cert.beta) if min(cert.c, cert.beta) < 0 else -1.0, "size": 0}
+    return out
+
+
+def certified(checks: dict, delta: float) -> tuple[bool, str]:
+    """Every margin mu <= -delta / 2 (half the margin the solve imposed, as ``lmi.certified``: the
+    solver meets its constraints only to its tolerance). Returns (passed, first failure)."""
+    for name, c in checks.items():
+        if not c["margin"] <= -delta / 2:
+            return False, f"{name}: recomputed margin {c['margin']:.3e} > -{delta / 2:.1e}"
+    return True, ""
+
+
+def area_data(plant, case_Cx: np.ndarray, case_Ce: np.ndarray, T: np.ndarray) -> list[AreaData]:
+    """AreaData of every area from the plant and the full C_x, C_e (which must be block diagonal)."""
+    from ..model.network import neighbour_bound
+    from ..model.observer import decoupling_H, psi
+
+    n = N_AREA
+    N = plant.n_areas
+    for name, M in (("C_x", case_Cx), ("C_e", case_Ce)):
+        if M.shape[0] != n * N:
+            raise ValueError(f"{name} has {M.shape[0]} rows: the per-area certificate needs one row block per area "
+                             f"({n * N} rows, block diagonal)")
+        off = M.copy()
+        for i in range(N):
+            off[n * i:n * (i + 1), n * i:n * (i + 1)] = 0.0
+        if np.any(off):
+            raise ValueError(f"{name} is not block diagonal: z_c would couple the areas, and the per-area "
+                             f"certificate needs z_c = (Cx_i x_i + Ce_i e_i)_i")
+    ahat = neighbour_bound(T)
+    out = []
+    for i in range(N):
+        sl = slice(n * i, n * (i + 1))
+        A, B, C, F = plant.Ai[i], plant.Bi[i], plant.Ci[i], plant.Fi[i]
+        out.append(AreaData(A=A, B=B, C=C, F=F, Psi=psi(decoupling_H(C, F), C), Cx=case_Cx[sl, sl],
+                            Ce=case_Ce[sl, sl], ahat=float(ahat[i])))
+    return out

@@ -1,0 +1,168 @@
+"""Synthesis stage: the designs of one case, their checks and comparisons (files in, files out).
+
+Designs written to synthesis_gains.csv (gains.csv format):
+* ``integrated``: the case file's formulation at the case gamma. ``keeps_delta_a`` (both paper
+  cases): certified on the true loop, Eq. (14) with Delta A in both equations (``pipeline.sound``);
+  a variant of the paper's LMIs: by the design rule (``pipeline.integrated``, ``pipeline.rule``),
+  certified on that variant's simplified loop (``variants.CERTIFIED_LOOPS``);
+* ``separated``: Section 4's baseline by the rule (``pipeline.separated``), each area's controller
+  and observer alone, at the case gamma when every area problem is certified there, else at gamma_sep
+  (its certificate's gamma_search); its certificate is per area (``per_area_disturbance``);
+* ``integrated_at_separated_gamma``: only when gamma_sep != case gamma: the integrated design re-made
+  at gamma_sep (from the integrated design's point), so the two strategies are also compared at
+  equal gamma;
+* ``separated_matched``: for a case whose integrated design is a variant of the paper's LMIs only,
+  when ||K_i|| of integrated and separated differ by more than MATCH_RATIO: the baseline re-designed
+  with its gain bounds capped at the integrated design's (matched effort). With keeps_delta_a the two
+  designs' gain bounds are measured in different Lyapunov metrics, so a cap of one by the other
+  compares nothing; equal effort is read off the trade-off fronts instead (``studies.fronts``).
+
+Every design, the printed gains included, gets verification.csv's true-loop rows: its H-infinity
+norm on Eq. (14) (``checks.verification``) and the smallest gamma the true-loop certificate proves
+with its gains fixed (``true_loop_rows``). The formulation sweep is its own stage (``run_sweep``).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..verify import verification as checks
+from . import findings
+from ..verify import gaindiff
+from . import integrated
+from . import separated
+from . import sound
+from ..infra.artifacts import provenance, write_csv, write_json, write_text
+from ..paper.cases import Case
+from ..model.design import from_published, to_frame
+from ..infra.errors import SynthesisError
+from .integrated import case_spec, formulation  # noqa: F401  (re-exported: callers of the old synthesis API)
+from ..model.plant import build_plant
+from ..lmi.scaling import Scaling
+
+#: Effort ratio (||K_i|| of one design over the other's, either way) above which a matched-effort
+#: baseline is added (issue 8 item 5).
+MATCH_RATIO = 2.0
+
+
+def gamma_rows(case: Case, cert_sep: dict) -> pd.DataFrame:
+    """Verification rows of the separated baseline's gamma against the case gamma."""
+    g = cert_sep.get("gamma_search")
+    rows = []
+    if g is not None:
+        rows.append(checks.row("separated", "gamma_sep", g["gamma_sep"], "value <= limit", case.gamma))
+    return pd.DataFrame(rows, columns=checks.VERIFICATION_COLUMNS)
+
+
+def true_loop_rows(plant, case: Case, designs, certs: dict) -> pd.DataFrame:
+    """Per design, the smallest gamma the true-loop certificate (pipeline.dissipative) proves with its
+    gains fixed (``sound.true_loop_gamma``; inf when none), against the case gamma; written into each
+    synthesised design's certificate too (``true_loop_analysis``), beside the loop its own certificate
+    speaks about."""
+    rows = []
+    for d in designs:
+        r = sound.true_loop_gamma(plant, case, d)
+        g = r["gamma"] if r["gamma"] is not None else float("inf")
+        rows.append(checks.row(d.name, "true_loop_certified_gamma", g, "value < limit", case.gamma))
+        if d.name in certs:
+            certs[d.name]["true_loop_analysis"] = dict(r, doc="pipeline.sound.true_loop_gamma: the true-loop "
+                                                       "certificate's analysis with the gains fixed")
+    return pd.DataFrame(rows, columns=checks.VERIFICATION_COLUMNS)
+
+
+def effort_ratio(a, b) -> float:
+    """Largest over areas of max(||K_a,i|| / ||K_b,i||, its inverse)."""
+    r = [np.linalg.norm(x["K"]) / np.linalg.norm(y["K"]) for x, y in zip(a.areas, b.areas)]
+    return float(max(max(v, 1 / v) for v in r))
+
+
+def run(case: Case, outdir: Path) -> list[Path]:
+    """Stage: synthesise, verify and compare; write the synthesis artifacts of one case.
+
+    Writes certificate_<design>.json for every design made or attempted, synthesis_gains.csv,
+    verification.csv, gain_comparison.csv (entrywise rows, and normwise rows with row = col = 0)
+    and synthesis_findings.md. SynthesisError (one line, exit 2) when the case file's integrated
+    design or the baseline cannot be certified.
+    """
+    outdir = Path(outdir)
+    plant = build_plant(case.system)
+    if case.published is None:
+        raise SynthesisError(f"{case.path}: published: the synthesis comparison needs the published gains file")
+    f = integrated.formulation(case)
+    sound_design = f["design"] == sound.NAME
+    if sound_design:
+        d_int, c_int, start = sound.design(plant, case)
+        if d_int is None:
+            raise SynthesisError(f"{case.path}: synthesis: integrated design ({sound.NAME}, gamma = {case.gamma:g}) "
+                                 f"not certified on the true loop: {c_int['reason']}")
+    else:
+        d_int, c_int = integrated.integrated(plant, case)
+    d_sep, c_sep = separated.separated(plant, case)
+    designs, certs = [d_int, d_sep], {"integrated": c_int, "separated": c_sep}
+    g_sep = c_sep["parameters"]["gamma"]
+    if g_sep != case.gamma:
+        if sound_design:
+            d, c, _ = sound.design(plant, case, gamma=g_sep, name="integrated_at_separated_gamma", start_point=start)
+            if d is None:
+                raise SynthesisError(f"{case.path}: synthesis: integrated_at_separated_gamma not certified: {c['reason']}")
+        else:
+            sc = c_int["scaling"]
+            d, c = integrated.integrated(plant, case, gamma=g_sep, name="integrated_at_separated_gamma",
+                                         hints=(Scaling(tuple(sc["z"]), tuple(sc["q"])),))
+        designs.append(d)
+        certs[d.name] = c
+    if not sound_design:
+        ratio = effort_ratio(d_sep, d_int)
+        if ratio > MATCH_RATIO:
+            d, c = separated.matched(plant, case, c_int, gamma=g_sep, own=c_sep)
+            c["effort_ratio_before"] = ratio
+            certs["separated_matched"] = c
+            if d is not None:
+                designs.append(d)
+    pub = from_published(case.published, plant)
+    ver = pd.concat([checks.verification(plant, case, [pub] + designs), gamma_rows(case, c_sep),
+                     true_loop_rows(plant, case, [pub] + designs, certs)], ignore_index=True)
+    comp = pd.concat([gaindiff.gain_comparison(pub, designs), gaindiff.normwise(pub, designs)], ignore_index=True)
+    prov = provenance()
+    written = []
+    for name, c in certs.items():
+        c["provenance"] = prov
+        written.append(write_json(outdir / f"certificate_{name}.json", _jsonable(c)))
+    written += [write_csv(outdir / "synthesis_gains.csv", pd.concat([to_frame(d) for d in designs], ignore_index=True)),
+                write_csv(outdir / "verification.csv", ver),
+                write_csv(outdir / "gain_comparison.csv", comp),
+                write_text(outdir / "synthesis_findings.md", findings.synthesis_text(case, certs, ver, comp, designs))]
+    return written
+
+
+def run_sweep(case: Case, outdir: Path, workers: int | None = None) -> list[Path]:
+    """Stage: the formulation sweep (``studies.formulations.run``: formulations.csv,
+    formulations_findings.md) and the feasible-set study (``studies.feasible_set.run``:
+    feasible_set.csv, feasible_set_findings.md). Two studies in one stage so that stages.py need
+    not change; each is a stage function of its own and can become its own stage. ``workers`` is
+    accepted for old callers (bench) and ignored: parallelism is ``studies.runner``'s."""
+    from ..studies import feasible_set
+    from ..studies import formulations
+    return formulations.run(case, outdir) + feasible_set.run(case, outdir)
+
+
+def _jsonable(obj):
+    """numpy and non-finite floats -> JSON (NaN/inf as strings, so the file stays strict JSON)."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if np.isfinite(v) else str(v)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, complex):
+        return [obj.real, obj.imag]
+    return obj
