@@ -30,7 +30,6 @@ import sys
 import tempfile
 import time
 import warnings
-from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -241,11 +240,14 @@ def main(argv: list[str]) -> int:
           "(in-process sweep, workers=1, so that both arms use the backends set here: the integrated "
           "LMIs' conic.BACKEND and the separated baseline's separated.BACKEND)")
     print(f"{'case':6s} {'stage':10s} {'cvxpy s':>8s} {'direct s':>9s}")
+    from pipeline.infra import parallel
+    from pipeline.studies import sweep
     from pipeline.synthesis import separated
+    parallel.configure(workers=1)   # in-process: a pool's workers would use their own default backends
     default = (conic.BACKEND, separated.BACKEND)
     for p in paths:
         case = load_case(p)
-        for name, fn in (("run", synthesis.run), ("run_sweep", partial(synthesis.run_sweep, workers=1))):
+        for name, fn in (("run", synthesis.run), ("sweep", sweep.run)):
             walls = []
             for backend in ("cvxpy", "clarabel"):
                 conic.BACKEND = separated.BACKEND = backend

@@ -1,8 +1,16 @@
-"""The package's import graph: no cycles among pipeline modules, and verification below synthesis.
+"""The package's import graph: imports run down the layers, and no cycles among pipeline modules.
+
+The layers, top to bottom (``pipeline/README.md``)::
+
+    cli > run > report > ledger > studies > synthesis > {lmi, verify, simulation} > model > paper > infra
+
+A module may import its own subpackage and any subpackage below it; the three siblings
+``lmi``, ``verify`` and ``simulation`` may not import each other (verification must not reach
+into the LMI code it re-checks, and the simulation must not need either).
 
 The graph is read with ``ast`` from the source, every import statement counted wherever it
-stands (a function-local import that closes a cycle only moves the failure to run time). A
-planted cycle pins the rule, so the test can fail.
+stands (a function-local import that climbs only moves the failure to run time). A planted
+cycle and a planted upward import pin the rules, so the tests can fail.
 """
 from __future__ import annotations
 
@@ -90,10 +98,40 @@ def _reachable(graph: dict[str, set[str]], start: str) -> set[str]:
     return seen - {start}
 
 
+#: Rank of each subpackage (higher imports lower); equal ranks across different subpackages are siblings.
+LAYERS = {"__main__": 10, "cli": 9, "run": 8, "report": 7, "ledger": 6, "studies": 5, "synthesis": 4,
+          "lmi": 3, "verify": 3, "simulation": 3, "model": 2, "paper": 1, "infra": 0}
+
+
+def layer_violations(graph: dict[str, set[str]], layers: dict[str, int] = LAYERS) -> list[str]:
+    """Every import ``a -> b`` that climbs a layer or crosses between siblings, as ``"a -> b"``;
+    a module outside every layer is reported too, so a new folder cannot slip past the rule.
+    Imports of the package root ``pipeline/__init__.py`` (version only) are allowed everywhere."""
+    out = []
+    for mod in sorted(graph):
+        top = mod.split(".")[0]
+        if mod and top not in layers:
+            out.append(f"{mod}: in no layer")
+            continue
+        for dep in sorted(graph[mod]):
+            dep_top = dep.split(".")[0]
+            if not dep or dep_top == top or not mod:
+                continue
+            if dep_top not in layers or layers[dep_top] >= layers[top]:
+                out.append(f"{mod} -> {dep}")
+    return out
+
+
 def test_pipeline_has_no_import_cycles():
     graph = import_graph(PKG)
-    assert {"model.plant", "paper.cases", "lmi.solve", "lmi.conic", "infra.parallel"} <= set(graph)      # the walk saw the package
+    assert {"model.plant", "paper.cases", "lmi.solve", "lmi.conic", "infra.parallel"} <= set(graph)  # the walk saw the package
     assert not cycles(graph), f"import cycles among pipeline modules: {cycles(graph)}"
+
+
+def test_imports_run_down_the_layers():
+    graph = import_graph(PKG)
+    assert set(LAYERS) - {"__main__"} <= {m.split(".")[0] for m in graph}     # every layer exists
+    assert not layer_violations(graph), "imports that climb or cross: " + "; ".join(layer_violations(graph))
 
 
 def test_a_planted_cycle_is_found(tmp_path):
@@ -112,9 +150,19 @@ def test_a_planted_cycle_is_found(tmp_path):
     assert cycles(graph) == [["a", "b"], ["sub.c", "sub.d"]]
 
 
-def test_verification_and_the_plant_side_do_not_climb_into_the_synthesis():
-    """checks (verification), outputs and obstruction read the plant, never the LMI code above it."""
-    graph = import_graph(PKG)
-    synthesis_side = {m for m in graph if m.split(".")[0] in ("lmi", "synthesis")}
-    for mod in ("verify.verification", "model.outputs", "model.obstruction"):
-        assert not _reachable(graph, mod) & synthesis_side, (mod, sorted(_reachable(graph, mod) & synthesis_side))
+def test_planted_upward_and_sibling_imports_are_found(tmp_path):
+    """model -> lmi climbs (inside a function too), lmi -> verify crosses siblings, lmi -> model
+    and verify -> infra run down, a stray top-level module is in no layer."""
+    pkg = tmp_path / "pipeline"
+    for sub in ("model", "lmi", "verify", "infra"):
+        (pkg / sub).mkdir(parents=True)
+        (pkg / sub / "__init__.py").write_text("")
+    (pkg / "__init__.py").write_text("")
+    (pkg / "model" / "plant.py").write_text("def f():\n    from ..lmi import solve\n")
+    (pkg / "lmi" / "solve.py").write_text("from ..model import plant\nfrom pipeline.verify import hinf\n")
+    (pkg / "verify" / "hinf.py").write_text("from ..infra import errors\nfrom .. import __version__\n")
+    (pkg / "infra" / "errors.py").write_text("")
+    (pkg / "stray.py").write_text("")
+    found = layer_violations(import_graph(pkg))
+    assert found == ["lmi.solve -> verify", "lmi.solve -> verify.hinf", "model.plant -> lmi",
+                     "model.plant -> lmi.solve", "stray: in no layer"]

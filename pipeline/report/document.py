@@ -497,8 +497,9 @@ def _ver_value(v: pd.DataFrame | None, design: str, check: str) -> float | None:
 
 
 def _legend_name(design: str) -> str:
-    from .figures import LEGEND   # the legend text, so the caption names the curve as drawn
-    return LEGEND.get(design, design.replace("_", " "))
+    """The legend text, so the caption names the curve as drawn."""
+    from ..infra.plotting import label
+    return label(design)
 
 
 #: Captions of the studies' figures (pipeline/studies/plots.py), by a word of their file name.

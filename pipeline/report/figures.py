@@ -33,7 +33,6 @@ no dates in the metadata.
 """
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import matplotlib
@@ -46,25 +45,12 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
 from ..paper import numbering as paper  # noqa: E402
-from ..infra.artifacts import write_bytes  # noqa: E402
+from ..infra.plotting import RC, design_style, label, save  # noqa: E402
 from ..paper.cases import Case  # noqa: E402
 
 FIG_DIR = "figures"
-#: Legend text per design: what each curve is, not where its gains come from.
-LEGEND = {"published": "printed gains (simulated here)", "integrated": "our integrated design",
-          "separated": "separated baseline",
-          "integrated_at_separated_gamma": "our integrated design at the baseline's gamma",
-          "integrated_coupled": "our integrated design, interactions kept",
-          "separated_matched": "separated baseline at matched effort"}
-STYLE = {"published": dict(color="0.25", ls="--", lw=1.1, marker="x"),
-         "integrated": dict(color="C0", ls="-", lw=1.2, marker="o"),
-         "separated": dict(color="C3", ls="-.", lw=1.2, marker="s")}
-_OTHERS = [dict(color="C2", ls=":", lw=1.2, marker="^"), dict(color="C4", ls=(0, (5, 1)), lw=1.2, marker="v"),
-           dict(color="C1", ls=(0, (3, 1, 1, 1)), lw=1.2, marker="D"), dict(color="C5", ls=":", lw=1.2, marker="P")]
 #: Per-area eigenvalues are drawn as the area number itself, so they cannot be mistaken for a design marker.
 AREA_MARKERS = tuple(f"${k}$" for k in range(1, 10))
-RC = {"svg.hashsalt": "zhao-lan-lfc", "svg.fonttype": "path", "figure.dpi": 100, "savefig.dpi": 130,
-      "font.size": 9}
 SIGNAL_LABEL = {"df": (r"$\Delta f_{%d}$ (Hz)", "Frequency deviation"),
                 "dPtie": (r"$\Delta P_{tie,%d}$ (pu)", "Tie-line power deviation"),
                 "u": (r"$u_{%d}$ (pu)", "Control effort"),
@@ -83,17 +69,6 @@ LINTHRESH = 0.1
 #: Files of one case: key -> stem; the result figures carry the compiled paper number.
 EXTRA = {"u": "control_effort", "err": "estimation_error"}
 PAPER_STEMS = {"eig": "eigenvalues", "df": "frequency_deviation", "dPtie": "tie_line_deviation"}
-
-
-def label(design: str) -> str:
-    return LEGEND.get(design, design.replace("_", " "))
-
-
-def _style(design: str, order: list[str] | None = None) -> dict:
-    if design in STYLE:
-        return STYLE[design]
-    others = [d for d in (order or [design]) if d not in STYLE]
-    return _OTHERS[others.index(design) % len(_OTHERS)] if design in others else _OTHERS[0]
 
 
 def _topics_by_design(frames: dict[str, pd.DataFrame]) -> dict[str, list[str]]:
@@ -117,7 +92,7 @@ def _legend_below(fig, handles, ncol=None) -> None:
 def _design_handles(designs: list[str], lines: bool = True) -> list:
     out = []
     for d in designs:
-        st = _style(d, designs)
+        st = design_style(d, designs)
         if lines:
             out.append(Line2D([], [], color=st["color"], ls=st["ls"], lw=st["lw"], label=label(d)))
         else:
@@ -162,7 +137,7 @@ def timeseries_figure(frames: dict[str, pd.DataFrame], signals: list[str], title
             share = axes[0, j] if i else None
             axes[i, j] = fig.add_subplot(gs[i, j], sharex=share)
     for design, topics in by_design.items():
-        st = _style(design, designs)
+        st = design_style(design, designs)
         for name in sorted(topics, key=_area):
             f = frames[name]
             t = f["t"].to_numpy()
@@ -259,7 +234,7 @@ def eigen_figure(eig: pd.DataFrame, title: str):
             ax.axvspan(*strip, color="0.85", alpha=0.8, lw=0, zorder=0)
             strip_seen = strip_seen or strip
         for d in designs:
-            st = _style(d, designs)
+            st = design_style(d, designs)
             sub = part[part["design"] == d]
             for scope in dict.fromkeys(sub["scope"]):
                 g = sub[sub["scope"] == scope]
@@ -292,16 +267,6 @@ def eigen_figure(eig: pd.DataFrame, title: str):
     fig.tight_layout(rect=(0, 0.09, 1, 1))
     _legend_below(fig, _design_handles(designs, lines=False) + extra, ncol=4)
     return fig
-
-
-def save(fig, stem: Path) -> list[Path]:
-    """PNG and SVG beside each other, atomically, without dates (deterministic bytes)."""
-    out = []
-    for ext, meta in (("png", {"Software": None}), ("svg", {"Date": None, "Creator": None})):
-        buf = io.BytesIO()
-        fig.savefig(buf, format=ext, metadata=meta)
-        out.append(write_bytes(stem.with_suffix(f".{ext}"), buf.getvalue()))
-    return out
 
 
 def figure_names(case: Case) -> dict[str, str]:

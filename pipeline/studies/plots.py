@@ -1,7 +1,7 @@
 """Figures of the robustness and sensitivity studies (PNG + SVG, deterministic bytes).
 
-Same conventions as ``pipeline.figures``: Agg backend, its rc settings (fixed SVG hash salt, no
-dates in the metadata), written atomically through ``pipeline.figures.save``. Nothing is computed
+Same conventions as the paper's figures (``pipeline.infra.plotting``): Agg backend, its rc settings
+(fixed SVG hash salt, no dates in the metadata), written atomically through ``plotting.save``. Nothing is computed
 here: every number drawn comes from the tables the studies write.
 """
 from __future__ import annotations
@@ -19,9 +19,7 @@ from matplotlib.ticker import FuncFormatter, NullLocator  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
 from ..paper.cases import Case  # noqa: E402
-from ..report.figures import RC, STYLE, save  # noqa: E402
-
-from ..report.figures import LEGEND  # noqa: E402,F401  (one legend text for every figure)
+from ..infra.plotting import LEGEND, RC, STYLE, save  # noqa: E402
 
 #: Tick labels: short enough for four designs under one small panel.
 TICK = {"published": "printed gains\n(simulated\nhere)", "integrated": "our\nintegrated", "separated": "separated\nbaseline",

@@ -19,7 +19,7 @@ Designs written to synthesis_gains.csv (gains.csv format):
 
 Every design, the printed gains included, gets verification.csv's true-loop rows: its H-infinity
 norm on Eq. (14) (``checks.verification``) and the smallest gamma the true-loop certificate proves
-with its gains fixed (``true_loop_rows``). The formulation sweep is its own stage (``run_sweep``).
+with its gains fixed (``true_loop_rows``). The formulation sweep is its own stage (``studies.sweep``).
 """
 from __future__ import annotations
 
@@ -135,17 +135,6 @@ def run(case: Case, outdir: Path) -> list[Path]:
                 write_csv(outdir / "gain_comparison.csv", comp),
                 write_text(outdir / "synthesis_findings.md", findings.synthesis_text(case, certs, ver, comp, designs))]
     return written
-
-
-def run_sweep(case: Case, outdir: Path, workers: int | None = None) -> list[Path]:
-    """Stage: the formulation sweep (``studies.formulations.run``: formulations.csv,
-    formulations_findings.md) and the feasible-set study (``studies.feasible_set.run``:
-    feasible_set.csv, feasible_set_findings.md). Two studies in one stage so that stages.py need
-    not change; each is a stage function of its own and can become its own stage. ``workers`` is
-    accepted for old callers (bench) and ignored: parallelism is ``studies.runner``'s."""
-    from ..studies import feasible_set
-    from ..studies import formulations
-    return formulations.run(case, outdir) + feasible_set.run(case, outdir)
 
 
 def _jsonable(obj):
