@@ -19,7 +19,7 @@ Parts timed for each system, one system at a time (so the parts are not timed ag
 * ``verification``: after the fact, on the true loop Eq. (14) (Delta A in both equations) less the
   conserved mode (removed exactly, ``hinf.remove_conserved``): every remaining eigenvalue and the
   H-inf norm d -> z_c (``hinf.hinf_norm``: SLICOT's AB13DD up to ``hinf.LARGE_N`` states, the two-step
-  algorithm above; both cross-checked against the bisection in tests/test_hinf.py). ``ok`` = norm < gamma and every non-conserved eigenvalue in the open left
+  algorithm above; both cross-checked against the bisection in tests/verify/test_hinf.py). ``ok`` = norm < gamma and every non-conserved eigenvalue in the open left
   half-plane.
 * ``simulation``: ``pipeline.simulate.simulate`` over the case's horizon.
 * ``joint_solve``: the old design, ``integrated.integrated`` with the case file's simplified variant

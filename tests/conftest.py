@@ -92,7 +92,7 @@ def pytest_collection_finish(session):
 #: One solve memo for the session: the tests and the end-to-end run read and write the same folder
 #: (``sdp.shared_memo``, ``LFC_SOLVE_MEMO_DIR``), so a conic problem either of them has solved is
 #: not solved again by the other (Clarabel is deterministic: a hit is the point a solve would give,
-#: tests/test_sdp.py). Why: measured, 130 of the test process's 204 Clarabel calls are problems the
+#: tests/lmi/test_sdp.py). Why: measured, 130 of the test process's 204 Clarabel calls are problems the
 #: end-to-end run also solves (issue 9: "reuse the designs the end-to-end fixture already computed").
 #: A test that needs a solve of its own uses ``sdp.shared_memo(None)`` and clears ``sdp._MEMO``.
 _SOLVES: dict = {}

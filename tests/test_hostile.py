@@ -241,7 +241,7 @@ def test_manifest_seconds_of_any_type_only_lose_the_schedule_hint(seconds):
 
 def test_manifest_with_string_seconds_runs_the_graph_scheduler(tmp_path):
     m = {"version": 1, "stages": {"case1/sweep": {"key": "k", "inputs": {}, "outputs": {}, "seconds": "abc"}}}
-    assert stages._shape_problem(m) is None
+    assert stages.manifest_problem(m) is None
     assert stages._path_lengths([], [], m) == {}
     assert stages._seconds("case1/sweep", m) > 0
 

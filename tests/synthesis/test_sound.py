@@ -4,7 +4,7 @@ Issue 18 item 1: for every design the pipeline calls certified (certified_loop =
 chain and the ring of 10 and 20 areas (Table 1's areas repeated, bench/bench_scaling.py's systems),
 the true loop Eq. (14) (Delta A in both equations, conserved mode removed) has its H-inf norm below
 gamma and every other eigenvalue in the open left half-plane. (N = 3, both cases, with the strips of
-Theorem 3: tests/test_pipeline.py, on the end-to-end run's own designs.)
+Theorem 3: tests/run/test_pipeline.py, on the end-to-end run's own designs.)
 
 The designs here stop after phase 1 (``steps=0``: the first point the certificate accepts, no rule
 steps): what is tested is the certificate's soundness, which the rule's steps do not change (every
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _bench():

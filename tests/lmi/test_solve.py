@@ -99,7 +99,7 @@ def test_published_case1_gains_satisfy_the_variant_not_the_printed_lmi(case1, pl
 
 
 def _case_with(tmp_path, extra: str):
-    src = (load_case.__globals__["Path"](__file__).resolve().parents[1] / "paper_cases")
+    src = (load_case.__globals__["Path"](__file__).resolve().parents[2] / "paper_cases")
     for f in ("three_area.toml", "published_case1.toml"):
         (tmp_path / f).write_text((src / f).read_text())
     text = (src / "case1.toml").read_text()

@@ -153,7 +153,7 @@ def test_margin_is_held_in_its_own_coordinates_whatever_the_solver_works_in(case
     for f in (1.0, 3.0, 1 / 3):
         sc = Scaling(tuple(np.asarray(ms.z) * f), tuple(np.asarray(ms.q) * f))
         pt, _ = rule.solve_rule(spec, v, sc, w, margin_scaling=ms)
-        ok, why, ch, _ = rule.recheck(spec, v, ms, pt)
+        ok, why, ch, _ = rule.recheck_point(spec, v, ms, pt)
         assert ok, why
         vals.append(rule.objective_value(pt.rho_K, pt.rho_L, w))
         tops.append(ch["Omega"]["lmax_scaled"])

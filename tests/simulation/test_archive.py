@@ -328,7 +328,7 @@ def test_foxglove_libraries_decode_every_message(written, tmp_path):
     if not (node and npm):
         pytest.skip("node/npm not installed: Foxglove's decoder not run")
     _, trs, path, _ = written
-    src = Path(__file__).with_name("foxglove")
+    src = Path(__file__).resolve().parents[1] / "foxglove"
     work = tmp_path / "fox"
     work.mkdir()
     for name in ("package.json", "package-lock.json", "decode.mjs"):

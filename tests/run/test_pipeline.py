@@ -131,7 +131,7 @@ def test_every_design_certified_for_eq14_meets_gamma_on_the_true_loop(pipeline_r
     in both equations, conserved mode removed) an H-inf norm below its certificate's gamma, every
     other eigenvalue in the open left half-plane and, for a Theorem 3 case, the controller of
     Eq. (13) (A - BK + Delta A, conserved mode removed) in the control strip and every Phi_i in the
-    observer strip. (N = 10, 20, chain and ring: tests/test_sound.py.)"""
+    observer strip. (N = 10, 20, chain and ring: tests/synthesis/test_sound.py.)"""
     import numpy as np
     import pandas as pd
 

@@ -75,7 +75,7 @@ def test_integrated_case1_design_is_the_lowest_of_solves_in_other_coordinates(ca
     for f in (0.3, 3.0, 10.0):
         sc = Scaling(tuple(np.asarray(base.z) * f), tuple(np.asarray(base.q) * f))
         pt, _ = rule.solve_rule(spec, variant, sc, out.weights, margin_scaling=base)
-        if pt.Z is not None and rule.recheck(spec, variant, base, pt)[0]:
+        if pt.Z is not None and rule.recheck_point(spec, variant, base, pt)[0]:
             found.append(rule.objective_value(pt.rho_K, pt.rho_L, out.weights))
     assert len(found) >= 2
     assert min(found) >= v0 * (1 - rule.POLISH_RTOL)

@@ -22,15 +22,6 @@ def test_verification_of_published_case1(case1, plant):
 
 
 def test_verification_detects_a_violated_gamma(case2, plant):
-    """Published Case 2 with C_x = C_e = I has ||G|| = 4.44 > gamma = 1 (measured); the
-    verification must say so, i.e. the check can fail."""
-    pub = from_published(case2.published, plant)
-    v = checks.verification(plant, case2, [pub])
-    row = v[v.check == "hinf_identity"]
-    assert not row.passed.item() and row.value.item() > 4
-
-
-def test_verification_detects_a_violated_gamma(case2, plant):
     """Published Case 2 with C_x = C_e = I has ||G|| = 4.44 > gamma = 1 (measured): the check can fail."""
     pub = from_published(case2.published, plant)
     v = checks.verification(plant, case2, [pub])

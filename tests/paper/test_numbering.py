@@ -14,7 +14,7 @@ import pytest
 
 from pipeline.paper import numbering as paper
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 #: ../shared/paper from the main checkout; ../../shared/paper from a worktree under /work/wt/<name>
 SHARED = [ROOT.parent / "shared" / "paper" / "numbering.tsv", ROOT.parent.parent / "shared" / "paper" / "numbering.tsv"]
 

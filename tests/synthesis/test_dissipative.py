@@ -125,9 +125,9 @@ def test_recheck_fails_a_point_that_violates_the_certificate():
     an = ica.analyse(areas, K, L1)
     cert = dissipative.Certificate(K=tuple(K), L1=tuple(L1), P=tuple(an["P_list"]), c=an["c"], beta=an["beta"],
                                    gamma=an["gamma"])
-    assert dissipative.certified(dissipative.recheck(areas, cert), ica.DELTA)[0]
+    assert dissipative.certified(dissipative.recheck_certificate(areas, cert), ica.DELTA)[0]
     low = dissipative.Certificate(**{**cert.__dict__, "gamma": 1.0})
-    ok, why = dissipative.certified(dissipative.recheck(areas, low), ica.DELTA)
+    ok, why = dissipative.certified(dissipative.recheck_certificate(areas, low), ica.DELTA)
     assert not ok and "hinf" in why
 
 

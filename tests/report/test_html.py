@@ -115,7 +115,7 @@ def browser():
 
 def _page(tmp_path: Path) -> Path:
     """The real report of the last `make reproduce` when there is one, else the synthetic page above."""
-    root = Path(__file__).resolve().parents[1] / "artifacts"
+    root = Path(__file__).resolve().parents[2] / "artifacts"
     for cand in (root / "report.html", root / "reference" / "report.html"):
         if cand.exists():
             return cand
