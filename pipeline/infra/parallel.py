@@ -3,7 +3,7 @@
 Studies call ``map_tasks(fn, tasks, desc=...)``: ``fn`` is a module-level function (picklable),
 ``tasks`` a list of arguments (one per call, each carrying its own seed when it draws random
 numbers: seeds are per task, never per worker), and the results come back in task order, so a
-study's rows are identical whatever executor ran them (``tests/test_runner.py`` checks this on a
+study's rows are identical whatever executor ran them (``tests/infra/test_parallel.py`` checks this on a
 ``distributed.LocalCluster``).
 
 Where the tasks run (``get_executor`` / ``map_tasks``), in this order:

@@ -118,7 +118,8 @@ def _ratio(a: float, b: float) -> float:
     return a / b
 
 
-def _yes(v) -> bool:
+def is_yes(v) -> bool:
+    """A table cell read as a yes: True, "true"/"yes", a non-zero number; NaN and text otherwise are no."""
     if isinstance(v, (bool, np.bool_)):
         return bool(v)
     if isinstance(v, (int, float, np.integer, np.floating)):
@@ -136,7 +137,7 @@ def _yes(v) -> bool:
 def truthy(s: pd.Series) -> pd.Series:
     """Each cell read as yes/no, whatever the table's encoding: bool, 0/1 ints, 1.0/0.0 floats (tidy
     tables pivoted wide carry flags as floats), "True"/"False" or "1"/"0" strings; empty is no."""
-    return s.map(_yes).astype(bool)
+    return s.map(is_yes).astype(bool)
 
 
 # --------------------------------------------------------------------------- Section 3.1: printed algebra
@@ -732,7 +733,7 @@ def case_lmi_of_printed(t, case) -> dict | None:
     r = row.iloc[0]
     status = str(r.get("published_t_status", "") or "")
     ts = r.get("published_t_star", np.nan)
-    ok = _yes(r["published_certified"])
+    ok = is_yes(r["published_certified"])
     return {"where": f"{r['variant']}, C_x = {r['Cx']}, C_e = {r['Ce']}",
             "passed": True if ok else False if status in ("optimal", "infeasible") else None,
             "t_star": float(ts) if pd.notna(ts) else None, "status": status}
@@ -761,7 +762,7 @@ def _printed_lmi_test(t, case) -> tuple[str | None, bool | None]:
         if len(pin):
             r = pin.iloc[0]
             status = str(r.get("system", "") or "")
-            ok = _yes(r.get("inside", False))
+            ok = is_yes(r.get("inside", False))
             said = ("certified" if ok else "not certified" if status in ("optimal", "infeasible")
                     else f"undecided ({status or 'no status'})")
             parts.append(f"the feasible-set study's own test (rule's margin and cond bound): {said}")

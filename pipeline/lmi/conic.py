@@ -197,7 +197,7 @@ def main_coefficients(spec: Spec, variant: Variant, fixed_gains=None, g2: bool =
     Columns: the scalars of ``_layout`` (``sdp.unit_blocks`` order, unscaled: the unit
     matrices are Z_i, Q_i, M_1i, M_2i themselves), then gamma^2 when ``g2``. Evaluated by
     running ``lmis`` once on ``sdp.SparseAffine`` unit blocks: the same numbers as on dense
-    ``sdp.Affine`` blocks (tests/test_conic.py: bit-identical Clarabel data), without the dense
+    ``sdp.Affine`` blocks (tests/lmi/test_conic.py: bit-identical Clarabel data), without the dense
     (K, n, n) tensors whose evaluation, in 200 chunks of variables, took 52 of an N = 50
     synthesis' 84 s (profile).
     """

@@ -92,7 +92,7 @@ class Objective:
                 "gamma2": self.gamma2, "params": dict(self.params), "doc": self.doc}
 
 
-def _inner(C, X):
+def inner_product(C, X):
     """<C, X> = sum_ij C_ij X_ij as a 1 x 1 expression, with ``@`` only (works for every backend)."""
     I = np.eye(C.shape[1])
     return sum(C[:, j:j + 1].T @ X @ I[:, j:j + 1] for j in range(C.shape[1]))
@@ -105,7 +105,7 @@ def _linear_cost(C, Z, Q, M1, M2, s):
             continue
         if Xs is None:
             raise ValueError("a linear objective on M1/M2 needs them as decision variables (no fixed gains)")
-        terms += [_inner(c, x) for c, x in zip(Cs, Xs) if np.any(c)]
+        terms += [inner_product(c, x) for c, x in zip(Cs, Xs) if np.any(c)]
     return sum(terms) if terms else 0.0
 
 

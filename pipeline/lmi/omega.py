@@ -51,7 +51,7 @@ def _blkdiag(mats, bmat):
     return bmat(rows)
 
 
-def _sym_bmat(upper: dict, sizes: list[int], bmat):
+def sym_bmat(upper: dict, sizes: list[int], bmat):
     """Symmetric block matrix from its upper-triangle blocks {(i, j): X}, i <= j; others zero."""
     k = len(sizes)
     rows = []
@@ -113,7 +113,7 @@ def lmis(spec: Spec, variant: Variant, Z, Q, M1, M2, bmat=np.block, g2=None) -> 
         idx = {k: j for j, k in enumerate(keep)}
         up = {(idx[a], idx[b]): v for (a, b), v in up.items()}
         sizes = [sizes[k] for k in keep]
-    out = {"Omega": _sym_bmat(up, sizes, bmat)}
+    out = {"Omega": sym_bmat(up, sizes, bmat)}
     if spec.control_strips is not None:
         if variant.delta_a_in_omega11:
             a = block_diagonal([s[0] * np.eye(z.shape[0]) for s, z in zip(spec.control_strips, spec.Ai)])

@@ -18,7 +18,7 @@ def spectral_norm_sym(eigenvalues: np.ndarray) -> float:
     """||L||_2 of a symmetric L from its eigenvalues: max |lambda| (the singular values of a
     symmetric matrix are |lambda|). Why not ``np.linalg.norm(L, 2)``: that is an SVD beside the
     eigendecomposition the re-check computes anyway; at N = 50 the SVDs were 5.7 s of a 34 s
-    synthesis (cProfile). The two agree to rounding (tests/test_recheck.py)."""
+    synthesis (cProfile). The two agree to rounding (tests/lmi/test_recheck.py)."""
     return float(max(abs(eigenvalues.min()), abs(eigenvalues.max())))
 
 
@@ -45,7 +45,7 @@ def recheck(spec: Spec, variant: Variant, scaling: Scaling, Z, Q, M1, M2, g2: fl
 
 
 def check_entry(L: np.ndarray, Ls: np.ndarray) -> dict:
-    """One LMI's re-check record (``recheck``; ``separated.recheck`` per area): L in the original
+    """One LMI's re-check record (``recheck``; ``separated.recheck_area`` per area): L in the original
     coordinates, Ls = S L S symmetric; the keys ``certified`` reads."""
     ev = np.linalg.eigvalsh(Ls)
     nrm = spectral_norm_sym(ev)

@@ -47,7 +47,7 @@ Passes. The solve is repeated ``POLISH_MAX`` times, each in the coordinates of t
 (``conic.build``'s margin_scaling), so every pass solves the same problem: Clarabel's "Solved" can
 be far from the minimum in poorly centred coordinates (measured: 19.3 against 1.03, Case 1's
 separated observers), and the same passes are made for every design. The status word decides
-nothing: a pass's point is accepted when ``recheck`` passes, ``optimal`` or ``optimal_inaccurate``.
+nothing: a pass's point is accepted when ``recheck_point`` passes, ``optimal`` or ``optimal_inaccurate``.
 
 Units. The weights w are powers of two (``weights_at``): the gain bounds at the pilot point,
 rounded in log2, so that the objective is a function of the problem, not of the last digits of
@@ -65,7 +65,7 @@ import numpy as np
 
 from .conic import DELTA, RADIUS, build, solve
 from .objectives import Objective
-from .recheck import certified, recheck as recheck_lmis     # rule.recheck below adds the rule's bounds
+from .recheck import certified, recheck     # recheck_point below adds the rule's bounds
 from .scaling import Scaling
 from .spec import Spec
 from .variants import VARIANTS
@@ -124,7 +124,7 @@ def bound_lmis(Xh, Mh, R, floor, d: np.ndarray, kappa: float, part: str, w: floa
 #: designs move by less than 1e-3 (Case 2: objective 0.131244 at the pilot's scaling, 0.131291
 #: re-centred, so the first point is kept; Case 1: the re-centred solve ends optimal_inaccurate,
 #: and solves at the pilot's scaling x 0.3, 3, 10 give 0.06456, 0.06418, 0.06552 against the
-#: design's 0.06415: none lower, a spread of 2 %, tests/test_rule.py). (Those integrated numbers
+#: design's 0.06415: none lower, a spread of 2 %, tests/lmi/test_rule.py). (Those integrated numbers
 #: are from before the margin was fixed, when each re-centred solve was a problem of its own.)
 POLISH_MAX = 3
 #: A pass replaces the design only when lower by more than this (``polish``).
@@ -227,7 +227,7 @@ class Point:
     gamma: float | None = None
 
 
-def recheck(spec: Spec, variant, scaling: Scaling, pt: Point, kappa: float = KAPPA,
+def recheck_point(spec: Spec, variant, scaling: Scaling, pt: Point, kappa: float = KAPPA,
             margin: float = DELTA) -> tuple[bool, str, dict, list]:
     """Every LMI and (R1)-(R3) recomputed with numpy: (certified, reason, lmi checks, bound checks).
 
@@ -237,7 +237,7 @@ def recheck(spec: Spec, variant, scaling: Scaling, pt: Point, kappa: float = KAP
     choice, not a certificate; cond a little above kappa would certify the same LMIs). This, not
     the solver's status, is what accepts a point."""
     variant = VARIANTS[variant] if isinstance(variant, str) else variant
-    ch = recheck_lmis(spec, variant, scaling, pt.Z, pt.Q, pt.M1, pt.M2)
+    ch = recheck(spec, variant, scaling, pt.Z, pt.Q, pt.M1, pt.M2)
     ok, why = certified(ch, margin)
     bounds = []
     for i in range(spec.N):
@@ -363,7 +363,7 @@ def gamma_objective(spec: Spec, kappa: float = KAPPA) -> "Objective":
 def solve_rule(spec: Spec, variant, scaling: Scaling, weights: dict, kappa: float = KAPPA,
                radius: float | None = None, margin_scaling: Scaling | None = None, prox: float | None = None):
     """The rule's solve through conic.build/solve: (Point, built), the point whatever the status
-    (``recheck`` accepts it). ``scaling``: the solver's coordinates; ``margin_scaling``: the
+    (``recheck_point`` accepts it). ``scaling``: the solver's coordinates; ``margin_scaling``: the
     margin's (default ``scaling``). ``prox``: ``PROX`` by default. ``radius``: tests only."""
     obj = objective(spec, weights, kappa, prox)
     if radius is not None:
@@ -391,7 +391,7 @@ def solve_gamma(spec: Spec, variant, scaling: Scaling, kappa: float = KAPPA) -> 
     ok, why = False, f"solver status {sol.status}: no point"
     if sol.Z is not None and g2 is not None and g2 > 0:
         v = VARIANTS[variant] if isinstance(variant, str) else variant
-        ok, why = certified(recheck_lmis(spec, v, scaling, sol.Z, sol.Q, sol.M1, sol.M2, g2=g2), DELTA)
+        ok, why = certified(recheck(spec, v, scaling, sol.Z, sol.Q, sol.M1, sol.M2, g2=g2), DELTA)
         conds = [bound_check(X, np.zeros((1, X.shape[0])), 0.0, kappa, "controller")["cond"] for X in sol.Z + sol.Q]
         if ok and max(conds) > 1.01 * kappa:
             ok, why = False, f"cond = {max(conds):.3g} > kappa = {kappa:g}"

@@ -353,7 +353,7 @@ class SparseAffine:
     (measured: 3.9 s against 0.2 s for the 96 builds of the paper cases' formulations).
 
     The arithmetic is that of ``Affine``, value for value, so the solver's data do not change
-    (tests/test_sdp.py, tests/test_conic.py: bit-identical): the constant term goes through the
+    (tests/lmi/test_sdp.py, tests/lmi/test_conic.py: bit-identical): the constant term goes through the
     same numpy operations; a sum or a negation is one floating-point operation per entry either
     way; a product with a constant matrix is formed term by term only when every entry of the
     result is a single product (each row of each C_k has at most one nonzero for X @ C, each
@@ -762,7 +762,7 @@ def run_with_fallback(call, opts: dict):
 #: per process. Why: a cold reproduce solved 402 conic problems directly, 79 of them repeats of an
 #: earlier one (the decoupled pilot and the design of each formulation recur in synthesize, the
 #: sweep, the feasible set and the sensitivity grid's centre; measured, issue 9). Clarabel is
-#: deterministic (tests/test_sdp.py: bit-identical points), so a repeat returns what its solve
+#: deterministic (tests/lmi/test_sdp.py: bit-identical points), so a repeat returns what its solve
 #: would return. ``LFC_SOLVE_MEMO=0`` turns it off (the benchmarks that time solves do).
 MEMO_MAX = 4096
 _MEMO: dict = {}

@@ -244,12 +244,12 @@ def synthesize(spec: Spec, variant: Variant | str, objective="feasibility", fixe
         if structural is not None:
             reason = (f"structurally infeasible: w^T [A + Delta A, B] = 0 (relative residual "
                       f"{structural['residual']:.1e}, w = conserved sum of tie-line deviations), so "
-                      f"w^T Omega_11 w = 0 for every Z, M_1; no pilot run; feasp-like t* = {_fmt(t_star)} ({t_status})")
+                      f"w^T Omega_11 w = 0 for every Z, M_1; no pilot run; feasp-like t* = {format_or_na(t_star)} ({t_status})")
         else:
             last = attempts[n_pilots - 1]
             reason = (f"no certified point: every pilot solve failed the re-check (last status {last['status']}, "
-                      f"recomputed lambda_max {_fmt(last.get('recheck_max'))}); "
-                      f"feasp-like t* = {_fmt(t_star)} ({t_status})")
+                      f"recomputed lambda_max {format_or_na(last.get('recheck_max'))}); "
+                      f"feasp-like t* = {format_or_na(t_star)} ({t_status})")
         return Outcome(variant.name, objective, False, reason, None, None, t_sc, t_star, t_status, t_sc, attempts,
                        t_recomputed=t_rec, structural=structural, solve_scaling=t_sc, t_source=t_source)
     sol, sc, ch, ok, why = best
@@ -325,7 +325,7 @@ def analyse_gains(spec: Spec, variant: Variant | str, fixed_gains: tuple, scalin
                 # the numpy re-check: that point is a certificate, whatever its solve said
                 return outcome(*best)
             reason = "" if ok else ("structurally infeasible (w^T Omega_11 w = 0)" if structural is not None
-                                    else f"feasp-like t* = {_fmt(t_rec)} >= 0" if t_rec >= 0 else why)
+                                    else f"feasp-like t* = {format_or_na(t_rec)} >= 0" if t_rec >= 0 else why)
             return outcome(ok, reason, st, ch, sc, t_rec, purpose, M1, M2)
         break
     if best is not None:
@@ -354,7 +354,8 @@ def _moments_from(Z, Q, M1, M2, fixed_gains):
             [Q[i] @ np.asarray(L1[i]) for i in range(len(Q))])
 
 
-def _fmt(x):
+def format_or_na(x):
+    """``x`` as ``1.234e-05`` for a message, "n/a" when there is none."""
     return "n/a" if x is None else f"{x:.3e}"
 
 

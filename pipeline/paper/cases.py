@@ -5,7 +5,7 @@ here, and handed on as plain dataclasses of numpy arrays. A rule that fails
 raises :class:`~pipeline.errors.InputError` naming the file, the field and the
 problem; nothing downstream re-checks the input.
 
-Rules beyond types and shapes (each has a test in ``tests/test_cases.py``):
+Rules beyond types and shapes (each has a test in ``tests/paper/test_cases.py``):
 
 - **Names.** A case ``name`` matches ``NAME_RE`` (it names the output folder
   ``artifacts/<name>/`` and appears in figure titles, so no path separators,
@@ -254,7 +254,8 @@ def first_step_window(case: "Case") -> dict:
             "to_horizon": len(times) == 1}
 
 
-def _canonical(value) -> str:
+def canonical_json(value) -> str:
+    """One text per parsed value (sorted keys, no spaces): what a stage key hashes."""
     return json.dumps(value, sort_keys=True, separators=(",", ":"), default=str)
 
 
@@ -642,14 +643,14 @@ def load_case(path: str | Path) -> Case:
 
     files = [path, system.path]
     published = None
-    fields = {k: _canonical(data[k]) if k in data else "absent" for k in CASE_KEYS}
-    fields["system"] = _canonical({"file": sys_rel, "content": sys_data})
+    fields = {k: canonical_json(data[k]) if k in data else "absent" for k in CASE_KEYS}
+    fields["system"] = canonical_json({"file": sys_rel, "content": sys_data})
     if "published" in data:
         pub_rel = _string(path, data["published"], "published")
         pub_path = _inside(path, pub_rel, "published")
         published, pub_data = _load_published(pub_path, system.n_areas)
         files.append(pub_path)
-        fields["published"] = _canonical({"file": pub_rel, "content": pub_data})
+        fields["published"] = canonical_json({"file": pub_rel, "content": pub_data})
     return Case(name=name, path=path, system=system, theorem=theorem, gamma=gamma, eps1=eps1, eps2=eps2,
                 control_strip=control, observer_strip=observer, horizon=horizon, dt=dt,
                 disturbances=tuple(dists), published=published, synthesis=synthesis,

@@ -816,7 +816,7 @@ def summary_table(claims: pd.DataFrame, tables: dict, cases: list[Case], out: Pa
         parts.append(f"{_case_title(c.name)} (gamma {c.gamma:g}): printed gains {hp:.3g} with C = I"
                      + (f", {hpc:.3g} with the case's outputs" if hpc is not None else "")
                      + (f"; ours certified on the true loop ({hi:.3g})" if ci.get("certified_loop") == "true_loop"
-                        and claim_checks._yes(ci.get("certified")) and hi is not None else "; ours not certified"))
+                        and claim_checks.is_yes(ci.get("certified")) and hi is not None else "; ours not certified"))
         ok.append(hp is not None and hp < c.gamma)
     if parts:
         add(f"gamma met on the true loop, {paper.eq('closed-sys2')}", "printed gains: " + (
@@ -1006,7 +1006,7 @@ def certificate_loops(tables: dict, cases: list[Case]) -> list[str]:
                      & e["scope"].astype(str).str.startswith("area")]["real"] if e is not None else pd.Series([], dtype=float))
             rows.append({"case": c.name, "design": d,
                          "its certificate's loop": cert.get("certified_loop", "none (printed gains)"),
-                         "holds": ("" if not cert else "yes" if claim_checks._yes(cert.get("certified")) else "no"),
+                         "holds": ("" if not cert else "yes" if claim_checks.is_yes(cert.get("certified")) else "no"),
                          "gamma (design)": (cert.get("parameters") or {}).get("gamma", float("nan")),
                          "true loop: gamma the certificate proves, gains fixed": tl if tl is not None else float("nan"),
                          "true loop: H-inf, C = I": h if h is not None else float("nan"),

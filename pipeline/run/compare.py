@@ -35,7 +35,7 @@ first ``_`` token, else the suffix, else ``[default]``):
   to one sample adds (s, -2s, s) to the second differences, which on a
   smooth response (v'' dt^2 per sample) moves ``rough`` by about 4s, far past the
   tolerance; a window holding a load step (a jump J in d, or a kink) hides a
-  change much smaller than J. ``tests/test_compare.py`` measures the share
+  change much smaller than J. ``tests/run/test_compare.py`` measures the share
   of single-sample 10 % changes caught;
 - ``manifest.json``: the same artifacts, written by the same stages;
 - anything else: the same bytes.
@@ -874,7 +874,7 @@ def verify_source(artifacts: Path) -> dict:
     (the last stage, so every stage ran) and whose every listed artifact is on disk with its
     recorded sha256. InputError (exit 2) naming what is wrong otherwise."""
     from ..infra.artifacts import sha256
-    from .stages import _shape_problem
+    from .stages import manifest_problem
 
     mpath = artifacts / "manifest.json"
     try:
@@ -884,7 +884,7 @@ def verify_source(artifacts: Path) -> dict:
                                           "first)") from None
     except (ValueError, RecursionError) as err:
         raise InputError(mpath, "<json>", f"does not parse ({type(err).__name__}): not a complete run") from None
-    problem = _shape_problem(m)
+    problem = manifest_problem(m)
     if problem is not None:
         raise InputError(mpath, "<manifest>", f"{problem}: not a complete run")
     if "report" not in m["stages"] or not m.get("artifacts"):

@@ -79,7 +79,7 @@ from typing import Callable
 
 from ..infra.artifacts import MEMO_PREFIX, confined, provenance, record_temp, remove_stale_temps, sha256, write_json
 from ..paper.cases import CASE_KEYS, Case, case_files, first_step_window, load_cases, work_estimate  # noqa: F401 (case_files: CLI)
-from ..paper.cases import _canonical      # the canonical JSON of Case.fields, for the derived parts too
+from ..paper.cases import canonical_json      # the canonical JSON of Case.fields, for the derived parts too
 from ..infra.errors import InputError, LockBusy
 from ..infra.paths import PACKAGE, REPO
 
@@ -228,7 +228,7 @@ def _call(module: str, func: str, *args) -> Callable[[], list[Path]]:
 
 def _params(case: Case, fields, derived=()) -> dict[str, str]:
     return ({f"{case.name}.{k}": case.fields.get(k, "absent") for k in fields}
-            | {f"{case.name}.<{k}>": _canonical(DERIVED[k](case)) for k in derived}
+            | {f"{case.name}.<{k}>": canonical_json(DERIVED[k](case)) for k in derived}
             | {f"{case.name}.<file>": case.path.name})
 
 
@@ -325,7 +325,7 @@ def _rel(p: Path, out: Path | None = None) -> str:
 _HEX64 = re.compile(r"[0-9a-f]{64}")
 
 
-def _shape_problem(m) -> str | None:
+def manifest_problem(m) -> str | None:
     """Why ``m`` is not a manifest this version can trust, or None."""
     if not isinstance(m, dict):
         return f"top level is {type(m).__name__}, not an object"
@@ -362,7 +362,7 @@ def load_manifest(path: Path, log=print) -> dict:
         return empty
     try:
         m = json.loads(path.read_bytes().decode("utf-8"))
-        problem = _shape_problem(m)
+        problem = manifest_problem(m)
     except (ValueError, RecursionError) as err:        # JSON and UTF-8 errors are ValueErrors
         problem = f"does not parse ({type(err).__name__}: {str(err)[:80]})"
     if problem is None:
@@ -844,7 +844,7 @@ def _peek_manifest(out: Path) -> dict:
     """The manifest for a dry run: read, never moved aside."""
     try:
         m = json.loads((out / "manifest.json").read_bytes().decode("utf-8"))
-        if _shape_problem(m) is None:
+        if manifest_problem(m) is None:
             return m
     except (OSError, ValueError, RecursionError):
         pass

@@ -32,7 +32,7 @@ one run, on the designs a reproduce archives; Case 1: 4 designs x 3 areas x 6001
   ``np.frombuffer`` per chunk, bit for bit, and binary doubles compress better than decimal
   text (6.5-9.5 MB). Write + read back: 0.12-0.16 s a case (decode 0.02-0.03 s), 4x the
   JSON layout in the same run. CDR with a ``ros2msg`` schema is a well-known MCAP
-  encoding that Foxglove decodes and plots natively. tests/test_archive.py decodes every
+  encoding that Foxglove decodes and plots natively. tests/simulation/test_archive.py decodes every
   message with two third-party decoders as the cross-check of ours: mcap-ros2-support-fast
   (Python), and Foxglove's own @foxglove/rosmsg + @foxglove/rosmsg2-serialization (node,
   pinned in tests/foxglove; slow marker), which refused the first draft's field names
@@ -209,7 +209,7 @@ class _MessageIndex(MessageIndex):
 
 class FastWriter(Writer):
     """mcap's ``Writer`` with a cheaper ``add_message``: the same statistics, message index,
-    chunk boundaries and bytes (tests/test_archive.py compares the files byte for byte with the
+    chunk boundaries and bytes (tests/simulation/test_archive.py compares the files byte for byte with the
     base class), one ``struct.pack`` and one buffer write per message instead of a ``Message``
     object and seven writes. Measured (18,003 messages of 1.7 kB, add + finish, no compression,
     best of 3 CPU time, loaded machine): 6.4 us -> 4.1 us a message; the rest is chunk building.

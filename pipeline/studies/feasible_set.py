@@ -36,7 +36,7 @@ from ..lmi.conic import DELTA, RADIUS, build, solve
 from ..model.design import from_K_L1, from_published
 from ..synthesis.integrated import case_spec, decoupled_hint, formulation, rule_design
 from ..model.plant import Plant, build_plant
-from ..lmi.objectives import Objective, _inner
+from ..lmi.objectives import Objective, inner_product
 from ..lmi.recheck import certified, gains, recheck
 from ..lmi.spec import Spec
 from ..lmi.variants import VARIANTS
@@ -49,7 +49,7 @@ COLUMNS = ["quantity", "system", "area", "index", "printed", "sampled_min", "sam
 
 
 def _cost_trace(Z, Q, M1, M2, s, sign):
-    return sign * sum(_inner(np.eye(z.shape[0]), z) for z in Z)
+    return sign * sum(inner_product(np.eye(z.shape[0]), z) for z in Z)
 
 
 def sample_objective(spec: Spec, kind: str, seed: int | None, kappa: float = rule.KAPPA) -> Objective:

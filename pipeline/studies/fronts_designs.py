@@ -140,7 +140,7 @@ def seeded_task(task: tuple) -> dict:
     else:
         return {"method": "integrated", "family": "seeded", "point": k + 1, "knob": knob, "design": None,
                 "gamma": None, "reason": "the seed has no true-loop certificate at any gamma"}
-    caps = tuple(ica._rho(pt.K[i], pt.P[i]) * (1 + 1e-6) for i in range(plant.n_areas))
+    caps = tuple(ica.gain_bound(pt.K[i], pt.P[i]) * (1 + 1e-6) for i in range(plant.n_areas))
     d, cert, _ = sound.design(plant, case, gamma=None, name=f"integrated_seeded_{k + 1}", caps=caps,
                               objective="min_gamma", steps=FRONT_STEPS, start_point=(pt, pb.kappa), map_fn=map)
     return {"method": "integrated", "family": "seeded", "point": k + 1, "knob": knob, "design": _gains(d),

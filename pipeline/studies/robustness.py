@@ -62,7 +62,7 @@ fixed observers and controllers (``closedloop.implemented``), conserved mode rem
   end; a draw that disagrees by more than ``MODAL_RTOL`` of its peak is recomputed with
   ``simulate.exact_response`` (robustness.csv ``n_exact_fallback`` counts them; 0 in both
   cases). Against ``simulate.simulate`` on the nominal loop the modal samples agree to 1e-11
-  of the peak (tests/test_robustness.py).
+  of the peak (tests/studies/test_robustness.py).
 
 Quantiles count an unstable draw as +inf (H-inf, peak, settling) and an unsettled one as +inf
 (settling), with numpy's ``inverted_cdf`` (no interpolation between inf and finite values).

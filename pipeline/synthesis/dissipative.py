@@ -37,7 +37,7 @@ eigenvalue of Eq. (14) lies in the open left half-plane (V > 0 on S). The areas 
 through the two scalars c (network storage) and beta (the neighbour signal's weight); with them
 fixed, the certificate is N independent one-area LMIs. The margin delta is in the certificate's
 own coordinates (a decay margin in 1/s: V' <= -delta V at d = 0), so it means the same whatever
-coordinates a solver uses; ``recheck`` measures it as the largest generalized eigenvalue of
+coordinates a solver uses; ``recheck_certificate`` measures it as the largest generalized eigenvalue of
 (Lambda_i, N_i).
 
 Theorem 3's strips (Section 3.3, the implied reading: the control system matrix A - BK + Delta A
@@ -215,7 +215,7 @@ class Certificate:
     S: np.ndarray | None = None  # control left half, on w-perp
 
 
-def recheck(areas: list[AreaData], cert: Certificate, plant=None, V=None, control=None, observer=None) -> dict:
+def recheck_certificate(areas: list[AreaData], cert: Certificate, plant=None, V=None, control=None, observer=None) -> dict:
     """Every LMI of the certificate recomputed with numpy: {name: {"margin": mu, "size": n}}.
 
     mu is the largest generalized eigenvalue of (Lambda, N) (``margin``): the certificate proves

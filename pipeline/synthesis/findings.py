@@ -175,7 +175,7 @@ def synthesis_text(case: Case, certs: dict, ver: pd.DataFrame, comp: pd.DataFram
     lines += ["## Design rule of the separated baseline and of the paper's LMI variants", "",
              f"`{rule.NAME}`: {rule.DOC}; kappa = {rule.KAPPA:g}, solve margin {rule.SOLVE_MARGIN:g}, certificate "
              f"margin {DELTA / 2:g} (scaled coordinates). No radius bound: the design does not depend on one "
-             "(tests/test_rule.py). Units w of each bound: its value at the formulation's feasibility point, rounded to a power of two.", "",
+             "(tests/lmi/test_rule.py). Units w of each bound: its value at the formulation's feasibility point, rounded to a power of two.", "",
              "## Designs", "", "| design | gamma | eps1 | eps2 | C_x | C_e | objective | rho_K per area |", "|---|---|---|---|---|---|---|---|"]
     for name, c in certs.items():
         if "parameters" not in c:

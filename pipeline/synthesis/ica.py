@@ -59,7 +59,7 @@ import scipy.linalg as sla
 
 from ..lmi import sdp
 from .dissipative import (N_AREA, AreaData, Certificate, certified, global_controller_reduced, hinf_lambda,
-                          hinf_pencil, margin, recheck, strip_half, theta)
+                          hinf_pencil, margin, recheck_certificate, strip_half, theta)
 
 #: Clarabel settings of every ICA subproblem (tolerances as the project's other solves).
 SETTINGS = dict(tol_gap_abs=1e-9, tol_gap_rel=1e-9, tol_feas=1e-9, tol_ktratio=1e-7, max_iter=200,
@@ -250,7 +250,9 @@ def _at(pb: Problem, lin: Point, g2: float) -> dict:
             "c": lin.c, "beta": lin.beta, "g2": g2, "N": N}
 
 
-def _rho(K, P) -> float:
+def gain_bound(K, P) -> float:
+    """rho_K,i = [K, -K] P^-1 [K, -K]^T: area i's controller gain measured in its Lyapunov
+    metric P (the per-area gain bound the ICA caps; dimensionless for a scalar input)."""
     KK = np.hstack([K, -K])
     return float((KK @ np.linalg.solve(P, KK.T)).item())
 
@@ -369,7 +371,7 @@ def step(pb: Problem, lin: Point, phase: int, mu: float = MU, objective: str = "
         prog.psd(Ti @ _floor(X, X.shape[0], kap) @ Ti.T)
     rho0 = []
     for i in range(N):
-        r0 = max(_rho(lin.K[i], lin.P[i]), 1e-12)
+        r0 = max(gain_bound(lin.K[i], lin.P[i]), 1e-12)
         rho0.append(r0)
         KK0 = np.hstack([lin.K[i], -lin.K[i]])
         KK = sdp.bmat([[th["K"][i], -th["K"][i]]])
@@ -482,7 +484,7 @@ def _left_lyap(A: np.ndarray, a: float) -> np.ndarray:
 
 def check(pb: Problem, pt: Point, gamma: float) -> tuple[bool, str, dict]:
     left_halves(pb, pt)
-    checks = recheck(pb.areas, cert_of(pt, gamma), pb.plant, pb.V, pb.control, pb.observer)
+    checks = recheck_certificate(pb.areas, cert_of(pt, gamma), pb.plant, pb.V, pb.control, pb.observer)
     ok, why = certified(checks, pb.delta)
     return ok, why, checks
 
@@ -730,7 +732,7 @@ def _round(x: float) -> float:
 
 def objective_value(pb: Problem, pt: Point) -> float:
     """The rule's value at a point: sum_i [K,-K] P^-1 [K,-K]^T + w_L sum_i ||L_i1||_F^2."""
-    return float(sum(_rho(pt.K[i], pt.P[i]) + pb.observer_weight * float(np.sum(pt.L1[i] ** 2))
+    return float(sum(gain_bound(pt.K[i], pt.P[i]) + pb.observer_weight * float(np.sum(pt.L1[i] ** 2))
                      for i in range(len(pb.areas))))
 
 
@@ -920,7 +922,7 @@ def multiplier_step(pb: Problem, pt: Point, gamma: float, mode: str, mu: float =
     c, beta = x["c"] * cs, x["beta"] * bs
     g2 = x["g2"] * gamma ** 2 if "g2" in names else gamma ** 2
     T = {j: _frame(pt.P[j]) for j in uniq}
-    rho0 = {j: max(_rho(pt.K[j], pt.P[j]), 1e-12) for j in uniq}
+    rho0 = {j: max(gain_bound(pt.K[j], pt.P[j]), 1e-12) for j in uniq}
     for j in uniq:
         ad = pb.areas[j]
         Acl = ad.A0 + ad.W @ theta(ad, np.asarray(pt.K[j]), np.asarray(pt.L1[j]))

@@ -14,7 +14,7 @@ bound at a fixed margin, cond(Z_i), cond(Q_i) <= kappa). Procedure (``rule_desig
    rule's problem (``rule.solve_rule``, an ``objectives.Objective`` on the solver's direct backend),
    solved ``rule.POLISH_MAX`` + 1 times, each pass in the coordinates of the previous pass's point
    (``rule.polish``) with the margin where it was; a point is accepted only when every LMI, (R1)-(R3)
-   re-check with numpy (``rule.recheck``), whatever the status word (both are recorded).
+   re-check with numpy (``rule.recheck_point``), whatever the status word (both are recorded).
 
 Where the case gamma admits no design, ``smallest_gamma`` finds the smallest certifiable gamma in
 one solve (gamma^2 a decision variable, the same constraints), checked on both sides.
@@ -139,7 +139,7 @@ def rule_design(spec: Spec, variant: str, hints: tuple = (), kappa: float = rule
         with its status and its re-check: ((point, sc, re-check), objective) if accepted, else None."""
         p, b = rule.solve_rule(spec, variant, sc, w, kappa=kappa, radius=radius, margin_scaling=ms)
         v = rule.objective_value(p.rho_K, p.rho_L, w) if p.Z is not None else None
-        r = rule.recheck(spec, variant, ms, p, kappa) if p.Z is not None else None
+        r = rule.recheck_point(spec, variant, ms, p, kappa) if p.Z is not None else None
         out.attempts.append({"purpose": purpose, "objective": rule.NAME, "status": p.status,
                              "iterations": p.iterations, "solve_time": p.solve_time,
                              "wall_time": p.wall_time + b.build_time, "t": None, "value": v,
@@ -151,7 +151,7 @@ def rule_design(spec: Spec, variant: str, hints: tuple = (), kappa: float = rule
     if first is None:
         last = out.attempts[-1]
         out.reason = (f"rule {rule.NAME}: solver status {last['status']}, re-check: {last['reason']} "
-                      f"(feasibility point certified, t* = {lmi._fmt(pilot.t_star)})")
+                      f"(feasibility point certified, t* = {lmi.format_or_na(pilot.t_star)})")
         return out
 
     def resolve(cur):
@@ -246,7 +246,7 @@ def integrated(plant: Plant, case: Case, gamma: float | None = None, variant: st
     if not out.certified:
         raise SynthesisError(f"{case.path}: synthesis: {name} design ({v}, C_x={choice_label(f['Cx'])}, "
                              f"C_e={choice_label(f['Ce'])}, gamma={spec.gamma:g}) not certified: {out.reason}; "
-                             f"feasp-like t* = {lmi._fmt(out.t_star)}")
+                             f"feasp-like t* = {lmi.format_or_na(out.t_star)}")
     return from_K_L1(name, out.K, out.L1, plant), cert
 
 

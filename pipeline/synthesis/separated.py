@@ -35,7 +35,7 @@ or [[R, M^T],[M, X]] >= 0 (observer), z I <= X <= kappa z I; w = the gain bound 
 point that follows the pilot (the feasp-like min-t problem over ``SEPARATED_LADDER``), rounded to a
 power of two (``rule.unit``). The margin is held in that point's diagonal coordinates, rounded to
 powers of two (``margin_coordinates``), for every solve of the rule and its re-centred passes; a
-point is accepted when the numpy re-check passes (``recheck``, (R1)-(R3) included), whatever the
+point is accepted when the numpy re-check passes (``recheck_area``, (R1)-(R3) included), whatever the
 solver's status word (both recorded).
 
 gamma: if any area problem has no certified point at the case gamma, ``smallest_gamma`` finds,
@@ -61,7 +61,7 @@ from ..infra.errors import SynthesisError
 from .integrated import GAMMA_TOL, case_spec, formulation, gamma_above
 from ..lmi.variants import CERTIFIED_LOOPS
 from ..model.plant import N_STATES, Plant, block_diagonal
-from ..lmi.omega import _sym_bmat
+from ..lmi.omega import sym_bmat
 from ..model.outputs import choice_label
 from ..lmi.recheck import certified, check_entry
 from ..lmi.spec import Spec
@@ -86,7 +86,7 @@ def separated_lmis(spec: Spec, i: int, part: str, X, M, bmat=np.block) -> dict:
         H = XA + XA.T
         up = {(0, 0): H, (0, 1): F, (0, 2): E, (0, 3): X @ Cx.T, (1, 1): -g2 * np.eye(F.shape[1]),
               (2, 2): -g2 * np.eye(E.shape[1]), (3, 3): -np.eye(Cx.shape[0])}
-        out["Hinf_controller"] = _sym_bmat(up, [N_STATES, F.shape[1], E.shape[1], Cx.shape[0]], bmat)
+        out["Hinf_controller"] = sym_bmat(up, [N_STATES, F.shape[1], E.shape[1], Cx.shape[0]], bmat)
         strips, key, pos = spec.control_strips, "strip_control", "Z"
     elif part == "observer":
         A, C, P, Ce = spec.Ai[i], spec.Ci[i], spec.Psii[i], spec.Ce[sl, sl]
@@ -94,7 +94,7 @@ def separated_lmis(spec: Spec, i: int, part: str, X, M, bmat=np.block) -> dict:
         H = XA + XA.T
         up = {(0, 0): H, (0, 1): X @ P @ E, (0, 2): Ce.T, (1, 1): -g2 * np.eye(E.shape[1]),
               (2, 2): -np.eye(Ce.shape[0])}
-        out["Hinf_observer"] = _sym_bmat(up, [N_STATES, E.shape[1], Ce.shape[0]], bmat)
+        out["Hinf_observer"] = sym_bmat(up, [N_STATES, E.shape[1], Ce.shape[0]], bmat)
         strips, key, pos = spec.observer_strips, "strip_observer", "Q"
     else:
         raise ValueError(part)
@@ -198,7 +198,7 @@ def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=RA
     """One solve of area i's ``part``: objective "min_t" (pilot), "min_gain" (the rule), "min_gamma",
     "feasibility". ``backend``: ``BACKEND`` by default. ``d``: the solver's coordinates; ``dm``: the
     margin's (default ``d``). Returns (record, X, M): the point whenever the solver returned one
-    (``optimal`` or ``optimal_inaccurate``; the caller's ``recheck`` accepts it), else (record, None, None)."""
+    (``optimal`` or ``optimal_inaccurate``; the caller's ``recheck_area`` accepts it), else (record, None, None)."""
     t0 = time.perf_counter()
     n = N_STATES
     mshape = (spec.Bi[i].shape[1], n) if part == "controller" else (n, spec.Ci[i].shape[0])
@@ -291,7 +291,7 @@ def _pilot(spec, i, part):
         rec, Xv, Mv = _solve_once(spec, i, part, "min_t", d)
         attempts.append(rec)
         if Xv is not None:
-            t_rec = max(c["lmax_scaled"] for c in recheck(spec, i, part, Xv, Mv, d)[2].values())
+            t_rec = max(c["lmax_scaled"] for c in recheck_area(spec, i, part, Xv, Mv, d)[2].values())
             rec["t_recomputed"] = t_rec
             if best is None or t_rec < best[3]:
                 best = (Xv, Mv, d, t_rec)
@@ -300,7 +300,9 @@ def _pilot(spec, i, part):
     return attempts, best
 
 
-def recheck(spec, i, part, X, M, d, margin=DELTA):
+def recheck_area(spec, i, part, X, M, d, margin=DELTA):
+    """Area i's separated LMIs (S1)-(S5) at (X, M) recomputed with numpy, in the congruence ``d``:
+    (certified, reason, {name: check_entry record})."""
     checks = {}
     for name, Lm in separated_lmis(spec, i, part, X, M).items():
         Lm = (Lm + Lm.T) / 2
@@ -330,7 +332,7 @@ def separated_area(spec: Spec, i: int, part: str, kappa: float = rule.KAPPA, cap
     t_star = best[3] if best is not None else None
     fail = {"certified": False, "attempts": attempts, "t_star": t_star, "gain": None, "pilot": pilot}
     if best is None or best[3] >= -rule.SOLVE_MARGIN:
-        return dict(fail, reason=f"{part} area {i + 1}: no point with the margin (feasp-like t* = {lmi._fmt(t_star)})")
+        return dict(fail, reason=f"{part} area {i + 1}: no point with the margin (feasp-like t* = {lmi.format_or_na(t_star)})")
     Xp, Mp = best[0], best[1]
     # the min-t point lies on the radius; a feasibility point (well centred, no radius) gives the
     # coordinates of the margin and the bound's unit, as lmi.synthesize does for the integrated design
@@ -338,7 +340,7 @@ def separated_area(spec: Spec, i: int, part: str, kappa: float = rule.KAPPA, cap
     rec, Xf, Mf = _solve_once(spec, i, part, "feasibility", df)
     attempts.append(rec)
     if Xf is not None:
-        rec["accepted"] = recheck(spec, i, part, Xf, Mf, df)[0]
+        rec["accepted"] = recheck_area(spec, i, part, Xf, Mf, df)[0]
         if rec["accepted"]:
             Xp, Mp = Xf, Mf
     dm = margin_coordinates(Xp)
@@ -348,7 +350,7 @@ def separated_area(spec: Spec, i: int, part: str, kappa: float = rule.KAPPA, cap
     def acceptable(X, M, rho, k2):
         """The point re-checks in the margin's coordinates, its gain bound is what rho says
         (``rule.RHO_RTOL``) and (R3) holds (to 1 %, or strictly inside a tighter fallback bound)."""
-        ok_, why_, _ = recheck(spec, i, part, X, M, dm)
+        ok_, why_, _ = recheck_area(spec, i, part, X, M, dm)
         b_ = rule.bound_check(X, M, rho, k2, part)
         c = b_["cond"]
         if ok_ and not (c <= 1.01 * kappa if k2 == kappa else c < k2 / 1.01):
@@ -396,7 +398,7 @@ def separated_area(spec: Spec, i: int, part: str, kappa: float = rule.KAPPA, cap
         return None
 
     (rec, Xv, Mv, d), _, _ = rule.polish((rec, Xv, Mv, d), rec["rho"], resolve)
-    ok, why, checks = recheck(spec, i, part, Xv, Mv, dm)
+    ok, why, checks = recheck_area(spec, i, part, Xv, Mv, dm)
     b = rule.bound_check(Xv, Mv, rec["rho"], kappa, part)
     if ok and b["cond"] > 1.01 * kappa:
         ok, why = False, f"cond = {b['cond']:.3g} > kappa"
@@ -423,7 +425,7 @@ def smallest_gamma(spec: Spec, i: int, part: str, kappa: float = rule.KAPPA, pil
         attempts.append(rec)
         if Xv is not None and rec["gamma"] is not None and rec["gamma"] > 0:
             at = replace(spec, gamma=rec["gamma"])
-            ok, why, _ = recheck(at, i, part, Xv, Mv, d)
+            ok, why, _ = recheck_area(at, i, part, Xv, Mv, d)
             if ok and np.linalg.cond(Xv) > 1.01 * kappa:
                 ok, why = False, f"cond = {np.linalg.cond(Xv):.3g} > kappa"
             rec["accepted"], rec["reason"] = ok, why
@@ -449,7 +451,7 @@ def min_gamma_area(spec: Spec, i: int, part: str, cap: float | None = None, w: f
             continue
         g = rec["gamma"] * (1 + 1e-6)
         sp = replace(spec, gamma=g)
-        ok, why, checks = recheck(sp, i, part, Xv, Mv, d)
+        ok, why, checks = recheck_area(sp, i, part, Xv, Mv, d)
         gain = np.linalg.solve(Xv, Mv.T).T if part == "controller" else np.linalg.solve(Xv, Mv)
         return {"gamma": g, "gain": gain, "X": Xv, "M": Mv, "certified": ok, "reason": why, "attempts": attempts}
     return {"gamma": None, "gain": None, "certified": False, "reason": f"{part} area {i + 1}: no min-gamma point",

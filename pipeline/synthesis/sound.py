@@ -172,7 +172,7 @@ def design(plant: Plant, case: Case, gamma: float | None = None, name: str = "in
         "solver": "CLARABEL", "solver_settings": ica.SETTINGS, "margin": ica.DELTA, "kappa": ica.KAPPA,
         "certified": bool(res["certified"]), "reason": res["reason"],
         "checks": _checks_json(res["checks"]),
-        "rho_K": [ica._rho(pt.K[i], pt.P[i]) for i in range(plant.n_areas)],
+        "rho_K": [ica.gain_bound(pt.K[i], pt.P[i]) for i in range(plant.n_areas)],
         "rule_value": ica.objective_value(pb, pt),
         "cond_P": [float(np.linalg.cond(p)) for p in pt.P],
         "attempts": res["steps"],
@@ -184,7 +184,7 @@ def design(plant: Plant, case: Case, gamma: float | None = None, name: str = "in
 
 
 def point_record(pt: ica.Point, kappa: float) -> dict:
-    """The certificate's matrices, so that anyone can re-check it (``dissipative.recheck``) and a later
+    """The certificate's matrices, so that anyone can re-check it (``dissipative.recheck_certificate``) and a later
     study can start from it (``point_from_record``): gains, per-area P_i (10 x 10, states (x_i, e_i)),
     observer O_i, the control strip's R (on w-perp, ``network.reduced_basis``), c, beta, kappa."""
     arr = (lambda xs: None if xs is None else [np.asarray(x).tolist() for x in xs])   # noqa: E731
