@@ -378,7 +378,7 @@ def toml_sections(table: pd.DataFrame) -> str:
                          f" {int(r['text_differ'])} of {int(r['n'])} ({r['where']})")
         if name.endswith(".png"):
             px = t[t["column"] == "(pixels)"].iloc[0]
-            lines += [f"channel_threshold = 64",
+            lines += ["channel_threshold = 64",
                       f"max_fraction = {max(_up(FACTOR * px['max_rel']), 2e-5):g}",
                       f"max_mean_difference = {max(_up(FACTOR * px['max_abs']), 1.0):g}"]
         elif name.endswith(".svg") and (t["column"] == "(via the PNG twin)").any():

@@ -16,7 +16,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from ..simulation.metrics import BAND, wide
+from ..simulation.metrics import wide
 from .protocol import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, Reading, verdict
 
 PUBLISHED, SEPARATED, MATCHED, INTEGRATED = "published", "separated", "separated_matched", "integrated"

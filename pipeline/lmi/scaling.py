@@ -19,6 +19,11 @@ from .spec import Spec
 from .variants import Variant
 
 
+def _nearest_powers_of_two(values) -> tuple[float, ...]:
+    """Each value rounded to the nearest power of two in log scale."""
+    return tuple(float(2.0 ** np.round(np.log2(x))) for x in values)
+
+
 @dataclass(frozen=True)
 class Scaling:
     """Diagonal variable substitution and per-block congruence (see the module docstring).
@@ -57,8 +62,7 @@ class Scaling:
         path (the pilot's diagonal agrees to ~2e-5 across paths, measured), rounded they are the
         same numbers wherever the point differs by less than the distance to a rounding boundary.
         Within a factor sqrt 2 of the point's own diagonal, so the scaled LMIs stay O(1) there."""
-        r = lambda v: tuple(float(2.0 ** np.round(np.log2(x))) for x in v)
-        return Scaling(r(self.z), r(self.q))
+        return Scaling(_nearest_powers_of_two(self.z), _nearest_powers_of_two(self.q))
 
     def zi(self, i: int) -> np.ndarray:
         return np.asarray(self.z[N_STATES * i:N_STATES * (i + 1)])

@@ -288,6 +288,11 @@ class PSDBlock:
         return self.crow, self.ccol, self.cval
 
 
+def _concat(parts: list, dtype) -> np.ndarray:
+    """np.concatenate of the parts, an empty array of ``dtype`` when there are none."""
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
+
+
 def psd_block(name: str, X: Affine) -> PSDBlock:
     """svec data of the symmetric part of X (``Affine`` or ``SparseAffine``, K = 1 + number of variables)."""
     if isinstance(X, SparseAffine):
@@ -332,8 +337,7 @@ def psd_block(name: str, X: Affine) -> PSDBlock:
                 pos_l.append(pos[e])
                 var_l.append(k)
                 val_l.append(E[1:][k, e])
-    cat = (lambda xs, dt: np.concatenate(xs) if xs else np.zeros(0, dtype=dt))
-    return PSDBlock(name, n, const, cat(pos_l, np.int64), cat(var_l, np.int64), cat(val_l, float), X.K - 1, r, c)
+    return PSDBlock(name, n, const, _concat(pos_l, np.int64), _concat(var_l, np.int64), _concat(val_l, float), X.K - 1, r, c)
 
 
 # --------------------------------------------------------------------------- sparse coefficients
@@ -610,8 +614,7 @@ def _placed(items, shape: tuple, from_bmat: bool) -> SparseAffine:
             vs.append(b.v)
         else:
             const[r0:r0 + h, c0:c0 + w] = b
-    cat = (lambda xs, dt: np.concatenate(xs) if xs else np.zeros(0, dtype=dt))
-    return SparseAffine(const, nv, *_canon(cat(ks, np.int64), cat(fs, np.int64), cat(vs, float), R * C, False),
+    return SparseAffine(const, nv, *_canon(_concat(ks, np.int64), _concat(fs, np.int64), _concat(vs, float), R * C, False),
                         from_bmat=from_bmat)
 
 

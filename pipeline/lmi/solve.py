@@ -110,7 +110,7 @@ def _max_scaled(checks: dict) -> float:
 def _retry_plan(scalings: list) -> list:
     """(scaling, settings, label) for the first solve and its ``T_RETRIES`` retries."""
     plan = [(scalings[0], {}, ""), (scalings[0], RETRY_SETTINGS, ", retry: equilibration off")]
-    plan += [(sc, {}, f", retry: next scaling") for sc in scalings[1:]]
+    plan += [(sc, {}, ", retry: next scaling") for sc in scalings[1:]]
     return plan[:1 + T_RETRIES]
 
 

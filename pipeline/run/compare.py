@@ -364,6 +364,11 @@ def _top_key(path: str) -> str:
     return path.strip("/").split("/")[0].split("[")[0]
 
 
+def _is_number(v) -> bool:
+    """A JSON leaf compared by value: an int or a float, not a bool."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
 def _float(v) -> float:
     try:
         return float(v)
@@ -379,12 +384,11 @@ def compare_json(fresh, ref, name: str, tol: dict) -> list[Mismatch]:
     out = [Mismatch(name, p, "key", "missing", "present", "present") for p in sorted(rl.keys() - fl.keys())]
     out += [Mismatch(name, p, "key", "present", "missing", "absent") for p in sorted(fl.keys() - rl.keys())]
     keys = tol.get("keys", {})
-    num = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)  # noqa: E731
     for p in sorted(rl.keys() & fl.keys()):
         fv, rv = fl[p], rl[p]
         kt = keys.get(_top_key(p), {})           # the top-level key's own tolerance, if it has one
         ka, kr = kt.get("atol", atol), kt.get("rtol", rtol)
-        if num(fv) and num(rv):
+        if _is_number(fv) and _is_number(rv):
             if not _within(_float(fv), _float(rv), ka, kr, p):
                 out.append(Mismatch(name, p, "value", f"{fv:.10g}", f"{rv:.10g}", f"{ka + kr * abs(rv):.3g}"))
         else:
@@ -748,6 +752,10 @@ def _compare_archive(apath: Path, dpath: Path, name: str, arch_tol: dict) -> lis
                          "a digest")]
 
 
+def _stage_of(record: dict) -> str:
+    return str(record.get("stage"))
+
+
 def compare_manifests(fresh: Path, reference: Path) -> list[Mismatch]:
     """The same artifacts exist, written by the same stages (hashes may differ). A missing or
     unreadable manifest on either side is a mismatch."""
@@ -762,14 +770,13 @@ def compare_manifests(fresh: Path, reference: Path) -> list[Mismatch]:
     fa = _manifest_artifacts(fresh)
     if fa is None:
         return [Mismatch("manifest.json", "file", "readable", "unreadable", "readable", "readable")]
-    stage = lambda rec: str(rec.get("stage"))  # noqa: E731
     note(len(ra.keys() | fa.keys()))
-    out = [Mismatch("manifest.json", rel, "artifact", "missing", stage(ra[rel]), "present")
+    out = [Mismatch("manifest.json", rel, "artifact", "missing", _stage_of(ra[rel]), "present")
            for rel in sorted(ra.keys() - fa.keys())]
-    out += [Mismatch("manifest.json", rel, "artifact", stage(fa[rel]), "missing", "absent")
+    out += [Mismatch("manifest.json", rel, "artifact", _stage_of(fa[rel]), "missing", "absent")
             for rel in sorted(fa.keys() - ra.keys())]
-    out += [Mismatch("manifest.json", rel, "stage", stage(fa[rel]), stage(ra[rel]), "equal")
-            for rel in sorted(fa.keys() & ra.keys()) if stage(fa[rel]) != stage(ra[rel])]
+    out += [Mismatch("manifest.json", rel, "stage", _stage_of(fa[rel]), _stage_of(ra[rel]), "equal")
+            for rel in sorted(fa.keys() & ra.keys()) if _stage_of(fa[rel]) != _stage_of(ra[rel])]
     return out
 
 

@@ -167,6 +167,12 @@ def _same(x, y) -> bool:
     return str(x) == str(y)
 
 
+def _result_of(results: dict, design_row) -> dict:
+    """The simulated result of one design row, or an uncertified stub carrying the row's reason."""
+    key = (int(design_row["cell"]), design_row["design"])
+    return results.get(key, {"certified": False, "reason": design_row["reason"]})
+
+
 def responses(case: Case, cells: pd.DataFrame, designs: dict[tuple[int, str], Design],
               source: str = DESIGNS_NAME) -> pd.DataFrame:
     """The grid's rows (sensitivity.csv) from the designs, in cell order.
@@ -194,8 +200,7 @@ def responses(case: Case, cells: pd.DataFrame, designs: dict[tuple[int, str], De
                                              f"{ri['gamma']:.17g} with C_x = {ri['Cx']}, C_e = {ri['Ce']} (one needed; "
                                              f"re-run {case.name}/sensitivity_designs)")
         rs = match[0]
-        pick = (lambda r: out.get((int(r["cell"]), r["design"]), {"certified": False, "reason": r["reason"]}))  # noqa: E731
-        rows.append(row(case, ri, rs, pick(ri), pick(rs)))
+        rows.append(row(case, ri, rs, _result_of(out, ri), _result_of(out, rs)))
     return pd.DataFrame(rows)
 
 

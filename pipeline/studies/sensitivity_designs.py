@@ -310,6 +310,11 @@ def design_task(task: tuple) -> tuple[Design | None, str, dict]:
     return synthesize(build_plant(case.system), cell_case(case, cell), cell, which, start)
 
 
+def _nan_if_none(value):
+    """A table cell: NaN where a design has no value."""
+    return float("nan") if value is None else value
+
+
 def _row(case: Case, cell: Cell, which: str, out: tuple) -> dict:
     from ..synthesis import sound
 
@@ -319,14 +324,13 @@ def _row(case: Case, cell: Cell, which: str, out: tuple) -> dict:
     rule = which == "integrated" and cell.method == sound.NAME
     rp = sound.rule_parameters(cc) if rule else {}
     nan = float("nan")
-    val = (lambda v: nan if v is None else v)   # noqa: E731
     return {"cell": cell.n, "design": which, "axis": cell.axis, "value": cell.value, "factor": cell.factor,
             "gamma": cell.gamma, "gamma_factor": cell.gamma_factor, "eps1": case.eps1, "eps2": case.eps2,
             "Cx": choice_label(cx), "Ce": choice_label(ce),
             "formulation": "separated" if which == "separated" else cell.method,
             "observer_decay": rp.get("observer_decay", nan), "observer_weight": rp.get("observer_weight", nan),
-            "steps": cell.steps if rule else nan, "feasibility_steps": val(info["feasibility_steps"]),
-            "K_change": val(info["K_change"]), "L1_change": val(info["L1_change"]), "certified": d is not None,
+            "steps": cell.steps if rule else nan, "feasibility_steps": _nan_if_none(info["feasibility_steps"]),
+            "K_change": _nan_if_none(info["K_change"]), "L1_change": _nan_if_none(info["L1_change"]), "certified": d is not None,
             "reason": reason}
 
 

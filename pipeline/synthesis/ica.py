@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import hashlib
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
@@ -417,7 +417,10 @@ def step(pb: Problem, lin: Point, phase: int, mu: float = MU, objective: str = "
     if res.values is None:
         return out
     v = res.values
-    back = lambda key: _symm(T[key] @ v[key] @ T[key].T)   # noqa: E731
+    def back(key):
+        """The Lyapunov-type variable ``key`` in the original coordinates (the solve's were T^-1 X T^-T)."""
+        return _symm(T[key] @ v[key] @ T[key].T)
+
     pt = Point(K=[v[f"K{i}"] * KS[i] for i in range(N)], L1=[v[f"L{i}"] * LS[i] for i in range(N)],
                P=[back(f"P{i}") for i in range(N)],
                c=float(v["c"]) * cs if free_multipliers else lin.c,
@@ -847,9 +850,12 @@ BACKTRACK = (0.5, 0.25, 0.125)
 def _combine(a: Point, b: Point, t: float) -> Point:
     """(1 - t) a + t b, every matrix of the point (a convex combination of two points of one step's convex
     set is in it)."""
-    mix = (lambda x, y: None if x is None or y is None else [(1 - t) * np.asarray(u) + t * np.asarray(v)  # noqa: E731
-                                                            for u, v in zip(x, y)])
-    one = (lambda x, y: None if x is None or y is None else (1 - t) * np.asarray(x) + t * np.asarray(y))  # noqa: E731
+    def one(x, y):
+        return None if x is None or y is None else (1 - t) * np.asarray(x) + t * np.asarray(y)
+
+    def mix(xs, ys):
+        return None if xs is None or ys is None else [one(x, y) for x, y in zip(xs, ys)]
+
     return Point(K=mix(a.K, b.K), L1=mix(a.L1, b.L1), P=mix(a.P, b.P), c=(1 - t) * a.c + t * b.c,
                  beta=(1 - t) * a.beta + t * b.beta, O=mix(a.O, b.O), U=None, R=one(a.R, b.R), S=None)
 

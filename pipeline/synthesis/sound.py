@@ -187,14 +187,18 @@ def point_record(pt: ica.Point, kappa: float) -> dict:
     """The certificate's matrices, so that anyone can re-check it (``dissipative.recheck_certificate``) and a later
     study can start from it (``point_from_record``): gains, per-area P_i (10 x 10, states (x_i, e_i)),
     observer O_i, the control strip's R (on w-perp, ``network.reduced_basis``), c, beta, kappa."""
-    arr = (lambda xs: None if xs is None else [np.asarray(x).tolist() for x in xs])   # noqa: E731
+    def arr(xs):
+        return None if xs is None else [np.asarray(x).tolist() for x in xs]
+
     return {"K": arr(pt.K), "L1": arr(pt.L1), "P": arr(pt.P), "O": arr(pt.O), "U": arr(pt.U),
             "R": None if pt.R is None else np.asarray(pt.R).tolist(),
             "S": None if pt.S is None else np.asarray(pt.S).tolist(), "c": pt.c, "beta": pt.beta, "kappa": kappa}
 
 
 def point_from_record(rec: dict) -> tuple[ica.Point, float]:
-    arr = (lambda xs: None if xs is None else [np.asarray(x, dtype=float) for x in xs])   # noqa: E731
+    def arr(xs):
+        return None if xs is None else [np.asarray(x, dtype=float) for x in xs]
+
     pt = ica.Point(K=arr(rec["K"]), L1=arr(rec["L1"]), P=arr(rec["P"]), c=float(rec["c"]), beta=float(rec["beta"]),
                    O=arr(rec.get("O")), U=arr(rec.get("U")),
                    R=None if rec.get("R") is None else np.asarray(rec["R"], dtype=float),

@@ -4,7 +4,6 @@ import pytest
 
 from pipeline.synthesis import integrated
 from pipeline.lmi import rule
-from pipeline.model.plant import build_plant
 from pipeline.lmi.scaling import Scaling
 
 

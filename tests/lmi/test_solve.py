@@ -117,7 +117,7 @@ def test_case_file_rejects_unknown_objective(tmp_path):
 
 def test_case_file_rejects_cx_ce_row_mismatch(tmp_path):
     rows = "[" + ", ".join(["[" + ", ".join(["0.0"] * 15) + "]"] * 2) + "]"
-    p = _case_with(tmp_path, f'objective = "min_gain"\n').read_text()
+    p = _case_with(tmp_path, 'objective = "min_gain"\n').read_text()
     p2 = tmp_path / "case1.toml"
     p2.write_text(p.replace('Cx = "identity"', f"Cx = {rows}"))
     # every C choice is n x n since issue 21 (the separated baseline assumes it), so rows cannot differ

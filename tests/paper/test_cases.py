@@ -247,7 +247,7 @@ def test_work_bound_line_gives_estimate_and_limit(case_dir):
 
 def test_too_many_load_steps(case_dir):
     p = case_dir / "case2.toml"
-    p.write_text(p.read_text() + "".join(f"\n[[disturbance]]\ntime = 59.0\narea = 1\nstep = 0.01\n"
+    p.write_text(p.read_text() + "".join("\n[[disturbance]]\ntime = 59.0\narea = 1\nstep = 0.01\n"
                                          for _ in range(MAX_LOAD_STEPS)))
     err = _err(p)
     assert err.field == "disturbance" and f"over the limit of {MAX_LOAD_STEPS}" in err.problem

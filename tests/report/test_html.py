@@ -8,7 +8,6 @@ import shutil
 import tempfile
 from pathlib import Path
 
-import pandas as pd
 import pytest
 
 from pipeline.report import html as report_html

@@ -4,7 +4,7 @@ import subprocess
 
 import pytest
 
-from conftest import CASES, ROOT
+from conftest import ROOT
 from conftest import run_cli as _run
 from pipeline.run import stages
 from pipeline.infra.errors import EXIT_BUG, EXIT_ENVIRONMENT, EXIT_INPUT, EXIT_INFEASIBLE, SynthesisError

@@ -10,7 +10,7 @@ from pipeline.simulation import archive
 from pipeline.run import compare
 from pipeline.simulation import simulate
 from pipeline.paper.cases import load_case
-from pipeline.model.design import Design, from_published
+from pipeline.model.design import from_published
 from pipeline.model.plant import build_plant
 from simcase import stage_inputs, write_manifest, write_short_case
 

@@ -4,13 +4,12 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import pandas as pd
 import pytest
 
 from pipeline.simulation import simulate
 from pipeline.paper.cases import Disturbance, load_case
 from pipeline.model.closedloop import implemented
-from pipeline.model.design import Design, from_published
+from pipeline.model.design import from_published
 from pipeline.model.plant import build_plant
 
 from simcase import stage_inputs, write_short_case

@@ -1,5 +1,4 @@
 """The formulation sweep (pipeline.studies.formulations): rows by the rule, tidy output."""
-import pandas as pd
 
 from pipeline.lmi.conic import DELTA
 from pipeline.studies import formulations

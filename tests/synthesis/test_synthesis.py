@@ -1,5 +1,4 @@
 """The synthesis stage (pipeline.synthesis.run): its files and designs."""
-import numpy as np
 import pandas as pd
 import pytest
 

@@ -1,8 +1,5 @@
 """Checks of any design (pipeline.checks): H-inf of Eq. (14), eigenvalues, the obstruction."""
-import dataclasses
 
-import numpy as np
-import pytest
 
 from pipeline.verify import verification as checks
 from pipeline.model.design import from_published
