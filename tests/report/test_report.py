@@ -9,6 +9,9 @@ import pytest
 
 from pipeline.paper import numbering as paper
 from pipeline.report import document as report
+from pipeline.report import appendix, captions, ledger_view, markdown, sections
+from pipeline.report import summary as report_summary
+from pipeline.report import tables as report_tables
 from pipeline.report import figures
 from pipeline.simulation import metrics
 from pipeline.infra import schema
@@ -17,6 +20,7 @@ from pipeline.infra.artifacts import write_csv
 from pipeline.paper.cases import load_case
 
 from simcase import stage_inputs, write_short_case
+from pipeline.run import comparators
 
 NEW_LEDGER = pd.DataFrame([
     # id, scope, section, claim, reading, implied_by_paper, design, check, measured, verdict
@@ -83,7 +87,7 @@ def test_headline_counts_only_scope_paper(site):
     assert "`paper` 2 rows (1 reproduced, 1 not reproduced)" in text and "`ours` 2 rows (2 holds)" in text
     ledger = text.split("## Ledger")[1].split("\n## ")[0]
     heads = re.findall(r"^### (.+)$", ledger, flags=re.M)
-    assert heads == [f"{t} (scope `{s}`)" for s, t in report.SCOPES]
+    assert heads == [f"{t} (scope `{s}`)" for s, t in ledger_view.SCOPES]
     paper_part = ledger.split("### ")[1]
     assert "| id | the paper's sentence | reading | design | check | measured | verdict |" in paper_part
     assert "“the composite closed-loop system (14) is stable”" in paper_part and "C20" not in paper_part
@@ -112,7 +116,7 @@ def test_old_ledger_without_scope_still_renders(site):
 def test_volatile_lines_are_marked_and_nothing_else_varies(site, monkeypatch):
     case, out = site
     first = report.build_report([case], out, NEW_LEDGER)
-    monkeypatch.setattr(report, "provenance", lambda: {"python": "9.9", "packages": {"x": "1"},
+    monkeypatch.setattr(appendix, "provenance", lambda: {"python": "9.9", "packages": {"x": "1"},
                                                        "git_commit": "deadbeef", "git_dirty": True, "os": "elsewhere"})
     second = report.build_report([case], out, NEW_LEDGER)
     assert first != second
@@ -120,12 +124,12 @@ def test_volatile_lines_are_marked_and_nothing_else_varies(site, monkeypatch):
     def strip(t):
         return re.sub(r"<!-- volatile -->.*?<!-- /volatile -->", "", t, flags=re.S)
     assert strip(first) == strip(second)
-    assert first.count(report.VOLATILE_OPEN) == first.count(report.VOLATILE_CLOSE) >= 1
+    assert first.count(markdown.VOLATILE_OPEN) == first.count(markdown.VOLATILE_CLOSE) >= 1
     for line in first.splitlines():
         if line.startswith(("<!-- volatile", "<!-- /volatile")):
-            assert line in (report.VOLATILE_OPEN, report.VOLATILE_CLOSE)
+            assert line in (markdown.VOLATILE_OPEN, markdown.VOLATILE_CLOSE)
     prov = first.split("### E. Provenance")[1]
-    assert prov.index(report.VOLATILE_OPEN) < prov.index("git commit") < prov.index(report.VOLATILE_CLOSE)
+    assert prov.index(markdown.VOLATILE_OPEN) < prov.index("git commit") < prov.index(markdown.VOLATILE_CLOSE)
 
 
 def test_every_figure_inline_once_with_a_caption(site):
@@ -223,9 +227,9 @@ def json_loads(s):
 def test_eigen_summary_counts_strips_only_where_there_are_strips(tmp_path):
     case = load_case(write_short_case(tmp_path, "case1"))
     e = pd.read_csv(stage_inputs(tmp_path / "o", case) / "eigenvalues.csv")     # Case 1: no strip
-    assert "inside strip" not in report._eig_summary(e).columns
+    assert "inside strip" not in report_tables._eig_summary(e).columns
     case2 = load_case(write_short_case(tmp_path / "b", "case2"))
-    s = report._eig_summary(pd.read_csv(stage_inputs(tmp_path / "p", case2) / "eigenvalues.csv"))
+    s = report_tables._eig_summary(pd.read_csv(stage_inputs(tmp_path / "p", case2) / "eigenvalues.csv"))
     row = s[(s.design == "published") & (s.scope == "global") & (s.system == "controller")].iloc[0]
     assert row["inside strip"] == "13/14" and row["conserved mode"] == 1     # -0.921 is outside b = -1
 
@@ -252,28 +256,28 @@ def test_summary_judges_the_printed_gains_by_the_lmi_and_the_normwise_distance(s
                       "published_t_status": ["optimal"] * 2})
     g = gain_comparison(836.8)
     tables = {"case2": {"formulations": f, "gain_comparison": g}}
-    line = report._printed_gains_line(case, tables)
+    line = report_summary._printed_gains_line(case, tables)
     assert "pass the case's LMI (decoupled, C_x = frequency, C_e = frequency, t* = -0.871)" in line
     assert "K_i 837 away" in line and "%" not in line
-    text = report.summary(NEW_LEDGER, {"case2": {**tables["case2"], "verification": None}}, [case])
+    text = report_summary.summary(NEW_LEDGER, {"case2": {**tables["case2"], "verification": None}}, [case])
     assert "**The printed gains**" in "\n".join(text) and "%" not in "\n".join(text)
     tables["case2"]["formulations"] = f.assign(published_certified=0.0)
-    assert "fail the case's LMI" in report._printed_gains_line(case, tables)
+    assert "fail the case's LMI" in report_summary._printed_gains_line(case, tables)
 
 
 def test_feasible_set_caption_does_not_read_the_bounded_sample_as_the_set(site):
     case, out = site
-    text = report.caption(case, "feasible_set", {})
+    text = captions.caption(case, "feasible_set", {})
     assert "not outside the set" in text and "LMI test" in text and "inside means" not in text
 
 
 def test_captions_name_what_the_redrawn_figures_now_show(site):
     """Each caption says what its figure draws: u - d, the unmeasured errors, the zooms, Eq. (14)."""
     case, out = site
-    assert "u_i - d_i" in report.caption(case, "control_effort", {})
-    assert "dPm_i and dPv_i" in report.caption(case, "estimation_error", {})
-    assert "20 s around each step" in report.caption(case, "frequency_deviation", {})
-    assert f"composite loop of {paper.eq('closed-sys2')}" in report.caption(case, "eigenvalues", {})
+    assert "u_i - d_i" in captions.caption(case, "control_effort", {})
+    assert "dPm_i and dPv_i" in captions.caption(case, "estimation_error", {})
+    assert "20 s around each step" in captions.caption(case, "frequency_deviation", {})
+    assert f"composite loop of {paper.eq('closed-sys2')}" in captions.caption(case, "eigenvalues", {})
 
 
 def test_certificate_loops_table_gives_every_designs_slowest_observer_pole():
@@ -291,7 +295,7 @@ def test_certificate_loops_table_gives_every_designs_slowest_observer_pole():
     t = {"c": {"verification": v, "eigenvalues": e,
                "certificates": {"integrated": {"certified_loop": "true_loop", "certified": True,
                                                "parameters": {"gamma": 7.5}}}}}
-    text = "\n".join(report.certificate_loops(t, [SimpleNamespace(name="c")]))
+    text = "\n".join(sections.certificate_loops(t, [SimpleNamespace(name="c")]))
     assert "slowest observer pole" in text
     rows = [r for r in text.splitlines() if r.startswith("| c ")]
     assert "-0.6" in rows[0] and "-0.01" not in rows[0]          # per-area Phi_i only, not the global block
@@ -314,31 +318,29 @@ def test_fronts_summary_is_one_row_per_design_with_the_reason_of_an_uncertified_
          "reason": "no certified point: control_right: recomputed margin 1.3e+00 > -5.0e-05"}])
     f = pd.concat([f, pd.DataFrame([{"method": "integrated", "family": "seeded", "point": 3, "knob": 4.6,
                                      "metric": "certified", "value": 0.0}])])
-    out = report._fronts_summary(f, designs)
+    out = report_tables._fronts_summary(f, designs)
     assert len(out) == 3
     assert list(out["gamma"].iloc[:2]) == [3.0, 2.0]
     assert out["ITAE df"].iloc[0] == 0.5 and out["peak |du/dt| (pu/s)"].iloc[1] == 3.0
     seeded = out[out["family"] == "seeded"].iloc[0]
     assert seeded["not certified because"] == "no certified point: control_right" and pd.isna(seeded["gamma"])
-    assert "gamma" in report._fronts_summary(f).columns
+    assert "gamma" in report_tables._fronts_summary(f).columns
 
 
 def test_a_long_cell_is_cut_at_the_same_word_whatever_its_numbers_print_with():
-    from pipeline.run import compare
 
     a = "case2: df: ITAE 0.00797 vs 0.0699, max peak 0.00152 vs 0.00349; dPtie: ITAE 0.00908 vs 0.0661, max peak"
     b = a.replace("0.0699", "0.0695").replace("0.00349", "3.49e-3")
-    sa, sb = report._short(a, 60), report._short(b, 60)
-    assert sa.endswith(" ...") and compare.split_numbers(sa)[0] == compare.split_numbers(sb)[0]
-    assert report._short("short 1.0", 60) == "short 1.0"
+    sa, sb = markdown.shorten(a, 60), markdown.shorten(b, 60)
+    assert sa.endswith(" ...") and comparators.split_numbers(sa)[0] == comparators.split_numbers(sb)[0]
+    assert markdown.shorten("short 1.0", 60) == "short 1.0"
 
 
 def test_a_verbatim_copy_of_a_csv_is_masked_by_compare_and_its_name_kept():
-    from pipeline.run import compare
 
-    a = "\n".join(["# x", *report.copy_of("case1/formulations.csv", ["| a |", "|---|", "| 3.36e+05 |"]), "end 1.0"])
+    a = "\n".join(["# x", *markdown.copy_of("case1/formulations.csv", ["| a |", "|---|", "| 3.36e+05 |"]), "end 1.0"])
     b = a.replace("3.36e+05", "4.52e+06")
-    assert compare.compare_text(b, a, "report.md", {"atol": 0.0, "rtol": 0.0}) == []
+    assert comparators.compare_text(b, a, "report.md", {"atol": 0.0, "rtol": 0.0}) == []
     c = a.replace("case1/formulations.csv", "case2/formulations.csv")
-    assert compare.compare_text(c, a, "report.md", {"atol": 0.0, "rtol": 0.0}) != []
-    assert compare.compare_text(a.replace("end 1.0", "end 2.0"), a, "report.md", {"atol": 0.0, "rtol": 0.0}) != []
+    assert comparators.compare_text(c, a, "report.md", {"atol": 0.0, "rtol": 0.0}) != []
+    assert comparators.compare_text(a.replace("end 1.0", "end 2.0"), a, "report.md", {"atol": 0.0, "rtol": 0.0}) != []
