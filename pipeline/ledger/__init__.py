@@ -1,2 +1,3 @@
 """The claims ledger: every checkable claim of the paper (``claims``), each judged by a reading stated
-before measuring (``claim_checks``), in one vocabulary (``protocol``). Imports ``studies`` and below."""
+before measuring (``tables`` and the ``checks_*`` modules, by topic), in one vocabulary (``protocol``).
+Imports ``studies`` and below."""

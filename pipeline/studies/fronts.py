@@ -36,7 +36,7 @@ of u: u tends to d after every step, so int u^2 and peak |u| are mostly the stea
 must supply), max ||K_i||, the true-loop H-infinity norm for C = I and for the frequency outputs, the
 slowest observer pole and the slowest eigenvalue of Eq. (14) without the conserved mode.
 
-Comparisons (``pipeline.claim_checks``) read fronts.csv: dominance over the shared effort range
+Comparisons (``pipeline.ledger.checks_performance``) read fronts.csv: dominance over the shared effort range
 (integrated better only where its ITAE lies below the separated front at equal transient effort,
 log-linear interpolation between front points), equal effort, and each method's smallest gamma.
 

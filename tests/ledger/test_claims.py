@@ -360,21 +360,21 @@ def test_study_tables_in_the_shapes_the_data_dictionary_announces(t):
 
 
 def test_wide_metrics_are_pivoted_once_per_table_and_follow_a_new_table(t):
-    """claim_checks._metrics caches the pivot by the long table's identity: the same table gives the
+    """checks_performance._metrics caches the pivot by the long table's identity: the same table gives the
     same frame (equal to metrics.wide), an edited copy gives its own pivot, and the ledger leaves the
     long table as it was."""
-    from pipeline.ledger import claim_checks
+    from pipeline.ledger import checks_performance
     from pipeline.simulation.metrics import wide
 
     case = next(iter(t))
     before = t[case]["metrics"].copy()
-    a, b = claim_checks._metrics(t, case), claim_checks._metrics(t, case)
+    a, b = checks_performance._metrics(t, case), checks_performance._metrics(t, case)
     assert a is b and a.equals(wide(t[case]["metrics"]))
     claims.ledger(t)
     assert t[case]["metrics"].equals(before)
     t2 = copy.deepcopy(t)
     t2[case]["metrics"].loc[t2[case]["metrics"].index[0], "value"] += 1.0
-    c = claim_checks._metrics(t2, case)
+    c = checks_performance._metrics(t2, case)
     assert c is not a and not c.equals(a) and c.equals(wide(t2[case]["metrics"]))
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.ledger import claim_checks as ck
+from pipeline.ledger import checks_performance as ck
 from pipeline.ledger.protocol import NOT_CHECKABLE, verdict
 from pipeline.studies import fronts
 
