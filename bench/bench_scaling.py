@@ -61,7 +61,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-# every timed solve is a real Clarabel call (sdp._MEMO would answer repeats in no time)
+# every timed solve is a real Clarabel call (clarabel_call._MEMO would answer repeats in no time)
 os.environ["LFC_SOLVE_MEMO"] = "0"
 
 from pipeline.infra import parallel as runner  # noqa: E402  (pins BLAS before numpy loads)
@@ -124,20 +124,20 @@ class Clock:
 def _clarabel_calls():
     """Every Clarabel call made inside the block (``sdp._solve_conic`` results, the decoupled
     pilot's included: the certificate records only the design's own attempts)."""
-    from pipeline.lmi import sdp
+    from pipeline.lmi import clarabel_call
 
-    calls, real = [], sdp._solve_conic
+    calls, real = [], clarabel_call._solve_conic
 
     def counted(*a, **k):
         r = real(*a, **k)
         calls.append(r)
         return r
 
-    sdp._solve_conic = counted
+    clarabel_call._solve_conic = counted
     try:
         yield calls
     finally:
-        sdp._solve_conic = real
+        clarabel_call._solve_conic = real
 
 
 def true_loop(plant, case: Case, design) -> tuple[dict, int, float]:

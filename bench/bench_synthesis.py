@@ -39,7 +39,7 @@ sys.path.insert(0, str(ROOT))
 
 import cvxpy as cp  # noqa: E402
 
-# every timed solve is a real Clarabel call (sdp._MEMO would answer repeats in no time)
+# every timed solve is a real Clarabel call (clarabel_call._MEMO would answer repeats in no time)
 os.environ["LFC_SOLVE_MEMO"] = "0"
 
 from pipeline.lmi import solve as lmi

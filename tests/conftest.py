@@ -90,24 +90,24 @@ def pytest_collection_finish(session):
 
 
 #: One solve memo for the session: the tests and the end-to-end run read and write the same folder
-#: (``sdp.shared_memo``, ``LFC_SOLVE_MEMO_DIR``), so a conic problem either of them has solved is
+#: (``clarabel_call.shared_memo``, ``LFC_SOLVE_MEMO_DIR``), so a conic problem either of them has solved is
 #: not solved again by the other (Clarabel is deterministic: a hit is the point a solve would give,
 #: tests/lmi/test_sdp.py). Why: measured, 130 of the test process's 204 Clarabel calls are problems the
 #: end-to-end run also solves (issue 9: "reuse the designs the end-to-end fixture already computed").
-#: A test that needs a solve of its own uses ``sdp.shared_memo(None)`` and clears ``sdp._MEMO``.
+#: A test that needs a solve of its own uses ``clarabel_call.shared_memo(None)`` and clears ``clarabel_call._MEMO``.
 _SOLVES: dict = {}
 
 
 def _share_solves() -> None:
     import tempfile
 
-    from pipeline.lmi import sdp
+    from pipeline.lmi import clarabel_call
 
     if _SOLVES:
         return
     folder = tempfile.mkdtemp(prefix="lfc-test-solves-")
     stack = contextlib.ExitStack()
-    stack.enter_context(sdp.shared_memo(folder))
+    stack.enter_context(clarabel_call.shared_memo(folder))
     _SOLVES.update(dir=folder, stack=stack)
 
 
@@ -124,9 +124,9 @@ def _start_run() -> None:
     cases, out = root / "cases", root / "artifacts"
     shutil.copytree(CASES, cases)
     err = open(root / "stderr.log", "wb")
-    from pipeline.lmi import sdp
+    from pipeline.lmi import clarabel_call
 
-    env = os.environ | {"LFC_PROGRESS": "0"} | ({sdp.MEMO_DIR_ENV: _SOLVES["dir"]} if _SOLVES else {})
+    env = os.environ | {"LFC_PROGRESS": "0"} | ({clarabel_call.MEMO_DIR_ENV: _SOLVES["dir"]} if _SOLVES else {})
     proc = subprocess.Popen([sys.executable, "-m", "pipeline", "reproduce", "--cases", str(cases), "--out", str(out)],
                             cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err, env=env)
     _E2E.update(root=root, cases=cases, out=out, proc=proc, err=err)

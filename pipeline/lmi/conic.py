@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from . import sdp
+from . import affine, blockmat, clarabel_call, sparse_affine
 from .objectives import Objective, as_objective
 from .omega import lmis
 from .scaling import Scaling, default_scaling
@@ -65,7 +65,7 @@ CLARABEL_SETTINGS = dict(tol_gap_abs=1e-9, tol_gap_rel=1e-9, tol_feas=1e-9, tol_
 #: an earlier version that forced it everywhere was dropped, bench/bench_scaling.py); without
 #: merging (``none``) no system panics and the rule's first solve ends ``optimal`` on all eleven
 #: systems measured (chains and rings of 3, 4, 5, 10, 20, the ring of 6). The panic fallback of
-#: ``sdp.run_with_fallback`` stays as a safety net only.
+#: ``clarabel_call.run_with_fallback`` stays as a safety net only.
 MERGE_DEFAULT, MERGE_COUPLED = "clique_graph", "none"
 
 
@@ -205,7 +205,7 @@ def main_coefficients(spec: Spec, variant: Variant, fixed_gains=None, g2: bool =
     if key in _COEF_CACHE:
         _COEF_CACHE.move_to_end(key)
         return _COEF_CACHE[key]
-    out = {name: sdp.psd_block(name, X) for name, X in _unit_lmis(spec, variant, fixed_gains, g2).items()}
+    out = {name: blockmat.psd_block(name, X) for name, X in _unit_lmis(spec, variant, fixed_gains, g2).items()}
     _COEF_CACHE[key] = out
     if len(_COEF_CACHE) > _COEF_CACHE_SIZE:
         _COEF_CACHE.popitem(last=False)
@@ -217,8 +217,8 @@ def _unit_lmis(spec: Spec, variant: Variant, fixed_gains, g2: bool) -> dict:
     shapes, sym = _layout(spec, fixed_gains)
     nm = sum(s[0] * (s[0] + 1) // 2 if y else s[0] * s[1] for s, y in zip(shapes, sym))
     K = 1 + nm + (1 if g2 else 0)
-    blocks, _, _ = sdp.sparse_unit_blocks(shapes, sym, K, 0)
-    g2expr = sdp.sparse_scalar(nm, K) if g2 else None
+    blocks, _, _ = sparse_affine.sparse_unit_blocks(shapes, sym, K, 0)
+    g2expr = sparse_affine.sparse_scalar(nm, K) if g2 else None
     N = spec.N
     Z, Q = blocks[:N], blocks[N:2 * N]
     if fixed_gains is None:
@@ -226,7 +226,7 @@ def _unit_lmis(spec: Spec, variant: Variant, fixed_gains, g2: bool) -> dict:
     else:
         M1 = [np.asarray(fixed_gains[0][i]) @ Z[i] for i in range(N)]
         M2 = [Q[i] @ np.asarray(fixed_gains[1][i]) for i in range(N)]
-    return lmis(spec, variant, Z, Q, M1, M2, bmat=sdp.bmat, g2=g2expr)
+    return lmis(spec, variant, Z, Q, M1, M2, bmat=blockmat.bmat, g2=g2expr)
 
 
 def build(spec: Spec, variant: Variant | str, objective="min_t", scaling: Scaling | None = None,
@@ -391,13 +391,13 @@ def _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains, ms) 
     # the objective's own terms, evaluated directly in the scaled decision vector
     if obj.extra is not None or obj.cost is not None:
         K = 1 + nx
-        blocks, _, _ = sdp.sparse_unit_blocks(shapes, sym, K, 0)
+        blocks, _, _ = sparse_affine.sparse_unit_blocks(shapes, sym, K, 0)
         Zh, Qh = blocks[:N], blocks[N:2 * N]
         M1h, M2h = (blocks[2 * N:3 * N], blocks[3 * N:]) if fixed_gains is None else (None, None)
-        s = {name: sdp.sparse_scalar(nm + k, K, cs[nm + k]) for k, name in enumerate(names)}
+        s = {name: sparse_affine.sparse_scalar(nm + k, K, cs[nm + k]) for k, name in enumerate(names)}
         Z, Q, M1, M2 = _unscale(spec, scaling, Zh, Qh, M1h, M2h, fixed_gains)
-        for name, X in (obj.extra(spec, Z, Q, M1, M2, s, sdp.bmat) if obj.extra else {}).items():
-            blk = sdp.psd_block(name, X)
+        for name, X in (obj.extra(spec, Z, Q, M1, M2, s, blockmat.bmat) if obj.extra else {}).items():
+            blk = blockmat.psd_block(name, X)
             sv = obj.congruence(spec, scaling, name) if obj.congruence else None
             r = np.ones(len(blk.const)) if sv is None else sv[blk.rows] * sv[blk.cols]
             crow, ccol, cval = blk.coo()
@@ -410,8 +410,8 @@ def _build_direct(spec, variant, obj, scaling, margin, radius, fixed_gains, ms) 
             args = _to_margin_blocks(spec, scaling, ms, Zh, Qh, M1h, M2h, fixed_gains) if obj.cost_scaled \
                 else (Z, Q, M1, M2)
             cost = obj.cost(*args, s)
-            if isinstance(cost, (sdp.Affine, sdp.SparseAffine)):
-                q = sdp.linear_part(cost)
+            if isinstance(cost, (affine.Affine, sparse_affine.SparseAffine)):
+                q = sparse_affine.linear_part(cost)
     else:
         q = np.zeros(nx)
     if obj.radius:
@@ -459,7 +459,7 @@ def _radius_weights(shapes, sym) -> np.ndarray:
     w = []
     for shp, y in zip(shapes, sym):
         if y:
-            w += [1.0 if i == j else sdp.SQRT2 for j in range(shp[0]) for i in range(j + 1)]
+            w += [1.0 if i == j else affine.SQRT2 for j in range(shp[0]) for i in range(j + 1)]
         else:
             w += [1.0] * (shp[0] * shp[1])
     return np.asarray(w)
@@ -518,12 +518,12 @@ def _solve_direct(built: Built, opts: dict) -> Solution:
     t0 = time.perf_counter()
     c = built.conic
     cones = [clarabel.SecondOrderConeT(n) if kind == "soc" else clarabel.PSDTriangleConeT(n) for kind, n in c["cones"]]
-    res = sdp.solve_conic(c["P"], c["q"], c["A"], c["b"], cones, opts)
+    res = clarabel_call.solve_conic(c["P"], c["q"], c["A"], c["b"], cones, opts)
     status = res.status
     spec, N = built.spec, built.spec.N
     point = extra = None
     if res.x is not None:       # sdp: a point for optimal and optimal_inaccurate
-        mats, k = sdp.unpack(res.x, c["shapes"], c["sym"], 0)
+        mats, k = affine.unpack(res.x, c["shapes"], c["sym"], 0)
         Zh, Qh = mats[:N], mats[N:2 * N]
         M1h, M2h = (mats[2 * N:3 * N], mats[3 * N:]) if built.fixed is None else (None, None)
         point = _unscale(spec, built.scaling, Zh, Qh, M1h, M2h, built.fixed)
@@ -550,9 +550,9 @@ def _solve_cvxpy(built: Built, opts: dict) -> Solution:
         return built.problem.status
 
     try:
-        status, _, msg = sdp.run_with_fallback(call, opts)
+        status, _, msg = clarabel_call.run_with_fallback(call, opts)
         if msg and status is not None:
-            msg += f"; retried with {sdp.FALLBACK_MERGE}: {status}"
+            msg += f"; retried with {clarabel_call.FALLBACK_MERGE}: {status}"
         status = status or "solver_error"
     except cp.error.SolverError as err:
         status, msg = "solver_error", str(err).splitlines()[0]

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import sdp
+from . import blockmat
 from ..model.plant import block_diagonal
 from .spec import Spec
 from .variants import Variant
@@ -39,8 +39,8 @@ from .variants import Variant
 
 def _blkdiag(mats, bmat):
     """Block-diagonal of numpy arrays, cvxpy expressions or ``sdp.Affine`` blocks."""
-    if bmat is sdp.bmat:
-        return sdp.blkdiag(mats)
+    if bmat is blockmat.bmat:
+        return blockmat.blkdiag(mats)
     k = len(mats)
     rows = []
     for i in range(k):

@@ -53,7 +53,7 @@ import numpy as np
 
 from ..lmi import solve as lmi
 from ..lmi import rule
-from ..lmi import sdp
+from ..lmi import blockmat, sdp
 from ..paper.cases import Case
 from ..lmi.conic import CLARABEL_SETTINGS, DELTA, OPTIMAL, OPTIMAL_INACCURATE, RADIUS
 from ..model.design import Design, from_K_L1
@@ -218,7 +218,7 @@ def _solve_once(spec, i, part, objective, d, margin=rule.SOLVE_MARGIN, radius=RA
         v = prog.x
         cons, cost, rho = _area_problem(spec, i, part, objective, d, v["X"], v["M"], v.get("t"), v.get("g2"),
                                         v.get("R"), v.get("floor"), margin, kappa, w, cap,
-                                        bmat=sdp.bmat, trace=sdp.trace, eye=np.eye, dm=dm)
+                                        bmat=blockmat.bmat, trace=sdp.trace, eye=np.eye, dm=dm)
         for c in cons:
             if c[0] == "nsd":
                 prog.nsd(c[1], c[2])

@@ -5,7 +5,7 @@ import pytest
 
 from lmicase import case_formulation, objective_for
 from pipeline.lmi import solve as lmi
-from pipeline.lmi import sdp
+from pipeline.lmi import affine, sparse_affine
 from pipeline.lmi.conic import DELTA, _COEF_CACHE, _layout, build, main_coefficients, solve
 from pipeline.model.design import from_published
 from pipeline.lmi.omega import lmis
@@ -67,18 +67,18 @@ def test_coefficients_are_exact_and_cached(spec1):
     shapes, sym = _layout(spec1, None)
     nm = sum(s[0] * (s[0] + 1) // 2 if y else s[0] * s[1] for s, y in zip(shapes, sym))
     x = rng.standard_normal(nm)
-    mats, _ = sdp.unpack(x, shapes, sym, 0)
+    mats, _ = affine.unpack(x, shapes, sym, 0)
     N = spec1.N
     L = lmis(spec1, v, mats[:N], mats[N:2 * N], mats[2 * N:3 * N], mats[3 * N:])
     for name, blk in blocks.items():
-        ref = sdp.svec((L[name] + L[name].T) / 2)
+        ref = affine.svec((L[name] + L[name].T) / 2)
         assert np.allclose(blk.const + blk.coef @ x, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max()), name
 
 
 def _dense_scalar(index, K, value=1.0):
     d = np.zeros(K)
     d[1 + index] = value
-    return sdp.Affine(d)
+    return affine.Affine(d)
 
 
 @pytest.mark.parametrize("which", ["case1", "case2"])
@@ -112,8 +112,8 @@ def test_sparse_assembly_gives_the_dense_assembly_clarabel_data(which, request, 
         return out
 
     sparse = data()
-    monkeypatch.setattr(sdp, "sparse_unit_blocks", sdp.unit_blocks)
-    monkeypatch.setattr(sdp, "sparse_scalar", _dense_scalar)
+    monkeypatch.setattr(sparse_affine, "sparse_unit_blocks", affine.unit_blocks)
+    monkeypatch.setattr(sparse_affine, "sparse_scalar", _dense_scalar)
     dense = data()
     _COEF_CACHE.clear()
     for (v, o, g), a, b in zip(builds, sparse, dense):
@@ -185,7 +185,7 @@ def test_proximal_term_is_mu_times_the_distance_in_margin_coordinates(case1, pla
     N, nm = spec.N, c["nm"]
 
     def dist(x):
-        mats, _ = sdp.unpack(x, c["shapes"], c["sym"], 0)
+        mats, _ = affine.unpack(x, c["shapes"], c["sym"], 0)
         out = 0.0
         for k, M in enumerate(mats):
             i = k % N

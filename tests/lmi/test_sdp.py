@@ -4,7 +4,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from pipeline.lmi import sdp
+from pipeline.lmi import affine, blockmat, clarabel_call, sdp, sparse_affine
 from pipeline.lmi.conic import DELTA, _COEF_CACHE, build, solve
 from pipeline.model.plant import build_plant
 from pipeline.lmi.recheck import certified, recheck
@@ -13,7 +13,7 @@ from pipeline.lmi.variants import VARIANTS
 
 
 def _affine(rng, shape, K):
-    return sdp.Affine(rng.standard_normal((K,) + shape))
+    return affine.Affine(rng.standard_normal((K,) + shape))
 
 
 def test_affine_matches_numpy_at_random_points():
@@ -22,7 +22,7 @@ def test_affine_matches_numpy_at_random_points():
     K = 4
     X, Y = _affine(rng, (3, 3), K), _affine(rng, (3, 3), K)
     A, B = rng.standard_normal((2, 3)), rng.standard_normal((3, 3))
-    s = sdp.Affine(rng.standard_normal(K))
+    s = affine.Affine(rng.standard_normal(K))
     x = np.concatenate([[1.0], rng.standard_normal(K - 1)])
 
     def ev(e):
@@ -30,7 +30,7 @@ def test_affine_matches_numpy_at_random_points():
 
     exprs = {"A X B": (A @ X @ B, A @ ev(X) @ B), "X + Y.T - 2": (X + Y.T - 2.0, ev(X) + ev(Y).T - 2.0),
              "-X / 3 + B": (-X / 3 + B, -ev(X) / 3 + B), "s I": (s * np.eye(3), ev(s) * np.eye(3)),
-             "bmat": (sdp.bmat([[X, B], [B.T, Y]]), np.block([[ev(X), B], [B.T, ev(Y)]]))}
+             "bmat": (blockmat.bmat([[X, B], [B.T, Y]]), np.block([[ev(X), B], [B.T, ev(Y)]]))}
     for name, (e, ref) in exprs.items():
         assert np.allclose(ev(e), ref, rtol=1e-14, atol=1e-14), name
     with pytest.raises(TypeError, match="not affine"):
@@ -45,16 +45,16 @@ def test_psd_block_is_clarabel_svec_and_blocks_match_dense():
     X = _affine(rng, (2, 2), K)
     X = X + X.T
     M = rng.standard_normal((2, 3))
-    full = sdp.bmat([[X, M], [M.T, -np.eye(3)]])
-    a = sdp.psd_block("a", full)
-    b = sdp.psd_block("b", sdp.Affine(full.data))
+    full = blockmat.bmat([[X, M], [M.T, -np.eye(3)]])
+    a = blockmat.psd_block("a", full)
+    b = blockmat.psd_block("b", affine.Affine(full.data))
     assert np.array_equal(a.const, b.const)
     assert abs(a.coef - b.coef).max() == 0
     S = np.tensordot(np.array([1.0, 0.3, -0.2]), full.data, axes=1)
-    assert np.allclose(a.const + a.coef @ np.array([0.3, -0.2]), sdp.svec(S))
-    r, c = sdp.triu_index(3)
+    assert np.allclose(a.const + a.coef @ np.array([0.3, -0.2]), affine.svec(S))
+    r, c = affine.triu_index(3)
     assert list(zip(r, c)) == [(0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2)]
-    v = sdp.svec(S)
+    v = affine.svec(S)
     assert v @ v == pytest.approx(np.trace(S @ S))
 
 
@@ -67,23 +67,23 @@ def test_panic_retried_with_parent_child_then_one_line():
 
     def flaky(opts):
         seen.append(opts.get("chordal_decomposition_merge_method"))
-        if opts.get("chordal_decomposition_merge_method") != sdp.FALLBACK_MERGE:
+        if opts.get("chordal_decomposition_merge_method") != clarabel_call.FALLBACK_MERGE:
             raise PanicException("index out of bounds\nbacktrace line")
         return "ok"
 
-    out, used, msg = sdp.run_with_fallback(flaky, {})
-    assert out == "ok" and seen == [None, sdp.FALLBACK_MERGE] and "\n" not in msg and "panicked" in msg
+    out, used, msg = clarabel_call.run_with_fallback(flaky, {})
+    assert out == "ok" and seen == [None, clarabel_call.FALLBACK_MERGE] and "\n" not in msg and "panicked" in msg
 
     def always(opts):
         raise PanicException("index out of bounds")
 
-    out, used, msg = sdp.run_with_fallback(always, {})
-    assert out is None and "\n" not in msg and sdp.FALLBACK_MERGE in msg
+    out, used, msg = clarabel_call.run_with_fallback(always, {})
+    assert out is None and "\n" not in msg and clarabel_call.FALLBACK_MERGE in msg
 
     def other(opts):
         raise KeyboardInterrupt
     with pytest.raises(KeyboardInterrupt):
-        sdp.run_with_fallback(other, {})
+        clarabel_call.run_with_fallback(other, {})
 
 
 def _ring(case, N):
@@ -126,8 +126,8 @@ def test_default_merge_still_panics_on_the_ring_and_the_safety_net_retries(case1
     plant = build_plant(_ring(case1, 4))
     spec = make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
     b = build(spec, "interactions_as_uncertainty", "feasibility")
-    with sdp.shared_memo(None):
-        sdp._MEMO.clear()
+    with clarabel_call.shared_memo(None):
+        clarabel_call._MEMO.clear()
         sol = solve(b, {"chordal_decomposition_merge_method": "clique_graph"})
     assert "panicked" in sol.message and "\n" not in sol.message
     assert sol.Z is not None and certified(recheck(spec, VARIANTS["interactions_as_uncertainty"], b.scaling,
@@ -191,20 +191,20 @@ def test_a_repeated_problem_is_answered_from_the_memo_with_the_same_point(case1,
     first solve's point bit for bit; LFC_SOLVE_MEMO=0 solves again (and gets the same point).
     Without the session's shared folder (tests/conftest.py), so that the first solve is a solve."""
     spec = make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
-    with sdp.shared_memo(None):
-        sdp._MEMO.clear()
-        h0 = sdp.MEMO_STATS["hits"]
+    with clarabel_call.shared_memo(None):
+        clarabel_call._MEMO.clear()
+        h0 = clarabel_call.MEMO_STATS["hits"]
         a = solve(build(spec, "decoupled", "feasibility"))
         b = solve(build(spec, "decoupled", "feasibility"))
-        assert sdp.MEMO_STATS["hits"] == h0 + 1 and b.clarabel_time == 0.0 < a.clarabel_time
+        assert clarabel_call.MEMO_STATS["hits"] == h0 + 1 and b.clarabel_time == 0.0 < a.clarabel_time
         monkeypatch.setenv("LFC_SOLVE_MEMO", "0")
         c = solve(build(spec, "decoupled", "feasibility"))
-        assert sdp.MEMO_STATS["hits"] == h0 + 1 and c.clarabel_time > 0
+        assert clarabel_call.MEMO_STATS["hits"] == h0 + 1 and c.clarabel_time > 0
         for x, y, z in zip(a.Z + a.M1, b.Z + b.M1, c.Z + c.M1):
             assert np.array_equal(x, y) and np.array_equal(x, z)
         monkeypatch.delenv("LFC_SOLVE_MEMO")
         d = solve(build(spec, "decoupled", "feasibility"), {"max_iter": 199})   # other settings: solved
-        assert sdp.MEMO_STATS["hits"] == h0 + 1 and d.clarabel_time > 0
+        assert clarabel_call.MEMO_STATS["hits"] == h0 + 1 and d.clarabel_time > 0
 
 
 def test_shared_memo_answers_a_problem_solved_by_another_process(case1, plant, tmp_path):
@@ -212,18 +212,18 @@ def test_shared_memo_answers_a_problem_solved_by_another_process(case1, plant, t
     process whose own memo has never seen it (here: the in-process memo cleared), bit for bit;
     outside the block the folder is neither read nor written."""
     spec = make_spec(plant, case1.gamma, case1.eps1, case1.eps2)
-    sdp._MEMO.clear()
-    with sdp.shared_memo(str(tmp_path)):
+    clarabel_call._MEMO.clear()
+    with clarabel_call.shared_memo(str(tmp_path)):
         a = solve(build(spec, "decoupled", "feasibility"))
     assert len(list(tmp_path.glob("*.npz"))) == 1 and a.clarabel_time > 0
-    sdp._MEMO.clear()
-    with sdp.shared_memo(str(tmp_path)):
+    clarabel_call._MEMO.clear()
+    with clarabel_call.shared_memo(str(tmp_path)):
         b = solve(build(spec, "decoupled", "feasibility"))
     assert b.clarabel_time == 0.0 and b.status == a.status
     for x, y in zip(a.Z + a.M1, b.Z + b.M1):
         assert np.array_equal(x, y)
-    sdp._MEMO.clear()
-    with sdp.shared_memo(None):
+    clarabel_call._MEMO.clear()
+    with clarabel_call.shared_memo(None):
         c = solve(build(spec, "decoupled", "feasibility"))    # no folder: solved again
     assert c.clarabel_time > 0 and len(list(tmp_path.glob("*.npz"))) == 1
 
@@ -241,12 +241,12 @@ def test_sparse_affine_is_the_dense_arithmetic_bit_for_bit():
     rng = np.random.default_rng(4)
     shapes, sym = [(3, 3), (3, 3), (2, 3)], [True, False, False]
     K = 1 + 6 + 9 + 6 + 1
-    dense, _, _ = sdp.unit_blocks(shapes, sym, K, 0)
-    sparse, _, _ = sdp.sparse_unit_blocks(shapes, sym, K, 0)
+    dense, _, _ = affine.unit_blocks(shapes, sym, K, 0)
+    sparse, _, _ = sparse_affine.sparse_unit_blocks(shapes, sym, K, 0)
     d = np.zeros(K)
     d[K - 1] = 2.5
-    dense.append(sdp.Affine(d))
-    sparse.append(sdp.sparse_scalar(K - 2, K, 2.5))
+    dense.append(affine.Affine(d))
+    sparse.append(sparse_affine.sparse_scalar(K - 2, K, 2.5))
     A, B, C = rng.standard_normal((3, 3)), rng.standard_normal((3, 3)), rng.standard_normal((2, 2))
     A[0, 1] = 0.0
 
@@ -258,19 +258,19 @@ def test_sparse_affine_is_the_dense_arithmetic_bit_for_bit():
                 "bmat blocks": bmat([[Z + Z.T, np.zeros((3, 2)), A @ Z], [np.zeros((2, 3)), -np.eye(2), M],
                                      [(A @ Z).T, M.T, -Z / 7.0]])}
 
-    de, se = exprs(*dense, sdp.bmat, sdp.blkdiag), exprs(*sparse, sdp.bmat, sdp.blkdiag)
+    de, se = exprs(*dense, blockmat.bmat, blockmat.blkdiag), exprs(*sparse, blockmat.bmat, blockmat.blkdiag)
     for name in de:
-        assert isinstance(se[name], sdp.SparseAffine), name
+        assert isinstance(se[name], sparse_affine.SparseAffine), name
         got = se[name].to_affine().data
         # the constant term bit for bit; a zero coefficient is not stored (its sign is never read)
         assert _same(got[0], de[name].data[0]) and np.array_equal(got[1:], de[name].data[1:]), name
     for name in ("Z + Z.T", "bmat", "bmat blocks", "s I"):
-        a, b = sdp.psd_block(name, de[name]), sdp.psd_block(name, se[name])
+        a, b = blockmat.psd_block(name, de[name]), blockmat.psd_block(name, se[name])
         assert _same(a.const, b.const), name
         oa, ob = np.lexsort((a.crow, a.ccol)), np.lexsort((b.crow, b.ccol))
         for x, y in ((a.crow, b.crow), (a.ccol, b.ccol), (a.cval, b.cval)):
             assert _same(x[oa], y[ob]), name
-    assert _same(sdp.linear_part(sparse[3] * 2.0 + 1.0), sdp.linear_part(dense[3] * 2.0 + 1.0))
+    assert _same(sparse_affine.linear_part(sparse[3] * 2.0 + 1.0), sparse_affine.linear_part(dense[3] * 2.0 + 1.0))
     with pytest.raises(TypeError, match="not affine"):
         sparse[0] @ sparse[1]
     with pytest.raises(TypeError, match="do not mix"):

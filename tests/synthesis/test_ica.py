@@ -6,7 +6,7 @@ import pytest
 
 from conftest import CASES
 from pipeline.synthesis import dissipative
-from pipeline.synthesis import ica
+from pipeline.synthesis import ica, ica_analysis, ica_lmis, ica_step
 from pipeline.paper.cases import load_case
 from pipeline.model.plant import build_plant
 
@@ -40,7 +40,7 @@ def test_young_bound_is_an_inner_approximation():
         th, lin = _rand_point(rng), _rand_point(rng)
         th_d = {"P": th.P, "K": th.K, "L1": th.L1, "O": None, "U": None, "R": None, "S": None, "c": th.c,
                 "beta": th.beta, "g2": 4.0}
-        for (name, M, n), i in zip(ica.lmis(pb, th_d, lin, np.block), range(3)):
+        for (name, M, n), i in zip(ica_lmis.lmis(pb, th_d, lin, np.block), range(3)):
             lead, off, tail = M[:n, :n], M[:n, n:], M[n:, n:]
             schur = lead - off @ np.linalg.solve(tail, off.T)
             L, Nm = dissipative.hinf_pencil(areas[i], th.P[i], th.K[i], th.L1[i], th.c, th.beta, 4.0)
@@ -49,7 +49,7 @@ def test_young_bound_is_an_inner_approximation():
             assert gap >= -1e-8 * np.abs(exact).max(), (name, gap)
         at = {"P": lin.P, "K": lin.K, "L1": lin.L1, "O": None, "U": None, "R": None, "S": None, "c": lin.c,
               "beta": lin.beta, "g2": 4.0}
-        for (name, M, n), i in zip(ica.lmis(pb, at, lin, np.block), range(3)):
+        for (name, M, n), i in zip(ica_lmis.lmis(pb, at, lin, np.block), range(3)):
             L, Nm = dissipative.hinf_pencil(areas[i], lin.P[i], lin.K[i], lin.L1[i], lin.c, lin.beta, 4.0)
             np.testing.assert_allclose(M[:n, :n], L + pb.delta * Nm, rtol=1e-12, atol=1e-9)
             assert not np.any(M[:n, n:])
@@ -66,7 +66,7 @@ def test_a_rule_step_from_a_certified_point_stays_certified_and_does_not_raise_t
     pb = ica.Problem(areas=areas, gamma=g)
     assert ica.check(pb, pt, g)[0]
     sub, sp = ica._sub_problem(pb, 0), ica._sub_point(pt, 0)
-    r = ica.step(sub, sp, 2)
+    r = ica_step.step(sub, sp, 2)
     ok, why, _ = ica.check(sub, r["point"], g)
     assert ok, why
     assert ica.objective_value(sub, r["point"]) <= ica.objective_value(sub, sp) * (1 + 1e-6)
@@ -78,9 +78,9 @@ def test_distinct_groups_identical_areas():
     same = [areas[0], areas[0], areas[1]]
     K = [np.ones((1, 5))] * 3
     L1 = [np.zeros((5, 3))] * 3
-    _, rep = ica.distinct(same, K, L1)
+    _, rep = ica_analysis.distinct(same, K, L1)
     assert rep == [0, 0, 2]
-    _, rep = ica.distinct(same, [np.ones((1, 5)), 2 * np.ones((1, 5)), np.ones((1, 5))], L1)
+    _, rep = ica_analysis.distinct(same, [np.ones((1, 5)), 2 * np.ones((1, 5)), np.ones((1, 5))], L1)
     assert rep == [0, 1, 2]
 
 
@@ -91,12 +91,12 @@ def test_strip_floor_admits_the_linearisation_points_matrix():
     from pipeline.synthesis import ica
 
     X = np.diag([1.0, 1e-3, 1e-7])
-    k = ica._kappa_for(X, ica.KAPPA_LADDER[0])
+    k = ica_lmis.kappa_for(X, ica.KAPPA_LADDER[0])
     assert k in ica.KAPPA_LADDER and k >= ica.KAPPA_LADDER[0]
-    assert np.linalg.eigvalsh(ica._floor(X, 3, k)).min() > 0
+    assert np.linalg.eigvalsh(ica_lmis.floor(X, 3, k)).min() > 0
     smaller = [r for r in ica.KAPPA_LADDER if ica.KAPPA_LADDER[0] <= r < k]
     assert all(np.linalg.eigvalsh(X).min() < 2 * np.trace(X) / (r * 3) for r in smaller)
-    assert ica._kappa_for(np.eye(4), ica.KAPPA_LADDER[0]) == ica.KAPPA_LADDER[0]
+    assert ica_lmis.kappa_for(np.eye(4), ica.KAPPA_LADDER[0]) == ica.KAPPA_LADDER[0]
 
 
 def test_combine_is_the_convex_combination_of_every_matrix():
@@ -120,7 +120,7 @@ def test_backtrack_returns_the_first_fraction_the_recheck_certifies():
     g = an["gamma"] * 1.05
     sub = ica._sub_problem(ica.Problem(areas=areas, gamma=g), 0)
     lin = ica._sub_point(pt, 0)
-    r = ica.step(sub, lin, 2)["point"]
+    r = ica_step.step(sub, lin, 2)["point"]
     assert ica.check(sub, r, g)[0]
     for f, reaches in ((4.0, True), (8.0, True), (20.0, False)):
         far = ica._combine(lin, r, f)
@@ -146,7 +146,7 @@ def test_analysis_falls_back_to_fixed_multipliers_when_no_joint_pass_rechecks(mo
     case, plant, areas = _areas()
     pub = from_published(case.published, plant)
     K, L1 = [a["K"] for a in pub.areas], [a["L1"] for a in pub.areas]
-    real = ica._analyse_once
+    real = ica_analysis._analyse_once
 
     def joint_fails(areas, K, L1, uniq, rep, cur, delta, fixed, kappa):
         out = real(areas, K, L1, uniq, rep, cur, delta, fixed, kappa)
@@ -154,12 +154,12 @@ def test_analysis_falls_back_to_fixed_multipliers_when_no_joint_pass_rechecks(mo
             out["gamma"] = None
         return out
 
-    monkeypatch.setattr(ica, "_analyse_once", joint_fails)
+    monkeypatch.setattr(ica_analysis, "_analyse_once", joint_fails)
     an = ica.analyse(areas, K, L1)
     assert an["gamma"] is not None
     assert any(p.get("fallback") for p in an["passes"]) and not any(
         p["gamma"] for p in an["passes"] if not p.get("fallback"))
-    P = [an["P"][j] for j in ica.distinct(areas, K, L1)[1]]
+    P = [an["P"][j] for j in ica_analysis.distinct(areas, K, L1)[1]]
     for i, ad in enumerate(areas):
         L, N = dissipative.hinf_pencil(ad, P[i], K[i], L1[i], an["c"], an["beta"], an["gamma"] ** 2)
         assert dissipative.margin(L, N) <= -ica.DELTA / 2
@@ -176,7 +176,7 @@ def test_analysis_backs_off_from_the_boundary_when_no_pass_rechecks(monkeypatch)
     pub = from_published(case.published, plant)
     K, L1 = [a["K"] for a in pub.areas], [a["L1"] for a in pub.areas]
     g_true = ica.analyse(areas, K, L1)["gamma"]
-    real = ica._analyse_once
+    real = ica_analysis._analyse_once
 
     def minimising_fails(*args, centre=None, **kw):
         out = real(*args, centre=centre, **kw)
@@ -184,12 +184,12 @@ def test_analysis_backs_off_from_the_boundary_when_no_pass_rechecks(monkeypatch)
             out["gamma"] = None
         return out
 
-    monkeypatch.setattr(ica, "_analyse_once", minimising_fails)
+    monkeypatch.setattr(ica_analysis, "_analyse_once", minimising_fails)
     an = ica.analyse(areas, K, L1)
     assert an["gamma"] is not None and an["gamma"] >= g_true * (1 - 1e-6)
-    assert an["gamma"] <= g_true * np.sqrt(1 + max(ica.CENTRE_BACKOFF)) * (1 + 1e-3)
+    assert an["gamma"] <= g_true * np.sqrt(1 + max(ica_analysis.CENTRE_BACKOFF)) * (1 + 1e-3)
     assert any("gamma^2 fixed" in str(p.get("fallback", "")) for p in an["passes"])
-    P = [an["P"][j] for j in ica.distinct(areas, K, L1)[1]]
+    P = [an["P"][j] for j in ica_analysis.distinct(areas, K, L1)[1]]
     for i, ad in enumerate(areas):
         L, N = dissipative.hinf_pencil(ad, P[i], K[i], L1[i], an["c"], an["beta"], an["gamma"] ** 2)
         assert dissipative.margin(L, N) <= -ica.DELTA / 2
@@ -204,7 +204,7 @@ def test_analysis_retries_a_first_pass_that_ends_without_a_point(monkeypatch):
     case, plant, areas = _areas()
     pub = from_published(case.published, plant)
     K, L1 = [a["K"] for a in pub.areas], [a["L1"] for a in pub.areas]
-    real = ica._analyse_once
+    real = ica_analysis._analyse_once
     calls = []
 
     def first_fails(*args, **kw):
@@ -214,12 +214,12 @@ def test_analysis_retries_a_first_pass_that_ends_without_a_point(monkeypatch):
             out = dict(out, status="solver_error", P=None, gamma=None, c=None, beta=None, g2=None)
         return out
 
-    monkeypatch.setattr(ica, "_analyse_once", first_fails)
+    monkeypatch.setattr(ica_analysis, "_analyse_once", first_fails)
     an = ica.analyse(areas, K, L1)
     assert an["gamma"] is not None
     assert an["passes"][0]["status"] == "solver_error"
     assert "scalar start" in an["passes"][1].get("fallback", "")
-    P = [an["P"][j] for j in ica.distinct(areas, K, L1)[1]]
+    P = [an["P"][j] for j in ica_analysis.distinct(areas, K, L1)[1]]
     for i, ad in enumerate(areas):
         L, N = dissipative.hinf_pencil(ad, P[i], K[i], L1[i], an["c"], an["beta"], an["gamma"] ** 2)
         assert dissipative.margin(L, N) <= -ica.DELTA / 2

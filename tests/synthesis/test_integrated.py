@@ -51,7 +51,7 @@ def test_ring_of_ten_areas_synthesises_with_the_simplified_variant(case1, monkey
     conic.merge_method) and no Clarabel panic on the way."""
     import dataclasses
 
-    from pipeline.lmi import sdp
+    from pipeline.lmi import clarabel_call
     from pipeline.model.plant import build_plant
     N, T = 10, np.zeros((10, 10))
     for e in range(N):             # bench_scaling.n_area_system: Table 1's areas and T_ij cycled
@@ -59,8 +59,8 @@ def test_ring_of_ten_areas_synthesises_with_the_simplified_variant(case1, monkey
     areas = tuple(dataclasses.replace(case1.system.areas[k % 3], name=f"area{k + 1}") for k in range(N))
     system = dataclasses.replace(case1.system, name="ring10", areas=areas, T=T)
     spec = integrated.case_spec(build_plant(system), case1)
-    panics, real = [], sdp.is_panic
-    monkeypatch.setattr(sdp, "is_panic", lambda err: panics.append(err) or real(err))
+    panics, real = [], clarabel_call.is_panic
+    monkeypatch.setattr(clarabel_call, "is_panic", lambda err: panics.append(err) or real(err))
     hints, _ = integrated.decoupled_hint(spec, "interactions_as_uncertainty", t_star=False)
     out = integrated.rule_design(spec, "interactions_as_uncertainty", hints, t_star=False)
     assert out.certified, out.reason

@@ -1,0 +1,216 @@
+"""The certificate's analysis with the gains fixed: the smallest gamma it proves for given gains, one
+convex SDP over (P_i, c, beta), with its fallbacks (``ica``: the linearisation point of the iteration)."""
+from __future__ import annotations
+
+import hashlib
+import time
+
+import numpy as np
+import scipy.linalg as sla
+
+from ..lmi import blockmat, sdp
+from .dissipative import AreaData, hinf_lambda, hinf_pencil, margin, theta
+from .ica_lmis import floor
+from .ica_problem import DELTA, KAPPA_LADDER, SETTINGS, symm
+from .ica_step import frame
+
+
+#: Bound on tr(P_i) of the analysis (P -> infinity proves nothing more and is unbounded otherwise).
+TRACE_MAX = 1e12
+#: Passes of the analysis, each in the coordinates of the previous pass's point.
+ANALYSIS_PASSES = 3
+#: Relative steps of gamma^2 above the last pass's at which the analysis asks for any certified
+#: point when no pass (and no fixed-multiplier pass) certified one (``analyse``).
+CENTRE_BACKOFF = (1e-3, 1e-2, 5e-2, 2e-1)
+#: Factors on the first pass's scalar start (c, beta at the size of the Lyapunov P_i) tried when that
+#: pass ends without any point (a solver error), before the analysis gives up (``analyse``).
+FIRST_PASS_RETRY = (0.1, 10.0)
+
+
+def analyse(areas: list[AreaData], K, L1, delta: float = DELTA, passes: int = ANALYSIS_PASSES,
+            multipliers: tuple | None = None, kappa: float = KAPPA_LADDER[-1]) -> dict:
+    """The smallest gamma the H-inf part of the certificate proves for fixed gains: min gamma^2 over
+    (P_1, ..., P_N, c, beta), one SDP (the gains are data, nothing is bilinear), solved ``passes``
+    times, each pass in the coordinates of the previous one's point (P_i = T_i Ph_i T_i^T, T_i the
+    Cholesky factor of the previous P_i with its eigenvalues floored at 1e-9 of the largest; scalars
+    by their previous value; each LMI congruence-scaled by its diagonal there), because P_i spans
+    many decades at the optimum (measured: 3e-6 to 3e4 in Case 1) and the first, unscaled pass ends
+    inaccurate. Returns the pass with the smallest certified gamma: {"gamma", "P", "c", "beta",
+    "status", "margins", "passes"}; gamma is None when no pass's point passes the numpy re-check at
+    gamma^2 (1 + 1e-6) (the solve meets its optimum only to its tolerance). Identical areas are
+    solved once (``distinct``). ``multipliers`` (c, beta): held fixed (the areas are then independent).
+    """
+    K = [np.atleast_2d(np.asarray(k, dtype=float)) for k in K]
+    L1 = [np.asarray(m, dtype=float) for m in L1]
+    _, rep = distinct(areas, K, L1)
+    uniq = sorted(set(rep))
+    # first pass: the coordinates of each area's Lyapunov equation (A_cl^T P + P A_cl = -I), which
+    # already spans the decades of the optimum; the scalars at the size of those P
+    P0 = {j: _lyap_start(areas[j], K[j], L1[j]) for j in uniq}
+    size = float(np.exp(np.mean([np.log(np.linalg.norm(p, 2)) for p in P0.values()])))
+    cur = {"P": P0, "c": size, "beta": size, "g2": 1.0}
+    if multipliers is not None:
+        cur["c"], cur["beta"] = multipliers
+    best, last, log = None, None, []
+    for k in range(passes):
+        r = _analyse_once(areas, K, L1, uniq, rep, cur, delta, multipliers is not None, kappa)
+        log.append(_pass_record(k + 1, r))
+        if r["P"] is None and k == 0 and multipliers is None:
+            # No point at all from the first pass: its scalar start is a guess (the size of the P_i), and
+            # the solve is marginal there. Measured: Case 2's integrated design made with Clarabel's
+            # qdldl solver (gains within 2e-7 of the default path's) ends the first pass in a solver
+            # error after 20 iterations, on either linear solver, so every later pass and fallback was
+            # skipped and true_loop_certified_gamma was inf; with c, beta x 0.1 or x 10 the same pass
+            # certifies 0.094225 (0.094225 on the default path). The retry changes only the start.
+            for f in FIRST_PASS_RETRY:
+                r = _analyse_once(areas, K, L1, uniq, rep, dict(cur, c=cur["c"] * f, beta=cur["beta"] * f),
+                                  delta, False, kappa)
+                log.append(_pass_record(k + 1, r, f"first pass's scalar start x {f:g}"))
+                if r["P"] is not None:
+                    break
+        if r["P"] is None:
+            break
+        if r["gamma"] is not None and (best is None or r["gamma"] < best["gamma"]):
+            best = r
+        cur = {"P": {j: _floored(r["P"][j]) for j in uniq},
+               "c": r["c"] if multipliers is not None else max(r["c"], 1e-9),
+               "beta": r["beta"] if multipliers is not None else max(r["beta"], 1e-9), "g2": max(r["g2"], 1e-12)}
+        last = r
+    joint = len(log)
+    if best is None and multipliers is None and last is not None and last.get("c") is not None:
+        # No pass's point re-checked. With the multipliers fixed at the last pass's values the areas are
+        # independent problems, each solved in its own coordinates, and the certificate is the same
+        # kind (any c, beta >= 0 will do). Measured: Case 1's printed gains under
+        # OPENBLAS_CORETYPE=Sandybridge, all three joint passes left area 2 at margin +0.60 (the default
+        # path: 2.6254898); with (c, beta) fixed, 2.6255020. Without this, true_loop_certified_gamma
+        # was 2.63 on one path and inf on another for the same gains.
+        fb = analyse(areas, K, L1, delta, passes, multipliers=(last["c"], last["beta"]), kappa=kappa)
+        if fb["gamma"] is not None:
+            best = {k: v for k, v in fb.items() if k != "passes"}
+        log += [dict(r, fallback="multipliers fixed at the last pass's" + (f"; {r['fallback']}" if r.get("fallback") else ""))
+                for r in fb["passes"]]
+    if best is None and last is not None and last.get("g2") is not None and last.get("P") is not None:
+        # Still none: the optimum is on the boundary and the solves stop a hair outside it. Back off
+        # from the last joint pass's gamma^2 and ask for any point there (no objective: the solver
+        # returns an interior one), in that pass's coordinates. The gamma then reported is certified
+        # by the re-check and is an upper bound on the smallest one. Measured: the separated Case 1
+        # design under OPENBLAS_CORETYPE=Prescott, margins +3.9e-5 and +6.9e-4 at every pass and a
+        # solver error with the multipliers fixed: inf; at g2 (1 + 0.05), 4.766 (4.682 on the
+        # default path, where a pass certifies).
+        cur = {"P": {j: _floored(last["P"][j]) for j in uniq}, "c": max(last["c"], 1e-9),
+               "beta": max(last["beta"], 1e-9), "g2": last["g2"]}
+        for back in CENTRE_BACKOFF:
+            r = _analyse_once(areas, K, L1, uniq, rep, cur, delta, multipliers is not None, kappa,
+                              centre=last["g2"] * (1 + back))
+            log.append(_pass_record(len(log) + 1, r, f"gamma^2 fixed {back:g} above the last pass's"))
+            if r["gamma"] is not None:
+                best = r
+                break
+    # without a certified pass: the last joint pass's point (its margins say why), unless it ended in
+    # a solver error; the fallback's own failure does not replace it
+    out = best if best is not None else (last if joint and log[joint - 1]["status"] != "solver_error"
+                                         and last is not None
+                                         else {"gamma": None, "P": None, "c": None, "beta": None, "margins": None,
+                                               "status": log[-1]["status"] if log else "not run"})
+    out = dict(out)
+    out["passes"] = log
+    return out
+
+
+def _pass_record(n: int, r: dict, fallback: str | None = None) -> dict:
+    """One line of ``analyse``'s pass log: what the n-th solve ended with (and which fallback it was)."""
+    rec = {"pass": n, "status": r["status"], "gamma": r["gamma"], "iterations": r["iterations"],
+           "wall_time": r["wall_time"]}
+    return rec if fallback is None else dict(rec, fallback=fallback)
+
+
+def _lyap_start(ad: AreaData, K, L1) -> np.ndarray:
+    """P with A_cl^T P + P A_cl = -I for a Hurwitz A_cl,i, else I."""
+    Acl = ad.A0 + ad.W @ theta(ad, K, L1)
+    if np.linalg.eigvals(Acl).real.max() >= 0:
+        return np.eye(10)
+    return _floored(sla.solve_continuous_lyapunov(Acl.T, -np.eye(10)))
+
+
+def positive_definite(P: np.ndarray) -> np.ndarray:
+    """P itself when positive definite (so a certified point stays certified), else floored."""
+    try:
+        np.linalg.cholesky(symm(P))
+        return symm(P)
+    except np.linalg.LinAlgError:
+        return _floored(P)
+
+
+def _floored(P: np.ndarray) -> np.ndarray:
+    w, U = np.linalg.eigh(symm(P))
+    w = np.maximum(w, 1e-9 * max(float(w.max()), 1e-300))
+    return (U * w) @ U.T
+
+
+def _analyse_once(areas, K, L1, uniq, rep, cur, delta, fixed: bool, kappa: float, centre: float | None = None) -> dict:
+    """One analysis SDP in the coordinates ``cur``: min gamma^2, or with ``centre`` (a gamma^2) any
+    point at that gamma^2 (no objective)."""
+    t0 = time.perf_counter()
+    names = {"g2": ((), False)} if fixed else {"c": ((), False), "beta": ((), False), "g2": ((), False)}
+    if centre is not None:
+        names.pop("g2")
+    names.update({f"P{j}": ((10, 10), True) for j in uniq})
+    prog = sdp.Program(names)
+    x = prog.x
+    c, beta = (cur["c"], cur["beta"]) if fixed else (x["c"] * cur["c"], x["beta"] * cur["beta"])
+    g2 = x["g2"] * cur["g2"] if centre is None else centre
+    T = {j: frame(cur["P"][j]) for j in uniq}
+    for j in uniq:
+        ad = areas[j]
+        Acl = ad.A0 + ad.W @ theta(ad, K[j], L1[j])
+        P = T[j] @ x[f"P{j}"] @ T[j].T
+        Lam, N = hinf_lambda(ad, P, P @ Acl, c, beta, g2, blockmat.bmat)
+        L0, N0 = hinf_lambda(ad, cur["P"][j], cur["P"][j] @ Acl, cur["c"], cur["beta"], cur["g2"])
+        dg = np.abs(np.diag(L0 + delta * N0))
+        s = 1.0 / np.sqrt(np.maximum(dg, 1e-12 * max(1.0, float(dg.max()))))
+        prog.nsd((Lam + delta * N) * np.outer(s, s))
+        Ti = np.linalg.inv(T[j])
+        prog.psd(Ti @ floor(P, 10, kappa) @ Ti.T)
+        prog.nonneg(1.0 - sdp.trace(P) * (1.0 / TRACE_MAX))
+    if not fixed:
+        prog.nonneg(x["c"])
+        prog.nonneg(x["beta"])
+    prog.minimize(x["g2"] if centre is None else None)
+    res = prog.solve(SETTINGS, t0)
+    out = {"status": res.status, "iterations": res.iterations, "wall_time": res.wall_time, "gamma": None,
+           "P": None, "c": None, "beta": None, "g2": None, "margins": None}
+    if res.values is None:
+        return out
+    v = res.values
+    Pj = {j: symm(T[j] @ v[f"P{j}"] @ T[j].T) for j in uniq}
+    if fixed:
+        cv, bv = cur["c"], cur["beta"]
+    else:
+        cv, bv = max(float(v["c"]) * cur["c"], 0.0), max(float(v["beta"]) * cur["beta"], 0.0)
+    g2v = max(float(v["g2"]) * cur["g2"], 1e-300) if centre is None else centre
+    g2c = g2v * (1 + 1e-6) if centre is None else centre
+    P = [Pj[rep[i]] for i in range(len(areas))]
+    mus = [margin(*hinf_pencil(ad, P[i], K[i], L1[i], cv, bv, g2c)) for i, ad in enumerate(areas)]
+    out.update(P=P, c=cv, beta=bv, g2=g2v, margins=mus)
+    out["P"] = Pj
+    out["P_list"] = P
+    if max(mus) <= -delta / 2:
+        out["gamma"] = float(np.sqrt(g2c))
+    return out
+
+
+def distinct(areas: list[AreaData], K, L1) -> tuple[list[str], list[int]]:
+    """(key per area, index of the first area with the same key): areas with the same matrices and
+    gains, byte for byte, have the same LMIs."""
+    keys, first, rep = [], {}, []
+    for i, ad in enumerate(areas):
+        h = hashlib.sha256()
+        for a in (ad.A, ad.B, ad.C, ad.F, ad.Psi, ad.Cx, ad.Ce, np.array([ad.ahat]), np.asarray(K[i], dtype=float),
+                  np.asarray(L1[i], dtype=float)):
+            a = np.ascontiguousarray(a, dtype=float)
+            h.update(repr(a.shape).encode())
+            h.update(a.tobytes())
+        k = h.hexdigest()
+        keys.append(k)
+        rep.append(first.setdefault(k, i))
+    return keys, rep
