@@ -39,7 +39,10 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pipeline.run import compare
+
+from pipeline.run import tolerance
+
+from pipeline.run import comparators
 from pipeline.infra import schema  # noqa: E402
 
 RESULTS = ROOT / "bench" / "results"
@@ -92,7 +95,7 @@ FACTOR = 3.0
 #: A quantity that did not move on any path still gets this (float round-off on another CPU).
 LEAST = {"atol": 1e-12, "rtol": 1e-9}
 #: Words that compare as equal (tolerances.toml's top-level ``equivalent``, read from the reference's).
-EQUIVALENT = compare.load_tolerances(ROOT / "artifacts" / "reference" / "tolerances.toml").get("equivalent", [])
+EQUIVALENT = tolerance.load_tolerances(ROOT / "artifacts" / "reference" / "tolerances.toml").get("equivalent", [])
 #: Certificate leaves compare does not compare (tolerances.toml's ``ignore`` of the certificates):
 #: wall and solve times, provenance, and Clarabel's iteration counts (advice, like its status word:
 #: they move by a few iterations across paths while every acceptance decision stays the same).
@@ -165,11 +168,11 @@ def table_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
             continue
         if not pd.api.types.is_numeric_dtype(a[c]):
             # as compare does: the words exactly (up to EQUIVALENT), the numbers in them to a tolerance
-            ta, tb = compare._text(m[c]), compare._text(m[f"{c}__b"])
+            ta, tb = comparators._text(m[c]), comparators._text(m[f"{c}__b"])
             words, xs, ds, first = 0, [], [], None
             for i in np.flatnonzero(ta != tb):
-                sa, na = compare.split_numbers(compare.canon(ta[i], EQUIVALENT))
-                sb, nb = compare.split_numbers(compare.canon(tb[i], EQUIVALENT))
+                sa, na = comparators.split_numbers(comparators.canon(ta[i], EQUIVALENT))
+                sb, nb = comparators.split_numbers(comparators.canon(tb[i], EQUIVALENT))
                 if sa != sb:
                     words += 1
                     first = i if first is None else first
@@ -205,13 +208,13 @@ def table_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
 
 
 def json_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
-    la = dict(compare._leaves(json.loads(fa.read_text())))
-    lb = dict(compare._leaves(json.loads(fb.read_text())))
+    la = dict(comparators._leaves(json.loads(fa.read_text())))
+    lb = dict(comparators._leaves(json.loads(fb.read_text())))
     name = fa.name
     for k, v in la.items():
-        if compare._ignored(k, JSON_IGNORE):
+        if comparators._ignored(k, JSON_IGNORE):
             continue
-        top = compare._top_key(k)
+        top = comparators._top_key(k)
         w = lb.get(k)
         num = lambda z: isinstance(z, (int, float)) and not isinstance(z, bool)  # noqa: E731
         if num(v) and num(w):
@@ -220,8 +223,8 @@ def json_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
             elif v != w:
                 _t(store, (name, top, "(numbers)"), 1, 1, f"{rel}: {k}")
         elif isinstance(v, str) and isinstance(w, str) and v != w:
-            sa, na = compare.split_numbers(compare.canon(v, EQUIVALENT))
-            sb, nb = compare.split_numbers(compare.canon(w, EQUIVALENT))
+            sa, na = comparators.split_numbers(comparators.canon(v, EQUIVALENT))
+            sb, nb = comparators.split_numbers(comparators.canon(w, EQUIVALENT))
             leaf = k.rsplit("/", 1)[-1].split("[")[0]
             if sa != sb:
                 _t(store, (name, top, f"(text) {leaf}"), 1, 1, f"{rel}: {k}")
@@ -232,11 +235,11 @@ def json_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
             leaf = k.rsplit("/", 1)[-1].split("[")[0]
             _t(store, (name, top, f"(text) {leaf}"), int(v != w or k not in lb), 1, f"{rel}: {k}")
     for k in lb.keys() - la.keys():
-        _t(store, (name, compare._top_key(k), "(keys)"), 1, 1, f"{rel}: {k} only on one path")
+        _t(store, (name, comparators._top_key(k), "(keys)"), 1, 1, f"{rel}: {k} only on one path")
 
 
 def archive_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
-    da, db = compare.digest_archive(fa), compare.digest_archive(fb)
+    da, db = comparators.digest_archive(fa), comparators.digest_archive(fb)
     for topic, dg in da.items():
         if topic not in db:
             _t(store, ("archive", topic, "(topic)"), 1, 1, rel)
@@ -254,8 +257,8 @@ def archive_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
 
 
 def text_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
-    sa, na = compare.split_numbers(compare.canon(compare.mask_volatile(fa.read_text()), EQUIVALENT))
-    sb, nb = compare.split_numbers(compare.canon(compare.mask_volatile(fb.read_text()), EQUIVALENT))
+    sa, na = comparators.split_numbers(comparators.canon(comparators.mask_volatile(fa.read_text()), EQUIVALENT))
+    sb, nb = comparators.split_numbers(comparators.canon(comparators.mask_volatile(fb.read_text()), EQUIVALENT))
     name = fa.name
     if sa != sb:
         k = next((i for i, (x, y) in enumerate(zip(sa, sb)) if x != y), min(len(sa), len(sb)))
@@ -269,11 +272,11 @@ def text_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
 
 
 def png_entries(fa: Path, fb: Path, rel: str, store: dict) -> None:
-    a, b = compare._decode_png(fa.read_bytes()), compare._decode_png(fb.read_bytes())
+    a, b = comparators._decode_png(fa.read_bytes()), comparators._decode_png(fb.read_bytes())
     if a.shape != b.shape:
         _t(store, (fa.name, "(size)", ""), 1, 1, rel)
         return
-    diff = np.maximum(compare._unexplained(a, b), compare._unexplained(b, a))
+    diff = np.maximum(comparators._unexplained(a, b), comparators._unexplained(b, a))
     e = store.setdefault((fa.name, "(pixels)", ""), {"ref": [], "d": [], "where": "", "texts": 0, "n_text": 0,
                                                      "fraction": [], "mean": [], "files": []})
     # compare's own measures: the share of pixels off by more than the threshold after a 1-pixel shift,

@@ -64,11 +64,11 @@ def write_manifest(out: Path) -> Path:
     """A manifest that lists every file under ``out`` as written by one ``report`` stage: a complete
     run as far as ``pipeline reference`` checks (its source must be one, issue 21)."""
     from pipeline.infra.artifacts import sha256
-    from pipeline.run.stages import MANIFEST_VERSION, _write_manifest
+    from pipeline.run.manifest import MANIFEST_VERSION, write_manifest
 
     outputs = {str(p.relative_to(out)): {"sha256": sha256(p), "size": p.stat().st_size}
                for p in sorted(out.rglob("*")) if p.is_file() and not p.name.startswith(".")
                and p.name != "manifest.json"}
     m = {"version": MANIFEST_VERSION, "stages": {"report": {"key": "k", "inputs": {}, "outputs": outputs}}}
-    _write_manifest(out / "manifest.json", m)
+    write_manifest(out / "manifest.json", m)
     return out / "manifest.json"

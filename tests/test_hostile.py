@@ -22,8 +22,11 @@ from conftest import run_cli as _run
 from pipeline.paper import cases as cases_mod
 from pipeline.lmi import sdp
 from pipeline.run import stages
+from pipeline.run.manifest import manifest_problem
 from pipeline.infra.errors import EXIT_ENVIRONMENT, EXIT_INPUT, InputError
 from pipeline.infra import parallel as runner
+from pipeline.run import comparators
+from pipeline.run import tolerance
 
 
 def _one_error_line(err: str) -> str:
@@ -241,7 +244,7 @@ def test_manifest_seconds_of_any_type_only_lose_the_schedule_hint(seconds):
 
 def test_manifest_with_string_seconds_runs_the_graph_scheduler(tmp_path):
     m = {"version": 1, "stages": {"case1/sweep": {"key": "k", "inputs": {}, "outputs": {}, "seconds": "abc"}}}
-    assert stages.manifest_problem(m) is None
+    assert manifest_problem(m) is None
     assert stages._path_lengths([], [], m) == {}
     assert stages._seconds("case1/sweep", m) > 0
 
@@ -503,16 +506,14 @@ def test_identical_reference_passes_and_every_listed_file_is_compared(refset):
 def _png_case(refset):
     from PIL import Image
 
-    from pipeline.run import compare
 
     _, ref = refset
     png = ref / "case1" / "figures" / "fig4_frequency_deviation.png"
-    tol = compare.section(compare.load_tolerances(ref / "tolerances.toml"), png.name)
+    tol = tolerance.section(tolerance.load_tolerances(ref / "tolerances.toml"), png.name)
     return png, tol, np.asarray(Image.open(png).convert("RGBA")).copy()
 
 
 def test_png_darkened_by_60_levels_or_with_a_150_px_line_is_caught(refset, tmp_path):
-    from pipeline.run import compare
 
     png, tol, a = _png_case(refset)
     dark = a.copy()
@@ -522,14 +523,14 @@ def test_png_darkened_by_60_levels_or_with_a_150_px_line_is_caught(refset, tmp_p
     line[y, 200:350, :3] = [200, 0, 0]
     for name, img in (("dark", dark), ("line", line)):
         fake = tmp_path / f"{name}.png"
-        fake.write_bytes(compare.png_bytes_of(img))
-        assert compare.compare_png(fake, png, png.name, tol), name
+        fake.write_bytes(comparators.png_bytes_of(img))
+        assert comparators.compare_png(fake, png, png.name, tol), name
     same = tmp_path / "same.png"
-    same.write_bytes(compare.png_bytes_of(a))                    # re-encoded, same pixels: passes
-    assert compare.compare_png(same, png, png.name, tol) == []
+    same.write_bytes(comparators.png_bytes_of(a))                    # re-encoded, same pixels: passes
+    assert comparators.compare_png(same, png, png.name, tol) == []
     shifted = np.roll(a, 1, axis=1)                              # every curve one pixel over: round-off size
-    same.write_bytes(compare.png_bytes_of(shifted))
-    assert compare.compare_png(same, png, png.name, tol) == []
+    same.write_bytes(comparators.png_bytes_of(shifted))
+    assert comparators.compare_png(same, png, png.name, tol) == []
 
 
 def test_corrupt_reference_png_is_a_mismatch_not_exit_4(refset, tmp_path):
@@ -689,11 +690,11 @@ def test_summary_counts_files_whose_structure_changed():
     from pipeline.run import compare
 
     stats: dict = {}
-    with compare._Collect(stats) as col:
+    with tolerance.Collect(stats) as col:
         col.file("a.md")
-        rows = compare.compare_text("x 1\nb\n", "x 1\nc\n", "a.md", {})
+        rows = comparators.compare_text("x 1\nb\n", "x 1\nc\n", "a.md", {})
         col.file("t.csv")
-        rows += compare.compare_table(pd.DataFrame({"a": [1.0]}), pd.DataFrame({"b": [1.0]}), "t.csv", {})
+        rows += comparators.compare_table(pd.DataFrame({"a": [1.0]}), pd.DataFrame({"b": [1.0]}), "t.csv", {})
     assert len(rows) == 2
     for f in ("a.md", "t.csv"):
         assert stats[f].compared >= 1 and math.isinf(stats[f].worst)

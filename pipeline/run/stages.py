@@ -58,7 +58,6 @@ output of every case stage, whatever they are.
 """
 from __future__ import annotations
 
-import ast
 import contextlib
 import errno
 import fcntl
@@ -67,7 +66,6 @@ import hashlib
 import json
 import math
 import os
-import re
 import shutil
 import stat
 import sys
@@ -77,17 +75,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from ..infra.artifacts import MEMO_PREFIX, confined, provenance, record_temp, remove_stale_temps, sha256, write_json
+from ..infra.artifacts import MEMO_PREFIX, confined, provenance, record_temp, remove_stale_temps, sha256
 from ..paper.cases import CASE_KEYS, Case, case_files, first_step_window, load_cases, work_estimate  # noqa: F401 (case_files: CLI)
 from ..paper.cases import canonical_json      # the canonical JSON of Case.fields, for the derived parts too
 from ..infra.errors import InputError, LockBusy
 from ..infra.paths import PACKAGE, REPO
+from .codedeps import code_deps
+from .manifest import MANIFEST_VERSION, load_manifest, manifest_problem, record_is_fresh, verify_artifacts, write_manifest
 
 PKG = PACKAGE
 ROOT = REPO
 LOCK = ROOT / "requirements.lock"
 REFERENCE = ROOT / "artifacts" / "reference"
-MANIFEST_VERSION = 1
 LOCK_NAME = ".lock"
 
 #: Case-file fields the design stages read; the response stages also read the load schedule.
@@ -136,71 +135,6 @@ CASE_STAGES: tuple[StageSpec, ...] = (
               writes=("fronts_designs.csv", "fronts_gains.csv")),
     StageSpec("fronts", "studies.fronts", "run", RESPONSE_FIELDS, ("fronts_designs.csv", "fronts_gains.csv")),
 )
-
-
-# --------------------------------------------------------------------------- code dependencies
-
-def _source(module: str) -> Path | None:
-    """``"paper.cases"`` -> pipeline/paper/cases.py, ``"infra.parallel"`` -> pipeline/infra/parallel.py (or a package's __init__)."""
-    base = PKG.joinpath(*module.split("."))
-    for p in (base.with_suffix(".py"), base / "__init__.py"):
-        if p.is_file():
-            return p
-    return None
-
-
-def _local_imports(module: str) -> set[str]:
-    src = _source(module)
-    return set(_imports_of(module, str(src), src.stat().st_mtime_ns)) if src else set()
-
-
-@functools.lru_cache(maxsize=None)
-def _imports_of(module: str, src: str, mtime_ns: int) -> frozenset[str]:
-    """Package modules ``module`` imports (dotted, relative to ``pipeline``). Parsing is most of a
-    skipped run's time (13 stages x their modules), so once per file version."""
-    tree = ast.parse(Path(src).read_text())
-    is_pkg = src.endswith("__init__.py")
-    here = module.split(".") if is_pkg else module.split(".")[:-1]     # the module's own package
-    out = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = here[: len(here) - (node.level - 1)] if node.level > 1 else list(here)
-                if node.level - 1 > len(here):
-                    continue
-            elif node.module and node.module.split(".")[0] == "pipeline":
-                base = []
-                node_module = node.module.split(".", 1)[1] if "." in node.module else ""
-                out.update(_candidates(base, node_module, node.names))
-                continue
-            else:
-                continue
-            out.update(_candidates(base, node.module or "", node.names))
-        elif isinstance(node, ast.Import):
-            for a in node.names:
-                if a.name.startswith("pipeline."):
-                    out.add(a.name.split(".", 1)[1])
-    return frozenset(m for m in out if m != module and _source(m) is not None)
-
-
-def _candidates(base: list[str], mod: str, names) -> set[str]:
-    prefix = ".".join(base + ([mod] if mod else []))
-    found = {prefix} if prefix else set()
-    # ``from . import x`` / ``from .studies import runner``: the names may be modules themselves
-    found |= {f"{prefix}.{a.name}" if prefix else a.name for a in names}
-    return found
-
-
-def code_deps(module: str) -> list[Path]:
-    """The module's source and every package module it imports, transitively."""
-    seen, todo = set(), [module]
-    while todo:
-        m = todo.pop()
-        if m in seen:
-            continue
-        seen.add(m)
-        todo.extend(_local_imports(m) - seen)
-    return sorted(p for p in map(_source, seen) if p is not None)
 
 
 # --------------------------------------------------------------------------- stages
@@ -320,102 +254,6 @@ def _rel(p: Path, out: Path | None = None) -> str:
     return str(p)
 
 
-# --------------------------------------------------------------------------- manifest
-
-_HEX64 = re.compile(r"[0-9a-f]{64}")
-
-
-def manifest_problem(m) -> str | None:
-    """Why ``m`` is not a manifest this version can trust, or None."""
-    if not isinstance(m, dict):
-        return f"top level is {type(m).__name__}, not an object"
-    if m.get("version") != MANIFEST_VERSION:
-        return f"version {m.get('version')!r}, expected {MANIFEST_VERSION}"
-    stages = m.get("stages")
-    if not isinstance(stages, dict):
-        return "no 'stages' object"
-    for name, rec in stages.items():
-        if not isinstance(rec, dict) or not isinstance(rec.get("key"), str) \
-                or not isinstance(rec.get("outputs"), dict) or not isinstance(rec.get("inputs", {}), dict):
-            return f"stage {name!r}: record needs key, inputs, outputs"
-        for rel, meta in rec["outputs"].items():
-            if not isinstance(rel, str) or Path(rel).is_absolute() or ".." in Path(rel).parts:
-                return f"stage {name!r}: output path {rel!r} is not inside the output folder"
-            if not isinstance(meta, dict) or not isinstance(meta.get("sha256"), str) \
-                    or not _HEX64.fullmatch(meta["sha256"]) or type(meta.get("size")) is not int:
-                return f"stage {name!r}: output {rel!r} needs sha256 and size"
-    if not isinstance(m.get("artifacts", {}), dict):
-        return "'artifacts' is not an object"
-    for rel, meta in m.get("artifacts", {}).items():
-        if not isinstance(meta, dict) or not isinstance(meta.get("sha256"), str) \
-                or not isinstance(meta.get("stage"), str):
-            return f"artifact {rel!r} needs sha256 and stage"
-        if Path(rel).is_absolute() or ".." in Path(rel).parts:
-            return f"artifact path {rel!r} is not inside the output folder"
-    return None
-
-
-def load_manifest(path: Path, log=print) -> dict:
-    """The manifest at ``path``, or a new one; a corrupt one is moved aside (never deleted)."""
-    empty = {"version": MANIFEST_VERSION, "stages": {}}
-    if not path.exists():
-        return empty
-    try:
-        m = json.loads(path.read_bytes().decode("utf-8"))
-        problem = manifest_problem(m)
-    except (ValueError, RecursionError) as err:        # JSON and UTF-8 errors are ValueErrors
-        problem = f"does not parse ({type(err).__name__}: {str(err)[:80]})"
-    if problem is None:
-        return m
-    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-    aside = path.with_name(f"{path.name}.corrupt-{stamp}")
-    os.replace(path, aside)
-    log(f"manifest.json: {problem}; moved aside to {aside.name}, every stage reruns")
-    return empty
-
-
-def verify_artifacts(manifest: dict, out: Path, log=print, hasher=sha256) -> list[str]:
-    """Drop the record of every stage whose manifest artifact is missing or changed on disk.
-
-    Checks both the per-artifact table and each stage's own output list, so
-    a manifest edited in one place and not the other is caught too.
-    """
-    bad: dict[str, str] = {}
-    claimed = [(rel, meta.get("stage"), meta) for rel, meta in manifest.get("artifacts", {}).items()]
-    claimed += [(rel, name, meta) for name, rec in manifest["stages"].items() for rel, meta in rec["outputs"].items()]
-    for rel, stage, meta in claimed:
-        if stage in bad or stage not in manifest["stages"]:
-            continue
-        p = out / rel
-        if not p.is_file():
-            bad[stage] = f"{rel} is missing"
-        elif p.stat().st_size != meta.get("size", p.stat().st_size) or hasher(p) != meta["sha256"]:
-            bad[stage] = f"{rel} differs from its sha256 in the manifest"
-    for stage, why in bad.items():
-        del manifest["stages"][stage]
-        log(f"{stage:<22} stale    ({why}): reruns")
-    return sorted(bad)
-
-
-def _fresh(record: dict | None, key: str, out: Path, hasher=sha256) -> bool:
-    if not record or record.get("key") != key:
-        return False
-    for rel, meta in record["outputs"].items():
-        p = out / rel
-        if not p.is_file() or p.stat().st_size != meta["size"] or hasher(p) != meta["sha256"]:
-            return False
-    return True
-
-
-def _write_manifest(path: Path, manifest: dict) -> None:
-    artifacts = {}
-    for name, rec in manifest["stages"].items():
-        for rel, meta in rec["outputs"].items():
-            artifacts[rel] = {**meta, "stage": name, "stage_inputs": rec["inputs"]}
-    manifest["artifacts"] = dict(sorted(artifacts.items()))
-    write_json(path, manifest)
-
-
 # --------------------------------------------------------------------------- running
 
 @contextlib.contextmanager
@@ -455,7 +293,7 @@ def _judge(stages, out, manifest, force, log, hasher) -> list[str]:
         key, _ = _key(st, out, manifest, hasher)
         rec = manifest["stages"].get(st.name)
         upstream_dirty = any(Path(p) in dirty for p in st.inputs) or any(a in ran for a in st.after)
-        if not force and not upstream_dirty and _fresh(rec, key, out, hasher):
+        if not force and not upstream_dirty and record_is_fresh(rec, key, out, hasher):
             log(f"{st.name:<22} skipped  {0.0:6.2f} s")
             continue
         ran.append(st.name)
@@ -482,7 +320,7 @@ def _pending(stages, out, manifest, force, log, hasher) -> list[Stage]:
             continue
         t0 = time.perf_counter()
         key, _ = _key(st, out, manifest, hasher)
-        if _fresh(manifest["stages"].get(st.name), key, out, hasher):
+        if record_is_fresh(manifest["stages"].get(st.name), key, out, hasher):
             log(f"{st.name:<22} skipped  {time.perf_counter() - t0:6.2f} s")
         else:
             todo.append(st)
@@ -505,7 +343,7 @@ def _commit(manifest: dict, name: str, rec: dict, mpath: Path, first: bool) -> N
     manifest["stages"][name] = rec
     if first:                                        # provenance of the run that last wrote anything
         manifest["provenance"] = provenance()
-    _write_manifest(mpath, manifest)
+    write_manifest(mpath, manifest)
 
 
 def _run_serial(todo, stages, out, manifest, force, log, hasher) -> list[str]:
@@ -513,7 +351,7 @@ def _run_serial(todo, stages, out, manifest, force, log, hasher) -> list[str]:
     for st in todo:
         key, hashes = _key(st, out, manifest, hasher)
         t0 = time.perf_counter()
-        if not force and _fresh(manifest["stages"].get(st.name), key, out, hasher):
+        if not force and record_is_fresh(manifest["stages"].get(st.name), key, out, hasher):
             log(f"{st.name:<22} skipped  {time.perf_counter() - t0:6.2f} s")
             continue
         ran.append(st.name)
@@ -626,7 +464,7 @@ def _execute(job: _Job, *upstream) -> tuple[str, dict, bool]:
     runner.configure(progress=False)               # the run's heartbeat lines say what runs
     records = dict(job.done) | {name: rec for name, rec, _ in upstream}
     key, hashes = _key(job.stage, job.out, {"stages": records})
-    if not job.force and _fresh(job.record, key, job.out):
+    if not job.force and record_is_fresh(job.record, key, job.out):
         return job.stage.name, job.record, False
     with confined(job.out, forbid=job.forbid, journal=True), sdp.shared_memo(job.memo_dir):
         written = job.stage.func()

@@ -12,7 +12,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
 
 import spread  # noqa: E402
 
-from pipeline.run import compare  # noqa: E402
+
+from pipeline.run import tolerance
+
+from pipeline.run import comparators
 
 
 def test_fit_covers_every_entry_and_sends_loose_mid_size_entries_to_the_absolute_part():
@@ -36,12 +39,12 @@ def test_generated_sections_parse_and_pass_the_data_they_were_fitted_on(tmp_path
     t["paths"] = "default vs other"
     f = tmp_path / "tolerances.toml"
     f.write_text(spread.toml_sections(t))
-    tol = compare.load_tolerances(f)
-    sec = compare.section(tol, "gains.csv")
+    tol = tolerance.load_tolerances(f)
+    sec = tolerance.section(tol, "gains.csv")
     assert sec["by"] == "matrix" and sec["rows"]["L1"]["rtol"] >= 3 * 0.01
     assert tol["fig.png"]["max_fraction"] >= 3e-3 and tol["fig.png"]["max_mean_difference"] >= 1.0
     ref = pd.DataFrame({"design": ["a", "a"], "area": [1, 1], "matrix": ["K", "L1"], "row": [1, 1], "col": [1, 1],
                         "value": [2.0, 10.0]})
     moved = ref.assign(value=[2.0 * (1 + 1e-3), 10.0 * 1.01 + 0.05])
-    assert compare.compare_table(moved, ref, "gains.csv", sec) == []
-    assert compare.compare_table(ref.assign(value=[2.0 * 1.01, 10.0]), ref, "gains.csv", sec) != []
+    assert comparators.compare_table(moved, ref, "gains.csv", sec) == []
+    assert comparators.compare_table(ref.assign(value=[2.0 * 1.01, 10.0]), ref, "gains.csv", sec) != []

@@ -9,7 +9,8 @@ import pytest
 from pipeline.infra import artifacts
 from pipeline.infra.artifacts import confined, remove_stale_temps, write_text
 from pipeline.infra.errors import ConfinementError, InputError, LockBusy
-from pipeline.run.stages import load_manifest, run_lock, verify_artifacts
+from pipeline.run.manifest import load_manifest, verify_artifacts
+from pipeline.run.stages import run_lock
 
 
 @pytest.fixture

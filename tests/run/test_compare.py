@@ -8,6 +8,8 @@ import pytest
 
 from pipeline.simulation import archive
 from pipeline.run import compare
+from pipeline.run import tolerance
+from pipeline.run import comparators
 from pipeline.simulation import simulate
 from pipeline.paper.cases import load_case
 from pipeline.model.design import from_published
@@ -133,11 +135,11 @@ def test_table_rules_for_infinities_and_ignored_columns():
     ref = pd.DataFrame({"k": ["a", "b"], "x": [float("inf"), 1.0], "time_s": [0.1, 0.2]})
     tol = {"default": {"atol": 0.0, "rtol": 1e-6}, "ignore": ["time_s"]}
     same = ref.assign(time_s=[9.0, 9.0])
-    assert compare.compare_table(same, ref, "t.csv", tol) == []
+    assert comparators.compare_table(same, ref, "t.csv", tol) == []
     worse = ref.assign(x=[1e300, 1.0])
-    assert [m.quantity for m in compare.compare_table(worse, ref, "t.csv", tol)] == ["x"]
+    assert [m.quantity for m in comparators.compare_table(worse, ref, "t.csv", tol)] == ["x"]
     renamed = ref.assign(k=["a", "c"])
-    assert [m.reference for m in compare.compare_table(renamed, ref, "t.csv", tol)] == ["b"]
+    assert [m.reference for m in comparators.compare_table(renamed, ref, "t.csv", tol)] == ["b"]
 
 
 
@@ -148,25 +150,25 @@ def test_tidy_table_rows_get_the_tolerance_of_what_they_hold():
     tol = {"default": {"atol": 0.0, "rtol": 1e-6}, "by": "metric",
            "rows": {"t_star": {"atol": 0.0, "rtol": 0.02}, "hinf": {"atol": 0.0, "rtol": 1e-3}}}
     ok = ref.assign(value=[-0.483, 7.381, 1.0])
-    assert compare.compare_table(ok, ref, "f.csv", tol) == []
+    assert comparators.compare_table(ok, ref, "f.csv", tol) == []
     bad = ref.assign(value=[-0.483, 7.40, 1.00001])
-    assert [m.where for m in compare.compare_table(bad, ref, "f.csv", tol)] == ["row 3", "row 4"]
+    assert [m.where for m in comparators.compare_table(bad, ref, "f.csv", tol)] == ["row 3", "row 4"]
     own = dict(tol, columns={"value": {"atol": 0.0, "rtol": 0.1}})
-    assert compare.compare_table(bad, ref, "f.csv", own) == []
+    assert comparators.compare_table(bad, ref, "f.csv", own) == []
 
 
 def test_json_keys_and_archive_signals_have_their_own_tolerances():
     sec = {"atol": 0.0, "rtol": 1e-6, "keys": {"point": {"atol": 0.0, "rtol": 0.05}}}
     ref = {"point": {"P": [[1.0, 2.0]]}, "rho_K": [3.0]}
     moved = {"point": {"P": [[1.01, 2.0]]}, "rho_K": [3.0]}
-    assert compare.compare_json(moved, ref, "c.json", sec) == []
-    assert [m.where for m in compare.compare_json(moved | {"rho_K": [3.01]}, ref, "c.json", sec)] == ["/rho_K[0]"]
+    assert comparators.compare_json(moved, ref, "c.json", sec) == []
+    assert [m.where for m in comparators.compare_json(moved | {"rho_K": [3.01]}, ref, "c.json", sec)] == ["/rho_K[0]"]
     dig = {"t": {"count": 2, "window": 1, "signals": {"df": {"max": [1e-3, 2e-3]}, "u": {"max": [0.1, 0.2]}}}}
     fresh = {"t": {"count": 2, "window": 1, "signals": {"df": {"max": [1.01e-3, 2e-3]}, "u": {"max": [0.1, 0.2]}}}}
     tol = {"atol": 0.0, "rtol": 1e-6, "signals": {"df": {"atol": 2e-5, "rtol": 0.0}}}
-    assert compare.compare_digest(fresh, dig, "a.mcap", tol) == []
+    assert comparators.compare_digest(fresh, dig, "a.mcap", tol) == []
     fresh["t"]["signals"]["u"]["max"][0] = 0.1001
-    assert [m.quantity for m in compare.compare_digest(fresh, dig, "a.mcap", tol)] == ["u max samples 0-0"]
+    assert [m.quantity for m in comparators.compare_digest(fresh, dig, "a.mcap", tol)] == ["u max samples 0-0"]
 
 
 def test_a_by_column_that_is_not_a_name_is_refused(tmp_path):
@@ -175,7 +177,7 @@ def test_a_by_column_that_is_not_a_name_is_refused(tmp_path):
     f = tmp_path / "tolerances.toml"
     f.write_text('[formulations]\nby = 3\n')
     with pytest.raises(InputError, match="formulations.by"):
-        compare.load_tolerances(f)
+        tolerance.load_tolerances(f)
 
 
 # --------------------------------------------------------------------------- issue 11 item 7: the whole gate
@@ -184,12 +186,12 @@ def test_ten_percent_change_to_one_sample_is_caught_between_any_fixed_times(fres
     out, _ = fresh
     df = archive.read_topic(out / "short" / archive.ARCHIVE_NAME, "/published/area2")
     tol = {"atol": 1e-7, "rtol": 1e-3}           # the committed [archive] tolerance
-    ref = {"t": compare.digest_frame(df, 100)}
+    ref = {"t": comparators.digest_frame(df, 100)}
     k = 157                                       # inside a window, far from its edges
     assert abs(df["df"].iloc[k]) > 1e-5
     bad = df.copy()
     bad.loc[k, "df"] *= 1.10
-    rows = compare.compare_digest({"t": compare.digest_frame(bad, 100)}, ref, "a.mcap", tol)
+    rows = comparators.compare_digest({"t": comparators.digest_frame(bad, 100)}, ref, "a.mcap", tol)
     assert rows and all("df" in r.quantity and "100-199" in r.quantity for r in rows)
 
 
@@ -236,14 +238,14 @@ C12 reproduced: t* = -0.166, 3 areas, gamma = 7.5.
 def test_report_volatile_blocks_are_masked_and_numbers_compared():
     tol = {"atol": 1e-6, "rtol": 1e-3}
     other_run = REPORT.replace("2026-12-14 in 38.5 s, git commit 89be25f", "2027-01-01 in 12.0 s, git commit abc")
-    assert compare.compare_text(other_run, REPORT, "report.md", tol) == []
-    assert [r.quantity for r in compare.compare_text(REPORT.replace("-0.166", "-0.183"), REPORT, "r", tol)] == ["number"]
-    assert compare.compare_text(REPORT.replace("-0.166", "-0.167"), REPORT, "r", tol) == []  # last digit rounding
-    assert [r.quantity for r in compare.compare_text(REPORT.replace("C12", "C13"), REPORT, "r", tol)] == ["text"]
-    assert [r.quantity for r in compare.compare_text(REPORT.replace("reproduced", "not reproduced"), REPORT, "r",
+    assert comparators.compare_text(other_run, REPORT, "report.md", tol) == []
+    assert [r.quantity for r in comparators.compare_text(REPORT.replace("-0.166", "-0.183"), REPORT, "r", tol)] == ["number"]
+    assert comparators.compare_text(REPORT.replace("-0.166", "-0.167"), REPORT, "r", tol) == []  # last digit rounding
+    assert [r.quantity for r in comparators.compare_text(REPORT.replace("C12", "C13"), REPORT, "r", tol)] == ["text"]
+    assert [r.quantity for r in comparators.compare_text(REPORT.replace("reproduced", "not reproduced"), REPORT, "r",
                                                      tol)] == ["text"]
     html = "<p>x</p>\n" + REPORT.replace("\n", "\n<br>\n")
-    assert compare.compare_text(html.replace("38.5", "40.1"), html, "report.html", tol) == []
+    assert comparators.compare_text(html.replace("38.5", "40.1"), html, "report.html", tol) == []
 
 
 def test_certificate_numeric_fields_within_tolerance_times_ignored():
@@ -252,11 +254,11 @@ def test_certificate_numeric_fields_within_tolerance_times_ignored():
            "attempts": [{"wall_time": 0.1, "t": -0.16}], "provenance": {"git_commit": "a"}}
     same = json.loads(json.dumps(ref)) | {"solve_time_s": 9.0, "provenance": {"git_commit": "b"}}
     same["attempts"][0]["wall_time"] = 5.0
-    assert compare.compare_json(same, ref, "certificate_integrated.json", sec) == []
+    assert comparators.compare_json(same, ref, "certificate_integrated.json", sec) == []
     moved = json.loads(json.dumps(ref))
     moved["attempts"][0]["t"] = -0.17
-    assert [r.where for r in compare.compare_json(moved, ref, "c", sec)] == ["/attempts[0]/t"]
-    assert [r.where for r in compare.compare_json(ref | {"certified": False}, ref, "c", sec)] == ["/certified"]
+    assert [r.where for r in comparators.compare_json(moved, ref, "c", sec)] == ["/attempts[0]/t"]
+    assert [r.where for r in comparators.compare_json(ref | {"certified": False}, ref, "c", sec)] == ["/certified"]
 
 
 def test_png_changed_or_deleted_fails(tmp_path):
@@ -265,18 +267,18 @@ def test_png_changed_or_deleted_fails(tmp_path):
     img = np.full((200, 300, 4), 255, dtype=np.uint8)
     img[100, :, :3] = 0                                   # a curve
     ref, new = tmp_path / "ref.png", tmp_path / "new.png"
-    ref.write_bytes(compare.png_bytes_of(img))
+    ref.write_bytes(comparators.png_bytes_of(img))
     sec = {"channel_threshold": 64, "max_fraction": 2e-4}
-    new.write_bytes(compare.png_bytes_of(img))
-    assert compare.compare_png(new, ref, "f.png", sec) == []
+    new.write_bytes(comparators.png_bytes_of(img))
+    assert comparators.compare_png(new, ref, "f.png", sec) == []
     moved = img.copy()
     moved[100, :, :3], moved[104, :, :3] = 255, 0         # the curve moved by 4 px
-    new.write_bytes(compare.png_bytes_of(moved))
-    assert "pixels off by > 64" in [r.quantity for r in compare.compare_png(new, ref, "f.png", sec)]
+    new.write_bytes(comparators.png_bytes_of(moved))
+    assert "pixels off by > 64" in [r.quantity for r in comparators.compare_png(new, ref, "f.png", sec)]
     faint = img.copy()
     faint[100, :150, :3] = 30                             # anti-aliasing-size change: passes
-    new.write_bytes(compare.png_bytes_of(faint))
-    assert compare.compare_png(new, ref, "f.png", sec) == []
+    new.write_bytes(comparators.png_bytes_of(faint))
+    assert comparators.compare_png(new, ref, "f.png", sec) == []
     refdir, freshdir = tmp_path / "r", tmp_path / "f"
     (refdir / "c" / "figures").mkdir(parents=True)
     (freshdir / "c").mkdir(parents=True)
@@ -290,14 +292,14 @@ def test_png_changed_or_deleted_fails(tmp_path):
     bad[len(bad) // 2] ^= 0xFF
     ref.write_bytes(bytes(bad))
     new.write_bytes(bytes(bad))
-    assert [r.quantity for r in compare.compare_png(new, ref, "f.png", sec)] == ["readable"]
+    assert [r.quantity for r in comparators.compare_png(new, ref, "f.png", sec)] == ["readable"]
 
 
 def test_svg_data_change_fails_but_renumbered_ids_pass():
     svg = '<path clip-path="url(#p0123456789)" d="M 10.5 20.25 L 30.5 40.75"/>\n<clipPath id="p0123456789"/>\n'
     tol = {"atol": 1e-2, "rtol": 1e-3}
-    assert compare.compare_text(svg.replace("0123456789", "abcdef0123"), svg, "f.svg", tol) == []
-    assert [r.quantity for r in compare.compare_text(svg.replace("40.75", "44.75"), svg, "f.svg", tol)] == ["number"]
+    assert comparators.compare_text(svg.replace("0123456789", "abcdef0123"), svg, "f.svg", tol) == []
+    assert [r.quantity for r in comparators.compare_text(svg.replace("40.75", "44.75"), svg, "f.svg", tol)] == ["number"]
 
 
 def test_full_run_reference_round_trip_and_each_kind_caught(pipeline_run, tmp_path):
@@ -315,7 +317,7 @@ def test_full_run_reference_round_trip_and_each_kind_caught(pipeline_run, tmp_pa
     assert "case1/timeseries.mcap" not in names          # 11 MB: digest only
     rows = compare.compare_dirs(out, ref)
     assert rows == [], compare.format_mismatches(rows)
-    tol = compare.load_tolerances(ref / "tolerances.toml")
+    tol = tolerance.load_tolerances(ref / "tolerances.toml")
     png = next((ref / "case1" / "figures").glob("*.png"))
     from PIL import Image
     import numpy as np
@@ -333,7 +335,7 @@ def test_full_run_reference_round_trip_and_each_kind_caught(pipeline_run, tmp_pa
         fake.write_text(edit(text))
         assert compare.compare_file(fake, ref / rel, rel, tol), rel
     fake = tmp_path / "x.png"
-    fake.write_bytes(compare.png_bytes_of(a))
+    fake.write_bytes(comparators.png_bytes_of(a))
     assert compare.compare_file(fake, png, png.name, tol)
 
 
@@ -343,12 +345,12 @@ def test_digest_sensitivity_to_one_sample_changed_by_ten_percent(pipeline_run):
     import numpy as np
 
     path = pipeline_run.out / "case1" / archive.ARCHIVE_NAME
-    tol = compare.load_tolerances(compare.ROOT_TOLERANCES)["archive"]
+    tol = tolerance.load_tolerances(compare.ROOT_TOLERANCES)["archive"]
     rng = np.random.default_rng(0)
     tried = caught = skipped = 0
     for topic in archive.list_topics(path):
         df = archive.read_topic(path, topic)
-        ref = {"t": compare.digest_frame(df, tol["window"])}
+        ref = {"t": comparators.digest_frame(df, tol["window"])}
         for col in ("df", "dPtie", "u", "ACE", "df_err"):
             # the signal's own tolerance (fitted to the spread across floating-point paths, issue 20)
             st = tol.get("signals", {}).get(col, {})
@@ -361,7 +363,7 @@ def test_digest_sensitivity_to_one_sample_changed_by_ten_percent(pipeline_run):
                 bad = df.copy()
                 bad.loc[k, col] *= 1.10
                 tried += 1
-                caught += bool(compare.compare_digest({"t": compare.digest_frame(bad, tol["window"])}, ref, "a", tol))
+                caught += bool(comparators.compare_digest({"t": comparators.digest_frame(bad, tol["window"])}, ref, "a", tol))
     print(f"\n10 % single-sample changes caught by the digest: {caught}/{tried} "
           f"({skipped} within the signal's tolerance, not tried)")
     # a miss is a sample in the window of a load step, whose jump (kinked response) hides it
@@ -374,23 +376,23 @@ def test_text_cells_compare_their_words_exactly_and_their_numbers_within_toleran
     ref = pd.DataFrame({"k": ["a"], "reason": ["observer_left_3: recomputed margin 4.576e+01 > -5.0e-05"]})
     tol = {"default": {"atol": 0.0, "rtol": 1e-6}, "columns": {"reason": {"atol": 0.0, "rtol": 0.02}}}
     near = ref.assign(reason=["observer_left_3: recomputed margin 4.620e+01 > -5.0e-05"])
-    assert compare.compare_table(near, ref, "t.csv", tol) == []
+    assert comparators.compare_table(near, ref, "t.csv", tol) == []
     far = ref.assign(reason=["observer_left_3: recomputed margin 5.620e+01 > -5.0e-05"])
-    assert [m.quantity for m in compare.compare_table(far, ref, "t.csv", tol)] == ["reason"]
+    assert [m.quantity for m in comparators.compare_table(far, ref, "t.csv", tol)] == ["reason"]
     word = ref.assign(reason=["observer_right_3: recomputed margin 4.576e+01 > -5.0e-05"])
-    assert [m.quantity for m in compare.compare_table(word, ref, "t.csv", tol)] == ["reason"]
+    assert [m.quantity for m in comparators.compare_table(word, ref, "t.csv", tol)] == ["reason"]
     sec = {"atol": 0.0, "rtol": 1e-6, "keys": {"why": {"atol": 0.0, "rtol": 0.02}}}
-    assert compare.compare_json({"why": "t* = 2.688e-07"}, {"why": "t* = 2.689e-07"}, "c.json", sec) == []
-    assert compare.compare_json({"why": "holds"}, {"why": "fails"}, "c.json", sec) != []
+    assert comparators.compare_json({"why": "t* = 2.688e-07"}, {"why": "t* = 2.689e-07"}, "c.json", sec) == []
+    assert comparators.compare_json({"why": "holds"}, {"why": "fails"}, "c.json", sec) != []
 
 
 def test_equivalent_words_and_svgs_compared_through_their_png(tmp_path):
     """tolerances.toml's ``equivalent``: a status word of the same class passes, another word does not;
     an SVG with a PNG twin and ``via = "png"`` must only be a readable SVG (its PNG is compared)."""
     eq = [["optimal", "optimal_inaccurate"]]
-    assert compare.text_within("t* -0.4 optimal_inaccurate", "t* -0.4 optimal", 0.0, 0.0, eq)
-    assert not compare.text_within("t* -0.4 solver_error", "t* -0.4 optimal", 0.0, 0.0, eq)
-    assert not compare.text_within("t* -0.4 optimal_inaccurate", "t* -0.4 optimal", 0.0, 0.0)
+    assert comparators.text_within("t* -0.4 optimal_inaccurate", "t* -0.4 optimal", 0.0, 0.0, eq)
+    assert not comparators.text_within("t* -0.4 solver_error", "t* -0.4 optimal", 0.0, 0.0, eq)
+    assert not comparators.text_within("t* -0.4 optimal_inaccurate", "t* -0.4 optimal", 0.0, 0.0)
     ref, fresh = tmp_path / "ref", tmp_path / "fresh"
     for d in (ref, fresh):
         (d / "f").mkdir(parents=True)
@@ -408,7 +410,7 @@ def test_a_sampled_table_may_have_at_most_max_rows_off_rows_that_differ():
     ref = pd.DataFrame({"draw": [0, 1, 2], "settling": [10.0, 299.5, 12.0]})
     tol = {"default": {"atol": 0.0, "rtol": 1e-6}, "max_rows_off": 1}
     one = ref.assign(settling=[10.0, float("inf"), 12.0])
-    assert compare.compare_table(one, ref, "d.csv", tol) == []
+    assert comparators.compare_table(one, ref, "d.csv", tol) == []
     two = ref.assign(settling=[11.0, float("inf"), 12.0])
-    assert len(compare.compare_table(two, ref, "d.csv", tol)) == 2
-    assert compare.compare_table(one, ref, "d.csv", dict(tol, max_rows_off=0)) != []
+    assert len(comparators.compare_table(two, ref, "d.csv", tol)) == 2
+    assert comparators.compare_table(one, ref, "d.csv", dict(tol, max_rows_off=0)) != []

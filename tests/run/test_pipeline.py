@@ -186,6 +186,8 @@ def test_case2_integrated_design_does_not_depend_on_the_linear_solver(pipeline_r
     import pandas as pd
 
     from pipeline.run import compare
+
+    from pipeline.run import tolerance
     from pipeline.lmi import sdp
     from pipeline.synthesis import sound
     from pipeline.paper.cases import load_case
@@ -203,7 +205,7 @@ def test_case2_integrated_design_does_not_depend_on_the_linear_solver(pipeline_r
     assert [bool(a.get("accepted")) for a in cert["attempts"]] == [bool(a.get("accepted")) for a in ref["attempts"]]
     # the tolerance make compare applies to this very file
     # (per matrix when the section gives each its own, from bench/results/spread.csv)
-    tol = compare.section(compare.load_tolerances(compare.ROOT_TOLERANCES), "synthesis_gains.csv")
+    tol = tolerance.section(tolerance.load_tolerances(compare.ROOT_TOLERANCES), "synthesis_gains.csv")
     r = from_frame(pd.read_csv(pipeline_run.out / "case2" / "synthesis_gains.csv"), "integrated")
     for a, b in zip(d.areas, r.areas):
         for m in ("K", "L1"):

@@ -4,7 +4,8 @@ import json
 import pytest
 
 from pipeline.infra.artifacts import write_text
-from pipeline.run.stages import Stage, code_deps, run_stages
+from pipeline.run.codedeps import code_deps
+from pipeline.run.stages import Stage, run_stages
 
 
 def _manifest():
@@ -100,7 +101,7 @@ def test_code_deps_follow_the_import_graph():
 
 def test_code_deps_resolve_subpackage_imports(tmp_path):
     """A study stage in pipeline/studies/ (``StageSpec(..., "studies.x", ...)``) keys on what it imports."""
-    from pipeline.run.stages import _imports_of
+    from pipeline.run.codedeps import _imports_of
 
     src = tmp_path / "x.py"
     src.write_text("from ..paper.cases import Case\nfrom ..infra.parallel import map_tasks\nfrom pipeline.model import plant\n"
@@ -260,22 +261,22 @@ def test_stage_graph_solve_memo_folder_is_the_run_s_own_or_the_one_named(tmp_pat
     e.g. the test session, shares it with other processes)."""
     from pathlib import Path
 
-    from pipeline.lmi import sdp
+    from pipeline.lmi import clarabel_call
     from pipeline.run import stages
 
     monkeypatch.setattr(stages, "_use_graph", lambda *a: True)
     out = tmp_path / "out"
 
     def stage_a():
-        return [write_text(out / "a.txt", str(sdp._SHARED["dir"]))]
+        return [write_text(out / "a.txt", str(clarabel_call._SHARED["dir"]))]
 
     plan = [Stage("a", "model", stage_a, [], deps=(), writes=(out / "a.txt",))]
-    monkeypatch.delenv(sdp.MEMO_DIR_ENV, raising=False)
+    monkeypatch.delenv(clarabel_call.MEMO_DIR_ENV, raising=False)
     run_stages(plan, out, _manifest(), True, log=lambda s: None)
     own = Path((out / "a.txt").read_text())
     assert own.name.startswith("lfc-solves-") and not own.exists()
     named = tmp_path / "memo"
     named.mkdir()
-    monkeypatch.setenv(sdp.MEMO_DIR_ENV, str(named))
+    monkeypatch.setenv(clarabel_call.MEMO_DIR_ENV, str(named))
     run_stages(plan, out, _manifest(), True, log=lambda s: None)
     assert (out / "a.txt").read_text() == str(named) and named.is_dir()

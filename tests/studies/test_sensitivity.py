@@ -361,7 +361,9 @@ def test_an_edit_of_the_response_half_leaves_the_syntheses_key_alone():
     """The stage key hashes the stage module's source and its imports: the design stage's module
     must not import the response half (simulation, verdict rule, figure); it starts from the synthesize
     stage's certificate, so it follows that stage."""
-    from pipeline.run.stages import CASE_STAGES, PKG, code_deps
+    from pipeline.infra.paths import PACKAGE as PKG
+    from pipeline.run.codedeps import code_deps
+    from pipeline.run.stages import CASE_STAGES
 
     spec = {s.name: s for s in CASE_STAGES}
     design_deps = set(code_deps(spec["sensitivity_designs"].module))
