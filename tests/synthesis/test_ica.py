@@ -1,4 +1,4 @@
-"""Inner convex approximation (pipeline.ica): the bound it relies on, and the steps it takes."""
+"""Inner convex approximation (pipeline.synthesis.ica): the bound it relies on, and the steps it takes."""
 from __future__ import annotations
 
 import numpy as np
@@ -148,8 +148,10 @@ def test_analysis_falls_back_to_fixed_multipliers_when_no_joint_pass_rechecks(mo
     K, L1 = [a["K"] for a in pub.areas], [a["L1"] for a in pub.areas]
     real = ica_analysis._analyse_once
 
-    def joint_fails(areas, K, L1, uniq, rep, cur, delta, fixed, kappa):
-        out = real(areas, K, L1, uniq, rep, cur, delta, fixed, kappa)
+    def joint_fails(areas, K, L1, uniq, rep, cur, delta, fixed, kappa, **kw):
+        # every keyword the analysis may pass (the back-off's centre) goes through: which rung runs
+        # before the fixed-multiplier one depends on the floating-point path, the script must not
+        out = real(areas, K, L1, uniq, rep, cur, delta, fixed, kappa, **kw)
         if not fixed:
             out["gamma"] = None
         return out

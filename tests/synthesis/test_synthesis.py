@@ -1,4 +1,5 @@
-"""The synthesis stage (pipeline.synthesis.run): its files and designs."""
+"""The synthesis stage (pipeline.synthesis.stage.run): its files and designs."""
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -8,18 +9,41 @@ from pipeline.synthesis import integrated
 from pipeline.model.design import from_published
 
 
-def test_published_gains_analysis_retries_instead_of_nan(case2, plant):
-    """Published Case 2 gains, decoupled, C_x = I, C_e = 0: the first min-t solve ends
-    optimal_inaccurate (measured, 200 iterations); the retry with equilibration off must end
-    optimal, so the sweep records a number, with the status, and no certificate (t* > 0)."""
+def test_published_gains_analysis_records_a_rechecked_number(case2, plant):
+    """Published Case 2 gains, decoupled, C_x = I, C_e = 0: the sweep records a number, not NaN,
+    that the numpy re-check reproduces, and no certificate (t* > 0: no point with the margin).
+    Whichever solve of the retry plan gave it (the first ends optimal_inaccurate on some
+    floating-point paths, optimal on others), the outcome is the same."""
     pub = from_published(case2.published, plant)
     spec = integrated.case_spec(plant, case2, Cx="identity", Ce="zero")
     out = lmi.analyse_gains(spec, "decoupled", ([a["K"] for a in pub.areas], [a["L1"] for a in pub.areas]))
-    assert out.attempts[0]["status"] == "optimal_inaccurate"
-    assert out.t_status == "optimal" and out.t_star > 0 and not out.certified
-    assert out.t_recomputed == pytest.approx(out.t_star, abs=1e-6)
+    assert out.t_star is not None and np.isfinite(out.t_star) and out.t_star > 0 and not out.certified
+    assert out.t_recomputed == pytest.approx(out.t_star, abs=lmi.T_AGREE)
 
 
+def test_analysis_retries_a_solve_whose_point_does_not_recheck(case2, plant, monkeypatch):
+    """The retry branch, scripted: the first solve returns a point whose t its re-check does not
+    reproduce (status optimal_inaccurate, t moved by 1); the analysis must not take that t, and
+    must report the t of a later solve that its re-check reproduces."""
+    import dataclasses
+
+    real_solve = lmi.solve
+    calls = []
+
+    def scripted_solve(built, settings=None):
+        st = real_solve(built, settings)
+        calls.append(st)
+        if len(calls) == 1 and st.t is not None:
+            return dataclasses.replace(st, status="optimal_inaccurate", t=st.t - 1.0)
+        return st
+
+    monkeypatch.setattr(lmi, "solve", scripted_solve)
+    pub = from_published(case2.published, plant)
+    spec = integrated.case_spec(plant, case2, Cx="identity", Ce="zero")
+    out = lmi.analyse_gains(spec, "decoupled", ([a["K"] for a in pub.areas], [a["L1"] for a in pub.areas]))
+    assert len(calls) >= 2 and out.attempts[0]["accepted"] is False
+    assert out.t_star is not None and out.t_recomputed == pytest.approx(out.t_star, abs=lmi.T_AGREE)
+    assert out.t_star != pytest.approx(calls[0].t - 1.0, abs=0.5)
 
 
 def test_run_case2_files_and_designs(case2, tmp_path):
