@@ -16,7 +16,7 @@ layout's decode); then, best of ``R`` runs each, side by side in this one proces
   kept here as the reference the CDR layout was chosen against;
 * v3 with mcap's ``Writer`` (``archive.write_archive(..., writer_class=Writer)``): the CDR
   layout, the library's per-message path;
-* v3: ``pipeline.archive`` as the stages run it (CDR, ``FastWriter``, its chunk reader).
+* v3: ``pipeline.simulation.archive`` as the stages run it (CDR, ``FastWriter``, its chunk reader).
 
 "decode" is ``read_topics(path)`` (v3) of every topic, what tabulate (metrics) and figures each do;
 "write + read" is the issue 9 target (<= 0.3 s a case; decode < 0.2 s). Every v2 and v3

@@ -5,7 +5,7 @@ Run with ``make bench`` (or ``python bench/bench_pipeline.py``). Both runs are w
 venv present):
 
 * cold: into an empty folder, so every stage runs (independent stages side by side on the
-  process pool: ``pipeline.stages``' stage graph);
+  process pool: ``pipeline.run.stages``' stage graph);
 * warm: the same command again on that folder, so every stage is checked and skipped;
 * cold, one worker: ``LFC_WORKERS=1`` into another empty folder: every stage in the main
   process, one after the other, every study in-process (the serial reference of the graph).

@@ -10,9 +10,9 @@ are kept, area indices taken mod N.
 
 Parts timed for each system, one system at a time (so the parts are not timed against each other):
 
-* ``synthesis``: ``pipeline.sound.design``, the integrated design that keeps Delta A (the case file's
+* ``synthesis``: ``pipeline.synthesis.sound.design``, the integrated design that keeps Delta A (the case file's
   formulation ``keeps_delta_a``): LQR start, analysis, phase 1, the rule's steps. Its per-area steps
-  go through ``pipeline.studies.runner.map_tasks`` (``--workers``, default 2: the local pool; a Dask
+  go through ``pipeline.infra.parallel.map_tasks`` (``--workers``, default 2: the local pool; a Dask
   address spreads them over a cluster), one solve per DISTINCT area (``ica.distinct``: the areas of
   a repeated pattern have the same LMIs byte for byte and are solved once; the count is in the
   detail). ``ok`` = certified on the true loop.
@@ -21,7 +21,7 @@ Parts timed for each system, one system at a time (so the parts are not timed ag
   H-inf norm d -> z_c (``hinf.hinf_norm``: SLICOT's AB13DD up to ``hinf.LARGE_N`` states, the two-step
   algorithm above; both cross-checked against the bisection in tests/verify/test_hinf.py). ``ok`` = norm < gamma and every non-conserved eigenvalue in the open left
   half-plane.
-* ``simulation``: ``pipeline.simulate.simulate`` over the case's horizon.
+* ``simulation``: ``pipeline.simulation.simulate.simulate`` over the case's horizon.
 * ``joint_solve``: the old design, ``integrated.integrated`` with the case file's simplified variant
   (``interactions_as_uncertainty``: one joint LMI for all areas, certified for a loop without the
   state equation's Delta A x), in the same run, with its true-loop norm in the detail: the pairing
@@ -71,6 +71,7 @@ runner.configure()
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from pipeline.run import stages  # noqa: E402  (WARM_MODULES: what the pool workers import while they start)
 from pipeline.synthesis import integrated
 from pipeline.simulation import simulate
 from pipeline.synthesis import sound  # noqa: E402
@@ -300,7 +301,7 @@ def main() -> None:
         plot(df, exponents(df), Path(args.out) / "scaling.png")
         return
     runner.configure(workers=args.workers)
-    runner.prestart()
+    runner.prestart(stages.WARM_MODULES)
     sizes = args.sizes or (QUICK_SIZES if args.quick else SIZES)
     mc_n = 0 if args.quick else args.mc_n
     header = (f"N-area scaling, {args.case}, N = {list(sizes)}, chain and ring; sound design (keeps_delta_a) with "

@@ -3,7 +3,7 @@
 Run with ``make bench`` (or ``python bench/bench_simulation.py``). For each
 case the published-gain loop is simulated over the case's full horizon:
 
-* exact: ``pipeline.simulate.exact_response`` (block exponential per 10 ms step);
+* exact: ``pipeline.simulation.simulate.exact_response`` (block exponential per 10 ms step);
 * solve_ivp with RK45, DOP853, and the stiff Radau and LSODA (given the exact
   constant Jacobian), restarted at each load event.
 

@@ -8,7 +8,7 @@ Side by side, in one run, for each case file's formulation and both objectives
 * ``cvxpy re-solve``: the same compiled cvxpy problem solved a second time; cvxpy
   caches its canonicalisation, so this is a lower bound of what DPP parameters could
   reach (a DPP re-solve also has to apply the new parameter values);
-* ``direct, cold``: ``pipeline.sdp`` assembly with the coefficient cache empty (the
+* ``direct, cold``: ``pipeline.lmi.sdp`` assembly with the coefficient cache empty (the
   first solve of a formulation);
 * ``direct``: the same with the cache filled by an earlier solve of the formulation at
   another scaling, as in ``lmi.synthesize`` (pilots, design and t* share one evaluation).
@@ -175,7 +175,7 @@ def hinf_rows(path: Path) -> list[tuple]:
 
 
 def separated_rows(case, spec) -> list[tuple]:
-    """Every area problem of the separated baseline (pipeline.separated), the rule's min_gain and
+    """Every area problem of the separated baseline (pipeline.synthesis.separated), the rule's min_gain and
     the pilot's min_t at d = 1, through cvxpy and through sdp.Program: (case, problem, objective,
     path, wall s, clarabel s, status)."""
     import clarabel
@@ -219,7 +219,7 @@ def main(argv: list[str]) -> int:
             ov = (r[4] - r[5]) / r[4] if r[4] == r[4] else float("nan")
             print(f"{r[0]:6s} {r[1]:28s} {r[2]:12s} {r[3]:28s} {r[4]:8.3f} {r[5]:10.3f} {100 * ov:8.1f}%  {r[6]}")
     print()
-    print("separated baseline's area problems (pipeline.separated, d = 1): the same overhead, per backend")
+    print("separated baseline's area problems (pipeline.synthesis.separated, d = 1): the same overhead, per backend")
     print(f"{'case':6s} {'problem':18s} {'objective':10s} {'path':22s} {'wall s':>8s} {'clarabel s':>10s} "
           f"{'overhead':>9s}  status")
     for p in paths:

@@ -32,64 +32,10 @@ from __future__ import annotations
 import argparse
 import sys
 import traceback
-from pathlib import Path
 
 from .infra.paths import REPO
+from .run import commands
 from .infra.errors import EXIT_BUG, EXIT_ENVIRONMENT, EXIT_INFEASIBLE, EXIT_INPUT, InputError, SynthesisError
-
-ROOT = REPO
-
-
-def _check(args) -> int:
-    from .paper.cases import load_any
-
-    obj = load_any(args.file)
-    kind = type(obj).__name__ if not isinstance(obj, tuple) else "published gains"
-    print(f"{args.file}: valid ({kind})")
-    return 0
-
-
-def _reproduce(args) -> int:
-    from .run.stages import run_all
-
-    return run_all(Path(args.cases), Path(args.out), force=args.force, wait=args.wait, dry_run=args.dry_run)
-
-
-def _compare(args) -> int:
-    import tempfile
-
-    from .run.compare import check_reference, compare_dirs, format_report, write_mismatch_list
-    from .run.stages import run_all
-
-    reference = Path(args.reference)
-    check_reference(reference)              # a missing or broken reference: exit 2 now, not after the run
-    stats: dict = {}
-    with tempfile.TemporaryDirectory(prefix="lfc-compare-") as tmp:
-        fresh = Path(tmp) / "artifacts"
-        run_all(Path(args.cases), fresh, force=True)
-        rows = compare_dirs(fresh, reference, stats)
-    full = write_mismatch_list(Path(args.mismatches), rows)
-    print(format_report(rows, stats, full))
-    return 1 if rows else 0
-
-
-def _reference(args) -> int:
-    from .run.compare import write_reference
-
-    for p in write_reference(Path(args.out), Path(args.reference)):
-        print(p)
-    return 0
-
-
-def _bench(args) -> int:
-    import subprocess
-
-    rc = 0
-    for script in sorted((ROOT / "bench").glob("bench_*.py")):
-        print(f"== {script.name}", flush=True)
-        # each benchmark is its own process: its own argv, and no warm imports from the one before
-        rc |= subprocess.run([sys.executable, str(script)], cwd=ROOT).returncode
-    return rc
 
 
 def parser() -> argparse.ArgumentParser:
@@ -97,8 +43,8 @@ def parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="cmd", required=True)
     c = sub.add_parser("check", help="validate one case, system or published-gains file")
     c.add_argument("file")
-    c.set_defaults(func=_check)
-    # Where the studies' tasks run (pipeline.studies.runner): the same options for every command that runs stages.
+    c.set_defaults(func=commands.check)
+    # Where the studies' tasks run (pipeline.infra.parallel): the same options for every command that runs stages.
     engine = argparse.ArgumentParser(add_help=False)
     engine.add_argument("--dask", metavar="ADDRESS", default=None,
                         help="send the studies' tasks to this Dask scheduler (default: $DASK_SCHEDULER_ADDRESS; "
@@ -106,29 +52,29 @@ def parser() -> argparse.ArgumentParser:
     engine.add_argument("--workers", type=int, default=None,
                         help="local process pool size (default: $LFC_WORKERS, else the CPU count)")
     r = sub.add_parser("reproduce", help="run every stage for every case file", parents=[engine])
-    r.add_argument("--cases", default=str(ROOT / "paper_cases"))
-    r.add_argument("--out", default=str(ROOT / "artifacts"))
+    r.add_argument("--cases", default=str(REPO / "paper_cases"))
+    r.add_argument("--out", default=str(REPO / "artifacts"))
     r.add_argument("--force", action="store_true", help="rerun stages whose inputs are unchanged")
     r.add_argument("--wait", type=float, default=0.0, metavar="SECONDS",
                    help="wait this long for another run's lock on the output folder (default: exit 4 at once)")
     r.add_argument("--dry-run", action="store_true",
                    help="validate, lock, check the manifest and list the stages that would run; write no artifact")
-    r.set_defaults(func=_reproduce)
+    r.set_defaults(func=commands.reproduce)
     cmp = sub.add_parser("compare", help="regenerate into a fresh folder and compare with the reference set",
                          parents=[engine])
-    cmp.add_argument("--cases", default=str(ROOT / "paper_cases"))
-    cmp.add_argument("--reference", default=str(ROOT / "artifacts" / "reference"))
-    cmp.add_argument("--mismatches", default=str(ROOT / "artifacts" / "compare_mismatches.csv"), metavar="CSV",
+    cmp.add_argument("--cases", default=str(REPO / "paper_cases"))
+    cmp.add_argument("--reference", default=str(REPO / "artifacts" / "reference"))
+    cmp.add_argument("--mismatches", default=str(REPO / "artifacts" / "compare_mismatches.csv"), metavar="CSV",
                      help="where the full list of quantities out of tolerance is written (the printed "
                           "detail is capped)")
-    cmp.set_defaults(func=_compare)
+    cmp.set_defaults(func=commands.compare)
     ref = sub.add_parser("reference", help="refresh artifacts/reference from artifacts/ (review the diff)")
     ref.add_argument("--cases", default=None, help=argparse.SUPPRESS)   # accepted for old scripts; unused
-    ref.add_argument("--out", default=str(ROOT / "artifacts"))
-    ref.add_argument("--reference", default=str(ROOT / "artifacts" / "reference"))
-    ref.set_defaults(func=_reference)
+    ref.add_argument("--out", default=str(REPO / "artifacts"))
+    ref.add_argument("--reference", default=str(REPO / "artifacts" / "reference"))
+    ref.set_defaults(func=commands.reference)
     b = sub.add_parser("bench", help="benchmarks: synthesis, simulation, whole pipeline")
-    b.set_defaults(func=_bench)
+    b.set_defaults(func=commands.bench)
     return ap
 
 

@@ -4,8 +4,8 @@ Every artifact is written to a temporary file in its destination folder and
 renamed into place, so an interrupted run leaves the previous file intact.
 
 Confinement: :func:`atomic_path` is the one place every artifact write goes
-through (``write_*`` here, the MCAP writer in ``pipeline.archive``). Inside
-:func:`confined` it refuses, with :class:`~pipeline.errors.ConfinementError`,
+through (``write_*`` here, the MCAP writer in ``pipeline.simulation.archive``). Inside
+:func:`confined` it refuses, with :class:`~pipeline.infra.errors.ConfinementError`,
 any destination that resolves outside the output folder (``..``, an absolute
 path, a symlinked folder pointing elsewhere) or into a forbidden sub-folder
 (the committed ``reference/`` set), and any destination that is itself a
@@ -18,23 +18,16 @@ import errno
 import hashlib
 import json
 import os
-import platform
 import secrets
 import shutil
 import stat
-import subprocess
-import sys
 import tempfile
-from importlib import metadata
 from pathlib import Path
 
 import pandas as pd
 
 from . import schema
 from .errors import ConfinementError
-from .paths import REPO
-
-PACKAGES = ("numpy", "scipy", "cvxpy", "clarabel", "mcap", "matplotlib", "pandas", "control")
 
 
 #: Marker in every temporary file's name (``.<dest name>.tmp-<token><suffix>``).
@@ -43,7 +36,7 @@ TEMP_MARK = ".tmp-"
 TEMP_JOURNAL = ".lfc-temps"
 #: A journal larger than this is not a journal this package wrote (a run writes ~30 kB): ignored.
 JOURNAL_MAX_BYTES = 8_000_000
-#: Prefix of the temporary solve-memo folders a run makes (``pipeline.stages``), recorded in the journal.
+#: Prefix of the temporary solve-memo folders a run makes (``pipeline.run.stages``), recorded in the journal.
 MEMO_PREFIX = "lfc-solves-"
 #: Set in every pool worker to its parent's pid (``studies.runner``): a worker renames nothing into
 #: place once that parent is gone.
@@ -222,8 +215,8 @@ def write_json(dest, obj) -> Path:
 
 def write_csv(dest, frame: pd.DataFrame) -> Path:
     """Write ``frame`` to ``dest`` after validating it against the schema of its file name
-    (``pipeline.schema``): a table, column or entry not documented there is a bug, refused with
-    :class:`~pipeline.schema.SchemaError`, so DATA.md cannot go stale."""
+    (``pipeline.infra.schema``): a table, column or entry not documented there is a bug, refused with
+    :class:`~pipeline.infra.schema.SchemaError`, so DATA.md cannot go stale."""
     schema.validate(schema.table_of(dest), frame)
     # repr-exact floats keep reruns byte-identical and lose no digits
     return write_text(dest, frame.to_csv(index=False, float_format="%.17g", lineterminator="\n"))
@@ -237,28 +230,3 @@ def sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def _git(*args: str) -> str | None:
-    try:
-        out = subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True, timeout=10)
-        return out.stdout.strip() if out.returncode == 0 else None
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
-def provenance() -> dict:
-    """Python, package and solver versions, git commit and dirtiness, OS."""
-    versions = {}
-    for p in PACKAGES:
-        try:
-            versions[p] = metadata.version(p)
-        except metadata.PackageNotFoundError:
-            versions[p] = None
-    status = _git("status", "--porcelain", "--untracked-files=no")
-    return {
-        "python": sys.version.split()[0],
-        "packages": versions,
-        "git_commit": _git("rev-parse", "HEAD"),
-        "git_dirty": None if status is None else bool(status),
-        "os": platform.platform(),
-        "machine": platform.machine(),
-    }

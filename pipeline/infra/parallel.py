@@ -34,7 +34,7 @@ worker's numpy starts single-threaded, and every chunk calls ``pin_blas`` throug
 which also covers Dask workers we did not start). Measured in issue 9: threaded OpenBLAS made the
 run 1/0.88 slower, and a 30x30 expm took 6.5 ms threaded against 0.04 ms single-threaded.
 
-The same pool runs the stage graph of ``make reproduce`` (``run_graph``: ``pipeline.stages``
+The same pool runs the stage graph of ``make reproduce`` (``run_graph``: ``pipeline.run.stages``
 hands it a Dask graph of stages, Dask's local scheduler walks it), so a stage that runs in a
 worker runs its studies in-process there (rule 3) and the two workers each hold one stage.
 
@@ -263,9 +263,6 @@ def local_pool(workers: int | None = None) -> Executor:
     return _state["pool"]
 
 
-#: Modules a worker imports while it starts (the studies' heavy imports: numpy, scipy, clarabel).
-WARM_MODULES = ("pipeline.synthesis.integrated", "pipeline.synthesis.separated", "pipeline.studies.robustness",
-                "pipeline.studies.sensitivity", "pipeline.studies.formulations", "pipeline.studies.feasible_set")
 
 
 def _warm(modules: tuple[str, ...]) -> int:
@@ -276,9 +273,10 @@ def _warm(modules: tuple[str, ...]) -> int:
     return os.getpid()
 
 
-def prestart() -> None:
+def prestart(warm_modules: tuple[str, ...] = ()) -> None:
     """Start the local pool now, in the background, so its workers spawn and import while the
-    main process works (a run that will reach a study calls this before its first stage).
+    main process works, each importing ``warm_modules`` (a run that will reach a study calls
+    this before its first stage, naming the studies' modules).
 
     Why: starting the pool costs ~3.5 s (spawn + imports) and the cost rule keeps a study
     in-process unless the pool is running or the study is long; started early, the start
@@ -290,7 +288,7 @@ def prestart() -> None:
         return
     pool = local_pool()
     for _ in range(_state["pool_workers"]):
-        pool.submit(_warm, WARM_MODULES)
+        pool.submit(_warm, tuple(warm_modules))
 
 
 def dask_executor(address: str) -> Executor:

@@ -12,7 +12,7 @@ is allowed only where a column states its special meaning (``area`` 0 = not
 per area; ``row`` = ``col`` = 0 = the whole matrix). Time in s; frequency in
 Hz; power in pu (system base); eigenvalues in 1/s (real part) and rad/s
 (imaginary part). Equation numbers are the compiled paper's
-(:mod:`pipeline.paper`): composite loop Eq. (14), Theorem 2's LMI (22),
+(:mod:`pipeline.paper.numbering`): composite loop Eq. (14), Theorem 2's LMI (22),
 Theorem 3's (27)-(29), cond1-cond4 (6)-(9), controller u_i = -K_i xhat_i (11).
 
 No import of other pipeline modules (``artifacts`` imports this one).
@@ -163,7 +163,7 @@ def _metric_entries():
 
 def _formulation_entries():
     return (
-        Entry("objective", "design objective (text; `min_gain` = the design rule of `pipeline.rule`)", "text", False),
+        Entry("objective", "design objective (text; `min_gain` = the design rule of `pipeline.lmi.rule`)", "text", False),
         Entry("certified", "1 when the solve ended optimal and every LMI recomputed with numpy is negative "
               "definite, else 0", "1", False),
         Entry("reason", "why not certified (text)", "text", False),
@@ -502,8 +502,8 @@ TABLES: dict[str, Table] = {t.name: t for t in [
               _s("design", "`integrated` (our integrated design) or `separated` (the separated baseline)",
                  values=("integrated", "separated")),
               *_sens_cell_columns(),
-              _s("formulation", "what was designed: `keeps_delta_a` (pipeline/sound.py), a simplified variant of "
-                 "the paper's LMIs (pipeline/integrated.py), or `separated`"),
+              _s("formulation", "what was designed: `keeps_delta_a` (pipeline/synthesis/sound.py), a simplified variant of "
+                 "the paper's LMIs (pipeline/synthesis/integrated.py), or `separated`"),
               *_sens_rule_columns(),
               _b("certified", "the design passed its certificate at the cell"),
               _s("reason", "why it is not certified (empty when certified)", required=False)),
@@ -686,7 +686,7 @@ def _row_problems(t: Table, frame: pd.DataFrame) -> list[str]:
         for k, name in enumerate(frame[ec].astype(str)):
             e = t.entry(name)
             if e is None:
-                out.append(f"{table}: column {ec!r}: value {name!r} not documented (add an Entry in pipeline/schema.py)")
+                out.append(f"{table}: column {ec!r}: value {name!r} not documented (add an Entry in pipeline/infra/schema.py)")
                 break
             if "unit" in names and e.unit not in ("text", "see quantity"):
                 want = e.unit.replace("{u}", SIGNAL_UNITS.get(sig.iloc[k], "?")) if sig is not None else e.unit
@@ -711,13 +711,13 @@ def _row_problems(t: Table, frame: pd.DataFrame) -> list[str]:
 def problems(table: str, frame: pd.DataFrame) -> list[str]:
     """Every mismatch between ``frame`` and the schema of ``table`` (a file name like ``gains.csv``)."""
     if table not in TABLES:
-        return [f"{table}: no schema (document it in pipeline/schema.py)"]
+        return [f"{table}: no schema (document it in pipeline/infra/schema.py)"]
     t = TABLES[table]
     out = []
     for name in frame.columns:
         col = t.column(str(name))
         if col is None:
-            out.append(f"{table}: column {name!r}: not in the schema (document it in pipeline/schema.py)")
+            out.append(f"{table}: column {name!r}: not in the schema (document it in pipeline/infra/schema.py)")
             continue
         out += _column_problems(table, col, str(name), frame[name])
     names = [str(c) for c in frame.columns]
@@ -749,8 +749,8 @@ def _cell(s: str) -> str:
 def data_dictionary() -> str:
     """Markdown text of ``artifacts/DATA.md``: every table and column with meaning, unit and index base."""
     lines = ["# Data dictionary", "",
-             "Generated from `pipeline/schema.py`, the schema every CSV is validated against when it is written "
-             "(`pipeline.artifacts.write_csv`), so it matches the files: a table, column or metric name not "
+             "Generated from `pipeline/infra/schema.py`, the schema every CSV is validated against when it is written "
+             "(`pipeline.infra.artifacts.write_csv`), so it matches the files: a table, column or metric name not "
              "listed here cannot be written.", "",
              "Conventions, the paper's: every index is **1-based** (areas, matrix rows and columns, load steps, "
              "draws, and the `{i}`, `{j}` in column names); 0 appears only where a column says what it means "

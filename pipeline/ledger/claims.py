@@ -2,7 +2,7 @@
 abstract), each under its stated reading(s), checked on every design alike.
 
 The protocol (columns, scopes, readings, the rules) is in
-:mod:`pipeline.protocol`; the checks, pure functions of the artifact tables,
+:mod:`pipeline.ledger.protocol`; the checks, pure functions of the artifact tables,
 are in :mod:`pipeline.ledger.tables` and the ``checks_*`` modules beside it,
 by topic; this module lists the claims and builds the ledger.
 ``ledger(load_tables(out, names))`` is the whole interface.

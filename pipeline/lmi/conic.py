@@ -11,7 +11,7 @@ congruence S, S L S << -margin diag(S / S_m)^2 (both diagonal). So a re-centred 
 problem in other coordinates solves the same problem, not one whose margin moved with them.
 
 Backends (``build(..., backend=)``, default ``BACKEND = "clarabel"``): Clarabel's
-conic data assembled directly from the LMIs' affine coefficients (``pipeline.sdp``;
+conic data assembled directly from the LMIs' affine coefficients (``pipeline.lmi.sdp``;
 ``lmis`` evaluated on ``sdp.SparseAffine`` blocks, coefficients cached per formulation in
 the unscaled variables, so a new scaling only rescales rows and columns), or cvxpy,
 kept as the cross-check in the tests. Both pose the same problem. Measured
@@ -86,7 +86,7 @@ DELTA = 1e-6
 RADIUS = 1e4
 
 #: The backend ``build`` uses by default: "clarabel" assembles Clarabel's conic data directly
-#: (``pipeline.sdp``), "cvxpy" goes through cvxpy (kept as the cross-check in the tests).
+#: (``pipeline.lmi.sdp``), "cvxpy" goes through cvxpy (kept as the cross-check in the tests).
 #: Measured per solve by ``bench/bench_synthesis.py``.
 BACKEND = "clarabel"
 

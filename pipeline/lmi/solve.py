@@ -360,4 +360,4 @@ def format_or_na(x):
 
 
 # --------------------------------------------------------------------------- separated baseline
-# moved to pipeline.separated
+# moved to pipeline.synthesis.separated

@@ -22,9 +22,9 @@ No variant of the paper's LMI can certify Eq. (14) itself: its matrix has an eig
 every decentralised (or centralised) K (the conserved mode), and a strict Lyapunov inequality in the
 full state is impossible for a matrix with an eigenvalue on the imaginary axis. Every feasible
 variant here certifies a modified loop (``CERTIFIED_LOOPS``); the true loop is checked a posteriori
-(``pipeline.checks.verification``). The design that does certify Eq. (14) (on the invariant subspace
+(``pipeline.verify.verification.verification``). The design that does certify Eq. (14) (on the invariant subspace
 w^T x = 0, trajectories from rest stay there) is not a variant of this LMI but a certificate of its
-own: ``pipeline.dissipative`` (the LMIs) and ``pipeline.sound`` (the design, formulation
+own: ``pipeline.synthesis.dissipative`` (the LMIs) and ``pipeline.synthesis.sound`` (the design, formulation
 ``keeps_delta_a``), used for the integrated design of both cases.
 """
 from __future__ import annotations
@@ -52,7 +52,7 @@ VARIANTS = {
 
 
 #: The loop each certificate speaks about (``certified_loop`` of every certificate): the variant's name
-#: for the simplified loops, ``true_loop`` only for Eq. (14) itself (pipeline.sound; ``as_printed``
+#: for the simplified loops, ``true_loop`` only for Eq. (14) itself (pipeline.synthesis.sound; ``as_printed``
 #: would certify it but is infeasible).
 CERTIFIED_LOOPS = {
     "as_printed": ("true_loop", "Eq. (14) with Delta A in both equations (the LMI as printed: infeasible)"),
@@ -63,6 +63,6 @@ CERTIFIED_LOOPS = {
     "decoupled": ("decoupled_areas", "x' = (A - BK) x + BK e + F d, e' = Phi e: Eq. (14) without Delta A"),
     "separated": ("per_area_disturbance",
                   "each area alone, its controller and its observer separately, the neighbours' states an "
-                  "exogenous disturbance weighted by gamma (pipeline.separated (S1)-(S5)): no statement about "
+                  "exogenous disturbance weighted by gamma (pipeline.synthesis.separated (S1)-(S5)): no statement about "
                   "the interconnected loop"),
 }

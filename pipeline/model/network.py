@@ -1,4 +1,4 @@
-"""The tie-line network of the plant, Eq. (1), as a graph: what ``pipeline.dissipative`` needs of it.
+"""The tie-line network of the plant, Eq. (1), as a graph: what ``pipeline.synthesis.dissipative`` needs of it.
 
 With y = (dPtie_1, ..., dPtie_N) (pu) and df = (df_1, ..., df_N) (Hz), the tie-line rows of
 Eq. (1) read
@@ -7,7 +7,7 @@ Eq. (1) read
 
 because A_i carries 2 pi s_i at (dPtie_i, df_i) and Delta A_ij carries -2 pi T_ij there. The
 conserved mode is 1^T y (1^T L_T = 0): ``model.conserved_tie_mode``. Two facts are used by
-``pipeline.dissipative``:
+``pipeline.synthesis.dissipative``:
 
 * Network storage. On 1^T y = 0, d/dt (y^T L_T^+ y / (4 pi)) = y^T L_T^+ L_T df = y^T df
   (L_T^+ L_T is the projector on 1-perp), a sum of per-area products y_i df_i. For the decay

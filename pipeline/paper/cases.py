@@ -2,7 +2,7 @@
 
 Everything a stage needs from the paper's printed data is read here, checked
 here, and handed on as plain dataclasses of numpy arrays. A rule that fails
-raises :class:`~pipeline.errors.InputError` naming the file, the field and the
+raises :class:`~pipeline.infra.errors.InputError` naming the file, the field and the
 problem; nothing downstream re-checks the input.
 
 Rules beyond types and shapes (each has a test in ``tests/paper/test_cases.py``):
@@ -49,13 +49,13 @@ AREA_KEYS = ("T_ch", "T_g", "R", "D", "M", "beta")
 POSITIVE_KEYS = AREA_KEYS
 GAIN_MATRICES = ("K", "N", "G", "H", "L")
 #: Formulation variants known to the synthesis stage: the LMIs of Theorems 2/3 and their simplified
-#: variants (pipeline.variants), and ``keeps_delta_a``, the integrated design certified on the true loop
-#: (pipeline.sound). ``simplified`` names the variant of the paper's LMIs that the studies of those LMIs
+#: variants (pipeline.lmi.variants), and ``keeps_delta_a``, the integrated design certified on the true loop
+#: (pipeline.synthesis.sound). ``simplified`` names the variant of the paper's LMIs that the studies of those LMIs
 #: (formulation sweep, feasible set, sensitivity) use when the design is keeps_delta_a.
 LMI_VARIANTS = ("as_printed", "interactions_as_uncertainty", "decoupled")
 FORMULATIONS = LMI_VARIANTS + ("keeps_delta_a",)
 OUTPUT_CHOICES = ("identity", "frequency", "zero")
-#: Design objectives of the synthesis (see pipeline.conic.build): feasp's min-t or a margin feasibility problem.
+#: Design objectives of the synthesis (see pipeline.lmi.conic.build): feasp's min-t or a margin feasibility problem.
 OBJECTIVES = ("min_gain", "min_t", "feasibility")
 
 #: A case name: it becomes a folder name under the output folder.
@@ -90,7 +90,7 @@ PRINTED_RE = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 #: Work bounds: samples x states x designs of one case's simulation, and its archive.
 MAX_SIM_VALUES = 10 ** 8                            # 0.8 GB of float64
 MAX_ARCHIVE_BYTES = 1_000_000_000
-#: Designs simulated per case (published, integrated, separated: pipeline.simulate) and states per area
+#: Designs simulated per case (published, integrated, separated: pipeline.simulation.simulate) and states per area
 #: (5 states x_i and 5 estimation errors e_i) of the composite loop, Eq. (14).
 DESIGNS_PER_CASE = 3
 STATES_PER_AREA = 10
@@ -484,8 +484,8 @@ def _load_published(path: Path, n_areas: int, n_states: int = 5, n_inputs: int =
 CASE_KEYS = ("name", "system", "published", "theorem", "synthesis", "regions", "simulation", "disturbance")
 SYNTHESIS_KEYS = ("gamma", "eps1", "eps2", "formulation", "Cx", "Ce", "objective", "simplified", "observer_decay",
                   "observer_weight", "rule_steps")
-#: Ranges of the rule parameters of the keeps_delta_a design (pipeline.sound): observer decay alpha
-#: (1/s, 0 = none), observer weight w_L (>= 0), rule steps (a fixed count: pipeline.ica).
+#: Ranges of the rule parameters of the keeps_delta_a design (pipeline.synthesis.sound): observer decay alpha
+#: (1/s, 0 = none), observer weight w_L (>= 0), rule steps (a fixed count: pipeline.synthesis.ica).
 RULE_RANGES = {"observer_decay": (0.0, 1e3), "observer_weight": (0.0, 1e6), "rule_steps": (0, 200)}
 
 
@@ -513,7 +513,7 @@ def _output_choice(path, value, fld: str, n: int):
         raise InputError(path, fld, f"entries must satisfy |x| <= {MATRIX_MAX:g}")
     if m.shape != (n, n):
         # z_c = C_x x + C_e e has one row per state in the paper (n x n, "given constant matrices"), and
-        # the separated baseline's per-area congruences assume it (pipeline.separated)
+        # the separated baseline's per-area congruences assume it (pipeline.synthesis.separated)
         raise InputError(path, fld, f"must be {n}x{n} (one row and one column per state), "
                                     f"got {m.shape[0]}x{m.shape[1]}")
     return m

@@ -9,7 +9,7 @@ from pathlib import Path
 import pandas as pd
 
 from ..paper import numbering as paper
-from ..infra.artifacts import provenance
+from ..infra.provenance import provenance
 from ..paper.cases import Case
 from .markdown import case_title, copy_of, md_table, read_fragment, volatile
 
@@ -29,7 +29,7 @@ GLOSSARY = [
      "matrix <= t I. The LMIs are feasible iff t* < 0. feasp stops at the first t < 0; we solve to the "
      "optimum, so t* also measures how infeasible a formulation is."),
     ("certified", "certified on the true loop: Eq. (14) with Delta A in both equations, on the invariant "
-     "subspace w^T x = 0, by the certificate of pipeline/dissipative.py, every LMI recomputed with numpy at the "
+     "subspace w^T x = 0, by the certificate of pipeline/synthesis/dissipative.py, every LMI recomputed with numpy at the "
      "solution with its margin (whatever the solver's status word). A certificate of a simplified loop (a variant "
      "of the paper's LMIs, or the separated baseline's per-area problems) is called that, with the loop named "
      "(`certified_loop` in every certificate), never 'certified' alone."),
@@ -76,13 +76,13 @@ def appendix(cases: list[Case], tables: dict, out: Path) -> list[str]:
     lines = ["## Appendix", "", "### A. Glossary", ""]
     lines += [f"- **{k}**: {v}" for k, v in GLOSSARY] + [""]
     lines += ["### B. Formulation variants", "",
-              "The LMI variants of `pipeline/lmi.py`; the case file picks one, the sweep tries them all:", ""]
+              "The LMI variants of `pipeline/lmi/solve.py`; the case file picks one, the sweep tries them all:", ""]
     seen = dict(VARIANT_TEXT)
     for c in cases:
         f = tables[c.name].get("formulations")
         if f is not None and "variant" in f:
             for v in dict.fromkeys(f["variant"].astype(str)):
-                seen.setdefault(v, "see `pipeline/lmi.py`.")
+                seen.setdefault(v, "see `pipeline/lmi/solve.py`.")
     lines += [f"- `{k}`: {v}" for k, v in seen.items()] + [""]
     lines += ["### C. Formulation sweep (full)", "",
               "Every variant x (C_x, C_e), once (`formulations.csv`; run times are in Appendix E):", ""]
@@ -115,7 +115,7 @@ def _provenance_lines(cases: list[Case], out: Path) -> list[str]:
         total = sum(float(r["seconds (last run that wrote it)"] or 0) for r in rows)
         lines += ["Stage run times (`manifest.json`):", "", md_table(pd.DataFrame(rows), "{:.2f}"),
                   "", f"Sum of the stage times: {total:.1f} s. Independent stages run side by side on the "
-                  "process pool (`pipeline/stages.py`), so a cold run's wall time is shorter; `make bench` "
+                  "process pool (`pipeline/run/stages.py`), so a cold run's wall time is shorter; `make bench` "
                   "measures both.", ""]
     lines += ["Case files: " + ", ".join(f"`{c.path.name}`" for c in cases) + "."]
     return lines

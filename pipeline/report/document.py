@@ -1,7 +1,7 @@
 """The reviewer's report ``artifacts/report.md`` (+ ``report.html``, ``DATA.md``) and the ledger ``claims.csv``.
 
 Written for a control engineer with the paper open, in the compiled paper's
-numbering (:mod:`pipeline.paper`): a plain-words Summary (the structural
+numbering (:mod:`pipeline.paper.numbering`): a plain-words Summary (the structural
 obstruction first), the claims Ledger grouped by scope, a Body with one
 section per paper section (3.1, 3.2, 3.3, 4.1, 4.2) and its figures inline,
 and an Appendix (glossary, formulation variants, the full sweep and metric

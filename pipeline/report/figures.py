@@ -1,6 +1,6 @@
 """The paper's result figures, redrawn from the archive and the eigenvalue table only.
 
-Numbered as in the compiled paper (:mod:`pipeline.paper`). Case 1:
+Numbered as in the compiled paper (:mod:`pipeline.paper.numbering`). Case 1:
 Fig. 3 (eigenvalues), Fig. 4 (frequency deviations Delta f_i, Hz),
 Fig. 5 (tie-line deviations Delta P_tie,i, pu). Case 2: Figs. 6, 7, 8 likewise,
 with Theorem 3's strips (Eqs. (27)-(29)) shaded. The deviation figures add,
@@ -15,7 +15,7 @@ Every design present is drawn: "printed gains (simulated here)" are the
 paper's printed K_i, L_i simulated by this pipeline (the paper's own images
 are not in its source), "our integrated design" and "separated baseline" are
 our syntheses; any other design name in the archive gets a neutral style.
-Curves come from ``timeseries.mcap`` via :mod:`pipeline.archive`,
+Curves come from ``timeseries.mcap`` via :mod:`pipeline.simulation.archive`,
 eigenvalues from ``eigenvalues.csv``; nothing is simulated or recomputed here.
 
 The eigenvalue map has a symlog real axis (linear within |Re| < 0.1 1/s), so

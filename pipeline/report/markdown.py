@@ -36,7 +36,7 @@ def md_table(df: pd.DataFrame | None, floatfmt: str = "{:.4g}") -> str:
 
 def copy_of(name: str, lines: list[str]) -> list[str]:
     """``lines`` (a table rendered verbatim from the CSV ``name``) between markers: ``compare`` checks
-    the CSV itself with its own tolerances and masks the copy (pipeline.compare.COPY)."""
+    the CSV itself with its own tolerances and masks the copy (pipeline.run.compare.COPY)."""
     return ["", f"<!-- copy of {name} -->", "", *lines, "", "<!-- /copy -->", ""]
 
 

@@ -9,7 +9,7 @@ import pandas as pd
 
 from ..paper import numbering as paper
 from ..paper.cases import Case
-from ..ledger import claim_checks
+from ..ledger.tables import is_yes
 from .captions import figure_block
 from .ledger_view import claims_in
 from .markdown import case_title, copy_of, md_table, read_csv_or_none, read_fragment
@@ -98,7 +98,7 @@ def certificate_loops(tables: dict, cases: list[Case]) -> list[str]:
                      & e["scope"].astype(str).str.startswith("area")]["real"] if e is not None else pd.Series([], dtype=float))
             rows.append({"case": c.name, "design": d,
                          "its certificate's loop": cert.get("certified_loop", "none (printed gains)"),
-                         "holds": ("" if not cert else "yes" if claim_checks.is_yes(cert.get("certified")) else "no"),
+                         "holds": ("" if not cert else "yes" if is_yes(cert.get("certified")) else "no"),
                          "gamma (design)": (cert.get("parameters") or {}).get("gamma", float("nan")),
                          "true loop: gamma the certificate proves, gains fixed": tl if tl is not None else float("nan"),
                          "true loop: H-inf, C = I": h if h is not None else float("nan"),

@@ -11,7 +11,8 @@ import pandas as pd
 
 from ..paper import numbering as paper
 from ..paper.cases import Case
-from ..ledger import claim_checks
+from ..ledger.checks_gains import case_lmi_of_printed, normwise
+from ..ledger.tables import CONSERVED, is_yes
 from ..ledger.claims import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED
 from ..ledger.protocol import MIXED, claim_verdicts
 from .ledger_view import SCOPES, headline
@@ -95,7 +96,7 @@ def _span(xs: list[float]) -> str:
 def _printed_gains_line(case: Case, tables: dict) -> str | None:
     """Whether the printed gains pass the case's LMI, and how far our integrated design is from them,
     norm-wise (an entrywise percentage on a tiny printed entry says nothing, so none is shown here)."""
-    lmi = claim_checks.case_lmi_of_printed(tables, case.name)
+    lmi = case_lmi_of_printed(tables, case.name)
     g = tables[case.name].get("gain_comparison")
     parts = []
     if lmi is not None:
@@ -104,7 +105,7 @@ def _printed_gains_line(case: Case, tables: dict) -> str | None:
                      + (f", t* = {lmi['t_star']:.3g}" if lmi["t_star"] is not None else "") + ")")
     if g is not None and "design" in g and (g["design"].astype(str) == "integrated").any():
         g = g[g["design"].astype(str) == "integrated"]
-        dist = {m: claim_checks.normwise(g[g["matrix"] == m]) for m in ("K", "L1") if (g["matrix"] == m).any()}
+        dist = {m: normwise(g[g["matrix"] == m]) for m in ("K", "L1") if (g["matrix"] == m).any()}
         if dist:
             name = {"K": "K_i", "L1": "L_i1"}
             parts.append("our integrated design is " + " and ".join(f"{name[m]} {_span(v)}" for m, v in dist.items())
@@ -229,7 +230,7 @@ def summary_table(claims: pd.DataFrame, tables: dict, cases: list[Case], out: Pa
         parts.append(f"{case_title(c.name)} (gamma {c.gamma:g}): printed gains {hp:.3g} with C = I"
                      + (f", {hpc:.3g} with the case's outputs" if hpc is not None else "")
                      + (f"; ours certified on the true loop ({hi:.3g})" if ci.get("certified_loop") == "true_loop"
-                        and claim_checks.is_yes(ci.get("certified")) and hi is not None else "; ours not certified"))
+                        and is_yes(ci.get("certified")) and hi is not None else "; ours not certified"))
         ok.append(hp is not None and hp < c.gamma)
     if parts:
         add(f"gamma met on the true loop, {paper.eq('closed-sys2')}", "printed gains: " + (
@@ -242,7 +243,7 @@ def summary_table(claims: pd.DataFrame, tables: dict, cases: list[Case], out: Pa
             if e is None:
                 break
             s = e[(e["design"] == d) & (e["scope"] == "global") & (e["system"] == "controller")]
-            s = s[s["mode"].astype(str) != claim_checks.CONSERVED] if "mode" in s else s
+            s = s[s["mode"].astype(str) != CONSERVED] if "mode" in s else s
             if len(s):
                 glob.append(f"{SHORT_NAME.get(d, d)} slowest {s['real'].max():.4g}")
         rows8 = _row(claims, "C08", "published", "global")

@@ -19,7 +19,7 @@ point leaves a manifest that describes exactly the files on disk.
 
 Before any stage runs, :func:`run_all`:
 
-1. validates every case (``pipeline.cases.load_cases``: names, confinement of
+1. validates every case (``pipeline.paper.cases.load_cases``: names, confinement of
    referenced files, physics, bounds on work) and refuses a case without
    published gains, since synthesis, audit and simulate compare with them;
 2. takes an exclusive ``fcntl`` lock on ``<out>/.lock`` (a second run waits
@@ -37,7 +37,7 @@ Before the lock: ``LFC_SOLVE_MEMO_DIR``, when set, must name an existing folder 
 the output folder and the reference set (``check_memo_dir``), and a Dask address must
 parse and answer (``studies.runner.check_engine``); both are exit 4.
 
-Every write of the run happens inside ``pipeline.artifacts.confined(out)``.
+Every write of the run happens inside ``pipeline.infra.artifacts.confined(out)``.
 
 Running (``run_stages``): the stages whose upstream stages are all fresh are
 judged first, in plan order, and skipped here when fresh. The rest run in plan
@@ -75,7 +75,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from ..infra.artifacts import MEMO_PREFIX, confined, provenance, record_temp, remove_stale_temps, sha256
+from ..infra.provenance import provenance
+from ..infra.artifacts import MEMO_PREFIX, confined, record_temp, remove_stale_temps, sha256
 from ..paper.cases import CASE_KEYS, Case, case_files, first_step_window, load_cases, work_estimate  # noqa: F401 (case_files: CLI)
 from ..paper.cases import canonical_json      # the canonical JSON of Case.fields, for the derived parts too
 from ..infra.errors import InputError, LockBusy
@@ -88,6 +89,11 @@ ROOT = REPO
 LOCK = ROOT / "requirements.lock"
 REFERENCE = ROOT / "artifacts" / "reference"
 LOCK_NAME = ".lock"
+
+#: Modules a pool worker imports while it starts (the studies' heavy imports: numpy, scipy, clarabel),
+#: named here, above the studies, because the pool (infra.parallel) must not know what it runs.
+WARM_MODULES = ("pipeline.synthesis.integrated", "pipeline.synthesis.separated", "pipeline.studies.robustness",
+                "pipeline.studies.sensitivity", "pipeline.studies.formulations", "pipeline.studies.feasible_set")
 
 #: Case-file fields the design stages read; the response stages also read the load schedule.
 DESIGN_FIELDS = ("name", "system", "published", "theorem", "synthesis", "regions")
@@ -358,7 +364,7 @@ def _run_serial(todo, stages, out, manifest, force, log, hasher) -> list[str]:
         if len(ran) == 1 and any(x.module.startswith("studies.") for x in todo):
             # the first stage that runs: if studies lie ahead, let the pool's workers start beside it
             from ..infra import parallel as runner
-            runner.prestart()
+            runner.prestart(WARM_MODULES)
         with _heartbeat(st.name, log):
             written = st.func()
         _commit(manifest, st.name, _record(st, key, hashes, written, out, time.perf_counter() - t0),

@@ -58,7 +58,8 @@ from mcap.reader import make_reader
 from mcap.records import MessageIndex
 from mcap.writer import CompressionType, IndexType, Writer
 
-from ..infra.artifacts import atomic_path, provenance, sha256
+from ..infra.artifacts import atomic_path, sha256
+from ..infra.provenance import provenance
 from ..paper.cases import Case
 from ..model.plant import STATE_NAMES
 

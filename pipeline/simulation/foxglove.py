@@ -1,9 +1,9 @@
 """``artifacts/foxglove_layout.json``: a Foxglove layout plotting Delta f_i of the three designs, one Plot panel per area.
 
-Channels and field paths come from :mod:`pipeline.archive` (one channel ``/<design>`` per
+Channels and field paths come from :mod:`pipeline.simulation.archive` (one channel ``/<design>`` per
 design, a message field ``area<i>`` per area with ``df`` in Hz inside, so the plotted path is
 ``/<design>.area<i>.df``), so the layout cannot drift from the archive. The file is
-committed; ``python -m pipeline.foxglove`` rewrites it, and a test checks that
+committed; ``python -m pipeline.simulation.foxglove`` rewrites it, and a test checks that
 the committed file equals what this module writes.
 """
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Trade-off fronts of the two methods, per case: compare the methods, not one design rule's pick.
 
-Why. The design rule (``pipeline.sound``, ``pipeline.rule``) minimises a gain bound at a fixed gamma,
+Why. The design rule (``pipeline.synthesis.sound``, ``pipeline.lmi.rule``) minimises a gain bound at a fixed gamma,
 so it returns the weakest controller each method's LMI admits; the integrated method's set is looser,
 so its weakest member is weaker, and "integrated vs separated at equal gamma" compares how weak each
 set lets a controller be, not which method designs better loops. A front spans each method's
@@ -10,7 +10,7 @@ The families (stated before measuring, the same for both methods where both can 
 * ``gamma_cap``: for each cap factor c in ``CAP_FACTORS`` (10 values, 1 to 1000, log-spaced), the design
   of smallest certifiable gamma with every area's controller gain bound rho_K,i <= c x rho_K,i of that
   method's own rule design at the case gamma (``certificate_<design>.json``):
-  - integrated (``keeps_delta_a``): min gamma^2 over the true-loop certificate (``pipeline.ica``,
+  - integrated (``keeps_delta_a``): min gamma^2 over the true-loop certificate (``pipeline.synthesis.ica``,
     ``FRONT_STEPS`` steps from the rule design's certified point, which meets every cap c >= 1), with
     the case's strips; rho_K,i = [K_i, -K_i] P_i^-1 [K_i, -K_i]^T (the energy-to-peak bound of u_i);
   - separated: every area's controller at its smallest gamma under the cap, every observer at its
@@ -28,7 +28,7 @@ The families (stated before measuring, the same for both methods where both can 
   A - BK + Delta A, the separated baseline's per area, what each method can impose).
 * ``rule`` (point 0): each method's rule design at the case gamma, and the printed gains.
 
-Per design (``evaluate``, the case's load steps, the exact simulation of ``pipeline.simulate``):
+Per design (``evaluate``, the case's load steps, the exact simulation of ``pipeline.simulation.simulate``):
 ITAE and peak of df, dPtie and ACE (totals over areas and load steps, each window from its step to the
 next, as metrics.csv), the largest 2 % settling time of df (band: 2 % of that window's peak of the
 same design), the transient effort (peak |du/dt|, peak |u - d|, int (u - d)^2 dt, the total variation

@@ -4,7 +4,7 @@ Section 4: "the integrated design is compared with the conventional decentralize
 designs ... solved by H-inf optimization using the same performance indices", and (4.2) "the
 integrated strategy has better LFC performance than the separated one". This study asks whether
 that verdict, for OUR integrated design (the one the pipeline uses: ``keeps_delta_a``,
-``pipeline.sound``, certified on the true loop) and OUR separated baseline (``pipeline.separated``),
+``pipeline.synthesis.sound``, certified on the true loop) and OUR separated baseline (``pipeline.synthesis.separated``),
 survives a change of gamma and of the choices that we, not the paper, made: the integrated design
 rule's observer decay bound and observer weight, the outputs C_x, C_e (never given by the paper),
 and the formulation (the simplified variant of the paper's LMIs that the earlier designs used).
@@ -20,7 +20,7 @@ Grid (stated before measuring; ``sensitivity_designs`` docstring for the synthes
   the case file's simplified variant as the integrated design (against the line's baseline), and the
   case's own rule_steps instead of the study's 3 (whether the reduced step count decides anything; at
   the comparison gamma only, where a verdict exists).
-eps1 and eps2 enter neither design (``pipeline.sound``, ``pipeline.separated`` docstrings): the
+eps1 and eps2 enter neither design (``pipeline.synthesis.sound``, ``pipeline.synthesis.separated`` docstrings): the
 earlier eps grid varied nothing and is dropped; eps1, eps2 stay recorded as columns.
 
 The rule, ONE for every cell (``RULE``): both designs must be certified at the cell (else the cell

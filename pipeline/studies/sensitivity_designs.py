@@ -13,7 +13,7 @@ The grid (stated before measuring; the module ``sensitivity``'s docstring says w
   10.6; Case 2: the paper's gamma, so its varied cells are at that gamma only):
     - ``observer_decay`` x0.5 and x2 and ``observer_weight`` x0.1 and x10 (``RULE_FACTORS``): the
       ``[synthesis]`` keys of the integrated design's rule (``sound.rule_parameters``), set in the
-      cell's case file; the separated baseline has no such key (its rule is ``pipeline.rule``'s), so
+      cell's case file; the separated baseline has no such key (its rule is ``pipeline.lmi.rule``'s), so
       the cell's baseline is the line's at the same gamma. Not varied when it would not change the
       problem (``not_varied``): Case 2 has observer_decay = 0 (x0.5 and x2 are 0 again; its observers'
       decay bound is the observer strip's b = -2);
@@ -28,8 +28,8 @@ The grid (stated before measuring; the module ``sensitivity``'s docstring says w
       whether the reduced step count decides a verdict: at the comparison gamma only, since a
       verdict exists only where both designs are certified (and its 15 steps cost Case 1 ~6 s).
   The strips of a Theorem 3 case are the paper's data, not a choice: never varied. eps1 and eps2
-  enter neither design (``pipeline.sound`` docstring: the Young bounds they weight are replaced by
-  the network storage and the neighbour weight, both decision variables; ``pipeline.separated``
+  enter neither design (``pipeline.synthesis.sound`` docstring: the Young bounds they weight are replaced by
+  the network storage and the neighbour weight, both decision variables; ``pipeline.synthesis.separated``
   docstring: the couplings they weight are absent by separation), so the eps grid of the earlier
   study varied nothing: dropped, eps1, eps2 kept as columns.
 
@@ -175,7 +175,7 @@ def not_varied(case: Case) -> list[tuple[str, str]]:
     from ..synthesis import sound
     from ..synthesis.integrated import formulation
 
-    out = [("eps1, eps2", "enter neither design (pipeline.sound, pipeline.separated docstrings); recorded")]
+    out = [("eps1, eps2", "enter neither design (pipeline.synthesis.sound, pipeline.synthesis.separated docstrings); recorded")]
     method = main_method(case)
     if method == sound.NAME:
         rp = sound.rule_parameters(case)

@@ -1,7 +1,7 @@
 """A sound certificate of the true loop, Eq. (14) with Delta A in both equations, one LMI per area.
 
 Why. As printed, Theorem 2's LMI (22) and Theorem 3's LMIs (27)-(29) are infeasible for this plant: the sum of the tie-line deviations is conserved (``model.conserved_tie_mode``), so no
-Lyapunov function on the whole state can decrease. The variants of ``pipeline.variants`` that are
+Lyapunov function on the whole state can decrease. The variants of ``pipeline.lmi.variants`` that are
 feasible certify simplified loops (Delta A dropped from the state equation, or altogether). This
 module certifies Eq. (14) itself, on the invariant subspace S = {(x, e) : w^T x = 0} on which every
 trajectory from rest stays (w^T x' = 0 identically: w^T (A + Delta A) = 0, w^T B = 0, w^T F = 0).
@@ -14,7 +14,7 @@ Derivation. Per area i, zeta_i = (x_i, e_i) (10 states) obeys Eq. (14) restricte
 
 since (Delta A x)_i = -v_i e_tie enters x_i' and, through Psi_i, e_i' (Eq. (10)); A_i keeps its own
 2 pi s_i df_i in the tie-line row. (C_x, C_e must be block diagonal: the case file's named
-choices are.) Storage, with y = (dPtie_i)_i and L_T the network Laplacian (``pipeline.network``):
+choices are.) Storage, with y = (dPtie_i)_i and L_T the network Laplacian (``pipeline.model.network``):
 
     V = sum_i zeta_i^T P_i zeta_i + (c / 4 pi) y^T L_T^+ y,    P_i > 0, c >= 0.
 

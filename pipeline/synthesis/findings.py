@@ -127,7 +127,7 @@ def polish_lines(certs: dict) -> list[str]:
            "Clarabel's \"Solved\" depends on the coordinates of the solve; the rule is re-solved "
            f"{rule.POLISH_MAX} times, each pass in the coordinates of the previous pass's point, the margin "
            "held where it was (the same problem each time), and a pass replaces the design when its "
-           f"objective is lower by more than {rule.POLISH_RTOL:g} (`pipeline/rule.py`). Objective at the first "
+           f"objective is lower by more than {rule.POLISH_RTOL:g} (`pipeline/lmi/rule.py`). Objective at the first "
            "solve and after:", "", "| design | problem | first solve | after polish | polish solves |", "|---|---|---|---|---|"]
     for r in rows:
         out.append(f"| {r['design']} | {r['problem']} | {r['first']:.4g} | {r['polished']:.4g} | {r['resolves']} |")
@@ -164,7 +164,7 @@ def synthesis_text(case: Case, certs: dict, ver: pd.DataFrame, comp: pd.DataFram
     if ci.get("certified_loop") == "true_loop":
         st = ci.get("start") or {}
         ru = ci.get("rule") or {}
-        lines += ["## The integrated design (`keeps_delta_a`, pipeline/sound.py)", "",
+        lines += ["## The integrated design (`keeps_delta_a`, pipeline/synthesis/sound.py)", "",
                   f"Certified on the true loop: {ci.get('certified_loop_doc')}. {ci['formulation']['objective_doc']}. "
                   f"Start: per-area LQR with state weights {st.get('qx')} and observer weights {st.get('qo', [None])[0]} "
                   f"(the first rung of the start ladder inside the strips), cond(P_i) <= {st.get('kappa', float('nan')):g}; "
@@ -186,9 +186,9 @@ def synthesis_text(case: Case, certs: dict, ver: pd.DataFrame, comp: pd.DataFram
         lines.append(f"| {name} | {p['gamma']:.4g} | {p['eps1']:g} | {p['eps2']:g} | {fm['Cx']} | {fm['Ce']} | "
                      f"{fm['objective']} | {rk} |")
     lines += ["", "rho_K,i: the integrated design's is the energy-to-peak bound of u_i in its true-loop certificate's "
-              "Lyapunov metric, the others' K_i Z_i K_i^T in their own (pipeline/rule.py): different metrics, not "
+              "Lyapunov metric, the others' K_i Z_i K_i^T in their own (pipeline/lmi/rule.py): different metrics, not "
               "comparable across designs. eps1, eps2 enter no LMI of the separated baseline: the couplings they "
-              "weight in Theorems 1-2 are absent by separation (pipeline/separated.py, (S1)-(S5)).", ""]
+              "weight in Theorems 1-2 are absent by separation (pipeline/synthesis/separated.py, (S1)-(S5)).", ""]
     lines += certified_loops_lines(certs, ver, case)
     g = cs.get("gamma_search")
     lines += ["## The separated baseline's gamma", ""]

@@ -1,4 +1,4 @@
-"""Inner convex approximation: synthesis with the certificate of ``pipeline.dissipative``.
+"""Inner convex approximation: synthesis with the certificate of ``pipeline.synthesis.dissipative``.
 
 The certificate is bilinear in (Lyapunov matrices, gains): P_i A_cl,i(K_i, L_i1), R A_r(K) and
 O_i Phi_i(L_i1). Each product has the form X(theta) Theta(theta) with X, Theta affine (X = P_i W,

@@ -1,8 +1,8 @@
 """The integrated design (Theorem 2, Eq. (22); Theorem 3, Eq. (27)-(29)) by the design rule.
 
 One LMI problem for all areas with block-diagonal Z, Q, M_1, M_2 in the formulation the case
-file names (``[synthesis] formulation, Cx, Ce``; ``pipeline.variants`` gives the variants and why
-``as_printed`` is infeasible), and the design point fixed by ``pipeline.rule`` (minimum gain
+file names (``[synthesis] formulation, Cx, Ce``; ``pipeline.lmi.variants`` gives the variants and why
+``as_printed`` is infeasible), and the design point fixed by ``pipeline.lmi.rule`` (minimum gain
 bound at a fixed margin, cond(Z_i), cond(Q_i) <= kappa). Procedure (``rule_design``):
 
 1. ``lmi.synthesize(spec, variant, "feasibility")``: pilot ladder, rescale, a certified
@@ -228,7 +228,7 @@ def integrated(plant: Plant, case: Case, gamma: float | None = None, variant: st
     f = formulation(case)
     if f["objective"] != rule.NAME:
         raise SynthesisError(f"{case.path}: synthesis.objective: designs are made by the rule {rule.NAME!r} only "
-                             f"(pipeline/rule.py: {f['objective']!r} leaves the design point to a solver bound)")
+                             f"(pipeline/lmi/rule.py: {f['objective']!r} leaves the design point to a solver bound)")
     v = variant or f["variant"]
     spec = case_spec(plant, case, gamma=gamma)
     if hints is None:

@@ -29,7 +29,7 @@ are the Young's-inequality weights of the couplings Psi Delta A x (Eq. (18)) and
 eps2 Z blocks of Eq. (22)); in (S1)-(S5) those couplings are not bounded but absent (w_i is an
 exogenous disturbance weighted by gamma, B K e is left out by the separation itself).
 
-Design point, per problem: the rule of ``pipeline.rule`` on the one block: minimise
+Design point, per problem: the rule of ``pipeline.lmi.rule`` on the one block: minimise
 tr R / w s.t. the LMIs above (scaled) << -SOLVE_MARGIN I, [[R, M],[M^T, X]] >= 0 (controller)
 or [[R, M^T],[M, X]] >= 0 (observer), z I <= X <= kappa z I; w = the gain bound at the feasibility
 point that follows the pilot (the feasp-like min-t problem over ``SEPARATED_LADDER``), rounded to a
@@ -513,7 +513,7 @@ def separated(plant: Plant, case: Case, gamma: float | None = None, caps: dict |
     import clarabel
     cert = {"design": name, "case": case.name, "theorem": case.theorem,
             "certified_loop": CERTIFIED_LOOPS["separated"][0], "certified_loop_doc": CERTIFIED_LOOPS["separated"][1],
-            "formulation": {"variant": "separated", "doc": "pipeline.separated docstring, (S1)-(S5)",
+            "formulation": {"variant": "separated", "doc": "pipeline.synthesis.separated docstring, (S1)-(S5)",
                             "Cx": choice_label(f["Cx"]), "Ce": choice_label(f["Ce"]), "objective": rule.NAME,
                             "objective_doc": rule.DOC},
             "parameters": {"gamma": spec.gamma, "case_gamma": case.gamma, "eps1": spec.eps1, "eps2": spec.eps2,

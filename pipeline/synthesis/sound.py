@@ -1,14 +1,14 @@
 """The integrated design that keeps Delta A (variant ``keeps_delta_a``): case in, design and certificate out.
 
 What it certifies: the true loop, Eq. (14) with Delta A in the state and the error equation, on the
-invariant subspace w^T x = 0 of the conserved tie-line sum (``pipeline.dissipative``): every
+invariant subspace w^T x = 0 of the conserved tie-line sum (``pipeline.synthesis.dissipative``): every
 non-conserved eigenvalue in the open left half-plane, ||G_{z_c d}||_inf < gamma and, for a Theorem 3
 case, the control system matrix of Eq. (13) (A - BK + Delta A, conserved mode excluded) in the
 control strip and every Phi_i in the observer strip. All observers and controllers are designed
 together, with the area interactions inside the one certificate (the paper's idea, Section 3), the
 gains decentralised (K_i, L_i1 per area).
 
-How (``pipeline.ica``): per-area LQR start, the certificate's analysis at the start, phase 1 to a
+How (``pipeline.synthesis.ica``): per-area LQR start, the certificate's analysis at the start, phase 1 to a
 certified point, then ``rule_steps`` steps of the design rule (the energy-to-peak bound of every
 u_i plus ``observer_weight`` x ||L_i1||_F^2, with the observers' decay bound ``observer_decay``).
 
@@ -53,7 +53,7 @@ OBSERVER_DECAY = 0.5
 OBSERVER_WEIGHT = 1e-3
 RULE_STEPS = 15
 FEASIBILITY_STEPS = 10
-DOC = ("inner convex approximation (pipeline.ica) of the true-loop certificate (pipeline.dissipative): "
+DOC = ("inner convex approximation (pipeline.synthesis.ica) of the true-loop certificate (pipeline.synthesis.dissipative): "
        "phase 1 to a certified point from the per-area LQR start, then a fixed number of steps minimising "
        "sum_i [K_i, -K_i] P_i^-1 [K_i, -K_i]^T + w_L sum_i ||L_i1||_F^2 with Re lambda(Phi_i) < -alpha")
 
@@ -161,7 +161,7 @@ def design(plant: Plant, case: Case, gamma: float | None = None, name: str = "in
                         "objective_doc": DOC,
                         "Cx": str(case.synthesis.get("Cx", "identity")), "Ce": str(case.synthesis.get("Ce", "identity"))},
         "parameters": {"gamma": res["gamma"], "case_gamma": case.gamma, "eps1": case.eps1, "eps2": case.eps2,
-                       "eps_role": "recorded, enter no LMI of this certificate (pipeline.sound docstring)",
+                       "eps_role": "recorded, enter no LMI of this certificate (pipeline.synthesis.sound docstring)",
                        "control_strip": pb.control, "observer_strip": pb.observer},
         "rule": dict(rp, rule_steps=n_rule, caps=None if caps is None else list(caps)),
         "multipliers": {"c": pt.c, "beta": pt.beta,

@@ -2,10 +2,10 @@
 
 Designs written to synthesis_gains.csv (gains.csv format):
 * ``integrated``: the case file's formulation at the case gamma. ``keeps_delta_a`` (both paper
-  cases): certified on the true loop, Eq. (14) with Delta A in both equations (``pipeline.sound``);
-  a variant of the paper's LMIs: by the design rule (``pipeline.integrated``, ``pipeline.rule``),
+  cases): certified on the true loop, Eq. (14) with Delta A in both equations (``pipeline.synthesis.sound``);
+  a variant of the paper's LMIs: by the design rule (``pipeline.synthesis.integrated``, ``pipeline.lmi.rule``),
   certified on that variant's simplified loop (``variants.CERTIFIED_LOOPS``);
-* ``separated``: Section 4's baseline by the rule (``pipeline.separated``), each area's controller
+* ``separated``: Section 4's baseline by the rule (``pipeline.synthesis.separated``), each area's controller
   and observer alone, at the case gamma when every area problem is certified there, else at gamma_sep
   (its certificate's gamma_search); its certificate is per area (``per_area_disturbance``);
 * ``integrated_at_separated_gamma``: only when gamma_sep != case gamma: the integrated design re-made
@@ -34,7 +34,8 @@ from ..verify import gaindiff
 from . import integrated
 from . import separated
 from . import sound
-from ..infra.artifacts import provenance, write_csv, write_json, write_text
+from ..infra.artifacts import write_csv, write_json, write_text
+from ..infra.provenance import provenance
 from ..paper.cases import Case
 from ..model.design import from_published, to_frame
 from ..infra.errors import SynthesisError
@@ -57,7 +58,7 @@ def gamma_rows(case: Case, cert_sep: dict) -> pd.DataFrame:
 
 
 def true_loop_rows(plant, case: Case, designs, certs: dict) -> pd.DataFrame:
-    """Per design, the smallest gamma the true-loop certificate (pipeline.dissipative) proves with its
+    """Per design, the smallest gamma the true-loop certificate (pipeline.synthesis.dissipative) proves with its
     gains fixed (``sound.true_loop_gamma``; inf when none), against the case gamma; written into each
     synthesised design's certificate too (``true_loop_analysis``), beside the loop its own certificate
     speaks about."""
@@ -67,7 +68,7 @@ def true_loop_rows(plant, case: Case, designs, certs: dict) -> pd.DataFrame:
         g = r["gamma"] if r["gamma"] is not None else float("inf")
         rows.append(checks.row(d.name, "true_loop_certified_gamma", g, "value < limit", case.gamma))
         if d.name in certs:
-            certs[d.name]["true_loop_analysis"] = dict(r, doc="pipeline.sound.true_loop_gamma: the true-loop "
+            certs[d.name]["true_loop_analysis"] = dict(r, doc="pipeline.synthesis.sound.true_loop_gamma: the true-loop "
                                                        "certificate's analysis with the gains fixed")
     return pd.DataFrame(rows, columns=checks.VERIFICATION_COLUMNS)
 

@@ -1,6 +1,6 @@
 """Checks that apply to any design, whatever produced it: never trust an LMI.
 
-The H-infinity norm d -> z_c of the composite loop, Eq. (14), computed by ``pipeline.hinf`` on
+The H-infinity norm d -> z_c of the composite loop, Eq. (14), computed by ``pipeline.verify.hinf`` on
 the loop with the conserved tie-line mode removed exactly (and cross-checked against
 python-control); the eigenvalues of every per-area and global matrix against the strips
 (``audit.eigen_checks``; the conserved mode in its own row); and the measured structural

@@ -1,4 +1,4 @@
-"""The conic problem and its solve (pipeline.conic): both backends pose the same problem, the
+"""The conic problem and its solve (pipeline.lmi.conic): both backends pose the same problem, the
 coefficients are exact and cached, the sparse assembly is the dense one bit for bit."""
 import numpy as np
 import pytest

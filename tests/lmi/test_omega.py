@@ -1,4 +1,4 @@
-"""The LMIs of Theorem 2/3 (pipeline.omega): sizes and symmetry for every variant."""
+"""The LMIs of Theorem 2/3 (pipeline.lmi.omega): sizes and symmetry for every variant."""
 import numpy as np
 
 from pipeline.lmi.omega import lmis

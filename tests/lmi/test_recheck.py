@@ -1,4 +1,4 @@
-"""The numpy re-check behind every certificate (pipeline.recheck)."""
+"""The numpy re-check behind every certificate (pipeline.lmi.recheck)."""
 from pipeline.lmi.recheck import spectral_norm_sym
 
 

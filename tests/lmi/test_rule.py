@@ -1,4 +1,4 @@
-"""The design rule (pipeline.rule): well posed (no dependence on a radius), and its bounds mean what they say."""
+"""The design rule (pipeline.lmi.rule): well posed (no dependence on a radius), and its bounds mean what they say."""
 import numpy as np
 import pytest
 

@@ -1,4 +1,4 @@
-"""The solve driver (pipeline.lmi): as printed not certified, certified variants, re-checks that can fail."""
+"""The solve driver (pipeline.lmi.solve): as printed not certified, certified variants, re-checks that can fail."""
 import numpy as np
 import pytest
 

@@ -1,4 +1,4 @@
-"""The structural obstruction of Theorems 2/3 as printed (pipeline.obstruction), from the plant's arrays."""
+"""The structural obstruction of Theorems 2/3 as printed (pipeline.model.obstruction), from the plant's arrays."""
 import numpy as np
 
 from pipeline.model.plant import I_DPTIE, N_STATES, block_diagonal

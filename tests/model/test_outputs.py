@@ -1,4 +1,4 @@
-"""C_x, C_e from the case files' choices (pipeline.outputs)."""
+"""C_x, C_e from the case files' choices (pipeline.model.outputs)."""
 import numpy as np
 import pytest
 

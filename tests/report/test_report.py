@@ -210,7 +210,7 @@ def test_foxglove_layout_committed_and_current():
     from pipeline.simulation import foxglove
 
     committed = foxglove.LAYOUT_PATH.read_text()
-    assert committed == foxglove.text(), "artifacts/foxglove_layout.json is stale: run python -m pipeline.foxglove"
+    assert committed == foxglove.text(), "artifacts/foxglove_layout.json is stale: run python -m pipeline.simulation.foxglove"
     lay = json_loads(committed)
     paths = [p["value"] for c in lay["configById"].values() for p in c["paths"]]
     assert len(lay["configById"]) == 3 and len(paths) == 9

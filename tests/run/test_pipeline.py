@@ -215,7 +215,7 @@ def test_case2_integrated_design_does_not_depend_on_the_linear_solver(pipeline_r
 
 def test_integrated_certificates_recheck_from_their_own_json(pipeline_run):
     """A reviewer re-checks the integrated design's certificate from certificate_integrated.json alone:
-    its matrices (``point``), rebuilt into the true-loop LMIs of pipeline.dissipative, pass the numpy
+    its matrices (``point``), rebuilt into the true-loop LMIs of pipeline.synthesis.dissipative, pass the numpy
     re-check at the certificate's gamma and margin, and the gains are synthesis_gains.csv's; every
     attempt records its status, time and whether the re-check accepted it."""
     import numpy as np

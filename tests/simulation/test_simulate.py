@@ -1,4 +1,4 @@
-"""Exact simulation (pipeline.simulate) against independent references."""
+"""Exact simulation (pipeline.simulation.simulate) against independent references."""
 from __future__ import annotations
 
 import dataclasses

@@ -1,6 +1,6 @@
 """Sensitivity study: the verdict rule, the grid (gamma line and varied choices) with a stand-in
 synthesis, fragility and flips, the two stages through their files (designs, then responses), the
-start certificate's checks, the metrics against pipeline.metrics, the synthesis adapter (the
+start certificate's checks, the metrics against pipeline.simulation.metrics, the synthesis adapter (the
 integrated cells are keeps_delta_a designs from the main design's point), and the session run."""
 from __future__ import annotations
 
@@ -412,7 +412,7 @@ def test_sensitivity_of_the_session_run(pipeline_run):
         assert d is not None, why
         ref = designs[(cell.n, "integrated")]
         for a, b in zip(d.areas, ref.areas):
-            # the ICA gains' spread across floating-point paths is below 3e-4 (pipeline/ica.py KAPPA_LADDER)
+            # the ICA gains' spread across floating-point paths is below 3e-4 (pipeline/synthesis/ica.py KAPPA_LADDER)
             np.testing.assert_allclose(a["K"], b["K"], rtol=1e-3)
             np.testing.assert_allclose(a["L1"], b["L1"], rtol=1e-3, atol=1e-3 * np.abs(b["L1"]).max())
         assert info["K_change"] == pytest.approx(integ.loc[integ["cell"] == cell.n, "K_change"].iloc[0], rel=1e-3)

@@ -1,4 +1,4 @@
-"""The true-loop certificate (pipeline.dissipative): its derivation checked as an identity, and its soundness."""
+"""The true-loop certificate (pipeline.synthesis.dissipative): its derivation checked as an identity, and its soundness."""
 from __future__ import annotations
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""pipeline.findings: the synthesis findings' polish table, read from the certificates of the session's run."""
+"""pipeline.synthesis.findings: the synthesis findings' polish table, read from the certificates of the session's run."""
 import json
 
 from pipeline.synthesis import findings
@@ -13,8 +13,8 @@ def _certs(out, case):
 def test_polish_table_shows_the_first_solve_and_the_accepted_point(pipeline_run):
     """Case 1's separated observers: the first "Solved" is far above the rule's minimum and the polish
     brings it down by more than 10x (the defect of rule.POLISH_MAX's docstring); no row is worse
-    after the polish, and every design made by the rule (pipeline.rule) has a row; the integrated design
-    of keeps_delta_a is made by pipeline.ica, which has no polish, and has none."""
+    after the polish, and every design made by the rule (pipeline.lmi.rule) has a row; the integrated design
+    of keeps_delta_a is made by pipeline.synthesis.ica, which has no polish, and has none."""
     for case in ("case1", "case2"):
         certs = _certs(pipeline_run.out, case)
         rows = findings.polish_rows(certs)

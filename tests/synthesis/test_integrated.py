@@ -1,4 +1,4 @@
-"""The integrated design (pipeline.integrated) and Case 2 with the interactions kept."""
+"""The integrated design (pipeline.synthesis.integrated) and Case 2 with the interactions kept."""
 import numpy as np
 import pytest
 

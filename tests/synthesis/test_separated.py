@@ -1,4 +1,4 @@
-"""The separated baseline (pipeline.separated): same gamma and rule, smallest certifiable gamma."""
+"""The separated baseline (pipeline.synthesis.separated): same gamma and rule, smallest certifiable gamma."""
 import numpy as np
 import pytest
 

@@ -1,4 +1,4 @@
-"""pipeline.sound: a design the pipeline calls certified for Eq. (14) IS, on the true loop, at N > 3.
+"""pipeline.synthesis.sound: a design the pipeline calls certified for Eq. (14) IS, on the true loop, at N > 3.
 
 Issue 18 item 1: for every design the pipeline calls certified (certified_loop = true_loop), on the
 chain and the ring of 10 and 20 areas (Table 1's areas repeated, bench/bench_scaling.py's systems),

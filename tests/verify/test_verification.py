@@ -1,4 +1,4 @@
-"""Checks of any design (pipeline.checks): H-inf of Eq. (14), eigenvalues, the obstruction."""
+"""Checks of any design (pipeline.verify.verification): H-inf of Eq. (14), eigenvalues, the obstruction."""
 
 
 from pipeline.verify import verification as checks
