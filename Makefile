@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test test-slow reproduce compare bench spread clean check
+.PHONY: venv test test-slow reproduce compare reference-check bench spread clean check
 
 venv: $(STAMP)
 
@@ -33,6 +33,10 @@ reproduce: $(STAMP)
 
 compare: $(STAMP)
 	@$(call RUN_PIPELINE,compare)
+
+# A reference made by other code than the checkout's is stale: exit 1, each stale stage printed.
+reference-check: $(STAMP)
+	@$(call RUN_PIPELINE,reference --check)
 
 check: $(STAMP)
 	@$(call RUN_PIPELINE,check $(FILE))

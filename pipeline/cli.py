@@ -72,6 +72,10 @@ def parser() -> argparse.ArgumentParser:
     ref.add_argument("--cases", default=None, help=argparse.SUPPRESS)   # accepted for old scripts; unused
     ref.add_argument("--out", default=str(REPO / "artifacts"))
     ref.add_argument("--reference", default=str(REPO / "artifacts" / "reference"))
+    ref.add_argument("--allow-dirty", action="store_true",
+                     help="copy a run made from uncommitted code (the manifest keeps git_dirty: true)")
+    ref.add_argument("--check", action="store_true",
+                     help="write nothing; exit 1 when the reference was made by other code than the checkout's")
     ref.set_defaults(func=commands.reference)
     b = sub.add_parser("bench", help="benchmarks: synthesis, simulation, whole pipeline")
     b.set_defaults(func=commands.bench)

@@ -457,7 +457,7 @@ def refset(pipeline_run, tmp_path_factory):
     ref = tmp_path_factory.mktemp("refset") / "reference"
     ref.mkdir()
     shutil.copy(compare.ROOT_TOLERANCES, ref / "tolerances.toml")
-    compare.write_reference(pipeline_run.out, ref)
+    compare.write_reference(pipeline_run.out, ref, allow_dirty=True)
     return pipeline_run.out, ref
 
 
@@ -675,7 +675,7 @@ def test_reference_takes_the_source_lock_and_keeps_files_it_did_not_write(capsys
     finally:
         release.set()
         th.join()
-    rc, _, err = _run(capsys, "reference", "--out", src, "--reference", ref)
+    rc, _, err = _run(capsys, "reference", "--out", src, "--reference", ref, "--allow-dirty")
     assert rc == 0, err
     assert (ref / "case1" / "my_notes.md").read_text() == "mine" and (ref / "README.txt").read_text() == "mine too"
     assert (ref / "case1" / "gains.csv").exists() and (ref / "manifest.json").exists()

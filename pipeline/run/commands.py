@@ -50,10 +50,20 @@ def compare(args) -> int:
 
 
 def reference(args) -> int:
-    """Refresh the reference set from a complete, verified run; print every file written."""
-    from .compare import write_reference
+    """Refresh the reference set from a complete, verified run of the committed code; print every
+    file written. ``--check``: write nothing; 1 when any stage of the reference was made by other
+    code than the checkout's (each such stage printed with the files that differ)."""
+    from .compare import stale_stages, write_reference
 
-    for p in write_reference(Path(args.out), Path(args.reference)):
+    if args.check:
+        stale = stale_stages(Path(args.reference))
+        for name, files in stale.items():
+            shown = ", ".join(files[:4]) + (f" and {len(files) - 4} more" if len(files) > 4 else "")
+            print(f"stale: {name}: {shown}")
+        print(f"{args.reference}: {len(stale)} stage(s) made by other code than the checkout's"
+              if stale else f"{args.reference}: every stage made by the checkout's code")
+        return 1 if stale else 0
+    for p in write_reference(Path(args.out), Path(args.reference), allow_dirty=args.allow_dirty):
         print(p)
     return 0
 

@@ -56,6 +56,7 @@ import pandas as pd
 from ..infra.artifacts import confined, write_bytes, write_text
 from ..infra.errors import InputError
 from ..infra.paths import REPO
+from ..infra.provenance import provenance
 from .comparators import (compare_digest, compare_json, compare_png, compare_svg_via_png, compare_table,
                           compare_text, digest_archive)
 from .tolerance import TOLERANCES, Collect, FileStats, Mismatch, load_tolerances, note, section
@@ -364,7 +365,51 @@ def verify_source(artifacts: Path) -> dict:
     return m
 
 
-def write_reference(artifacts: Path, reference: Path, cases=None) -> list[Path]:
+def source_problem(run_provenance: dict | None, head: dict) -> str | None:
+    """Why a run may not become the reference, or None: the reference must be made by the code CI
+    runs, so the run's manifest must record a clean tree (``git_dirty`` false) at the commit the
+    checkout is at now (``head``: ``provenance()`` of this checkout), and the checkout must be clean."""
+    prov = run_provenance or {}
+    commit, here = prov.get("git_commit"), head.get("git_commit")
+    if prov.get("git_dirty") is not False:
+        return ("the run was made from a tree with uncommitted changes" if prov.get("git_dirty")
+                else "the run's manifest does not say its tree was clean (no git provenance)")
+    if here is None or commit != here:
+        return f"the run was made at commit {str(commit)[:12]}, the checkout is at {str(here)[:12]}"
+    if head.get("git_dirty") is not False:
+        return "the checkout has uncommitted changes to tracked files"
+    return None
+
+
+def stale_stages(reference: Path, root: Path = REPO) -> dict[str, list[str]]:
+    """Stages of the reference whose recorded code inputs differ from the checkout's: {stage: files}.
+
+    A stage's key hashes the source of every package module it can reach and the lock file
+    (``stages._key``); the reference manifest records those hashes. A file whose hash differs,
+    that is gone, or that the stage would read now and the record lacks, makes the stage stale:
+    the reference was not made by this code."""
+    from ..infra.artifacts import sha256
+    from .codedeps import code_deps
+    from .stages import CASE_STAGES, LOCK, REPORT_MODULE
+
+    m = json.loads((Path(reference) / "manifest.json").read_bytes().decode("utf-8"))
+    modules = {s.name: s.module for s in CASE_STAGES}
+    out = {}
+    for name, rec in sorted(m.get("stages", {}).items()):
+        recorded = {k: v for k, v in rec.get("inputs", {}).items()
+                    if k.startswith("pipeline/") or k == LOCK.name}
+        module = REPORT_MODULE if name == "report" else modules.get(name.split("/")[-1])
+        if module is None:
+            out[name] = ["<no such stage>"]
+            continue
+        now = {str(p.relative_to(root)): sha256(p) for p in [*code_deps(module), LOCK]}
+        bad = sorted(k for k in recorded.keys() | now.keys() if recorded.get(k) != now.get(k))
+        if bad:
+            out[name] = bad
+    return out
+
+
+def write_reference(artifacts: Path, reference: Path, cases=None, allow_dirty: bool = False) -> list[Path]:
     """Refresh the reference set from a run's artifacts (reviewed like code).
 
     The source must be a complete, verified run (``verify_source``), and the two folders must not
@@ -374,6 +419,10 @@ def write_reference(artifacts: Path, reference: Path, cases=None) -> list[Path]:
     ``reference`` wrote (listed in the reference's previous manifest, or a digest beside an archive
     listed there) and this run no longer writes. Nothing else in the folder is touched, and the
     tolerance file stays. ``cases`` is accepted for the old call signature and ignored.
+
+    The run must come from a clean tree at the checkout's commit (``source_problem``), else
+    InputError; ``allow_dirty`` copies it anyway, and the copied manifest keeps the record
+    (``provenance.git_dirty``, ``git_commit``).
     """
     from .stages import run_lock
 
@@ -386,7 +435,12 @@ def write_reference(artifacts: Path, reference: Path, cases=None) -> list[Path]:
     tol = load_tolerances(reference / TOLERANCES)
     window = tol.get("archive", {}).get("window", 100)
     with run_lock(artifacts, 0.0, lambda s: None):
-        verify_source(artifacts)
+        source = verify_source(artifacts)
+        problem = None if allow_dirty else source_problem(source.get("provenance"), provenance())
+        if problem is not None:
+            raise InputError(artifacts / "manifest.json", "provenance",
+                             f"{problem}: a reference is made by committed code (commit, rerun "
+                             f"`make reproduce`, or pass --allow-dirty to record the exception)")
         previous = _manifest_artifacts(reference / "manifest.json") or {}
         ours = {(reference / rel).resolve() for rel in required_files(previous)}
         ours |= {(reference / rel).resolve() for rel in previous}

@@ -95,6 +95,9 @@ LOCK_NAME = ".lock"
 WARM_MODULES = ("pipeline.synthesis.integrated", "pipeline.synthesis.separated", "pipeline.studies.robustness",
                 "pipeline.studies.sensitivity", "pipeline.studies.formulations", "pipeline.studies.feasible_set")
 
+#: The report stage's module (its stage spec is built in ``plan``, not in CASE_STAGES).
+REPORT_MODULE = "report.document"
+
 #: Case-file fields the design stages read; the response stages also read the load schedule.
 DESIGN_FIELDS = ("name", "system", "published", "theorem", "synthesis", "regions")
 RESPONSE_FIELDS = DESIGN_FIELDS + ("simulation", "disturbance")
@@ -209,7 +212,7 @@ def plan(cases: list[Case], out: Path) -> list[Stage]:
     for c in cases:
         params |= _params(c, CASE_KEYS)
     names = tuple(s.name for s in stages)
-    report = Stage("report", "report.document", _call("report.document", "run", cases, out), [], params=params,
+    report = Stage("report", REPORT_MODULE, _call(REPORT_MODULE, "run", cases, out), [], params=params,
                    after=names, deps=names)
     return stages + [report]
 

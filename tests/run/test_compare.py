@@ -15,6 +15,7 @@ from pipeline.paper.cases import load_case
 from pipeline.model.design import from_published
 from pipeline.model.plant import build_plant
 from simcase import stage_inputs, write_manifest, write_short_case
+from pipeline.infra.errors import InputError
 
 TOL = """
 [archive]
@@ -39,7 +40,7 @@ def fresh(tmp_path_factory):
     ref.mkdir()
     (ref / "tolerances.toml").write_text(TOL)
     write_manifest(root / "fresh")
-    compare.write_reference(root / "fresh", ref)
+    compare.write_reference(root / "fresh", ref, allow_dirty=True)
     return root / "fresh", ref
 
 
@@ -202,7 +203,7 @@ def test_new_table_is_picked_up_and_compared_with_the_default_tolerance(fresh, t
     (r2 / "tolerances.toml").write_text(TOL + "\n[default]\ndefault = { atol = 0.0, rtol = 1e-6 }\n")
     pd.DataFrame({"gamma": [1.0, 2.0], "value": [0.5, 0.25]}).to_csv(src / "short" / "sensitivity.csv", index=False)
     write_manifest(src)                       # as the stage that writes it records it
-    written = compare.write_reference(src, r2)
+    written = compare.write_reference(src, r2, allow_dirty=True)
     assert r2 / "short" / "sensitivity.csv" in written
     assert compare.compare_dirs(src, r2) == []
     pd.DataFrame({"gamma": [1.0, 2.0], "value": [0.5, 0.2501]}).to_csv(src / "short" / "sensitivity.csv",
@@ -220,7 +221,7 @@ def test_reference_drops_large_archives_keeps_digests_and_removes_files_no_longe
     (r2 / "short" / "old_table.csv").write_text("a\n1\n")      # written by an earlier `reference` ...
     write_manifest(r2)                                           # ... so its manifest lists it
     (r2 / "short" / "my_notes.txt").write_text("mine")           # put there by hand: never removed
-    compare.write_reference(src, r2)
+    compare.write_reference(src, r2, allow_dirty=True)
     size = (src / "short" / archive.ARCHIVE_NAME).stat().st_size
     assert (r2 / "short" / archive.ARCHIVE_NAME).exists() == (size < compare.ARCHIVE_COPY_LIMIT)
     assert (r2 / "short" / compare.DIGEST).exists() and not (r2 / "short" / "old_table.csv").exists()
@@ -308,7 +309,7 @@ def test_full_run_reference_round_trip_and_each_kind_caught(pipeline_run, tmp_pa
     ref = tmp_path / "ref"
     ref.mkdir()
     shutil.copy(compare.ROOT_TOLERANCES, ref / "tolerances.toml")
-    compare.write_reference(out, ref)
+    compare.write_reference(out, ref, allow_dirty=True)
     names = {str(p.relative_to(ref)) for p in ref.rglob("*") if p.is_file()}
     for must in ("claims.csv", "report.md", "manifest.json", "case1/synthesis_gains.csv", "case1/findings.md",
                  "case1/certificate_integrated.json", "case2/timeseries_digest.json"):
@@ -414,3 +415,59 @@ def test_a_sampled_table_may_have_at_most_max_rows_off_rows_that_differ():
     two = ref.assign(settling=[11.0, float("inf"), 12.0])
     assert len(comparators.compare_table(two, ref, "d.csv", tol)) == 2
     assert comparators.compare_table(one, ref, "d.csv", dict(tol, max_rows_off=0)) != []
+
+
+# --------------------------------------------------------------------------- a reference made by HEAD (issue 28 item 3)
+
+HEAD = {"git_commit": "a" * 40, "git_dirty": False}
+
+
+@pytest.mark.parametrize("run, head, why", [
+    ({"git_commit": "a" * 40, "git_dirty": True}, HEAD, "uncommitted changes"),
+    ({}, HEAD, "does not say its tree was clean"),
+    ({"git_commit": "b" * 40, "git_dirty": False}, HEAD, "made at commit bbbbbbbbbbbb"),
+    ({"git_commit": "a" * 40, "git_dirty": False}, {"git_commit": "a" * 40, "git_dirty": True}, "checkout has"),
+])
+def test_a_run_from_other_code_may_not_become_the_reference(run, head, why):
+    assert why in compare.source_problem(run, head)
+
+
+def test_a_clean_run_at_the_checkouts_commit_may():
+    assert compare.source_problem(dict(HEAD), dict(HEAD)) is None
+
+
+def test_write_reference_refuses_a_dirty_run_unless_told(fresh, tmp_path):
+    out, _ = fresh
+    src, r2 = _copy(out, tmp_path), tmp_path / "ref2"
+    r2.mkdir()
+    (r2 / "tolerances.toml").write_text(TOL)
+    m = json.loads((src / "manifest.json").read_text())
+    m["provenance"] = {"git_commit": "0" * 40, "git_dirty": True}
+    (src / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(InputError, match="uncommitted changes.*--allow-dirty"):
+        compare.write_reference(src, r2)
+    assert sorted(p.name for p in r2.iterdir()) == ["tolerances.toml"]          # nothing written
+    compare.write_reference(src, r2, allow_dirty=True)
+    assert json.loads((r2 / "manifest.json").read_text())["provenance"]["git_dirty"] is True   # the record
+
+
+def test_stale_stages_names_the_stage_and_the_file(tmp_path):
+    """A reference stage whose recorded code hashes are the checkout's is current; one changed hash,
+    one file the stage no longer reads, one it reads that the record lacks: each makes it stale."""
+    from pipeline.infra.artifacts import sha256
+    from pipeline.infra.paths import REPO
+    from pipeline.run.codedeps import code_deps
+    from pipeline.run.stages import LOCK
+
+    now = {str(p.relative_to(REPO)): sha256(p) for p in [*code_deps("verify.audit"), LOCK]}
+    first = sorted(k for k in now if k.startswith("pipeline/"))[0]
+    stages = {"case1/audit": {"key": "k", "outputs": {}, "inputs": dict(now, **{"field:case1.name": "x"})},
+              "case2/audit": {"key": "k", "outputs": {}, "inputs": dict(now, **{first: "0" * 64})},
+              "report": {"key": "k", "outputs": {}, "inputs": {"pipeline/report.py": "0" * 64}},
+              "case1/readings": {"key": "k", "outputs": {}, "inputs": {}}}
+    (tmp_path / "manifest.json").write_text(json.dumps({"version": 1, "stages": stages}))
+    stale = compare.stale_stages(tmp_path)
+    assert "case1/audit" not in stale
+    assert stale["case2/audit"] == [first]
+    assert "pipeline/report.py" in stale["report"] and "pipeline/report/document.py" in stale["report"]
+    assert "pipeline/verify/readings.py" in stale["case1/readings"]
