@@ -44,6 +44,7 @@ os.environ["LFC_SOLVE_MEMO"] = "0"
 
 from pipeline.lmi import solve as lmi
 from pipeline.synthesis import stage as synthesis
+from pipeline.synthesis import integrated
 from pipeline.model import closedloop
 from pipeline.lmi import conic
 from pipeline.verify import hinf  # noqa: E402
@@ -150,7 +151,7 @@ def driver_rows(case, spec) -> list[tuple]:
     for vname in VARIANTS:
         conic._COEF_CACHE.clear()
         t0 = time.perf_counter()
-        out = lmi.synthesize(spec, vname, synthesis.formulation(case)["objective"])
+        out = lmi.synthesize(spec, vname, integrated.formulation(case)["objective"])
         wall = time.perf_counter() - t0
         rows.append((case.name, vname, len(out.attempts), wall, "certified" if out.certified else "not certified"))
     return rows
@@ -214,8 +215,8 @@ def main(argv: list[str]) -> int:
     for p in paths:
         case = load_case(p)
         plant = build_plant(case.system)
-        spec = synthesis.case_spec(plant, case)
-        for r in overhead_rows(case, spec, synthesis.formulation(case)["variant"]):
+        spec = integrated.case_spec(plant, case)
+        for r in overhead_rows(case, spec, integrated.formulation(case)["variant"]):
             ov = (r[4] - r[5]) / r[4] if r[4] == r[4] else float("nan")
             print(f"{r[0]:6s} {r[1]:28s} {r[2]:12s} {r[3]:28s} {r[4]:8.3f} {r[5]:10.3f} {100 * ov:8.1f}%  {r[6]}")
     print()
@@ -224,7 +225,7 @@ def main(argv: list[str]) -> int:
           f"{'overhead':>9s}  status")
     for p in paths:
         case = load_case(p)
-        spec = synthesis.case_spec(build_plant(case.system), case)
+        spec = integrated.case_spec(build_plant(case.system), case)
         for r in separated_rows(case, spec):
             ov = (r[4] - r[5]) / r[4]
             print(f"{r[0]:6s} {r[1]:18s} {r[2]:10s} {r[3]:22s} {r[4]:8.4f} {r[5]:10.4f} {100 * ov:8.1f}%  {r[6]}")
@@ -232,7 +233,7 @@ def main(argv: list[str]) -> int:
     print(f"{'case':6s} {'variant':28s} {'solves':>6s} {'driver s':>9s}  verdict")
     for p in paths:
         case = load_case(p)
-        spec = synthesis.case_spec(build_plant(case.system), case)
+        spec = integrated.case_spec(build_plant(case.system), case)
         for r in driver_rows(case, spec):
             print(f"{r[0]:6s} {r[1]:28s} {r[2]:6d} {r[3]:9.2f}  {r[4]}")
     print()

@@ -6,8 +6,8 @@ from pipeline.lmi.objectives import Objective
 
 def case_formulation(case, plant):
     """(spec, variant name) of the case file's integrated formulation."""
-    from pipeline.synthesis import stage as synthesis
-    return synthesis.case_spec(plant, case), synthesis.formulation(case)["variant"]
+    from pipeline.synthesis import integrated
+    return integrated.case_spec(plant, case), integrated.formulation(case)["variant"]
 
 
 def random_C(spec, seed):

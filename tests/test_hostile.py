@@ -20,7 +20,7 @@ import pytest
 from conftest import CASES, ROOT
 from conftest import run_cli as _run
 from pipeline.paper import cases as cases_mod
-from pipeline.lmi import sdp
+from pipeline.lmi import clarabel_call
 from pipeline.run import stages
 from pipeline.run.manifest import manifest_problem
 from pipeline.infra.errors import EXIT_ENVIRONMENT, EXIT_INPUT, InputError
@@ -200,9 +200,9 @@ def test_bad_dask_address_is_one_line_exit_4_quickly(capsys, monkeypatch, cases,
 
 def test_memo_folder_that_does_not_exist_is_named_at_the_start_exit_4(capsys, monkeypatch, cases, tmp_path):
     """Issue 20 item 5."""
-    monkeypatch.setenv(sdp.MEMO_DIR_ENV, str(tmp_path / "no-such-memo"))
+    monkeypatch.setenv(clarabel_call.MEMO_DIR_ENV, str(tmp_path / "no-such-memo"))
     rc, _, err = _run(capsys, "reproduce", "--cases", cases, "--out", tmp_path / "out")
-    assert rc == EXIT_ENVIRONMENT and sdp.MEMO_DIR_ENV in _one_error_line(err)
+    assert rc == EXIT_ENVIRONMENT and clarabel_call.MEMO_DIR_ENV in _one_error_line(err)
     assert len([ln for ln in err.splitlines() if ln.strip()]) == 1
     assert not (tmp_path / "out").exists()
 
@@ -212,7 +212,7 @@ def test_memo_folder_inside_the_output_or_reference_is_refused(capsys, monkeypat
     target = stages.REFERENCE if where == "reference" else tmp_path / where
     if where != "reference":
         target.mkdir(parents=True)
-    monkeypatch.setenv(sdp.MEMO_DIR_ENV, str(target))
+    monkeypatch.setenv(clarabel_call.MEMO_DIR_ENV, str(target))
     before = sorted(p.name for p in stages.REFERENCE.rglob("*"))
     rc, _, err = _run(capsys, "reproduce", "--cases", cases, "--out", tmp_path / "out")
     assert rc == EXIT_ENVIRONMENT and "overlaps" in _one_error_line(err)
@@ -221,7 +221,7 @@ def test_memo_folder_inside_the_output_or_reference_is_refused(capsys, monkeypat
 
 def test_memo_folder_above_the_output_folder_is_accepted(capsys, monkeypatch, cases, tmp_path):
     """The memo writes its .npz files into the folder itself, never below it."""
-    monkeypatch.setenv(sdp.MEMO_DIR_ENV, str(tmp_path))
+    monkeypatch.setenv(clarabel_call.MEMO_DIR_ENV, str(tmp_path))
     rc, _, err = _run(capsys, "reproduce", "--cases", cases, "--out", tmp_path / "out", "--dry-run")
     assert rc == 0, err
 
@@ -252,7 +252,7 @@ def test_manifest_with_string_seconds_runs_the_graph_scheduler(tmp_path):
 # --------------------------------------------------------------------------- processes (subprocesses)
 
 def _env(**extra) -> dict:
-    env = {k: v for k, v in os.environ.items() if k not in (sdp.MEMO_DIR_ENV, runner.ENV_DASK, runner.ENV_WORKERS)}
+    env = {k: v for k, v in os.environ.items() if k not in (clarabel_call.MEMO_DIR_ENV, runner.ENV_DASK, runner.ENV_WORKERS)}
     return env | {"LFC_PROGRESS": "0"} | extra
 
 

@@ -91,19 +91,23 @@ class Table:
         return next((e for e in self.entries if e.name == name), None)
 
 
-def _c(name, meaning, unit="-", kind="float", **kw) -> Column:
+def _number_column(name, meaning, unit="-", kind="float", **kw) -> Column:
+    """A numeric column (float unless ``kind`` says int) with its unit."""
     return Column(name, meaning, unit, kind, **kw)
 
 
-def _s(name, meaning, **kw) -> Column:
+def _text_column(name, meaning, **kw) -> Column:
+    """A text column."""
     return Column(name, meaning, "text", "str", **kw)
 
 
-def _b(name, meaning, **kw) -> Column:
+def _flag_column(name, meaning, **kw) -> Column:
+    """A True/False column."""
     return Column(name, meaning, "-", "bool", **kw)
 
 
-def _idx(name, meaning, **kw) -> Column:
+def _index_column(name, meaning, **kw) -> Column:
+    """An integer column that indexes the rows (area, step, cell, ...)."""
     return Column(name, meaning, "-", "int", index=True, **kw)
 
 
@@ -117,27 +121,27 @@ DESIGN_NAMES = (
     ("separated_matched", "the baseline re-designed with its controller gain bounds capped at the integrated "
      "design's rho_K,i (matched effort; only when their ||K_i|| differ a lot)"),
     ("lmi_as_printed", "verification.csv only; not a design: the measured obstruction of Theorems 2/3 as printed"))
-DESIGN = _s("design", "which gains (see Designs above)")
-AREA_COL = _idx("area", "control area i (1-based, as in the paper)")
-CASE = _s("case", "case name (`case1` = Section 4.1, `case2` = Section 4.2)")
+DESIGN = _text_column("design", "which gains (see Designs above)")
+AREA_COL = _index_column("area", "control area i (1-based, as in the paper)")
+CASE = _text_column("case", "case name (`case1` = Section 4.1, `case2` = Section 4.2)")
 #: Comparison operators of a ``comparison`` cell; a cell may add a note in parentheses after it.
 COMPARISONS = ("value < limit", "value <= limit", "value > limit", "value >= limit", "|value| < limit",
                "|value| <= limit")
 _OPS = {"value < limit": lambda v, x: v < x, "value <= limit": lambda v, x: v <= x,
         "value > limit": lambda v, x: v > x, "value >= limit": lambda v, x: v >= x,
         "|value| < limit": lambda v, x: abs(v) < x, "|value| <= limit": lambda v, x: abs(v) <= x}
-COMPARISON = _s("comparison", "which way the check goes: `passed` = (value <op> limit), one of "
+COMPARISON = _text_column("comparison", "which way the check goes: `passed` = (value <op> limit), one of "
                 + ", ".join(f"`{c}`" for c in COMPARISONS) + ", optionally followed by a note in parentheses")
 SIGNAL_UNITS = {"df": "Hz", "dPtie": "pu", "ACE": "pu", "u": "pu", "d": "pu"}
 MATRICES = ("K", "L", "L1", "Phi", "G", "H")
 
-_MATRIX = _s("matrix", "which matrix of area i: `K` = K_i (controller u_i = -K_i xhat_i, Eq. (11), 1 x 5), "
+_MATRIX = _text_column("matrix", "which matrix of area i: `K` = K_i (controller u_i = -K_i xhat_i, Eq. (11), 1 x 5), "
              "`L` = L_i = [L_i1, L_i2] (observer gain, Eq. (3)), `L1` = L_i1, `Phi` = Phi_i, `G` = G_i, "
              "`H` = H_i (the observer of Eq. (3))", values=MATRICES)
-_ROW = _idx("row", "row of the entry (1-based)")
-_COL = _idx("col", "column of the entry (1-based)")
+_ROW = _index_column("row", "row of the entry (1-based)")
+_COL = _index_column("col", "column of the entry (1-based)")
 _GAIN_COLS = (DESIGN, AREA_COL, _MATRIX, _ROW, _COL,
-              _c("value", "the entry (units of the matrix: K_i maps the states' units (Hz, pu) to pu)"))
+              _number_column("value", "the entry (units of the matrix: K_i maps the states' units (Hz, pu) to pu)"))
 _STATES = ("the area's state vector is [df_i (Hz), dPg_i (pu), dPv_i (pu), dPtie_i (pu), int ACE_i (pu s)]")
 
 
@@ -240,98 +244,98 @@ _SENS_AXIS_DOC = ("what the cell varies: `gamma` (the gamma line, the case file'
 
 def _sens_cell_columns():
     """The columns that say what a cell of the sensitivity study is (both of its CSVs)."""
-    return (_s("axis", _SENS_AXIS_DOC, values=_SENS_AXES),
-            _s("value", "the varied choice's value at the cell (the gamma on the gamma line; a number or a name)"),
-            _c("factor", "value / the case file's value (numeric choices; rule_steps: over the study's 3; empty for "
+    return (_text_column("axis", _SENS_AXIS_DOC, values=_SENS_AXES),
+            _text_column("value", "the varied choice's value at the cell (the gamma on the gamma line; a number or a name)"),
+            _number_column("factor", "value / the case file's value (numeric choices; rule_steps: over the study's 3; empty for "
                "outputs and formulation)", required=False),
-            _c("gamma", "H-inf level of the cell (both designs)", "pu/pu"),
-            _c("gamma_factor", "gamma / the case file's gamma"),
-            _c("eps1", "eps_1 of the case file (recorded: enters neither design)"),
-            _c("eps2", "eps_2 of the case file (recorded: enters neither design)"),
-            _s("Cx", "C_x choice at the cell (`identity`, `frequency`, ...)"),
-            _s("Ce", "C_e choice at the cell"))
+            _number_column("gamma", "H-inf level of the cell (both designs)", "pu/pu"),
+            _number_column("gamma_factor", "gamma / the case file's gamma"),
+            _number_column("eps1", "eps_1 of the case file (recorded: enters neither design)"),
+            _number_column("eps2", "eps_2 of the case file (recorded: enters neither design)"),
+            _text_column("Cx", "C_x choice at the cell (`identity`, `frequency`, ...)"),
+            _text_column("Ce", "C_e choice at the cell"))
 
 
 def _sens_rule_columns():
-    return (_c("observer_decay", "integrated keeps_delta_a rule: observers' decay bound alpha (Re eig(Phi_i) < "
+    return (_number_column("observer_decay", "integrated keeps_delta_a rule: observers' decay bound alpha (Re eig(Phi_i) < "
                "-alpha; empty for the other designs)", "1/s", required=False),
-            _c("observer_weight", "integrated keeps_delta_a rule: weight of sum_i ||L_i1||_F^2 (empty for the other "
+            _number_column("observer_weight", "integrated keeps_delta_a rule: weight of sum_i ||L_i1||_F^2 (empty for the other "
                "designs)", required=False),
-            _c("steps", "integrated keeps_delta_a rule steps from the main design's point (empty for the other "
+            _number_column("steps", "integrated keeps_delta_a rule steps from the main design's point (empty for the other "
                "designs)", kind="int", required=False),
-            _c("feasibility_steps", "phase-1 steps the keeps_delta_a design took from that point (0: it was "
+            _number_column("feasibility_steps", "phase-1 steps the keeps_delta_a design took from that point (0: it was "
                "certified at the cell as it was)", kind="int", required=False),
-            _c("K_change", "max over areas of ||K_i - K_i0||_F / ||K_i0||_F, K_i0 the main design's (synthesis_gains.csv "
+            _number_column("K_change", "max over areas of ||K_i - K_i0||_F / ||K_i0||_F, K_i0 the main design's (synthesis_gains.csv "
                "`integrated`; empty for the separated baseline and uncertified designs)", required=False),
-            _c("L1_change", "the same for L_i1", required=False))
+            _number_column("L1_change", "the same for L_i1", required=False))
 
 _QUANT = (("p05", "5 %"), ("p50", "median"), ("p95", "95 %"))
 
 
 def _robustness_columns():
-    cols = [CASE, DESIGN, _c("n_draws", "Monte Carlo draws", kind="int"),
-            _c("seed", "SeedSequence seed of the draws", kind="int"),
-            _c("fraction_stable", "fraction of draws whose global loop (less the conserved mode) is stable"),
-            _c("n_unstable", "number of unstable draws", kind="int"),
-            _c("max_re_p95", "95 % quantile of max Re over the draws (unstable counts)", "1/s"),
-            _c("max_re_max", "largest max Re over the draws", "1/s"),
-            _c("hinf_nominal", "||G_zcd||_inf on the nominal plant (case's C_x, C_e)", "pu/pu"),
-            _c("n_hinf", "draws with an H-inf norm (the first n_hinf)", kind="int")]
-    cols += [_c(f"hinf_{k}", f"{q} quantile of the H-inf norm over those draws (inf = unstable)", "pu/pu")
+    cols = [CASE, DESIGN, _number_column("n_draws", "Monte Carlo draws", kind="int"),
+            _number_column("seed", "SeedSequence seed of the draws", kind="int"),
+            _number_column("fraction_stable", "fraction of draws whose global loop (less the conserved mode) is stable"),
+            _number_column("n_unstable", "number of unstable draws", kind="int"),
+            _number_column("max_re_p95", "95 % quantile of max Re over the draws (unstable counts)", "1/s"),
+            _number_column("max_re_max", "largest max Re over the draws", "1/s"),
+            _number_column("hinf_nominal", "||G_zcd||_inf on the nominal plant (case's C_x, C_e)", "pu/pu"),
+            _number_column("n_hinf", "draws with an H-inf norm (the first n_hinf)", kind="int")]
+    cols += [_number_column(f"hinf_{k}", f"{q} quantile of the H-inf norm over those draws (inf = unstable)", "pu/pu")
              for k, q in _QUANT]
-    cols += [_c("peak_df_nominal", "max_i max_t |df_i| after the first load step, nominal plant", "Hz")]
-    cols += [_c(f"peak_df_{k}", f"{q} quantile of peak |df| over the draws", "Hz") for k, q in _QUANT]
-    cols += [_c("settling_nominal", "max_i 2 % settling time of df_i after the first step, nominal (empty: not "
+    cols += [_number_column("peak_df_nominal", "max_i max_t |df_i| after the first load step, nominal plant", "Hz")]
+    cols += [_number_column(f"peak_df_{k}", f"{q} quantile of peak |df| over the draws", "Hz") for k, q in _QUANT]
+    cols += [_number_column("settling_nominal", "max_i 2 % settling time of df_i after the first step, nominal (empty: not "
                 "settled)", "s"),
-             _c("fraction_settled", "fraction of draws settled inside the window")]
-    cols += [_c(f"settling_{k}", f"{q} quantile of the settling time (inf = not settled)", "s") for k, q in _QUANT]
-    cols += [_c("n_exact_fallback", "draws recomputed with the exact block exponential", kind="int"),
-             _c("margin_s", "deterministic margin: largest s with every direction stable on [0, s] (factors 1 + s "
+             _number_column("fraction_settled", "fraction of draws settled inside the window")]
+    cols += [_number_column(f"settling_{k}", f"{q} quantile of the settling time (inf = not settled)", "s") for k, q in _QUANT]
+    cols += [_number_column("n_exact_fallback", "draws recomputed with the exact block exponential", kind="int"),
+             _number_column("margin_s", "deterministic margin: largest s with every direction stable on [0, s] (factors 1 + s "
                 "r v)"),
-             _b("margin_capped", "every direction stable up to the cap S_CAP = 1.9"),
-             _idx("margin_direction", "the direction that set the margin (1-based)",
+             _flag_column("margin_capped", "every direction stable up to the cap S_CAP = 1.9"),
+             _index_column("margin_direction", "the direction that set the margin (1-based)",
                   zero="none: every direction stable up to the cap"),
-             _c("vertex_fraction_stable", "fraction of the directions' vertices (s = 1) that are stable"),
-             _c("n_directions", "number of sign-vector directions", kind="int"),
-             _s("Cx", "C_x of z_c used for the H-inf norms"), _s("Ce", "C_e of z_c"),
-             _c("step_time", "time of the first load step (the one simulated)", "s"),
-             _c("window_s", "length of the simulated window after the step", "s"),
-             _s("band_rule", "how the settling band is set")]
+             _number_column("vertex_fraction_stable", "fraction of the directions' vertices (s = 1) that are stable"),
+             _number_column("n_directions", "number of sign-vector directions", kind="int"),
+             _text_column("Cx", "C_x of z_c used for the H-inf norms"), _text_column("Ce", "C_e of z_c"),
+             _number_column("step_time", "time of the first load step (the one simulated)", "s"),
+             _number_column("window_s", "length of the simulated window after the step", "s"),
+             _text_column("band_rule", "how the settling band is set")]
     return tuple(cols)
 
 
 def _draws_columns():
-    cols = [_idx("draw", "draw number (1-based; draw k uses SeedSequence(seed, spawn_key=(k - 1,)))")]
+    cols = [_index_column("draw", "draw number (1-based; draw k uses SeedSequence(seed, spawn_key=(k - 1,)))")]
     for p, what in (("M", "inertia M_i"), ("D", "damping D_i"), ("T_ch", "turbine time constant T_ch,i"),
                     ("T_g", "governor time constant T_g,i"), ("R", "droop R_i")):
-        cols.append(_c(f"{p}_{{i}}", f"factor multiplying area i's {what} of Table 1 (i 1-based)"))
-    cols.append(_c("T_{i}{j}", "factor multiplying the tie-line coefficient T_ij = T_ji of Table 1 (i < j, 1-based)"))
-    cols += [_b("{design}_stable", "the design's global loop, less the conserved mode, is stable at this draw"),
-             _c("{design}_max_re", "its max Re (less the conserved mode)", "1/s"),
-             _c("{design}_hinf", "its ||G_zcd||_inf (inf = unstable; empty after the first n_hinf draws)", "pu/pu",
+        cols.append(_number_column(f"{p}_{{i}}", f"factor multiplying area i's {what} of Table 1 (i 1-based)"))
+    cols.append(_number_column("T_{i}{j}", "factor multiplying the tie-line coefficient T_ij = T_ji of Table 1 (i < j, 1-based)"))
+    cols += [_flag_column("{design}_stable", "the design's global loop, less the conserved mode, is stable at this draw"),
+             _number_column("{design}_max_re", "its max Re (less the conserved mode)", "1/s"),
+             _number_column("{design}_hinf", "its ||G_zcd||_inf (inf = unstable; empty after the first n_hinf draws)", "pu/pu",
                 required=False),
-             _c("{design}_peak_df", "max_i max_t |df_i| after the first load step (inf = unstable)", "Hz"),
-             _c("{design}_settling", "max_i 2 % settling time of df_i (empty = not settled)", "s")]
+             _number_column("{design}_peak_df", "max_i max_t |df_i| after the first load step (inf = unstable)", "Hz"),
+             _number_column("{design}_settling", "max_i 2 % settling time of df_i (empty = not settled)", "s")]
     return tuple(cols)
 
 
 def _sensitivity_columns():
-    cols = [CASE, _idx("cell", "the cell's integrated synthesis (sensitivity_designs.csv `cell`)"),
+    cols = [CASE, _index_column("cell", "the cell's integrated synthesis (sensitivity_designs.csv `cell`)"),
             *_sens_cell_columns(),
-            _s("integrated_formulation", "the integrated design's formulation at the cell (`keeps_delta_a`, or the "
+            _text_column("integrated_formulation", "the integrated design's formulation at the cell (`keeps_delta_a`, or the "
                "simplified variant on the `formulation` axis)"),
             *_sens_rule_columns(),
-            _idx("separated_cell", "the cell of the separated design it is compared with (the same gamma, C_x, C_e)"),
-            _b("{design}_certified", "the design (`integrated` or `separated`) is certified at the cell")]
-    cols += [_c(f"{{design}}_{k}", f"{m} (empty when not certified)", u, required=False) for k, m, u in _SENS_METRICS]
-    cols += [_c(f"{k}_ratio", f"integrated / separated {k} (empty when not comparable)")
+            _index_column("separated_cell", "the cell of the separated design it is compared with (the same gamma, C_x, C_e)"),
+            _flag_column("{design}_certified", "the design (`integrated` or `separated`) is certified at the cell")]
+    cols += [_number_column(f"{{design}}_{k}", f"{m} (empty when not certified)", u, required=False) for k, m, u in _SENS_METRICS]
+    cols += [_number_column(f"{k}_ratio", f"integrated / separated {k} (empty when not comparable)")
              for k in ("itae", "peak", "u2", "u2_dev")]
-    cols += [_s("verdict", "the rule (sensitivity_summary.csv `rule`) at the cell",
+    cols += [_text_column("verdict", "the rule (sensitivity_summary.csv `rule`) at the cell",
                 values=("integrated", "separated", "mixed", "not_comparable")),
-             _b("integrated_beats_separated", "verdict is `integrated` (empty when not comparable)"),
-             _s("reason", "why not comparable", values=("both_uncertified", "integrated_uncertified",
+             _flag_column("integrated_beats_separated", "verdict is `integrated` (empty when not comparable)"),
+             _text_column("reason", "why not comparable", values=("both_uncertified", "integrated_uncertified",
                                                          "separated_uncertified")),
-             _s("{design}_note", "why that design is not certified at the cell")]
+             _text_column("{design}_note", "why that design is not certified at the cell")]
     return tuple(cols)
 
 
@@ -363,35 +367,35 @@ def _front_entries():
 
 
 def _sensitivity_summary_columns():
-    return (CASE, _s("rule", "the one rule applied to every cell, stated before measuring"),
-            _c("n_cells", "cells of the study (gamma line and varied choices)", kind="int"),
-            _c("n_comparable", "cells with both designs certified", kind="int"),
-            _c("n_integrated", "cells with verdict `integrated`", kind="int"),
-            _c("n_separated", "cells with verdict `separated`", kind="int"),
-            _c("n_mixed", "cells with verdict `mixed`", kind="int"),
-            _c("n_not_comparable", "cells with verdict `not_comparable`", kind="int"),
-            _s("gamma_factors", "the gamma line's factors on the paper's gamma (`; `-separated)"),
-            _c("paper_cell_gamma", "the paper's gamma", "pu/pu"), _c("paper_cell_eps1", "the paper's eps1"),
-            _c("paper_cell_eps2", "the paper's eps2"), _s("paper_cell_verdict", "verdict at the paper's gamma (line)"),
-            _s("paper_cell_reason", "why not comparable there (empty if comparable)"),
-            _c("compare_gamma", "the comparison gamma: the paper's when both designs are certified there, else the "
+    return (CASE, _text_column("rule", "the one rule applied to every cell, stated before measuring"),
+            _number_column("n_cells", "cells of the study (gamma line and varied choices)", kind="int"),
+            _number_column("n_comparable", "cells with both designs certified", kind="int"),
+            _number_column("n_integrated", "cells with verdict `integrated`", kind="int"),
+            _number_column("n_separated", "cells with verdict `separated`", kind="int"),
+            _number_column("n_mixed", "cells with verdict `mixed`", kind="int"),
+            _number_column("n_not_comparable", "cells with verdict `not_comparable`", kind="int"),
+            _text_column("gamma_factors", "the gamma line's factors on the paper's gamma (`; `-separated)"),
+            _number_column("paper_cell_gamma", "the paper's gamma", "pu/pu"), _number_column("paper_cell_eps1", "the paper's eps1"),
+            _number_column("paper_cell_eps2", "the paper's eps2"), _text_column("paper_cell_verdict", "verdict at the paper's gamma (line)"),
+            _text_column("paper_cell_reason", "why not comparable there (empty if comparable)"),
+            _number_column("compare_gamma", "the comparison gamma: the paper's when both designs are certified there, else the "
                "smallest gamma of the line above it where they are (empty: none)", "pu/pu", required=False),
-            _s("compare_gamma_reason", "why that gamma"),
-            _s("varied_gammas", "the gammas of the varied-choice cells (`; `-separated)"),
-            _s("axes_varied", "the axes other than gamma that have cells (`; `-separated)"),
-            _s("axes_not_varied", "each choice not varied in this case, with why (`axis: why; ...`)"),
-            _c("integrated_steps", "rule steps of the keeps_delta_a cells (empty: the case's design is a variant)",
+            _text_column("compare_gamma_reason", "why that gamma"),
+            _text_column("varied_gammas", "the gammas of the varied-choice cells (`; `-separated)"),
+            _text_column("axes_varied", "the axes other than gamma that have cells (`; `-separated)"),
+            _text_column("axes_not_varied", "each choice not varied in this case, with why (`axis: why; ...`)"),
+            _number_column("integrated_steps", "rule steps of the keeps_delta_a cells (empty: the case's design is a variant)",
                kind="int", required=False),
-            _s("integrated_start", "where each integrated keeps_delta_a cell starts"),
-            _s("beats_by_axis", "per axis, comparable cells where integrated beats separated over comparable cells "
+            _text_column("integrated_start", "where each integrated keeps_delta_a cell starts"),
+            _text_column("beats_by_axis", "per axis, comparable cells where integrated beats separated over comparable cells "
                "(`axis: k/n (m not comparable)`, `; `-separated)"),
-            _b("fragile", "integrated_beats_separated takes both values over the comparable cells of any axis"),
-            _s("fragile_axes", "the axes along which a flip is listed (`; `-separated)"),
-            _s("verdict_if_not_fragile", "the verdict when it is not fragile (empty otherwise)"),
-            _c("n_flips", "flips listed", kind="int"),
-            _s("flips", "where integrated_beats_separated changes: neighbouring comparable gammas of the line, and "
+            _flag_column("fragile", "integrated_beats_separated takes both values over the comparable cells of any axis"),
+            _text_column("fragile_axes", "the axes along which a flip is listed (`; `-separated)"),
+            _text_column("verdict_if_not_fragile", "the verdict when it is not fragile (empty otherwise)"),
+            _number_column("n_flips", "flips listed", kind="int"),
+            _text_column("flips", "where integrated_beats_separated changes: neighbouring comparable gammas of the line, and "
                "each varied cell against the line's cell at its gamma (`; `-separated)"),
-            _s("three_way_flips", "the same neighbours whose three-way verdict differs"))
+            _text_column("three_way_flips", "the same neighbours whose three-way verdict differs"))
 
 
 TABLES: dict[str, Table] = {t.name: t for t in [
@@ -402,93 +406,93 @@ TABLES: dict[str, Table] = {t.name: t for t in [
     Table("gain_comparison.csv", "<case>/", "synthesis", "synthesised gains against the printed ones: entrywise "
           "rows, and one normwise row per design, area and matrix (K, L1) with row = col = 0", (
               DESIGN, AREA_COL, _MATRIX,
-              _idx("row", "row of the entry (1-based)", zero="the whole matrix (normwise row; then col = 0 too)"),
-              _idx("col", "column of the entry (1-based)", zero="the whole matrix (normwise row; then row = 0 too)"),
-              _c("published", "printed entry (normwise row: ||M_i,pub||_F)"),
-              _c("reproduced", "our entry (normwise row: ||M_i||_F)"),
-              _c("abs_diff", "|reproduced - published| (normwise row: ||M_i - M_i,pub||_F)"),
-              _c("rel_diff", "abs_diff / |published| (fraction, 1 = 100 %; empty when the printed entry is 0)")),
+              _index_column("row", "row of the entry (1-based)", zero="the whole matrix (normwise row; then col = 0 too)"),
+              _index_column("col", "column of the entry (1-based)", zero="the whole matrix (normwise row; then row = 0 too)"),
+              _number_column("published", "printed entry (normwise row: ||M_i,pub||_F)"),
+              _number_column("reproduced", "our entry (normwise row: ||M_i||_F)"),
+              _number_column("abs_diff", "|reproduced - published| (normwise row: ||M_i - M_i,pub||_F)"),
+              _number_column("rel_diff", "abs_diff / |published| (fraction, 1 = 100 %; empty when the printed entry is 0)")),
           key=("design", "area", "matrix", "row", "col")),
     Table("consistency.csv", "<case>/", "audit", "cond1-cond4, Eqs. (6)-(9), for the printed gains", (
-        AREA_COL, _s("condition", "cond1 .. cond4", values=("cond1", "cond2", "cond3", "cond4")),
-        _s("equation", "the condition, with its compiled equation number"),
-        _c("max_residual", "largest |entry| of the condition's left-hand side (units of the matrix)"),
-        _c("printed_precision", "largest residual the printed digits can explain"),
-        _b("passed", "max_residual <= printed_precision")), key=("area", "condition")),
+        AREA_COL, _text_column("condition", "cond1 .. cond4", values=("cond1", "cond2", "cond3", "cond4")),
+        _text_column("equation", "the condition, with its compiled equation number"),
+        _number_column("max_residual", "largest |entry| of the condition's left-hand side (units of the matrix)"),
+        _number_column("printed_precision", "largest residual the printed digits can explain"),
+        _flag_column("passed", "max_residual <= printed_precision")), key=("area", "condition")),
     Table("eigenvalues.csv", "<case>/", "audit", "eigenvalues of every design's loops, one per row", (
         DESIGN,
-        _s("scope", "`area{i}` = area i's own loop (i 1-based); `global` = the interconnected loop; `composite` "
+        _text_column("scope", "`area{i}` = area i's own loop (i 1-based); `global` = the interconnected loop; `composite` "
            "= Eq. (14)"),
-        _s("system", "`controller` = A_i - B_i K_i (globally A + Delta A - B K), `observer` = Phi_i (globally "
+        _text_column("system", "`controller` = A_i - B_i K_i (globally A + Delta A - B K), `observer` = Phi_i (globally "
            "diag Phi_i), `closed_loop` = the composite state [x; e] of Eq. (14)",
            values=("controller", "observer", "closed_loop")),
-        _c("real", "Re lambda", "1/s"), _c("imag", "Im lambda", "rad/s"),
-        _c("strip_low", "left edge a of Theorem 3's strip a < Re < b (empty without a strip)", "1/s"),
-        _c("strip_high", "right edge b of the strip (empty without a strip)", "1/s"),
-        _b("inside", "a < Re lambda < b (empty without a strip)"),
-        _s("mode", "`conserved_tie_sum` for the eigenvalue 0 of sum_i dPtie_i, conserved for every gain "
+        _number_column("real", "Re lambda", "1/s"), _number_column("imag", "Im lambda", "rad/s"),
+        _number_column("strip_low", "left edge a of Theorem 3's strip a < Re < b (empty without a strip)", "1/s"),
+        _number_column("strip_high", "right edge b of the strip (empty without a strip)", "1/s"),
+        _flag_column("inside", "a < Re lambda < b (empty without a strip)"),
+        _text_column("mode", "`conserved_tie_sum` for the eigenvalue 0 of sum_i dPtie_i, conserved for every gain "
            "(Eq. (1)); empty otherwise", values=("conserved_tie_sum",)))),
     Table("verification.csv", "<case>/", "checks", "checks independent of the LMIs, one per row", (
-        DESIGN, _s("check", "what is measured: `hinf_<Cx>_<Ce>` (||G_zcd||_inf of Eq. (14) vs gamma), "
+        DESIGN, _text_column("check", "what is measured: `hinf_<Cx>_<Ce>` (||G_zcd||_inf of Eq. (14) vs gamma), "
                    "`..._vs_python_control` (relative difference of our norm and python-control's), "
                    "`conserved_mode_eigenvalue`, `composite_stable_without_conserved_mode`, "
                    "`<scope>_<system>[_without_conserved_mode]_max_re` / `_min_re` (vs the strip's b / a, or 0), "
                    "`gamma_sep` (the baseline's gamma vs the case's), and for `lmi_as_printed` the obstruction "
                    "`max_rel_wT_Omega11_w`, `min_wT_strip_right_w`; scopes carry 1-based area numbers "
                    "(`area2_observer_max_re`)"),
-        _c("value", "measured value (units of the check: 1/s for eigenvalue bounds, pu/pu for H-inf norms, "
+        _number_column("value", "measured value (units of the check: 1/s for eigenvalue bounds, pu/pu for H-inf norms, "
            "fraction for relative differences)"),
         COMPARISON,
-        _c("limit", "the bound it is compared with (same unit as value)"),
-        _b("passed", "the comparison holds")), key=("design", "check")),
+        _number_column("limit", "the bound it is compared with (same unit as value)"),
+        _flag_column("passed", "the comparison holds")), key=("design", "check")),
     Table("formulations.csv", "<case>/", "studies/formulations", "the formulation sweep, tidy: one row per "
           "formulation (variant, C_x, C_e), metric and area; numbers and booleans (as 1/0) in `value`, statuses "
           "and reasons in `text`", (
-              _s("variant", "LMI variant (report appendix B): `as_printed`, `decoupled`, "
+              _text_column("variant", "LMI variant (report appendix B): `as_printed`, `decoupled`, "
                  "`interactions_as_uncertainty`"),
-              _s("Cx", "performance output C_x of z_c = C_x x + C_e e: `identity`, `frequency` (the df_i), `zero`",
+              _text_column("Cx", "performance output C_x of z_c = C_x x + C_e e: `identity`, `frequency` (the df_i), `zero`",
                  values=("identity", "frequency", "zero")),
-              _s("Ce", "performance output C_e of z_c", values=("identity", "frequency", "zero")),
-              _b("in_case_file", "this formulation is the case file's (the integrated design)"),
-              _s("metric", "what the row holds (table below)"),
-              _idx("area", "area i of a per-area metric (1-based)", zero="not per area"),
-              _c("value", "the metric's number (booleans as 1/0; empty for a text metric or when not computed)",
+              _text_column("Ce", "performance output C_e of z_c", values=("identity", "frequency", "zero")),
+              _flag_column("in_case_file", "this formulation is the case file's (the integrated design)"),
+              _text_column("metric", "what the row holds (table below)"),
+              _index_column("area", "area i of a per-area metric (1-based)", zero="not per area"),
+              _number_column("value", "the metric's number (booleans as 1/0; empty for a text metric or when not computed)",
                  "see metric"),
-              _s("text", "the metric's text (empty for a numeric metric)")),
+              _text_column("text", "the metric's text (empty for a numeric metric)")),
           key=("variant", "Cx", "Ce", "metric", "area"), entry_column="metric", entries=_formulation_entries()),
     Table("metrics.csv", "<case>/", "metrics", "time-response and control-effort metrics, tidy: one value per "
           "row, per design, area, signal, load step and metric; the window runs from the step to the next one "
           "(or to the horizon), y_f = 0", (
               DESIGN, AREA_COL,
-              _s("signal", "`df` (Hz), `dPtie` (pu), `ACE` (pu), `u` (pu, u_i = -K_i xhat_i, Eq. (11)), `d` (pu, "
+              _text_column("signal", "`df` (Hz), `dPtie` (pu), `ACE` (pu), `u` (pu, u_i = -K_i xhat_i, Eq. (11)), `d` (pu, "
                  "the load)", values=tuple(SIGNAL_UNITS)),
-              _idx("step", "load step, in time order (1-based)"),
-              _c("step_time", "time of the step", "s"),
-              _c("window_end", "end of the step's window (next step or horizon)", "s"),
-              _s("metric", "which metric (table below)"),
-              _c("value", "the metric's value, in `unit`", "see unit"),
-              _s("unit", "unit of value (the table below, with {u} = the signal's unit)")),
+              _index_column("step", "load step, in time order (1-based)"),
+              _number_column("step_time", "time of the step", "s"),
+              _number_column("window_end", "end of the step's window (next step or horizon)", "s"),
+              _text_column("metric", "which metric (table below)"),
+              _number_column("value", "the metric's value, in `unit`", "see unit"),
+              _text_column("unit", "unit of value (the table below, with {u} = the signal's unit)")),
           key=("design", "area", "signal", "step", "metric"), entry_column="metric", entries=_metric_entries()),
     Table("readings.csv", "<case>/", "readings", "numbers the claims' second readings need, per design of "
           "gains.csv and quantity", (
-              DESIGN, _s("quantity", "which number (table below)"), _c("value", "the number, in `unit`", "see unit"),
-              _c("limit", "the bound the claim compares it with", "see unit"),
-              _s("unit", "unit of value and limit (the table below)"), _s("note", "how it was computed")),
+              DESIGN, _text_column("quantity", "which number (table below)"), _number_column("value", "the number, in `unit`", "see unit"),
+              _number_column("limit", "the bound the claim compares it with", "see unit"),
+              _text_column("unit", "unit of value and limit (the table below)"), _text_column("note", "how it was computed")),
           key=("design", "quantity"), entry_column="quantity", entries=_readings_entries()),
     Table("feasible_set.csv", "<case>/", "studies/feasible_set", "the printed gains' place in the certified LMI "
           "set, sampled by 30 objectives: one row per quantity, area and index", (
-              _s("quantity", "what is sampled (table below)"),
-              _s("system", "`controller` (A_i - B_i K_i) or `observer` (Phi_i) for eigenvalues; empty for K; the "
+              _text_column("quantity", "what is sampled (table below)"),
+              _text_column("system", "`controller` (A_i - B_i K_i) or `observer` (Phi_i) for eigenvalues; empty for K; the "
                  "solve status for `printed_in_set`"),
-              _idx("area", "area i (1-based)", zero="not per area (`printed_in_set`)"),
-              _idx("index", "position: entry of K_i, or the rank of the eigenvalue (1-based)",
+              _index_column("area", "area i (1-based)", zero="not per area (`printed_in_set`)"),
+              _index_column("index", "position: entry of K_i, or the rank of the eigenvalue (1-based)",
                    zero="the whole matrix (`K_norm`) or no position (`printed_in_set`)"),
-              _c("printed", "the printed gains' value", "see quantity"),
-              _c("sampled_min", "smallest value over the certified sample points", "see quantity"),
-              _c("sampled_median", "median over the certified sample points", "see quantity"),
-              _c("sampled_max", "largest value over the certified sample points", "see quantity"),
-              _b("inside", "sampled_min <= printed <= sampled_max (printed_in_set: the printed gains are in the set)"),
-              _c("n_samples", "certified sample points", kind="int")),
+              _number_column("printed", "the printed gains' value", "see quantity"),
+              _number_column("sampled_min", "smallest value over the certified sample points", "see quantity"),
+              _number_column("sampled_median", "median over the certified sample points", "see quantity"),
+              _number_column("sampled_max", "largest value over the certified sample points", "see quantity"),
+              _flag_column("inside", "sampled_min <= printed <= sampled_max (printed_in_set: the printed gains are in the set)"),
+              _number_column("n_samples", "certified sample points", kind="int")),
           key=("quantity", "system", "area", "index"), entry_column="quantity", entries=_feasible_entries()),
     Table("sensitivity.csv", "<case>/", "studies/sensitivity", "'integrated beats separated' on the gamma line "
           "(0.5 to 8 x the paper's gamma) and on the varied design choices; one row per integrated design with the "
@@ -497,34 +501,34 @@ TABLES: dict[str, Table] = {t.name: t for t in [
     Table("sensitivity_designs.csv", "<case>/", "studies/sensitivity_designs", "the sensitivity study's syntheses: "
           "one row per cell and design, with whether it is certified (a varied cell of the integrated rule or "
           "formulation has no separated row: it is compared with the line's at its gamma)", (
-              _idx("cell", "synthesis point of the study (1-based): the gamma line's cells first, in gamma order, "
+              _index_column("cell", "synthesis point of the study (1-based): the gamma line's cells first, in gamma order, "
                    "then the varied choices"),
-              _s("design", "`integrated` (our integrated design) or `separated` (the separated baseline)",
+              _text_column("design", "`integrated` (our integrated design) or `separated` (the separated baseline)",
                  values=("integrated", "separated")),
               *_sens_cell_columns(),
-              _s("formulation", "what was designed: `keeps_delta_a` (pipeline/synthesis/sound.py), a simplified variant of "
+              _text_column("formulation", "what was designed: `keeps_delta_a` (pipeline/synthesis/sound.py), a simplified variant of "
                  "the paper's LMIs (pipeline/synthesis/integrated.py), or `separated`"),
               *_sens_rule_columns(),
-              _b("certified", "the design passed its certificate at the cell"),
-              _s("reason", "why it is not certified (empty when certified)", required=False)),
+              _flag_column("certified", "the design passed its certificate at the cell"),
+              _text_column("reason", "why it is not certified (empty when certified)", required=False)),
           key=("cell", "design")),
     Table("sensitivity_gains.csv", "<case>/", "studies/sensitivity_designs", "the certified designs of the "
           "sensitivity study's cells (gains.csv layout, with the cell)",
-          (_idx("cell", "synthesis point of the grid (1-based; sensitivity_designs.csv)"), *_GAIN_COLS),
+          (_index_column("cell", "synthesis point of the grid (1-based; sensitivity_designs.csv)"), *_GAIN_COLS),
           key=("cell", "design", "area", "matrix", "row", "col")),
     Table("fronts_designs.csv", "<case>/", "studies/fronts_designs", "every design of the trade-off fronts, one "
           "row per design (the synthesis half of the fronts; fronts.csv holds the measured quantities)", (
-              _s("method", "`integrated` (keeps_delta_a), `separated`, or `published` (the printed gains, point 0)",
+              _text_column("method", "`integrated` (keeps_delta_a), `separated`, or `published` (the printed gains, point 0)",
                  values=("integrated", "separated", "published")),
-              _s("family", "as in fronts.csv", values=("gamma_cap", "seeded", "decay", "rule")),
-              _idx("point", "point of the family (1-based, knob increasing)", zero="the rule design (family `rule`)"),
-              _c("knob", "as in fronts.csv; empty for family `rule`"),
-              _b("certified", "the design passed its certificate (true loop for `integrated`, per area for "
+              _text_column("family", "as in fronts.csv", values=("gamma_cap", "seeded", "decay", "rule")),
+              _index_column("point", "point of the family (1-based, knob increasing)", zero="the rule design (family `rule`)"),
+              _number_column("knob", "as in fronts.csv; empty for family `rule`"),
+              _flag_column("certified", "the design passed its certificate (true loop for `integrated`, per area for "
                  "`separated`); the printed gains count as certified only in the sense that they exist"),
-              _c("gamma", "the design's certified H-inf level (empty when not certified, and for the printed gains)",
+              _number_column("gamma", "the design's certified H-inf level (empty when not certified, and for the printed gains)",
                  "pu/pu", required=False),
-              _s("reason", "why it is not certified (empty when certified)", required=False),
-              _s("design", "the name of its rows in fronts_gains.csv: `<method>_<family>_<point>`")),
+              _text_column("reason", "why it is not certified (empty when certified)", required=False),
+              _text_column("design", "the name of its rows in fronts_gains.csv: `<method>_<family>_<point>`")),
           key=("method", "family", "point")),
     Table("fronts_gains.csv", "<case>/", "studies/fronts_designs", "the certified designs of the fronts "
           "(gains.csv layout; `design` as in fronts_designs.csv)", _GAIN_COLS,
@@ -532,17 +536,17 @@ TABLES: dict[str, Table] = {t.name: t for t in [
     Table("fronts.csv", "<case>/", "studies/fronts", "trade-off fronts of the two methods, tidy: one row per "
           "method, point and metric (pipeline/studies/fronts.py: min gamma under a cap on each area's controller "
           "gain bound, caps = cap_factor x the method's rule design's)", (
-              _s("method", "`integrated` (keeps_delta_a), `separated`, or `published` (the printed gains, point 0)",
+              _text_column("method", "`integrated` (keeps_delta_a), `separated`, or `published` (the printed gains, point 0)",
                  values=("integrated", "separated", "published")),
-              _s("family", "`gamma_cap`: min gamma under caps on rho_K,i; `seeded`: the integrated method from "
+              _text_column("family", "`gamma_cap`: min gamma under caps on rho_K,i; `seeded`: the integrated method from "
                  "separated front point k, min gamma with its gain bounds capped at the seed's; `decay`: min gamma "
                  "with every controller and observer eigenvalue left of -alpha; `rule`: the method's rule design at "
                  "the case gamma (and the printed gains)", values=("gamma_cap", "seeded", "decay", "rule")),
-              _idx("point", "point of the family (1-based, knob increasing)", zero="the rule design (family `rule`)"),
-              _c("knob", "gamma_cap and seeded: the cap on rho_K,i over the rule design's rho_K,i (seeded: the "
+              _index_column("point", "point of the family (1-based, knob increasing)", zero="the rule design (family `rule`)"),
+              _number_column("knob", "gamma_cap and seeded: the cap on rho_K,i over the rule design's rho_K,i (seeded: the "
                  "seed's); decay: alpha (1/s); empty for family `rule`"),
-              _s("metric", "what the row holds (table below)"),
-              _c("value", "the metric's number", "see metric")),
+              _text_column("metric", "what the row holds (table below)"),
+              _number_column("value", "the metric's number", "see metric")),
           key=("method", "family", "point", "metric"), entry_column="metric", entries=_front_entries()),
     Table("sensitivity_summary.csv", "<case>/", "studies/sensitivity", "the sensitivity study in one row",
           _sensitivity_summary_columns(), key=("case",)),
@@ -553,26 +557,26 @@ TABLES: dict[str, Table] = {t.name: t for t in [
           key=("draw",)),
     Table("robustness_promise.csv", "<case>/", "studies/robustness", "the paper's promise (Section 3.3: Eq. (14) "
           "robustly asymptotically stable) checked on the global loop, one row per design and check", (
-              DESIGN, _s("scope", "`paper` (on Eq. (14)) or `beyond`", values=("paper", "beyond")),
-              _s("check", "what is measured (`composite_eq14_max_re`, `deltaA_scale_...`, `tie_scale_...`, ...)"),
-              _s("reading", "how the promise is read, stated before measuring"),
-              _c("value", "measured value (1/s for max Re, a scale factor s for the scale checks)"),
-              COMPARISON, _c("limit", "the bound (same unit as value)"), _b("passed", "the comparison holds"),
-              _s("note", "grid and bisection used")), key=("design", "check")),
+              DESIGN, _text_column("scope", "`paper` (on Eq. (14)) or `beyond`", values=("paper", "beyond")),
+              _text_column("check", "what is measured (`composite_eq14_max_re`, `deltaA_scale_...`, `tie_scale_...`, ...)"),
+              _text_column("reading", "how the promise is read, stated before measuring"),
+              _number_column("value", "measured value (1/s for max Re, a scale factor s for the scale checks)"),
+              COMPARISON, _number_column("limit", "the bound (same unit as value)"), _flag_column("passed", "the comparison holds"),
+              _text_column("note", "grid and bisection used")), key=("design", "check")),
     Table("claims.csv", "", "report", "the claims ledger: one row per claim, reading and design", (
-        _s("id", "claim id (C01 ..., B01 ... for claims beyond the paper; a, b = readings)"),
-        _s("scope", "`paper` (the paper's printed results), `ours` (our designs against the paper's method), "
+        _text_column("id", "claim id (C01 ..., B01 ... for claims beyond the paper; a, b = readings)"),
+        _text_column("scope", "`paper` (the paper's printed results), `ours` (our designs against the paper's method), "
            "`beyond` (studies the paper does not make); the headline counts only `paper`",
            values=("paper", "ours", "beyond")),
-        _s("section", "paper section(s) and figures (compiled numbering)"),
-        _s("claim", "the paper's sentence, quoted"),
-        _s("reading", "how the sentence is read, stated before measuring"),
-        _s("implied_by_paper", "`yes` when this reading is the one the paper's own equations imply, `no` when it "
+        _text_column("section", "paper section(s) and figures (compiled numbering)"),
+        _text_column("claim", "the paper's sentence, quoted"),
+        _text_column("reading", "how the sentence is read, stated before measuring"),
+        _text_column("implied_by_paper", "`yes` when this reading is the one the paper's own equations imply, `no` when it "
            "is ours; empty when there is one reading", values=("yes", "no")),
-        _s("design", "design the row judges (empty: not about one design)"),
-        _s("check", "what is computed, and from which artifact"),
-        _s("measured", "the numbers"),
-        _s("verdict", "scope `paper`: `reproduced`, `not reproduced` or `not checkable`; scopes `ours` and "
+        _text_column("design", "design the row judges (empty: not about one design)"),
+        _text_column("check", "what is computed, and from which artifact"),
+        _text_column("measured", "the numbers"),
+        _text_column("verdict", "scope `paper`: `reproduced`, `not reproduced` or `not checkable`; scopes `ours` and "
            "`beyond` (checks of our designs and studies, no replication of the paper): `holds`, `fails` or "
            "`not checkable`", values=("reproduced", "not reproduced", "holds", "fails", "not checkable"))),
         key=("id", "reading", "design")),

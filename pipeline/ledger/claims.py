@@ -57,8 +57,7 @@ from . import checks_closed_loop as loop
 from . import checks_gains as gains
 from . import checks_performance as perf
 from . import tables as tb
-from .protocol import (COLUMNS, FAILS, HOLDS, NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, Reading,  # noqa: F401
-                       counts, counts_by_scope, problems, worded)
+from .protocol import COLUMNS, NOT_CHECKABLE, Reading, worded
 
 #: CSV tables of a case folder that the checks read (a missing one is None).
 TABLES = ("gains", "consistency", "eigenvalues", "verification", "formulations", "metrics", "gain_comparison", "fronts",

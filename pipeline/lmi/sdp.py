@@ -38,7 +38,6 @@ from .affine import Affine, triu_index, unit_blocks, unpack
 from .blockmat import psd_block
 from .clarabel_call import solve_conic
 # Kept reachable as ``sdp.X`` for ``run.stages`` and the tests that select the memo or the linear solver.
-from .clarabel_call import DIRECT_SOLVE_ENV, MEMO_DIR_ENV, shared_memo  # noqa: F401
 
 
 def trace(X: Affine) -> Affine:

@@ -13,7 +13,7 @@ from ..paper import numbering as paper
 from ..paper.cases import Case
 from ..ledger.checks_gains import case_lmi_of_printed, normwise
 from ..ledger.tables import CONSERVED, is_yes
-from ..ledger.claims import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED
+from ..ledger.protocol import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED
 from ..ledger.protocol import MIXED, claim_verdicts
 from .ledger_view import SCOPES, headline
 from .markdown import SHORT_NAME, case_title, md_table, read_csv_or_none

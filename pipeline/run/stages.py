@@ -466,7 +466,7 @@ class _Job:
 def _execute(job: _Job, *upstream) -> tuple[str, dict, bool]:
     """Pool side: the stage's key (its upstream outputs are on disk by now), a skip when it is
     fresh, else the stage itself, confined to the output folder. Returns (name, record, ran)."""
-    from ..lmi import sdp
+    from ..lmi import clarabel_call
     from ..infra import parallel as runner
 
     t0 = time.perf_counter()
@@ -475,7 +475,7 @@ def _execute(job: _Job, *upstream) -> tuple[str, dict, bool]:
     key, hashes = _key(job.stage, job.out, {"stages": records})
     if not job.force and record_is_fresh(job.record, key, job.out):
         return job.stage.name, job.record, False
-    with confined(job.out, forbid=job.forbid, journal=True), sdp.shared_memo(job.memo_dir):
+    with confined(job.out, forbid=job.forbid, journal=True), clarabel_call.shared_memo(job.memo_dir):
         written = job.stage.func()
     return job.stage.name, _record(job.stage, key, hashes, written, job.out, time.perf_counter() - t0), True
 
@@ -486,16 +486,16 @@ def _run_graph(todo, stages, out, manifest, force, log, forbid) -> list[str]:
     studies in-process there, two stages at a time on two workers. Measured (issue 9): a cold
     run's stages take 66 s one after another; the studies' own pool kept 1.5 of the 2 cores
     busy, the graph keeps both. The manifest is written here, after each stage, as before.
-    Identical conic problems of different workers are solved once (``sdp.shared_memo``), in a
+    Identical conic problems of different workers are solved once (``clarabel_call.shared_memo``), in a
     temporary folder of the run, or in the folder ``LFC_SOLVE_MEMO_DIR`` names (kept: its owner
     shares it with other processes, as the test session does with its end-to-end run)."""
     import tempfile
 
-    from ..lmi import sdp
+    from ..lmi import clarabel_call
     from ..infra import parallel as runner
 
     names = {s.name for s in todo}
-    memo_dir, owned = os.environ.get(sdp.MEMO_DIR_ENV) or None, False
+    memo_dir, owned = os.environ.get(clarabel_call.MEMO_DIR_ENV) or None, False
     if memo_dir is None:
         try:
             memo_dir, owned = tempfile.mkdtemp(prefix=MEMO_PREFIX), True
@@ -667,12 +667,12 @@ def check_memo_dir(out: Path) -> None:
     """``LFC_SOLVE_MEMO_DIR``, when set, names an existing folder outside the output folder and the
     reference set (the run writes one .npz per conic problem there): else exit 4, naming the
     variable, before anything runs."""
-    from ..lmi import sdp
+    from ..lmi import clarabel_call
 
-    raw = os.environ.get(sdp.MEMO_DIR_ENV)
+    raw = os.environ.get(clarabel_call.MEMO_DIR_ENV)
     if not raw:
         return
-    var = f"{sdp.MEMO_DIR_ENV}={raw!r}"
+    var = f"{clarabel_call.MEMO_DIR_ENV}={raw!r}"
     try:
         d = Path(raw).resolve()
         ok = d.is_dir()

@@ -55,9 +55,7 @@ import pandas as pd
 from ..paper.cases import Case
 from ..model.design import Design, from_K_L1
 from ..model.plant import build_plant
-# the families and their designs: the design half, re-exported so that callers see one study
-from .fronts_designs import (CAP_FACTORS, DECAY_RATES, DESIGNS_NAME, FAMILIES, FRONT_STEPS, GAINS_NAME,  # noqa: F401
-                             METHODS, SEEDED_POINTS, read_designs)
+from .fronts_designs import read_designs
 from ..infra.parallel import map_tasks
 
 FRONTS_NAME = "fronts.csv"

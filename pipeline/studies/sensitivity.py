@@ -73,10 +73,8 @@ from ..model.plant import N_STATES, I_DF, build_plant
 from ..simulation.simulate import simulate
 from .robustness import conserved_basis, reduced
 from ..infra.parallel import map_tasks
-# the grid and the design half, re-exported: callers and tests see one study
-from .sensitivity_designs import (AXES, CELLS_COLUMNS, DESIGNS, DESIGNS_NAME, GAINS_COLUMNS,  # noqa: F401
-                                  GAINS_NAME, GAMMA_FACTORS, STEPS, compare_gamma, designs_study, is_sound,
-                                  not_varied, read_designs)
+from .sensitivity_designs import (AXES, DESIGNS, DESIGNS_NAME, GAMMA_FACTORS, STEPS, compare_gamma, designs_study,
+                                  is_sound, not_varied, read_designs)
 
 RULE = ("integrated beats separated iff both are certified at the cell (its gamma, C_x, C_e and design choices) "
         "and the integrated design's total ITAE of |df| (sum over areas and load steps) is lower AND its largest "

@@ -39,7 +39,6 @@ from ..infra.provenance import provenance
 from ..paper.cases import Case
 from ..model.design import from_published, to_frame
 from ..infra.errors import SynthesisError
-from .integrated import case_spec, formulation  # noqa: F401  (re-exported: callers of the old synthesis API)
 from ..model.plant import build_plant
 from ..lmi.scaling import Scaling
 

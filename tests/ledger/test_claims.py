@@ -6,6 +6,7 @@ import pytest
 
 from claimtables import eigenvalues, metrics, tables
 from pipeline.ledger import claims
+from pipeline.ledger import protocol
 from pipeline.ledger.protocol import FAILS, HOLDS, NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED, counts, problems
 
 
@@ -23,7 +24,7 @@ def t():
 def test_ledger_obeys_the_protocol_with_any_case_names(t):
     L = claims.ledger(t)
     assert problems(L) == []
-    assert list(L.columns) == claims.COLUMNS
+    assert list(L.columns) == protocol.COLUMNS
     base = {i.split("[")[0].rstrip("ab") if i[-1] in "ab" and i[:-1] in {c.id for c in claims.CLAIMS} else i
             for i in L["id"]}
     assert base == {c.id for c in claims.CLAIMS}

@@ -208,7 +208,7 @@ def test_a_repeated_problem_is_answered_from_the_memo_with_the_same_point(case1,
 
 
 def test_shared_memo_answers_a_problem_solved_by_another_process(case1, plant, tmp_path):
-    """sdp.shared_memo: a solve is written to the run's folder and answers the same problem in a
+    """clarabel_call.shared_memo: a solve is written to the run's folder and answers the same problem in a
     process whose own memo has never seen it (here: the in-process memo cleared), bit for bit;
     outside the block the folder is neither read nor written."""
     spec = make_spec(plant, case1.gamma, case1.eps1, case1.eps2)

@@ -188,17 +188,17 @@ def test_case2_integrated_design_does_not_depend_on_the_linear_solver(pipeline_r
     from pipeline.run import compare
 
     from pipeline.run import tolerance
-    from pipeline.lmi import sdp
+    from pipeline.lmi import clarabel_call
     from pipeline.synthesis import sound
     from pipeline.paper.cases import load_case
     from pipeline.model.design import from_frame
     from pipeline.model.plant import build_plant
 
     ref = json.loads((pipeline_run.out / "case2" / "certificate_integrated.json").read_text())
-    monkeypatch.setenv(sdp.DIRECT_SOLVE_ENV, "qdldl")
+    monkeypatch.setenv(clarabel_call.DIRECT_SOLVE_ENV, "qdldl")
     case = load_case(pipeline_run.cases / "case2.toml")
     plant = build_plant(case.system)
-    with sdp.shared_memo(None):
+    with clarabel_call.shared_memo(None):
         d, cert, _ = sound.design(plant, case, map_fn=lambda f, ts: list(map(f, ts)))
     assert cert["certified"], cert["reason"]
     assert [a["purpose"] for a in cert["attempts"]] == [a["purpose"] for a in ref["attempts"]]

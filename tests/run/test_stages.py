@@ -256,7 +256,7 @@ def test_a_failed_stage_graph_does_not_wait_for_the_other_running_stage(tmp_path
 
 
 def test_stage_graph_solve_memo_folder_is_the_run_s_own_or_the_one_named(tmp_path, monkeypatch):
-    """Pool workers share one solve memo folder (``sdp.shared_memo``): a temporary one of the run,
+    """Pool workers share one solve memo folder (``clarabel_call.shared_memo``): a temporary one of the run,
     removed at its end, or the folder ``LFC_SOLVE_MEMO_DIR`` names, which the run keeps (its owner,
     e.g. the test session, shares it with other processes)."""
     from pathlib import Path

@@ -8,6 +8,7 @@ import pytest
 from pipeline.ledger import checks_performance as ck
 from pipeline.ledger.protocol import NOT_CHECKABLE, verdict
 from pipeline.studies import fronts
+from pipeline.studies import fronts_designs
 
 
 def _front(method, family, xs, ys, gammas=None):
@@ -78,14 +79,14 @@ def test_fronts_of_the_session_run(pipeline_run):
     for case in ("case1", "case2"):
         f = pd.read_csv(pipeline_run.out / case / "fronts.csv")
         w = fronts.wide(f)
-        for m in fronts.METHODS:
-            assert len(w[(w["method"] == m) & (w["family"] == "gamma_cap")]) == len(fronts.CAP_FACTORS)
-            assert len(w[(w["method"] == m) & (w["family"] == "decay")]) == len(fronts.DECAY_RATES)
+        for m in fronts_designs.METHODS:
+            assert len(w[(w["method"] == m) & (w["family"] == "gamma_cap")]) == len(fronts_designs.CAP_FACTORS)
+            assert len(w[(w["method"] == m) & (w["family"] == "decay")]) == len(fronts_designs.DECAY_RATES)
             assert len(w[(w["method"] == m) & (w["family"] == "rule")]) == 1
-        assert len(w[w["family"] == "seeded"]) == len(fronts.SEEDED_POINTS)
+        assert len(w[w["family"] == "seeded"]) == len(fronts_designs.SEEDED_POINTS)
         assert len(w[w["method"] == "published"]) == 1
         cert = w[w["certified"] > 0]
-        assert len(cert) >= 2 * len(fronts.CAP_FACTORS)
+        assert len(cert) >= 2 * len(fronts_designs.CAP_FACTORS)
         assert np.isfinite(cert["hinf_identity"]).all() and (cert["slowest_composite_pole"] < 0).all()
 
 
@@ -96,7 +97,6 @@ def test_design_half_round_trips_and_names_a_broken_file(pipeline_run, tmp_path)
     import shutil
 
     from pipeline.infra.errors import InputError
-    from pipeline.studies import fronts_designs
 
     src = pipeline_run.out / "case1"
     recs = fronts_designs.read_designs(src)
