@@ -117,6 +117,104 @@ def analyse(areas: list[AreaData], K, L1, delta: float = DELTA, passes: int = AN
     return out
 
 
+#: Relative width hi/lo - 1 at which ``gamma_interval`` stops (issue 28: <= 1e-3).
+GAMMA_REL_WIDTH = 1e-3
+#: Largest gamma ``gamma_interval`` probes before it reports no certificate (the printed gains' and every
+#: design's certified gamma is below 100; a loop the certificate cannot prove is not proved at 1e6 either).
+GAMMA_MAX = 1e6
+#: Largest factor of one bracketing step (the step doubles in log gamma from 1 + GAMMA_REL_WIDTH up to it).
+GAMMA_GROWTH = 4.0
+#: Smallest gamma probed: below it the lower end is reported as 0.
+GAMMA_MIN = 1e-6
+
+
+def gamma_interval(areas: list[AreaData], K, L1, delta: float = DELTA, rel_width: float = GAMMA_REL_WIDTH,
+                   kappa: float = KAPPA_LADDER[-1]) -> dict:
+    """The smallest gamma the H-infinity part of the true-loop certificate proves for fixed gains, as
+    an interval found by one bracketing search, the same on every floating-point path.
+
+    Every probe is a feasibility SDP at a fixed gamma (``_analyse_once`` with ``centre``: any point
+    (P_i, c, beta) at that gamma, margin ``delta``) whose point is accepted only by the numpy
+    re-check of every area's pencil (largest generalized eigenvalue <= -delta/2). The upper end is
+    the smallest probed gamma with a re-checked point (a certificate: Eq. (14), Delta A in both
+    equations); the lower end the largest probed gamma below it without one (the solver found no
+    point there: advice, not a proof). The search brackets from a seed (``analyse``'s minimising
+    passes: where they stop only decides where the first probe goes, never the answer), grows the
+    upper end (or lowers the lower one) by a step that doubles in log gamma until the bracket holds a
+    certified and an uncertified probe (up to GAMMA_MAX), then bisects in log gamma
+    until hi / lo - 1 <= ``rel_width``.
+
+    Returns {"gamma": hi (None: no certificate up to GAMMA_MAX), "gamma_lo", "gamma_hi", "c", "beta",
+    "P" (per distinct area), "status" (of the certifying probe), "probes": [{"gamma", "certified",
+    "status"}], "seed_gamma"}. Why not ``analyse`` alone: its fallbacks (first-pass retry, fixed
+    multipliers, back-off from the boundary) are per-path rungs; measured, the separated Case 1 design
+    gave 4.682 on the default path and 4.766 under OPENBLAS_CORETYPE=Prescott (2 %), by which rung
+    caught it.
+    """
+    K = [np.atleast_2d(np.asarray(k, dtype=float)) for k in K]
+    L1 = [np.asarray(m, dtype=float) for m in L1]
+    _, rep = distinct(areas, K, L1)
+    uniq = sorted(set(rep))
+    seed = analyse(areas, K, L1, delta, kappa=kappa)
+    if seed.get("P") is not None and seed.get("c") is not None:
+        cur = {"P": {j: _floored(seed["P"][j]) for j in uniq}, "c": max(seed["c"], 1e-9),
+               "beta": max(seed["beta"], 1e-9), "g2": max(seed.get("g2") or 1.0, 1e-12)}
+    else:
+        P0 = {j: _lyap_start(areas[j], K[j], L1[j]) for j in uniq}
+        size = float(np.exp(np.mean([np.log(np.linalg.norm(p, 2)) for p in P0.values()])))
+        cur = {"P": P0, "c": size, "beta": size, "g2": 1.0}
+    start = seed.get("gamma") or (np.sqrt(seed["g2"]) if seed.get("g2") else 1.0)
+    probes, best = [], None
+
+    def probe(g: float) -> dict | None:
+        nonlocal cur
+        r = _analyse_once(areas, K, L1, uniq, rep, cur, delta, False, kappa, centre=g * g)
+        ok = r["gamma"] is not None
+        probes.append({"gamma": float(g), "certified": ok, "status": r["status"]})
+        if ok:
+            # the next probe starts from this certified point's coordinates
+            cur = {"P": {j: _floored(r["P"][j]) for j in uniq}, "c": max(r["c"], 1e-9),
+                   "beta": max(r["beta"], 1e-9), "g2": g * g}
+        return r if ok else None
+
+    # bracket: the first probe a half-width above the seed; a step that doubles (in log gamma) each
+    # time it fails to change the answer, upwards until a probe certifies, downwards until one does not
+    f = 1 + rel_width
+    lo, hi = 0.0, start * np.sqrt(f)
+    best = probe(hi)
+    while best is None:
+        lo = hi
+        if hi >= GAMMA_MAX:
+            return {"gamma": None, "gamma_lo": lo, "gamma_hi": None, "c": None, "beta": None, "P": None,
+                    "status": probes[-1]["status"], "probes": probes, "seed_gamma": seed.get("gamma")}
+        f = min(f * f, GAMMA_GROWTH)
+        hi = min(lo * f, GAMMA_MAX)
+        best = probe(hi)
+    if lo == 0.0:
+        f = 1 + rel_width
+        while True:
+            cand = hi / f
+            if cand < GAMMA_MIN:
+                break
+            r = probe(cand)
+            if r is None:
+                lo = cand
+                break
+            best, hi = r, cand
+            f = min(f * f, GAMMA_GROWTH)
+    # bisect in log gamma; lo = 0 only when every probe down to GAMMA_MIN certified
+    while lo > 0 and hi / lo - 1 > rel_width:
+        mid = float(np.sqrt(lo * hi))
+        r = probe(mid)
+        if r is None:
+            lo = mid
+        else:
+            best, hi = r, mid
+    return {"gamma": float(hi), "gamma_lo": float(lo), "gamma_hi": float(hi), "c": best["c"],
+            "beta": best["beta"], "P": best["P"], "status": best["status"], "probes": probes,
+            "seed_gamma": seed.get("gamma")}
+
+
 def _pass_record(n: int, r: dict, fallback: str | None = None) -> dict:
     """One line of ``analyse``'s pass log: what the n-th solve ended with (and which fallback it was)."""
     rec = {"pass": n, "status": r["status"], "gamma": r["gamma"], "iterations": r["iterations"],

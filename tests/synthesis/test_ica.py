@@ -246,3 +246,61 @@ def test_true_loop_analysis_of_the_qdldl_paths_case2_design_is_certified():
     r, r_ref = sound.true_loop_gamma(plant, case, d), sound.true_loop_gamma(plant, case, ref)
     assert r["gamma"] is not None and r["gamma"] < case.gamma
     assert r_ref["gamma"] is not None and abs(r["gamma"] / r_ref["gamma"] - 1) < 1e-3
+
+
+# --------------------------------------------------------------------------- the gamma interval (issue 28 item 2)
+
+def _published_case1():
+    from pipeline.model.design import from_published
+
+    case, plant, areas = _areas()
+    pub = from_published(case.published, plant)
+    return areas, [a["K"] for a in pub.areas], [a["L1"] for a in pub.areas]
+
+
+def _certifies(areas, K, L1, r) -> bool:
+    P = [r["P"][j] for j in ica_analysis.distinct(areas, K, L1)[1]]
+    return all(dissipative.margin(*dissipative.hinf_pencil(ad, P[i], K[i], L1[i], r["c"], r["beta"],
+                                                           r["gamma_hi"] ** 2)) <= -ica.DELTA / 2
+               for i, ad in enumerate(areas))
+
+
+def test_gamma_interval_is_narrow_and_its_upper_end_is_a_certificate():
+    areas, K, L1 = _published_case1()
+    r = ica_analysis.gamma_interval(areas, K, L1)
+    assert 0 < r["gamma_lo"] < r["gamma_hi"] <= r["gamma_lo"] * (1 + ica_analysis.GAMMA_REL_WIDTH) * (1 + 1e-12)
+    assert _certifies(areas, K, L1, r)
+    assert any(not p["certified"] and p["gamma"] == r["gamma_lo"] for p in r["probes"])   # lo was probed, failed
+
+
+@pytest.mark.parametrize("seed", ["2 % high (a back-off rung)", "20 % low", "no point at all"])
+def test_gamma_interval_does_not_depend_on_where_the_seed_stopped(monkeypatch, seed):
+    """Scripted seeds stand in for the floating-point paths whose fallback rungs stopped elsewhere
+    (measured: 4.682 vs 4.766 for one design): the interval must overlap the default one."""
+    areas, K, L1 = _published_case1()
+    ref = ica_analysis.gamma_interval(areas, K, L1)
+    real = ica_analysis.analyse
+
+    def scripted(*args, **kw):
+        out = dict(real(*args, **kw))
+        if seed.startswith("no point"):
+            return dict(out, gamma=None, P=None, c=None, beta=None, g2=None)
+        factor = 1.02 if seed.startswith("2 %") else 0.8
+        return dict(out, gamma=out["gamma"] * factor, g2=out["g2"] * factor ** 2)
+
+    monkeypatch.setattr(ica_analysis, "analyse", scripted)
+    r = ica_analysis.gamma_interval(areas, K, L1)
+    assert r["gamma_lo"] <= ref["gamma_hi"] and ref["gamma_lo"] <= r["gamma_hi"], (r, ref)
+    assert _certifies(areas, K, L1, r)
+
+
+def test_gamma_interval_agrees_on_clarabels_other_linear_solver(monkeypatch):
+    """The second in-process floating-point path: Clarabel's qdldl factorisation."""
+    from pipeline.lmi import clarabel_call
+
+    areas, K, L1 = _published_case1()
+    ref = ica_analysis.gamma_interval(areas, K, L1)
+    monkeypatch.setenv(clarabel_call.DIRECT_SOLVE_ENV, "qdldl")
+    monkeypatch.setenv("LFC_SOLVE_MEMO", "0")            # solve again, do not answer from the memo
+    r = ica_analysis.gamma_interval(areas, K, L1)
+    assert r["gamma_lo"] <= ref["gamma_hi"] and ref["gamma_lo"] <= r["gamma_hi"], (r, ref)
