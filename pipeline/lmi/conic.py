@@ -11,8 +11,9 @@ congruence S, S L S << -margin diag(S / S_m)^2 (both diagonal). So a re-centred 
 problem in other coordinates solves the same problem, not one whose margin moved with them.
 
 Backends (``build(..., backend=)``, default ``BACKEND = "clarabel"``): Clarabel's
-conic data assembled directly from the LMIs' affine coefficients (``pipeline.lmi.sdp``;
-``lmis`` evaluated on ``sdp.SparseAffine`` blocks, coefficients cached per formulation in
+conic data assembled directly from the LMIs' affine coefficients (``pipeline.lmi.sparse_affine``,
+``pipeline.lmi.blockmat``, solved through ``pipeline.lmi.clarabel_call``;
+``lmis`` evaluated on ``sparse_affine.SparseAffine`` blocks, coefficients cached per formulation in
 the unscaled variables, so a new scaling only rescales rows and columns), or cvxpy,
 kept as the cross-check in the tests. Both pose the same problem. Measured
 (``bench/bench_synthesis.py``): everything but Clarabel's own setup + solve is
@@ -86,8 +87,8 @@ DELTA = 1e-6
 RADIUS = 1e4
 
 #: The backend ``build`` uses by default: "clarabel" assembles Clarabel's conic data directly
-#: (``pipeline.lmi.sdp``), "cvxpy" goes through cvxpy (kept as the cross-check in the tests).
-#: Measured per solve by ``bench/bench_synthesis.py``.
+#: (``pipeline.lmi.sparse_affine``, ``pipeline.lmi.blockmat``), "cvxpy" goes through cvxpy
+#: (kept as the cross-check in the tests). Measured per solve by ``bench/bench_synthesis.py``.
 BACKEND = "clarabel"
 
 
@@ -147,7 +148,8 @@ def _unscale(spec: Spec, scaling: Scaling, Zh, Qh, M1h, M2h, fixed_gains):
 
 
 def _colscale(spec: Spec, scaling: Scaling, fixed_gains) -> np.ndarray:
-    """Factor between each unscaled and scaled scalar (Z_kl = z_k z_l Zh_kl etc.), in ``sdp.unit_blocks`` order."""
+    """Factor between each unscaled and scaled scalar (Z_kl = z_k z_l Zh_kl etc.), in ``affine.unit_blocks`` order
+    (``sparse_affine.sparse_unit_blocks``: the same order)."""
     N = spec.N
     out = []
 
@@ -192,12 +194,12 @@ _COEF_CACHE_SIZE = 64
 
 
 def main_coefficients(spec: Spec, variant: Variant, fixed_gains=None, g2: bool = False) -> dict:
-    """{name: sdp.PSDBlock} of every LMI of ``lmis`` in the unscaled variables.
+    """{name: affine.PSDBlock} of every LMI of ``lmis`` in the unscaled variables.
 
-    Columns: the scalars of ``_layout`` (``sdp.unit_blocks`` order, unscaled: the unit
+    Columns: the scalars of ``_layout`` (``affine.unit_blocks`` order, unscaled: the unit
     matrices are Z_i, Q_i, M_1i, M_2i themselves), then gamma^2 when ``g2``. Evaluated by
-    running ``lmis`` once on ``sdp.SparseAffine`` unit blocks: the same numbers as on dense
-    ``sdp.Affine`` blocks (tests/lmi/test_conic.py: bit-identical Clarabel data), without the dense
+    running ``lmis`` once on ``sparse_affine.SparseAffine`` unit blocks: the same numbers as on dense
+    ``affine.Affine`` blocks (tests/lmi/test_conic.py: bit-identical Clarabel data), without the dense
     (K, n, n) tensors whose evaluation, in 200 chunks of variables, took 52 of an N = 50
     synthesis' 84 s (profile).
     """
@@ -213,7 +215,7 @@ def main_coefficients(spec: Spec, variant: Variant, fixed_gains=None, g2: bool =
 
 
 def _unit_lmis(spec: Spec, variant: Variant, fixed_gains, g2: bool) -> dict:
-    """``lmis`` on ``sdp.SparseAffine`` unit blocks of every unscaled scalar (and gamma^2 when ``g2``)."""
+    """``lmis`` on ``sparse_affine.SparseAffine`` unit blocks of every unscaled scalar (and gamma^2 when ``g2``)."""
     shapes, sym = _layout(spec, fixed_gains)
     nm = sum(s[0] * (s[0] + 1) // 2 if y else s[0] * s[1] for s, y in zip(shapes, sym))
     K = 1 + nm + (1 if g2 else 0)
@@ -501,7 +503,7 @@ def solve(built: Built, settings: dict | None = None) -> Solution:
 
     The clique merge is the problem's own (``built.merge``, ``merge_method``); ``settings`` may
     override it. A Rust panic inside Clarabel (``pyo3_runtime.PanicException``) is still caught and
-    the solve retried with ``parent_child`` (``sdp.run_with_fallback``), as a safety net: with the
+    the solve retried with ``parent_child`` (``clarabel_call.run_with_fallback``), as a safety net: with the
     merge decided from the problem no measured system reaches it. A solve that still fails has
     status ``solver_error`` and a one-line ``message``.
     """
@@ -522,7 +524,7 @@ def _solve_direct(built: Built, opts: dict) -> Solution:
     status = res.status
     spec, N = built.spec, built.spec.N
     point = extra = None
-    if res.x is not None:       # sdp: a point for optimal and optimal_inaccurate
+    if res.x is not None:       # clarabel_call.solve_conic: a point for optimal and optimal_inaccurate
         mats, k = affine.unpack(res.x, c["shapes"], c["sym"], 0)
         Zh, Qh = mats[:N], mats[N:2 * N]
         M1h, M2h = (mats[2 * N:3 * N], mats[3 * N:]) if built.fixed is None else (None, None)

@@ -28,9 +28,9 @@ class Objective:
     * ``scalars``: names of extra scalar decision variables (unscaled).
     * ``extra(spec, Z, Q, M1, M2, s, bmat) -> {name: X}``: extra matrix inequalities
       X <= 0 (semidefinite, no margin), written with the arithmetic of ``lmis`` (it is
-      called with numpy arrays, cvxpy expressions and ``sdp.Affine``); Z, Q, M1, M2 the
-      unscaled per-area blocks (M1 = K Z, M2 = Q L1 when the gains are fixed), s the
-      dict of scalars.
+      called with numpy arrays, cvxpy expressions and ``affine.Affine`` /
+      ``sparse_affine.SparseAffine``); Z, Q, M1, M2 the unscaled per-area blocks (M1 = K Z,
+      M2 = Q L1 when the gains are fixed), s the dict of scalars.
     * ``congruence(spec, scaling, name) -> vector | None``: diagonal of S for the extra
       LMI ``name`` (imposed as S X S <= 0; congruence keeps its sign); None: S = I.
     * ``cost(Z, Q, M1, M2, s) -> affine scalar`` to minimise (None: 0); with

@@ -24,7 +24,8 @@ Z is n x n: the only reading that type-checks). The two halves of each
 block-diagonal matrix are imposed as separate LMIs (exactly equivalent).
 
 Which parts of Delta A a variant keeps: ``variants``. ``lmis`` takes numpy arrays, cvxpy
-expressions or ``sdp.Affine`` blocks, so the solver's constraints and the numpy re-check are
+expressions or ``affine.Affine`` / ``sparse_affine.SparseAffine`` blocks (pipeline.lmi.affine,
+pipeline.lmi.sparse_affine), so the solver's constraints and the numpy re-check are
 the same arithmetic.
 """
 from __future__ import annotations
@@ -38,7 +39,8 @@ from .variants import Variant
 
 
 def _blkdiag(mats, bmat):
-    """Block-diagonal of numpy arrays, cvxpy expressions or ``sdp.Affine`` blocks."""
+    """Block-diagonal of numpy arrays, cvxpy expressions or ``affine.Affine`` / ``sparse_affine.SparseAffine``
+    blocks (the last two through ``blockmat.blkdiag``)."""
     if bmat is blockmat.bmat:
         return blockmat.blkdiag(mats)
     k = len(mats)
@@ -52,7 +54,22 @@ def _blkdiag(mats, bmat):
 
 
 def sym_bmat(upper: dict, sizes: list[int], bmat):
-    """Symmetric block matrix from its upper-triangle blocks {(i, j): X}, i <= j; others zero."""
+    """Symmetric block matrix from its upper-triangle blocks {(i, j): X}, i <= j; others zero.
+
+    Parameters
+    ----------
+    upper : dict
+        {(i, j): block} for i <= j (a block given at (j, i) is used transposed).
+    sizes : list of int
+        The k block sizes (rows of block row i).
+    bmat : callable
+        Block assembler (``np.block``, ``cp.bmat`` or ``blockmat.bmat``).
+
+    Returns
+    -------
+    matrix expression
+        (sum(sizes) x sum(sizes)) symmetric block matrix, of the kind ``bmat`` builds.
+    """
     k = len(sizes)
     rows = []
     for i in range(k):
@@ -72,8 +89,8 @@ def lmis(spec: Spec, variant: Variant, Z, Q, M1, M2, bmat=np.block, g2=None) -> 
     """Every LMI of the problem as {name: matrix that must be < 0}.
 
     Z, Q, M1, M2 are lists of per-area blocks (numpy arrays, cvxpy
-    expressions or ``sdp.Affine``); ``bmat`` assembles blocks (``np.block``,
-    ``cp.bmat`` or ``sdp.bmat``). ``g2`` replaces gamma^2 in Omega_33 (a
+    expressions or ``affine.Affine`` / ``sparse_affine.SparseAffine``); ``bmat`` assembles
+    blocks (``np.block``, ``cp.bmat`` or ``blockmat.bmat``). ``g2`` replaces gamma^2 in Omega_33 (a
     decision variable of the ``min_gamma`` objective); None: spec.gamma^2.
     The same code builds the solver's constraints and the numpy re-check, so
     the certificate tests the solver's arithmetic, not a second transcription.
@@ -81,6 +98,28 @@ def lmis(spec: Spec, variant: Variant, Z, Q, M1, M2, bmat=np.block, g2=None) -> 
     (Eq. (28), the -2 b_1 Z and +2 a_1 Z halves, per area when Omega_11 is
     block-diagonal, else ``_right``/``_left`` for the whole); likewise
     ``strip_observer_*`` (Eq. (29)); ``Z_i`` and ``Q_i`` as -Z_i < 0.
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data: plant blocks, gamma, eps1, eps2, C_x, C_e (r x n), strips (1/s).
+    variant : Variant
+        Which parts of Delta A are kept (``delta_a_in_omega11``, ``interaction_bound``).
+    Z, Q : list
+        Per-area Z_i, Q_i (n_i x n_i, symmetric).
+    M1, M2 : list
+        Per-area M_1i (m_i x n_i), M_2i (n_i x p_i).
+    bmat : callable, optional
+        Block assembler (default ``np.block``).
+    g2 : scalar or expression, optional
+        gamma^2 of Omega_33; None: spec.gamma^2.
+
+    Returns
+    -------
+    dict of str to matrix
+        {name: L} with L < 0 required. Omega is (6n + q + r) square with the eps1 blocks
+        (``interaction_bound``), else (4n + q + r); q = number of loads. Strip LMIs are n x n
+        (whole) or n_i x n_i (per area); Z_i, Q_i are n_i x n_i.
     """
     N, n = spec.N, spec.n
     q = sum(f.shape[1] for f in spec.Fi)

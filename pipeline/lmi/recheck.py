@@ -18,7 +18,18 @@ def spectral_norm_sym(eigenvalues: np.ndarray) -> float:
     """||L||_2 of a symmetric L from its eigenvalues: max |lambda| (the singular values of a
     symmetric matrix are |lambda|). Why not ``np.linalg.norm(L, 2)``: that is an SVD beside the
     eigendecomposition the re-check computes anyway; at N = 50 the SVDs were 5.7 s of a 34 s
-    synthesis (cProfile). The two agree to rounding (tests/lmi/test_recheck.py)."""
+    synthesis (cProfile). The two agree to rounding (tests/lmi/test_recheck.py).
+
+    Parameters
+    ----------
+    eigenvalues : numpy.ndarray
+        (k,) eigenvalues of the symmetric matrix.
+
+    Returns
+    -------
+    float
+        max |lambda|.
+    """
     return float(max(abs(eigenvalues.min()), abs(eigenvalues.max())))
 
 
@@ -32,6 +43,27 @@ def recheck(spec: Spec, variant: Variant, scaling: Scaling, Z, Q, M1, M2, g2: fl
     mixes blocks of size 1e-4 and 1e9, so its float floor, n eps ||L||, can
     exceed its true largest eigenvalue). The point is symmetrised first. ``g2``: the
     gamma^2 of Omega_33 when it was a decision variable (``min_gamma``).
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data.
+    variant : Variant
+        The formulation (which parts of Delta A the LMIs keep).
+    scaling : Scaling
+        The congruence S of every LMI (the margin's coordinates).
+    Z, Q : list of numpy.ndarray
+        Per-area Z_i, Q_i (n_i x n_i).
+    M1, M2 : list of numpy.ndarray
+        Per-area M_1i (m_i x n_i), M_2i (n_i x p_i).
+    g2 : float, optional
+        gamma^2 in Omega_33 instead of spec.gamma^2.
+
+    Returns
+    -------
+    dict of str to dict
+        {LMI name (``omega.lmis``): ``check_entry`` record}; the values are dimensionless in the
+        scaled coordinates.
     """
     Z = [(z + z.T) / 2 for z in Z]
     Q = [(x + x.T) / 2 for x in Q]
@@ -46,7 +78,21 @@ def recheck(spec: Spec, variant: Variant, scaling: Scaling, Z, Q, M1, M2, g2: fl
 
 def check_entry(L: np.ndarray, Ls: np.ndarray) -> dict:
     """One LMI's re-check record (``recheck``; ``separated.recheck_area`` per area): L in the original
-    coordinates, Ls = S L S symmetric; the keys ``certified`` reads."""
+    coordinates, Ls = S L S symmetric; the keys ``certified`` reads.
+
+    Parameters
+    ----------
+    L : numpy.ndarray
+        (k x k) symmetric LMI matrix in the original coordinates.
+    Ls : numpy.ndarray
+        (k x k) S L S (symmetric).
+
+    Returns
+    -------
+    dict of str to float
+        {"lmax": lambda_max(L), "lmax_scaled": lambda_max(Ls), "norm_scaled": ||Ls||_2,
+        "float_floor": k eps ||Ls||_2}.
+    """
     ev = np.linalg.eigvalsh(Ls)
     nrm = spectral_norm_sym(ev)
     return {"lmax": float(np.linalg.eigvalsh(L).max()), "lmax_scaled": float(ev.max()),
@@ -58,6 +104,24 @@ def recheck_extra(spec: Spec, objective, scaling: Scaling, Z, Q, M1, M2, values:
 
     {name: {"lmax": of X, "lmax_scaled": of S X S}}; these bound the objective, they are not
     part of the certificate (``certified`` judges the LMIs of ``lmis``).
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data.
+    objective : str or Objective
+        The objective whose ``extra`` LMIs are recomputed.
+    scaling : Scaling
+        Coordinates for the objective's ``congruence``.
+    Z, Q, M1, M2 : list of numpy.ndarray
+        The point's per-area blocks (as for ``recheck``).
+    values : dict
+        The objective's extra scalars at the point (``Solution.extra``).
+
+    Returns
+    -------
+    dict of str to dict
+        {name: {"lmax", "lmax_scaled"}}; {} when the objective has no extra LMIs.
     """
     obj = as_objective(objective)
     if obj.extra is None:
@@ -79,6 +143,20 @@ def certified(checks: dict, margin: float) -> tuple[bool, str]:
     Half: the solver meets S L S << -margin I only to its feasibility tolerance
     (1e-9 << margin/2), so a recomputed value above -margin/2 means the solver's
     point is not what it claimed. Returns (passed, reason of the first failure).
+
+    Parameters
+    ----------
+    checks : dict
+        {name: record} of ``recheck`` (keys "lmax_scaled", "float_floor").
+    margin : float
+        The solve's margin (dimensionless, scaled coordinates); the bound is -margin / 2.
+
+    Returns
+    -------
+    passed : bool
+        Every LMI below -margin / 2 and below -float_floor.
+    reason : str
+        The first failure ("" when passed).
     """
     for name, c in checks.items():
         if not c["lmax_scaled"] <= -margin / 2:
@@ -90,7 +168,24 @@ def certified(checks: dict, margin: float) -> tuple[bool, str]:
 
 
 def gains(Z, Q, M1, M2) -> tuple[list, list, list, list]:
-    """K_i = M_1i Z_i^{-1}, L_i1 = Q_i^{-1} M_2i (Theorem 2), with cond(Z_i), cond(Q_i)."""
+    """K_i = M_1i Z_i^{-1}, L_i1 = Q_i^{-1} M_2i (Theorem 2), with cond(Z_i), cond(Q_i).
+
+    Parameters
+    ----------
+    Z, Q : list of numpy.ndarray
+        Per-area Z_i, Q_i (n_i x n_i; symmetrised before use).
+    M1, M2 : list of numpy.ndarray
+        Per-area M_1i (m_i x n_i), M_2i (n_i x p_i).
+
+    Returns
+    -------
+    K : list of numpy.ndarray
+        K_i (m_i x n_i).
+    L1 : list of numpy.ndarray
+        L_i1 (n_i x p_i).
+    cond_Z, cond_Q : list of float
+        2-norm condition numbers of Z_i and Q_i.
+    """
     K, L1, cz, cq = [], [], [], []
     for z, x, m1, m2 in zip(Z, Q, M1, M2):
         z, x = (z + z.T) / 2, (x + x.T) / 2

@@ -98,7 +98,34 @@ def bound_lmis(Xh, Mh, R, floor, d: np.ndarray, kappa: float, part: str, w: floa
     bound in the unit w, (R3) is floor I <= X <= kappa floor I.
     d: the block's scaling (X = T Xh T^T, T = diag(d) or d). w: the bound's unit (``weights``);
     [[rho I, M], [M^T, X]] >= 0 is imposed as its congruent [[rho / w I, M / sqrt(w)], [., X]].
-    Written with the arithmetic common to cvxpy and ``sdp.Affine`` (``bmat`` of either).
+    Written with the arithmetic common to cvxpy and ``affine.Affine`` (``bmat`` of either: ``cp.bmat``
+    or ``blockmat.bmat``).
+
+    Parameters
+    ----------
+    Xh : matrix expression
+        (n x n) scaled Zh_i or Qh_i.
+    Mh : matrix expression
+        Scaled M1h_i (m x n) or M2h_i (n x p).
+    R : matrix expression
+        (k x k) symmetric bound variable (k = m for the controller, p for the observer).
+    floor : scalar expression
+        The floor of (R3).
+    d : numpy.ndarray
+        The block's scaling: a vector (T = diag(d)) or a matrix T.
+    kappa : float
+        Conditioning bound of (R3).
+    part : str
+        "controller" or "observer".
+    w : float, optional
+        The bound's unit (default 1).
+    bmat : callable, optional
+        Block assembler (default ``np.block``).
+
+    Returns
+    -------
+    list
+        [G, Xh - floor T^-1 T^-T, kappa floor T^-1 T^-T - Xh], each to be >= 0.
     """
     Mh = Mh * (1.0 / np.sqrt(w))
     G = bmat([[R, Mh], [Mh.T, Xh]]) if part == "controller" else bmat([[R, Mh.T], [Mh, Xh]])
@@ -147,7 +174,20 @@ PROX = 0.0
 
 
 def objective_value(rho_K, rho_L, weights: dict) -> float:
-    """The rule's objective sum_i rho_K,i / w_K,i + rho_L,i / w_L,i."""
+    """The rule's objective sum_i rho_K,i / w_K,i + rho_L,i / w_L,i.
+
+    Parameters
+    ----------
+    rho_K, rho_L : sequence of float
+        Per-area gain bounds rho_K,i and rho_L,i.
+    weights : dict
+        {"K": [w_K,i], "L": [w_L,i]} (``weights_at``).
+
+    Returns
+    -------
+    float
+        The objective (dimensionless).
+    """
     return float(sum(r / w for r, w in zip(rho_K, weights["K"])) + sum(r / w for r, w in zip(rho_L, weights["L"])))
 
 
@@ -161,7 +201,30 @@ def polish(first, value: float, resolve, max_steps: int = POLISH_MAX, rtol: floa
     ``rtol``: on a flat optimum the passes' objectives differ in their last digits (Case 1's
     separated controllers: 2.2243707749 to 2.2243708335 over four passes, measured), and a choice
     made on those digits is a choice made by the floating-point path. Returns (the design, its
-    objective, number of re-solves made)."""
+    objective, number of re-solves made).
+
+    Parameters
+    ----------
+    first : object
+        The accepted design point (opaque to this function).
+    value : float
+        Its objective.
+    resolve : callable
+        ``resolve(point) -> (point, objective) or None``.
+    max_steps : int, optional
+        Re-solves to make (default ``POLISH_MAX``).
+    rtol : float, optional
+        Relative decrease a pass needs to replace the design (default ``POLISH_RTOL``).
+
+    Returns
+    -------
+    best : object
+        The design point.
+    best_value : float
+        Its objective.
+    steps : int
+        Re-solves made.
+    """
     best, best_v, cur, steps = first, value, first, 0
     while steps < max_steps:
         steps += 1
@@ -181,7 +244,18 @@ def unit(x: float) -> float:
     (the Case 2 weights differed by 1.9e-3 between two machines, issue 20), and the design moves
     with its units; rounded in log2 the unit is the same number wherever the point differs by less
     than the distance to a rounding boundary (the pilot's gain bounds agree to 2.4e-5 across
-    floating-point paths, measured, so a boundary is crossed with probability ~3.5e-5 per unit)."""
+    floating-point paths, measured, so a boundary is crossed with probability ~3.5e-5 per unit).
+
+    Parameters
+    ----------
+    x : float
+        A positive value.
+
+    Returns
+    -------
+    float
+        2^round(log2 x).
+    """
     return float(2.0 ** np.round(np.log2(x)))
 
 
@@ -194,14 +268,46 @@ def weights_at(Z, Q, M1, M2) -> dict:
     the solver (measured: Clarabel stops with InsufficientProgress). The rule sums each bound in
     the unit of its value at the formulation's own feasibility point (``lmi.synthesize``, objective
     feasibility, no radius), to a factor of sqrt 2: every area's controller and observer count
-    equally, and each term is dimensionless."""
+    equally, and each term is dimensionless.
+
+    Parameters
+    ----------
+    Z, Q : list of numpy.ndarray
+        Per-area Z_i, Q_i (n_i x n_i) of the feasibility point.
+    M1, M2 : list of numpy.ndarray
+        Per-area M_1i (m_i x n_i), M_2i (n_i x p_i).
+
+    Returns
+    -------
+    dict
+        {"K": [w_K,i], "L": [w_L,i]}, powers of two.
+    """
     wK = [unit(bound_check(z, m, 1.0, 1.0, "controller")["gain_bound"]) for z, m in zip(Z, M1)]
     wL = [unit(bound_check(q, m, 1.0, 1.0, "observer")["gain_bound"]) for q, m in zip(Q, M2)]
     return {"K": wK, "L": wL}
 
 
 def bound_check(X: np.ndarray, M: np.ndarray, rho: float, kappa: float, part: str) -> dict:
-    """(R1)/(R2), (R3) recomputed with numpy at a point (original coordinates)."""
+    """(R1)/(R2), (R3) recomputed with numpy at a point (original coordinates).
+
+    Parameters
+    ----------
+    X : numpy.ndarray
+        (n x n) Z_i (controller) or Q_i (observer); symmetrised first.
+    M : numpy.ndarray
+        M_1i (m x n) or M_2i (n x p).
+    rho : float
+        The point's gain bound (recorded beside the recomputed one).
+    kappa : float
+        The conditioning bound (recorded).
+    part : str
+        "controller": tr M X^-1 M^T = tr K Z K^T; "observer": tr M^T X^-1 M = tr L1^T Q L1.
+
+    Returns
+    -------
+    dict
+        {"gain_bound": the trace, "rho", "cond": cond(X), "kappa"}.
+    """
     X = (X + X.T) / 2
     gain = M @ np.linalg.solve(X, M.T) if part == "controller" else M.T @ np.linalg.solve(X, M)
     ev = np.linalg.eigvalsh(X)
@@ -211,7 +317,25 @@ def bound_check(X: np.ndarray, M: np.ndarray, rho: float, kappa: float, part: st
 
 @dataclass
 class Point:
-    """A solve of the integrated rule problem, unscaled."""
+    """A solve of the integrated rule problem, unscaled.
+
+    Parameters
+    ----------
+    status : str
+        The solver's status word.
+    iterations : int or None
+        Solver iterations.
+    solve_time, wall_time : float
+        Clarabel's solve time and the whole solve's wall time (s).
+    value : float or None
+        The objective (not filled by ``solve_rule``).
+    Z, Q, M1, M2 : list of numpy.ndarray or None
+        Per-area blocks of the point (None without a point).
+    rho_K, rho_L : list of float, optional
+        Per-area gain bounds rho_K,i and rho_L,i (rho_L,i summed over its columns).
+    gamma : float, optional
+        gamma of the point, when it was a variable.
+    """
 
     status: str
     iterations: int | None
@@ -235,7 +359,34 @@ def recheck_point(spec: Spec, variant, scaling: Scaling, pt: Point, kappa: float
     the optimum up to the solver's tolerance, so the recomputed gain bound may exceed rho by that
     much, and no more (``RHO_RTOL``); (R3) must hold to 1 % (the conditioning bound is a design
     choice, not a certificate; cond a little above kappa would certify the same LMIs). This, not
-    the solver's status, is what accepts a point."""
+    the solver's status, is what accepts a point.
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data.
+    variant : Variant or str
+        The formulation.
+    scaling : Scaling
+        The margin's coordinates.
+    pt : Point
+        The point (with rho_K, rho_L).
+    kappa : float, optional
+        Conditioning bound of (R3) (default ``KAPPA``).
+    margin : float, optional
+        The certificate's margin (default ``conic.DELTA``).
+
+    Returns
+    -------
+    certified : bool
+        Every LMI and (R1)-(R3) hold.
+    reason : str
+        The first failure ("" when certified).
+    checks : dict
+        ``recheck.recheck``'s records.
+    bounds : list of dict
+        ``bound_check``'s records per area and part (with "area", "part").
+    """
     variant = VARIANTS[variant] if isinstance(variant, str) else variant
     ch = recheck(spec, variant, scaling, pt.Z, pt.Q, pt.M1, pt.M2)
     ok, why = certified(ch, margin)
@@ -330,7 +481,24 @@ def _cost_g2(Z, Q, M1, M2, s):
 
 
 def objective(spec: Spec, weights: dict, kappa: float = KAPPA, prox: float | None = None) -> "Objective":
-    """The rule as an ``objectives.Objective`` (solved by the direct Clarabel backend)."""
+    """The rule as an ``objectives.Objective`` (solved by the direct Clarabel backend).
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data (N areas, p_i outputs).
+    weights : dict
+        {"K": [w_K,i], "L": [w_L,i]} (``weights_at``).
+    kappa : float, optional
+        Conditioning bound of (R3) (default ``KAPPA``).
+    prox : float, optional
+        Weight of the proximal tie-breaker (default ``PROX``).
+
+    Returns
+    -------
+    Objective
+        Named ``NAME``, with scalars rho_K_i, rho_L_i_k, z_i, q_i.
+    """
     from functools import partial
     N = spec.N
     p = [spec.Ci[i].shape[0] for i in range(N)]
@@ -346,7 +514,20 @@ def objective(spec: Spec, weights: dict, kappa: float = KAPPA, prox: float | Non
 
 
 def gamma_objective(spec: Spec, kappa: float = KAPPA) -> "Objective":
-    """min gamma^2 at the rule's margin with (R3): the smallest gamma at which the rule has a point."""
+    """min gamma^2 at the rule's margin with (R3): the smallest gamma at which the rule has a point.
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data.
+    kappa : float, optional
+        Conditioning bound of (R3) (default ``KAPPA``).
+
+    Returns
+    -------
+    Objective
+        "min_gamma_rule", with scalars gamma2, z_i, q_i (gamma2 replaces gamma^2 in Omega_33).
+    """
     from functools import partial
     N = spec.N
     p = [spec.Ci[i].shape[0] for i in range(N)]
@@ -364,7 +545,34 @@ def solve_rule(spec: Spec, variant, scaling: Scaling, weights: dict, kappa: floa
                radius: float | None = None, margin_scaling: Scaling | None = None, prox: float | None = None):
     """The rule's solve through conic.build/solve: (Point, built), the point whatever the status
     (``recheck_point`` accepts it). ``scaling``: the solver's coordinates; ``margin_scaling``: the
-    margin's (default ``scaling``). ``prox``: ``PROX`` by default. ``radius``: tests only."""
+    margin's (default ``scaling``). ``prox``: ``PROX`` by default. ``radius``: tests only.
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data.
+    variant : Variant or str
+        The formulation.
+    scaling : Scaling
+        The solver's coordinates.
+    weights : dict
+        {"K": [w_K,i], "L": [w_L,i]}.
+    kappa : float, optional
+        Conditioning bound of (R3).
+    radius : float, optional
+        Impose a radius bound (tests only).
+    margin_scaling : Scaling, optional
+        The margin's coordinates.
+    prox : float, optional
+        Proximal weight.
+
+    Returns
+    -------
+    point : Point
+        The unscaled point (Z etc. None without one) with rho_K, rho_L.
+    built : Built
+        The conic problem that was solved (``conic.build``).
+    """
     obj = objective(spec, weights, kappa, prox)
     if radius is not None:
         from dataclasses import replace
@@ -384,7 +592,25 @@ def solve_rule(spec: Spec, variant, scaling: Scaling, weights: dict, kappa: floa
 def solve_gamma(spec: Spec, variant, scaling: Scaling, kappa: float = KAPPA) -> dict:
     """min gamma^2 with the rule's margin and (R3), one solve; gamma_min is the point's own gamma
     when the point re-checks at that gamma (every LMI at the margin, cond <= kappa to 1 %),
-    whatever the status (recorded, with the re-check), else None."""
+    whatever the status (recorded, with the re-check), else None.
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data.
+    variant : Variant or str
+        The formulation.
+    scaling : Scaling
+        The solver's (and the margin's) coordinates.
+    kappa : float, optional
+        Conditioning bound of (R3).
+
+    Returns
+    -------
+    dict
+        {"gamma_min": float or None, "status", "recheck": bool, "reason", "iterations",
+        "wall_time_s"}.
+    """
     b = build(spec, variant, gamma_objective(spec, kappa), scaling, margin=SOLVE_MARGIN)
     sol = solve(b)
     g2 = (sol.extra or {}).get("gamma2")

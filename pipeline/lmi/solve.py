@@ -44,6 +44,51 @@ class Outcome:
     ``t_recomputed``: the margin at the last point any min-t solve returned. ``structural`` is set
     when the pilots were skipped because the LMI is infeasible by algebra
     (``obstruction.structural_infeasibility``).
+
+    Margins and t are dimensionless eigenvalues of the scaled LMIs (``scaling.Scaling``); times
+    are wall-clock seconds.
+
+    Parameters
+    ----------
+    variant : str
+        The formulation's variant name (``variants.VARIANTS``).
+    objective : str
+        The design solve's objective name (``objectives.OBJECTIVES``, or "min_t" for an analysis).
+    certified : bool
+        Whether the design point passed the numpy re-check (``recheck.certified``).
+    reason : str
+        Why not certified ("" when certified).
+    solution : Solution or None
+        The design solve (certified or not); None without any point.
+    checks : dict or None
+        ``recheck.recheck`` at that point: {LMI name: {"lmax", "lmax_scaled", "norm_scaled", "float_floor"}}.
+    scaling : Scaling
+        Coordinates of the design point's margin.
+    t_star : float or None
+        Feasp-like margin t* (recomputed at the accepted min-t point), None when none was accepted
+        or not requested.
+    t_status : str
+        Status word of the t* solve (or why there is none).
+    t_scaling : Scaling
+        Coordinates of the t* solve.
+    attempts : list of dict
+        Every solve: purpose, objective, status, iterations, solve and wall time (s), t, re-check.
+    K, L1 : list of numpy.ndarray or None
+        Gains recovered from the point (``recheck.gains``): K_i (m_i x n_i), L_i1 (n_i x p_i).
+    cond_Z, cond_Q : list of float or None
+        cond(Z_i), cond(Q_i) at the point.
+    t_recomputed : float or None
+        Margin recomputed at the last point any min-t solve returned.
+    structural : dict or None
+        ``obstruction.structural_infeasibility``'s {"w", "residual"} when the pilots were skipped.
+    extra : dict or None
+        The design solve's extra scalars (e.g. gamma2, rho_K).
+    extra_checks : dict or None
+        ``recheck.recheck_extra`` at the design point.
+    solve_scaling : Scaling or None
+        Coordinates the design solve worked in.
+    t_source : str or None
+        Purpose of the solve t* was accepted from.
     """
 
     variant: str
@@ -71,6 +116,13 @@ class Outcome:
 
     @property
     def total_time(self) -> float:
+        """Wall time of every attempt, summed.
+
+        Returns
+        -------
+        float
+            Seconds (each attempt's build and solve).
+        """
         return float(sum(a["wall_time"] for a in self.attempts))
 
 
@@ -153,7 +205,18 @@ def _t_star(spec, variant, scalings, margin, radius, fixed_gains, attempts):
 
 def design_scaling(Z, Q) -> Scaling:
     """The coordinates of a design solve and of its margin, from a pilot point: its diagonal
-    rounded to powers of two (``Scaling.rounded``: the same coordinates on every floating-point path)."""
+    rounded to powers of two (``Scaling.rounded``: the same coordinates on every floating-point path).
+
+    Parameters
+    ----------
+    Z, Q : list of numpy.ndarray
+        The pilot point's per-area Z_i, Q_i (n_i x n_i, positive definite).
+
+    Returns
+    -------
+    Scaling
+        z_k, q_k = sqrt(Z_kk), sqrt(Q_kk), each rounded to the nearest power of two.
+    """
     return Scaling.from_point(Z, Q).rounded()
 
 
@@ -188,6 +251,30 @@ def synthesize(spec: Spec, variant: Variant | str, objective="feasibility", fixe
     ``t_star=False``: step 3 is skipped when the design is certified (t* is then None, its status
     says so); for callers that use the design only (the sensitivity grid's cells, measured: 24 of
     its 66 solves), an uncertified verdict still carries its t*.
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data (plant blocks, gamma, eps1, eps2, C_x, C_e, strips in 1/s).
+    variant : Variant or str
+        The formulation (a name of ``variants.VARIANTS`` or the Variant itself).
+    objective : str or Objective, optional
+        The design solve's objective (default "feasibility").
+    fixed_gains : tuple, optional
+        (K, L1) lists of per-area gains to hold fixed (M_1 = K Z, M_2 = Q L_1); None: free.
+    margin : float, optional
+        Strictness margin of the scaled LMIs (default ``conic.DELTA``, dimensionless).
+    radius : float, optional
+        Radius of the min-t problem on the scaled decision vector (default ``conic.RADIUS``).
+    hints : tuple of Scaling, optional
+        Pilot scalings tried before ``SCALING_LADDER``.
+    t_star : bool, optional
+        Compute t* also when the design is certified (default True).
+
+    Returns
+    -------
+    Outcome
+        The verdict, the design point and its gains (when there is one), t* and every attempt.
     """
     if isinstance(variant, str):
         variant = VARIANTS[variant]
@@ -282,6 +369,28 @@ def analyse_gains(spec: Spec, variant: Variant | str, fixed_gains: tuple, scalin
     ``synthesize(..., "feasibility", fixed_gains)`` with its pilot ladder, so no verdict
     is weaker than that of the full driver; t* and its status then are the full
     driver's, and ``t_recomputed`` the margin at the last returned point.
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data.
+    variant : Variant or str
+        The formulation.
+    fixed_gains : tuple
+        (K, L1): per-area K_i (m_i x n_i) and L_i1 (n_i x p_i) to test.
+    scaling : Scaling, optional
+        Coordinates of the first solve (default ``hints[0]``, else ``scaling.default_scaling``).
+    margin : float, optional
+        Strictness margin (default ``conic.DELTA``).
+    radius : float, optional
+        Radius of the min-t problem (default ``conic.RADIUS``).
+    hints : tuple of Scaling, optional
+        Further scalings, passed on to the full driver's pilots.
+
+    Returns
+    -------
+    Outcome
+        Objective "min_t": certified iff the gains satisfy the formulation with the margin.
     """
     if isinstance(variant, str):
         variant = VARIANTS[variant]
@@ -355,7 +464,18 @@ def _moments_from(Z, Q, M1, M2, fixed_gains):
 
 
 def format_or_na(x):
-    """``x`` as ``1.234e-05`` for a message, "n/a" when there is none."""
+    """``x`` as ``1.234e-05`` for a message, "n/a" when there is none.
+
+    Parameters
+    ----------
+    x : float or None
+        The number.
+
+    Returns
+    -------
+    str
+        ``f"{x:.3e}"`` or "n/a".
+    """
     return "n/a" if x is None else f"{x:.3e}"
 
 

@@ -22,19 +22,54 @@ GAINS_COLUMNS = ["design", "area", "matrix", "row", "col", "value"]
 
 @dataclass(frozen=True)
 class Design:
-    """Gains of Eq. (3) (observer) and (11) (controller) for every area; ``areas[i][name]`` is a 2-D array."""
+    """Gains of Eq. (3) (observer) and (11) (controller) for every area; ``areas[i][name]`` is a 2-D array.
+
+    Parameters
+    ----------
+    name : str
+        The design's name (the ``design`` column of gains.csv: published, integrated, separated, ...).
+    areas : tuple of dict of str to numpy.ndarray
+        One dict per area with the matrices of ``MATRICES``: K (1 x 5), L1 (5 x 3), L (5 x 3),
+        Phi (5 x 5), G (5 x 1), H (5 x 3).
+    """
 
     name: str
     areas: tuple[dict[str, np.ndarray], ...]
 
     def blk(self, matrix: str) -> np.ndarray:
-        """Block-diagonal composite of one matrix (K, L1, Phi, ...) over the areas."""
+        """Block-diagonal composite of one matrix (K, L1, Phi, ...) over the areas.
+
+        Parameters
+        ----------
+        matrix : str
+            One of ``MATRICES``.
+
+        Returns
+        -------
+        numpy.ndarray
+            diag over the areas, e.g. K: (N x 5 N), L1: (5 N x 3 N), Phi: (5 N x 5 N).
+        """
         return block_diagonal([a[matrix] for a in self.areas])
 
 
 def from_published(printed: tuple[PrintedGains, ...], plant: Plant, name: str = "published") -> Design:
     """The printed gains as they would be implemented: K, Phi (= N), G, H, L as
-    printed; L1 recovered from the printed Phi by inverting Eq. (6)."""
+    printed; L1 recovered from the printed Phi by inverting Eq. (6).
+
+    Parameters
+    ----------
+    printed : tuple of PrintedGains
+        One per area, with the values of K, N, G, H, L as printed in Section 4.
+    plant : Plant
+        The plant whose A_i, C_i, F_i recover L1 (``observer.L1_from_Phi``).
+    name : str, optional
+        The design's name (default "published").
+
+    Returns
+    -------
+    Design
+        K, L1, L, Phi, G, H per area; cond1-cond4 hold only up to the printed rounding.
+    """
     areas = []
     for i, g in enumerate(printed):
         v = g.values
@@ -44,7 +79,24 @@ def from_published(printed: tuple[PrintedGains, ...], plant: Plant, name: str = 
 
 
 def from_K_L1(name: str, K: list[np.ndarray], L1: list[np.ndarray], plant: Plant) -> Design:
-    """A synthesised design: Phi, G, H, L follow from L1 by Eq. (6)-(9)."""
+    """A synthesised design: Phi, G, H, L follow from L1 by Eq. (6)-(9).
+
+    Parameters
+    ----------
+    name : str
+        The design's name.
+    K : list of numpy.ndarray
+        Per-area controller gains K_i (1 x 5).
+    L1 : list of numpy.ndarray
+        Per-area observer gains L_i1 (5 x 3).
+    plant : Plant
+        The plant whose A_i, B_i, C_i, F_i give H, Psi, Phi, G, L (``observer.observer_from_L1``).
+
+    Returns
+    -------
+    Design
+        K, L1, L, Phi, G, H per area, satisfying cond1-cond4 exactly.
+    """
     areas = []
     for i in range(plant.n_areas):
         ob = observer_from_L1(plant.Ai[i], plant.Bi[i], plant.Ci[i], plant.Fi[i], np.asarray(L1[i]))
@@ -53,6 +105,19 @@ def from_K_L1(name: str, K: list[np.ndarray], L1: list[np.ndarray], plant: Plant
 
 
 def to_frame(design: Design) -> pd.DataFrame:
+    """A design as rows of gains.csv.
+
+    Parameters
+    ----------
+    design : Design
+        The design to write.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``GAINS_COLUMNS`` (design, area, matrix, row, col, value), one row per entry of
+        every matrix of ``MATRICES``; area, row and col numbered from 1.
+    """
     rows = []
     for i, area in enumerate(design.areas):
         for m in MATRICES:
@@ -63,6 +128,26 @@ def to_frame(design: Design) -> pd.DataFrame:
 
 
 def from_frame(frame: pd.DataFrame, name: str) -> Design:
+    """One design rebuilt from a gains table (the inverse of ``to_frame``).
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        A gains table with columns ``GAINS_COLUMNS`` (possibly several designs).
+    name : str
+        The design to read.
+
+    Returns
+    -------
+    Design
+        The matrices of ``MATRICES`` per area, in area order; each matrix's shape is its largest
+        row and col index.
+
+    Raises
+    ------
+    KeyError
+        If ``name`` is not in the table.
+    """
     sub = frame[frame["design"] == name]
     if sub.empty:
         raise KeyError(f"design {name!r} not in gains table")

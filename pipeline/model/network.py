@@ -24,13 +24,35 @@ import numpy as np
 
 
 def laplacian(T: np.ndarray) -> np.ndarray:
-    """L_T = diag(sum_j T_ij) - T (pu/rad) of a symmetric tie-line matrix with zero diagonal."""
+    """L_T = diag(sum_j T_ij) - T (pu/rad) of a symmetric tie-line matrix with zero diagonal.
+
+    Parameters
+    ----------
+    T : array_like
+        (N x N) tie-line synchronising coefficients T_ij (pu/rad), symmetric, zero diagonal.
+
+    Returns
+    -------
+    numpy.ndarray
+        (N x N) weighted Laplacian L_T (pu/rad).
+    """
     T = np.asarray(T, dtype=float)
     return np.diag(T.sum(axis=1)) - T
 
 
 def algebraic_connectivity(T: np.ndarray) -> float:
-    """lambda_2(L_T) (pu/rad), the second smallest eigenvalue: positive iff the network is connected."""
+    """lambda_2(L_T) (pu/rad), the second smallest eigenvalue: positive iff the network is connected.
+
+    Parameters
+    ----------
+    T : array_like
+        (N x N) tie-line table (pu/rad).
+
+    Returns
+    -------
+    float
+        lambda_2(L_T) (pu/rad); 0.0 for a single area.
+    """
     ev = np.linalg.eigvalsh(laplacian(T))
     return float(ev[1]) if len(ev) > 1 else 0.0
 
@@ -39,20 +61,53 @@ def neighbour_bound(T: np.ndarray) -> np.ndarray:
     """ahat_j = (2 pi)^2 sum_i T_ij s_i, s_i = sum_k T_ik ((pu/rad)^2 rad^2 = pu^2).
 
     sum_i v_i^2 <= sum_j ahat_j df_j^2 for v = 2 pi T df (module docstring): the diagonal
-    majorant of (2 pi)^2 T^T T by Cauchy-Schwarz. ``bound_gap`` says how tight it is."""
+    majorant of (2 pi)^2 T^T T by Cauchy-Schwarz. ``bound_gap`` says how tight it is.
+
+    Parameters
+    ----------
+    T : array_like
+        (N x N) tie-line table (pu/rad).
+
+    Returns
+    -------
+    numpy.ndarray
+        (N,) ahat_j ((pu/rad)^2 rad^2 = pu^2, as above).
+    """
     T = np.asarray(T, dtype=float)
     return (2 * np.pi) ** 2 * (T.T @ T.sum(axis=1))
 
 
 def bound_gap(T: np.ndarray) -> float:
-    """max_j ahat_j / lambda_max((2 pi)^2 T^T T) >= 1: the price of the diagonal bound (1 = exact)."""
+    """max_j ahat_j / lambda_max((2 pi)^2 T^T T) >= 1: the price of the diagonal bound (1 = exact).
+
+    Parameters
+    ----------
+    T : array_like
+        (N x N) tie-line table (pu/rad).
+
+    Returns
+    -------
+    float
+        The ratio (dimensionless); 1.0 when T = 0.
+    """
     T = np.asarray(T, dtype=float)
     lam = float(np.linalg.eigvalsh((2 * np.pi) ** 2 * T.T @ T).max())
     return float(neighbour_bound(T).max() / lam) if lam > 0 else 1.0
 
 
 def connected(T: np.ndarray) -> bool:
-    """Whether the tie-line graph is connected (lambda_2 > 0 up to round-off)."""
+    """Whether the tie-line graph is connected (lambda_2 > 0 up to round-off).
+
+    Parameters
+    ----------
+    T : array_like
+        (N x N) tie-line table (pu/rad).
+
+    Returns
+    -------
+    bool
+        True for one area, else lambda_2(L_T) > 1e-12 max(1, max |T_ij|).
+    """
     T = np.asarray(T, dtype=float)
     if T.shape[0] == 1:
         return True
@@ -62,7 +117,18 @@ def connected(T: np.ndarray) -> bool:
 def reduced_basis(W: np.ndarray) -> np.ndarray:
     """Orthonormal V with V^T W = 0 and [V W] square: coordinates of the invariant subspace
     {x : W^T x = 0} on which the trajectories of Eq. (14) from rest stay (W the conserved
-    left null vectors, ``model.conserved_tie_mode``)."""
+    left null vectors, ``model.conserved_tie_mode``).
+
+    Parameters
+    ----------
+    W : array_like
+        (n x k) conserved left null vectors (orthonormal columns).
+
+    Returns
+    -------
+    numpy.ndarray
+        (n x (n - k)) orthonormal basis V of {x : W^T x = 0}.
+    """
     from scipy.linalg import null_space
 
     return null_space(np.asarray(W, dtype=float).T)

@@ -11,7 +11,25 @@ import numpy as np
 
 
 def decoupling_H(C: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """H = F [(CF)^T CF]^{-1} (CF)^T, the solution of Psi F = 0 (Eq. (9))."""
+    """H = F [(CF)^T CF]^{-1} (CF)^T, the solution of Psi F = 0 (Eq. (9)).
+
+    Parameters
+    ----------
+    C : numpy.ndarray
+        (p x n) output matrix (one area: 3 x 5; or the block-diagonal composite).
+    F : numpy.ndarray
+        (n x q) load-disturbance matrix (one area: 5 x 1).
+
+    Returns
+    -------
+    numpy.ndarray
+        (n x p) decoupling gain H with (I - H C) F = 0.
+
+    Raises
+    ------
+    ValueError
+        If rank(C F) < rank(F) (columns of F): the load cannot be decoupled.
+    """
     CF = C @ F
     if np.linalg.matrix_rank(CF) < F.shape[1]:
         raise ValueError("rank(CF) < rank(F): the load disturbance cannot be decoupled")
@@ -19,13 +37,46 @@ def decoupling_H(C: np.ndarray, F: np.ndarray) -> np.ndarray:
 
 
 def psi(H: np.ndarray, C: np.ndarray) -> np.ndarray:
-    """Psi = I - H C (Eq. (5))."""
+    """Psi = I - H C (Eq. (5)).
+
+    Parameters
+    ----------
+    H : numpy.ndarray
+        (n x p) observer gain H (``decoupling_H``).
+    C : numpy.ndarray
+        (p x n) output matrix.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n x n) Psi = I_n - H C.
+    """
     return np.eye(C.shape[1]) - H @ C
 
 
 @dataclass(frozen=True)
 class ObserverGains:
-    """Gains of Eq. (3) for one area, plus the L1 they were built from."""
+    """Gains of Eq. (3) for one area, plus the L1 they were built from.
+
+    Shapes for one area (n_i = 5 states, m_i = 1 input, p_i = 3 outputs).
+
+    Parameters
+    ----------
+    H : numpy.ndarray
+        (5 x 3) decoupling gain of Eq. (9) (``decoupling_H``).
+    Psi : numpy.ndarray
+        (5 x 5) I - H C.
+    L1 : numpy.ndarray
+        (5 x 3) the designed part of L (Eq. (5)).
+    Phi : numpy.ndarray
+        (5 x 5) observer matrix Psi A - L1 C (Eq. (6)); the paper's printed N_i.
+    G : numpy.ndarray
+        (5 x 1) input gain Psi B (Eq. (7)).
+    L2 : numpy.ndarray
+        (5 x 3) Phi H (Eq. (8)).
+    L : numpy.ndarray
+        (5 x 3) output-injection gain L1 + L2 of Eq. (3).
+    """
 
     H: np.ndarray
     Psi: np.ndarray
@@ -37,7 +88,20 @@ class ObserverGains:
 
 
 def observer_from_L1(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, L1: np.ndarray) -> ObserverGains:
-    """Given L1: Phi = Psi A - L1 C (6), G = Psi B (7), L2 = Phi H (8), L = L1 + L2."""
+    """Given L1: Phi = Psi A - L1 C (6), G = Psi B (7), L2 = Phi H (8), L = L1 + L2.
+
+    Parameters
+    ----------
+    A, B, C, F : numpy.ndarray
+        One area's A_i (n x n), B_i (n x m), C_i (p x n), F_i (n x q) of Eq. (1).
+    L1 : numpy.ndarray
+        (n x p) gain L_i1 (from Theorem 2: L_i1 = Q_i^{-1} M_2i).
+
+    Returns
+    -------
+    ObserverGains
+        H, Psi, L1, Phi, G, L2, L of the area, so that cond1-cond4, Eqs. (6)-(9), hold exactly.
+    """
     H = decoupling_H(C, F)
     P = psi(H, C)
     Phi = P @ A - L1 @ C
@@ -51,6 +115,18 @@ def L1_from_Phi(A: np.ndarray, C: np.ndarray, F: np.ndarray, Phi: np.ndarray) ->
     C has full row rank, so L1 = (Psi A - Phi) C^T (C C^T)^{-1}. Eq. (6) holds
     exactly only if Psi A - Phi vanishes on the null space of C; that residual
     is what ``condition_residuals`` reports as cond1.
+
+    Parameters
+    ----------
+    A, C, F : numpy.ndarray
+        One area's A_i (n x n), C_i (p x n), F_i (n x q); Psi is built from H = ``decoupling_H(C, F)``.
+    Phi : numpy.ndarray
+        (n x n) observer matrix (e.g. a printed N_i).
+
+    Returns
+    -------
+    numpy.ndarray
+        (n x p) least-squares L1.
     """
     P = psi(decoupling_H(C, F), C)
     return (P @ A - Phi) @ C.T @ np.linalg.inv(C @ C.T)
@@ -62,6 +138,19 @@ def condition_residuals(A, B, C, F, Phi, G, H, L, L1) -> dict[str, np.ndarray]:
     cond1: Psi A - L1 C - Phi;  cond2: Psi B - G;
     cond3: (Psi A - L1 C) H - L2, with L2 = L - L1;  cond4: Psi F.
     Psi is built from the given H, so cond4 tests the printed H itself.
+
+    Parameters
+    ----------
+    A, B, C, F : numpy.ndarray
+        One area's A_i (n x n), B_i (n x m), C_i (p x n), F_i (n x q).
+    Phi, G, H, L, L1 : numpy.ndarray
+        The observer's Phi (n x n), G (n x m), H (n x p), L (n x p) and L1 (n x p).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        {"cond1": (n x n), "cond2": (n x m), "cond3": (n x p), "cond4": (n x q)} residuals, in
+        the units of the entries they compare.
     """
     P = psi(H, C)
     return {
@@ -83,6 +172,24 @@ def condition_tolerances(C, F, H, prec_Phi, prec_G, prec_L, prec_H) -> dict[str,
     cond2 = Psi B - G                    -> prec_G
     cond3 = Phi (C^+ C H - C^+) + ... - L -> prec_Phi |C^+ C H - C^+| + prec_L
     cond4 = (I - H C) F                  -> prec_H |C F|
+
+    Parameters
+    ----------
+    C : numpy.ndarray
+        (p x n) output matrix of the area.
+    F : numpy.ndarray
+        (n x q) load-disturbance matrix of the area.
+    H : numpy.ndarray
+        (n x p) the printed H.
+    prec_Phi, prec_G, prec_L, prec_H : numpy.ndarray
+        Half a unit of the last printed digit of each entry of Phi (n x n), G (n x m), L (n x p),
+        H (n x p) (``paper.cases.PrintedGains.precision``).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        {"cond1", "cond2", "cond3", "cond4"}: entrywise bounds of the shapes of
+        ``condition_residuals``'s residuals.
     """
     Cp = C.T @ np.linalg.inv(C @ C.T)
     n = C.shape[1]

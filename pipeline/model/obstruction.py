@@ -24,6 +24,22 @@ def omega11(Ai, Bi, Z, M1, dA=None) -> np.ndarray:
 
     Z, M1: per-area blocks. The sums and products are those of ``omega.lmis`` on numpy blocks, in
     the same order, so the two give the same bits (and the written obstruction the same digits).
+
+    Parameters
+    ----------
+    Ai, Bi : sequence of numpy.ndarray
+        Per-area A_i (n_i x n_i) and B_i (n_i x m_i) of Eq. (1).
+    Z : sequence of numpy.ndarray
+        Per-area Z_i (n_i x n_i, symmetric).
+    M1 : sequence of numpy.ndarray
+        Per-area M_1i (m_i x n_i).
+    dA : numpy.ndarray, optional
+        (n x n) Delta A; None leaves Delta A Z out.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n x n) symmetric Omega_11.
     """
     X = block_diagonal([Ai[i] @ Z[i] - Bi[i] @ M1[i] for i in range(len(Ai))])
     if dA is not None:
@@ -43,6 +59,25 @@ def structural_obstruction(plant: Plant, b1=None, delta_a: bool = True, rng_seed
     (it is an identity in Z, M_1; the draws only confirm the algebra numerically).
     ``delta_a=False``: Omega_11 without Delta A Z (the other variants), where the form is not
     zero, so the measurement can fail; the strip is then not measured (None).
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant (A_i, B_i, dA).
+    b1 : sequence of float, optional
+        Right edge b_1i (1/s) of each area's control strip (Theorem 3); None: Theorem 2, no strip.
+    delta_a : bool, optional
+        Keep Delta A Z in Omega_11 (the ``as_printed`` variant; default True).
+    rng_seed : int, optional
+        Seed of the random draws of Z_i and M_1i.
+    draws : int, optional
+        Number of random (Z, M_1) draws.
+
+    Returns
+    -------
+    dict
+        {"w": the conserved vector (list of n floats), "max_rel_wT_Omega11_w": float,
+        "min_wT_strip_right_w": float or None, "draws": int}.
     """
     W = conserved_tie_mode(plant)
     w = W[:, 0]
@@ -71,6 +106,21 @@ def structural_infeasibility(A: np.ndarray, B: np.ndarray, tol: float = 1e-12) -
     tie-line deviations), then w^T Omega_11 w = 0 for *every* Z, M_1 (module docstring),
     and Omega < 0 is impossible. w is computed as the left null space of [A, B] (relative
     residual <= tol), not assumed. Returns {"w", "residual"} or None (no such w).
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        (n x n) drift of Omega_11 (A + Delta A for ``as_printed``).
+    B : numpy.ndarray
+        (n x m) input matrix.
+    tol : float, optional
+        Largest accepted ||w^T [A, B]|| / ||[A, B]||.
+
+    Returns
+    -------
+    dict or None
+        {"w": list of n floats (unit norm), "residual": float}, or None when [A, B] has no left
+        null vector within ``tol``.
     """
     from scipy.linalg import null_space
 

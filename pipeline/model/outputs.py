@@ -19,6 +19,23 @@ def output_matrix(choice, n_areas: int) -> np.ndarray:
     identity: z_c = x + e (n rows); frequency: n rows, ones only at the df_i
     entries (z_c = frequency deviations and their estimation errors); zero: an
     n x n zero matrix; an explicit array is returned as is.
+
+    Parameters
+    ----------
+    choice : str or numpy.ndarray
+        "identity", "frequency", "zero" (``cases.OUTPUT_CHOICES``) or an explicit (r x n) matrix.
+    n_areas : int
+        Number of areas N (n = 5 N).
+
+    Returns
+    -------
+    numpy.ndarray
+        (n x n) for a named choice, or the given (r x n) array as float.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name.
     """
     n = N_STATES * n_areas
     if isinstance(choice, np.ndarray):
@@ -36,9 +53,32 @@ def output_matrix(choice, n_areas: int) -> np.ndarray:
 
 
 def choice_label(choice) -> str:
+    """A choice's label for records and file names.
+
+    Parameters
+    ----------
+    choice : str or numpy.ndarray
+        As for ``output_matrix``.
+
+    Returns
+    -------
+    str
+        The name itself, or "matrix" for an explicit array.
+    """
     return "matrix" if isinstance(choice, np.ndarray) else str(choice)
 
 
 def case_choices(synthesis: dict) -> tuple:
-    """(C_x, C_e) choices of a case's ``[synthesis]`` table; a missing one is the identity (as the case loader assumes)."""
+    """(C_x, C_e) choices of a case's ``[synthesis]`` table; a missing one is the identity (as the case loader assumes).
+
+    Parameters
+    ----------
+    synthesis : dict
+        The case's ``[synthesis]`` table (``Case.synthesis``).
+
+    Returns
+    -------
+    tuple
+        (Cx choice, Ce choice), each a name or an array as accepted by ``output_matrix``.
+    """
     return synthesis.get("Cx", "identity"), synthesis.get("Ce", "identity")

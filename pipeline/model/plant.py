@@ -23,7 +23,19 @@ I_DF, I_DPTIE = 0, 3
 
 def block_diagonal(mats) -> np.ndarray:
     """diag(M_1, ..., M_N) of 2-D float blocks: ``scipy.linalg.block_diag``'s result, placed in one
-    array (scipy's costs ~50 us a call; the robustness study builds ~5,000 plants a case)."""
+    array (scipy's costs ~50 us a call; the robustness study builds ~5,000 plants a case).
+
+    Parameters
+    ----------
+    mats : iterable of array_like
+        The blocks M_k, each (r_k x c_k); a scalar or a 1-D array is taken as a 2-D block
+        (``numpy.atleast_2d``: a 1-D array of length c is one row, 1 x c). Units are the blocks' own.
+
+    Returns
+    -------
+    numpy.ndarray
+        (sum_k r_k) x (sum_k c_k) float array with M_k on the block diagonal and zeros elsewhere.
+    """
     mats = [np.atleast_2d(np.asarray(m, dtype=float)) for m in mats]
     out = np.zeros((sum(m.shape[0] for m in mats), sum(m.shape[1] for m in mats)))
     r = c = 0
@@ -37,6 +49,25 @@ def area_matrices(area: Area, tie_sum: float) -> tuple[np.ndarray, np.ndarray, n
     """A_i, B_i, F_i, C_i of Eq. (1) for one area.
 
     ``tie_sum`` is sum_{j != i} T_ij (pu/rad).
+
+    Parameters
+    ----------
+    area : Area
+        One row of Table 1: T_ch, T_g (s), R (Hz/pu), D (pu/Hz), M (pu s), beta (pu/Hz), in the
+        units of the system file (``paper.cases.AREA_RANGES``).
+    tie_sum : float
+        sum_{j != i} T_ij (pu/rad), entered as 2 pi tie_sum at (dPtie_i, df_i).
+
+    Returns
+    -------
+    A : numpy.ndarray
+        (5 x 5) state matrix, x_i = [df_i (Hz), dPm_i (pu), dPv_i (pu), dPtie_i (pu), int ACE_i (pu s)].
+    B : numpy.ndarray
+        (5 x 1) input matrix (1 / T_g in the dPv_i row).
+    F : numpy.ndarray
+        (5 x 1) load-disturbance matrix (-1 / M in the df_i row).
+    C : numpy.ndarray
+        (3 x 5) output matrix, y_i = [df_i, dPtie_i, int ACE_i].
     """
     M, D, Tch, Tg, R, beta = area.M, area.D, area.T_ch, area.T_g, area.R, area.beta
     A = np.array([
@@ -54,7 +85,18 @@ def area_matrices(area: Area, tie_sum: float) -> tuple[np.ndarray, np.ndarray, n
 
 
 def interaction(T_ij: float) -> np.ndarray:
-    """Delta A_ij of Eq. (1): only dPtie_i feels df_j, through -2 pi T_ij."""
+    """Delta A_ij of Eq. (1): only dPtie_i feels df_j, through -2 pi T_ij.
+
+    Parameters
+    ----------
+    T_ij : float
+        Tie-line synchronising coefficient between areas i and j (pu/rad).
+
+    Returns
+    -------
+    numpy.ndarray
+        (5 x 5) block, zero except -2 pi T_ij at (dPtie_i, df_j) (``I_DPTIE``, ``I_DF``).
+    """
     dA = np.zeros((N_STATES, N_STATES))
     dA[I_DPTIE, I_DF] = -2 * np.pi * T_ij
     return dA
@@ -62,7 +104,29 @@ def interaction(T_ij: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Plant:
-    """Per-area blocks and the composite matrices of Eq. (2)."""
+    """Per-area blocks and the composite matrices of Eq. (2).
+
+    n = 5 N states (``N_STATES`` per area), m = N inputs, q = N loads, p = 3 N outputs.
+    States in the units of the module docstring (Hz, pu, pu, pu, pu s); time in s.
+
+    Parameters
+    ----------
+    Ai, Bi, Fi, Ci : tuple of numpy.ndarray
+        Per-area blocks of Eq. (1), one per area: A_i (5 x 5), B_i (5 x 1), F_i (5 x 1), C_i (3 x 5)
+        (``area_matrices``).
+    A : numpy.ndarray
+        (n x n) diag(A_i).
+    dA : numpy.ndarray
+        (n x n) Delta A, the off-diagonal blocks Delta A_ij (``interaction``), zero diagonal blocks.
+    B : numpy.ndarray
+        (n x m) diag(B_i).
+    F : numpy.ndarray
+        (n x q) diag(F_i).
+    C : numpy.ndarray
+        (p x n) diag(C_i).
+    beta : numpy.ndarray
+        (N,) frequency bias factor beta_i of each area (pu/Hz).
+    """
 
     Ai: tuple[np.ndarray, ...]
     Bi: tuple[np.ndarray, ...]
@@ -77,14 +141,45 @@ class Plant:
 
     @property
     def n_areas(self) -> int:
+        """Number of control areas N.
+
+        Returns
+        -------
+        int
+            N, the length of ``Ai``.
+        """
         return len(self.Ai)
 
     def area_slice(self, i: int) -> slice:
+        """The rows (or columns) of area i in the composite state x.
+
+        Parameters
+        ----------
+        i : int
+            Zero-based area index.
+
+        Returns
+        -------
+        slice
+            ``slice(5 i, 5 (i + 1))``: x_i = x[area_slice(i)].
+        """
         return slice(N_STATES * i, N_STATES * (i + 1))
 
 
 def build_plant(system: System) -> Plant:
-    """Eq. (1)-(2) for any number of areas from a parameter table."""
+    """Eq. (1)-(2) for any number of areas from a parameter table.
+
+    Parameters
+    ----------
+    system : System
+        The N areas' parameters (``paper.cases.Area``, Table 1 units) and the symmetric tie-line
+        table ``system.T`` (N x N, pu/rad; its diagonal is ignored).
+
+    Returns
+    -------
+    Plant
+        Per-area blocks and composite matrices, n = 5 N states.
+    """
     N = system.n_areas
     T = system.T
     blocks = [area_matrices(a, float(T[i].sum() - T[i, i])) for i, a in enumerate(system.areas)]
@@ -103,6 +198,18 @@ def conserved_tie_mode(plant: Plant) -> np.ndarray:
 
     Not assumed but computed as the left null space of [A + Delta A, B];
     returns an (n, k) orthonormal basis (k = 1 for a connected tie-line graph).
+
+    Parameters
+    ----------
+    plant : Plant
+        The interconnected plant of Eq. (2) (its A, dA and B are used).
+
+    Returns
+    -------
+    numpy.ndarray
+        (n x k) orthonormal basis W of the left null space of [A + Delta A, B] (relative rcond
+        1e-10); for a connected network k = 1 and the column is +-1/sqrt(N) at every dPtie_i
+        entry (dimensionless).
     """
     from scipy.linalg import null_space
 

@@ -75,7 +75,21 @@ KEYS = ["design", "area", "signal", "step", "step_time", "window_end"]
 
 
 def metric_unit(signal: str, metric: str) -> str:
-    """Unit of one metric of one signal."""
+    """Unit of one metric of one signal.
+
+    Parameters
+    ----------
+    signal : str
+        A key of ``UNITS``: df (Hz), dPtie, ACE, u, d (pu).
+    metric : str
+        A metric name (peak, t_peak, band, settling_time, settled, itae, ise, zero_crossings,
+        end_value, peak_rate, integral_u2, increment).
+
+    Returns
+    -------
+    str
+        The unit, e.g. "Hz", "s", "pu s^2", "pu^2 s", "pu/s", "1", "count".
+    """
     u = UNITS[signal]
     return {"peak": u, "t_peak": "s", "band": u, "settling_time": "s", "settled": "1", "itae": f"{u} s^2",
             "ise": f"{u}^2 s", "zero_crossings": "count", "end_value": u, "peak_rate": f"{u}/s",
@@ -85,7 +99,22 @@ def metric_unit(signal: str, metric: str) -> str:
 # --------------------------------------------------------------------------- pure metric functions
 
 def peak(t: np.ndarray, y: np.ndarray) -> tuple[float, float]:
-    """(max |y|, time of the first sample attaining it)."""
+    """(max |y|, time of the first sample attaining it).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        (K,) times (s).
+    y : numpy.ndarray
+        (K,) samples (signal units).
+
+    Returns
+    -------
+    peak : float
+        max |y| (signal units).
+    t_peak : float
+        Its time (s, on the scale of ``t``).
+    """
     k = int(np.argmax(np.abs(y)))
     return float(abs(y[k])), float(t[k])
 
@@ -98,6 +127,25 @@ def settling_time(t: np.ndarray, y: np.ndarray, final: float = 0.0, band: float 
     max|y - final| (the window's own peak). The exit from the band is located
     by linear interpolation between the last sample outside and the first one
     inside, so the result is not quantised to the grid (error O(dt^2)).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        (K,) times (s).
+    y : numpy.ndarray
+        (K,) samples (signal units).
+    final : float, optional
+        Target value (signal units; default 0).
+    band : float, optional
+        Relative half-width when ``limit`` is None (default ``BAND``, 2 %).
+    limit : float, optional
+        Absolute half-width of the band (signal units).
+
+    Returns
+    -------
+    float
+        Settling time on the scale of ``t`` (s); t[0] when never outside; NaN when the last
+        sample is outside.
     """
     dev = np.abs(y - final)
     limit = band * dev.max() if limit is None else float(limit)
@@ -112,13 +160,45 @@ def settling_time(t: np.ndarray, y: np.ndarray, final: float = 0.0, band: float 
 
 
 def itae(t: np.ndarray, y: np.ndarray, final: float = 0.0, t0: float | None = None) -> float:
-    """int (t - t0) |y - final| dt, trapezoid rule (t0 defaults to t[0])."""
+    """int (t - t0) |y - final| dt, trapezoid rule (t0 defaults to t[0]).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        (K,) times (s).
+    y : numpy.ndarray
+        (K,) samples (signal units).
+    final : float, optional
+        Target value.
+    t0 : float, optional
+        Time origin of the weight (s).
+
+    Returns
+    -------
+    float
+        ITAE (signal units x s^2).
+    """
     t0 = t[0] if t0 is None else t0
     return float(np.trapezoid((t - t0) * np.abs(y - final), t))
 
 
 def ise(t: np.ndarray, y: np.ndarray, final: float = 0.0) -> float:
-    """int (y - final)^2 dt, trapezoid rule."""
+    """int (y - final)^2 dt, trapezoid rule.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        (K,) times (s).
+    y : numpy.ndarray
+        (K,) samples (signal units).
+    final : float, optional
+        Target value.
+
+    Returns
+    -------
+    float
+        ISE (signal units^2 x s).
+    """
     return float(np.trapezoid((y - final) ** 2, t))
 
 
@@ -127,6 +207,22 @@ def zero_crossings(y: np.ndarray, final: float = 0.0, floor: float = NOISE_FLOOR
     """Sign changes of y - final, skipping samples with |y - final| <= floor * scale.
 
     ``scale`` defaults to max|y - final| (the window's own peak).
+
+    Parameters
+    ----------
+    y : numpy.ndarray
+        (K,) samples (signal units).
+    final : float, optional
+        Target value.
+    floor : float, optional
+        Noise floor relative to ``scale`` (default ``NOISE_FLOOR``).
+    scale : float, optional
+        Reference peak (signal units).
+
+    Returns
+    -------
+    int
+        Number of sign changes (0 for an all-zero window).
     """
     dev = y - final
     scale = float(np.abs(dev).max()) if scale is None else float(scale)
@@ -137,19 +233,61 @@ def zero_crossings(y: np.ndarray, final: float = 0.0, floor: float = NOISE_FLOOR
 
 
 def peak_rate(t: np.ndarray, u: np.ndarray) -> float:
-    """max |du/dt| from forward differences (units of u per s); 0 for fewer than two samples."""
+    """max |du/dt| from forward differences (units of u per s); 0 for fewer than two samples.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        (K,) times (s).
+    u : numpy.ndarray
+        (K,) samples (pu for the control input).
+
+    Returns
+    -------
+    float
+        pu/s for u.
+    """
     if len(t) < 2:
         return 0.0
     return float(np.max(np.abs(np.diff(u) / np.diff(t))))
 
 
 def integral_square(t: np.ndarray, u: np.ndarray) -> float:
-    """int u^2 dt, trapezoid rule."""
+    """int u^2 dt, trapezoid rule.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        (K,) times (s).
+    u : numpy.ndarray
+        (K,) samples (pu).
+
+    Returns
+    -------
+    float
+        pu^2 s for u.
+    """
     return float(np.trapezoid(u ** 2, t))
 
 
 def response_metrics(tau: np.ndarray, y: np.ndarray, reference_peak: float) -> dict[str, float]:
-    """Metrics of one response window (tau = time since the step), against the shared reference peak."""
+    """Metrics of one response window (tau = time since the step), against the shared reference peak.
+
+    Parameters
+    ----------
+    tau : numpy.ndarray
+        (K,) time since the step (s).
+    y : numpy.ndarray
+        (K,) response: df (Hz), dPtie or ACE (pu).
+    reference_peak : float
+        The shared reference peak of this area, signal and step (signal units).
+
+    Returns
+    -------
+    dict of str to float
+        peak, t_peak, band, settled, settling_time, itae, ise, zero_crossings, end_value
+        (units: ``metric_unit``).
+    """
     p, tp = peak(tau, y)
     band = BAND * reference_peak
     ts = settling_time(tau, y, 0.0, limit=band)
@@ -159,6 +297,20 @@ def response_metrics(tau: np.ndarray, y: np.ndarray, reference_peak: float) -> d
 
 
 def effort_metrics(tau: np.ndarray, u: np.ndarray) -> dict[str, float]:
+    """Control-effort metrics of one window.
+
+    Parameters
+    ----------
+    tau : numpy.ndarray
+        (K,) time since the step (s).
+    u : numpy.ndarray
+        (K,) control input u_i (pu).
+
+    Returns
+    -------
+    dict of str to float
+        {"peak": pu, "peak_rate": pu/s, "integral_u2": pu^2 s}.
+    """
     return {"peak": float(np.max(np.abs(u))), "peak_rate": peak_rate(tau, u), "integral_u2": integral_square(tau, u)}
 
 
@@ -166,6 +318,18 @@ def reference_peaks(peaks: dict[tuple, float], designs: list[str]) -> dict[tuple
     """{(area, signal, step): reference peak}: the printed gains' peak, else the largest over designs.
 
     ``peaks`` maps (design, area, signal, step) to that window's peak.
+
+    Parameters
+    ----------
+    peaks : dict of tuple to float
+        {(design, area, signal, step): peak} (signal units).
+    designs : list of str
+        The designs present.
+
+    Returns
+    -------
+    dict of tuple to float
+        {(area, signal, step): reference peak}.
     """
     out: dict[tuple, float] = {}
     for (d, *cell), p in peaks.items():
@@ -181,7 +345,18 @@ def reference_peaks(peaks: dict[tuple, float], designs: list[str]) -> dict[tuple
 # --------------------------------------------------------------------------- windows and tables
 
 def step_windows(case: Case) -> list[tuple[float, float, dict[int, float]]]:
-    """(start, end, {zero-based area: increment pu}) per load step; simultaneous events are one step."""
+    """(start, end, {zero-based area: increment pu}) per load step; simultaneous events are one step.
+
+    Parameters
+    ----------
+    case : Case
+        The case (load events, horizon in s).
+
+    Returns
+    -------
+    list of tuple
+        (start s, end s, {area: increment pu}), in time order; the last window ends at the horizon.
+    """
     times = sorted({d.time for d in case.disturbances})
     out = []
     for j, t0 in enumerate(times):
@@ -195,13 +370,41 @@ def step_windows(case: Case) -> list[tuple[float, float, dict[int, float]]]:
 
 
 def window_mask(t: np.ndarray, start: float, end: float, last: bool) -> np.ndarray:
-    """[start, end) on the grid, closed at the horizon for the last window."""
+    """[start, end) on the grid, closed at the horizon for the last window.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        (K,) grid (s).
+    start, end : float
+        Window edges (s), matched to a relative 1e-9.
+    last : bool
+        Close the window at ``end``.
+
+    Returns
+    -------
+    numpy.ndarray
+        (K,) bool mask.
+    """
     eps = 1e-9 * max(1.0, abs(end))
     return (t >= start - eps) & ((t <= end + eps) if last else (t < end - eps))
 
 
 def frames_metrics(case: Case, frames: dict[tuple[str, int], pd.DataFrame]) -> pd.DataFrame:
-    """metrics.csv from {(design, one-based area): archived frame (t, fields)}."""
+    """metrics.csv from {(design, one-based area): archived frame (t, fields)}.
+
+    Parameters
+    ----------
+    case : Case
+        The case (load steps, horizon).
+    frames : dict of tuple to pandas.DataFrame
+        {(design, one-based area): frame with t (s), df, dPtie, ACE, u, ... (``Trajectory.area_frame``)}.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The long table, columns ``COLUMNS``.
+    """
     wins = step_windows(case)
     designs = list(dict.fromkeys(d for d, _ in frames))
     cut = {}
@@ -230,6 +433,20 @@ def frames_metrics(case: Case, frames: dict[tuple[str, int], pd.DataFrame]) -> p
 
 
 def archive_metrics(case: Case, archive_path: Path) -> pd.DataFrame:
+    """``frames_metrics`` of every design and area of an archive.
+
+    Parameters
+    ----------
+    case : Case
+        The case.
+    archive_path : pathlib.Path
+        The MCAP archive (timeseries.mcap), logical topics /<design>/area<i> (i from 1).
+
+    Returns
+    -------
+    pandas.DataFrame
+        The long table, columns ``COLUMNS``.
+    """
     from . import archive
 
     frames = archive.read_topics(archive_path)
@@ -241,7 +458,18 @@ def archive_metrics(case: Case, archive_path: Path) -> pd.DataFrame:
 
 
 def wide(m: pd.DataFrame) -> pd.DataFrame:
-    """One row per (design, area, signal, step), one column per metric (units in the long table)."""
+    """One row per (design, area, signal, step), one column per metric (units in the long table).
+
+    Parameters
+    ----------
+    m : pandas.DataFrame or None
+        The long table (columns ``COLUMNS``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``KEYS`` and one per metric; empty (columns ``KEYS``) for an empty or None table.
+    """
     if m is None or m.empty:
         return pd.DataFrame(columns=KEYS)
     # a malformed table with a repeated cell keeps its first value rather than failing every reader
@@ -252,7 +480,20 @@ def wide(m: pd.DataFrame) -> pd.DataFrame:
 
 
 def run(case: Case, outdir: Path) -> list[Path]:
-    """Stage: ``outdir/timeseries.mcap`` -> ``outdir/metrics.csv``."""
+    """Stage: ``outdir/timeseries.mcap`` -> ``outdir/metrics.csv``.
+
+    Parameters
+    ----------
+    case : Case
+        The case.
+    outdir : pathlib.Path
+        The case's output folder.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The metrics.csv written.
+    """
     from .archive import ARCHIVE_NAME
     from ..infra.artifacts import write_csv
 

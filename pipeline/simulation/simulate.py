@@ -2,7 +2,7 @@
 
 The loop is the plant of Eq. (1)-(2) with its area interactions Delta A, the
 N decentralised observers of Eq. (3)-(4) and the controllers u = -K xhat of
-Eq. (10)-(11), in (x, z) coordinates (``closedloop.implemented``):
+Eq. (11)-(12), in (x, z) coordinates (``closedloop.implemented``):
 
     s = (x, z),   s' = M s + B_d d(t),   s(0) = 0,
 
@@ -50,13 +50,32 @@ ON_GRID_FRACTION = 1e-9
 @dataclass(frozen=True)
 class Schedule:
     """Piecewise-constant load d(t): ``levels[j]`` (pu, one column per area)
-    holds on [times[j], times[j+1]); d = 0 before ``times[0]``."""
+    holds on [times[j], times[j+1]); d = 0 before ``times[0]``.
+
+    Parameters
+    ----------
+    times : numpy.ndarray
+        (J,) distinct event times, increasing (s).
+    levels : numpy.ndarray
+        (J, N) cumulative load deviation d after each event time (pu).
+    """
 
     times: np.ndarray   # (J,) distinct event times, increasing (s)
     levels: np.ndarray  # (J, N) cumulative load deviation after each event time (pu)
 
     def at(self, t: np.ndarray) -> np.ndarray:
-        """d(t) on an array of times (right-continuous)."""
+        """d(t) on an array of times (right-continuous).
+
+        Parameters
+        ----------
+        t : numpy.ndarray
+            (K,) times (s).
+
+        Returns
+        -------
+        numpy.ndarray
+            (K, N) load deviation d (pu).
+        """
         idx = np.searchsorted(self.times, t, side="right") - 1
         out = np.zeros((len(t), self.levels.shape[1]))
         on = idx >= 0
@@ -66,7 +85,20 @@ class Schedule:
 
 def load_schedule(disturbances: tuple[Disturbance, ...], n_areas: int) -> Schedule:
     """Group simultaneous events (Case 2 steps all three areas at 45 s) and
-    accumulate the increments: each event is a step *increment* of d_i."""
+    accumulate the increments: each event is a step *increment* of d_i.
+
+    Parameters
+    ----------
+    disturbances : tuple of Disturbance
+        The case's load events (time in s, zero-based area, step in pu).
+    n_areas : int
+        Number of areas N.
+
+    Returns
+    -------
+    Schedule
+        The piecewise-constant d(t).
+    """
     times = sorted({d.time for d in disturbances})
     levels = np.zeros((len(times), n_areas))
     cur = np.zeros(n_areas)
@@ -79,7 +111,24 @@ def load_schedule(disturbances: tuple[Disturbance, ...], n_areas: int) -> Schedu
 
 
 def step_maps(M: np.ndarray, Bd: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray]:
-    """(Phi, Gamma) = (e^{M tau}, int_0^tau e^{M s} ds B_d) from one block exponential."""
+    """(Phi, Gamma) = (e^{M tau}, int_0^tau e^{M s} ds B_d) from one block exponential.
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        (n x n) loop matrix (1/s).
+    Bd : numpy.ndarray
+        (n x q) input matrix of d.
+    tau : float
+        Interval (s).
+
+    Returns
+    -------
+    Phi : numpy.ndarray
+        (n x n) e^{M tau}.
+    Gamma : numpy.ndarray
+        (n x q) int_0^tau e^{M s} ds B_d (the map of a constant d over tau).
+    """
     n, q = Bd.shape
     aug = np.zeros((n + q, n + q))
     aug[:n, :n] = M
@@ -97,6 +146,24 @@ def block_maps(M: np.ndarray, Bd: np.ndarray, dt: float, size: int = BLOCK) -> t
 
     By the semigroup property from the one-step maps (one exponential, not
     ``size``): Phi_j = Phi_1 Phi_{j-1}, Gamma_j = Gamma_{j-1} + Phi_{j-1} Gamma_1.
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        (n x n) loop matrix.
+    Bd : numpy.ndarray
+        (n x q) input matrix of d.
+    dt : float
+        Grid step (s).
+    size : int, optional
+        Number of maps (default ``BLOCK``).
+
+    Returns
+    -------
+    P : numpy.ndarray
+        (size, n, n) Phi_j.
+    G : numpy.ndarray
+        (size, n, q) Gamma_j.
     """
     Phi, Gam = step_maps(M, Bd, dt)
     P = np.empty((size, *Phi.shape))
@@ -118,6 +185,26 @@ def exact_response(M: np.ndarray, Bd: np.ndarray, dt: float, n_steps: int, sched
     block of BLOCK samples instead of a Python-level loop per sample. A step with an event
     strictly inside it is split at the event(s) with their own exponentials.
     Returns an (n_steps + 1, n) array. Pure: arrays in, arrays out.
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        (n x n) loop matrix (``closedloop.implemented``'s A_xz).
+    Bd : numpy.ndarray
+        (n x q) input matrix of d (pu).
+    dt : float
+        Grid step (s).
+    n_steps : int
+        Number of steps; samples at k dt, k = 0..n_steps.
+    schedule : Schedule
+        The load d(t).
+    s0 : numpy.ndarray, optional
+        (n,) initial state; None: zero.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n_steps + 1, n) samples s(k dt), in the units of the state (Hz, pu, pu s).
     """
     n, q = Bd.shape
     s = np.zeros(n) if s0 is None else np.array(s0, dtype=float)
@@ -169,7 +256,26 @@ def exact_response(M: np.ndarray, Bd: np.ndarray, dt: float, n_steps: int, sched
 
 @dataclass(frozen=True)
 class Trajectory:
-    """Every recorded signal of one design on the grid t (s)."""
+    """Every recorded signal of one design on the grid t (s).
+
+    K samples, n = 5 N states, N areas; states in Hz, pu, pu, pu, pu s per area.
+
+    Parameters
+    ----------
+    design : str
+        The design's name.
+    t : numpy.ndarray
+        (K,) times (s).
+    x, z, xhat, e : numpy.ndarray
+        (K, n) each: x the state of Eq. (1); z the observer's, Eq. (3); xhat = z + H y;
+        e = x - xhat.
+    u : numpy.ndarray
+        (K, N) control input -K xhat (pu).
+    d : numpy.ndarray
+        (K, N) load deviation (pu).
+    ace : numpy.ndarray
+        (K, N) ACE_i = beta_i df_i + dPtie_i (pu).
+    """
 
     design: str
     t: np.ndarray     # (K,)
@@ -183,10 +289,29 @@ class Trajectory:
 
     @property
     def n_areas(self) -> int:
+        """Number of areas N.
+
+        Returns
+        -------
+        int
+            Columns of ``u``.
+        """
         return self.u.shape[1]
 
     def area_frame(self, i: int) -> pd.DataFrame:
-        """Area i's signals (zero-based i) under the archive's field names."""
+        """Area i's signals (zero-based i) under the archive's field names.
+
+        Parameters
+        ----------
+        i : int
+            Zero-based area index.
+
+        Returns
+        -------
+        pandas.DataFrame
+            (K rows) columns t (s); df, dPm, dPv, dPtie, intACE (Hz, pu, pu, pu, pu s); ACE, u, d (pu);
+            then each state with the suffix ``_hat`` and ``_err``.
+        """
         sl = slice(N_STATES * i, N_STATES * (i + 1))
         cols = {"t": self.t}
         for k, name in enumerate(STATE_NAMES):
@@ -202,7 +327,18 @@ class Trajectory:
 
 
 def grid(case: Case) -> np.ndarray:
-    """t_k = k dt, k = 0..horizon/dt (the case loader checks dt divides the horizon)."""
+    """t_k = k dt, k = 0..horizon/dt (the case loader checks dt divides the horizon).
+
+    Parameters
+    ----------
+    case : Case
+        The case (horizon and dt in s).
+
+    Returns
+    -------
+    numpy.ndarray
+        (horizon/dt + 1,) times (s).
+    """
     n_steps = int(round(case.horizon / case.dt))
     return np.arange(n_steps + 1) * case.dt
 
@@ -210,7 +346,27 @@ def grid(case: Case) -> np.ndarray:
 def outputs(plant: Plant, design: Design, design_name: str, t: np.ndarray, s: np.ndarray,
             schedule: Schedule) -> Trajectory:
     """Recorded signals from the (x, z) samples: xhat = z + H C x (Eq. (3)),
-    u = -K xhat (Eq. (10)), e = x - xhat, ACE_i = beta_i df_i + dPtie_i (Eq. (1))."""
+    u = -K xhat (Eq. (12)), e = x - xhat, ACE_i = beta_i df_i + dPtie_i (Eq. (1)).
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant (n = 5 N states, C, beta in pu/Hz).
+    design : Design
+        The gains (K, H).
+    design_name : str
+        Name recorded in the Trajectory.
+    t : numpy.ndarray
+        (K,) times (s).
+    s : numpy.ndarray
+        (K, 2n) samples of (x, z).
+    schedule : Schedule
+        The load d(t) (pu).
+
+    Returns
+    -------
+    Trajectory
+    """
     n = plant.A.shape[0]
     x, z = s[:, :n], s[:, n:]
     HC = design.blk("H") @ plant.C
@@ -224,7 +380,22 @@ def outputs(plant: Plant, design: Design, design_name: str, t: np.ndarray, s: np
 
 
 def simulate(plant: Plant, design: Design, case: Case) -> Trajectory:
-    """Exact response of one design to the case's load steps from zero initial state."""
+    """Exact response of one design to the case's load steps from zero initial state.
+
+    Parameters
+    ----------
+    plant : Plant
+        The case's plant.
+    design : Design
+        The gains, implemented as given (``closedloop.implemented``).
+    case : Case
+        Load steps, horizon and dt (s).
+
+    Returns
+    -------
+    Trajectory
+        On the case's grid; cut before a diverged sample (``diverged_at``).
+    """
     M, Bd, _ = implemented(plant, design)
     schedule = load_schedule(case.disturbances, plant.n_areas)
     t = grid(case)
@@ -244,7 +415,20 @@ def diverged_at(s: np.ndarray, gain: float = 1.0) -> int:
     """The number of leading samples of ``s`` whose states (and those times ``gain``, the largest
     gain entry: u and the estimates) stay finite and within ``DIVERGED``; ``len(s)`` for a bounded
     response. The trajectory of an unstable design is cut there (its eigenvalues say "unstable";
-    the metrics of the steps it no longer reaches are left out)."""
+    the metrics of the steps it no longer reaches are left out).
+
+    Parameters
+    ----------
+    s : numpy.ndarray
+        (K, n) samples.
+    gain : float, optional
+        Largest gain entry (the bound is ``DIVERGED`` / max(1, gain)).
+
+    Returns
+    -------
+    int
+        Number of leading bounded samples (K when all are).
+    """
     bound = DIVERGED / max(1.0, float(gain))
     bad = ~np.all(np.abs(s) <= bound, axis=1)        # NaN compares False: bad too
     return int(np.argmax(bad)) if bad.any() else len(s)
@@ -269,6 +453,35 @@ def simulate_ivp(plant: Plant, design: Design, case: Case, method: str = "RK45",
     9.5e-8. The loop matrix is strongly non-normal (||M||_2 ~ 7e4 for Case
     2's K_i ~ 2e3, eigenvalues |lambda| <= 40), which the interpolant's
     error, not controlled by the step-size selection, amplifies.
+
+    Parameters
+    ----------
+    plant : Plant
+        The case's plant.
+    design : Design
+        The gains.
+    case : Case
+        Load steps, horizon and dt (s).
+    method : str, optional
+        ``solve_ivp`` method (default "RK45").
+    rtol, atol : float, optional
+        ``solve_ivp`` tolerances.
+    t_end : float, optional
+        Stop at this time (s); None: the horizon.
+
+    Returns
+    -------
+    t : numpy.ndarray
+        (K,) grid times (s).
+    s : numpy.ndarray
+        (K, 2n) samples of (x, z).
+    nfev : int
+        Number of right-hand-side evaluations.
+
+    Raises
+    ------
+    RuntimeError
+        If ``solve_ivp`` fails on an interval.
     """
     from scipy.integrate import solve_ivp
 
@@ -305,7 +518,25 @@ def relative_error(a: Trajectory, b: Trajectory) -> float:
     their own peak, e_k = x_k - xhat_k by the peak of x_k (an estimation error
     is judged against the signal being estimated; e_df is structurally ~1e-7
     and would turn rounding into a large 'relative' error), u by its peak.
-    The internal observer state z enters through xhat = z + H y."""
+    The internal observer state z enters through xhat = z + H y.
+
+    Parameters
+    ----------
+    a : Trajectory
+        The trajectory under test.
+    b : Trajectory
+        The reference, on the same grid.
+
+    Returns
+    -------
+    float
+        Largest scaled error (dimensionless).
+
+    Raises
+    ------
+    ValueError
+        If a reference signal is identically zero.
+    """
     px = np.abs(b.x).max(axis=0)
     pairs = [(a.x, b.x, px), (a.xhat, b.xhat, np.abs(b.xhat).max(axis=0)), (a.e, b.e, px),
              (a.u, b.u, np.abs(b.u).max(axis=0))]
@@ -318,7 +549,20 @@ def relative_error(a: Trajectory, b: Trajectory) -> float:
 
 
 def ivp_trajectory(plant: Plant, design: Design, case: Case, **kw) -> Trajectory:
-    """``simulate_ivp`` turned into a Trajectory (same recorded signals)."""
+    """``simulate_ivp`` turned into a Trajectory (same recorded signals).
+
+    Parameters
+    ----------
+    plant, design, case
+        As for ``simulate_ivp``.
+    **kw
+        ``simulate_ivp``'s keyword arguments.
+
+    Returns
+    -------
+    Trajectory
+        Named "<design>:ivp".
+    """
     t, s, _ = simulate_ivp(plant, design, case, **kw)
     return outputs(plant, design, f"{design.name}:ivp", t, s, load_schedule(case.disturbances, plant.n_areas))
 
@@ -328,12 +572,36 @@ DESIGN_ORDER = ("published", "integrated", "separated")
 
 
 def ordered_designs(names) -> list[str]:
+    """Design names in ``DESIGN_ORDER``, then the others sorted; duplicates dropped.
+
+    Parameters
+    ----------
+    names : iterable of str
+        Design names.
+
+    Returns
+    -------
+    list of str
+    """
     names = list(dict.fromkeys(names))
     return [n for n in DESIGN_ORDER if n in names] + sorted(n for n in names if n not in DESIGN_ORDER)
 
 
 def run(case: Case, outdir: Path) -> list[Path]:
-    """Stage: simulate every design in ``outdir/gains.csv``; write ``outdir/timeseries.mcap``."""
+    """Stage: simulate every design in ``outdir/gains.csv``; write ``outdir/timeseries.mcap``.
+
+    Parameters
+    ----------
+    case : Case
+        The case.
+    outdir : pathlib.Path
+        The case's output folder (holds gains.csv).
+
+    Returns
+    -------
+    list of pathlib.Path
+        The archive written.
+    """
     from . import archive
     from ..model.design import from_frame
     from ..model.plant import build_plant

@@ -52,10 +52,11 @@ of Eq. (13) without the conserved mode, and the observer matrices Phi_i):
   <= -delta O_i and -He(U_i Phi_i) + 2 a_2 U_i <= -delta U_i.
 A decay bound on the observers alone (Re lambda(Phi_i) < -alpha) is the right half with b_2 = -alpha.
 
-Everything is written with the arithmetic common to numpy arrays and ``sdp.Affine`` (+, -, scalar
-*, constant @, .T, ``bmat``), so the same functions build a solver's constraints and the numpy
-re-check. The products P_i A_cl,i(K_i, L_i1), R A_r(K), O_i Phi_i(L_i1) are bilinear; ``ica``
-replaces each by an inner convex approximation (Young's inequality), which implies the exact LMI.
+Everything is written with the arithmetic common to numpy arrays and ``affine.Affine``
+(pipeline.lmi.affine; +, -, scalar *, constant @, .T, ``bmat``: ``blockmat.bmat``), so the
+same functions build a solver's constraints and the numpy re-check. The products
+P_i A_cl,i(K_i, L_i1), R A_r(K), O_i Phi_i(L_i1) are bilinear; ``ica`` replaces each by an inner
+convex approximation (Young's inequality), which implies the exact LMI.
 """
 from __future__ import annotations
 
@@ -69,7 +70,19 @@ I_DF, I_TIE = 0, 3
 
 @dataclass(frozen=True)
 class AreaData:
-    """One area's matrices of Eq. (1) and (10) and its output blocks; ``ahat`` = ``network.neighbour_bound``."""
+    """One area's matrices of Eq. (1) and (10) and its output blocks; ``ahat`` = ``network.neighbour_bound``.
+
+    Parameters
+    ----------
+    A, B, C, F : numpy.ndarray
+        A_i (5 x 5), B_i (5 x 1), C_i (3 x 5), F_i (5 x 1).
+    Psi : numpy.ndarray
+        (5 x 5) I - H_i C_i.
+    Cx, Ce : numpy.ndarray
+        (5 x 5) area i's diagonal blocks of C_x and C_e.
+    ahat : float
+        ahat_i of the neighbour bound (pu^2, ``network.neighbour_bound``).
+    """
 
     A: np.ndarray
     B: np.ndarray
@@ -130,19 +143,72 @@ E_DF, E_TIE = unit(2 * N_AREA, I_DF), unit(2 * N_AREA, I_TIE)
 
 
 def theta(ad: AreaData, K, L1, bmat=np.block):
-    """Theta(K_i, L_i1) = [[-K_i, K_i], [0, -L_i1 C_i]] (6 x 10), affine in the gains: A_cl,i = A0 + W Theta."""
+    """Theta(K_i, L_i1) = [[-K_i, K_i], [0, -L_i1 C_i]] (6 x 10), affine in the gains: A_cl,i = A0 + W Theta.
+
+    Parameters
+    ----------
+    ad : AreaData
+        The area.
+    K, L1 : matrix expression
+        K_i (1 x 5), L_i1 (5 x 3).
+    bmat : callable, optional
+        Block assembler (default ``np.block``).
+
+    Returns
+    -------
+    matrix expression or None
+        (6 x 10) Theta; None for an area without inputs.
+    """
     m = ad.B.shape[1]
     return bmat([[-K, K], [np.zeros((N_AREA, N_AREA)), -(L1 @ ad.C)]]) if m else None
 
 
 def a_cl(ad: AreaData, K, L1) -> np.ndarray:
-    """A_cl,i of the module docstring (numpy)."""
+    """A_cl,i of the module docstring (numpy).
+
+    Parameters
+    ----------
+    ad : AreaData
+        The area.
+    K, L1 : array_like
+        K_i (1 x 5), L_i1 (5 x 3).
+
+    Returns
+    -------
+    numpy.ndarray
+        (10 x 10) A_cl,i, states (x_i, e_i) (eigenvalues in 1/s).
+    """
     return ad.A0 + ad.W @ theta(ad, np.asarray(K), np.asarray(L1))
 
 
 def hinf_lambda(ad: AreaData, P, PA, c: float, beta, g2, bmat=np.block):
     """(Lambda_i, N_i) of the module docstring with He(P_i A_cl,i) = He(PA): PA the exact product
-    (the re-check) or its linearisation (``ica``). Written for numpy and ``sdp.Affine`` alike."""
+    (the re-check) or its linearisation (``ica``). Written for numpy and ``affine.Affine`` alike.
+
+    Parameters
+    ----------
+    ad : AreaData
+        The area.
+    P : matrix expression
+        (10 x 10) P_i.
+    PA : matrix expression
+        (10 x 10) P_i A_cl,i or its linearisation.
+    c : scalar
+        Network-storage multiplier.
+    beta : scalar
+        Weight of the neighbour signal v_i^2.
+    g2 : scalar
+        gamma^2.
+    bmat : callable, optional
+        Block assembler (default ``np.block``).
+
+    Returns
+    -------
+    Lam : matrix expression
+        (11 + q_i) square Lambda_i, rows (zeta_i, v_i, d_i).
+    N : matrix expression
+        diag(P_i, beta, gamma^2 I), the same size.
+    """
     q = ad.q
     n2 = 2 * N_AREA
     top = (PA + PA.T + ad.Cc.T @ ad.Cc + (c / 2.0) * (E_DF @ E_TIE.T + E_TIE @ E_DF.T)
@@ -157,19 +223,70 @@ def hinf_lambda(ad: AreaData, P, PA, c: float, beta, g2, bmat=np.block):
 
 
 def hinf_pencil(ad: AreaData, P, K, L1, c: float, beta: float, g2: float) -> tuple[np.ndarray, np.ndarray]:
-    """(Lambda_i, N_i) at a point, numpy: the certificate holds with margin mu when Lambda_i <= mu N_i."""
+    """(Lambda_i, N_i) at a point, numpy: the certificate holds with margin mu when Lambda_i <= mu N_i.
+
+    Parameters
+    ----------
+    ad : AreaData
+        The area.
+    P : numpy.ndarray
+        (10 x 10) P_i.
+    K, L1 : numpy.ndarray
+        K_i (1 x 5), L_i1 (5 x 3).
+    c, beta : float
+        The multipliers.
+    g2 : float
+        gamma^2.
+
+    Returns
+    -------
+    Lam, N : numpy.ndarray
+        (11 + q_i) square each (``hinf_lambda``).
+    """
     return hinf_lambda(ad, P, P @ a_cl(ad, K, L1), c, beta, g2)
 
 
 def strip_half(X, XA, bound: float, right: bool):
     """One half of Lemma 1 with He(X M) = He(XA): right He(XA) - 2 b X (Re < b), left -He(XA) + 2 a X
-    (Re > a); its N is X itself."""
+    (Re > a); its N is X itself.
+
+    Parameters
+    ----------
+    X : matrix expression
+        (k x k) Lyapunov matrix.
+    XA : matrix expression
+        (k x k) X M (or its linearisation).
+    bound : float
+        b (right half) or a (left half), 1/s.
+    right : bool
+        Which half.
+
+    Returns
+    -------
+    matrix expression
+        (k x k) the half, <= -delta X required.
+    """
     return ((XA + XA.T) - 2 * bound * X) if right else (-(XA + XA.T) + 2 * bound * X)
 
 
 def strip_pencils(M: np.ndarray, R, S, a, b) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """Both halves of Lemma 1 for a matrix M, each with its own Lyapunov matrix (None: that half is
-    not imposed): [(name, L, N)]."""
+    not imposed): [(name, L, N)].
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        (k x k) the matrix (Phi_i or A_r).
+    R, S : numpy.ndarray or None
+        Lyapunov matrices of the right and left halves.
+    a, b : float
+        The strip's edges (1/s).
+
+    Returns
+    -------
+    list of tuple
+        ("right" / "left", L, N), with N = R or S.
+    """
     out = []
     if R is not None:
         out.append(("right", strip_half(R, R @ M, b, True), R))
@@ -179,7 +296,22 @@ def strip_pencils(M: np.ndarray, R, S, a, b) -> list[tuple[str, np.ndarray, np.n
 
 
 def global_controller_reduced(plant, K: list, V: np.ndarray) -> np.ndarray:
-    """A_r = V^T (A + Delta A - B K) V: the control system matrix of Eq. (13) on w-perp."""
+    """A_r = V^T (A + Delta A - B K) V: the control system matrix of Eq. (13) on w-perp.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant.
+    K : list of numpy.ndarray
+        K_i (1 x 5).
+    V : numpy.ndarray
+        (n x (n - 1)) orthonormal basis of w-perp.
+
+    Returns
+    -------
+    numpy.ndarray
+        ((n - 1) x (n - 1)) A_r.
+    """
     from ..model.plant import block_diagonal
 
     return V.T @ (plant.A + plant.dA - plant.B @ block_diagonal([np.atleast_2d(k) for k in K])) @ V
@@ -187,7 +319,20 @@ def global_controller_reduced(plant, K: list, V: np.ndarray) -> np.ndarray:
 
 def margin(L: np.ndarray, N: np.ndarray) -> float:
     """Largest generalized eigenvalue mu of (L, N), N > 0: L <= mu N, the margin in the certificate's
-    own coordinates. +inf when N is not positive definite (no certificate)."""
+    own coordinates. +inf when N is not positive definite (no certificate).
+
+    Parameters
+    ----------
+    L : numpy.ndarray
+        (k x k) the LMI (symmetrised here).
+    N : numpy.ndarray
+        (k x k) its normalisation (symmetrised here).
+
+    Returns
+    -------
+    float
+        mu (1/s for the decay margin of the H-infinity LMIs, see the module docstring), or inf.
+    """
     L = (L + L.T) / 2
     N = (N + N.T) / 2
     try:
@@ -201,7 +346,23 @@ def margin(L: np.ndarray, N: np.ndarray) -> float:
 @dataclass(frozen=True)
 class Certificate:
     """A point of the certificate: per-area P_i (10 x 10) and observer O_i / U_i, the global R / S,
-    the scalars; gains K_i, L_i1. Every array is numpy."""
+    the scalars; gains K_i, L_i1. Every array is numpy.
+
+    Parameters
+    ----------
+    K, L1 : tuple of numpy.ndarray
+        K_i (1 x 5), L_i1 (5 x 3).
+    P : tuple of numpy.ndarray
+        (10 x 10) P_i.
+    c, beta : float
+        Network-storage multiplier and neighbour weight.
+    gamma : float
+        The H-infinity bound certified.
+    O, U : tuple of numpy.ndarray, optional
+        (5 x 5) per area: observer right / left strip halves.
+    R, S : numpy.ndarray, optional
+        ((n - 1) x (n - 1)) control strip right / left halves, on w-perp.
+    """
 
     K: tuple
     L1: tuple
@@ -220,7 +381,30 @@ def recheck_certificate(areas: list[AreaData], cert: Certificate, plant=None, V=
 
     mu is the largest generalized eigenvalue of (Lambda, N) (``margin``): the certificate proves
     Eq. (14) on S with ||G_zd|| < gamma when every mu < 0 (``certified``). ``control`` (a, b) and
-    ``observer`` (a, b) are the strips (None: none), ``plant`` and ``V`` for the control strip."""
+    ``observer`` (a, b) are the strips (None: none), ``plant`` and ``V`` for the control strip.
+
+    Parameters
+    ----------
+    areas : list of AreaData
+        The areas.
+    cert : Certificate
+        The point.
+    plant : Plant, optional
+        The plant (control strip only).
+    V : numpy.ndarray, optional
+        (n x (n - 1)) basis of w-perp (``network.reduced_basis``; control strip only).
+    control : tuple, optional
+        (a, b) of the control strip (1/s; a or b None: that half is not checked).
+    observer : tuple, optional
+        (a, b) of the observer strip (1/s).
+
+    Returns
+    -------
+    dict of str to dict
+        {"hinf_<i>": {"margin", "size", "cond_P"}, "observer_right_<i>", "observer_left_<i>",
+        "control_right", "control_left": {"margin", "size"}, "scalars": {"margin", "size"}};
+        i numbered from 1.
+    """
     out = {}
     g2 = cert.gamma ** 2
     for i, ad in enumerate(areas):
@@ -242,7 +426,21 @@ def recheck_certificate(areas: list[AreaData], cert: Certificate, plant=None, V=
 
 def certified(checks: dict, delta: float) -> tuple[bool, str]:
     """Every margin mu <= -delta / 2 (half the margin the solve imposed, as ``lmi.certified``: the
-    solver meets its constraints only to its tolerance). Returns (passed, first failure)."""
+    solver meets its constraints only to its tolerance). Returns (passed, first failure).
+
+    Parameters
+    ----------
+    checks : dict
+        ``recheck_certificate``'s records.
+    delta : float
+        The solve's margin.
+
+    Returns
+    -------
+    passed : bool
+    reason : str
+        The first failure ("" when passed).
+    """
     for name, c in checks.items():
         if not c["margin"] <= -delta / 2:
             return False, f"{name}: recomputed margin {c['margin']:.3e} > -{delta / 2:.1e}"
@@ -250,7 +448,26 @@ def certified(checks: dict, delta: float) -> tuple[bool, str]:
 
 
 def area_data(plant, case_Cx: np.ndarray, case_Ce: np.ndarray, T: np.ndarray) -> list[AreaData]:
-    """AreaData of every area from the plant and the full C_x, C_e (which must be block diagonal)."""
+    """AreaData of every area from the plant and the full C_x, C_e (which must be block diagonal).
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant.
+    case_Cx, case_Ce : numpy.ndarray
+        (5 N x 5 N) block-diagonal output matrices.
+    T : numpy.ndarray
+        (N x N) tie-line table (pu/rad).
+
+    Returns
+    -------
+    list of AreaData
+
+    Raises
+    ------
+    ValueError
+        If C_x or C_e has another number of rows or is not block diagonal.
+    """
     from ..model.network import neighbour_bound
     from ..model.observer import decoupling_H, psi
 

@@ -29,7 +29,7 @@ def left_halves(pb: Problem, pt: Point) -> None:
 
 
 def _left_lyap(A: np.ndarray, a: float) -> np.ndarray:
-    """``_lyap``'s left half: with lo = min Re lambda(A) > a and s = (lo + a) / 2, S solving
+    """``ica_start.lyap``'s left half: with lo = min Re lambda(A) > a and s = (lo + a) / 2, S solving
     (A - sI)^T S + S (A - sI) = I gives -He(S A) + 2 a S = -I - 2 (s - a) S <= -(lo - a) S."""
     return lyap(A, False, a)
 

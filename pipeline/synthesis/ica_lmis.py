@@ -36,8 +36,8 @@ def _blk(mats, bmat):
 def lmis(pb: Problem, th: dict, lin: Point, bmat) -> list[tuple[str, object, int]]:
     """Every LMI of the certificate as its inner approximation around ``lin``: [(name, M, n_lead)], M <= 0
     required (the margin delta N included), its first ``n_lead`` rows the original LMI's and the rest
-    Young blocks. ``th`` holds the decision expressions (``sdp.Affine``) or, for the numbers at
-    ``lin`` itself, ``lin``'s arrays (``_at``)."""
+    Young blocks. ``th`` holds the decision expressions (``affine.Affine``, from ``sdp.Program``) or,
+    for the numbers at ``lin`` itself, ``lin``'s arrays (``_at``)."""
     out = []
     g2, c, beta = th["g2"], th["c"], th["beta"]
     d = pb.delta
@@ -83,7 +83,7 @@ def kappa_for(X0: np.ndarray, kappa: float) -> float:
     """The conditioning floor of a strip's Lyapunov matrix in a step: the first rung of ``KAPPA_LADDER``
     at or above ``kappa`` that the linearisation point's matrix meets with a factor 2 to spare
     (lambda_min >= 2 tr / (rung n)). Why not ``kappa`` itself: the strip matrices come from Lyapunov
-    equations (``_lyap``) and the physics may force them to be ill-conditioned; measured, Case 2's
+    equations (``ica_start.lyap``) and the physics may force them to be ill-conditioned; measured, Case 2's
     control-strip R at the start has cond 1.9e7 (A - BK + Delta A's slowest mode 0.008 inside the strip's
     edge), above kappa n = 1.4e6, so every rule step was infeasible and the design stayed at its start.
     The Lyapunov matrix of the H-inf part (P) keeps ``kappa``: the analysis that makes it meets it."""

@@ -52,7 +52,22 @@ def gamma_above(gamma_min: float, tol: float = GAMMA_TOL, digits: int = GAMMA_DI
     Why rounded: gamma_min is a solver's optimum and carries its floating-point path (the separated
     baseline's gamma_sep differed by 5e-10 between two machines, issue 20), and every gain of a design
     made at it moves with it; rounded up, it is the same number wherever the optimum differs by less
-    than its distance to the next 4-digit boundary, and never below (1 + tol) x gamma_min."""
+    than its distance to the next 4-digit boundary, and never below (1 + tol) x gamma_min.
+
+    Parameters
+    ----------
+    gamma_min : float
+        The smallest certifiable gamma.
+    tol : float, optional
+        Relative step above it (default ``GAMMA_TOL``).
+    digits : int, optional
+        Significant digits (default ``GAMMA_DIGITS``).
+
+    Returns
+    -------
+    float
+        The design gamma, >= (1 + tol) gamma_min.
+    """
     import math
     x = (1.0 + tol) * float(gamma_min)
     e = math.floor(math.log10(x)) - (digits - 1)
@@ -69,7 +84,18 @@ SIMPLIFIED = {2: "interactions_as_uncertainty", 3: "decoupled"}
 def formulation(case: Case) -> dict:
     """The case file's synthesis choices, with the defaults written out: ``design`` the integrated
     design's formulation (``keeps_delta_a`` or a variant of the paper's LMIs), ``variant`` the variant of
-    the paper's LMIs that the LMI studies use (the design's own, or ``simplified`` for keeps_delta_a)."""
+    the paper's LMIs that the LMI studies use (the design's own, or ``simplified`` for keeps_delta_a).
+
+    Parameters
+    ----------
+    case : Case
+        The case (its ``synthesis`` table and theorem).
+
+    Returns
+    -------
+    dict
+        {"variant": str, "design": str, "Cx": choice, "Ce": choice, "objective": str}.
+    """
     s = case.synthesis
     Cx, Ce = case_choices(s)
     design = s.get("formulation", "as_printed")
@@ -78,6 +104,23 @@ def formulation(case: Case) -> dict:
 
 
 def case_spec(plant: Plant, case: Case, Cx=None, Ce=None, gamma: float | None = None) -> Spec:
+    """The LMI problem's data of a case (``spec.make_spec``).
+
+    Parameters
+    ----------
+    plant : Plant
+        The case's plant.
+    case : Case
+        The case (gamma, eps1, eps2, strips in 1/s, C_x and C_e choices).
+    Cx, Ce : str or numpy.ndarray, optional
+        Output choices instead of the case's.
+    gamma : float, optional
+        gamma instead of the case's.
+
+    Returns
+    -------
+    Spec
+    """
     f = formulation(case)
     return make_spec(plant, case.gamma if gamma is None else gamma, case.eps1, case.eps2,
                          f["Cx"] if Cx is None else Cx, f["Ce"] if Ce is None else Ce,
@@ -86,7 +129,35 @@ def case_spec(plant: Plant, case: Case, Cx=None, Ce=None, gamma: float | None = 
 
 @dataclass
 class RuleOutcome:
-    """A formulation's verdict and, when certified, its design point by the rule."""
+    """A formulation's verdict and, when certified, its design point by the rule.
+
+    Parameters
+    ----------
+    variant : str
+        The formulation's variant.
+    certified : bool
+        Whether the rule's point passed ``rule.recheck_point``.
+    reason : str
+        Why not ("" when certified).
+    pilot : lmi.Outcome
+        The feasibility solve (step 1) with its t*.
+    point : rule.Point, optional
+        The design point (or the first point returned).
+    checks : dict, optional
+        ``recheck.recheck``'s records at the point.
+    bounds : list, optional
+        ``rule.bound_check``'s records per area and part.
+    weights : dict, optional
+        The rule's units {"K": [...], "L": [...]}.
+    K, L1 : list of numpy.ndarray, optional
+        Gains K_i (1 x 5), L_i1 (5 x 3).
+    cond_Z, cond_Q : list of float, optional
+        cond(Z_i), cond(Q_i).
+    attempts : list of dict
+        Every solve.
+    rule_scaling, margin_scaling : Scaling, optional
+        As below.
+    """
 
     variant: str
     certified: bool
@@ -108,10 +179,12 @@ class RuleOutcome:
 
     @property
     def t_star(self):
+        """The pilot's feasp-like t* (float or None, dimensionless)."""
         return self.pilot.t_star
 
     @property
     def t_status(self):
+        """The status word of the pilot's t* solve (str)."""
         return self.pilot.t_status
 
     @property
@@ -123,7 +196,27 @@ class RuleOutcome:
 def rule_design(spec: Spec, variant: str, hints: tuple = (), kappa: float = rule.KAPPA,
                 radius: float | None = None, t_star: bool = True) -> RuleOutcome:
     """Steps 1-2 of the module docstring. ``radius``: for the R-independence test only; ``t_star``:
-    as ``lmi.synthesize``'s."""
+    as ``lmi.synthesize``'s.
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data.
+    variant : str
+        The formulation.
+    hints : tuple of Scaling, optional
+        Pilot scalings tried first.
+    kappa : float, optional
+        Conditioning bound of (R3) (default ``rule.KAPPA``).
+    radius : float, optional
+        Tests only.
+    t_star : bool, optional
+        As ``lmi.synthesize``'s.
+
+    Returns
+    -------
+    RuleOutcome
+    """
     pilot = lmi.synthesize(spec, variant, "feasibility", hints=hints, t_star=t_star)
     out = RuleOutcome(variant, False, pilot.reason, pilot, attempts=list(pilot.attempts))
     if not pilot.certified:
@@ -166,7 +259,26 @@ def rule_design(spec: Spec, variant: str, hints: tuple = (), kappa: float = rule
 
 
 def decoupled_hint(spec: Spec, variant: str, decoupled: lmi.Outcome | None = None, t_star: bool = True):
-    """(hints, decoupled pilot outcome): the decoupled variant's scaling as the first pilot scaling."""
+    """(hints, decoupled pilot outcome): the decoupled variant's scaling as the first pilot scaling.
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data.
+    variant : str
+        The formulation being designed ("decoupled": no hint).
+    decoupled : lmi.Outcome, optional
+        The decoupled variant's outcome, when already solved.
+    t_star : bool, optional
+        As ``lmi.synthesize``'s.
+
+    Returns
+    -------
+    hints : tuple of Scaling
+        (the decoupled scaling,) when it is certified, else ().
+    decoupled : lmi.Outcome or None
+        None for variant "decoupled".
+    """
     if variant == "decoupled":
         return (), None
     if decoupled is None:
@@ -182,7 +294,30 @@ def _checks_json(checks: dict | None) -> dict | None:
 
 def certificate(name: str, case: Case, spec: Spec, out: RuleOutcome, Cx, Ce, obstruction: dict | None,
                 extra: dict | None = None) -> dict:
-    """The certificate of an integrated design: the same fields as the separated one's."""
+    """The certificate of an integrated design: the same fields as the separated one's.
+
+    Parameters
+    ----------
+    name : str
+        The design's name.
+    case : Case
+        The case.
+    spec : Spec
+        The problem solved.
+    out : RuleOutcome
+        The verdict and its point.
+    Cx, Ce : str or numpy.ndarray
+        The output choices (recorded by label).
+    obstruction : dict or None
+        ``obstruction.structural_obstruction`` for a variant with Delta A Z in Omega_11.
+    extra : dict, optional
+        Further fields.
+
+    Returns
+    -------
+    dict
+        The certificate record.
+    """
     pt = out.point
     loop, loop_doc = CERTIFIED_LOOPS[out.variant]
     cert = {
@@ -224,7 +359,36 @@ def integrated(plant: Plant, case: Case, gamma: float | None = None, variant: st
     """The integrated design of the case file's formulation (or ``variant``) at ``gamma``
     (default the case's); SynthesisError unless certified. ``hints``: pilot scalings to try
     first (default: the decoupled variant's, solved here); they change the conditioning of the
-    solves only, never the problem."""
+    solves only, never the problem.
+
+    Parameters
+    ----------
+    plant : Plant
+        The case's plant.
+    case : Case
+        The case.
+    gamma : float, optional
+        gamma instead of the case's.
+    variant : str, optional
+        Variant instead of ``formulation(case)["variant"]``.
+    name : str, optional
+        The design's name (default "integrated").
+    hints : tuple of Scaling, optional
+        Pilot scalings.
+    t_star : bool, optional
+        As ``lmi.synthesize``'s.
+
+    Returns
+    -------
+    design : Design
+        K_i, L_i1 and the observer matrices that follow (``design.from_K_L1``).
+    certificate : dict
+
+    Raises
+    ------
+    SynthesisError
+        If the objective is not the rule, or the design is not certified.
+    """
     f = formulation(case)
     if f["objective"] != rule.NAME:
         raise SynthesisError(f"{case.path}: synthesis.objective: designs are made by the rule {rule.NAME!r} only "
@@ -256,7 +420,25 @@ def smallest_gamma(spec: Spec, variant: str, scaling: Scaling, kappa: float = ru
     Omega is affine in gamma^2 (Omega_33 = -gamma^2 I), so this is one SDP; its value is the
     smallest gamma at which the rule's problem is feasible at ``scaling`` (the feasible set
     does not depend on the scaling; only the solver's conditioning does). Returns
-    {"gamma_min", "status", "iterations"}; gamma_min None unless the status is optimal.
+    {"gamma_min", "status", "iterations"}; gamma_min None unless the point re-checks at that
+    gamma (``rule.solve_gamma``: whatever the status word).
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data.
+    variant : str
+        The formulation.
+    scaling : Scaling
+        The solve's coordinates.
+    kappa : float, optional
+        Conditioning bound of (R3).
+
+    Returns
+    -------
+    dict
+        ``rule.solve_gamma``'s record: {"gamma_min", "status", "recheck", "reason", "iterations",
+        "wall_time_s"}.
     """
     return rule.solve_gamma(spec, variant, scaling, kappa)
 
@@ -274,7 +456,25 @@ def coupled_at_smallest_gamma(plant: Plant, case: Case, variant: str = "interact
     (named ``name``) is made at (1 + GAMMA_TOL) x that gamma, rounded up (``gamma_above``), when one exists. Measured (Case 2,
     frequency outputs, strips): t* = 2.0e-3, 6.3e-3, 6.4e-3 > 0 at gamma = 1, 10, 1000, also with
     eps1 = 1e-2 (2.6e-2, 8.6e-2, 8.6e-2) and eps1 = 1 (4.3e-3, 1.8e-2, 1.8e-2): no gamma certifies
-    it, so raising gamma cannot keep the interactions. Returns (design or None, record)."""
+    it, so raising gamma cannot keep the interactions. Returns (design or None, record).
+
+    Parameters
+    ----------
+    plant : Plant
+        The case's plant.
+    case : Case
+        The case (a Theorem 3 case).
+    variant : str, optional
+        The coupled variant (default "interactions_as_uncertainty").
+    name : str, optional
+        The design's name.
+
+    Returns
+    -------
+    design : Design or None
+    record : dict
+        t* per gamma, the smallest gamma, the design gamma and certificate (or the reason).
+    """
     spec0 = case_spec(plant, case)
     hints, dec = decoupled_hint(spec0, variant)
     sc = hints[0] if hints else default_scaling(spec0)

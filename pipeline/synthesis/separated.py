@@ -74,6 +74,32 @@ def separated_lmis(spec: Spec, i: int, part: str, X, M, bmat=np.block) -> dict:
 
     part="controller": X = Z_i, M = M_1i; part="observer": X = Q_i, M = M_2i. Names:
     ``Hinf_controller`` / ``Hinf_observer``, ``strip_*_right`` / ``_left``, ``Z`` / ``Q`` (-X < 0).
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data (gamma, area blocks of C_x and C_e, strips in 1/s).
+    i : int
+        Zero-based area index.
+    part : str
+        "controller" or "observer".
+    X : matrix expression
+        (5 x 5) Z_i or Q_i.
+    M : matrix expression
+        M_1i (1 x 5) or M_2i (5 x 3).
+    bmat : callable, optional
+        Block assembler (default ``np.block``).
+
+    Returns
+    -------
+    dict of str to matrix
+        {name: L}, L < 0 required; Hinf_controller is (5 + q_i + 5 (N - 1) + r_i) square,
+        Hinf_observer (5 + 5 (N - 1) + r_i), the strips and -X 5 x 5.
+
+    Raises
+    ------
+    ValueError
+        For another ``part``.
     """
     sl = slice(N_STATES * i, N_STATES * (i + 1))
     others = [j for j in range(spec.N) if j != i]
@@ -133,7 +159,18 @@ BACKEND = "clarabel"
 
 def margin_coordinates(X: np.ndarray) -> np.ndarray:
     """The diagonal coordinates of an area problem's margin from a point X: sqrt(diag X), each
-    rounded to a power of two (as ``scaling.Scaling.rounded``, and for the same reason)."""
+    rounded to a power of two (as ``scaling.Scaling.rounded``, and for the same reason).
+
+    Parameters
+    ----------
+    X : numpy.ndarray
+        (n x n) positive definite point.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n,) powers of two.
+    """
     return 2.0 ** np.round(np.log2(np.sqrt(np.diag(X))))
 
 
@@ -302,7 +339,30 @@ def _pilot(spec, i, part):
 
 def recheck_area(spec, i, part, X, M, d, margin=DELTA):
     """Area i's separated LMIs (S1)-(S5) at (X, M) recomputed with numpy, in the congruence ``d``:
-    (certified, reason, {name: check_entry record})."""
+    (certified, reason, {name: check_entry record}).
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data.
+    i : int
+        Zero-based area index.
+    part : str
+        "controller" or "observer".
+    X, M : numpy.ndarray
+        The point: Z_i or Q_i (5 x 5), M_1i (1 x 5) or M_2i (5 x 3).
+    d : numpy.ndarray
+        Coordinates: a vector (diag) or a matrix T, X = T Xh T^T.
+    margin : float, optional
+        The certificate's margin (default ``conic.DELTA``).
+
+    Returns
+    -------
+    certified : bool
+    reason : str
+    checks : dict
+        {name: ``recheck.check_entry`` record}.
+    """
     checks = {}
     for name, Lm in separated_lmis(spec, i, part, X, M).items():
         Lm = (Lm + Lm.T) / 2
@@ -326,6 +386,25 @@ def separated_area(spec: Spec, i: int, part: str, kappa: float = rule.KAPPA, cap
 
     ``cap``: an upper bound on the gain bound rho (matched effort). Returns {"certified", "reason",
     "gain", "X", "M", "checks", "bound", "t_star", "attempts", "cond", "min_eig", "scale", "margin_scale"}.
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data.
+    i : int
+        Zero-based area index.
+    part : str
+        "controller" or "observer".
+    kappa : float, optional
+        Conditioning bound of (R3) (default ``rule.KAPPA``).
+    cap : float, optional
+        Upper bound of the gain bound rho (absolute).
+
+    Returns
+    -------
+    dict
+        The keys above (and "weight", "pilot"); "gain" is K_i (1 x 5) or L_i1 (5 x 3). Without
+        a point only "certified" (False), "reason", "attempts", "t_star", "gain" (None), "pilot".
     """
     attempts, best = _pilot(spec, i, part)
     pilot = (list(attempts), best)
@@ -415,7 +494,26 @@ def smallest_gamma(spec: Spec, i: int, part: str, kappa: float = rule.KAPPA, pil
     (attempts, best) of ``_pilot`` at the same spec, reused. A solve's gamma is accepted when its
     point re-checks at that gamma (every LMI at the margin, cond <= kappa to 1 %), whatever the
     status (both recorded): gamma_min is then a gamma with a certified point, an upper bound of
-    the optimum equal to it to the solve's gap."""
+    the optimum equal to it to the solve's gap.
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data.
+    i : int
+        Zero-based area index.
+    part : str
+        "controller" or "observer".
+    kappa : float, optional
+        Conditioning bound of (R3).
+    pilot : tuple, optional
+        (attempts, best) of ``_pilot``.
+
+    Returns
+    -------
+    dict
+        {"gamma_min": float or None, "attempts": list}.
+    """
     attempts, best = pilot if pilot is not None else _pilot(spec, i, part)
     attempts = list(attempts)
     scales = ([np.sqrt(np.diag(best[0]))] if best is not None and np.linalg.eigvalsh(best[0]).min() > 0 else [])
@@ -439,7 +537,28 @@ def min_gamma_area(spec: Spec, i: int, part: str, cap: float | None = None, w: f
     """One area problem at its smallest gamma with the rule's margin and (R3), and, for a controller, its
     gain bound capped (``cap``, absolute; ``w`` the bound's unit for conditioning): the separated
     method's point of a trade-off front (``studies.fronts``). Solved at the pilot's scaling, else the
-    ladder's. Returns {"gamma", "gain", "X", "M", "certified", "reason", "attempts"}."""
+    ladder's. Returns {"gamma", "gain", "X", "M", "certified", "reason", "attempts"}.
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem's data.
+    i : int
+        Zero-based area index.
+    part : str
+        "controller" or "observer".
+    cap : float, optional
+        Cap of the controller's gain bound (absolute).
+    w : float, optional
+        The bound's unit.
+    kappa : float, optional
+        Conditioning bound of (R3).
+
+    Returns
+    -------
+    dict
+        The keys above; "gamma" is None (and "X", "M" absent) without any point.
+    """
     attempts, best = _pilot(spec, i, part)
     scales = ([np.sqrt(np.diag(best[0]))] if best is not None and np.linalg.eigvalsh(best[0]).min() > 0 else [])
     scales += [np.full(N_STATES, s ** 0.5) for s in SEPARATED_LADDER]
@@ -459,7 +578,26 @@ def min_gamma_area(spec: Spec, i: int, part: str, cap: float | None = None, w: f
 
 
 def problems(plant: Plant, case: Case, gamma: float, which=None, caps: dict | None = None) -> dict:
-    """{(area index, part): separated_area result} at ``gamma`` (all 2N problems, or ``which``)."""
+    """{(area index, part): separated_area result} at ``gamma`` (all 2N problems, or ``which``).
+
+    Parameters
+    ----------
+    plant : Plant
+        The case's plant.
+    case : Case
+        The case.
+    gamma : float
+        The H-infinity bound of every area problem.
+    which : list of tuple, optional
+        (zero-based area, part) keys to solve; None: all.
+    caps : dict, optional
+        {(i, part): rho cap}.
+
+    Returns
+    -------
+    dict
+        {(i, part): ``separated_area`` result}.
+    """
     spec = case_spec(plant, case, gamma=gamma)
     keys = which if which is not None else [(i, p) for i in range(plant.n_areas) for p in PARTS]
     return {k: separated_area(spec, k[0], k[1], cap=(caps or {}).get(k)) for k in keys}
@@ -475,7 +613,33 @@ def _record(r: dict) -> dict:
 def separated(plant: Plant, case: Case, gamma: float | None = None, caps: dict | None = None,
               name: str = "separated") -> tuple[Design, dict]:
     """The separated baseline (module docstring) at ``gamma``, or at the case gamma when every area
-    problem is certified there, else at gamma_sep. ``caps``: {(i, part): rho cap} (matched effort)."""
+    problem is certified there, else at gamma_sep. ``caps``: {(i, part): rho cap} (matched effort).
+
+    Parameters
+    ----------
+    plant : Plant
+        The case's plant.
+    case : Case
+        The case (gamma, strips in 1/s, C_x and C_e choices).
+    gamma : float, optional
+        Design at this gamma; None: the case's, or gamma_sep.
+    caps : dict, optional
+        {(zero-based area, part): rho cap}.
+    name : str, optional
+        The design's name (default "separated").
+
+    Returns
+    -------
+    design : Design
+        K_i, L_i1 and the observer matrices that follow.
+    certificate : dict
+        Per-area records, the rule's bounds and the gamma search.
+
+    Raises
+    ------
+    SynthesisError
+        If an area problem has no certifiable gamma or is not certified.
+    """
     f = formulation(case)
     search = None
     if gamma is not None:
@@ -537,7 +701,30 @@ def matched(plant: Plant, case: Case, reference: dict, gamma: float, own: dict |
     ``own``: the baseline's certificate at the same gamma. Its rho_K,i is, by the rule, the
     smallest gain bound any certified controller of area i has (the rule minimises exactly that
     quantity, area by area), so a cap below it is infeasible by that optimum: no solve is run
-    and the record says so with both numbers (to the solver's tolerance, 1e-6 relative)."""
+    and the record says so with both numbers (to the solver's tolerance, 1e-6 relative).
+
+    Parameters
+    ----------
+    plant : Plant
+        The case's plant.
+    case : Case
+        The case.
+    reference : dict
+        The reference design's certificate (its ``["rule"]["rho_K"]``).
+    gamma : float
+        The design gamma.
+    own : dict, optional
+        The baseline's certificate.
+    name : str, optional
+        The design's name (default "separated_matched").
+
+    Returns
+    -------
+    design : Design or None
+        None when no separated controller meets the caps.
+    record : dict
+        The certificate, or {"design", "certified": False, "reason", "caps", ...}.
+    """
     caps = {(i, "controller"): float(r) for i, r in enumerate(reference["rule"]["rho_K"])}
     if own is not None and own["parameters"]["gamma"] == gamma:
         below = [(i, c, own["rule"]["rho_K"][i]) for (i, _), c in caps.items()

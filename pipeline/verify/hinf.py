@@ -68,6 +68,29 @@ def hinf_norm(A, B, C, D=None) -> tuple[float, float]:
     L-inf norm AB13DD computes is the H-inf norm. Relative accuracy
     ``SLICOT_TOL``. If slycot is missing or AB13DD reports an arithmetic
     failure, the bisection (``hinf_bisection``) answers instead.
+
+    Parameters
+    ----------
+    A : array_like
+        (n x n) Hurwitz state matrix (time in s).
+    B : array_like
+        (n x m) input matrix.
+    C : array_like
+        (p x n) output matrix.
+    D : array_like, optional
+        (p x m) feedthrough; None: zero.
+
+    Returns
+    -------
+    norm : float
+        ||G||_inf, in units of the output per unit of the input (z_c per pu of load for Eq. (14)).
+    peak : float
+        Frequency of the peak (rad/s); 0.0 when G = D.
+
+    Raises
+    ------
+    ValueError
+        If A is not Hurwitz.
     """
     A, B, C, D, _ = _prepare(A, B, C, D)
     if not np.any(B) or not np.any(C):
@@ -93,6 +116,29 @@ def hinf_bisection(A, B, C, D=None, rtol: float = 1e-9, max_iter: int = 200) -> 
     Requires A Hurwitz (ValueError otherwise) and D = 0. Lower bound from a
     log-spaced sweep and the imaginary eigenvalues of H; bisection on gamma
     until (hi - lo) <= rtol * hi.
+
+    Parameters
+    ----------
+    A, B, C : array_like
+        (n x n) Hurwitz, (n x m), (p x n).
+    D : array_like, optional
+        Must be None or zero.
+    rtol : float, optional
+        Relative width of the final bracket.
+    max_iter : int, optional
+        Largest number of bisection steps.
+
+    Returns
+    -------
+    norm : float
+        The bracket's upper end (an upper bound of ||G||_inf).
+    peak : float
+        Frequency of the largest sigma_max found (rad/s).
+
+    Raises
+    ------
+    ValueError
+        If A is not Hurwitz or D is not zero.
     """
     A, B, C, D, eig = _prepare(A, B, C, D)
     if np.any(D):
@@ -153,6 +199,29 @@ def hinf_two_step(A, B, C, rtol: float = TWO_STEP_RTOL, max_rounds: int = 20) ->
     Steinbuch) give a larger g: refine and repeat. The candidate grid only decides the speed, never
     the answer: the Hamiltonian test decides. Returns (g, peak frequency in rad/s): g is attained
     (sigma_max(G(j w_peak)) = g) and the norm is below g (1 + rtol).
+
+    Parameters
+    ----------
+    A, B, C : array_like
+        (n x n) Hurwitz, (n x m), (p x n).
+    rtol : float, optional
+        Relative accuracy (default ``TWO_STEP_RTOL``).
+    max_rounds : int, optional
+        Largest number of Hamiltonian tests.
+
+    Returns
+    -------
+    norm : float
+        g, with g <= ||G||_inf < g (1 + rtol).
+    peak : float
+        w_peak (rad/s).
+
+    Raises
+    ------
+    ValueError
+        If A is not Hurwitz.
+    RuntimeError
+        If no upper bound is certified within ``max_rounds``.
     """
     from scipy.optimize import minimize_scalar
 
@@ -211,6 +280,16 @@ def control_norm(A, B, C) -> float:
     system is not square (it builds the Hamiltonian with an identity of the
     wrong size); the system is squared up with zero input columns or zero
     output rows, which leaves the largest singular value, hence the norm, unchanged.
+
+    Parameters
+    ----------
+    A, B, C : array_like
+        (n x n) Hurwitz, (n x m), (p x n); D = 0.
+
+    Returns
+    -------
+    float
+        ||C (sI - A)^{-1} B||_inf by python-control (0.0 when B or C is zero).
     """
     import control
 
@@ -225,7 +304,17 @@ def control_norm(A, B, C) -> float:
 
 @dataclass(frozen=True)
 class Reduced:
-    """A system with its conserved (uncontrollable) modes removed, and the evidence."""
+    """A system with its conserved (uncontrollable) modes removed, and the evidence.
+
+    Parameters
+    ----------
+    A, B, C : numpy.ndarray
+        Reduced V^T A V ((n - k) x (n - k)), V^T B ((n - k) x m), C V (p x (n - k)).
+    removed_eigs : numpy.ndarray
+        (k,) eigenvalues of A not in the reduced A (should be ~0).
+    residual_WA, residual_WB : float
+        ||W^T A||_F and ||W^T B||_F.
+    """
 
     A: np.ndarray
     B: np.ndarray
@@ -241,6 +330,29 @@ def remove_conserved(A, B, C, W, tol: float = 1e-9) -> Reduced:
     W (n x k, orthonormal columns) must satisfy W^T A = 0 and W^T B = 0 to
     ``tol`` relative to ||A||, ||B||; otherwise ValueError (removing it would
     change the transfer function).
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        (n x n) state matrix (e.g. A_cl of Eq. (14)).
+    B : numpy.ndarray
+        (n x m) input matrix.
+    C : numpy.ndarray
+        (p x n) output matrix.
+    W : array_like
+        (n x k) left null vectors (re-orthonormalised here).
+    tol : float, optional
+        Relative tolerance of W^T A = 0, W^T B = 0.
+
+    Returns
+    -------
+    Reduced
+        The reduced system and the evidence (removed eigenvalues, residuals).
+
+    Raises
+    ------
+    ValueError
+        If span(W) is not left-invariant and unforced to ``tol``.
     """
     W = np.linalg.qr(np.asarray(W, dtype=float))[0]
     rA = float(np.linalg.norm(W.T @ A))

@@ -28,13 +28,52 @@ HINF_CROSSCHECK_RTOL = 1e-4
 
 def row(design: str, check: str, value: float, comparison: str, limit: float) -> tuple:
     """One verification row; ``passed`` is ``comparison`` evaluated (``schema.holds``), so the
-    ``comparison`` column says which way the check goes and cannot disagree with ``passed``."""
+    ``comparison`` column says which way the check goes and cannot disagree with ``passed``.
+
+    Parameters
+    ----------
+    design : str
+        The design's name (or "lmi_as_printed" for the obstruction rows).
+    check : str
+        The check's name.
+    value : float
+        The measured value (in the check's own unit: a norm, an eigenvalue's real part in 1/s, a
+        relative difference, ...).
+    comparison : str
+        How value is compared with limit (e.g. "value < limit", "|value| <= limit"; ``schema.holds``).
+    limit : float
+        The limit, in the unit of ``value``.
+
+    Returns
+    -------
+    tuple
+        (design, check, value, comparison, limit, passed), the columns ``VERIFICATION_COLUMNS``.
+    """
     value, limit = float(value), float(limit)
     return (design, check, value, comparison, limit, schema.holds(comparison, value, limit))
 
 
 def hinf_of(plant: Plant, design: Design, Cx: np.ndarray, Ce: np.ndarray, crosscheck: bool = True) -> dict:
-    """||G_{z_c d}||_inf of Eq. (14) with the conserved mode removed (and the evidence)."""
+    """||G_{z_c d}||_inf of Eq. (14) with the conserved mode removed (and the evidence).
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant.
+    design : Design
+        The gains.
+    Cx, Ce : numpy.ndarray
+        (r x n) output matrices of z_c.
+    crosscheck : bool, optional
+        Also compute python-control's norm (default True).
+
+    Returns
+    -------
+    dict
+        {"norm": float (inf if the reduced loop is unstable), "peak_rad_s": float or None (rad/s),
+        "control": python-control's norm or None, "removed": removed eigenvalues (1/s),
+        "stable": bool}.
+    """
     Acl, Bcl, Ccl = closedloop.composite(plant, design, Cx, Ce)
     W = conserved_tie_mode(plant)
     red = hinf.remove_conserved(Acl, Bcl, Ccl, np.vstack([W, np.zeros_like(W)]))
@@ -56,6 +95,20 @@ def verification(plant: Plant, case: Case, designs: list[Design]) -> pd.DataFram
     Eq. (14), and for each per-area / global controller and observer the
     largest real part (< b, or < 0 without strips) and the smallest (> a),
     the global controller without its conserved eigenvalue.
+
+    Parameters
+    ----------
+    plant : Plant
+        The case's plant.
+    case : Case
+        The case (gamma, strips in 1/s, C_x and C_e choices).
+    designs : list of Design
+        The designs to check.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``VERIFICATION_COLUMNS``; the ``obstruction_rows`` at the end.
     """
     Cx, Ce = case_choices(case.synthesis)
     N = plant.n_areas
@@ -109,7 +162,19 @@ def obstruction_rows(plant: Plant, case: Case) -> list[tuple]:
     M_1i, the largest relative |w^T Omega_11 w| (passed = it is zero, i.e. the
     obstruction is confirmed, so Omega < 0 is impossible) and, for Theorem 3,
     the smallest w^T (Omega_11 - 2 b_1 Z) w (passed = it is > 0, so the right
-    strip LMI (22) is impossible too).
+    strip LMI (28) is impossible too).
+
+    Parameters
+    ----------
+    plant : Plant
+        The case's plant.
+    case : Case
+        The case (its control strip's b, 1/s, for Theorem 3).
+
+    Returns
+    -------
+    list of tuple
+        ``row`` tuples of design "lmi_as_printed".
     """
     strip = case.control_strip
     ob = structural_obstruction(plant, None if strip is None else [strip.b] * plant.n_areas)
@@ -121,7 +186,22 @@ def obstruction_rows(plant: Plant, case: Case) -> list[tuple]:
 
 
 def strip_summary(plant: Plant, case: Case, design: Design) -> dict:
-    """Per area 'pass'/'fail' of controller and observer eigenvalues vs strips (or stability)."""
+    """Per area 'pass'/'fail' of controller and observer eigenvalues vs strips (or stability).
+
+    Parameters
+    ----------
+    plant : Plant
+        The case's plant.
+    case : Case
+        The case (strips, 1/s).
+    design : Design
+        The gains.
+
+    Returns
+    -------
+    dict of str to str
+        {"area<i>_controller" / "area<i>_observer" (i from 1): "pass" or "fail"}.
+    """
     out = {}
     checks = audit.eigen_checks(plant, case, design)
     for i in range(plant.n_areas):
