@@ -21,7 +21,7 @@ PKG = Path(__file__).resolve().parents[1] / "pipeline"
 
 
 def _modules(root: Path) -> dict[str, Path]:
-    """{"cases": .../cases.py, "studies.runner": ..., "studies": .../studies/__init__.py, "": __init__}."""
+    """{"paper.cases": .../paper/cases.py, "infra.parallel": ..., "studies": .../studies/__init__.py, "": __init__}."""
     out = {}
     for p in root.rglob("*.py"):
         parts = list(p.relative_to(root).with_suffix("").parts)

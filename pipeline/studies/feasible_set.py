@@ -4,7 +4,7 @@ The set: the case file's formulation (variant, C_x, C_e, strips, gamma, eps) at 
 (``rule.SOLVE_MARGIN``) with the rule's conditioning bound cond(Z_i), cond(Q_i) <= kappa and the
 radius ||(Zh, Qh, M1h, M2h)||_2 <= conic.RADIUS of feasp (needed: a linear functional is unbounded
 on the set otherwise). It is sampled by N_SAMPLES objectives, each one task of
-``studies.runner.map_tasks`` with its own seed:
+``infra.parallel.map_tasks`` with its own seed:
 
 * ``min_gain``: the design rule itself (the integrated design's point);
 * ``min_trace_Z`` / ``max_trace_Z``: sum_i tr Z_i (original coordinates) down and up;

@@ -50,7 +50,7 @@ def formulations(plant: Plant, case: Case, variants=tuple(VARIANTS), outputs=SWE
     falling back to the full pilot ladder whenever that solve is not decisive.
 
     The C choices are independent (the hint chain stays inside one choice): one task each,
-    through ``studies.runner.map_tasks``.
+    through ``infra.parallel.map_tasks``.
     """
     outputs = list(outputs)
     tasks = [(plant, case, Cx, Ce, tuple(variants), analyse_published) for Cx, Ce in outputs]

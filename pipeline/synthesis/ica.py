@@ -74,7 +74,7 @@ TRACE: list | None = None
 
 def initial_point(pb: Problem, K, L1) -> tuple[Point, dict]:
     """Linearisation point at given gains: (P_i, c, beta) of ``analyse`` and Lyapunov equations for the
-    strips (``_lyap``). Returns (point, the analysis record)."""
+    strips (``ica_start.lyap``). Returns (point, the analysis record)."""
     K = [np.atleast_2d(np.asarray(k, dtype=float)) for k in K]
     L1 = [np.asarray(m, dtype=float) for m in L1]
     joint = analyse(pb.areas, K, L1, pb.delta, kappa=pb.kappa)
@@ -112,7 +112,7 @@ def iterate(pb: Problem, start: Point, n_feasibility: int, n_rule: int, objectiv
             map_fn=map) -> dict:
     """``_iterate`` on the whole problem, or, without a control strip (the only LMI that couples the
     areas once c and beta are fixed), on each distinct area alone (``distinct``: one solve per kind of
-    area), through ``map_fn`` (``studies.runner.map_tasks`` spreads them over a pool or a cluster).
+    area), through ``map_fn`` (``infra.parallel.map_tasks`` spreads them over a pool or a cluster).
     The union of the areas' certificates is the certificate of the whole (``dissipative``): its gamma
     is the largest of the areas' (equal unless the objective is min_gamma)."""
     if pb.control is not None or len(pb.areas) == 1:

@@ -126,6 +126,8 @@ GAMMA_MAX = 1e6
 GAMMA_GROWTH = 4.0
 #: Smallest gamma probed: below it the lower end is reported as 0.
 GAMMA_MIN = 1e-6
+#: Times the bracket is searched again after a minimising SDP found a lower certificate.
+POLISH_ROUNDS = 3
 
 
 def gamma_interval(areas: list[AreaData], K, L1, delta: float = DELTA, rel_width: float = GAMMA_REL_WIDTH,
@@ -139,10 +141,13 @@ def gamma_interval(areas: list[AreaData], K, L1, delta: float = DELTA, rel_width
     the smallest probed gamma with a re-checked point (a certificate: Eq. (14), Delta A in both
     equations); the lower end the largest probed gamma below it without one (the solver found no
     point there: advice, not a proof). The search brackets from a seed (``analyse``'s minimising
-    passes: where they stop only decides where the first probe goes, never the answer), grows the
+    passes; when its point re-checks, it is the first certified upper end, and the search only goes
+    down from it, so a rung that stopped high is corrected and none can stop low), grows the
     upper end (or lowers the lower one) by a step that doubles in log gamma until the bracket holds a
     certified and an uncertified probe (up to GAMMA_MAX), then bisects in log gamma
-    until hi / lo - 1 <= ``rel_width``.
+    until hi / lo - 1 <= ``rel_width``; then one minimising SDP in the certified point's coordinates,
+    and when it certifies below the bracket, the bracket is searched again from there (at most
+    POLISH_ROUNDS times), so a probe that failed near the boundary does not fix the answer.
 
     Returns {"gamma": hi (None: no certificate up to GAMMA_MAX), "gamma_lo", "gamma_hi", "c", "beta",
     "P" (per distinct area), "status" (of the certifying probe), "probes": [{"gamma", "certified",
@@ -180,8 +185,13 @@ def gamma_interval(areas: list[AreaData], K, L1, delta: float = DELTA, rel_width
     # bracket: the first probe a half-width above the seed; a step that doubles (in log gamma) each
     # time it fails to change the answer, upwards until a probe certifies, downwards until one does not
     f = 1 + rel_width
-    lo, hi = 0.0, start * np.sqrt(f)
-    best = probe(hi)
+    lo = 0.0
+    if seed.get("gamma") is not None and _rechecks(areas, K, L1, rep, seed, float(seed["gamma"]), delta):
+        # the seed's point passes the same re-check here: a certificate, so the search only goes down
+        hi, best = float(seed["gamma"]), seed
+    else:
+        hi = start * np.sqrt(f)
+        best = probe(hi)
     while best is None:
         lo = hi
         if hi >= GAMMA_MAX:
@@ -190,29 +200,49 @@ def gamma_interval(areas: list[AreaData], K, L1, delta: float = DELTA, rel_width
         f = min(f * f, GAMMA_GROWTH)
         hi = min(lo * f, GAMMA_MAX)
         best = probe(hi)
-    if lo == 0.0:
-        f = 1 + rel_width
-        while True:
-            cand = hi / f
-            if cand < GAMMA_MIN:
-                break
-            r = probe(cand)
+    for _ in range(POLISH_ROUNDS + 1):
+        if lo == 0.0 or lo >= hi:
+            # down from the certified end until a probe fails (the lower end of the bracket)
+            lo, step = 0.0, 1 + rel_width
+            while hi / step >= GAMMA_MIN:
+                r = probe(hi / step)
+                if r is None:
+                    lo = hi / step
+                    break
+                best, hi = r, hi / step
+                step = min(step * step, GAMMA_GROWTH)
+        # bisect in log gamma; lo = 0 only when every probe down to GAMMA_MIN certified
+        while lo > 0 and hi / lo - 1 > rel_width:
+            mid = float(np.sqrt(lo * hi))
+            r = probe(mid)
             if r is None:
-                lo = cand
-                break
-            best, hi = r, cand
-            f = min(f * f, GAMMA_GROWTH)
-    # bisect in log gamma; lo = 0 only when every probe down to GAMMA_MIN certified
-    while lo > 0 and hi / lo - 1 > rel_width:
-        mid = float(np.sqrt(lo * hi))
-        r = probe(mid)
-        if r is None:
-            lo = mid
-        else:
-            best, hi = r, mid
+                lo = mid
+            else:
+                best, hi = r, mid
+        # a feasibility probe near the boundary can fail where a point exists (measured: 0.1 % above a
+        # gamma another path certified); the minimising SDP in the certified point's coordinates says
+        # whether one does: a lower certificate moves the upper end, and the bracket is searched again
+        r = _analyse_once(areas, K, L1, uniq, rep, cur, delta, False, kappa)
+        probes.append({"gamma": r["gamma"], "certified": r["gamma"] is not None, "status": r["status"],
+                       "minimising": True})
+        if r["gamma"] is None or r["gamma"] >= hi * (1 - 1e-9):
+            break
+        best, hi = r, float(r["gamma"])
+        cur = {"P": {j: _floored(r["P"][j]) for j in uniq}, "c": max(r["c"], 1e-9),
+               "beta": max(r["beta"], 1e-9), "g2": hi * hi}
     return {"gamma": float(hi), "gamma_lo": float(lo), "gamma_hi": float(hi), "c": best["c"],
             "beta": best["beta"], "P": best["P"], "status": best["status"], "probes": probes,
             "seed_gamma": seed.get("gamma")}
+
+
+def _rechecks(areas, K, L1, rep, point: dict, gamma: float, delta: float) -> bool:
+    """Every area's pencil at ``point`` (P per distinct area, c, beta) and gamma has its largest
+    generalized eigenvalue <= -delta/2: the certificate's numpy re-check."""
+    if point.get("P") is None or point.get("c") is None or point.get("beta") is None:
+        return False
+    P = [point["P"][rep[i]] for i in range(len(areas))]
+    return all(margin(*hinf_pencil(ad, P[i], K[i], L1[i], point["c"], point["beta"], gamma * gamma)) <= -delta / 2
+               for i, ad in enumerate(areas))
 
 
 def _pass_record(n: int, r: dict, fallback: str | None = None) -> dict:

@@ -35,6 +35,7 @@ import numpy as np
 
 from . import dissipative
 from . import ica
+from .ica_analysis import gamma_interval
 from ..model import network
 from ..paper.cases import Case
 from ..model.design import Design, from_K_L1
@@ -59,6 +60,20 @@ DOC = ("inner convex approximation (pipeline.synthesis.ica) of the true-loop cer
 
 
 def rule_parameters(case: Case) -> dict:
+    """The design rule's parameters: the case file's ``[synthesis]`` values, else the defaults.
+
+    Parameters
+    ----------
+    case : Case
+        The case (its ``synthesis`` table may set observer_decay, observer_weight, rule_steps).
+
+    Returns
+    -------
+    dict
+        {"observer_decay": alpha (1/s; default ``OBSERVER_DECAY``), "observer_weight": w_L
+        (default ``OBSERVER_WEIGHT``), "rule_steps": int (default ``RULE_STEPS``),
+        "feasibility_steps": ``FEASIBILITY_STEPS``}.
+    """
     s = case.synthesis
     return {"observer_decay": float(s.get("observer_decay", OBSERVER_DECAY)),
             "observer_weight": float(s.get("observer_weight", OBSERVER_WEIGHT)),
@@ -66,6 +81,20 @@ def rule_parameters(case: Case) -> dict:
 
 
 def output_matrices(case: Case, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """C_x and C_e of a case (``outputs.output_matrix`` of its choices).
+
+    Parameters
+    ----------
+    case : Case
+        The case.
+    N : int
+        Number of areas.
+
+    Returns
+    -------
+    Cx, Ce : numpy.ndarray
+        (r x 5 N) each.
+    """
     cx, ce = case_choices(case.synthesis)
     return output_matrix(cx, N), output_matrix(ce, N)
 
@@ -73,7 +102,32 @@ def output_matrices(case: Case, N: int) -> tuple[np.ndarray, np.ndarray]:
 def problem(plant: Plant, case: Case, gamma: float | None, caps=None, observer_decay: float | None = None,
             observer_weight: float | None = None) -> ica.Problem:
     """The ``ica.Problem`` of a case: the areas with the case's C_x, C_e, the strips of a Theorem 3 case
-    (the control strip global, on w-perp), the observers' decay bound."""
+    (the control strip global, on w-perp), the observers' decay bound.
+
+    Parameters
+    ----------
+    plant : Plant
+        The case's plant.
+    case : Case
+        The case (C_x, C_e choices, strips in 1/s, tie-line table).
+    gamma : float or None
+        The H-infinity bound; None: gamma^2 a decision variable.
+    caps : tuple, optional
+        Per-area upper bounds of rho_K,i.
+    observer_decay : float, optional
+        alpha (1/s), instead of the case's.
+    observer_weight : float, optional
+        w_L, instead of the case's.
+
+    Returns
+    -------
+    ica.Problem
+
+    Raises
+    ------
+    SynthesisError
+        If C_x or C_e is not block diagonal.
+    """
     rp = rule_parameters(case)
     alpha = rp["observer_decay"] if observer_decay is None else observer_decay
     N = plant.n_areas
@@ -95,7 +149,27 @@ def problem(plant: Plant, case: Case, gamma: float | None, caps=None, observer_d
 
 def start(pb: ica.Problem) -> tuple[ica.Point, dict, dict]:
     """The first rung of ``START_LADDER`` whose LQR design meets the strips (or is stable) and whose
-    analysis certifies a gamma: (linearisation point, analysis record, ladder record)."""
+    analysis certifies a gamma: (linearisation point, analysis record, ladder record).
+
+    Parameters
+    ----------
+    pb : ica.Problem
+        The problem (its ``kappa`` is set to the conditioning bound that admitted the start).
+
+    Returns
+    -------
+    point : ica.Point
+        The linearisation point.
+    analysis : dict
+        ``ica.initial_point``'s analysis record (with "gamma").
+    ladder : dict
+        {"qx", "qo", "kappa", "ladder": every rung tried}.
+
+    Raises
+    ------
+    SynthesisError
+        If no rung qualifies.
+    """
     from .dissipative import global_controller_reduced
 
     tried = []
@@ -136,9 +210,42 @@ def design(plant: Plant, case: Case, gamma: float | None = None, name: str = "in
 
     ``start_point``: (ica.Point, kappa) of an earlier design of the same case to start from instead of
     the LQR ladder (a point certified at a smaller gamma is certified at a larger one, so phase 1 is
-    then empty). ``map_fn``: how the per-area iterations run (``studies.runner.map_tasks`` by default).
+    then empty). ``map_fn``: how the per-area iterations run (``infra.parallel.map_tasks`` by default).
     Returns (design or None, certificate, (final ica point, kappa)). SynthesisError is not raised for an
-    uncertified result: it is a result (``certified`` false, with the reason); the caller decides."""
+    uncertified result: it is a result (``certified`` false, with the reason); the caller decides.
+
+    Parameters
+    ----------
+    plant : Plant
+        The case's plant.
+    case : Case
+        The case (gamma, strips in 1/s, C_x and C_e choices, rule parameters).
+    gamma : float, optional
+        The H-infinity bound of ||G_{z_c d}||_inf; default the case's (objective "rule").
+    name : str, optional
+        The design's name (default "integrated").
+    caps : tuple, optional
+        Per-area upper bounds of rho_K,i.
+    objective : str, optional
+        "rule" (default) or "min_gamma".
+    steps : int, optional
+        Rule steps instead of ``rule_parameters(case)["rule_steps"]``.
+    start_point : tuple, optional
+        (ica.Point, kappa) to start from.
+    map_fn : callable, optional
+        ``map_fn(fn, tasks)`` for the per-area iterations.
+    **overrides
+        ``observer_decay`` / ``observer_weight`` for ``problem``.
+
+    Returns
+    -------
+    design : Design or None
+        The design, None unless certified.
+    certificate : dict
+        The certificate record (parameters, multipliers c and beta, checks, point, attempts, ...).
+    final : tuple
+        (ica.Point, kappa) of the last iterate.
+    """
     from ..infra import parallel as runner
 
     g = case.gamma if gamma is None and objective == "rule" else gamma
@@ -186,7 +293,21 @@ def design(plant: Plant, case: Case, gamma: float | None = None, name: str = "in
 def point_record(pt: ica.Point, kappa: float) -> dict:
     """The certificate's matrices, so that anyone can re-check it (``dissipative.recheck_certificate``) and a later
     study can start from it (``point_from_record``): gains, per-area P_i (10 x 10, states (x_i, e_i)),
-    observer O_i, the control strip's R (on w-perp, ``network.reduced_basis``), c, beta, kappa."""
+    observer O_i, the control strip's R (on w-perp, ``network.reduced_basis``), c, beta, kappa.
+
+    Parameters
+    ----------
+    pt : ica.Point
+        The iterate.
+    kappa : float
+        Its conditioning bound.
+
+    Returns
+    -------
+    dict
+        {"K", "L1", "P", "O", "U", "R", "S", "c", "beta", "kappa"}, matrices as nested lists (None
+        where absent).
+    """
     def arr(xs):
         return None if xs is None else [np.asarray(x).tolist() for x in xs]
 
@@ -196,6 +317,19 @@ def point_record(pt: ica.Point, kappa: float) -> dict:
 
 
 def point_from_record(rec: dict) -> tuple[ica.Point, float]:
+    """The inverse of ``point_record``.
+
+    Parameters
+    ----------
+    rec : dict
+        A ``point_record`` (e.g. read back from a certificate).
+
+    Returns
+    -------
+    point : ica.Point
+        Matrices as numpy arrays.
+    kappa : float
+    """
     def arr(xs):
         return None if xs is None else [np.asarray(x, dtype=float) for x in xs]
 
@@ -207,14 +341,34 @@ def point_from_record(rec: dict) -> tuple[ica.Point, float]:
 
 
 def true_loop_gamma(plant: Plant, case: Case, design: Design) -> dict:
-    """The smallest gamma the certificate proves for a design's gains, fixed (``ica.analyse``: one SDP):
-    a certificate of the true loop for any design, the printed gains and the separated baseline
-    included. {"gamma" (None: not certified at any gamma), "c", "beta", "status"}."""
+    """The smallest gamma the certificate proves for a design's gains, fixed (``ica_analysis.gamma_interval``:
+    one bracketing search over feasibility SDPs at fixed gamma, each point re-checked with numpy): a
+    certificate of the true loop for any design, the printed gains and the separated baseline
+    included. {"gamma" (the interval's certified upper end; None: not certified up to GAMMA_MAX),
+    "gamma_lo", "c", "beta", "status", "probes"}.
+
+    Parameters
+    ----------
+    plant : Plant
+        The case's plant.
+    case : Case
+        The case (C_x, C_e choices, tie-line table).
+    design : Design
+        The gains (K_i, L_i1 per area).
+
+    Returns
+    -------
+    dict
+        {"gamma": float or None, "gamma_lo": the largest probed gamma below it without a certified
+        point, "c", "beta", "status", "probes": how many SDPs the search solved}; only
+        {"gamma": None, "status"} when the certificate does not apply (C_x or C_e not block diagonal).
+    """
     N = plant.n_areas
     Cx, Ce = output_matrices(case, N)
     try:
         areas = dissipative.area_data(plant, Cx, Ce, case.system.T)
     except ValueError as err:
         return {"gamma": None, "status": f"not applicable: {err}"}
-    an = ica.analyse(areas, [a["K"] for a in design.areas], [a["L1"] for a in design.areas])
-    return {"gamma": an["gamma"], "c": an.get("c"), "beta": an.get("beta"), "status": an.get("status")}
+    an = gamma_interval(areas, [a["K"] for a in design.areas], [a["L1"] for a in design.areas])
+    return {"gamma": an["gamma"], "gamma_lo": an["gamma_lo"], "c": an.get("c"), "beta": an.get("beta"),
+            "status": an.get("status"), "probes": len(an["probes"])}

@@ -69,7 +69,7 @@ def test_an_uncertified_result_is_reported_not_raised(case1, monkeypatch):
 
 
 def test_per_area_steps_on_a_dask_cluster_give_the_in_process_gains(case1):
-    """Issue 18 item 5: the per-area path through ``studies.runner`` (here a distributed.LocalCluster
+    """Issue 18 item 5: the per-area path through ``infra.parallel`` (here a distributed.LocalCluster
     as the executor, loopback only) gives the same design, bit for bit, as the areas solved in-process:
     the areas are independent problems, whatever runs them. One rule step (the path, not the rule,
     is under test)."""
