@@ -62,10 +62,15 @@ from .ica_lmis import floor, gain_bound, objective_value
 from .ica_problem import MU, MU_RETRY, SETTINGS, Point, Problem, symm
 from .ica_start import lyap
 from .ica_step import frame, lin_gamma2, proximal_centre, step
-# The ICA's public names, kept reachable as ``ica.X`` for its callers (``sound``, ``studies.fronts_designs``,
-# the tests): the ones above and these, which the iteration itself does not use.
-from .ica_problem import DELTA, KAPPA, KAPPA_LADDER  # noqa: F401
-from .ica_start import start_gains  # noqa: F401
+from .ica_problem import DELTA, KAPPA, KAPPA_LADDER
+from .ica_start import start_gains
+
+#: The ICA's public names as ``ica.X`` for its callers (``sound``, ``studies.fronts_designs``, the tests):
+#: the iteration defined here, and the problem's constants and start it is used with (declared
+#: re-exports of ica_problem and ica_start, so a caller needs one import).
+__all__ = ["BACKTRACK", "DELTA", "KAPPA", "KAPPA_LADDER", "MULTIPLIER_DIGITS", "SETTINGS", "TRACE", "Point", "Problem",
+           "analyse", "backtrack", "check", "distinct", "gain_bound", "initial_point", "iterate", "multiplier_step",
+           "objective_value", "start_gains"]
 
 
 #: Where the iterates are recorded when not None (a list): the tests and the spread study read it.
