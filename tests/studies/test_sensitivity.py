@@ -297,9 +297,9 @@ def test_the_two_stages_through_their_files_give_the_in_memory_study(case2, monk
     n_syn = len(calls)
     monkeypatch.setattr(SD, "read_start", lambda outdir, case: None)     # no synthesize stage here
     written = SD.run_designs(case2, tmp_path)
-    assert [p.name for p in written] == [S.DESIGNS_NAME, S.GAINS_NAME]
+    assert [p.name for p in written] == [S.DESIGNS_NAME, SD.GAINS_NAME]
     cells, designs = S.read_designs(tmp_path)
-    assert list(cells.columns) == S.CELLS_COLUMNS and list(pd.read_csv(written[1]).columns) == S.GAINS_COLUMNS
+    assert list(cells.columns) == SD.CELLS_COLUMNS and list(pd.read_csv(written[1]).columns) == SD.GAINS_COLUMNS
     # one row per synthesis: both designs on the line and on the outputs cell, the integrated one elsewhere
     assert len(cells) == len(calls) - n_syn == len(grid) + 9 + 2     # the line's and two outputs cells' baselines
     sep = cells[cells["design"] == "separated"]
