@@ -85,7 +85,7 @@ def load_tables(out: Path, cases: list[str]) -> dict:
         certs = {}
         for p in sorted(d.glob("certificate_*.json")):
             try:
-                certs[p.stem.removeprefix("certificate_")] = json.loads(p.read_text())
+                certs[p.stem.removeprefix("certificate_")] = json.loads(p.read_text(encoding="utf-8"))
             except (OSError, ValueError):
                 continue
         t[c]["certificates"] = certs

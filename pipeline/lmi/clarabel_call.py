@@ -174,7 +174,8 @@ MEMO_DIR_ENV = "LFC_SOLVE_MEMO_DIR"
 @contextlib.contextmanager
 def shared_memo(folder: str | None):
     """Within the block, the memo also reads and writes ``folder`` (one .npz per problem, written
-    atomically: two workers that solve the same problem write the same bytes)."""
+    atomically: two workers that solve the same problem write the same bytes). A damaged entry is a
+    miss, moved aside and said once (``_shared_get``)."""
     saved = _SHARED["dir"]
     _SHARED["dir"] = folder
     try:
@@ -183,17 +184,82 @@ def shared_memo(folder: str | None):
         _SHARED["dir"] = saved
 
 
-def _shared_get(key: str) -> ConicResult | None:
+#: Statuses an entry may hold (what ``_solve_conic`` returns).
+_STATUSES = frozenset(STATUS.values())
+#: Folders whose damaged entry this process has reported (``_set_aside``): one line per run's folder.
+_DAMAGE_SAID: set = set()
+
+
+def _entry(z, n: int) -> ConicResult:
+    """The result an entry holds, or ValueError when it is not one ``_shared_put`` writes for a problem
+    of ``n`` variables (a damaged file can still unzip: a wrong point must never be an answer)."""
+    def scalar(name, kind):
+        a = z[name]
+        if a.shape != () or a.dtype.kind not in kind:
+            raise ValueError(f"{name}: {a.dtype} of shape {a.shape}")
+        return a[()]
+
+    status, has_x = str(scalar("status", "U")), bool(scalar("has_x", "b"))
+    if status not in _STATUSES:
+        raise ValueError(f"unknown status {status!r}")
+    x = np.array(z["x"]) if has_x else None
+    if x is not None and (x.dtype != np.float64 or x.shape != (n,)):
+        raise ValueError(f"point of {x.dtype} and shape {x.shape} for {n} variables")
+    return ConicResult(status, x, int(scalar("iterations", "iu")), 0.0, float(scalar("solve_time", "f")),
+                       str(scalar("message", "U")))
+
+
+def _shared_get(key: str, n: int) -> ConicResult | None:
+    """The entry of ``key`` in the run's folder (a problem of ``n`` variables), or None. A missing or
+    unreadable file is a miss; a damaged one (truncated, empty, garbled: it does not load as an entry)
+    is a miss too, moved aside to ``<key>.npz.corrupt-<UTC time>-<pid>`` (never deleted) so that the
+    solve writes a good one, and said once per folder and process (``_set_aside``)."""
     folder = _SHARED["dir"]
     if folder is None:
         return None
+    path = os.path.join(folder, key + ".npz")
     try:
-        with np.load(os.path.join(folder, key + ".npz"), allow_pickle=False) as z:
-            x = z["x"] if z["has_x"] else None
-            return ConicResult(str(z["status"]), None if x is None else np.array(x), int(z["iterations"]),
-                               0.0, float(z["solve_time"]), str(z["message"]))
-    except (OSError, KeyError, ValueError):
+        fh = open(path, "rb")
+    except OSError:
         return None
+    with fh:
+        try:
+            with np.load(fh, allow_pickle=False) as z:
+                return _entry(z, n)
+        except OSError:
+            return None                     # a read error: the disk's, not the entry's
+        except MemoryError:
+            raise
+        except Exception as err:            # noqa: BLE001 - EOFError, BadZipFile, ValueError, KeyError, zlib.error ...
+            _set_aside(path, os.fstat(fh.fileno()), err)
+            return None
+
+
+def _set_aside(path: str, st: os.stat_result, err: BaseException) -> None:
+    """Move the damaged entry ``path`` (the file ``st`` describes) aside, unless another worker has
+    already done so or replaced it with a good one, and say so on stderr once per folder and process."""
+    folder, name = os.path.split(path)
+    try:
+        now = os.stat(path)
+        if (now.st_dev, now.st_ino) != (st.st_dev, st.st_ino):
+            return                          # replaced meanwhile (a worker solved it): not ours to move
+        stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+        for k in range(100):
+            aside = f"{name}.corrupt-{stamp}-{os.getpid()}" + (f"-{k}" if k else "")
+            if not os.path.exists(os.path.join(folder, aside)):
+                break
+        os.rename(path, os.path.join(folder, aside))
+        done = f"moved aside to {aside}"
+    except FileNotFoundError:
+        return                              # another worker moved it first, and says so
+    except OSError as oserr:
+        done = f"could not move it aside ({oserr.strerror or oserr})"
+    if folder in _DAMAGE_SAID:
+        return
+    _DAMAGE_SAID.add(folder)
+    why = " ".join(f"{type(err).__name__}: {err}".split())[:120]
+    print(f"solve memo: {name} in {folder} is damaged ({why}); {done}, solved again "
+          f"(further damaged entries of this folder are moved aside without a notice)", file=sys.stderr, flush=True)
 
 
 def _shared_put(key: str, res: ConicResult) -> None:
@@ -223,7 +289,7 @@ def solve_conic(P, q, A, b, cones, opts: dict) -> ConicResult:
     memo = os.environ.get("LFC_SOLVE_MEMO", "1") != "0"
     if memo:
         key = _memo_key(P, q, A, b, cones, opts)
-        hit = _MEMO.get(key) or _shared_get(key)
+        hit = _MEMO.get(key) or _shared_get(key, np.size(q))
         if hit is not None:
             MEMO_STATS["hits"] += 1
             _MEMO.setdefault(key, hit)

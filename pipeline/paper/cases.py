@@ -25,6 +25,10 @@ Rules beyond types and shapes (each has a test in ``tests/paper/test_cases.py``)
   be connected: a zero row, or two groups of areas with no line between them,
   is not an interconnected system. Load steps are non-zero and
   ``MIN_STEP <= |step| <= MAX_STEP`` pu.
+- **Printed gains** are strings of the printed digits (``PRINTED_RE``); each entry, half a unit of its
+  last digit (its rounding bound) and their products with the matrix's ``*_scale`` are finite doubles
+  ("0e400", "1e400" or "1e308" x 1000 are refused, never an OverflowError or a RuntimeWarning), and the
+  scaled entry and its bound are at most ``GAIN_MAX`` (tests/test_hostile_files.py).
 - **Bounds on work**, checked at load time so nothing runs first:
   ``work_estimate`` gives the samples per curve, samples x states x designs of
   the simulation and the estimated archive size; over ``MAX_SIM_VALUES`` or
@@ -36,6 +40,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import sys
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -77,7 +82,7 @@ HORIZON_MAX = 1e6                                   # s
 DT_MIN = 1e-6                                       # s
 SYNTHESIS_RANGES = {"gamma": (1e-6, 1e6), "eps1": (1e-12, 1e6), "eps2": (1e-12, 1e6)}
 STRIP_MAX = 1e6                                     # |a|, |b| in 1/s
-GAIN_MAX = 1e12                                     # |printed gain entry x scale|
+GAIN_MAX = 1e12                                     # |printed gain entry x scale|, and its rounding bound
 MATRIX_MAX = 1e6                                    # |entry| of an explicit C_x / C_e
 #: Largest integer literal that has a float (TOML integers are unbounded; Python's float() overflows).
 FLOAT_INT_MAX = int(1.7976931348623157e308)
@@ -425,12 +430,31 @@ def _printed(path, s, fld: str) -> tuple[float, float]:
     if not PRINTED_RE.fullmatch(s):
         raise InputError(path, fld, f"not a number: {s!r} (a printed number is digits, an optional point and an optional exponent)")
     v = float(s)
-    if not math.isfinite(v):
-        raise InputError(path, fld, f"must be finite, got {s!r}")
+    if not math.isfinite(v):                        # the pattern has no inf/nan: an exponent past 1.8e308
+        raise InputError(path, fld, f"{s!r} is not a finite number (it overflows a double, largest "
+                                    f"{sys.float_info.max:.4g})")
     mant, _, exp = s.lower().partition("e")
     decimals = len(mant.split(".")[1]) if "." in mant else 0
     # half a unit in the last printed digit, exponent included: "-2.004e2" is known to +-0.0005e2
-    return v, 0.5 * 10.0 ** (int(exp or 0) - decimals)
+    e = int(exp or 0) - decimals
+    try:
+        return v, 0.5 * 10.0 ** e
+    except OverflowError:                           # "0e400": the value is 0, its last digit is worth 1e400
+        raise InputError(path, fld, f"the rounding bound of {s!r} (half a unit of its last printed digit, "
+                                    f"0.5e{e}) overflows: not a finite number") from None
+
+
+def _scaled(path, printed: str, v: float, p: float, scale: float, scale_key: str | None, fld: str) -> None:
+    """The entry ``printed`` (value ``v``, rounding bound ``p``) times its matrix's scale: both
+    products must be finite doubles, checked in Python floats (an overflow is ``inf`` there, never a
+    RuntimeWarning as in numpy) before the arrays are formed."""
+    by = f" x {scale_key} {scale:g}" if scale_key else ""
+    if not math.isfinite(scale * v):
+        raise InputError(path, fld, f"{printed!r}{by} overflows: not a finite number (accepted magnitude "
+                                    f"{GAIN_MAX:g})")
+    if not math.isfinite(scale * p):
+        raise InputError(path, fld, f"the rounding bound of {printed!r} (half a unit of its last printed digit, "
+                                    f"{p:g}){by} overflows: not a finite number")
 
 
 def load_published(path: str | Path, n_areas: int, n_states: int = 5, n_inputs: int = 1,
@@ -469,12 +493,24 @@ def _load_published(path: Path, n_areas: int, n_states: int = 5, n_inputs: int =
             if shape != shapes[m]:
                 raise InputError(path, fld, f"must be {shapes[m][0]}x{shapes[m][1]}, got rows of lengths "
                                             f"{[len(r) for r in parsed]}")
+            scale_key = f"{m}_scale" if f"{m}_scale" in table else None
+            for i, r in enumerate(parsed):
+                for j, (v, p) in enumerate(r):
+                    _scaled(path, rows[i][j], v, p, scale, scale_key, f"{fld}[{i + 1}][{j + 1}]")
             values[m] = scale * np.array([[v for v, _ in r] for r in parsed])
             prec[m] = scale * np.array([[p for _, p in r] for r in parsed])
             if np.abs(values[m]).max() > GAIN_MAX:
                 i, j = np.unravel_index(np.argmax(np.abs(values[m])), values[m].shape)
                 raise InputError(path, f"{fld}[{i + 1}][{j + 1}]",
                                  f"|{values[m][i, j]:g}| is over the accepted magnitude {GAIN_MAX:g}")
+            if prec[m].max() > GAIN_MAX:
+                # "0e13" is a gain known to +-5e12 only: it may be as large as an entry refused above (and
+                # the bound enters the products of pipeline.model.observer.condition_tolerances)
+                i, j = np.unravel_index(np.argmax(prec[m]), prec[m].shape)
+                by = f" x {scale_key} {scale:g}" if scale_key else ""
+                raise InputError(path, f"{fld}[{i + 1}][{j + 1}]",
+                                 f"the rounding bound of {rows[i][j]!r} (half a unit of its last printed digit{by}), "
+                                 f"{prec[m][i, j]:g}, is over the accepted magnitude {GAIN_MAX:g}")
         out.append(PrintedGains(values=values, precision=prec))
     return tuple(out), data
 

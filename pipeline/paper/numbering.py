@@ -45,7 +45,7 @@ def parse(text: str, source: str = "numbering.tsv") -> dict[str, Label]:
 
 @lru_cache(maxsize=None)
 def labels(path: Path = NUMBERING) -> dict[str, Label]:
-    return parse(Path(path).read_text(), str(path))
+    return parse(Path(path).read_text(encoding="utf-8"), str(path))
 
 
 def number(label: str) -> str:

@@ -106,7 +106,7 @@ def _provenance_lines(cases: list[Case], out: Path) -> list[str]:
     lines = [f"Python {prov['python']}; " + ", ".join(f"{k} {v}" for k, v in prov["packages"].items())
              + f"; git commit {prov['git_commit']} (dirty: {prov['git_dirty']}); {prov['os']}.", ""]
     try:
-        stages = json.loads((out / "manifest.json").read_text()).get("stages", {})
+        stages = json.loads((out / "manifest.json").read_text(encoding="utf-8")).get("stages", {})
     except (OSError, ValueError, AttributeError):
         stages = {}
     if isinstance(stages, dict) and stages:

@@ -50,7 +50,7 @@ def read_fragment(path: Path, demote: int = 3) -> list[str]:
     if not path.exists():
         return []
     out = []
-    for line in path.read_text().splitlines():
+    for line in path.read_text(encoding="utf-8").splitlines():
         line = "#" * demote + line if line.startswith("#") else line
         out += volatile([line]) if _TIMING.search(line) else [line]
     return out

@@ -30,7 +30,7 @@ def _local_imports(module: str) -> set[str]:
 def _imports_of(module: str, src: str, mtime_ns: int) -> frozenset[str]:
     """Package modules ``module`` imports (dotted, relative to ``pipeline``). Parsing is most of a
     skipped run's time (13 stages x their modules), so once per file version."""
-    tree = ast.parse(Path(src).read_text())
+    tree = ast.parse(Path(src).read_bytes())    # bytes: decoded as Python does (UTF-8), never by the locale
     is_pkg = src.endswith("__init__.py")
     here = module.split(".") if is_pkg else module.split(".")[:-1]     # the module's own package
     out = set()

@@ -407,7 +407,7 @@ def _use_graph(todo: list[Stage], stages: list[Stage], manifest: dict) -> bool:
 @functools.lru_cache(maxsize=1)
 def _reference_seconds() -> dict[str, float]:
     try:
-        stages = json.loads((REFERENCE / "manifest.json").read_text())["stages"]
+        stages = json.loads((REFERENCE / "manifest.json").read_text(encoding="utf-8"))["stages"]
         return {n: v for n, r in stages.items() if (v := _as_seconds(r)) is not None}
     except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError):
         return {}

@@ -44,8 +44,8 @@ SEEDED_POINTS = (1, 3, 5, 7, 10)
 
 def _rho_refs(outdir: Path) -> dict:
     """Each method's rule design: its per-area gain bounds rho_K,i and what a front point starts from."""
-    ci = json.loads((outdir / "certificate_integrated.json").read_text())
-    cs = json.loads((outdir / "certificate_separated.json").read_text())
+    ci = json.loads((outdir / "certificate_integrated.json").read_text(encoding="utf-8"))
+    cs = json.loads((outdir / "certificate_separated.json").read_text(encoding="utf-8"))
     return {"integrated": {"rho": [float(v) for v in ci["rho_K"]], "point": ci["point"]},
             "separated": {"rho": [float(v) for v in cs["rule"]["rho_K"]],
                           "weight": [float(a["controller"]["weight"]) for a in cs["areas"]]}}
@@ -176,7 +176,7 @@ def _marked(case: Case, outdir: Path) -> list[dict]:
 
     plant = build_plant(case.system)
     gains = pd.read_csv(Path(outdir) / "synthesis_gains.csv")
-    certs = {m: json.loads((Path(outdir) / f"certificate_{m}.json").read_text()) for m in METHODS}
+    certs = {m: json.loads((Path(outdir) / f"certificate_{m}.json").read_text(encoding="utf-8")) for m in METHODS}
     out = []
     for m in METHODS:
         d = from_frame(gains, m)

@@ -367,7 +367,7 @@ def read_start(outdir: Path, case: Case) -> dict | None:
         return None
     path = Path(outdir) / START_NAME
     try:
-        cert = json.loads(path.read_text())
+        cert = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise InputError(path, "<file>", f"no such file (written by {case.name}/synthesize)") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
