@@ -10,8 +10,12 @@ distinct exit status; only a bug shows a traceback.
 1     ``compare``: some quantity out of tolerance (the table is on stdout);
       any other command: an unexpected bug, printed with its traceback
 2     bad input: a case, system or published-gains file (the line names
-      file, field and problem), a case name or path that is refused, a
-      work bound exceeded (the line gives the estimate and the limit)
+      file, field and problem), a case name or path that is refused (an
+      empty path or the root; a ``--mismatches`` file in the reference set,
+      a cases folder or the source, or over a file that is not an earlier
+      mismatch list), a malformed ``tolerances.toml``, an option's bad value
+      (``--wait nan``; a usage error is one line too), a work bound exceeded
+      (the line gives the estimate and the limit)
 3     infeasible or uncertifiable: a synthesis with no certified solution,
       or a solver panic
 4     environment: read-only or full disk, permission denied, missing
@@ -30,16 +34,87 @@ pipeline ...`` directly.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import traceback
+from pathlib import Path
 
 from .infra.paths import REPO
 from .run import commands
 from .infra.errors import EXIT_BUG, EXIT_ENVIRONMENT, EXIT_INFEASIBLE, EXIT_INPUT, InputError, SynthesisError
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse in the house style: a usage error is ONE line ``error: <cause>`` on stderr, exit 2
+    (argparse's own prints the usage block first). Subparsers are of this class too."""
+
+    def error(self, message):
+        self.exit(EXIT_INPUT, f"error: {_one_line(message)} (see `{self.prog} --help`)\n")
+
+
+def _seconds(text: str) -> float:
+    """``--wait``: a finite number of seconds >= 0 (``nan`` waited for ever on a held lock)."""
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds >= 0, got {text!r}")
+    return v
+
+
+def _path(flag: str):
+    """A path option's type: refuses an empty (or blank) path, which pathlib reads as the current
+    folder, and the filesystem root, resolved (``/``, ``//``, ``/..``, a link to ``/``): a dry run
+    with ``--out /`` created ``/.lock``. Everything else is checked where it is used."""
+    def check(text: str) -> str:
+        if not text.strip():
+            raise argparse.ArgumentTypeError(f"empty path{' (blank)' if text else ''}: name a folder or file")
+        try:
+            real = Path(text).resolve()
+        except (OSError, RuntimeError, ValueError):
+            return text                       # unresolvable (a link loop, NUL): refused where it is opened
+        if real == real.parent:
+            raise argparse.ArgumentTypeError(f"{text!r} is the filesystem root: refused (name a folder below it)")
+        return text
+    check.__name__ = flag                     # argparse names the type in "invalid <name> value"
+    return check
+
+
+#: Options whose value is a number: ``--wait -inf`` is glued into ``--wait=-inf`` before parsing (``_glue``).
+_NUMBER_OPTIONS = ("--wait", "--workers")
+
+
+def _glue(argv: list[str]) -> list[str]:
+    """``--wait -inf`` -> ``--wait=-inf``. Why: argparse takes a token that starts with ``-`` for an
+    option unless it matches its negative-number pattern (``-1``, ``-0.5``; not ``-inf``, ``-nan``
+    or ``-1e3``), so ``--wait -inf`` failed as "expected one argument" instead of reaching the type
+    function that says what is wrong. The ``=`` form is argparse's documented way to pass a value
+    that starts with ``-``; only a token that parses as a number is glued, so an option that follows
+    an option missing its value (``--wait --dry-run``) is still read as an option."""
+    out, i = [], 0
+    while i < len(argv):
+        a = argv[i]
+        if a == "--":                        # everything after is positional: left as it is
+            out += argv[i:]
+            break
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if a in _NUMBER_OPTIONS and nxt is not None and nxt.startswith("-"):
+            try:
+                float(nxt)
+            except ValueError:
+                pass
+            else:
+                out.append(f"{a}={nxt}")
+                i += 2
+                continue
+        out.append(a)
+        i += 1
+    return out
+
+
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__.splitlines()[0])
+    ap = _Parser(prog="python -m pipeline", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     c = sub.add_parser("check", help="validate one case, system or published-gains file")
     c.add_argument("file")
@@ -52,26 +127,28 @@ def parser() -> argparse.ArgumentParser:
     engine.add_argument("--workers", type=int, default=None,
                         help="local process pool size (default: $LFC_WORKERS, else the CPU count)")
     r = sub.add_parser("reproduce", help="run every stage for every case file", parents=[engine])
-    r.add_argument("--cases", default=str(REPO / "paper_cases"))
-    r.add_argument("--out", default=str(REPO / "artifacts"))
+    r.add_argument("--cases", type=_path("--cases"), default=str(REPO / "paper_cases"))
+    r.add_argument("--out", type=_path("--out"), default=str(REPO / "artifacts"))
     r.add_argument("--force", action="store_true", help="rerun stages whose inputs are unchanged")
-    r.add_argument("--wait", type=float, default=0.0, metavar="SECONDS",
+    r.add_argument("--wait", type=_seconds, default=0.0, metavar="SECONDS",
                    help="wait this long for another run's lock on the output folder (default: exit 4 at once)")
     r.add_argument("--dry-run", action="store_true",
                    help="validate, lock, check the manifest and list the stages that would run; write no artifact")
     r.set_defaults(func=commands.reproduce)
     cmp = sub.add_parser("compare", help="regenerate into a fresh folder and compare with the reference set",
                          parents=[engine])
-    cmp.add_argument("--cases", default=str(REPO / "paper_cases"))
-    cmp.add_argument("--reference", default=str(REPO / "artifacts" / "reference"))
-    cmp.add_argument("--mismatches", default=str(REPO / "artifacts" / "compare_mismatches.csv"), metavar="CSV",
+    cmp.add_argument("--cases", type=_path("--cases"), default=str(REPO / "paper_cases"))
+    cmp.add_argument("--reference", type=_path("--reference"), default=str(REPO / "artifacts" / "reference"))
+    cmp.add_argument("--mismatches", type=_path("--mismatches"), default=str(REPO / "artifacts" / "compare_mismatches.csv"),
+                     metavar="CSV",
                      help="where the full list of quantities out of tolerance is written (the printed "
-                          "detail is capped)")
+                          "detail is capped); a new file, or a list an earlier compare wrote, outside the "
+                          "reference set, the cases folder and the package's source")
     cmp.set_defaults(func=commands.compare)
     ref = sub.add_parser("reference", help="refresh artifacts/reference from artifacts/ (review the diff)")
     ref.add_argument("--cases", default=None, help=argparse.SUPPRESS)   # accepted for old scripts; unused
-    ref.add_argument("--out", default=str(REPO / "artifacts"))
-    ref.add_argument("--reference", default=str(REPO / "artifacts" / "reference"))
+    ref.add_argument("--out", type=_path("--out"), default=str(REPO / "artifacts"))
+    ref.add_argument("--reference", type=_path("--reference"), default=str(REPO / "artifacts" / "reference"))
     ref.add_argument("--allow-dirty", action="store_true",
                      help="copy a run made from uncommitted code (the manifest keeps git_dirty: true)")
     ref.add_argument("--check", action="store_true",
@@ -158,7 +235,11 @@ def _out_of_memory(err: BaseException) -> bool:
 
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv`` and run one command; the one top-level handler maps every failure to a status."""
-    args = parser().parse_args(argv)       # argparse's own usage errors exit 2 with its message
+    try:
+        # a usage error is one line and exit 2 (``_Parser.error``); ``--help`` exits 0
+        args = parser().parse_args(_glue(list(sys.argv[1:] if argv is None else argv)))
+    except SystemExit as stop:
+        return stop.code if isinstance(stop.code, int) else (0 if stop.code is None else EXIT_INPUT)
     from concurrent.futures.process import BrokenProcessPool
 
     try:

@@ -186,8 +186,6 @@ def test_package_reads_its_files_as_utf8_in_the_c_locale(tmp_path):
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr[-3000:]
 
 
-@pytest.mark.xfail(reason="pipeline/infra/artifacts.py write_text has no encoding= yet (another session's file); "
-                          "remove this marker once it writes UTF-8", strict=False)
 def test_artifacts_are_written_as_utf8_in_the_c_locale(tmp_path):
     """Every text artifact goes through ``artifacts.write_text`` (findings, report, DATA.md, CSVs)."""
     code = """
@@ -204,10 +202,8 @@ def test_artifacts_are_written_as_utf8_in_the_c_locale(tmp_path):
     assert p.returncode == 0 and p.stdout.strip() == "ok", p.stderr[-3000:]
 
 
-#: Text-mode I/O in files another session was editing, reported for a fix (issue 30): (file, call).
-#: Remove an entry once the call names its encoding.
-PENDING = {("pipeline/infra/artifacts.py", "tmp.write_text(text)"),
-           ("pipeline/run/compare.py", 'os.fdopen(fd, "w")')}
+#: Text-mode I/O allowed to use the locale's codec: none.
+PENDING: set = set()
 
 
 def _text_io_without_encoding(path: Path) -> list[str]:

@@ -199,7 +199,7 @@ def _new_temp(dest: Path, suffix: str) -> str:
 
 def write_text(dest, text: str) -> Path:
     with atomic_path(dest) as tmp:
-        tmp.write_text(text)
+        tmp.write_text(text, encoding="utf-8")
     return Path(dest)
 
 

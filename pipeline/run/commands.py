@@ -31,20 +31,29 @@ def reproduce(args) -> int:
 
 def compare(args) -> int:
     """Regenerate every artifact into a temporary folder and compare it with the reference set;
-    1 when anything is out of tolerance (the full list goes to ``--mismatches``)."""
-    import tempfile
+    1 when anything is out of tolerance (the full list goes to ``--mismatches``).
 
-    from .compare import check_reference, compare_dirs, format_report, write_mismatch_list
-    from .stages import run_all
+    Before anything is regenerated: the reference and its whole tolerance file are validated, and
+    the mismatch path is checked (``check_mismatch_path``: never into the reference set, a cases
+    folder or the source, never over a file that is not an earlier mismatch list); then what a
+    killed compare left in the temp dir is removed (``remove_stale_work_folders``)."""
+    from . import stages
+    from .compare import (check_mismatch_path, check_reference, compare_dirs, format_report,
+                          remove_stale_work_folders, work_folder, write_mismatch_list)
 
-    reference = Path(args.reference)
+    reference, cases, mismatches = Path(args.reference), Path(args.cases), Path(args.mismatches)
     check_reference(reference)              # a missing or broken reference: exit 2 now, not after the run
+    check_mismatch_path(mismatches, reference, cases)
+    stale = remove_stale_work_folders()
+    if stale:
+        print(f"removed {len(stale)} temporary folder(s) left by an interrupted compare", file=sys.stderr,
+              flush=True)
     stats: dict = {}
-    with tempfile.TemporaryDirectory(prefix="lfc-compare-") as tmp:
-        fresh = Path(tmp) / "artifacts"
-        run_all(Path(args.cases), fresh, force=True)
+    with work_folder() as tmp:
+        fresh = tmp / "artifacts"
+        stages.run_all(cases, fresh, force=True)
         rows = compare_dirs(fresh, reference, stats)
-    full = write_mismatch_list(Path(args.mismatches), rows)
+    full = write_mismatch_list(mismatches, rows, reference=reference, cases=cases)
     print(format_report(rows, stats, full))
     return 1 if rows else 0
 

@@ -117,6 +117,32 @@ def _text(s: pd.Series) -> np.ndarray:
     return np.array(["" if pd.isna(v) else str(v) for v in s], dtype=object)
 
 
+def _numbers(s: pd.Series) -> tuple[np.ndarray, np.ndarray]:
+    """A column's cells as floats, and where a cell is not a number (NaN there). A float column
+    beside a text one (a CSV cell "abc" where the other side has numbers) is compared cell by cell:
+    each cell that does not read as a number is a mismatch of its own, not a ValueError."""
+    try:
+        return s.to_numpy(dtype=float), np.zeros(len(s), dtype=bool)
+    except (ValueError, TypeError, OverflowError):
+        pass
+    vals = np.full(len(s), np.nan)
+    bad = np.zeros(len(s), dtype=bool)
+    for i, v in enumerate(s):
+        if v is None or v is pd.NA or (isinstance(v, float) and math.isnan(v)) or (isinstance(v, str) and not v.strip()):
+            continue                             # a missing cell, as pandas reads an empty one
+        try:
+            vals[i] = float(v)
+        except OverflowError:                    # an integer beyond the float range
+            vals[i] = math.inf if v > 0 else -math.inf
+        except (ValueError, TypeError):
+            bad[i] = True
+    return vals, bad
+
+
+def _shown(s: pd.Series, values: np.ndarray, bad: np.ndarray, i: int) -> str:
+    return str(s.iloc[i])[:60] if bad[i] else f"{values[i]:.10g}"
+
+
 def compare_table(fresh: pd.DataFrame, ref: pd.DataFrame, name: str, tol: dict) -> list[Mismatch]:
     out = []
     if list(fresh.columns) != list(ref.columns):
@@ -135,9 +161,10 @@ def compare_table(fresh: pd.DataFrame, ref: pd.DataFrame, name: str, tol: dict) 
         a, b = fresh[col], ref[col]
         ct = tol.get("columns", {}).get(col, default)
         if _is_float(b) or _is_float(a):
-            av, bv = a.to_numpy(dtype=float), b.to_numpy(dtype=float)
+            (av, abad), (bv, bbad) = _numbers(a), _numbers(b)
+            text = abad | bbad                   # a cell that is no number, on either side
             # equal (incl. the same infinity, e.g. an unstable loop's H-inf norm) or both missing
-            same = (av == bv) | (np.isnan(av) & np.isnan(bv))
+            same = ((av == bv) | (np.isnan(av) & np.isnan(bv))) & ~text
             atol = np.full(len(bv), float(ct["atol"]))
             rtol = np.full(len(bv), float(ct["rtol"]))
             if group is not None and col not in tol.get("columns", {}):
@@ -148,15 +175,15 @@ def compare_table(fresh: pd.DataFrame, ref: pd.DataFrame, name: str, tol: dict) 
                     atol[m], rtol[m] = gt["atol"], gt["rtol"]
             lim = atol + rtol * np.abs(bv)
             with np.errstate(invalid="ignore", divide="ignore"):
-                bad = ~same & ~(np.isfinite(av) & np.isfinite(bv) & (np.abs(av - bv) <= lim))
-                rel = np.where(same, 0.0, np.where(np.isfinite(av) & np.isfinite(bv),
+                bad = ~same & ~(np.isfinite(av) & np.isfinite(bv) & (np.abs(av - bv) <= lim) & ~text)
+                rel = np.where(same, 0.0, np.where(np.isfinite(av) & np.isfinite(bv) & ~text,
                                                    np.abs(av - bv) / np.maximum(np.abs(av), np.abs(bv)), np.inf))
             if len(rel):
                 k = int(np.argmax(rel))
                 note(len(rel), float(rel[k]), f"row {k + 2} {col}")
             for i in np.flatnonzero(bad):
-                out.append(Mismatch(name, f"row {i + 2}", col, f"{av[i]:.10g}", f"{bv[i]:.10g}",
-                                    f"{lim[i]:.3g}"))
+                out.append(Mismatch(name, f"row {i + 2}", col, _shown(a, av, abad, i), _shown(b, bv, bbad, i),
+                                    "a number" if text[i] else f"{lim[i]:.3g}"))
         else:
             fa, ra = _text(a), _text(b)
             bad = fa != ra

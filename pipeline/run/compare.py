@@ -47,14 +47,21 @@ detail, capped; ``write_mismatch_list`` writes every row.
 """
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
 import math
+import os
+import shutil
+import socket
+import stat
+import tempfile
 from pathlib import Path
 
 import pandas as pd
 
-from ..infra.artifacts import confined, write_bytes, write_text
-from ..infra.errors import InputError
+from ..infra.artifacts import confined, remove_stale_temps, write_bytes, write_text
+from ..infra.errors import InputError, LockBusy
 from ..infra.paths import REPO
 from ..infra.provenance import provenance
 from .comparators import (compare_digest, compare_json, compare_png, compare_svg_via_png, compare_table,
@@ -298,21 +305,219 @@ def format_report(rows: list[Mismatch], stats: dict, full_list: Path | None = No
     return "\n".join(parts)
 
 
-def write_mismatch_list(path: Path, rows: list[Mismatch]) -> Path:
-    """Every mismatch as a CSV (file, where, quantity, fresh, reference, limit), written atomically."""
+#: The mismatch list's columns; its header line is how an earlier list is recognised (``check_mismatch_path``).
+MISMATCH_COLUMNS = ("file", "where", "quantity", "fresh", "reference", "limit")
+#: Folders of the repository that ``--mismatches`` never writes into (besides the reference set and
+#: the cases folder): the package's source, its tests and benchmarks, git's and the venv's folders.
+SOURCE_FOLDERS = ("pipeline", "tests", "bench", ".git", ".venv")
+
+
+def protected_places(reference: Path, cases: Path | None = None) -> list[tuple[Path, str]]:
+    """(folder, what it is) that a file the CLI writes besides the run's artifacts may not land in:
+    the reference set (the one given and the committed one), the cases folder (the one given and
+    ``paper_cases/``) and the repository's source folders."""
+    places = [(Path(reference), "the reference set"), (REPO / "artifacts" / "reference", "the committed reference set")]
+    if cases is not None:
+        places.append((Path(cases), "the cases folder"))
+    places.append((REPO / "paper_cases", "the paper's case files (paper_cases/)"))
+    places += [(REPO / d, f"the repository's {d}/ folder") for d in SOURCE_FOLDERS]
+    out = []
+    for folder, what in places:
+        try:
+            out.append((folder.resolve(), what))
+        except (OSError, RuntimeError):
+            continue
+    return out
+
+
+def _header(path: Path) -> str | None:
+    """The first line of a regular file (read without following a link), None when unreadable."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except OSError:
+        return None
+    with os.fdopen(fd, "rb") as fh:
+        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+            return None
+        line = fh.read(4096).split(b"\n", 1)[0]
+    try:
+        return line.decode("utf-8").rstrip("\r")
+    except UnicodeDecodeError:
+        return None
+
+
+def check_mismatch_path(path: Path, reference: Path, cases: Path | None = None) -> Path:
+    """Where ``compare --mismatches`` may write, checked before anything is regenerated and again
+    before writing: a path outside the reference sets, the cases folders and the repository's source
+    (``protected_places``), not a link, whose folder is (or can be made) a folder, and that is either
+    new or a mismatch list an earlier compare wrote (a CSV whose header is exactly
+    ``MISMATCH_COLUMNS``): ``--mismatches artifacts/reference/claims.csv`` replaced the committed
+    ledger. InputError (exit 2) naming ``--mismatches`` otherwise. Returns the resolved path."""
+    path = Path(path)
+    flag = "--mismatches"
+    if not str(path).strip():
+        raise InputError(path, flag, "empty path: name the CSV file to write")
+    if path.is_symlink():
+        raise InputError(path, flag, "is a symlink: refused (name the file itself)")
+    try:
+        real = path.resolve()
+    except (OSError, RuntimeError) as err:
+        raise InputError(path, flag, f"cannot be resolved ({type(err).__name__})") from None
+    if real == real.parent:
+        raise InputError(path, flag, "is the filesystem root: name a file")
+    for folder, what in protected_places(reference, cases):
+        if real == folder or folder in real.parents:
+            raise InputError(path, flag, f"lies in {what} ({folder}): refused, the mismatch list would "
+                                         f"replace or add to files that compare only reads")
+    if real.is_dir():
+        raise InputError(path, flag, "is a folder: name the CSV file to write")
+    if real.exists():
+        if _header(real) != ",".join(MISMATCH_COLUMNS):
+            where = " (a file of the repository's top level)" if real.parent == REPO.resolve() else ""
+            raise InputError(path, flag, f"exists{where} and is not a mismatch list written by compare (its "
+                                         f"first line is not {','.join(MISMATCH_COLUMNS)!r}): refused, "
+                                         f"name a new file")
+    parent = real.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(path, flag, f"{parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OSError(errno.EACCES, f"cannot write the mismatch list under {parent} (permission denied)", str(path))
+    return real
+
+
+def write_mismatch_list(path: Path, rows: list[Mismatch], reference: Path | None = None,
+                        cases: Path | None = None) -> Path:
+    """Every mismatch as a CSV (file, where, quantity, fresh, reference, limit), written atomically.
+
+    With ``reference`` (the CLI), the path is checked again (``check_mismatch_path``: the run took
+    minutes) and written inside ``confined`` to its folder with the protected places forbidden, the
+    confinement every artifact write of a run goes through."""
     frame = pd.DataFrame([(m.file, m.where, m.quantity, m.fresh, m.reference, m.limit) for m in rows],
-                         columns=["file", "where", "quantity", "fresh", "reference", "limit"])
-    return write_text(path, frame.to_csv(index=False, lineterminator="\n"))
+                         columns=list(MISMATCH_COLUMNS))
+    text = frame.to_csv(index=False, lineterminator="\n")
+    if reference is None:
+        return write_text(path, text)
+    real = check_mismatch_path(path, reference, cases)
+    with confined(real.parent, forbid=[f for f, _ in protected_places(reference, cases)]):
+        write_text(real, text)
+    return Path(path)
+
+
+def reference_files(reference: Path) -> list[str]:
+    """The files of a reference set (relative paths): those on disk and those its manifest lists."""
+    reference = Path(reference)
+    present = [str(p.relative_to(reference)) for p in reference.rglob("*") if p.is_file()
+               and p.name != TOLERANCES]
+    return sorted(set(present) | set(_manifest_artifacts(reference / "manifest.json") or {}))
 
 
 def check_reference(reference: Path) -> dict:
     """A reference folder that ``compare`` can use, checked before anything is regenerated: an
-    existing folder with a valid tolerance file (InputError, exit 2, otherwise). Returns the
-    tolerances."""
+    existing folder with a valid tolerance file, every key of the schema and every section naming a
+    file of the set (``load_tolerances``; InputError, exit 2, otherwise). Returns the tolerances."""
     reference = Path(reference)
     if not reference.is_dir():
         raise InputError(reference, "--reference", "no such folder (the committed set is artifacts/reference)")
-    return load_tolerances(reference / TOLERANCES)
+    return load_tolerances(reference / TOLERANCES, files=reference_files(reference))
+
+
+# --------------------------------------------------------------------------- compare's temporary folder
+
+#: Prefix of the temporary folder ``compare`` regenerates into (in the temp dir).
+WORK_PREFIX = "lfc-compare-"
+#: The marker in that folder: which process owns it (``work_folder``, ``remove_stale_work_folders``).
+OWNER_FILE = ".lfc-owner"
+OWNER_TOOL = "pipeline compare"
+
+
+def _host() -> str:
+    return socket.gethostname()
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError, OSError):
+        return True                     # exists (another user's), or not ours to judge: alive
+    return True
+
+
+@contextlib.contextmanager
+def work_folder():
+    """A fresh ``lfc-compare-*`` folder in the temp dir, marked with this process (``OWNER_FILE``:
+    pid, host, tool) and removed at the end. A compare killed by a signal cannot remove it: the next
+    compare does (``remove_stale_work_folders``)."""
+    d = Path(tempfile.mkdtemp(prefix=WORK_PREFIX))
+    try:
+        fd = os.open(d / OWNER_FILE, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o644)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write((json.dumps({"pid": os.getpid(), "host": _host(), "tool": OWNER_TOOL}) + "\n").encode("utf-8"))
+        yield d
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def _owner(d: Path) -> int | None:
+    """The pid of a work folder's owner from its marker; None when the marker is missing, not a
+    regular file, not ours (another tool, another host: its pids are not this machine's) or unreadable."""
+    try:
+        fd = os.open(d / OWNER_FILE, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except OSError:
+        return None
+    with os.fdopen(fd, "rb") as fh:
+        st = os.fstat(fh.fileno())
+        if not stat.S_ISREG(st.st_mode) or st.st_size > 4096 or st.st_uid != os.getuid():
+            return None
+        try:
+            m = json.loads(fh.read().decode("utf-8"))
+        except (ValueError, UnicodeDecodeError):
+            return None
+    if not isinstance(m, dict) or m.get("tool") != OWNER_TOOL or m.get("host") != _host():
+        return None
+    pid = m.get("pid")
+    return pid if isinstance(pid, int) and not isinstance(pid, bool) and pid > 0 else None
+
+
+def remove_stale_work_folders() -> list[Path]:
+    """Remove what a killed ``compare`` left in the temp dir, and nothing else: ``lfc-compare-*``
+    folders (real folders, not links, of this user) whose marker (``OWNER_FILE``) names this tool on
+    this host and a pid that is not alive, each with the solve-memo folder its run's journal names
+    (``artifacts.remove_stale_temps``, under the run's lock: a live holder keeps the folder). A
+    folder without a readable marker, or whose owner lives (another compare running now), is kept."""
+    tmp = Path(tempfile.gettempdir())
+    removed = []
+    try:
+        entries = sorted(tmp.iterdir())
+    except OSError:
+        return removed
+    from .stages import run_lock
+
+    for d in entries:
+        if not d.name.startswith(WORK_PREFIX):
+            continue
+        try:
+            st = os.lstat(d)
+        except OSError:
+            continue
+        if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid():
+            continue
+        pid = _owner(d)
+        if pid is None or _pid_alive(pid):
+            continue
+        out = d / "artifacts"
+        try:
+            if out.is_dir() and not out.is_symlink():
+                with run_lock(out, 0.0, lambda s: None):
+                    remove_stale_temps(out)
+        except (LockBusy, InputError, OSError):
+            continue                      # a live process holds its lock, or it is not what we wrote
+        shutil.rmtree(d, ignore_errors=True)
+        removed.append(d)
+    return removed
 
 
 def _reference_files(artifacts: Path) -> list[Path]:

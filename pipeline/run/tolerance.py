@@ -27,14 +27,39 @@ class Mismatch:
     limit: str
 
 
-#: Keys of a tolerance section that hold numbers, with their least allowed value.
+#: Keys that hold numbers, with their least allowed value (``window``, ``max_rows_off``: integers).
 _NUMERIC_KEYS = {"atol": 0.0, "rtol": 0.0, "channel_threshold": 0.0, "max_fraction": 0.0,
                  "max_mean_difference": 0.0, "window": 1, "max_rows_off": 0}
+_INTEGER_KEYS = ("window", "max_rows_off")
+
+#: The schema, from how ``comparators`` reads each key. A section of a file (tables, certificates,
+#: text, figures; one section may serve several kinds: ``[default]``, a stem's first token) may hold:
+#: ``atol``/``rtol`` (JSON leaves, text numbers), ``default``/``columns``/``rows`` (a table's
+#: tolerance pairs: ``compare_table`` indexes both ``atol`` and ``rtol`` of each), ``by`` (the
+#: column whose value picks ``rows``), ``keys`` (a certificate's top-level key -> pair; either part
+#: may be left to the section's), ``ignore`` (column names or globs), ``equivalent`` (classes of
+#: words), ``via`` (an SVG through its PNG twin), ``max_rows_off`` (rows of a sampled table that may
+#: differ), and a PNG's ``channel_threshold``, ``max_fraction``, ``max_mean_difference``. ``[archive]``
+#: holds the archive digest's ``atol``, ``rtol``, ``window`` and ``signals`` (signal -> pair).
+SECTION_KEYS = frozenset({"atol", "rtol", "default", "columns", "rows", "by", "keys", "ignore", "equivalent",
+                          "via", "max_rows_off", "channel_threshold", "max_fraction", "max_mean_difference"})
+ARCHIVE_KEYS = frozenset({"atol", "rtol", "window", "signals"})
+#: Sections that name no file: the fallback of every file, and the archives' digests.
+SPECIAL_SECTIONS = ("default", "archive")
+_PAIR = ("atol", "rtol")
+#: Tables of name -> tolerance pair: (does each entry need both atol and rtol, what the names are).
+_PAIR_TABLES = {"columns": (True, "column name"), "rows": (True, "value of the `by` column"),
+                "keys": (False, "top-level key"), "signals": (False, "signal name")}
 
 
-def load_tolerances(path: Path) -> dict:
-    """The tolerance file, validated: a file that does not parse, or a tolerance that is not a finite
-    number >= its least value (``window`` an integer >= 1), is an InputError naming the key (exit 2)."""
+def load_tolerances(path: Path, files=None) -> dict:
+    """The tolerance file, validated as a whole before anything is compared: a file that does not
+    parse, a key no comparison reads (``rtoll``), a value of the wrong shape (``columns = 5``, a
+    ``rows`` entry without ``atol``), or a tolerance that is not a finite number >= its least value
+    is an InputError naming the key (exit 2). ``files``: the reference set's files (relative paths);
+    when given, every section must name one of them (by name, stem, the stem's first ``_`` token or
+    suffix, as ``section`` looks them up) or be ``[default]`` / ``[archive]``: a misspelled section
+    (``["metric.csv"]``) would silently leave its file to ``[default]``."""
     path = Path(path)
     try:
         with open(path, "rb") as fh:
@@ -45,36 +70,113 @@ def load_tolerances(path: Path) -> dict:
         raise InputError(path, "<file>", "is a folder, not the tolerance file") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise InputError(path, "<toml>", f"not valid TOML ({err})") from None
-    _check_tolerances(path, tol, "")
+    _check_file(path, tol)
+    if files is not None:
+        _check_sections(path, tol, files)
     return tol
 
 
-def _check_tolerances(path: Path, table: dict, where: str) -> None:
-    for key, v in table.items():
-        fld = f"{where}.{key}" if where else key
-        if key == "ignore":
-            if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
-                raise InputError(path, fld, "must be an array of strings (column names or globs)")
-        elif key == "equivalent":
-            if not isinstance(v, list) or not all(isinstance(c, list) and len(c) >= 2 and
-                                                  all(isinstance(w, str) and w for w in c) for c in v):
-                raise InputError(path, fld, "must be an array of arrays of words (each a class of words "
-                                            "that compare as equal)")
-        elif key == "via":
-            if v != "png":
-                raise InputError(path, fld, f'must be "png" (an SVG compared through its PNG twin), got {str(v)[:40]!r}')
-        elif key == "by":
-            if not isinstance(v, str) or not v:
-                raise InputError(path, fld, "must be a column name (the column whose value picks `rows`)")
+def _check_file(path: Path, tol: dict) -> None:
+    for key, v in tol.items():
+        if key == "equivalent":
+            _check_value(path, key, v, key)
         elif isinstance(v, dict):
-            _check_tolerances(path, v, fld)
-        elif key in _NUMERIC_KEYS:
-            least = _NUMERIC_KEYS[key]
-            ok = (not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) and v >= least
-                  and (key != "window" or isinstance(v, int)))
-            if not ok:
-                kind = "an integer >= 1" if key == "window" else f"a finite number >= {least:g}"
-                raise InputError(path, fld, f"must be {kind}, got {str(v)[:40]!r}")
+            _check_section(path, key, v)
+        else:
+            raise InputError(path, key, "unknown key at the top level (the file holds `equivalent` and "
+                                        "sections; a tolerance belongs in a section such as [default])")
+
+
+def _check_section(path: Path, name: str, sec: dict) -> None:
+    allowed = ARCHIVE_KEYS if name == "archive" else SECTION_KEYS
+    for key, v in sec.items():
+        fld = f"{name}.{key}"
+        if key not in allowed:
+            if key in ARCHIVE_KEYS:
+                raise InputError(path, fld, f"only [archive] reads `{key}` (the archive digest's); remove it here")
+            raise InputError(path, fld, f"unknown key{_did_you_mean(key, allowed)} (a section holds: "
+                                        f"{', '.join(sorted(allowed))})")
+        _check_value(path, key, v, fld)
+    if "rows" in sec and "by" not in sec:
+        raise InputError(path, f"{name}.rows", "needs `by`, the column whose value picks the row's tolerance")
+
+
+def _check_value(path: Path, key: str, v, fld: str) -> None:
+    if key == "ignore":
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            raise InputError(path, fld, "must be an array of strings (column names or globs)")
+    elif key == "equivalent":
+        if not isinstance(v, list) or not all(isinstance(c, list) and len(c) >= 2 and
+                                              all(isinstance(w, str) and w for w in c) for c in v):
+            raise InputError(path, fld, "must be an array of arrays of words (each a class of words "
+                                        "that compare as equal)")
+    elif key == "via":
+        if v != "png":
+            raise InputError(path, fld, f'must be "png" (an SVG compared through its PNG twin), got {str(v)[:40]!r}')
+    elif key == "by":
+        if not isinstance(v, str) or not v:
+            raise InputError(path, fld, "must be a column name (the column whose value picks `rows`)")
+    elif key == "default":
+        _check_pair(path, v, fld, required=True)
+    elif key in _PAIR_TABLES:
+        required, what = _PAIR_TABLES[key]
+        if not isinstance(v, dict):
+            raise InputError(path, fld, f"must be a table of {what} -> {{ atol = ..., rtol = ... }}, "
+                                        f"got {str(v)[:40]!r}")
+        for name, pair in v.items():
+            _check_pair(path, pair, f"{fld}.{name}", required)
+    elif key in _NUMERIC_KEYS:
+        _check_number(path, key, v, fld)
+
+
+def _check_pair(path: Path, v, fld: str, required: bool) -> None:
+    """``{ atol = ..., rtol = ... }``: nothing else; both parts when ``required`` (a table's)."""
+    if not isinstance(v, dict):
+        raise InputError(path, fld, f"must be a table {{ atol = ..., rtol = ... }}, got {str(v)[:40]!r}")
+    for key, x in v.items():
+        if key not in _PAIR:
+            raise InputError(path, f"{fld}.{key}", f"unknown key{_did_you_mean(key, _PAIR)} (a tolerance "
+                                                   f"holds atol and rtol)")
+        _check_number(path, key, x, f"{fld}.{key}")
+    for key in _PAIR:
+        if required and key not in v:
+            raise InputError(path, f"{fld}.{key}", "missing (a table's tolerance needs both atol and rtol)")
+
+
+def _check_number(path: Path, key: str, v, fld: str) -> None:
+    least = _NUMERIC_KEYS[key]
+    integer = key in _INTEGER_KEYS
+    ok = (not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) and v >= least
+          and (not integer or isinstance(v, int)))
+    if not ok:
+        kind = f"an integer >= {least:g}" if integer else f"a finite number >= {least:g}"
+        raise InputError(path, fld, f"must be {kind}, got {str(v)[:40]!r}")
+
+
+def _did_you_mean(word: str, choices) -> str:
+    import difflib
+
+    near = difflib.get_close_matches(word, sorted(choices), n=1, cutoff=0.75)
+    return f" (did you mean {near[0]!r}?)" if near else ""
+
+
+def section_names(files) -> set[str]:
+    """The section names that pick a file of ``files`` (``section``'s lookup order)."""
+    out = set()
+    for rel in files:
+        p = Path(rel)
+        out |= {p.name, p.stem, p.stem.split("_")[0], p.suffix.lstrip(".").lower()}
+    out.discard("")
+    return out
+
+
+def _check_sections(path: Path, tol: dict, files) -> None:
+    names = section_names(files)
+    for key, v in tol.items():
+        if isinstance(v, dict) and key not in SPECIAL_SECTIONS and key not in names:
+            raise InputError(path, key, f"section names no file the reference set holds"
+                                        f"{_did_you_mean(key, names)} (a section is a file's name, its stem, "
+                                        f"the stem's first `_` token or its suffix, or [default] or [archive])")
 
 
 def section(tol: dict, name: str) -> dict:
