@@ -98,8 +98,10 @@ LEAST = {"atol": 1e-12, "rtol": 1e-9}
 EQUIVALENT = tolerance.load_tolerances(ROOT / "artifacts" / "reference" / "tolerances.toml").get("equivalent", [])
 #: Certificate leaves compare does not compare (tolerances.toml's ``ignore`` of the certificates):
 #: wall and solve times, provenance, and Clarabel's iteration counts (advice, like its status word:
-#: they move by a few iterations across paths while every acceptance decision stays the same).
-JSON_IGNORE = ["*time*", "provenance", "iterations"]
+#: they move by a few iterations across paths while every acceptance decision stays the same), and
+#: the true-loop analysis's probe count (how many SDPs its bracketing search solved: 2 on one path, 3 on
+#: Sandybridge for the same answer).
+JSON_IGNORE = ["*time*", "provenance", "iterations", "probes"]
 #: Tables of a sampled study (one row per random draw) whose rows at a threshold may change class
 #: (``max_rows_off``); their summaries are compared in full. No other table gets that allowance.
 SAMPLED = ("robustness_draws.csv",)
@@ -363,6 +365,15 @@ def _merge(ts: list[dict]) -> dict:
     return {"atol": max(t["atol"] for t in ts), "rtol": max(t["rtol"] for t in ts)}
 
 
+#: Rows no floating-point path may move: the printed gains (a fixed input) and what is computed exactly
+#: from them (simulation, eigenvalues, the fronts' published point). Their pair is stated, not fitted
+#: from a file-wide sample, so a 1 % change in one of them fails (issue 28 item 5). Measured, default vs
+#: OPENBLAS_CORETYPE=Sandybridge: gains 0; metrics |diff| <= 1e-11, relative <= 1.4e-9 above 1e-9;
+#: eigenvalues |diff| <= 1.3e-13; fronts |diff| <= 1.1e-9, relative <= 2.4e-10.
+FIXED_ROWS = {"gains.csv": ("design", 0.0, 1e-12), "metrics.csv": ("design", 1e-9, 1e-7),
+              "eigenvalues.csv": ("design", 1e-9, 1e-7), "fronts.csv": ("method", 1e-7, 1e-6)}
+
+
 def toml_sections(table: pd.DataFrame) -> str:
     """tolerances.toml sections, one per file name, that follow from the table (FACTOR x the fit, at
     least LEAST): a table's numeric columns in ``columns``, a tidy table's value column per row kind
@@ -411,6 +422,10 @@ def toml_sections(table: pd.DataFrame) -> str:
                 else:
                     cols[c] = _merge([cols[c], tt]) if c in cols else tt
             lines.append(f"default = {_fmt(dict(LEAST))}")     # every measured column is listed
+            if name in FIXED_ROWS:
+                by, atol, rtol = FIXED_ROWS[name]
+                lines.append("# the printed gains' rows: stated, not fitted (bench/spread.py FIXED_ROWS)")
+                lines.append(f'fixed = {{ by = "{by}", values = ["published"], atol = {atol!r}, rtol = {rtol!r} }}')
             if cols:
                 lines.append("columns = { " + ", ".join(f'"{c}" = {_fmt(v)}' for c, v in sorted(cols.items())) + " }")
             if rows:

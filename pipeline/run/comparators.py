@@ -155,6 +155,9 @@ def compare_table(fresh: pd.DataFrame, ref: pd.DataFrame, name: str, tol: dict) 
     default = tol.get("default", {"atol": 0.0, "rtol": 0.0})
     by, rows = tol.get("by"), tol.get("rows", {})
     group = _text(ref[by]) if by in ref.columns and rows else None
+    fixed = tol.get("fixed")
+    fixed_rows = (np.isin(_text(ref[fixed["by"]]), fixed["values"])
+                  if fixed and fixed["by"] in ref.columns else None)
     for col in ref.columns:
         if col in ignore:
             continue
@@ -173,6 +176,10 @@ def compare_table(fresh: pd.DataFrame, ref: pd.DataFrame, name: str, tol: dict) 
                 for g, gt in rows.items():
                     m = group == g
                     atol[m], rtol[m] = gt["atol"], gt["rtol"]
+            if fixed_rows is not None:
+                # rows no floating-point path may move (the printed gains and their exact simulation):
+                # their own pair in every numeric column, whatever the quantity's design spread
+                atol[fixed_rows], rtol[fixed_rows] = fixed["atol"], fixed["rtol"]
             lim = atol + rtol * np.abs(bv)
             with np.errstate(invalid="ignore", divide="ignore"):
                 bad = ~same & ~(np.isfinite(av) & np.isfinite(bv) & (np.abs(av - bv) <= lim) & ~text)

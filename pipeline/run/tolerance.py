@@ -42,7 +42,12 @@ _INTEGER_KEYS = ("window", "max_rows_off")
 #: differ), and a PNG's ``channel_threshold``, ``max_fraction``, ``max_mean_difference``. ``[archive]``
 #: holds the archive digest's ``atol``, ``rtol``, ``window`` and ``signals`` (signal -> pair).
 SECTION_KEYS = frozenset({"atol", "rtol", "default", "columns", "rows", "by", "keys", "ignore", "equivalent",
-                          "via", "max_rows_off", "channel_threshold", "max_fraction", "max_mean_difference"})
+                          "via", "max_rows_off", "channel_threshold", "max_fraction", "max_mean_difference",
+                          "fixed"})
+#: ``fixed``: the rows of a table that no floating-point path may move (a fixed input, or an exact
+#: computation from one: the printed gains and their simulation), compared with their own pair in
+#: every numeric column: ``{ by = column, values = [...], atol = ..., rtol = ... }``.
+FIXED_KEYS = ("by", "values", "atol", "rtol")
 ARCHIVE_KEYS = frozenset({"atol", "rtol", "window", "signals"})
 #: Sections that name no file: the fallback of every file, and the archives' digests.
 SPECIAL_SECTIONS = ("default", "archive")
@@ -118,6 +123,21 @@ def _check_value(path: Path, key: str, v, fld: str) -> None:
             raise InputError(path, fld, "must be a column name (the column whose value picks `rows`)")
     elif key == "default":
         _check_pair(path, v, fld, required=True)
+    elif key == "fixed":
+        if not isinstance(v, dict):
+            raise InputError(path, fld, "must be a table { by = column, values = [...], atol = ..., rtol = ... }")
+        for k in v:
+            if k not in FIXED_KEYS:
+                raise InputError(path, f"{fld}.{k}", f"unknown key{_did_you_mean(k, FIXED_KEYS)} (fixed holds "
+                                                     f"{', '.join(FIXED_KEYS)})")
+        for k in FIXED_KEYS:
+            if k not in v:
+                raise InputError(path, f"{fld}.{k}", "missing (fixed needs by, values, atol and rtol)")
+        if not isinstance(v["by"], str) or not v["by"]:
+            raise InputError(path, f"{fld}.by", "must be a column name")
+        if not isinstance(v["values"], list) or not v["values"] or not all(isinstance(x, str) and x for x in v["values"]):
+            raise InputError(path, f"{fld}.values", "must be a non-empty array of the `by` column's values")
+        _check_pair(path, {"atol": v["atol"], "rtol": v["rtol"]}, fld, required=True)
     elif key in _PAIR_TABLES:
         required, what = _PAIR_TABLES[key]
         if not isinstance(v, dict):

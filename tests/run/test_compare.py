@@ -471,3 +471,58 @@ def test_stale_stages_names_the_stage_and_the_file(tmp_path):
     assert stale["case2/audit"] == [first]
     assert "pipeline/report.py" in stale["report"] and "pipeline/report/document.py" in stale["report"]
     assert "pipeline/verify/readings.py" in stale["case1/readings"]
+
+
+# --------------------------------------------------------------------------- fixed rows (issue 28 item 5)
+
+REF = Path(__file__).resolve().parents[2] / "artifacts" / "reference"
+
+
+def _section(name):
+    return tolerance.section(tolerance.load_tolerances(REF / tolerance.TOLERANCES), name)
+
+
+def _planted(name: str, design: str, where: dict, factor: float = 1.01) -> pd.DataFrame:
+    """The reference's own table with one value of one design's row scaled by ``factor``."""
+    ref = pd.read_csv(REF / "case1" / name)
+    fresh = ref.copy()
+    m = (fresh["design"] == design)
+    for col, val in where.items():
+        m &= fresh[col] == val
+    i = fresh.index[m][0]
+    fresh.loc[i, "value"] = fresh.loc[i, "value"] * factor
+    return fresh, ref
+
+
+@pytest.mark.parametrize("name, where", [
+    ("metrics.csv", {"signal": "df", "metric": "peak", "area": 1}),
+    ("metrics.csv", {"signal": "dPtie", "metric": "itae", "area": 2}),
+    ("gains.csv", {"matrix": "K", "area": 1}),
+    ("gains.csv", {"matrix": "L1", "area": 3}),
+])
+def test_a_one_percent_change_of_a_printed_gains_row_fails(name, where):
+    """The printed gains (a fixed input) and their exact simulation are compared tightly, whatever
+    the design spread of the same quantity: a 1 % change in one value is a mismatch."""
+    fresh, ref = _planted(name, "published", where)
+    assert comparators.compare_table(ref, ref, name, _section(name)) == []
+    rows = comparators.compare_table(fresh, ref, name, _section(name))
+    assert [r.quantity for r in rows] == ["value"], rows
+
+
+def test_a_designs_row_keeps_its_measured_spread():
+    """A synthesised design's peak moves with the floating-point path (the design layer): 1 % is within
+    its measured spread; issue 28's downstream layer (re-simulating the reference's own gains) is
+    what would catch it, and is not built."""
+    fresh, ref = _planted("metrics.csv", "integrated", {"signal": "df", "metric": "peak", "area": 1})
+    assert comparators.compare_table(fresh, ref, "metrics.csv", _section("metrics.csv")) == []
+
+
+def test_fixed_needs_its_four_keys(tmp_path):
+    base = '["gains.csv"]\ndefault = { atol = 0.0, rtol = 0.0 }\n'
+    for bad, what in [('fixed = { by = "design", values = ["published"], atol = 0.0 }', "fixed.rtol"),
+                      ('fixed = { by = "design", values = [], atol = 0.0, rtol = 0.0 }', "fixed.values"),
+                      ('fixed = { by = "design", values = ["published"], atol = 0.0, rtol = 0.0, rtoll = 1 }', "rtoll"),
+                      ('fixed = 5', "gains.csv.fixed")]:
+        (tmp_path / "tolerances.toml").write_text(base + bad + "\n")
+        with pytest.raises(InputError, match=what.replace(".", r"\.")):
+            tolerance.load_tolerances(tmp_path / "tolerances.toml")
