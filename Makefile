@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test test-slow reproduce compare reference-check bench spread clean check
+.PHONY: venv test test-slow test-path reproduce compare reference-check bench spread clean check
 
 venv: $(STAMP)
 
@@ -22,6 +22,12 @@ test: $(STAMP)
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -m "slow or fuzz"
+
+# The solving tests (LMIs, syntheses) on another floating-point path: the tests assert outcomes (a
+# re-checked certificate, a bound), so they must pass whichever path the numerics take.
+CORETYPE ?= Prescott
+test-path: $(STAMP)
+	OPENBLAS_CORETYPE=$(CORETYPE) $(PY) -m pytest tests/lmi tests/synthesis
 
 # The pipeline's own exit status (2 input, 3 infeasible, 4 environment, 1 bug: pipeline/cli.py) is
 # printed as the last line on failure and is the status make reports ("Error N"); make itself exits 2.
