@@ -446,3 +446,60 @@ def test_the_running_compare_marks_its_folder_with_its_pid(capsys, monkeypatch, 
     assert rc == 1, err
     assert marks and marks[0]["pid"] == os.getpid() and marks[0]["host"] == socket.gethostname()
     assert list(tmp.iterdir()) == []
+
+
+# --------------------------------------------------------------------------- 7. a refused name or path is exit 2
+
+def _bad_out(tmp_path: Path, kind: str) -> Path:
+    if kind == "symlink loop":
+        (tmp_path / "a").symlink_to(tmp_path / "b")
+        (tmp_path / "b").symlink_to(tmp_path / "a")
+        return tmp_path / "a"
+    if kind == "loop inside":
+        (tmp_path / "a").symlink_to(tmp_path / "a")
+        return tmp_path / "a" / "out"
+    if kind == "dangling link":
+        (tmp_path / "a").symlink_to(tmp_path / "nowhere")
+        return tmp_path / "a"
+    if kind == "name over 255 bytes":
+        return tmp_path / ("x" * 256)
+    if kind == "multibyte name over 255 bytes":
+        return tmp_path / ("γ" * 128)                   # 256 bytes in UTF-8
+    if kind == "through a file":
+        (tmp_path / "f").write_text("a file")
+        return tmp_path / "f" / "out"
+    if kind == "an existing file":
+        (tmp_path / "README.md").write_text("mine")
+        return tmp_path / "README.md"
+    if kind == "/dev/null":
+        return Path("/dev/null")
+    raise ValueError(kind)
+
+
+@pytest.mark.parametrize("kind", ["symlink loop", "loop inside", "dangling link", "name over 255 bytes",
+                                  "multibyte name over 255 bytes", "through a file", "an existing file",
+                                  "/dev/null"])
+def test_a_refused_out_path_is_exit_2(capsys, tmp_path, kind):
+    out = _bad_out(tmp_path, kind)
+    before = _state(out) if kind == "an existing file" else None
+    rc, _, err = _run(capsys, "reproduce", "--cases", CASES, "--out", out, "--dry-run")
+    assert rc == EXIT_INPUT and "--out" in _one_error_line(err), err
+    if kind == "an existing file":
+        assert _state(out) == before                     # untouched
+
+
+@pytest.mark.parametrize("what", ["a folder", "a folder with files"])
+def test_a_lock_that_is_a_folder_is_exit_2(capsys, tmp_path, what):
+    out = tmp_path / "out"
+    (out / ".lock").mkdir(parents=True)
+    if what == "a folder with files":
+        (out / ".lock" / "x").write_text("mine")
+    rc, _, err = _run(capsys, "reproduce", "--cases", CASES, "--out", out, "--dry-run")
+    assert rc == EXIT_INPUT and ".lock" in _one_error_line(err), err
+    assert (out / ".lock").is_dir()
+
+
+def test_a_name_of_exactly_255_bytes_is_accepted(capsys, tmp_path):
+    out = tmp_path / ("x" * 255)
+    rc, _, err = _run(capsys, "reproduce", "--cases", CASES, "--out", out, "--dry-run")
+    assert rc == 0, err

@@ -581,6 +581,9 @@ def run_lock(out: Path, wait: float = 0.0, log=print):
         if err.errno == errno.ELOOP:
             raise InputError(path, "<lock>", "is a symlink: refused (the run's lock must be a regular file "
                                              "in the output folder; remove the link)") from None
+        if err.errno == errno.EISDIR:
+            raise InputError(path, "<lock>", "is a folder: refused (the run's lock must be a regular file "
+                                             "in the output folder; remove it)") from None
         raise
     try:
         if not stat.S_ISREG(os.fstat(fd).st_mode):
@@ -607,8 +610,32 @@ def run_lock(out: Path, wait: float = 0.0, log=print):
         os.close(fd)                                 # closing releases the flock
 
 
+#: Longest name of one path component (bytes) on the file systems a run writes to (Linux NAME_MAX).
+NAME_MAX = 255
+
+
 def _check_out(out: Path) -> None:
-    real = out.resolve()
+    """``--out`` must name a folder this run may create or use; a refused name or path is an
+    InputError (exit 2, README's table), not the environment's OSError it would become later (exit 4):
+    a component over NAME_MAX bytes, a symlink loop, an existing non-folder (``--out README.md``,
+    ``--out /dev/null``), a path through a file, and the committed reference set."""
+    for part in out.parts:
+        n = len(os.fsencode(part))
+        if n > NAME_MAX:
+            raise InputError(out, "--out", f"has a name of {n} bytes ({part[:24]}...): the limit is {NAME_MAX}")
+    try:
+        real = out.resolve()
+    except (RuntimeError, OSError):          # a symlink loop: RuntimeError up to Python 3.12, OSError after
+        raise InputError(out, "--out", "is a symlink loop") from None
+    if out.is_symlink() and not out.exists():
+        raise InputError(out, "--out", "is a symlink to nothing (or a loop): refused")
+    if out.exists() and not out.is_dir():
+        raise InputError(out, "--out", "exists and is not a folder: refused (name a folder for the artifacts)")
+    for anc in out.parents:
+        if anc.exists() or anc.is_symlink():
+            if not anc.is_dir():
+                raise InputError(out, "--out", f"goes through {anc}, which is not a folder")
+            break
     if real == REFERENCE.resolve() or REFERENCE.resolve() in real.parents:
         raise InputError(out, "--out", "is the committed reference set; only `python -m pipeline reference` "
                                        "writes there")

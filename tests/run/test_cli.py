@@ -69,12 +69,13 @@ def test_read_only_output_is_exit_4(capsys, cases, tmp_path):
     assert rc == EXIT_ENVIRONMENT and "environment" in _one_error_line(err)
 
 
-def test_unwritable_output_path_is_exit_4_even_as_root(capsys, cases, tmp_path):
-    """A real OSError from the file system (ENOTDIR: the output's parent is a file), not an injected one."""
+def test_an_output_path_through_a_file_is_a_refused_path_exit_2_even_as_root(capsys, cases, tmp_path):
+    """The output's parent is a file: a refused path (README: 2), named before the file system's
+    ENOTDIR would make it an environment error (issue 30: it was 4)."""
     blocker = tmp_path / "file"
     blocker.write_text("")
     rc, _, err = _run(capsys, "reproduce", "--cases", str(cases), "--out", str(blocker / "out"))
-    assert rc == EXIT_ENVIRONMENT and "Not a directory" in _one_error_line(err)
+    assert rc == EXIT_INPUT and "not a folder" in _one_error_line(err)
 
 
 def test_os_error_during_a_stage_is_exit_4(capsys, monkeypatch, cases, tmp_path):
