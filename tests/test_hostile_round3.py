@@ -503,3 +503,53 @@ def test_a_name_of_exactly_255_bytes_is_accepted(capsys, tmp_path):
     out = tmp_path / ("x" * 255)
     rc, _, err = _run(capsys, "reproduce", "--cases", CASES, "--out", out, "--dry-run")
     assert rc == 0, err
+
+
+# --------------------------------------------------------------------------- 8. a run lists only its own cases
+
+def test_a_run_drops_the_records_of_cases_it_does_not_run(capsys, monkeypatch, tmp_path):
+    """A case1/case2 run into a folder that holds case9's records (an earlier run's): the manifest
+    afterwards lists none of case9's files, which stay on disk; the log names the dropped stage."""
+    from pipeline.infra.artifacts import sha256
+    from pipeline.run.manifest import write_manifest
+
+    out = tmp_path / "out"
+    f = out / "case9" / "gains.csv"
+    f.parent.mkdir(parents=True)
+    f.write_text("design,area\n")
+    write_manifest(out / "manifest.json", {"version": 1, "stages": {"case9/audit": {
+        "key": "k", "inputs": {}, "outputs": {"case9/gains.csv": {"sha256": sha256(f), "size": f.stat().st_size}}}}})
+
+    def no_stages(*args, **kwargs):
+        return None
+
+    monkeypatch.setattr(stages, "run_stages", no_stages)
+    rc, _, err = _run(capsys, "reproduce", "--cases", CASES, "--out", out)
+    assert rc == 0, err
+    m = json.loads((out / "manifest.json").read_text())
+    assert "case9/audit" not in m["stages"] and "case9/gains.csv" not in m.get("artifacts", {})
+    assert "case9/audit" in err and "dropped" in err and f.exists()
+
+
+def test_reference_refuses_records_not_made_by_the_checkouts_code(monkeypatch, tmp_path):
+    """A clean run at the checkout's commit whose stage records hash other code (here: none) is not
+    promoted; --allow-dirty still copies it."""
+    from simcase import write_manifest as write_run_manifest
+
+    src = tmp_path / "run"
+    (src / "case1").mkdir(parents=True)
+    (src / "case1" / "gains.csv").write_text("design,area\n")
+    write_run_manifest(src)
+    m = json.loads((src / "manifest.json").read_text())
+    head = {"git_commit": "a" * 40, "git_dirty": False}
+    m["provenance"] = dict(head)
+    (src / "manifest.json").write_text(json.dumps(m))
+    monkeypatch.setattr(compare, "provenance", lambda: dict(head))
+    ref = tmp_path / "reference"
+    ref.mkdir()
+    (ref / "tolerances.toml").write_text("[default]\natol = 1e-12\nrtol = 1e-9\n")
+    with pytest.raises(InputError, match="not made by the checkout's code"):
+        compare.write_reference(src, ref)
+    assert sorted(p.name for p in ref.iterdir()) == ["tolerances.toml"]
+    compare.write_reference(src, ref, allow_dirty=True)
+    assert (ref / "case1" / "gains.csv").exists()

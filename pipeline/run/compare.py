@@ -642,6 +642,11 @@ def write_reference(artifacts: Path, reference: Path, cases=None, allow_dirty: b
     with run_lock(artifacts, 0.0, lambda s: None):
         source = verify_source(artifacts)
         problem = None if allow_dirty else source_problem(source.get("provenance"), provenance())
+        if problem is None and not allow_dirty:
+            stale = stale_stages(artifacts)
+            if stale:
+                problem = (f"{len(stale)} stage record(s) were not made by the checkout's code "
+                           f"({', '.join(list(stale)[:3])}{', ...' if len(stale) > 3 else ''})")
         if problem is not None:
             raise InputError(artifacts / "manifest.json", "provenance",
                              f"{problem}: a reference is made by committed code (commit, rerun "

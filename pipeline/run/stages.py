@@ -681,13 +681,28 @@ def run_all(cases_dir: Path, out: Path, force: bool = False, log=None, wait: flo
         manifest = load_manifest(out / "manifest.json", log) if not dry_run else _peek_manifest(out)
         hasher = _Hashes()
         verify_artifacts(manifest, out, log, hasher)
+        stage_plan = plan(cases, out)
+        if drop_foreign_records(manifest, [s.name for s in stage_plan], log) and not dry_run:
+            write_manifest(out / "manifest.json", manifest)
         t0 = time.perf_counter()
-        run_stages(plan(cases, out), out, manifest, force, log, dry_run=dry_run, hasher=hasher,
+        run_stages(stage_plan, out, manifest, force, log, dry_run=dry_run, hasher=hasher,
                    forbid=(out / "reference", REFERENCE))
         if not dry_run:
             remove_stale_temps(out, skip=[out / "reference"])    # none left: this closes the journal
         log(f"{'total':<22}          {time.perf_counter() - t0:6.2f} s")
     return 0
+
+
+def drop_foreign_records(manifest: dict, stage_names: list[str], log=print) -> list[str]:
+    """Drop the record of every stage that is not one of this run's (a case of an earlier run into
+    the same folder): a run's manifest lists exactly what its own cases produced, so ``reference``
+    cannot promote another run's files as part of this one (issue 30: a case1-only run into a folder
+    with case2's artifacts kept case2's 45 records). The files stay on disk, unlisted."""
+    foreign = sorted(set(manifest.get("stages", {})) - set(stage_names))
+    for name in foreign:
+        del manifest["stages"][name]
+        log(f"{name:<22} dropped  (not a stage of this run's cases; its files stay, unlisted)")
+    return foreign
 
 
 def check_memo_dir(out: Path) -> None:
