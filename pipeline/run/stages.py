@@ -35,14 +35,14 @@ Before any stage runs, :func:`run_all`:
 
 Before the lock: ``LFC_SOLVE_MEMO_DIR``, when set, must name an existing folder outside
 the output folder and the reference set (``check_memo_dir``), and a Dask address must
-parse and answer (``studies.runner.check_engine``); both are exit 4.
+parse and answer (``infra.parallel.check_engine``); both are exit 4.
 
 Every write of the run happens inside ``pipeline.infra.artifacts.confined(out)``.
 
 Running (``run_stages``): the stages whose upstream stages are all fresh are
 judged first, in plan order, and skipped here when fresh. The rest run in plan
 order in this process, or, when they have independent branches and enough
-expected work to pay for the process pool (the cost rule of ``studies.runner``),
+expected work to pay for the process pool (the cost rule of ``infra.parallel``),
 as a Dask graph on that pool: an edge from each stage to the stages that write
 the files it needs (``StageSpec.writes``, checked when the stage has run), and
 from the report to every case stage; the ready stage on the longest expected
@@ -385,7 +385,7 @@ UNKNOWN_STAGE_S = 5.0
 def _use_graph(todo: list[Stage], stages: list[Stage], manifest: dict) -> bool:
     """The stage graph goes to the process pool when the stages to run have two that do not
     depend on each other and their estimated serial time (each stage's last recorded seconds,
-    ``UNKNOWN_STAGE_S`` if none) pays for the pool: the cost rule of ``studies.runner``. A Dask
+    ``UNKNOWN_STAGE_S`` if none) pays for the pool: the cost rule of ``infra.parallel``. A Dask
     address keeps the stages here (their files are written on this machine) and sends the
     studies' tasks to the cluster."""
     from ..infra import parallel as runner
