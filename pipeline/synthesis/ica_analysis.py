@@ -46,9 +46,7 @@ def analyse(areas: list[AreaData], K, L1, delta: float = DELTA, passes: int = AN
     uniq = sorted(set(rep))
     # first pass: the coordinates of each area's Lyapunov equation (A_cl^T P + P A_cl = -I), which
     # already spans the decades of the optimum; the scalars at the size of those P
-    P0 = {j: _lyap_start(areas[j], K[j], L1[j]) for j in uniq}
-    size = float(np.exp(np.mean([np.log(np.linalg.norm(p, 2)) for p in P0.values()])))
-    cur = {"P": P0, "c": size, "beta": size, "g2": 1.0}
+    cur = _lyapunov_coordinates(areas, K, L1, uniq)
     if multipliers is not None:
         cur["c"], cur["beta"] = multipliers
     best, last, log = None, None, []
@@ -97,8 +95,7 @@ def analyse(areas: list[AreaData], K, L1, delta: float = DELTA, passes: int = AN
         # design under OPENBLAS_CORETYPE=Prescott, margins +3.9e-5 and +6.9e-4 at every pass and a
         # solver error with the multipliers fixed: inf; at g2 (1 + 0.05), 4.766 (4.682 on the
         # default path, where a pass certifies).
-        cur = {"P": {j: _floored(last["P"][j]) for j in uniq}, "c": max(last["c"], 1e-9),
-               "beta": max(last["beta"], 1e-9), "g2": last["g2"]}
+        cur = _coordinates(last, uniq, last["g2"])
         for back in CENTRE_BACKOFF:
             r = _analyse_once(areas, K, L1, uniq, rep, cur, delta, multipliers is not None, kappa,
                               centre=last["g2"] * (1 + back))
@@ -162,14 +159,11 @@ def gamma_interval(areas: list[AreaData], K, L1, delta: float = DELTA, rel_width
     uniq = sorted(set(rep))
     seed = analyse(areas, K, L1, delta, kappa=kappa)
     if seed.get("P") is not None and seed.get("c") is not None:
-        cur = {"P": {j: _floored(seed["P"][j]) for j in uniq}, "c": max(seed["c"], 1e-9),
-               "beta": max(seed["beta"], 1e-9), "g2": max(seed.get("g2") or 1.0, 1e-12)}
+        cur = _coordinates(seed, uniq, max(seed.get("g2") or 1.0, 1e-12))
     else:
-        P0 = {j: _lyap_start(areas[j], K[j], L1[j]) for j in uniq}
-        size = float(np.exp(np.mean([np.log(np.linalg.norm(p, 2)) for p in P0.values()])))
-        cur = {"P": P0, "c": size, "beta": size, "g2": 1.0}
+        cur = _lyapunov_coordinates(areas, K, L1, uniq)
     start = seed.get("gamma") or (np.sqrt(seed["g2"]) if seed.get("g2") else 1.0)
-    probes, best = [], None
+    probes = []
 
     def probe(g: float) -> dict | None:
         nonlocal cur
@@ -178,8 +172,7 @@ def gamma_interval(areas: list[AreaData], K, L1, delta: float = DELTA, rel_width
         probes.append({"gamma": float(g), "certified": ok, "status": r["status"]})
         if ok:
             # the next probe starts from this certified point's coordinates
-            cur = {"P": {j: _floored(r["P"][j]) for j in uniq}, "c": max(r["c"], 1e-9),
-                   "beta": max(r["beta"], 1e-9), "g2": g * g}
+            cur = _coordinates(r, uniq, g * g)
         return r if ok else None
 
     # bracket: the first probe a half-width above the seed; a step that doubles (in log gamma) each
@@ -228,8 +221,7 @@ def gamma_interval(areas: list[AreaData], K, L1, delta: float = DELTA, rel_width
         if r["gamma"] is None or r["gamma"] >= hi * (1 - 1e-9):
             break
         best, hi = r, float(r["gamma"])
-        cur = {"P": {j: _floored(r["P"][j]) for j in uniq}, "c": max(r["c"], 1e-9),
-               "beta": max(r["beta"], 1e-9), "g2": hi * hi}
+        cur = _coordinates(r, uniq, hi * hi)
     return {"gamma": float(hi), "gamma_lo": float(lo), "gamma_hi": float(hi), "c": best["c"],
             "beta": best["beta"], "P": best["P"], "status": best["status"], "probes": probes,
             "seed_gamma": seed.get("gamma")}
@@ -241,8 +233,29 @@ def _rechecks(areas, K, L1, rep, point: dict, gamma: float, delta: float) -> boo
     if point.get("P") is None or point.get("c") is None or point.get("beta") is None:
         return False
     P = [point["P"][rep[i]] for i in range(len(areas))]
-    return all(margin(*hinf_pencil(ad, P[i], K[i], L1[i], point["c"], point["beta"], gamma * gamma)) <= -delta / 2
-               for i, ad in enumerate(areas))
+    return max(area_margins(areas, K, L1, P, point["c"], point["beta"], gamma * gamma)) <= -delta / 2
+
+
+def area_margins(areas, K, L1, P, c: float, beta: float, g2: float) -> list[float]:
+    """Per area, the largest generalized eigenvalue of the H-infinity pencil of the certificate at
+    (P_i, c, beta) and gamma^2 = ``g2`` (``dissipative.hinf_pencil``, ``margin``): the re-check that
+    accepts a point when every one is <= -delta/2."""
+    return [margin(*hinf_pencil(ad, P[i], K[i], L1[i], c, beta, g2)) for i, ad in enumerate(areas)]
+
+
+def _coordinates(point: dict, uniq, g2: float) -> dict:
+    """The next solve's coordinates at a point: each distinct area's P_i floored (``_floored``), the
+    multipliers kept off zero, and gamma^2 = ``g2``."""
+    return {"P": {j: _floored(point["P"][j]) for j in uniq}, "c": max(point["c"], 1e-9),
+            "beta": max(point["beta"], 1e-9), "g2": g2}
+
+
+def _lyapunov_coordinates(areas, K, L1, uniq) -> dict:
+    """The first coordinates: each distinct area's Lyapunov P_i (A_cl^T P + P A_cl = -I), which already
+    spans the decades of the optimum, and the multipliers at the size of those P (gamma^2 = 1)."""
+    P0 = {j: _lyap_start(areas[j], K[j], L1[j]) for j in uniq}
+    size = float(np.exp(np.mean([np.log(np.linalg.norm(p, 2)) for p in P0.values()])))
+    return {"P": P0, "c": size, "beta": size, "g2": 1.0}
 
 
 def _pass_record(n: int, r: dict, fallback: str | None = None) -> dict:
@@ -318,7 +331,7 @@ def _analyse_once(areas, K, L1, uniq, rep, cur, delta, fixed: bool, kappa: float
     g2v = max(float(v["g2"]) * cur["g2"], 1e-300) if centre is None else centre
     g2c = g2v * (1 + 1e-6) if centre is None else centre
     P = [Pj[rep[i]] for i in range(len(areas))]
-    mus = [margin(*hinf_pencil(ad, P[i], K[i], L1[i], cv, bv, g2c)) for i, ad in enumerate(areas)]
+    mus = area_margins(areas, K, L1, P, cv, bv, g2c)
     out.update(P=P, c=cv, beta=bv, g2=g2v, margins=mus)
     out["P"] = Pj
     out["P_list"] = P
