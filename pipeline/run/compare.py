@@ -586,16 +586,14 @@ def source_problem(run_provenance: dict | None, head: dict) -> str | None:
     return None
 
 
-def stale_stages(reference: Path, root: Path = REPO) -> dict[str, list[str]]:
+def stale_stages(reference: Path) -> dict[str, list[str]]:
     """Stages of the reference whose recorded code inputs differ from the checkout's: {stage: files}.
 
     A stage's key hashes the source of every package module it can reach and the lock file
-    (``stages._key``); the reference manifest records those hashes. A file whose hash differs,
+    (``stages.code_inputs``); the reference manifest records those hashes. A file whose hash differs,
     that is gone, or that the stage would read now and the record lacks, makes the stage stale:
     the reference was not made by this code."""
-    from ..infra.artifacts import sha256
-    from .codedeps import code_deps
-    from .stages import CASE_STAGES, LOCK, REPORT_MODULE
+    from .stages import CASE_STAGES, LOCK, REPORT_MODULE, code_inputs
 
     m = json.loads((Path(reference) / "manifest.json").read_bytes().decode("utf-8"))
     modules = {s.name: s.module for s in CASE_STAGES}
@@ -607,7 +605,7 @@ def stale_stages(reference: Path, root: Path = REPO) -> dict[str, list[str]]:
         if module is None:
             out[name] = ["<no such stage>"]
             continue
-        now = {str(p.relative_to(root)): sha256(p) for p in [*code_deps(module), LOCK]}
+        now = code_inputs(module)
         bad = sorted(k for k in recorded.keys() | now.keys() if recorded.get(k) != now.get(k))
         if bad:
             out[name] = bad

@@ -237,9 +237,8 @@ def _key(stage: Stage, out: Path | None = None, manifest: dict | None = None,
     for name in stage.after:
         rec = (manifest or {}).get("stages", {}).get(name)
         paths += [out / rel for rel in sorted(rec["outputs"])] if rec else []
-    hashes = {}
-    for p in [*paths, *code_deps(stage.module), LOCK]:
-        hashes[_rel(p, out)] = hasher(p) if p.is_file() else "missing"
+    hashes = {_rel(p, out): hasher(p) if p.is_file() else "missing" for p in paths}
+    hashes.update(code_inputs(stage.module, out, hasher))
     for k, v in stage.params.items():
         hashes[f"field:{k}"] = hashlib.sha256(v.encode()).hexdigest()
     for name in stage.after:                           # an upstream stage that never ran is part of the key
@@ -249,6 +248,13 @@ def _key(stage: Stage, out: Path | None = None, manifest: dict | None = None,
     for k in sorted(hashes):
         h.update(f"{k}={hashes[k]}\n".encode())
     return h.hexdigest(), hashes
+
+
+def code_inputs(module: str, out: Path | None = None, hasher: Callable[[Path], str] = sha256) -> dict[str, str]:
+    """The code part of a stage's key: the sha256 of the module's source, of every package module it
+    can reach (``codedeps.code_deps``) and of the lock file, by their names in the manifest (``_rel``).
+    ``compare.stale_stages`` reads a reference's records against this."""
+    return {_rel(p, out): hasher(p) if p.is_file() else "missing" for p in [*code_deps(module), LOCK]}
 
 
 def _rel(p: Path, out: Path | None = None) -> str:
