@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from ..infra.plotting import label  # the legend text, so a caption names the curve as drawn
 from ..paper import numbering as paper
 from ..paper.cases import Case
 from .markdown import SHORT_NAME, case_title, read_csv_or_none
@@ -13,12 +14,6 @@ from .tables import verification_value
 
 def _fig_numbers(case: str) -> dict[str, int | None]:
     return {k: paper.fig_number(case, k) for k in ("eig", "df", "dPtie")}
-
-
-def _legend_name(design: str) -> str:
-    """The legend text, so the caption names the curve as drawn."""
-    from ..infra.plotting import label
-    return label(design)
 
 
 #: Captions of the studies' figures (pipeline/studies/plots.py), by a word of their file name.
@@ -45,7 +40,7 @@ def caption(case: Case, kind: str, t: dict) -> str:
         for d in (list(dict.fromkeys(t["gains"]["design"])) if t.get("gains") is not None else []):
             x = verification_value(v, d, "global_controller_without_conserved_mode_max_re")
             if x is not None:
-                parts.append(f"{_legend_name(d)} {x:.3g}")
+                parts.append(f"{label(d)} {x:.3g}")
         strip = (f" against the control strip b = {case.control_strip.b:g}" if case.control_strip else "")
         return ("Compare the left column (each area alone, as the paper draws it) with the right: the interconnected "
                 "control system A - BK + Delta A (top) and the composite loop of "
@@ -58,7 +53,7 @@ def caption(case: Case, kind: str, t: dict) -> str:
         unit = "Hz" if sig == "df" else "pu"
         if m is not None and "signal" in m:
             pk = m[m["signal"] == sig].groupby("design", sort=False)["peak"].max()
-            nums = "; ".join(f"{_legend_name(d)} {x:.3g} {unit}" for d, x in pk.items())
+            nums = "; ".join(f"{label(d)} {x:.3g} {unit}" for d, x in pk.items())
             return (f"Look at the peak after each load step and how fast it dies out (the panels on the right: "
                     f"the 20 s around each step): largest peak per design {nums}; the printed gains are simulated "
                     "here, the paper's own image is not in its source.")
