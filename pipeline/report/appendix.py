@@ -76,13 +76,13 @@ def appendix(cases: list[Case], tables: dict, out: Path) -> list[str]:
     lines = ["## Appendix", "", "### A. Glossary", ""]
     lines += [f"- **{k}**: {v}" for k, v in GLOSSARY] + [""]
     lines += ["### B. Formulation variants", "",
-              "The LMI variants of `pipeline/lmi/solve.py`; the case file picks one, the sweep tries them all:", ""]
+              "The LMI variants of `pipeline/lmi/variants.py`; the case file picks one, the sweep tries them all:", ""]
     seen = dict(VARIANT_TEXT)
     for c in cases:
         f = tables[c.name].get("formulations")
         if f is not None and "variant" in f:
             for v in dict.fromkeys(f["variant"].astype(str)):
-                seen.setdefault(v, "see `pipeline/lmi/solve.py`.")
+                seen.setdefault(v, "see `pipeline/lmi/variants.py`.")
     lines += [f"- `{k}`: {v}" for k, v in seen.items()] + [""]
     lines += ["### C. Formulation sweep (full)", "",
               "Every variant x (C_x, C_e), once (`formulations.csv`; run times are in Appendix E):", ""]
