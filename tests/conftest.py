@@ -157,3 +157,11 @@ def pipeline_run() -> PipelineRun:
     log = (_E2E["root"] / "stderr.log").read_text().splitlines()
     assert rc == 0, "\n".join(log[-30:])
     return PipelineRun(_E2E["cases"], _E2E["out"], log)
+
+
+def one_error_line(err: str) -> str:
+    """stderr of a refusal in the house style: exactly one non-blank line, ``error: ...``, and no
+    traceback (no warning or progress line before it). Returns that line."""
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in err, err
+    return lines[0]

@@ -23,17 +23,11 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
+from conftest import one_error_line as _one_error_line
 from conftest import CASES, ROOT
 from conftest import run_cli as _run
 from pipeline.infra.errors import EXIT_INPUT
 from pipeline.lmi import clarabel_call
-
-
-def _one_error_line(err: str) -> str:
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert lines and lines[-1].startswith("error: ") and "Traceback" not in err, err
-    assert len(lines) == 1, err                     # no warning lines before it
-    return lines[-1]
 
 
 def _edit(p: Path, old: str, new: str) -> None:

@@ -16,10 +16,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
 
+from conftest import one_error_line as _one_error_line
 from conftest import CASES, ROOT
 from conftest import run_cli as _run
 from pipeline import cli
@@ -27,12 +27,6 @@ from pipeline.infra.errors import EXIT_INPUT, InputError
 from pipeline.run import comparators, compare, stages, tolerance
 
 MISMATCH_HEADER = "file,where,quantity,fresh,reference,limit"
-
-
-def _one_error_line(err: str) -> str:
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in err, err
-    return lines[0]
 
 
 def _no_run(monkeypatch):
