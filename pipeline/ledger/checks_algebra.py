@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from .protocol import NOT_CHECKABLE, verdict
 from .tables import SEPARATED, missing, table, truthy
+from ..infra.loops import TRUE_LOOPS
 
 
 # --------------------------------------------------------------------------- Section 3.1: printed algebra
@@ -76,7 +77,7 @@ def kept_interactions(t, case, rd, d):
             continue
         if isinstance(p.get("case_gamma"), (int, float)):
             case_gamma = float(p["case_gamma"])
-        if c.get("certified_loop") != "true_loop":
+        if c.get("certified_loop") not in TRUE_LOOPS:
             continue
         kept.append((n, c, f, p))
     if rd.label.endswith("C = I"):
@@ -97,7 +98,7 @@ def kept_interactions(t, case, rd, d):
     at = [(n, c, p) for n, c, _, p in sel if case_gamma is None or
           (isinstance(p.get("gamma"), (int, float)) and p["gamma"] <= case_gamma * (1 + 1e-12))]
     good = [(n, p) for n, c, p in at if c.get("certified")]
-    msg = (f"{case}: " + "; ".join(f"{n}: certified_loop true_loop, certified {bool(c.get('certified'))} at gamma = "
+    msg = (f"{case}: " + "; ".join(f"{n}: certified_loop {c.get('certified_loop')}, certified {bool(c.get('certified'))} at gamma = "
                                    f"{p.get('gamma'):g} (C_x = {f.get('Cx')}, C_e = {f.get('Ce')})"
                                    for n, c, f, p in sel) + msg_fm)
     return msg, verdict(bool(good))

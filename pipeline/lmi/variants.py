@@ -31,6 +31,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..infra.loops import TRUE_LOOPS
+
 
 @dataclass(frozen=True)
 class Variant:
@@ -49,6 +51,35 @@ VARIANTS = {
         "Omega_11 without Delta A Z; Delta A enters only through the eps1 bound (Omega_15)"),
     "decoupled": Variant("decoupled", False, False, "Delta A left out of the LMI entirely"),
 }
+
+
+def loop_class(certified_loop: str | None, holds: bool) -> str:
+    """A design table's ``certified_loop`` cell: which loop the design's certificate is of.
+
+    ``true_loop`` / ``true_loop_strips`` when a true-loop certificate holds; ``per_area`` for a separated
+    design (each area alone, ``per_area_disturbance``); ``simplified_loop`` for a paper-LMI variant's
+    (Eq. (14) without some Delta A term: ``no_state_interactions``, ``decoupled_areas``); ``none`` for no
+    certificate that holds (the printed gains: audited, not certified; a failed synthesis).
+
+    Parameters
+    ----------
+    certified_loop : str or None
+        The certificate's own ``certified_loop`` (None: no certificate).
+    holds : bool
+        Whether that certificate holds (its re-check and, for strips, the region gate).
+
+    Returns
+    -------
+    str
+        One of ``infra.loops.LOOP_CLASSES``.
+    """
+    if not holds or certified_loop is None:
+        return "none"
+    if certified_loop in TRUE_LOOPS:
+        return certified_loop
+    if certified_loop == CERTIFIED_LOOPS["separated"][0]:
+        return "per_area"
+    return "simplified_loop"
 
 
 #: The loop each certificate speaks about (``certified_loop`` of every certificate): the variant's name

@@ -52,6 +52,20 @@ of Eq. (13) without the conserved mode, and the observer matrices Phi_i):
   <= -delta O_i and -He(U_i Phi_i) + 2 a_2 U_i <= -delta U_i.
 A decay bound on the observers alone (Re lambda(Phi_i) < -alpha) is the right half with b_2 = -alpha.
 
+The two readings above are of the blocks. The true loop Eq. (14) is not block triangular (Delta A enters
+the error equation as Psi Delta A x), so its eigenvalues are not the blocks' (measured on main 52e2b91:
+nine Case 2 front designs with both block readings met had a true-loop eigenvalue at Re = -0.92). So a
+Theorem 3 case carries two more readings, each one more region of the same kind:
+* per area, the control strip on A_i - B_i K_i (the per-area reading of Eq. (13)): Y_i right, Yl_i left;
+* the true loop: every non-conserved eigenvalue of Eq. (14) in the union of the two strips,
+  min(a_1, a_2) < Re < max(b_1, b_2) (Case 2: -40 < Re < -1), on the invariant subspace w^T x = 0,
+  i.e. A_l = V_l^T A_cl V_l with V_l = diag(V, I_n) (``true_loop_reduced``): X right, Xl left. The union
+  is the reading adopted because the true loop's eigenvalues no longer split into a controller and an
+  observer set; the stricter reading that tracks each eigenvalue from its block as Delta A is scaled
+  from 0 to 1 is not implemented.
+The right halves are LMIs of the synthesis; the left halves, like the block readings' left halves, are
+certified per point by a Lyapunov equation (``ica_certify.left_halves``).
+
 Everything is written with the arithmetic common to numpy arrays and ``affine.Affine``
 (pipeline.lmi.affine; +, -, scalar *, constant @, .T, ``bmat``: ``blockmat.bmat``), so the
 same functions build a solver's constraints and the numpy re-check. The products
@@ -317,6 +331,75 @@ def global_controller_reduced(plant, K: list, V: np.ndarray) -> np.ndarray:
     return V.T @ (plant.A + plant.dA - plant.B @ block_diagonal([np.atleast_2d(k) for k in K])) @ V
 
 
+def true_loop_affine(plant, areas: list[AreaData], V: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The true loop Eq. (14) on its invariant subspace w^T x = 0, affine in the gains:
+    A_l(K, L1) = A_f + G Theta F with Theta = diag(K_1, ..., K_N, L_11, ..., L_N1).
+
+    A_cl = [[A + Delta A - B K, B K], [Psi Delta A, Psi A - L1 C]] (``closedloop.composite``) is
+    [[A + Delta A, 0], [Psi Delta A, Psi A]] + [[-B, 0], [0, -I]] diag(K, L1) [[I, -I], [0, C]]; w^T x is
+    conserved ([w; 0] is a left eigenvector for the eigenvalue 0: w^T (A + Delta A) = 0, w^T B = 0), so
+    range(V_l), V_l = diag(V, I_n), is invariant and A_l = V_l^T A_cl V_l carries every other eigenvalue.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant (A, Delta A, B, C block by area).
+    areas : list of AreaData
+        The areas (their Psi_i).
+    V : numpy.ndarray
+        (n x (n - 1)) orthonormal basis of w-perp (``network.reduced_basis``).
+
+    Returns
+    -------
+    A_f : numpy.ndarray
+        ((2 n - 1) x (2 n - 1)), 1/s.
+    G : numpy.ndarray
+        ((2 n - 1) x (N + n)).
+    F : numpy.ndarray
+        ((n + n_y) x (2 n - 1)), n_y the number of measurements.
+    """
+    n = plant.A.shape[0]
+    Psi = _bd(*[ad.Psi for ad in areas])
+    ny = plant.C.shape[0]
+    Af = np.block([[plant.A + plant.dA, np.zeros((n, n))], [Psi @ plant.dA, Psi @ plant.A]])
+    E = _bd(-plant.B, -np.eye(n))
+    F = np.block([[np.eye(n), -np.eye(n)], [np.zeros((ny, n)), plant.C]])
+    Vl = _bd(V, np.eye(n))
+    return Vl.T @ Af @ Vl, Vl.T @ E, F @ Vl
+
+
+def theta_loop(K: list, L1: list) -> np.ndarray:
+    """Theta = diag(K_1, ..., K_N, L_11, ..., L_N1) of ``true_loop_affine`` (numpy)."""
+    return _bd(*[np.atleast_2d(np.asarray(k, dtype=float)) for k in K], *[np.asarray(m, dtype=float) for m in L1])
+
+
+def true_loop_reduced(plant, areas: list[AreaData], K: list, L1: list, V: np.ndarray) -> np.ndarray:
+    """A_l = V_l^T A_cl V_l: the true loop Eq. (14) less its conserved mode (``true_loop_affine``).
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant.
+    areas : list of AreaData
+        The areas (Psi_i).
+    K, L1 : list of numpy.ndarray
+        K_i (1 x 5), L_i1 (5 x 3).
+    V : numpy.ndarray
+        (n x (n - 1)) orthonormal basis of w-perp.
+
+    Returns
+    -------
+    numpy.ndarray
+        ((2 n - 1) x (2 n - 1)), 1/s.
+    """
+    Af, G, F = true_loop_affine(plant, areas, V)
+    return Af + G @ theta_loop(K, L1) @ F
+
+
+def _cond(N) -> float:
+    return float(np.linalg.cond((np.asarray(N) + np.asarray(N).T) / 2))
+
+
 def margin(L: np.ndarray, N: np.ndarray) -> float:
     """Largest generalized eigenvalue mu of (L, N), N > 0: L <= mu N, the margin in the certificate's
     own coordinates. +inf when N is not positive definite (no certificate).
@@ -362,6 +445,10 @@ class Certificate:
         (5 x 5) per area: observer right / left strip halves.
     R, S : numpy.ndarray, optional
         ((n - 1) x (n - 1)) control strip right / left halves, on w-perp.
+    Y, Yl : tuple of numpy.ndarray, optional
+        (5 x 5) per area: the control strip's right / left halves on A_i - B_i K_i.
+    X, Xl : numpy.ndarray, optional
+        ((2 n - 1) x (2 n - 1)) the true loop's region, right / left halves (``true_loop_reduced``).
     """
 
     K: tuple
@@ -374,9 +461,14 @@ class Certificate:
     U: tuple | None = None       # observer left half, per area
     R: np.ndarray | None = None  # control right half, on w-perp
     S: np.ndarray | None = None  # control left half, on w-perp
+    Y: tuple | None = None       # per-area control right half (A_i - B_i K_i), per area
+    Yl: tuple | None = None      # per-area control left half, per area
+    X: np.ndarray | None = None  # true-loop right half, on w-perp x R^n
+    Xl: np.ndarray | None = None  # true-loop left half
 
 
-def recheck_certificate(areas: list[AreaData], cert: Certificate, plant=None, V=None, control=None, observer=None) -> dict:
+def recheck_certificate(areas: list[AreaData], cert: Certificate, plant=None, V=None, control=None, observer=None,
+                        area_control=None, loop=None) -> dict:
     """Every LMI of the certificate recomputed with numpy: {name: {"margin": mu, "size": n}}.
 
     mu is the largest generalized eigenvalue of (Lambda, N) (``margin``): the certificate proves
@@ -397,12 +489,17 @@ def recheck_certificate(areas: list[AreaData], cert: Certificate, plant=None, V=
         (a, b) of the control strip (1/s; a or b None: that half is not checked).
     observer : tuple, optional
         (a, b) of the observer strip (1/s).
+    area_control : tuple, optional
+        (a, b) of the control strip on each A_i - B_i K_i (1/s).
+    loop : tuple, optional
+        (a, b) of the true loop's region (1/s; ``true_loop_reduced``, ``plant`` and ``V`` needed).
 
     Returns
     -------
     dict of str to dict
         {"hinf_<i>": {"margin", "size", "cond_P"}, "observer_right_<i>", "observer_left_<i>",
-        "control_right", "control_left": {"margin", "size"}, "scalars": {"margin", "size"}};
+        "control_right", "control_left", "area_control_right_<i>", "area_control_left_<i>",
+        "loop_right", "loop_left": {"margin", "size", "cond"}, "scalars": {"margin", "size"}};
         i numbered from 1.
     """
     out = {}
@@ -419,7 +516,18 @@ def recheck_certificate(areas: list[AreaData], cert: Certificate, plant=None, V=
     if control is not None:
         A_r = global_controller_reduced(plant, list(cert.K), V)
         for name, Lh, Nh in strip_pencils(A_r, cert.R, cert.S, *control):
-            out[f"control_{name}"] = {"margin": margin(Lh, Nh), "size": Lh.shape[0]}
+            out[f"control_{name}"] = {"margin": margin(Lh, Nh), "size": Lh.shape[0], "cond": _cond(Nh)}
+    if area_control is not None:
+        for i, ad in enumerate(areas):
+            M = ad.A - ad.B @ np.atleast_2d(cert.K[i])
+            for name, Lh, Nh in strip_pencils(M, None if cert.Y is None else cert.Y[i],
+                                              None if cert.Yl is None else cert.Yl[i], *area_control):
+                out[f"area_control_{name}_{i + 1}"] = {"margin": margin(Lh, Nh), "size": Lh.shape[0],
+                                                       "cond": _cond(Nh)}
+    if loop is not None:
+        A_l = true_loop_reduced(plant, areas, list(cert.K), list(cert.L1), V)
+        for name, Lh, Nh in strip_pencils(A_l, cert.X, cert.Xl, *loop):
+            out[f"loop_{name}"] = {"margin": margin(Lh, Nh), "size": Lh.shape[0], "cond": _cond(Nh)}
     out["scalars"] = {"margin": -min(cert.c, cert.beta) if min(cert.c, cert.beta) < 0 else -1.0, "size": 0}
     return out
 

@@ -7,6 +7,7 @@ import pandas as pd
 from ..lmi import rule
 from ..paper.cases import Case
 from ..lmi.conic import DELTA
+from ..infra.loops import TRUE_LOOPS
 from ..model.outputs import choice_label
 
 
@@ -161,7 +162,7 @@ def synthesis_text(case: Case, certs: dict, ver: pd.DataFrame, comp: pd.DataFram
     """synthesis_findings.md: the design rule, every design's gamma, gain bounds, checks and distances."""
     ci, cs = certs["integrated"], certs["separated"]
     lines = [f"# Synthesis findings: {case.name}", ""]
-    if ci.get("certified_loop") == "true_loop":
+    if ci.get("certified_loop") in TRUE_LOOPS:
         st = ci.get("start") or {}
         ru = ci.get("rule") or {}
         lines += ["## The integrated design (`keeps_delta_a`, pipeline/synthesis/sound.py)", "",
@@ -181,7 +182,7 @@ def synthesis_text(case: Case, certs: dict, ver: pd.DataFrame, comp: pd.DataFram
         if "parameters" not in c:
             continue
         p, fm = c["parameters"], c["formulation"]
-        rks = c.get("rho_K") if c.get("certified_loop") == "true_loop" else (c.get("rule") or {}).get("rho_K")
+        rks = c.get("rho_K") if c.get("certified_loop") in TRUE_LOOPS else (c.get("rule") or {}).get("rho_K")
         rk = ", ".join(f"{v:.3g}" for v in rks or [])
         lines.append(f"| {name} | {p['gamma']:.4g} | {p['eps1']:g} | {p['eps2']:g} | {fm['Cx']} | {fm['Ce']} | "
                      f"{fm['objective']} | {rk} |")

@@ -55,7 +55,7 @@ import time
 import numpy as np
 
 from ..lmi import blockmat, sdp
-from .dissipative import global_controller_reduced, hinf_lambda, theta
+from .dissipative import global_controller_reduced, hinf_lambda, theta, true_loop_reduced
 from .ica_analysis import analyse, distinct, positive_definite
 from .ica_certify import check
 from .ica_lmis import floor, gain_bound, objective_value
@@ -70,7 +70,7 @@ from .ica_start import start_gains
 #: re-exports of ica_problem and ica_start, so a caller needs one import).
 __all__ = ["BACKTRACK", "DELTA", "KAPPA", "KAPPA_LADDER", "MULTIPLIER_DIGITS", "SETTINGS", "TRACE", "Point", "Problem",
            "analyse", "backtrack", "check", "distinct", "gain_bound", "initial_point", "iterate", "multiplier_step",
-           "objective_value", "start_gains"]
+           "objective_value", "region_matrices", "start_gains"]
 
 
 #: Where the iterates are recorded when not None (a list): the tests and the spread study read it.
@@ -91,14 +91,21 @@ def initial_point(pb: Problem, K, L1) -> tuple[Point, dict]:
     an["joint"] = {k: joint.get(k) for k in ("gamma", "c", "beta", "status", "passes")}
     P = [np.eye(10) for _ in pb.areas] if an.get("P_list") is None else [positive_definite(p) for p in an["P_list"]]
     pt = Point(K=K, L1=L1, P=P, c=c, beta=beta)
-    if pb.observer is not None:
-        a2, b2 = pb.observer
-        Phis = [ad.Psi @ ad.A - pt.L1[i] @ ad.C for i, ad in enumerate(pb.areas)]
-        pt.O = [lyap(Ph, True, b2) for Ph in Phis]
-    if pb.control is not None:
-        A_r = global_controller_reduced(pb.plant, pt.K, pb.V)
-        pt.R = lyap(A_r, True, pb.control[1])
-    return pt, an
+    return region_matrices(pb, pt), an
+
+
+def region_matrices(pb: Problem, pt: Point) -> Point:
+    """The point with a Lyapunov matrix (``ica_start.lyap``) for each region's right half the problem
+    has and the point lacks (a start, or a point stored before the region was a constraint)."""
+    if pb.observer is not None and pt.O is None:
+        pt.O = [lyap(ad.Psi @ ad.A - pt.L1[i] @ ad.C, True, pb.observer[1]) for i, ad in enumerate(pb.areas)]
+    if pb.control is not None and pt.R is None:
+        pt.R = lyap(global_controller_reduced(pb.plant, pt.K, pb.V), True, pb.control[1])
+    if pb.area_control is not None and pt.Y is None:
+        pt.Y = [lyap(ad.A - ad.B @ pt.K[i], True, pb.area_control[1]) for i, ad in enumerate(pb.areas)]
+    if pb.loop is not None and pt.X is None:
+        pt.X = lyap(true_loop_reduced(pb.plant, pb.areas, pt.K, pt.L1, pb.V), True, pb.loop[1])
+    return pt
 
 
 #: Significant digits of the multipliers c, beta, fixed after the start's analysis. Why fixed: with
@@ -231,7 +238,8 @@ def _combine(a: Point, b: Point, t: float) -> Point:
         return None if xs is None or ys is None else [one(x, y) for x, y in zip(xs, ys)]
 
     return Point(K=mix(a.K, b.K), L1=mix(a.L1, b.L1), P=mix(a.P, b.P), c=(1 - t) * a.c + t * b.c,
-                 beta=(1 - t) * a.beta + t * b.beta, O=mix(a.O, b.O), U=None, R=one(a.R, b.R), S=None)
+                 beta=(1 - t) * a.beta + t * b.beta, O=mix(a.O, b.O), U=None, R=one(a.R, b.R), S=None,
+                 Y=mix(a.Y, b.Y), X=one(a.X, b.X))
 
 
 def backtrack(pb: Problem, lin: Point, new: Point, g_lin: float, g_new: float) -> tuple:
@@ -340,7 +348,8 @@ def multiplier_step(pb: Problem, pt: Point, gamma: float, mode: str, mu: float =
     v = res.values
     Pj = {j: symm(T[j] @ v[f"P{j}"] @ T[j].T) for j in uniq}
     new = Point(K=list(pt.K), L1=list(pt.L1), P=[Pj[rep[i]] for i in range(len(pb.areas))],
-                c=max(float(v["c"]) * cs, 0.0), beta=max(float(v["beta"]) * bs, 0.0), O=pt.O, U=pt.U, R=pt.R)
+                c=max(float(v["c"]) * cs, 0.0), beta=max(float(v["beta"]) * bs, 0.0), O=pt.O, U=pt.U, R=pt.R,
+                Y=pt.Y, X=pt.X)
     g = float(np.sqrt(max(float(v["g2"]), 0.0) * gamma ** 2)) * (1 + 1e-6) if "g2" in names else gamma
     rec["gamma"] = g
     return {"point": new, "gamma": g, "record": rec}
@@ -378,7 +387,7 @@ def _iterate(pb: Problem, start: Point, n_feasibility: int, n_rule: int, objecti
     k = 0
     while not ok and k < n_feasibility and pb.gamma is not None:
         k += 1
-        r = step(pb, pt, 1, free_multipliers=free)
+        r = loop_step(pb, pt, 1, free_multipliers=free)
         rec = _rec("feasibility", k, r, MU)
         if r["point"] is not None:
             ok2, why2, ch2 = check(pb, r["point"], gamma)
@@ -391,7 +400,7 @@ def _iterate(pb: Problem, start: Point, n_feasibility: int, n_rule: int, objecti
     for k in range(1, n_rule + 1):
         mu = MU
         for _ in range(2):
-            r = step(pb, pt, 2, mu, objective, free_multipliers=free)
+            r = loop_step(pb, pt, 2, mu, objective, free_multipliers=free)
             rec = _rec(objective, k, r, mu)
             rec["accepted"] = False
             if r["point"] is not None:
@@ -414,6 +423,38 @@ def _iterate(pb: Problem, start: Point, n_feasibility: int, n_rule: int, objecti
     return {"certified": True, "reason": "", "point": pt, "checks": checks, "steps": steps, "gamma": gamma}
 
 
+#: How far left of the true loop's edge b (1/s) a step's point must have its slowest eigenvalue for the step
+#: without the loop's LMI to stand (``loop_step``): twice the re-check's margin delta / 2, so that the
+#: Lyapunov matrix of ``ica_start.lyap`` (half the distance to b) certifies it.
+LOOP_SLACK = 2 * DELTA
+
+
+def loop_step(pb: Problem, lin: Point, phase: int, mu: float = MU, objective: str = "rule",
+              free_multipliers: bool = False) -> dict:
+    """``ica_step.step`` with the true loop's region LMI (``ica_lmis.lmis``, "loop_right") only where a
+    step needs it: first without it; when that step's point has an eigenvalue of the true loop within
+    ``LOOP_SLACK`` of the edge b (or beyond), the same step again with it. Either way the point the
+    iteration accepts is re-checked with every region (``check``: the loop's Lyapunov matrix from the
+    solve, or from a Lyapunov equation at the point). Why not always: the loop's LMI is one matrix of
+    size 2n - 1 coupled to every gain; measured (Case 2, N = 3), a step with it 4.4 s against 1.0 s
+    without. Record: "loop_lmi" (bool) in the step's result."""
+    import dataclasses
+
+    if pb.loop is None:
+        return dict(step(pb, lin, phase, mu, objective, free_multipliers), loop_lmi=False)
+    r = step(dataclasses.replace(pb, loop=None), lin, phase, mu, objective, free_multipliers)
+    pt = r["point"]
+    if pt is not None:
+        ev = np.linalg.eigvals(true_loop_reduced(pb.plant, pb.areas, pt.K, pt.L1, pb.V)).real
+        if ev.max() < pb.loop[1] - LOOP_SLACK:
+            return dict(r, loop_lmi=False)
+    r2 = step(pb, lin, phase, mu, objective, free_multipliers)
+    for k in ("solve_time", "wall_time", "clarabel_time"):      # the step's cost is both solves'
+        if isinstance(r.get(k), (int, float)) and isinstance(r2.get(k), (int, float)):
+            r2[k] += r[k]
+    return dict(r2, loop_lmi=True)
+
+
 def _worst(checks: dict) -> float:
     return float(max((c["margin"] for c in checks.values()), default=float("nan")))
 
@@ -421,4 +462,4 @@ def _worst(checks: dict) -> float:
 def _rec(purpose: str, k: int, r: dict, mu: float) -> dict:
     return {"purpose": f"{purpose} step {k}", "status": r["status"], "iterations": r["iterations"],
             "solve_time": r["solve_time"], "wall_time": r["wall_time"], "mu": mu, "sigma": r["sigma"],
-            "gamma": r["gamma"], "certified": False, "reason": "no point returned"}
+            "gamma": r["gamma"], "certified": False, "reason": "no point returned", "loop_lmi": r.get("loop_lmi")}

@@ -6,7 +6,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..lmi import sdp
-from .dissipative import N_AREA, hinf_lambda, strip_half, theta
+from .dissipative import N_AREA, hinf_lambda, strip_half, theta, theta_loop, true_loop_affine
 from .ica_problem import KAPPA_LADDER, Point, Problem, symm
 
 
@@ -76,6 +76,25 @@ def lmis(pb: Problem, th: dict, lin: Point, bmat) -> list[tuple[str, object, int
             XA = X @ Acp + (X0 @ VB) @ Th + (X @ VB) @ Th0 - (X0 @ VB) @ Th0
             M = strip_half(X, XA, bound, right) + d * X
             out.append((f"control_{half}", _young(M, n1, X @ VB - X0 @ VB, Th - Th0, _eta(X0 @ VB, Th0), bmat), n1))
+    if pb.area_control is not None:
+        b1 = pb.area_control[1]
+        for i, ad in enumerate(pb.areas):
+            X, X0 = th["Y"][i], lin.Y[i]
+            Th, Th0 = -th["K"][i], -np.atleast_2d(lin.K[i])
+            XA = X @ ad.A + (X0 @ ad.B) @ Th + (X @ ad.B) @ Th0 - (X0 @ ad.B) @ Th0
+            M = strip_half(X, XA, b1, True) + d * X
+            out.append((f"area_control_right_{i + 1}",
+                        _young(M, N_AREA, X @ ad.B - X0 @ ad.B, Th - Th0, _eta(X0 @ ad.B, Th0), bmat), N_AREA))
+    if pb.loop is not None:
+        # A_l = A_f + G Theta F (``dissipative.true_loop_affine``): the same linearisation as the control strip's
+        Af, G, F = true_loop_affine(pb.plant, pb.areas, pb.V)
+        nl = Af.shape[0]
+        X, X0 = th["X"], lin.X
+        Th = _blk(list(th["K"]) + list(th["L1"]), bmat) @ F
+        Th0 = theta_loop(lin.K, lin.L1) @ F
+        XA = X @ Af + (X0 @ G) @ Th + (X @ G) @ Th0 - (X0 @ G) @ Th0
+        M = strip_half(X, XA, pb.loop[1], True) + d * X
+        out.append(("loop_right", _young(M, nl, X @ G - X0 @ G, Th - Th0, _eta(X0 @ G, Th0), bmat), nl))
     return out
 
 

@@ -38,6 +38,10 @@ class Point:
     U: list | None = None
     R: np.ndarray | None = None
     S: np.ndarray | None = None
+    Y: list | None = None                 # per-area control right half (A_i - B_i K_i), per area
+    Yl: list | None = None                # per-area control left half, per area
+    X: np.ndarray | None = None           # true-loop right half (Eq. (14) on w-perp x R^n)
+    Xl: np.ndarray | None = None          # true-loop left half
 
 
 @dataclass
@@ -48,6 +52,8 @@ class Problem:
     gamma: float | None                   # None: gamma^2 is a decision variable (objective min_gamma)
     observer: tuple | None = None         # (a or None, b) of the observers' strip (b = -alpha: a decay bound)
     control: tuple | None = None          # (a, b) of the control strip (global, on w-perp)
+    area_control: tuple | None = None     # (a, b) of the control strip per area (A_i - B_i K_i)
+    loop: tuple | None = None             # (a, b) of the true loop's region (Eq. (14) on w-perp x R^n)
     plant: object = None                  # for the control strip
     V: np.ndarray | None = None
     delta: float = DELTA

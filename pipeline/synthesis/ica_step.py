@@ -12,6 +12,10 @@ from .ica_lmis import floor, gain_bound, kappa_for, lmis, objective_value
 from .ica_problem import MU, SETTINGS, Point, Problem, symm
 
 
+#: The Lyapunov matrices of a step that are one for the whole loop (the others are per area, ``<key><i>``).
+GLOBAL_KEYS = ("R", "S", "X")
+
+
 def _chol(X: np.ndarray) -> np.ndarray:
     return np.linalg.cholesky(symm(X))
 
@@ -30,7 +34,7 @@ def proximal_centre(T: np.ndarray, X0: np.ndarray) -> np.ndarray:
 
 
 def _lin_matrix(lin: Point, name: str) -> np.ndarray:
-    if name in ("R", "S"):
+    if name in GLOBAL_KEYS:
         return getattr(lin, name)
     return getattr(lin, name[0])[int(name[1:])]
 
@@ -44,7 +48,7 @@ def _gain_scale(G: np.ndarray) -> np.ndarray:
 def _at(pb: Problem, lin: Point, g2: float) -> dict:
     N = len(pb.areas)
     return {"P": lin.P, "K": lin.K, "L1": lin.L1, "O": lin.O, "U": lin.U, "R": lin.R, "S": lin.S,
-            "c": lin.c, "beta": lin.beta, "g2": g2, "N": N}
+            "Y": lin.Y, "X": lin.X, "c": lin.c, "beta": lin.beta, "g2": g2, "N": N}
 
 
 def step(pb: Problem, lin: Point, phase: int, mu: float = MU, objective: str = "rule",
@@ -70,9 +74,14 @@ def step(pb: Problem, lin: Point, phase: int, mu: float = MU, objective: str = "
             names[f"O{i}"] = ((N_AREA, N_AREA), True)
             if obs_left:
                 names[f"U{i}"] = ((N_AREA, N_AREA), True)
+        if pb.area_control is not None:
+            names[f"Y{i}"] = ((N_AREA, N_AREA), True)
     if pb.control is not None:
         n1 = pb.V.shape[1]
         names["R"] = ((n1, n1), True)
+    if pb.loop is not None:
+        nl = pb.V.shape[1] + pb.V.shape[0]
+        names["X"] = ((nl, nl), True)
     if pb.gamma is None:
         names["g2"] = ((), False)
     if phase == 1:
@@ -81,7 +90,8 @@ def step(pb: Problem, lin: Point, phase: int, mu: float = MU, objective: str = "
     x = prog.x
     T = {}
     th = {"P": [], "K": [], "L1": [], "O": [None] * N if pb.observer is not None else None,
-          "U": [None] * N if obs_left else None, "R": None, "S": None}
+          "U": [None] * N if obs_left else None, "R": None, "S": None,
+          "Y": [None] * N if pb.area_control is not None else None, "X": None}
     KS = [_gain_scale(k) for k in co.K]
     LS = [_gain_scale(m) for m in co.L1]
     for i in range(N):
@@ -89,11 +99,11 @@ def step(pb: Problem, lin: Point, phase: int, mu: float = MU, objective: str = "
         th["P"].append(T[f"P{i}"] @ x[f"P{i}"] @ T[f"P{i}"].T)
         th["K"].append(x[f"K{i}"] * KS[i])
         th["L1"].append(x[f"L{i}"] * LS[i])
-        for key in ("O", "U"):
+        for key in ("O", "U", "Y"):
             if f"{key}{i}" in names:
                 T[f"{key}{i}"] = frame(getattr(co, key)[i])
                 th[key][i] = T[f"{key}{i}"] @ x[f"{key}{i}"] @ T[f"{key}{i}"].T
-    for key in ("R", "S"):
+    for key in GLOBAL_KEYS:
         if key in names:
             T[key] = frame(getattr(co, key))
             th[key] = T[key] @ x[key] @ T[key].T
@@ -118,8 +128,8 @@ def step(pb: Problem, lin: Point, phase: int, mu: float = MU, objective: str = "
         prog.nsd(Ms)
     strip_kappa = {}
     for key, X in [(f"P{i}", th["P"][i]) for i in range(N)] + \
-            [(f"{k}{i}", th[k][i]) for k in ("O", "U") if th[k] is not None for i in range(N)] + \
-            [(k, th[k]) for k in ("R", "S") if th[k] is not None]:
+            [(f"{k}{i}", th[k][i]) for k in ("O", "U", "Y") if th[k] is not None for i in range(N)] + \
+            [(k, th[k]) for k in GLOBAL_KEYS if th[k] is not None]:
         Ti = np.linalg.inv(T[key])
         kap = pb.kappa if key.startswith("P") else strip_kappa.setdefault(key, kappa_for(_lin_matrix(lin, key), pb.kappa))
         prog.psd(Ti @ floor(X, X.shape[0], kap) @ Ti.T)
@@ -183,7 +193,9 @@ def step(pb: Problem, lin: Point, phase: int, mu: float = MU, objective: str = "
         pt.O = [back(f"O{i}") for i in range(N)]
         if obs_left:
             pt.U = [back(f"U{i}") for i in range(N)]
-    for key in ("R", "S"):
+    if pb.area_control is not None:
+        pt.Y = [back(f"Y{i}") for i in range(N)]
+    for key in GLOBAL_KEYS:
         if key in names:
             setattr(pt, key, back(key))
     out.update(point=pt, sigma=v.get("sigma"), rho=[v[f"rho{i}"] * rho0[i] for i in range(N)])

@@ -3,8 +3,12 @@
 What it certifies: the true loop, Eq. (14) with Delta A in the state and the error equation, on the
 invariant subspace w^T x = 0 of the conserved tie-line sum (``pipeline.synthesis.dissipative``): every
 non-conserved eigenvalue in the open left half-plane, ||G_{z_c d}||_inf < gamma and, for a Theorem 3
-case, the control system matrix of Eq. (13) (A - BK + Delta A, conserved mode excluded) in the
-control strip and every Phi_i in the observer strip. All observers and controllers are designed
+case, the three readings of its strips (``pipeline.verify.regions``): every A_i - B_i K_i and the
+control system matrix of Eq. (13) (A - BK + Delta A, conserved mode excluded) in the control strip,
+every Phi_i in the observer strip, and every non-conserved eigenvalue of the true loop in the union of
+the two strips; each an LMI of the synthesis (right halves) or a Lyapunov equation per point (left
+halves), and then an eigenvalue gate with a margin (``regions.gate``, ``region_gate``): a design the
+gate refuses is not certified, with the eigenvalue as its reason. All observers and controllers are designed
 together, with the area interactions inside the one certificate (the paper's idea, Section 3), the
 gains decentralised (K_i, L_i1 per area).
 
@@ -39,14 +43,19 @@ from .ica_analysis import gamma_interval
 from ..model import network
 from ..paper.cases import Case
 from ..model.design import Design, from_K_L1
+from ..verify import regions
 from ..infra.errors import SynthesisError
 from ..model.plant import Plant, conserved_tie_mode
 from ..model.outputs import case_choices, output_matrix
 
 NAME = "keeps_delta_a"
 LOOP = "true_loop"
+#: ``certified_loop`` of a design with strips: the H-infinity bound and every region reading of
+#: ``verify.regions`` certified on the true loop.
+LOOP_STRIPS = "true_loop_strips"
 LOOP_DOC = ("Eq. (14) with Delta A in both equations, on the invariant subspace w^T x = 0 of the conserved "
-            "tie-line sum (trajectories from rest stay there)")
+            "tie-line sum (trajectories from rest stay there); with strips (true_loop_strips) also every region "
+            "reading of pipeline.verify.regions (per area, Eq. (13), the true loop in the union of the strips)")
 #: (q, r, m) rungs of the start ladder, in order: LQR weights diag(q, 1, 1, q, r q), observer weights 10^m I.
 START_LADDER = tuple((10.0 ** k, r, m) for k in range(0, 6) for r in (1.0, 100.0) for m in (0, 2, 4))
 #: Design-rule defaults (the case file's [synthesis] may set observer_decay, observer_weight, rule_steps).
@@ -142,9 +151,35 @@ def problem(plant: Plant, case: Case, gamma: float | None, caps=None, observer_d
         observer = (None, -alpha) if alpha > 0 else None
     control = (case.control_strip.a, case.control_strip.b) if case.control_strip is not None else None
     V = network.reduced_basis(conserved_tie_mode(plant)) if control is not None else None
+    loop = None if control is None else loop_region(control, observer)
     return ica.Problem(areas=areas, gamma=gamma, observer=observer, control=control, plant=plant, V=V,
+                       area_control=control, loop=loop,
                        observer_weight=rp["observer_weight"] if observer_weight is None else observer_weight,
                        caps=caps)
+
+
+def loop_region(control: tuple, observer: tuple | None) -> tuple:
+    """The true loop's region of a Theorem 3 case: the union of the control and observer strips,
+    (min(a_1, a_2), max(b_1, b_2)) in 1/s (``dissipative``'s module docstring: why the union).
+
+    Parameters
+    ----------
+    control : tuple
+        (a_1, b_1) of the control strip (1/s).
+    observer : tuple or None
+        (a_2 or None, b_2) of the observer strip (1/s).
+
+    Returns
+    -------
+    tuple
+        (a, b), a None when either strip has no left edge.
+    """
+    if observer is None:
+        return control
+    a1, b1 = control
+    a2, b2 = observer
+    a = None if a1 is None or a2 is None else min(a1, a2)
+    return (a, max(b1, b2))
 
 
 def start(pb: ica.Problem) -> tuple[ica.Point, dict, dict]:
@@ -185,6 +220,9 @@ def start(pb: ica.Problem) -> tuple[ica.Point, dict, dict]:
         if pb.control is not None:
             ev = np.linalg.eigvals(global_controller_reduced(pb.plant, K, pb.V)).real
             ok = ok and bool(np.all((ev > pb.control[0]) & (ev < pb.control[1])))
+        if pb.loop is not None:     # the right edge only: phase 1 starts from a point outside the rest
+            ev = np.linalg.eigvals(dissipative.true_loop_reduced(pb.plant, pb.areas, K, L1, pb.V)).real
+            ok = ok and bool(np.all(ev < pb.loop[1]))
         rec = {"qx": qx, "qo": qo, "eigenvalues_inside": ok}
         tried.append(rec)
         if not ok:
@@ -256,6 +294,7 @@ def design(plant: Plant, case: Case, gamma: float | None = None, name: str = "in
         pt0, an, st = start(pb)
     else:
         pt0, pb.kappa = start_point
+        pt0 = ica.region_matrices(pb, pt0)
         st = {"from": "an earlier design of this case", "kappa": pb.kappa}
         an = {"gamma": None, "passes": []}
     res = ica.iterate(pb, pt0, rp["feasibility_steps"], n_rule, objective,
@@ -263,7 +302,7 @@ def design(plant: Plant, case: Case, gamma: float | None = None, name: str = "in
     pt = res["point"]
     cert = {
         "design": name, "case": case.name, "theorem": case.theorem,
-        "certified_loop": LOOP, "certified_loop_doc": LOOP_DOC,
+        "certified_loop": LOOP_STRIPS if pb.control is not None else LOOP, "certified_loop_doc": LOOP_DOC,
         "formulation": {"variant": NAME, "doc": dissipative.__doc__.split("\n\n")[0], "objective": objective,
                         "objective_doc": DOC,
                         "Cx": str(case.synthesis.get("Cx", "identity")), "Ce": str(case.synthesis.get("Ce", "identity"))},
@@ -286,8 +325,42 @@ def design(plant: Plant, case: Case, gamma: float | None = None, name: str = "in
         "total_wall_time_s": float(sum(s["wall_time"] for s in res["steps"])),
         "point": point_record(pt, pb.kappa),
     }
-    d = from_K_L1(name, pt.K, pt.L1, plant) if res["certified"] else None
-    return d, cert, (pt, pb.kappa)
+    d = from_K_L1(name, pt.K, pt.L1, plant)
+    gate = region_gate(plant, case, pb, d)
+    cert["regions"] = gate
+    if res["certified"] and not gate["passed"]:
+        cert["certified"], cert["reason"] = False, gate["reason"]
+    return (d if cert["certified"] else None), cert, (pt, pb.kappa)
+
+
+def region_gate(plant: Plant, case: Case, pb: ica.Problem, design: Design) -> dict:
+    """``regions.gate_record`` of a design against the regions its problem imposed (the case's strips,
+    the observer strip's b tightened to -alpha): every reading of ``verify.regions`` (per area, Eq. (13),
+    the true loop) when the problem has strips, else the true loop's stability.
+
+    Parameters
+    ----------
+    plant : Plant
+        The case's plant.
+    case : Case
+        The case.
+    pb : ica.Problem
+        The problem the design was synthesised in (``problem``).
+    design : Design
+        The gains.
+
+    Returns
+    -------
+    dict
+        ``regions.gate_record``.
+    """
+    from ..paper.cases import Strip
+
+    if pb.control is None:
+        return regions.gate_record(regions.readings(plant, case, design))
+    ctrl = Strip(*pb.control)
+    obs = Strip(pb.observer[0], pb.observer[1])
+    return regions.gate_record(regions.readings(plant, case, design, ctrl, obs))
 
 
 def point_record(pt: ica.Point, kappa: float) -> dict:
@@ -305,15 +378,18 @@ def point_record(pt: ica.Point, kappa: float) -> dict:
     Returns
     -------
     dict
-        {"K", "L1", "P", "O", "U", "R", "S", "c", "beta", "kappa"}, matrices as nested lists (None
+        {"K", "L1", "P", "O", "U", "R", "S", "Y", "Yl", "X", "Xl", "c", "beta", "kappa"}, matrices as nested lists (None
         where absent).
     """
     def arr(xs):
         return None if xs is None else [np.asarray(x).tolist() for x in xs]
 
+    def one(x):
+        return None if x is None else np.asarray(x).tolist()
+
     return {"K": arr(pt.K), "L1": arr(pt.L1), "P": arr(pt.P), "O": arr(pt.O), "U": arr(pt.U),
-            "R": None if pt.R is None else np.asarray(pt.R).tolist(),
-            "S": None if pt.S is None else np.asarray(pt.S).tolist(), "c": pt.c, "beta": pt.beta, "kappa": kappa}
+            "R": one(pt.R), "S": one(pt.S), "Y": arr(pt.Y), "Yl": arr(pt.Yl), "X": one(pt.X), "Xl": one(pt.Xl),
+            "c": pt.c, "beta": pt.beta, "kappa": kappa}
 
 
 def point_from_record(rec: dict) -> tuple[ica.Point, float]:
@@ -333,11 +409,86 @@ def point_from_record(rec: dict) -> tuple[ica.Point, float]:
     def arr(xs):
         return None if xs is None else [np.asarray(x, dtype=float) for x in xs]
 
+    def one(x):
+        return None if x is None else np.asarray(x, dtype=float)
+
     pt = ica.Point(K=arr(rec["K"]), L1=arr(rec["L1"]), P=arr(rec["P"]), c=float(rec["c"]), beta=float(rec["beta"]),
-                   O=arr(rec.get("O")), U=arr(rec.get("U")),
-                   R=None if rec.get("R") is None else np.asarray(rec["R"], dtype=float),
-                   S=None if rec.get("S") is None else np.asarray(rec["S"], dtype=float))
+                   O=arr(rec.get("O")), U=arr(rec.get("U")), R=one(rec.get("R")), S=one(rec.get("S")),
+                   Y=arr(rec.get("Y")), Yl=arr(rec.get("Yl")), X=one(rec.get("X")), Xl=one(rec.get("Xl")))
     return pt, float(rec["kappa"])
+
+
+def record_case(case: Case, cert: dict) -> Case:
+    """The case a certificate record was made in: ``case`` with the record's own strips (1/s) and, when they
+    are names, its output choices (a study's cell or an equal-decay design differs from the case file in
+    these). The plant and the tie-line table stay the case's.
+
+    Parameters
+    ----------
+    case : Case
+        The case file's case.
+    cert : dict
+        A certificate record (``design``'s: "parameters" with "control_strip", "observer_strip";
+        "formulation" with "Cx", "Ce").
+
+    Returns
+    -------
+    Case
+    """
+    import dataclasses
+
+    from ..paper.cases import OUTPUT_CHOICES, Strip
+
+    p, f = cert["parameters"], cert["formulation"]
+    cs, os_ = p.get("control_strip"), p.get("observer_strip")
+    syn = dict(case.synthesis)
+    for k in ("Cx", "Ce"):
+        if f.get(k) in OUTPUT_CHOICES:
+            syn[k] = f[k]
+    return dataclasses.replace(case, synthesis=syn, control_strip=None if cs is None else Strip(*cs),
+                               observer_strip=None if os_ is None else Strip(*os_))
+
+
+def recheck_record(plant: Plant, case: Case, cert: dict, digits: int | None = None) -> tuple[bool, str, dict]:
+    """The re-check a reviewer runs from a certificate file: every LMI of ``dissipative.recheck_certificate``
+    at the stored gamma with the stored matrices as they are (the left halves too: nothing recomputed),
+    optionally rounded to ``digits`` significant digits first (what survives a print-out).
+
+    Parameters
+    ----------
+    plant : Plant
+        The case's plant.
+    case : Case
+        The case the certificate was made for (strips, C_x, C_e).
+    cert : dict
+        A certificate record read back from its JSON file (``design``'s).
+    digits : int, optional
+        Round every stored number to this many significant digits first.
+
+    Returns
+    -------
+    passed : bool
+    reason : str
+    checks : dict
+        ``recheck_certificate``'s records (margin per LMI, 1/s; cond of its Lyapunov matrix).
+    """
+    from .ica_certify import cert_of
+
+    def rounded(x):
+        if isinstance(x, list):
+            return [rounded(v) for v in x]
+        if isinstance(x, float) and digits is not None:
+            return float(f"{x:.{digits - 1}e}")
+        return x
+
+    gamma = float(cert["parameters"]["gamma"])
+    pb = problem(plant, record_case(case, cert), gamma,
+                 **{k: cert["rule"][k] for k in ("observer_decay", "observer_weight")})
+    pt, _ = point_from_record({k: rounded(v) for k, v in cert["point"].items()})
+    checks = dissipative.recheck_certificate(pb.areas, cert_of(pt, gamma), plant, pb.V, pb.control, pb.observer,
+                                             pb.area_control, pb.loop)
+    ok, why = dissipative.certified(checks, pb.delta)
+    return ok, why, checks
 
 
 def true_loop_gamma(plant: Plant, case: Case, design: Design) -> dict:

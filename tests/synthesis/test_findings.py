@@ -1,6 +1,7 @@
 """pipeline.synthesis.findings: the synthesis findings' polish table, read from the certificates of the session's run."""
 import json
 
+from pipeline.infra.loops import TRUE_LOOPS
 from pipeline.synthesis import findings
 from pipeline.lmi import rule
 
@@ -18,7 +19,7 @@ def test_polish_table_shows_the_first_solve_and_the_accepted_point(pipeline_run)
     for case in ("case1", "case2"):
         certs = _certs(pipeline_run.out, case)
         rows = findings.polish_rows(certs)
-        by_rule = {n for n, c in certs.items() if c.get("certified_loop") != "true_loop" and "parameters" in c}
+        by_rule = {n for n, c in certs.items() if c.get("certified_loop") not in TRUE_LOOPS and "parameters" in c}
         assert {r["design"] for r in rows} == by_rule and "separated" in by_rule
         for r in rows:
             assert r["polished"] <= r["first"] * (1 + 1e-9), r
