@@ -34,6 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from .loops import LOOP_CLASSES
+
 AREA = "{i}"   # placeholder in a column name: a 1-based area number
 #: Placeholders of column names and what they match.
 PLACEHOLDERS = {"{i}": r"(?P<i>[0-9]+)", "{j}": r"(?P<j>[0-9]+)", "{design}": r"(?P<design>[a-z][a-z0-9_]*)"}
@@ -326,7 +328,9 @@ def _sensitivity_columns():
                "simplified variant on the `formulation` axis)"),
             *_sens_rule_columns(),
             _index_column("separated_cell", "the cell of the separated design it is compared with (the same gamma, C_x, C_e)"),
-            _flag_column("{design}_certified", "the design (`integrated` or `separated`) is certified at the cell")]
+            _flag_column("{design}_certified", "the design (`integrated` or `separated`) exists at the cell: it passed "
+                         "its method's own certificate (sensitivity_designs.csv `designed`; `certified_loop` there "
+                         "says of which loop)")]
     cols += [_number_column(f"{{design}}_{k}", f"{m} (empty when not certified)", u, required=False) for k, m, u in _SENS_METRICS]
     cols += [_number_column(f"{k}_ratio", f"integrated / separated {k} (empty when not comparable)")
              for k in ("itae", "peak", "u2", "u2_dev")]
@@ -341,8 +345,11 @@ def _sensitivity_columns():
 
 def _front_entries():
     return (
-        Entry("certified", "1 when the point's design is certified (integrated: on the true loop, Eq. (14); "
-              "separated: every area problem on its own loop)", "1"),
+        Entry("designed", "1 when the point has a design: its method's own certificate passed (integrated: the "
+              "true loop, Eq. (14), with the region gate; separated: every area problem on its own loop), or the "
+              "printed gains", "1"),
+        Entry("certified", "1 when the point's design is certified on the true loop (fronts_designs.csv "
+              "`certified_loop` true_loop or true_loop_strips): never a separated design or the printed gains", "1"),
         Entry("gamma", "the point's gamma: integrated, the smallest its true-loop certificate reached; separated, "
               "the largest of its area problems' smallest gammas; the rule designs, their design gamma", "pu/pu"),
         Entry("itae_df", "total ITAE of Delta f_i (sum over areas and load steps, each window from its step)", "Hz s^2"),
@@ -403,6 +410,18 @@ TABLES: dict[str, Table] = {t.name: t for t in [
           key=("design", "area", "matrix", "row", "col")),
     Table("synthesis_gains.csv", "<case>/", "synthesis", "the synthesised designs' gains (same layout as gains.csv)",
           _GAIN_COLS, key=("design", "area", "matrix", "row", "col")),
+    Table("synthesis_designs.csv", "<case>/", "synthesis", "per design of synthesis_gains.csv and the printed gains: "
+          "which loop its certificate is of and its margins to Theorem 3's regions (pipeline/verify/regions.py)", (
+              DESIGN,
+              _text_column("certified_loop", "as in fronts_designs.csv; the printed gains `none` (audited, not certified)",
+                           values=LOOP_CLASSES),
+              _flag_column("certified", "certified on the true loop: `certified_loop` is true_loop or true_loop_strips"),
+              _number_column("gamma", "its certificate's gamma (empty for the printed gains)", "pu/pu", required=False),
+              *(_number_column(f"region_{r}", f"smallest margin of the `{r}` reading of the regions (distance of the "
+                               "nearest eigenvalue to the nearer edge, positive inside; empty where the reading does "
+                               "not apply)", "1/s", required=False) for r in ("per_area", "eq13", "true_loop")),
+              _text_column("certificate", "its certificate file (empty for the printed gains)", required=False)),
+          key=("design",)),
     Table("gain_comparison.csv", "<case>/", "synthesis", "synthesised gains against the printed ones: entrywise "
           "rows, and one normwise row per design, area and matrix (K, L1) with row = col = 0", (
               DESIGN, AREA_COL, _MATRIX,
@@ -437,6 +456,8 @@ TABLES: dict[str, Table] = {t.name: t for t in [
                    "`..._vs_python_control` (relative difference of our norm and python-control's), "
                    "`conserved_mode_eigenvalue`, `composite_stable_without_conserved_mode`, "
                    "`<scope>_<system>[_without_conserved_mode]_max_re` / `_min_re` (vs the strip's b / a, or 0), "
+                   "`region_<reading>_margin` (the smallest margin of a reading of Theorem 3's regions, "
+                   "pipeline/verify/regions.py: per_area, eq13, true_loop; 1/s, vs the gate's margin), "
                    "`gamma_sep` (the baseline's gamma vs the case's), and for `lmi_as_printed` the obstruction "
                    "`max_rel_wT_Omega11_w`, `min_wT_strip_right_w`; scopes carry 1-based area numbers "
                    "(`area2_observer_max_re`)"),
@@ -509,8 +530,12 @@ TABLES: dict[str, Table] = {t.name: t for t in [
               _text_column("formulation", "what was designed: `keeps_delta_a` (pipeline/synthesis/sound.py), a simplified variant of "
                  "the paper's LMIs (pipeline/synthesis/integrated.py), or `separated`"),
               *_sens_rule_columns(),
-              _flag_column("certified", "the design passed its certificate at the cell"),
-              _text_column("reason", "why it is not certified (empty when certified)", required=False)),
+              _flag_column("designed", "the design passed its method's own certificate at the cell (keeps_delta_a: "
+                 "the true loop with the region gate; a paper-LMI variant: its simplified loop; separated: per area)"),
+              _text_column("certified_loop", "which loop that certificate is of (as in fronts_designs.csv)",
+                 values=LOOP_CLASSES),
+              _flag_column("certified", "certified on the true loop: `certified_loop` is true_loop or true_loop_strips"),
+              _text_column("reason", "why there is no design (empty when designed)", required=False)),
           key=("cell", "design")),
     Table("sensitivity_gains.csv", "<case>/", "studies/sensitivity_designs", "the certified designs of the "
           "sensitivity study's cells (gains.csv layout, with the cell)",
@@ -523,11 +548,21 @@ TABLES: dict[str, Table] = {t.name: t for t in [
               _text_column("family", "as in fronts.csv", values=("gamma_cap", "seeded", "decay", "rule")),
               _index_column("point", "point of the family (1-based, knob increasing)", zero="the rule design (family `rule`)"),
               _number_column("knob", "as in fronts.csv; empty for family `rule`"),
-              _flag_column("certified", "the design passed its certificate (true loop for `integrated`, per area for "
-                 "`separated`); the printed gains count as certified only in the sense that they exist"),
+              _flag_column("designed", "the design exists: it passed its method's own certificate (true loop and "
+                 "region gate for `integrated`, per area for `separated`), or it is the printed gains"),
+              _text_column("certified_loop", "which loop the design's certificate is of (pipeline/lmi/variants.py "
+                 "loop_class): `true_loop_strips` (Eq. (14): H-inf bound and every region reading of "
+                 "pipeline/verify/regions.py), `true_loop` (Eq. (14): H-inf bound, stability), `per_area` (the "
+                 "separated baseline: each area alone), `none` (the printed gains: audited, not certified; or no design)",
+                 values=LOOP_CLASSES),
+              _flag_column("certified", "certified on the true loop: `certified_loop` is true_loop or true_loop_strips"),
+              _number_column("loop_margin", "the true-loop region reading against the case's strips (union of the two "
+                 "strips; without strips Re < 0): distance of the nearest non-conserved eigenvalue of Eq. (14) to the "
+                 "nearer edge, positive inside (pipeline/verify/regions.py); every design alike; empty without a design",
+                 "1/s", required=False),
               _number_column("gamma", "the design's certified H-inf level (empty when not certified, and for the printed gains)",
                  "pu/pu", required=False),
-              _text_column("reason", "why it is not certified (empty when certified)", required=False),
+              _text_column("reason", "why there is no design (empty when designed)", required=False),
               _text_column("design", "the name of its rows in fronts_gains.csv: `<method>_<family>_<point>`")),
           key=("method", "family", "point")),
     Table("fronts_gains.csv", "<case>/", "studies/fronts_designs", "the certified designs of the fronts "

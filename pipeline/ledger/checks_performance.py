@@ -353,7 +353,7 @@ def _front_points(w: pd.DataFrame, method: str) -> pd.DataFrame:
     """A method's front: its min-gamma designs under caps (the integrated method's also those seeded from
     the separated front, which span the baseline's effort range)."""
     fam = ("gamma_cap", "seeded") if method == INTEGRATED else ("gamma_cap",)
-    return w[(w["method"] == method) & (w["family"].isin(fam)) & (w["certified"] > 0)]
+    return w[(w["method"] == method) & (w["family"].isin(fam)) & (w["designed"] > 0)]
 
 
 def front_dominance_text(w: pd.DataFrame, subject: pd.DataFrame, x: str) -> tuple[str, bool | None]:
@@ -435,8 +435,8 @@ def equal_decay(t, case, rd, d):
     for p, alpha in alphas.items():
         a = f[(f["method"] == INTEGRATED) & (f["point"] == p)]
         b = f[(f["method"] == SEPARATED) & (f["point"] == p)]
-        if a.empty or b.empty or not (a["certified"].iloc[0] > 0 and b["certified"].iloc[0] > 0):
-            parts.append(f"alpha {alpha:g}: not both certified")
+        if a.empty or b.empty or not (a["designed"].iloc[0] > 0 and b["designed"].iloc[0] > 0):
+            parts.append(f"alpha {alpha:g}: not both designed")
             continue
         ia, ib = float(a["itae_df"].iloc[0]), float(b["itae_df"].iloc[0])
         pa, pb = float(a["peak_df"].iloc[0]), float(b["peak_df"].iloc[0])
@@ -480,7 +480,7 @@ def smallest_gamma(t, case, rd, d):
         return f"{case}: the smallest-gamma reading compares the methods, not {d}", NOT_CHECKABLE
     g = {}
     for m in (INTEGRATED, SEPARATED):
-        s = w[(w["method"] == m) & (w["certified"] > 0)]["gamma"]
+        s = w[(w["method"] == m) & (w["designed"] > 0)]["gamma"]
         s = s[np.isfinite(s)]
         g[m] = float(s.min()) if len(s) else math.nan
     if not all(np.isfinite(v) for v in g.values()):

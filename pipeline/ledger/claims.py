@@ -61,7 +61,8 @@ from .protocol import COLUMNS, NOT_CHECKABLE, Reading, worded
 
 #: CSV tables of a case folder that the checks read (a missing one is None).
 TABLES = ("gains", "consistency", "eigenvalues", "verification", "formulations", "metrics", "gain_comparison", "fronts",
-          "robustness", "sensitivity", "feasible_set", "readings")
+          "robustness", "sensitivity", "feasible_set", "readings", "synthesis_designs", "fronts_designs",
+          "sensitivity_designs")
 
 
 def _read_csv(p: Path):

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from ..infra.loops import LOOP_CLASSES
 from ..paper import numbering as paper
 from ..paper.cases import Case
 from ..ledger.tables import is_yes
@@ -18,7 +19,7 @@ from .tables import (REFERENCED_ONLY, STUDY_SUMMARIES, against_published, certif
                      verification_value)
 
 #: Tables known by name; any other CSV in a case folder is rendered generically in its case section.
-KNOWN_TABLES = {"gains.csv", "synthesis_gains.csv", "gain_comparison.csv", "consistency.csv", "eigenvalues.csv",
+KNOWN_TABLES = {"gains.csv", "synthesis_gains.csv", "synthesis_designs.csv", "gain_comparison.csv", "consistency.csv", "eigenvalues.csv",
                 "verification.csv", "formulations.csv", "metrics.csv"}
 
 
@@ -125,7 +126,62 @@ def section_3_3(claims, tables, cases) -> list[str]:
                       " No strip.")
             lines += [f"{case_title(c.name)}.{strips}", "", md_table(eig_compact(e)), ""]
     lines += ["Per area and scope, with the leftmost eigenvalues: `eigenvalues.csv` (every eigenvalue).", ""]
-    return lines
+    return lines + region_readings(tables, cases) + loop_counts(tables, cases)
+
+
+#: The design tables whose rows carry ``certified_loop`` (which loop each design's certificate is of).
+DESIGN_TABLES = ("synthesis_designs", "fronts_designs", "sensitivity_designs")
+
+
+def region_readings(tables: dict, cases: list[Case]) -> list[str]:
+    """Theorem 3's strips read three ways for every design of the synthesis (``synthesis_designs.csv``):
+    the smallest margin of each reading, 1/s, positive inside (pipeline/verify/regions.py)."""
+    rows = []
+    for c in cases:
+        sd = tables[c.name].get("synthesis_designs")
+        if sd is None or c.control_strip is None:
+            continue
+        for r in sd.itertuples():
+            rows.append({"case": c.name, "design": r.design, "certified_loop": r.certified_loop,
+                         "per area: A_i - B_i K_i, Phi_i": r.region_per_area,
+                         f"Eq. ({paper.number('closed-sys1')}): A - BK + Delta A, Phi": r.region_eq13,
+                         f"true loop, Eq. ({paper.number('closed-sys2')}), in the union strip": r.region_true_loop})
+    if not rows:
+        return []
+    return ["Theorem 3's strips read three ways (`synthesis_designs.csv`; pipeline/verify/regions.py): per area, on "
+            f"the control-system matrix of {paper.eq('closed-sys1')}, and on the loop that runs, "
+            f"{paper.eq('closed-sys2')} with Delta A in both equations, whose eigenvalues no longer split into "
+            "controller and observer sets (the reading adopted: every non-conserved eigenvalue in the union of the "
+            "two strips). Each cell is the smallest distance of an eigenvalue to its region's nearer edge, in 1/s, "
+            "positive inside. Our integrated design is synthesised with all three as constraints and gated on them "
+            "with a margin; the printed gains and the separated baseline are measured alike.", "",
+            md_table(pd.DataFrame(rows), "{:.4g}"), ""]
+
+
+def loop_counts(tables: dict, cases: list[Case]) -> list[str]:
+    """Designs per ``certified_loop`` value in every design table, and the designs the region gate refused
+    (with their eigenvalue)."""
+    rows, refused = [], []
+    for c in cases:
+        for name in DESIGN_TABLES:
+            f = tables[c.name].get(name)
+            if f is None or "certified_loop" not in f:
+                continue
+            n = f["certified_loop"].astype(str).value_counts()
+            rows.append({"case": c.name, "table": f"{name}.csv", **{k: int(n.get(k, 0)) for k in LOOP_CLASSES}})
+            if "reason" in f:
+                why = f["reason"].fillna("").astype(str)
+                for r, w in zip(f.itertuples(), why):
+                    if w.startswith("region gate"):
+                        label = getattr(r, "design", "") if name != "sensitivity_designs" else f"cell {r.cell}"
+                        refused.append(f"- {c.name}, `{name}.csv`, {label}: {w}")
+    if not rows:
+        return []
+    return (["Designs per `certified_loop` (which loop each design's certificate is of; only `true_loop` and "
+             "`true_loop_strips` are called certified; the printed gains are `none`: audited, not certified):", "",
+             md_table(pd.DataFrame(rows)), "",
+             f"Designs the region gate refused: {len(refused)}" + (":" if refused else "."), ""]
+            + refused + ([""] if refused else []))
 
 
 def case_section(case: Case, claims: pd.DataFrame, t: dict, out: Path, section: str | None) -> list[str]:

@@ -12,8 +12,9 @@ import pandas as pd
 from ..paper import numbering as paper
 from ..paper.cases import Case
 from ..ledger.checks_gains import case_lmi_of_printed, normwise
-from ..ledger.tables import CONSERVED, is_yes
-from ..ledger.protocol import NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED
+from ..ledger.tables import is_yes
+from ..infra.loops import TRUE_LOOPS
+from ..ledger.protocol import HOLDS, NOT_CHECKABLE, NOT_REPRODUCED, REPRODUCED
 from ..ledger.protocol import MIXED, claim_verdicts
 from .ledger_view import SCOPES, headline
 from .markdown import SHORT_NAME, case_title, md_table, read_csv_or_none
@@ -167,6 +168,11 @@ def _verdict_lines(claims: pd.DataFrame) -> list[str]:
     return [text, ""]
 
 
+#: The three readings of Theorem 3's strips the summary lists, as (claim, reading label, short name).
+STRIP_READINGS = (("C08", "per area", "per area"), ("C08", "global", f"Eq. ({paper.number('closed-sys1')})"),
+                  ("C17", "composite", "true loop"))
+
+
 def _row(claims: pd.DataFrame, cid: str, design: str, reading: str) -> pd.Series | None:
     if not {"id", "design", "reading"} <= set(claims.columns):
         return None
@@ -229,28 +235,31 @@ def summary_table(claims: pd.DataFrame, tables: dict, cases: list[Case], out: Pa
                   None) if v is not None else None
         parts.append(f"{case_title(c.name)} (gamma {c.gamma:g}): printed gains {hp:.3g} with C = I"
                      + (f", {hpc:.3g} with the case's outputs" if hpc is not None else "")
-                     + (f"; ours certified on the true loop ({hi:.3g})" if ci.get("certified_loop") == "true_loop"
+                     + (f"; ours certified on the true loop ({hi:.3g})" if ci.get("certified_loop") in TRUE_LOOPS
                         and is_yes(ci.get("certified")) and hi is not None else "; ours not certified"))
         ok.append(hp is not None and hp < c.gamma)
     if parts:
         add(f"gamma met on the true loop, {paper.eq('closed-sys2')}", "printed gains: " + (
             "yes" if all(ok) else "Case 1 yes, Case 2 only with frequency outputs" if ok and ok[0] else "no")
             + "; ours: certified", "; ".join(parts), "C05, C18; verification.csv")
-    if c2 is not None and c2.control_strip is not None and tables[c2.name].get("eigenvalues") is not None:
-        e = tables[c2.name].get("eigenvalues")
-        glob = []
+    if c2 is not None and c2.control_strip is not None:
+        # Theorem 3's strips in the three readings, the same for both designs: per area and Eq. (13) (C08),
+        # the true loop Eq. (14) in the union of the strips (C17)
+        said = {}
         for d in ("published", "integrated"):
-            if e is None:
-                break
-            s = e[(e["design"] == d) & (e["scope"] == "global") & (e["system"] == "controller")]
-            s = s[s["mode"].astype(str) != CONSERVED] if "mode" in s else s
-            if len(s):
-                glob.append(f"{SHORT_NAME.get(d, d)} slowest {s['real'].max():.4g}")
-        rows8 = _row(claims, "C08", "published", "global")
-        add(f"Theorem 3's strips on A - BK + Delta A and Phi_i ({paper.eq('theorem3 eq2')}, {paper.eq('theorem3 eq3')}; "
-            "conserved mode excluded)", "printed gains: " + ("yes" if rows8 is not None and str(rows8.verdict)
-                                                               == REPRODUCED else "no") + "; ours: certified",
-            f"control strip Re < {c2.control_strip.b:g}: " + ", ".join(glob), "C08; eigenvalues.csv")
+            said[d] = [(short, r) for cid, key, short in STRIP_READINGS
+                       if (r := _row(claims, cid, d, key)) is not None]
+        if any(said.values()):
+            def word(r) -> str:
+                return "yes" if str(r.verdict) in (REPRODUCED, HOLDS) else "no"
+
+            verdicts = "; ".join(f"{'printed gains' if d == 'published' else 'ours'}: "
+                                 + ", ".join(f"{short} {word(r)}" for short, r in rs) for d, rs in said.items() if rs)
+            detail = "; ".join(f"{SHORT_NAME.get(d, d)} {short}: {r.measured}" for d, rs in said.items()
+                               for short, r in rs if word(r) == "no")
+            add(f"Theorem 3's strips ({paper.eq('theorem3 eq2')}, {paper.eq('theorem3 eq3')}) read three ways: per "
+                f"area, on A - BK + Delta A of {paper.eq('closed-sys1')}, on the true loop {paper.eq('closed-sys2')}",
+                verdicts, detail or "every reading holds for both", "C08, C17; eigenvalues.csv, synthesis_designs.csv")
     fr = []
     for c, cid in ((c1, "C10"), (c2, "C11")):
         if c is None:

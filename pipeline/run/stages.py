@@ -125,7 +125,8 @@ DERIVED: dict[str, Callable[[Case], object]] = {"first_step_window": first_step_
 
 CASE_STAGES: tuple[StageSpec, ...] = (
     StageSpec("synthesize", "synthesis.stage", "run", DESIGN_FIELDS,
-              writes=("synthesis_gains.csv", "certificate_integrated.json", "certificate_separated.json")),
+              writes=("synthesis_gains.csv", "synthesis_designs.csv", "certificate_integrated.json",
+                      "certificate_separated.json")),
     StageSpec("sweep", "studies.sweep", "run", DESIGN_FIELDS),
     StageSpec("audit", "verify.audit", "run_with_synthesis", DESIGN_FIELDS, ("synthesis_gains.csv",),
               writes=("gains.csv", "eigenvalues.csv")),

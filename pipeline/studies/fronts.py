@@ -61,7 +61,7 @@ from ..infra.parallel import map_tasks
 FRONTS_NAME = "fronts.csv"
 COLUMNS = ["method", "family", "point", "knob", "metric", "value"]
 #: The metrics of fronts.csv, in order, with their units (schema.py documents them).
-METRICS = ("certified", "gamma", "itae_df", "itae_dptie", "itae_ace", "peak_df", "peak_dptie", "peak_ace",
+METRICS = ("designed", "certified", "gamma", "itae_df", "itae_dptie", "itae_ace", "peak_df", "peak_dptie", "peak_ace",
            "settling_df", "peak_du_dt", "peak_u_minus_d", "int_u_minus_d_sq", "total_variation_u", "max_norm_K",
            "hinf_identity", "hinf_frequency", "slowest_observer_pole", "slowest_composite_pole")
 
@@ -115,7 +115,7 @@ def _evaluate_task(task):
     case, rec = task
     plant = build_plant(case.system)
     if rec["design"] is None:
-        return {k: float("nan") for k in METRICS[2:]}
+        return {k: float("nan") for k in METRICS[3:]}
     d = from_K_L1("front", [np.array(k) for k, _ in rec["design"]], [np.array(m) for _, m in rec["design"]], plant)
     return evaluate(plant, case, d)
 
@@ -126,7 +126,7 @@ def fronts(case: Case, outdir: Path) -> pd.DataFrame:
     evals = map_tasks(_evaluate_task, [(case, r) for r in recs], desc=f"{case.name}: front responses")
     rows = []
     for r, ev in zip(recs, evals):
-        vals = {"certified": float(r["design"] is not None),
+        vals = {"designed": float(r["design"] is not None), "certified": float(r["certified"]),
                 "gamma": r["gamma"] if r["gamma"] is not None else float("nan"), **ev}
         rows += [(r["method"], r["family"], r["point"], r["knob"], k, float(vals[k])) for k in METRICS]
     return pd.DataFrame(rows, columns=COLUMNS)

@@ -10,9 +10,13 @@ synthesis_gains.csv and the two rule designs' certificates). Writes
   - ``fronts_designs.csv``, one row per design (``DESIGNS_COLUMNS``): method (integrated, separated,
     published), family (rule, gamma_cap, seeded, decay), point (1-based within the family; 0 for the
     rule designs and the printed gains), knob (cap factor c, seed's cap factor, or decay rate alpha,
-    1/s; empty for point 0), certified (bool), gamma (the design's certified gamma, empty when none),
-    reason (why not certified, empty otherwise), design (the name of its rows in fronts_gains.csv);
-  - ``fronts_gains.csv``, the certified designs in the gains.csv layout (``design.to_frame``, values
+    1/s; empty for point 0), designed (bool: the method's own certificate passed, or the printed gains),
+    certified_loop (``lmi.variants.loop_class``: true_loop_strips / true_loop for an integrated design,
+    per_area for a separated one, none for the printed gains), certified (bool: certified_loop is a true
+    loop), loop_margin (1/s: the true-loop region reading of ``verify.regions`` against the case's strips,
+    positive inside; every design alike), gamma (the design's certified gamma, empty when none), reason
+    (why not designed, empty otherwise), design (the name of its rows in fronts_gains.csv);
+  - ``fronts_gains.csv``, the designed rows' gains in the gains.csv layout (``design.to_frame``, values
     repr-exact, so the response half simulates bit-identical gains).
 """
 from __future__ import annotations
@@ -28,6 +32,12 @@ from ..model.design import Design, from_K_L1, from_frame, to_frame
 from ..infra.errors import InputError, SynthesisError
 from ..model.plant import build_plant
 from ..infra.parallel import map_tasks
+from ..infra.loops import TRUE_LOOPS
+from ..lmi.variants import CERTIFIED_LOOPS, loop_class
+from ..verify import regions
+
+#: The separated baseline's certificate is of each area alone (``lmi.variants.CERTIFIED_LOOPS``).
+SEPARATED_LOOP = CERTIFIED_LOOPS["separated"][0]
 
 CAP_FACTORS = tuple(float(10 ** (3 * k / 9)) for k in range(10))
 #: Decay rates of the equal-decay family (1/s): every controller and observer eigenvalue left of -alpha.
@@ -82,7 +92,8 @@ def decay_task(task: tuple) -> dict:
             d, cert, _ = sound.design(plant, dc, gamma=None, name=name, objective="min_gamma", steps=FRONT_STEPS,
                                       map_fn=map)
             return {"method": method, "family": "decay", "point": k + 1, "knob": alpha, "design": _gains(d),
-                    "gamma": cert["parameters"]["gamma"] if d is not None else None, "reason": cert["reason"]}
+                    "gamma": cert["parameters"]["gamma"] if d is not None else None, "reason": cert["reason"],
+                    "loop": cert["certified_loop"]}
         return _separated_min_gamma(plant, dc, method, "decay", k, alpha, None)
     except SynthesisError as err:
         return {"method": method, "family": "decay", "point": k + 1, "knob": alpha, "design": None,
@@ -111,7 +122,7 @@ def _separated_min_gamma(plant, case: Case, method: str, family: str, k: int, kn
     ok = not why and all(g is not None for g in gam)
     d = from_K_L1(f"{method}_{family}_{k + 1}", K, L1, plant) if ok else None
     return {"method": method, "family": family, "point": k + 1, "knob": knob, "design": _gains(d),
-            "gamma": max(gam) if ok else None, "reason": "; ".join(why)}
+            "gamma": max(gam) if ok else None, "reason": "; ".join(why), "loop": SEPARATED_LOOP}
 
 
 def seeded_task(task: tuple) -> dict:
@@ -144,7 +155,8 @@ def seeded_task(task: tuple) -> dict:
     d, cert, _ = sound.design(plant, case, gamma=None, name=f"integrated_seeded_{k + 1}", caps=caps,
                               objective="min_gamma", steps=FRONT_STEPS, start_point=(pt, pb.kappa), map_fn=map)
     return {"method": "integrated", "family": "seeded", "point": k + 1, "knob": knob, "design": _gains(d),
-            "gamma": cert["parameters"]["gamma"] if d is not None else None, "reason": cert["reason"]}
+            "gamma": cert["parameters"]["gamma"] if d is not None else None, "reason": cert["reason"],
+            "loop": cert["certified_loop"]}
 
 
 def front_task(task: tuple) -> dict:
@@ -161,7 +173,8 @@ def front_task(task: tuple) -> dict:
                                   steps=FRONT_STEPS, start_point=sound.point_from_record(ref["point"]),
                                   map_fn=map)
         return {"method": method, "family": "gamma_cap", "point": k + 1, "knob": c, "design": _gains(d), "gamma":
-                cert["parameters"]["gamma"] if d is not None else None, "reason": cert["reason"]}
+                cert["parameters"]["gamma"] if d is not None else None, "reason": cert["reason"],
+                "loop": cert["certified_loop"]}
     return _separated_min_gamma(plant, case, method, "gamma_cap", k, c, ref)
 
 
@@ -181,17 +194,19 @@ def _marked(case: Case, outdir: Path) -> list[dict]:
     for m in METHODS:
         d = from_frame(gains, m)
         out.append({"method": m, "family": "rule", "point": 0, "knob": float("nan"), "design": _gains(d),
-                    "gamma": certs[m]["parameters"]["gamma"], "reason": "the rule design"})
+                    "gamma": certs[m]["parameters"]["gamma"], "reason": "the rule design",
+                    "loop": certs[m].get("certified_loop") if certs[m].get("certified") is True else None})
     if case.published is not None:
         d = from_published(case.published, plant)
         out.append({"method": "published", "family": "rule", "point": 0, "knob": float("nan"), "design": _gains(d),
-                    "gamma": float("nan"), "reason": "the printed gains"})
+                    "gamma": float("nan"), "reason": "the printed gains", "loop": None})
     return out
 
 
 DESIGNS_NAME = "fronts_designs.csv"
 GAINS_NAME = "fronts_gains.csv"
-DESIGNS_COLUMNS = ["method", "family", "point", "knob", "certified", "gamma", "reason", "design"]
+DESIGNS_COLUMNS = ["method", "family", "point", "knob", "designed", "certified_loop", "certified", "loop_margin",
+                   "gamma", "reason", "design"]
 
 
 def records(case: Case, outdir: Path) -> list[dict]:
@@ -218,12 +233,17 @@ def tables(case: Case, recs: list[dict]) -> tuple[pd.DataFrame, pd.DataFrame]:
     rows, frames = [], []
     for r in recs:
         ok = r["design"] is not None
-        rows.append({"method": r["method"], "family": r["family"], "point": r["point"], "knob": r["knob"],
-                     "certified": ok, "gamma": r["gamma"] if r["gamma"] is not None else float("nan"),
-                     "reason": "" if ok else r["reason"], "design": _name(r)})
+        loop = loop_class(r.get("loop"), ok)
+        margin = float("nan")
         if ok:
             d = from_K_L1(_name(r), [np.array(k) for k, _ in r["design"]], [np.array(m) for _, m in r["design"]], plant)
             frames.append(to_frame(d))
+            rd = regions.readings(plant, case, d)
+            margin = float(rd.loc[rd["reading"] == "true_loop", "margin"].min())
+        rows.append({"method": r["method"], "family": r["family"], "point": r["point"], "knob": r["knob"],
+                     "designed": ok, "certified_loop": loop, "certified": loop in TRUE_LOOPS, "loop_margin": margin,
+                     "gamma": r["gamma"] if r["gamma"] is not None else float("nan"),
+                     "reason": "" if ok else r["reason"], "design": _name(r)})
     gains = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=["design"])
     return pd.DataFrame(rows, columns=DESIGNS_COLUMNS), gains
 
@@ -237,24 +257,25 @@ def read_designs(outdir: Path) -> list[dict]:
     if missing:
         raise InputError(dpath, "columns", f"missing {', '.join(missing)} (written by the fronts_designs stage)")
     flags = {True: True, False: False, "True": True, "False": False}
-    bad = [v for v in designs["certified"] if v not in flags]
+    bad = [v for v in designs["designed"] if v not in flags]
     if bad:
-        raise InputError(dpath, "certified", f"not a boolean: {bad[0]!r}")
+        raise InputError(dpath, "designed", f"not a boolean: {bad[0]!r}")
     gains = pd.read_csv(gpath)
     out = []
     for r in designs.to_dict("records"):
-        ok = flags[r["certified"]]
+        ok = flags[r["designed"]]
         g = None
         if ok:
             try:
                 d = from_frame(gains, r["design"])
             except KeyError:
-                raise InputError(gpath, "design", f"no gains for certified design {r['design']!r} of {dpath.name}") from None
+                raise InputError(gpath, "design", f"no gains for design {r['design']!r} of {dpath.name}") from None
             g = [(a["K"].tolist(), a["L1"].tolist()) for a in d.areas]
         gam = r["gamma"]
         out.append({"method": r["method"], "family": r["family"], "point": int(r["point"]),
                     "knob": float(r["knob"]) if r["knob"] == r["knob"] else float("nan"), "design": g,
-                    "gamma": None if gam != gam else float(gam), "reason": r["reason"] if isinstance(r["reason"], str) else ""})
+                    "gamma": None if gam != gam else float(gam), "reason": r["reason"] if isinstance(r["reason"], str) else "",
+                    "certified": r["certified_loop"] in TRUE_LOOPS})
     return out
 
 

@@ -299,7 +299,7 @@ def fronts_figure(case: Case, w: pd.DataFrame, outdir: Path) -> list[Path]:
             for m in ("integrated", "separated"):
                 color = STYLE.get(m, {}).get("color", "C0")
                 for fam, ls, mk, ms, text in fams:
-                    f = w[(w["method"] == m) & (w["family"] == fam) & (w["certified"] > 0)].sort_values("point")
+                    f = w[(w["method"] == m) & (w["family"] == fam) & (w["designed"] > 0)].sort_values("point")
                     if f.empty:
                         continue
                     h, = ax.plot(f[xk], f["itae_df"], color=color, ls=ls, marker=mk, ms=ms, lw=1.1,

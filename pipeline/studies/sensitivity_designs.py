@@ -73,8 +73,9 @@ The study is two stages, split as the rest of the pipeline is (design, then resp
       for the other designs), feasibility_steps (phase-1 steps taken from the start; 0: the start
       point was certified at the cell), K_change, L1_change (max over areas of ||K_i - K_i0||_F /
       ||K_i0||_F, and the same for L_i1, against the main design's gains: how far the cell's
-      integrated design is from it), certified, reason; key (cell, design);
-    - ``sensitivity_gains.csv``, the certified designs in the gains.csv layout
+      integrated design is from it), designed (its method's own certificate passed), certified_loop
+      (``lmi.variants.loop_class``), certified (on the true loop), reason; key (cell, design);
+    - ``sensitivity_gains.csv``, the designed cells' gains in the gains.csv layout
       (``design.to_frame``) with the cell in front: cell, design, area (1-based), matrix (K, L1,
       L, Phi, G, H of Eqs. (3), (11)), row, col (1-based), value (repr-exact, so the response
       stage simulates bit-identical gains).
@@ -99,7 +100,9 @@ from ..model.design import GAINS_COLUMNS as DESIGN_GAINS_COLUMNS, Design, from_f
 from ..infra.errors import InputError, SynthesisError
 from ..model.plant import build_plant
 from ..model.outputs import case_choices, choice_label
+from ..infra.loops import TRUE_LOOPS
 from ..infra.parallel import map_tasks
+from ..lmi.variants import loop_class
 
 GAMMA_FACTORS = tuple(2.0 ** (k / 2) for k in range(-2, 7))
 DESIGNS = ("integrated", "separated")
@@ -115,7 +118,7 @@ DESIGNS_NAME = "sensitivity_designs.csv"
 GAINS_NAME = "sensitivity_gains.csv"
 CELLS_COLUMNS = ["cell", "design", "axis", "value", "factor", "gamma", "gamma_factor", "eps1", "eps2", "Cx", "Ce",
                  "formulation", "observer_decay", "observer_weight", "steps", "feasibility_steps", "K_change",
-                 "L1_change", "certified", "reason"]
+                 "L1_change", "designed", "certified_loop", "certified", "reason"]
 GAINS_COLUMNS = ["cell", *DESIGN_GAINS_COLUMNS]
 
 
@@ -278,23 +281,25 @@ def synthesize(plant, case: Case, cell: Cell, which: str, start: dict | None) ->
     """THE adapter to the synthesis modules: (design or None, why not certified, info).
 
     ``case`` is the cell's (``cell_case``); ``start`` the main design's certificate point (keeps_delta_a).
-    info: {"feasibility_steps", "K_change", "L1_change"} (None where they do not apply)."""
+    info: {"feasibility_steps", "K_change", "L1_change", "loop" (the certificate's ``certified_loop``)}
+    (None where they do not apply)."""
     from ..synthesis import integrated
     from ..synthesis import separated
     from ..synthesis import sound
 
-    info = {"feasibility_steps": None, "K_change": None, "L1_change": None}
+    info = {"feasibility_steps": None, "K_change": None, "L1_change": None, "loop": None}
     reason = ""
     try:
         if which == "separated":
-            d, _ = separated.separated(plant, case, gamma=cell.gamma)
+            d, cert = separated.separated(plant, case, gamma=cell.gamma)
         elif cell.method == sound.NAME:
             d, cert, _ = sound.design(plant, case, gamma=cell.gamma, steps=cell.steps,
                                       start_point=sound.point_from_record(start), map_fn=map)
             info["feasibility_steps"] = feasibility_steps(cert["attempts"])
             reason = "" if d is not None else cert["reason"]
         else:
-            d, _ = integrated.integrated(plant, case, gamma=cell.gamma, variant=cell.method, t_star=False)
+            d, cert = integrated.integrated(plant, case, gamma=cell.gamma, variant=cell.method, t_star=False)
+        info["loop"] = cert.get("certified_loop")
     except SynthesisError as err:
         msg = str(err)
         prefix = f"{case.path}: synthesis: "
@@ -319,6 +324,7 @@ def _row(case: Case, cell: Cell, which: str, out: tuple) -> dict:
     from ..synthesis import sound
 
     d, reason, info = out
+    loop = loop_class(info.get("loop"), d is not None)
     cc = cell_case(case, cell)
     cx, ce = case_choices(cc.synthesis)
     rule = which == "integrated" and cell.method == sound.NAME
@@ -330,8 +336,8 @@ def _row(case: Case, cell: Cell, which: str, out: tuple) -> dict:
             "formulation": "separated" if which == "separated" else cell.method,
             "observer_decay": rp.get("observer_decay", nan), "observer_weight": rp.get("observer_weight", nan),
             "steps": cell.steps if rule else nan, "feasibility_steps": _nan_if_none(info["feasibility_steps"]),
-            "K_change": _nan_if_none(info["K_change"]), "L1_change": _nan_if_none(info["L1_change"]), "certified": d is not None,
-            "reason": reason}
+            "K_change": _nan_if_none(info["K_change"]), "L1_change": _nan_if_none(info["L1_change"]),
+            "designed": d is not None, "certified_loop": loop, "certified": loop in TRUE_LOOPS, "reason": reason}
 
 
 def _run(case: Case, cells: list[Cell], start, desc: str, rows: list, designs: dict) -> None:
@@ -421,10 +427,11 @@ def read_designs(outdir: Path) -> tuple[pd.DataFrame, dict[tuple[int, str], Desi
                              f"missing {', '.join(missing)} (written by the sensitivity_designs stage)")
     cells["reason"] = cells["reason"].fillna("")
     flags = {True: True, False: False, "True": True, "False": False}
-    bad = [v for v in cells["certified"] if not isinstance(v, (bool, np.bool_, str)) or v not in flags]
-    if bad:
-        raise InputError(cells_path, "certified", f"not a boolean: {bad[0]!r}")
-    cells["certified"] = cells["certified"].map(flags).astype(bool)
+    for col in ("designed", "certified"):
+        bad = [v for v in cells[col] if not isinstance(v, (bool, np.bool_, str)) or v not in flags]
+        if bad:
+            raise InputError(cells_path, col, f"not a boolean: {bad[0]!r}")
+        cells[col] = cells[col].map(flags).astype(bool)
     bad = sorted(set(cells["design"]) - set(DESIGNS))
     if bad:
         raise InputError(cells_path, "design", f"unknown design {bad[0]!r} (allowed: {', '.join(DESIGNS)})")
@@ -433,11 +440,11 @@ def read_designs(outdir: Path) -> tuple[pd.DataFrame, dict[tuple[int, str], Desi
         raise InputError(cells_path, "axis", f"unknown axis {bad[0]!r} (allowed: {', '.join(AXES)})")
     designs = {}
     by_cell = {k: g for k, g in gains.groupby(["cell", "design"], sort=False)}
-    for r in cells[cells["certified"]].itertuples():
+    for r in cells[cells["designed"]].itertuples():
         sub = by_cell.get((r.cell, r.design))
         if sub is None:
             raise InputError(gains_path, "cell",
-                             f"no gains for certified cell {r.cell} ({r.design}) of {cells_path.name}")
+                             f"no gains for designed cell {r.cell} ({r.design}) of {cells_path.name}")
         designs[(int(r.cell), r.design)] = from_frame(sub, r.design)
     return cells, designs
 

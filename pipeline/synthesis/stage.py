@@ -41,6 +41,9 @@ from ..model.design import from_published, to_frame
 from ..infra.errors import SynthesisError
 from ..model.plant import build_plant
 from ..lmi.scaling import Scaling
+from ..lmi.variants import loop_class
+from ..infra.loops import TRUE_LOOPS
+from ..verify import regions
 
 #: Effort ratio (||K_i|| of one design over the other's, either way) above which a matched-effort
 #: baseline is added (issue 8 item 5).
@@ -72,6 +75,47 @@ def true_loop_rows(plant, case: Case, designs, certs: dict) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=checks.VERIFICATION_COLUMNS)
 
 
+DESIGNS_NAME = "synthesis_designs.csv"
+DESIGNS_COLUMNS = ["design", "certified_loop", "certified", "gamma", "region_per_area", "region_eq13",
+                   "region_true_loop", "certificate"]
+
+
+def designs_frame(plant, case: Case, designs: list, certs: dict) -> pd.DataFrame:
+    """synthesis_designs.csv, the companion of synthesis_gains.csv: per design (the printed gains first),
+    which loop its certificate is of (``lmi.variants.loop_class``; the printed gains ``none``: audited,
+    not certified), whether it is certified on the true loop, its certificate's gamma, and the smallest
+    margin (1/s, positive inside) of each reading of Theorem 3's regions (``verify.regions``; empty for a
+    reading that does not apply: without strips only the true loop's stability).
+
+    Parameters
+    ----------
+    plant : Plant
+        The case's plant.
+    case : Case
+        The case (its strips).
+    designs : list of Design
+        The designs, the printed gains included.
+    certs : dict
+        {design name: certificate record} (the printed gains have none).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``DESIGNS_COLUMNS``.
+    """
+    rows = []
+    for d in designs:
+        c = certs.get(d.name)
+        loop = loop_class(None if c is None else c.get("certified_loop"), c is not None and c.get("certified") is True)
+        m = regions.readings(plant, case, d).groupby("reading")["margin"].min()
+        gamma = (c.get("parameters") or {}).get("gamma") if c is not None else None
+        rows.append({"design": d.name, "certified_loop": loop, "certified": loop in TRUE_LOOPS,
+                     "gamma": float("nan") if gamma is None else float(gamma),
+                     **{f"region_{r}": float(m.get(r, float("nan"))) for r in regions.READINGS},
+                     "certificate": "" if c is None else f"certificate_{d.name}.json"})
+    return pd.DataFrame(rows, columns=DESIGNS_COLUMNS)
+
+
 def effort_ratio(a, b) -> float:
     """Largest over areas of max(||K_a,i|| / ||K_b,i||, its inverse)."""
     r = [np.linalg.norm(x["K"]) / np.linalg.norm(y["K"]) for x, y in zip(a.areas, b.areas)]
@@ -82,7 +126,7 @@ def run(case: Case, outdir: Path) -> list[Path]:
     """Stage: synthesise, verify and compare; write the synthesis artifacts of one case.
 
     Writes certificate_<design>.json for every design made or attempted, synthesis_gains.csv,
-    verification.csv, gain_comparison.csv (entrywise rows, and normwise rows with row = col = 0)
+    synthesis_designs.csv (``designs_frame``), verification.csv, gain_comparison.csv (entrywise rows, and normwise rows with row = col = 0)
     and synthesis_findings.md. SynthesisError (one line, exit 2) when the case file's integrated
     design or the baseline cannot be certified.
     """
@@ -131,6 +175,7 @@ def run(case: Case, outdir: Path) -> list[Path]:
         c["provenance"] = prov
         written.append(write_json(outdir / f"certificate_{name}.json", _jsonable(c)))
     written += [write_csv(outdir / "synthesis_gains.csv", pd.concat([to_frame(d) for d in designs], ignore_index=True)),
+                write_csv(outdir / DESIGNS_NAME, designs_frame(plant, case, [pub] + designs, certs)),
                 write_csv(outdir / "verification.csv", ver),
                 write_csv(outdir / "gain_comparison.csv", comp),
                 write_text(outdir / "synthesis_findings.md", findings.synthesis_text(case, certs, ver, comp, designs))]

@@ -14,6 +14,7 @@ import pandas as pd
 from . import audit
 from ..model import closedloop
 from . import hinf
+from . import regions
 from ..infra import schema
 from ..paper.cases import Case
 from ..model.design import Design
@@ -94,7 +95,9 @@ def verification(plant: Plant, case: Case, designs: list[Design]) -> pd.DataFram
     mode (its eigenvalue, reported, not a failure), stability of the rest of
     Eq. (14), and for each per-area / global controller and observer the
     largest real part (< b, or < 0 without strips) and the smallest (> a),
-    the global controller without its conserved eigenvalue.
+    the global controller without its conserved eigenvalue, and per reading of Theorem 3's regions
+    (``regions.READINGS``: per area, Eq. (13), the true loop) the smallest margin to its region, 1/s
+    (> ``regions.GATE_MARGIN``).
 
     Parameters
     ----------
@@ -147,6 +150,9 @@ def verification(plant: Plant, case: Case, designs: list[Design]) -> pd.DataFram
                 lo = float(vals.real.min())
                 rows.append(row(d.name, f"{name}_max_re", hi, "value < limit", strip.b))
                 rows.append(row(d.name, f"{name}_min_re", lo, "value > limit", strip.a))
+        rd = regions.readings(plant, case, d)
+        for reading, m in rd.groupby("reading", sort=False)["margin"].min().items():
+            rows.append(row(d.name, f"region_{reading}_margin", m, "value > limit", regions.GATE_MARGIN))
     rows += obstruction_rows(plant, case)
     return pd.DataFrame(rows, columns=VERIFICATION_COLUMNS)
 

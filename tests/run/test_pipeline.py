@@ -6,11 +6,12 @@ import pandas as pd
 
 from conftest import CASES
 from pipeline import cli
+from pipeline.infra.loops import TRUE_LOOPS
 from pipeline.ledger.claims import CLAIMS
 from pipeline.ledger.protocol import VERDICTS, problems
 from pipeline.run.stages import CASE_STAGES, run_all
 
-CASE_ARTIFACTS = {"certificate_integrated.json", "certificate_separated.json", "synthesis_gains.csv",
+CASE_ARTIFACTS = {"certificate_integrated.json", "certificate_separated.json", "synthesis_gains.csv", "synthesis_designs.csv",
                   "verification.csv", "gain_comparison.csv", "synthesis_findings.md", "formulations.csv",
                   "formulations_findings.md", "gains.csv", "consistency.csv", "eigenvalues.csv", "findings.md",
                   "timeseries.mcap", "metrics.csv", "readings.csv", "robustness.csv", "sensitivity.csv",
@@ -154,7 +155,7 @@ def test_every_design_certified_for_eq14_meets_gamma_on_the_true_loop(pipeline_r
         W = conserved_tie_mode(plant)
         for path in sorted((pipeline_run.out / name).glob("certificate_*.json")):
             cert = json.loads(path.read_text())
-            if not (cert.get("certified_loop") == "true_loop" and cert.get("certified")):
+            if not (cert.get("certified_loop") in TRUE_LOOPS and cert.get("certified")):
                 continue
             seen += 1
             d = from_frame(gains, cert["design"])
@@ -230,7 +231,7 @@ def test_integrated_certificates_recheck_from_their_own_json(pipeline_run):
 
     for name in ("case1", "case2"):
         cert = json.loads((pipeline_run.out / name / "certificate_integrated.json").read_text())
-        assert cert["certified_loop"] == "true_loop" and cert["certified"]
+        assert cert["certified_loop"] in TRUE_LOOPS and cert["certified"]
         case = load_case(pipeline_run.cases / f"{name}.toml")
         plant = build_plant(case.system)
         pt, kappa = sound.point_from_record(cert["point"])
@@ -247,3 +248,75 @@ def test_integrated_certificates_recheck_from_their_own_json(pipeline_run):
         assert att and all(a["status"] and a["wall_time"] > 0 for a in att)
         assert any(a.get("accepted") for a in att)
         assert dissipative.certified(checks, ica.DELTA)[0]
+
+
+def test_every_design_called_certified_meets_the_true_loop_regions(pipeline_run):
+    """For every design any table of the run calls certified (main, fronts, sensitivity), the eigenvalues
+    of the true loop Eq. (14), less the conserved mode, recomputed here from its stored gains, lie in the
+    reading of the regions the package adopts (``verify.regions``: the union of the strips; without strips
+    Re < 0); and ``certified`` is true only for a true-loop ``certified_loop``."""
+    import numpy as np
+
+    from pipeline.model.closedloop import composite
+    from pipeline.model.design import from_frame
+    from pipeline.model.plant import build_plant, conserved_tie_mode
+    from pipeline.paper.cases import load_case
+    from pipeline.studies.fronts_designs import decay_case
+    from pipeline.verify.eigen import conserved_mask
+    from pipeline.verify.regions import union_strip
+
+    seen = 0
+    for name in ("case1", "case2"):
+        folder = pipeline_run.out / name
+        case = load_case(pipeline_run.cases / f"{name}.toml")
+        plant = build_plant(case.system)
+        W = conserved_tie_mode(plant)
+        strip = union_strip(case.control_strip, case.observer_strip)
+        lo, hi = (strip.a, strip.b) if strip is not None else (-np.inf, 0.0)
+        tables = [("synthesis_designs.csv", "synthesis_gains.csv", None),
+                  ("fronts_designs.csv", "fronts_gains.csv", None),
+                  ("sensitivity_designs.csv", "sensitivity_gains.csv", "cell")]
+        for table, gains_name, key in tables:
+            rows = pd.read_csv(folder / table)
+            gains = pd.read_csv(folder / gains_name)
+            assert set(rows["certified"][rows["certified"].astype(bool)].index) <= set(
+                rows.index[rows["certified_loop"].isin(TRUE_LOOPS)]), table
+            for r in rows[rows["certified"].astype(bool)].itertuples():
+                g = gains if key is None else gains[gains[key] == getattr(r, key)]
+                d = from_frame(g, r.design)
+                eig, flag = conserved_mask(composite(plant, d)[0], np.vstack([W, np.zeros_like(W)]))
+                re = eig[~flag].real
+                a, b = lo, hi
+                if table == "fronts_designs.csv" and r.family == "decay":     # designed against its own strips
+                    dc = decay_case(case, r.knob)
+                    u = union_strip(dc.control_strip, dc.observer_strip)
+                    a, b = u.a, u.b
+                assert re.max() < b and re.min() > a, (name, table, r.design, re.max(), re.min())
+                seen += 1
+    assert seen > 10
+
+
+def test_every_stored_true_loop_certificate_holds_from_disk_rounded_to_8_digits(pipeline_run):
+    """Every certificate file of the run that says certified on a true loop re-checks from the file
+    alone, every matrix as stored (nothing recomputed), and still with every number rounded to 8
+    significant digits: a certificate that only the solver's in-memory floats satisfy is not auditable.
+    Its record carries each LMI's margin (1/s) and the condition number of its Lyapunov matrix."""
+    from pipeline.model.plant import build_plant
+    from pipeline.paper.cases import load_case
+    from pipeline.synthesis import sound
+
+    seen = 0
+    for name in ("case1", "case2"):
+        case = load_case(pipeline_run.cases / f"{name}.toml")
+        plant = build_plant(case.system)
+        for path in sorted((pipeline_run.out / name).glob("certificate_*.json")):
+            cert = json.loads(path.read_text())
+            if not (cert.get("certified_loop") in TRUE_LOOPS and cert.get("certified")):
+                continue
+            for digits in (None, 8):
+                ok, why, checks = sound.recheck_record(plant, case, cert, digits)
+                assert ok, (path.name, digits, why)
+            assert all("margin" in c for c in cert["checks"].values())
+            assert all(c.get("cond_P", c.get("cond", 1.0)) < 1e12 for c in cert["checks"].values())
+            seen += 1
+    assert seen >= 3

@@ -14,7 +14,8 @@ from pipeline.studies import fronts_designs
 def _front(method, family, xs, ys, gammas=None):
     rows = []
     for k, (x, y) in enumerate(zip(xs, ys)):
-        vals = {"certified": 1.0, "gamma": (gammas or [1.0] * len(xs))[k], "itae_df": y, "peak_df": 1.0,
+        vals = {"designed": 1.0, "certified": float(method == "integrated"), "gamma": (gammas or [1.0] * len(xs))[k],
+                "itae_df": y, "peak_df": 1.0,
                 "peak_du_dt": x, "int_u_minus_d_sq": x, "max_norm_K": x}
         rows += [(method, family, k + 1, float(k), m, v) for m, v in vals.items()]
     return rows
@@ -85,9 +86,12 @@ def test_fronts_of_the_session_run(pipeline_run):
             assert len(w[(w["method"] == m) & (w["family"] == "rule")]) == 1
         assert len(w[w["family"] == "seeded"]) == len(fronts_designs.SEEDED_POINTS)
         assert len(w[w["method"] == "published"]) == 1
-        cert = w[w["certified"] > 0]
+        cert = w[w["designed"] > 0]
         assert len(cert) >= 2 * len(fronts_designs.CAP_FACTORS)
         assert np.isfinite(cert["hinf_identity"]).all() and (cert["slowest_composite_pole"] < 0).all()
+        # certified means certified on the true loop: never the separated baseline or the printed gains
+        certified = w[w["certified"] > 0]
+        assert set(certified["method"]) <= {"integrated"} and (certified["designed"] > 0).all()
 
 
 def test_design_half_round_trips_and_names_a_broken_file(pipeline_run, tmp_path):
@@ -101,16 +105,20 @@ def test_design_half_round_trips_and_names_a_broken_file(pipeline_run, tmp_path)
     src = pipeline_run.out / "case1"
     recs = fronts_designs.read_designs(src)
     d = pd.read_csv(src / fronts_designs.DESIGNS_NAME)
-    assert len(recs) == len(d) and sum(r["design"] is not None for r in recs) == int(d["certified"].sum())
+    assert len(recs) == len(d) and sum(r["design"] is not None for r in recs) == int(d["designed"].sum())
+    assert set(d["certified_loop"]) <= {"true_loop", "true_loop_strips", "per_area", "none"}
+    assert (d["certified"] == d["certified_loop"].isin(["true_loop", "true_loop_strips"])).all()
+    assert (d.loc[d["method"] == "published", "certified_loop"] == "none").all()
+    assert (d.loc[(d["method"] == "separated") & d["designed"], "certified_loop"] == "per_area").all()
     f = pd.read_csv(src / "fronts.csv")
     assert len(f) == len(recs) * len(fronts.METRICS)
     for name in (fronts_designs.DESIGNS_NAME, fronts_designs.GAINS_NAME):
         shutil.copy(src / name, tmp_path / name)
     g = pd.read_csv(tmp_path / fronts_designs.GAINS_NAME)
-    first = d.loc[d["certified"].astype(bool), "design"].iloc[0]
+    first = d.loc[d["designed"].astype(bool), "design"].iloc[0]
     g[g["design"] != first].to_csv(tmp_path / fronts_designs.GAINS_NAME, index=False)
-    with pytest.raises(InputError, match="fronts_gains.csv.*design.*no gains for certified design"):
+    with pytest.raises(InputError, match="fronts_gains.csv.*design.*no gains for design"):
         fronts_designs.read_designs(tmp_path)
-    d.assign(certified="maybe").to_csv(tmp_path / fronts_designs.DESIGNS_NAME, index=False)
-    with pytest.raises(InputError, match="fronts_designs.csv.*certified.*not a boolean"):
+    d.assign(designed="maybe").to_csv(tmp_path / fronts_designs.DESIGNS_NAME, index=False)
+    with pytest.raises(InputError, match="fronts_designs.csv.*designed.*not a boolean"):
         fronts_designs.read_designs(tmp_path)

@@ -208,7 +208,7 @@ def test_adapter_records_an_uncertifiable_cell(case1):
     cell = SD.line_cells(case1)[SD.GAMMA_FACTORS.index(1.0)]
     d, why, info = SD.synthesize(plant, case1, cell, "separated", None)
     assert d is None and "not certified" in why and str(case1.path) not in why
-    assert info == {"feasibility_steps": None, "K_change": None, "L1_change": None}
+    assert info == {"feasibility_steps": None, "K_change": None, "L1_change": None, "loop": None}
 
 
 def test_integrated_cells_are_keeps_delta_a_designs_from_the_main_point(case1, monkeypatch):
@@ -225,7 +225,7 @@ def test_integrated_cells_are_keeps_delta_a_designs_from_the_main_point(case1, m
     def fake_sound(plant_, case, gamma=None, steps=None, start_point=None, map_fn=None, **kw):
         seen.append(("sound", gamma, steps, start_point, map_fn, case.synthesis.get("observer_weight")))
         return pub, {"attempts": [{"purpose": "feasibility step 1"}, {"purpose": "feasibility step 2"},
-                                  {"purpose": "rule step 1"}], "reason": ""}, None
+                                  {"purpose": "rule step 1"}], "reason": "", "certified_loop": "true_loop"}, None
 
     def fake_integrated(plant_, case, gamma=None, variant=None, **kw):
         seen.append(("integrated", gamma, variant))
@@ -238,7 +238,7 @@ def test_integrated_cells_are_keeps_delta_a_designs_from_the_main_point(case1, m
     line = SD.line_cells(case1)
     d, why, info = SD.synthesize(plant, case1, line[4], "integrated", start)
     assert seen[-1] == ("sound", line[4].gamma, SD.STEPS, ("point", 1e4), map, 1e-3)
-    assert info == {"feasibility_steps": 2, "K_change": 0.0, "L1_change": 0.0}
+    assert info == {"feasibility_steps": 2, "K_change": 0.0, "L1_change": 0.0, "loop": "true_loop"}
     var = {c.axis + "=" + c.value: c for c in SD.varied_cells(case1, [line[4].gamma], 100, line[4].gamma)}
     SD.design_task((case1, var["observer_weight=0.01"], "integrated", start))
     assert seen[-1][0] == "sound" and seen[-1][-1] == pytest.approx(1e-2)
@@ -303,10 +303,11 @@ def test_the_two_stages_through_their_files_give_the_in_memory_study(case2, monk
     # one row per synthesis: both designs on the line and on the outputs cell, the integrated one elsewhere
     assert len(cells) == len(calls) - n_syn == len(grid) + 9 + 2     # the line's and two outputs cells' baselines
     sep = cells[cells["design"] == "separated"]
-    assert list(sep["certified"]) == [g > case2.gamma for g in sep["gamma"]]
-    assert (sep["reason"][~sep["certified"]] == "not certified (stand-in)").all()
-    assert (sep["reason"][sep["certified"]] == "").all()
-    assert set(designs) == {(int(r.cell), r.design) for r in cells.itertuples() if r.certified} == set(designs_mem)
+    assert list(sep["designed"]) == [g > case2.gamma for g in sep["gamma"]]
+    assert (sep["reason"][~sep["designed"]] == "not certified (stand-in)").all()
+    assert (sep["reason"][sep["designed"]] == "").all()
+    assert set(designs) == {(int(r.cell), r.design) for r in cells.itertuples() if r.designed} == set(designs_mem)
+    assert not cells["certified"].any()           # the stand-in names no certificate: certified on no loop
     for k, d in designs_mem.items():
         assert designs[k].name == k[1]
         for a, b in zip(d.areas, designs[k].areas):
@@ -349,11 +350,11 @@ def test_response_stage_refuses_designs_of_another_case_in_one_line(case2, monke
         tmp_path / S.DESIGNS_NAME, index=False)
     with pytest.raises(InputError, match="sensitivity_designs.csv: axis: unknown axis 'eps'"):
         S.run(case2, tmp_path)
-    cells.assign(certified="yes").to_csv(tmp_path / S.DESIGNS_NAME, index=False)
-    with pytest.raises(InputError, match="sensitivity_designs.csv: certified: not a boolean: 'yes'"):
+    cells.assign(designed="yes").to_csv(tmp_path / S.DESIGNS_NAME, index=False)
+    with pytest.raises(InputError, match="sensitivity_designs.csv: designed: not a boolean: 'yes'"):
         S.run(case2, tmp_path)
-    cells.drop(columns="certified").to_csv(tmp_path / S.DESIGNS_NAME, index=False)
-    with pytest.raises(InputError, match="sensitivity_designs.csv: columns: missing certified"):
+    cells.drop(columns="designed").to_csv(tmp_path / S.DESIGNS_NAME, index=False)
+    with pytest.raises(InputError, match="sensitivity_designs.csv: columns: missing designed"):
         S.run(case2, tmp_path)
 
 

@@ -65,8 +65,16 @@ def test_run_case2_files_and_designs(case2, tmp_path):
     for k in ("Cx", "Ce"):
         assert ci["formulation"][k] == cs["formulation"][k]
     # each certificate says which loop it certifies; only the integrated design's is the true loop
-    assert ci["certified_loop"] == "true_loop" and ci["certified"]
+    assert ci["certified_loop"] == "true_loop_strips" and ci["certified"]
     assert cs["certified_loop"] == "per_area_disturbance"
+    # the companion of synthesis_gains.csv says of which loop each certificate is, from the eigenvalues
+    from pipeline.verify import regions
+    sd = pd.read_csv(tmp_path / "synthesis_designs.csv").set_index("design")
+    assert sd.loc["published", "certified_loop"] == "none" and not sd.loc["published", "certified"]
+    assert sd.loc["separated", "certified_loop"] == "per_area" and not sd.loc["separated", "certified"]
+    assert sd.loc["integrated", "certified_loop"] == "true_loop_strips" and sd.loc["integrated", "certified"]
+    for r in regions.READINGS:       # the main Case 2 design meets all three readings of the strips
+        assert sd.loc["integrated", f"region_{r}"] > regions.GATE_MARGIN, r
     # every design, the printed gains included, has the true loop's own numbers in verification.csv
     ver = pd.read_csv(tmp_path / "verification.csv")
     tl = ver[ver.check == "true_loop_certified_gamma"]
