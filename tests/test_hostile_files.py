@@ -184,11 +184,12 @@ def test_artifacts_are_written_as_utf8_in_the_c_locale(tmp_path):
     """Every text artifact goes through ``artifacts.write_text`` (findings, report, DATA.md, CSVs)."""
     code = """
         from pathlib import Path
-        from pipeline.infra import artifacts, schema
+        from pipeline.infra import artifacts
+        from pipeline.report import data_dictionary
         out = Path(sys.argv[1])
         artifacts.write_text(out / "findings.md", "\\u03b3 = 7.5\\n")
         assert (out / "findings.md").read_bytes() == "\\u03b3 = 7.5\\n".encode("utf-8")
-        artifacts.write_text(out / "DATA.md", schema.data_dictionary())
+        artifacts.write_text(out / "DATA.md", data_dictionary.data_dictionary())
         print("ok")
     """
     (tmp_path / "out").mkdir()

@@ -38,7 +38,7 @@ TEMP_JOURNAL = ".lfc-temps"
 JOURNAL_MAX_BYTES = 8_000_000
 #: Prefix of the temporary solve-memo folders a run makes (``pipeline.run.stages``), recorded in the journal.
 MEMO_PREFIX = "lfc-solves-"
-#: Set in every pool worker to its parent's pid (``studies.runner``): a worker renames nothing into
+#: Set in every pool worker to its parent's pid (``infra.parallel``): a worker renames nothing into
 #: place once that parent is gone.
 PARENT_ENV = "LFC_RUNNER_PARENT"
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..infra import schema
+from . import data_dictionary
 from ..infra.artifacts import write_csv, write_text
 from ..paper.cases import Case
 from ..ledger.claims import ledger, load_tables
@@ -89,4 +89,4 @@ def run(cases: list[Case], out: Path) -> list[Path]:
     return [write_csv(out / "claims.csv", claims), write_text(out / "report.md", text),
             write_text(out / "report.html", report_html.render(text, out, claim_ids=list(claims["id"]),
                                                                full_texts=full_texts(claims))),
-            write_text(out / "DATA.md", schema.data_dictionary())]
+            write_text(out / "DATA.md", data_dictionary.data_dictionary())]

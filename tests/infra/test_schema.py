@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 from pipeline.infra import schema
+from pipeline.report import data_dictionary
 from pipeline.paper.cases import load_case
 
 from simcase import stage_inputs, write_short_case
@@ -137,7 +138,7 @@ def test_stage_tables_validate(tmp_path):
 
 
 def test_dictionary_lists_every_column_with_unit_and_base():
-    text = schema.data_dictionary()
+    text = data_dictionary.data_dictionary()
     for t in schema.TABLES.values():
         assert f"## `{t.name}`" in text
         for c in t.columns:
@@ -158,7 +159,7 @@ def _documented(text: str) -> list[re.Pattern]:
 def test_every_csv_of_the_pipeline_run_validates_and_is_in_data_md(pipeline_run):
     out = pipeline_run.out
     text = (out / "DATA.md").read_text()
-    assert text == schema.data_dictionary()
+    assert text == data_dictionary.data_dictionary()
     sections = {m.group(1): m.group(2) for m in re.finditer(r"^## `([^`]+)`\n(.*?)(?=^## |\Z)", text,
                                                              flags=re.M | re.S)}
     csvs = sorted(p for p in out.rglob("*.csv") if "reference" not in p.relative_to(out).parts)

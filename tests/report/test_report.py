@@ -14,7 +14,7 @@ from pipeline.report import summary as report_summary
 from pipeline.report import tables as report_tables
 from pipeline.report import figures
 from pipeline.simulation import metrics
-from pipeline.infra import schema
+from pipeline.report import data_dictionary
 from pipeline.simulation import simulate
 from pipeline.infra.artifacts import write_csv
 from pipeline.paper.cases import load_case
@@ -200,7 +200,7 @@ def test_stage_writes_html_and_data_dictionary(site, monkeypatch):
     monkeypatch.setattr(report, "ledger", lambda tables: NEW_LEDGER)
     paths = report.run([case], out)
     assert [p.name for p in paths] == ["claims.csv", "report.md", "report.html", "DATA.md"]
-    assert (out / "DATA.md").read_text() == schema.data_dictionary()
+    assert (out / "DATA.md").read_text() == data_dictionary.data_dictionary()
     html = (out / "report.html").read_text()
     assert html.count("<img") == 5 and "<!-- volatile -->" in html and 'id="claim-C05"' in html
 
