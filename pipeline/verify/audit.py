@@ -13,6 +13,7 @@ import pandas as pd
 
 from ..model import closedloop
 from . import eigen
+from . import regions
 from ..infra.artifacts import write_csv, write_text
 from ..paper.cases import Case
 from ..model.design import Design, from_published, to_frame
@@ -72,10 +73,8 @@ def eigen_checks(plant: Plant, case: Case, design: Design) -> dict[tuple[str, st
 
 
 def union_strip(case: Case):
-    if case.control_strip is None or case.observer_strip is None:
-        return None
-    from ..paper.cases import Strip
-    return Strip(min(case.control_strip.a, case.observer_strip.a), max(case.control_strip.b, case.observer_strip.b))
+    """The case's true-loop region (``regions.union_strip`` of its two strips; None without both)."""
+    return regions.union_strip(case.control_strip, case.observer_strip)
 
 
 def strip_for(case: Case, system: str):
