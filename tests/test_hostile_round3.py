@@ -295,7 +295,7 @@ def test_malformed_tolerance_file_is_exit_2_before_regenerating(capsys, monkeypa
 
 @pytest.mark.parametrize("old,new,field", [('["metrics.csv"]', '["metric.csv"]', "metric.csv"),
                                            ("\nrtol = 1e-3\n", "\nrtoll = 1e-3\n", "default.rtoll"),
-                                           ("max_rows_off = 18", "max_row_off = 18", "robustness_draws.csv.max_row_off"),
+                                           ("\nmax_rows_off = ", "\nmax_row_off = ", "robustness_draws.csv.max_row_off"),
                                            ('by = "metric"', 'bi = "metric"', "formulations.csv.bi")])
 def test_the_committed_tolerances_validate_and_one_typo_in_them_does_not(tmp_path, old, new, field):
     tol = compare.check_reference(stages.REFERENCE)          # the committed file, the committed set

@@ -143,9 +143,9 @@ def region_readings(tables: dict, cases: list[Case]) -> list[str]:
             continue
         for r in sd.itertuples():
             rows.append({"case": c.name, "design": r.design, "certified_loop": r.certified_loop,
-                         "per area: A_i - B_i K_i, Phi_i": r.region_per_area,
-                         f"Eq. ({paper.number('closed-sys1')}): A - BK + Delta A, Phi": r.region_eq13,
-                         f"true loop, Eq. ({paper.number('closed-sys2')}), in the union strip": r.region_true_loop})
+                         "per area (A_i - B_i K_i, Phi_i)": r.region_per_area,
+                         "control system (A - BK + Delta A, Phi)": r.region_eq13,
+                         "true loop (union strip)": r.region_true_loop})
     if not rows:
         return []
     return ["Theorem 3's strips read three ways (`synthesis_designs.csv`; pipeline/verify/regions.py): per area, on "

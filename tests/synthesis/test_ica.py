@@ -229,9 +229,10 @@ def test_analysis_retries_a_first_pass_that_ends_without_a_point(monkeypatch):
 
 def test_true_loop_analysis_of_the_qdldl_paths_case2_design_is_certified():
     """The gains of Case 2's integrated design as Clarabel's qdldl solver made them (make spread,
-    tests/data/case2_integrated_qdldl_gains.csv, within 2e-7 of the default path's): the analysis's
-    first pass ended in a solver error on either linear solver and true_loop_certified_gamma was inf
-    (0.094225 on the default path). It must be certified, below the case gamma, and agree with the
+    tests/data/case2_integrated_qdldl_gains.csv; refreshed from the spread of 2026-12-25, the design
+    with the strips on the true loop, within 3e-8 of the default path's, normwise): for the design
+    before it, the analysis's first pass ended in a solver error on either linear solver and
+    true_loop_certified_gamma was inf. It must be certified, below the case gamma, and agree with the
     analysis of the committed reference's gains (the default path's design) to 1e-3."""
     import pandas as pd
 
